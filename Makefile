@@ -1,0 +1,46 @@
+# dmp_recognition: two commands do everything on a fresh Debian bookworm machine (as root).
+#   make demo   set up if needed, then run the demo on simulated hardware
+#   make test   set up if needed, then lint + pytest + rostest
+SHELL := /bin/bash
+.ONESHELL:
+.SHELLFLAGS := -eo pipefail -c
+ENV := source tools/env.sh
+DEMO_ARGS ?=
+
+.PHONY: setup demo test lint pytest rostest reproduce bench figures clean
+
+setup:
+	bash tools/bootstrap.sh
+
+demo: setup
+	$(ENV)
+	python -m dmp_recognition.cli.demo $(DEMO_ARGS)
+
+reproduce: setup
+	$(ENV)
+	python -m dmp_recognition.cli.reproduce
+
+lint: setup
+	$(ENV)
+	ruff check .
+
+pytest: setup
+	$(ENV)
+	python -m pytest -q test
+
+rostest: setup
+	$(ENV)
+	bash tools/run_rostests.sh
+
+test: setup
+	$(ENV)
+	ruff check .
+	python -m pytest -q test
+	bash tools/run_rostests.sh
+
+bench: setup
+	$(ENV)
+	for b in bench/bench_*.py; do echo "== $$b"; python "$$b"; done
+
+clean:
+	rm -rf build

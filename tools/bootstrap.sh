@@ -1,0 +1,89 @@
+#!/usr/bin/env bash
+# One-shot, idempotent set-up of everything dmp_recognition needs on Debian bookworm (as root):
+#   1. ROS 1 + LCM system packages (Debian's own ROS, or an existing ROS under /opt/ros),
+#   2. .venv from /usr/bin/python3 with system site packages, pinned requirements.txt,
+#   3. a catkin workspace in build/ws with this repository linked into src/, built with catkin_make.
+# A second run does no network work: each step is skipped when its stamp is up to date.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$here"
+venv="$here/.venv"
+build="$here/build"
+ws="$build/ws"
+mkdir -p "$build"
+
+log() { printf '[bootstrap] %s\n' "$*"; }
+
+# ---------------------------------------------------------------- 1. system packages
+APT_PACKAGES=(
+  ros-core python3-rospy python3-roslaunch python3-rostest python3-rosbag catkin rosbash
+  ros-message-generation ros-message-runtime python3-catkin-pkg python3-genpy python3-yaml
+  libstd-msgs-dev ros-std-msgs python3-std-msgs libstd-srvs-dev python3-std-srvs
+  libsensor-msgs-dev python3-sensor-msgs libgeometry-msgs-dev python3-geometry-msgs
+  libtrajectory-msgs-dev python3-trajectory-msgs libdiagnostic-msgs-dev python3-diagnostic-msgs
+  python3-diagnostic-updater libvisualization-msgs-dev python3-visualization-msgs
+  python3-tf2-ros python3-tf2-msgs libtf2-msgs-dev
+  ros-geometry-msgs ros-sensor-msgs ros-std-srvs ros-trajectory-msgs ros-diagnostic-msgs ros-visualization-msgs
+  librostest-dev
+  python3-venv python3-dev libglib2.0-0 cmake g++ make tmux
+)
+ros_existing=""
+for d in /opt/ros/*/setup.bash; do
+  [ -f "$d" ] && ros_existing="$d" && break
+done
+if [ -n "$ros_existing" ]; then
+  log "using existing ROS at $(dirname "$ros_existing")"
+  # shellcheck disable=SC1090
+  set +u; source "$ros_existing"; set -u
+else
+  missing=()
+  for p in "${APT_PACKAGES[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if [ ${#missing[@]} -gt 0 ]; then
+    if [ "$(id -u)" != 0 ]; then
+      echo "[bootstrap] missing system packages: ${missing[*]}" >&2
+      echo "[bootstrap] run as root (or: sudo apt-get install ${missing[*]})" >&2
+      exit 1
+    fi
+    log "installing ${#missing[@]} Debian packages (ROS 1 from bookworm)"
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq
+    apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  fi
+fi
+
+# ---------------------------------------------------------------- 2. venv + pinned requirements
+if [ ! -x "$venv/bin/python" ]; then
+  log "creating $venv from /usr/bin/python3 (system site packages for rospy)"
+  /usr/bin/python3 -m venv --system-site-packages "$venv"
+fi
+req_stamp="$venv/.requirements.sha256"
+req_hash="$(sha256sum requirements.txt | cut -d' ' -f1)"
+if [ ! -f "$req_stamp" ] || [ "$(cat "$req_stamp")" != "$req_hash" ]; then
+  log "installing pinned requirements into $venv"
+  "$venv/bin/python" -m pip install -q --disable-pip-version-check -r requirements.txt
+  echo "$req_hash" > "$req_stamp"
+fi
+
+# ---------------------------------------------------------------- 3. catkin workspace
+mkdir -p "$ws/src"
+[ -L "$ws/src/dmp_recognition" ] || ln -sfn "$here" "$ws/src/dmp_recognition"
+inputs_hash="$( { cat CMakeLists.txt package.xml setup.py; { find msg srv -name '*.msg' -o -name '*.srv' 2>/dev/null || true; } | sort | xargs -r cat; } | sha256sum | cut -d' ' -f1)"
+cat_stamp="$ws/.catkin.sha256"
+if [ ! -f "$cat_stamp" ] || [ "$(cat "$cat_stamp")" != "$inputs_hash" ] || [ ! -f "$ws/devel/setup.bash" ]; then
+  log "building catkin workspace in $ws"
+  (
+    cd "$ws"
+    set +u
+    [ -n "$ros_existing" ] && source "$ros_existing"
+    set -u
+    PATH="$venv/bin:$PATH" catkin_make -DPYTHON_EXECUTABLE="$venv/bin/python" \
+      -DCATKIN_ENABLE_TESTING=ON > "$build/catkin_make.log" 2>&1 \
+      || { tail -40 "$build/catkin_make.log" >&2; echo "[bootstrap] catkin_make failed (log: $build/catkin_make.log)" >&2; exit 1; }
+  )
+  echo "$inputs_hash" > "$cat_stamp"
+fi
+
+# ---------------------------------------------------------------- 4. LCM types (Python, lcm-gen from the wheel)
+log "ready: venv $venv, workspace $ws (source tools/env.sh to use them)"

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Run every test/rostest/*.test with rostest; each spawns its own master on a free port (no --reuse-master).
+# Needs tools/env.sh sourced (venv first on PATH so node shebangs find rospy + torch).
+set -uo pipefail
+cd "$(dirname "$0")/.."
+shopt -s nullglob
+tests=(test/rostest/*.test)
+if [ ${#tests[@]} -eq 0 ]; then echo "rostest: no .test files"; exit 0; fi
+export ROS_HOME="${ROS_HOME:-$PWD/build/ros_home}"
+mkdir -p "$ROS_HOME"
+passed=0; failed=0
+for t in "${tests[@]}"; do
+  echo "== rostest $t"
+  if timeout 300 rostest --text dmp_recognition "$(basename "$t")"; then
+    passed=$((passed + 1))
+  else
+    failed=$((failed + 1)); echo "rostest FAILED: $t"
+  fi
+done
+echo "rostest: $passed passed, $failed failed"
+[ "$failed" -eq 0 ]
