@@ -1,0 +1,110 @@
+"""The learned forcing term f(z; w): one feed-forward torch network per behaviour (paper section 3.3).
+
+Training uses torch; online rollouts use :class:`StackedForcing`, the same networks' weights stacked over
+behaviours and evaluated with batched numpy matrix products, so all m behaviours x n objects are evaluated in
+one call without per-call torch overhead.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+ACTIVATIONS = {"tanh": (nn.Tanh, np.tanh), "relu": (nn.ReLU, lambda a: np.maximum(a, 0.0))}
+
+
+class ForcingNetwork(nn.Module):
+    """MLP z = [x, xdot] (2D inputs, object-centred m and m/s) -> f (D outputs, m).
+
+    Inputs and outputs are standardised with statistics stored as buffers (part of the state dict).
+
+    Parameters
+    ----------
+    dim : int
+        Spatial dimension D.
+    hidden : tuple of int, optional (default: (64, 64))
+        Widths of the hidden layers.
+    activation : str, optional (default: "tanh")
+        "tanh" or "relu".
+    """
+
+    def __init__(self, dim: int, hidden: tuple = (64, 64), activation: str = "tanh") -> None:
+        super().__init__()
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"unknown activation {activation!r}; choose from {sorted(ACTIVATIONS)}")
+        self.dim = int(dim)
+        self.hidden = tuple(int(h) for h in hidden)
+        self.activation = activation
+        layers: list[nn.Module] = []
+        width = 2 * self.dim
+        for h in self.hidden:
+            layers += [nn.Linear(width, h), ACTIVATIONS[activation][0]()]
+            width = h
+        layers.append(nn.Linear(width, self.dim))
+        self.net = nn.Sequential(*layers)
+        self.register_buffer("in_mean", torch.zeros(2 * self.dim, dtype=torch.float64))
+        self.register_buffer("in_std", torch.ones(2 * self.dim, dtype=torch.float64))
+        self.register_buffer("out_mean", torch.zeros(self.dim, dtype=torch.float64))
+        self.register_buffer("out_std", torch.ones(self.dim, dtype=torch.float64))
+        self.double()
+
+    def set_normalisation(self, z: np.ndarray, f: np.ndarray) -> None:
+        """Store standardisation statistics of training inputs ``z`` (N, 2D) and targets ``f`` (N, D)."""
+        eps = 1e-6
+        self.in_mean.copy_(torch.as_tensor(z.mean(0)))
+        self.in_std.copy_(torch.as_tensor(np.maximum(z.std(0), eps)))
+        self.out_mean.copy_(torch.as_tensor(f.mean(0)))
+        self.out_std.copy_(torch.as_tensor(np.maximum(f.std(0), eps)))
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        """f(z) in metres for z of shape (..., 2D)."""
+        return self.net((z - self.in_mean) / self.in_std) * self.out_std + self.out_mean
+
+    def normalised_forward(self, zn: torch.Tensor) -> torch.Tensor:
+        """Network output in standardised units (used by the training loss)."""
+        return self.net(zn)
+
+
+class StackedForcing:
+    """Numpy evaluation of m same-shaped :class:`ForcingNetwork` s at once.
+
+    ``__call__(z)`` takes z of shape (m, N, 2D) (row i is evaluated by network i) and returns (m, N, D).
+    """
+
+    def __init__(self, networks: list) -> None:
+        if not networks:
+            raise ValueError("need at least one network")
+        shapes = {(n.dim, n.hidden, n.activation) for n in networks}
+        if len(shapes) != 1:
+            raise ValueError(f"networks must share dim, hidden widths and activation, got {shapes}")
+        self.dim, self.hidden, activation = shapes.pop()
+        self._act = ACTIVATIONS[activation][1]
+        self.weights: list[np.ndarray] = []
+        self.biases: list[np.ndarray] = []
+        linears = [[m for m in net.net if isinstance(m, nn.Linear)] for net in networks]
+        for k in range(len(linears[0])):
+            self.weights.append(np.stack([lin[k].weight.detach().numpy().T for lin in linears]))
+            self.biases.append(np.stack([lin[k].bias.detach().numpy()[None, :] for lin in linears]))
+        def buf(name: str) -> np.ndarray:
+            return np.stack([getattr(n, name).detach().numpy()[None, :] for n in networks])
+        self.in_mean, self.in_std = buf("in_mean"), buf("in_std")
+        self.out_mean, self.out_std = buf("out_mean"), buf("out_std")
+        # fold the input standardisation into the first layer: W' = W / std, b' = b - (mean / std) W
+        w0 = self.weights[0] / np.swapaxes(self.in_std, 1, 2)
+        self.biases[0] = self.biases[0] - np.matmul(self.in_mean / self.in_std, self.weights[0])
+        self.weights[0] = w0
+        # fold the output de-standardisation into the last layer
+        self.weights[-1] = self.weights[-1] * self.out_std
+        self.biases[-1] = self.biases[-1] * self.out_std + self.out_mean
+        self.m = len(networks)
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        """Forcing term f (m) for states z of shape (m, N, 2D)."""
+        h = z
+        last = len(self.weights) - 1
+        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
+            h = np.matmul(h, w) + b
+            if k < last:
+                h = self._act(h)
+        return h

@@ -1,0 +1,33 @@
+"""Exception classes of the motion-capture package (each carries a message meant for the operator)."""
+
+from __future__ import annotations
+
+MULTICAST_ROUTE_FIX = "sudo ip route add 224.0.0.0/4 dev lo"
+
+
+class MocapError(Exception):
+    """Base class of all errors raised by :mod:`dmp_recognition.mocap`."""
+
+
+class ConfigError(MocapError, ValueError):
+    """The driver / simulator configuration (YAML or command line) is invalid."""
+
+
+class FramingError(MocapError, ValueError):
+    """A line or datagram does not follow its framing (the parser counts it and resynchronises)."""
+
+
+class TransportError(MocapError, OSError):
+    """The transport (serial port, TCP connection, UDP socket) failed or was lost."""
+
+
+class LcmOpenError(MocapError, RuntimeError):
+    """LCM could not open its URL (bad URL, or no multicast route for udpm://)."""
+
+
+class SimulatorError(MocapError, RuntimeError):
+    """The device simulator cannot stream the given trials with the given options."""
+
+
+class LogToolError(MocapError, ValueError):
+    """An LCM log cannot be read or converted into trials."""

@@ -1,0 +1,325 @@
+"""Frame hygiene and calibration: :class:`~dmp_recognition.mocap.framing.RawFrame` (mm, device axes) ->
+:class:`MarkerFrame` (metres, world frame, named markers). No transport and no LCM here.
+
+Steps of :meth:`FrameProcessor.process`, in order:
+
+1. **Device time**: raw time * ``scale_s``; with ``wrap_period`` set, a backwards step of more than half a
+   period is a wrap-around and is unwrapped (counted in ``time_wraps``).
+2. **Repeats**: the relays poll faster than the tracker updates, so the same frame arrives several times. A
+   frame bit-identical (ids and coordinates) to the last received one is a repeat and is not published.
+   (Real markers jitter at the sub-millimetre level, so a new tracker sample never repeats exactly.)
+3. **Half-updated frames**: a read during a tracker buffer update gives some markers new and some old. As in
+   PTI's ``bufferUpdateCheck``, a marker whose coordinates equal those of the last published frame although it
+   changed in that frame (it was updating) is stale; a frame with stale markers is dropped (counted) and the
+   completed frame that follows is published. A marker stale in two consecutive frames is frozen (not an
+   update in progress) and stops counting as stale, so a marker that stops updating cannot block the stream.
+4. **Visibility**: a coordinate exactly 0 means not visible (``zero_is_invisible``).
+5. **Units and calibration**: ``p_world = R (scale_to_m * p_mm) + t``.
+6. **Names**: configured markers are listed first, in configuration order (absent ones with status MISSING),
+   then unconfigured markers when ``publish_unconfigured``.
+7. **Jump gate**: a position farther than ``max_speed_m_s * dt + margin_m`` from the marker's last accepted
+   position is a reflection and is rejected (status JUMP_REJECTED); after ``max_consecutive_rejects``
+   rejections in a row the new position is accepted (the marker really moved while we were rejecting).
+8. **Drops**: gaps in device time longer than one period at ``expected_rate_hz`` count the missing frames.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dmp_recognition.mocap.config import DriverConfig
+from dmp_recognition.mocap.framing import RawFrame
+
+STATUS_VISIBLE = 0
+STATUS_OCCLUDED = 1
+STATUS_MISSING = 2
+STATUS_JUMP_REJECTED = 3
+STATUS_NAMES = {STATUS_VISIBLE: "visible", STATUS_OCCLUDED: "occluded", STATUS_MISSING: "missing",
+                STATUS_JUMP_REJECTED: "jump_rejected"}
+
+
+@dataclass
+class MarkerFrame:
+    """A processed frame, as published on LCM (``dmp_recognition_lcm.marker_frame_t``).
+
+    Parameters
+    ----------
+    utime : int
+        Host receive time, microseconds since the Unix epoch.
+    device_time : float
+        Device time, seconds (unwrapped); NaN when the framing carries none.
+    sequence : int
+        Driver sequence number (0, 1, 2, ... per published frame).
+    frame_id : str
+        World frame name.
+    tcm_id, led_id : array of int32, shape (M,)
+    names : list of str, length M
+        Configured names ("" for unconfigured markers).
+    position : array, shape (M, 3)
+        World positions in metres; NaN rows where not visible.
+    visible : array of bool, shape (M,)
+    status : array of int8, shape (M,)
+        ``STATUS_*`` codes.
+    """
+
+    utime: int
+    device_time: float
+    sequence: int
+    frame_id: str
+    tcm_id: np.ndarray
+    led_id: np.ndarray
+    names: list
+    position: np.ndarray
+    visible: np.ndarray
+    status: np.ndarray
+
+    @property
+    def n_markers(self) -> int:
+        """Number of markers M."""
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        """Index of the marker called ``name``; raises KeyError if absent."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no marker named {name!r} in frame (have {self.names})") from None
+
+    def position_of(self, name: str) -> np.ndarray:
+        """World position (m, shape (3,)) of marker ``name``; NaN when not visible."""
+        return self.position[self.index(name)]
+
+
+@dataclass
+class ProcessingStats:
+    """Counters of the processing stage (totals)."""
+
+    frames_in: int = 0
+    published: int = 0
+    repeated: int = 0
+    half_updated: int = 0
+    dropped: int = 0
+    jump_rejections: int = 0
+    time_wraps: int = 0
+    time_resets: int = 0
+
+
+class DeviceClock:
+    """Device time in seconds from raw timestamps, unwrapping a periodic wrap-around.
+
+    Parameters
+    ----------
+    scale_s : float, optional (default: 1)
+        Seconds per raw unit.
+    wrap_period : float or None, optional (default: None)
+        Period of the raw counter in raw units; None when it does not wrap.
+    """
+
+    def __init__(self, scale_s: float = 1.0, wrap_period: float | None = None) -> None:
+        self.scale_s = float(scale_s)
+        self.wrap_period = None if wrap_period is None else float(wrap_period)
+        self.wraps = 0
+        self.resets = 0
+        self._last: float | None = None
+
+    def update(self, raw: float) -> float:
+        """Unwrapped device time (s) of ``raw``; NaN stays NaN."""
+        if not math.isfinite(raw):
+            return math.nan
+        offset = 0
+        if self._last is not None:
+            if self.wrap_period is not None:
+                half = 0.5 * self.wrap_period
+                if raw < self._last - half:
+                    self.wraps += 1
+                elif raw > self._last + half:  # a late frame from before the last wrap
+                    offset = -1
+            elif raw < self._last:
+                self.resets += 1
+        if offset == 0:
+            self._last = raw
+        period = self.wrap_period or 0.0
+        return (raw + (self.wraps + offset) * period) * self.scale_s
+
+
+@dataclass
+class _GateState:
+    position: np.ndarray
+    time: float
+    rejects: int = 0
+
+
+@dataclass
+class _Reference:
+    keys: list
+    tcm: np.ndarray
+    led: np.ndarray
+    xyz: np.ndarray
+    visible: np.ndarray
+    moving: np.ndarray = field(default=None)
+
+
+class FrameProcessor:
+    """The processing stage between the framing layer and the LCM publisher.
+
+    Parameters
+    ----------
+    config : DriverConfig
+        Markers, units, calibration, hygiene and expected rate are used.
+    """
+
+    def __init__(self, config: DriverConfig) -> None:
+        self.config = config
+        self.hygiene = config.hygiene
+        self.stats = ProcessingStats()
+        self.clock = DeviceClock(config.framing.time_scale_s, config.framing.time_wrap_period)
+        self._configured = list(config.markers)
+        self._configured_index = {m.key: i for i, m in enumerate(self._configured)}
+        self._R = config.calibration.rotation.copy()
+        self._t = config.calibration.translation.copy()
+        self._scale = float(config.scale_to_m)
+        self._frame_id = config.calibration.frame_id
+        self._sequence = 0
+        self._last_received: RawFrame | None = None
+        self._ref: _Reference | None = None
+        self._pending_stale: set = set()
+        self._gate: dict = {}
+        self._last_pub_time: float | None = None
+
+    # -- helpers --------------------------------------------------------------------------------------------
+    @staticmethod
+    def _identical(a: RawFrame, b: RawFrame) -> bool:
+        return (a.tcm_id.shape == b.tcm_id.shape and np.array_equal(a.tcm_id, b.tcm_id)
+                and np.array_equal(a.led_id, b.led_id) and np.array_equal(a.xyz_mm, b.xyz_mm))
+
+    def _aligned_reference(self, raw: RawFrame, visible: np.ndarray):
+        """Reference coordinates, visibility and moving flags aligned with ``raw``'s markers."""
+        ref = self._ref
+        n = raw.n_markers
+        if ref.tcm.shape == raw.tcm_id.shape and np.array_equal(ref.tcm, raw.tcm_id) and np.array_equal(
+                ref.led, raw.led_id):
+            return ref.xyz, ref.visible, ref.moving
+        xyz = np.zeros((n, 3))
+        vis = np.zeros(n, dtype=bool)
+        mov = np.zeros(n, dtype=bool)
+        where = {k: i for i, k in enumerate(ref.keys)}
+        for i, k in enumerate(raw.keys()):
+            j = where.get(k)
+            if j is not None:
+                xyz[i], vis[i], mov[i] = ref.xyz[j], ref.visible[j], ref.moving[j]
+        return xyz, vis, mov
+
+    def reset_stream(self) -> None:
+        """Forget the repeat / half-update references (after a reconnection); keeps the jump gate and clock."""
+        self._last_received = None
+        self._pending_stale = set()
+
+    # -- main -----------------------------------------------------------------------------------------------
+    def process(self, raw: RawFrame, host_time_s: float) -> MarkerFrame | None:
+        """Process one device frame received at ``host_time_s`` (Unix seconds); None if not to be published."""
+        st = self.stats
+        st.frames_in += 1
+        h = self.hygiene
+        if h.drop_repeats and self._last_received is not None and self._identical(raw, self._last_received):
+            st.repeated += 1
+            return None
+        self._last_received = raw
+        device_time = self.clock.update(raw.device_time)
+        st.time_wraps, st.time_resets = self.clock.wraps, self.clock.resets
+        visible = raw.visible if h.zero_is_invisible else np.ones(raw.n_markers, dtype=bool)
+
+        # half-updated frames (against the last published frame)
+        if self._ref is not None:
+            ref_xyz, ref_vis, ref_moving = self._aligned_reference(raw, visible)
+            same = visible & ref_vis & (raw.xyz_mm == ref_xyz).all(axis=1)
+        else:
+            same = np.zeros(raw.n_markers, dtype=bool)
+            ref_moving = same
+        if h.half_updated == "drop" and self._ref is not None:
+            stale = same & ref_moving
+            if stale.any():
+                keys = raw.keys()
+                stale_keys = {keys[i] for i in np.flatnonzero(stale)}
+                frozen = stale_keys & self._pending_stale
+                if frozen:
+                    stale_keys -= frozen
+                if stale_keys:
+                    self._pending_stale = stale_keys
+                    st.half_updated += 1
+                    return None
+        self._pending_stale = set()
+        self._ref = _Reference(keys=raw.keys(), tcm=raw.tcm_id, led=raw.led_id, xyz=raw.xyz_mm, visible=visible,
+                               moving=~same)
+        return self._publishable(raw, visible, device_time, host_time_s)
+
+    def _publishable(self, raw: RawFrame, visible: np.ndarray, device_time: float,
+                     host_time_s: float) -> MarkerFrame:
+        st = self.stats
+        cfg = self.config
+        world = (raw.xyz_mm * self._scale) @ self._R.T + self._t
+        n_conf = len(self._configured)
+        keys = raw.keys()
+        extra = []
+        order = np.full(n_conf, -1, dtype=np.int64)
+        for i, k in enumerate(keys):
+            j = self._configured_index.get(k)
+            if j is not None:
+                order[j] = i
+            elif cfg.publish_unconfigured:
+                extra.append(i)
+        m = n_conf + len(extra)
+        tcm = np.empty(m, dtype=np.int32)
+        led = np.empty(m, dtype=np.int32)
+        names = [spec.name for spec in self._configured] + [""] * len(extra)
+        pos = np.full((m, 3), np.nan)
+        status = np.full(m, STATUS_MISSING, dtype=np.int8)
+        for j, spec in enumerate(self._configured):
+            tcm[j], led[j] = spec.tcm, spec.led
+        src = np.concatenate([order, np.asarray(extra, dtype=np.int64)])
+        if extra:
+            tcm[n_conf:] = raw.tcm_id[extra]
+            led[n_conf:] = raw.led_id[extra]
+        present = src >= 0
+        idx = src[present]
+        vis_src = visible[idx]
+        rows = np.flatnonzero(present)
+        status[rows] = np.where(vis_src, STATUS_VISIBLE, STATUS_OCCLUDED)
+        pos[rows[vis_src]] = world[idx[vis_src]]
+
+        t_gate = device_time if math.isfinite(device_time) else host_time_s
+        if self.hygiene.jump_gate:
+            self._jump_gate(tcm, led, pos, status, t_gate)
+        if self._last_pub_time is not None and cfg.expected_rate_hz > 0 and math.isfinite(device_time):
+            gap = int(round((device_time - self._last_pub_time) * cfg.expected_rate_hz)) - 1
+            if gap > 0:
+                st.dropped += gap
+        if math.isfinite(device_time):
+            self._last_pub_time = device_time
+        frame = MarkerFrame(utime=int(round(host_time_s * 1e6)), device_time=device_time, sequence=self._sequence,
+                            frame_id=self._frame_id, tcm_id=tcm, led_id=led, names=names, position=pos,
+                            visible=status == STATUS_VISIBLE, status=status)
+        self._sequence += 1
+        st.published += 1
+        return frame
+
+    def _jump_gate(self, tcm, led, pos, status, t_now: float) -> None:
+        h = self.hygiene
+        for j in np.flatnonzero(status == STATUS_VISIBLE):
+            key = (int(tcm[j]), int(led[j]))
+            g = self._gate.get(key)
+            p = pos[j]
+            if g is not None:
+                dt = max(t_now - g.time, 0.0)
+                limit = h.max_speed_m_s * dt + h.jump_margin_m
+                if float(np.linalg.norm(p - g.position)) > limit and g.rejects < h.max_consecutive_rejects:
+                    g.rejects += 1
+                    self.stats.jump_rejections += 1
+                    status[j] = STATUS_JUMP_REJECTED
+                    pos[j] = np.nan
+                    continue
+                g.position, g.time, g.rejects = p.copy(), t_now, 0
+            else:
+                self._gate[key] = _GateState(position=p.copy(), time=t_now)

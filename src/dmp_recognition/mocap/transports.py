@@ -1,0 +1,251 @@
+"""Byte transports of the VZ4000 driver: serial (pyserial, including ``socket://`` and ``loop://`` URLs),
+TCP client and UDP listener, plus the capped exponential back-off used between reconnection attempts.
+
+A transport has ``open()``, ``read(timeout_s) -> bytes | None`` (None: nothing arrived within the timeout),
+``close()`` and ``datagram`` (True when every ``read`` returns one whole datagram). ``read`` raises
+:class:`~dmp_recognition.mocap.errors.TransportError` when the connection is lost; the driver then closes the
+transport and reopens it after :class:`Backoff` delays. Reads are bounded (``max_read_bytes``).
+"""
+
+from __future__ import annotations
+
+import select
+import socket
+import time
+
+from dmp_recognition.mocap.config import ReconnectConfig, TransportConfig
+from dmp_recognition.mocap.errors import TransportError
+
+UDP_MAX_DATAGRAM = 65_535
+
+
+class Backoff:
+    """Capped exponential back-off: delays ``initial_s, initial_s*factor, ...`` up to ``max_s`` (seconds).
+
+    Parameters
+    ----------
+    initial_s : float, optional (default: 0.05)
+    max_s : float, optional (default: 0.5)
+    factor : float, optional (default: 2)
+    """
+
+    def __init__(self, initial_s: float = 0.05, max_s: float = 0.5, factor: float = 2.0) -> None:
+        if initial_s <= 0 or max_s < initial_s or factor < 1:
+            raise ValueError("need 0 < initial_s <= max_s and factor >= 1")
+        self.initial_s, self.max_s, self.factor = float(initial_s), float(max_s), float(factor)
+        self._next = self.initial_s
+
+    @classmethod
+    def from_config(cls, rc: ReconnectConfig) -> Backoff:
+        """Back-off with the parameters of a :class:`ReconnectConfig`."""
+        return cls(rc.initial_s, rc.max_s, rc.factor)
+
+    def next_delay(self) -> float:
+        """Delay before the next attempt (s); grows until capped."""
+        d = self._next
+        self._next = min(self._next * self.factor, self.max_s)
+        return d
+
+    def reset(self) -> None:
+        """Back to ``initial_s`` (after a successful connection)."""
+        self._next = self.initial_s
+
+
+class UdpListener:
+    """Receive datagrams on ``host:port`` (port 0 picks a free port; see :attr:`port` after :meth:`open`)."""
+
+    datagram = True
+
+    def __init__(self, host: str = "0.0.0.0", port: int = 9090, recv_buffer_bytes: int = 1 << 20) -> None:
+        self.host, self.requested_port, self.recv_buffer_bytes = host, int(port), int(recv_buffer_bytes)
+        self.port: int | None = None
+        self._sock: socket.socket | None = None
+
+    def describe(self) -> str:
+        """URL of the socket."""
+        return f"udp://{self.host}:{self.port if self.port is not None else self.requested_port}"
+
+    def open(self) -> None:
+        """Bind the socket; raises :class:`TransportError`."""
+        self.close()
+        try:
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.recv_buffer_bytes)
+            s.bind((self.host, self.requested_port))
+        except OSError as exc:
+            raise TransportError(f"cannot listen on udp://{self.host}:{self.requested_port}: {exc}") from exc
+        self._sock = s
+        self.port = s.getsockname()[1]
+
+    def read(self, timeout_s: float) -> bytes | None:
+        """One datagram, or None after ``timeout_s`` seconds."""
+        if self._sock is None:
+            raise TransportError("UDP socket is not open")
+        try:
+            r, _, _ = select.select([self._sock], [], [], timeout_s)
+            if not r:
+                return None
+            return self._sock.recv(UDP_MAX_DATAGRAM)
+        except OSError as exc:
+            raise TransportError(f"UDP receive failed: {exc}") from exc
+
+    def close(self) -> None:
+        """Close the socket (idempotent)."""
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+
+class TcpClient:
+    """Connect to a TCP server (the KU relay) and read its byte stream.
+
+    ``idle_reconnect_s``: a connection silent for that long (s) is treated as lost (a half-open connection after
+    the server host rebooted); None disables it.
+    """
+
+    datagram = False
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 12345, connect_timeout_s: float = 1.0,
+                 idle_reconnect_s: float | None = 5.0, max_read_bytes: int = 65536) -> None:
+        self.host, self.port = host, int(port)
+        self.connect_timeout_s = float(connect_timeout_s)
+        self.idle_reconnect_s = idle_reconnect_s
+        self.max_read_bytes = int(max_read_bytes)
+        self._sock: socket.socket | None = None
+        self._last_data = 0.0
+
+    def describe(self) -> str:
+        """URL of the server."""
+        return f"tcp://{self.host}:{self.port}"
+
+    def open(self) -> None:
+        """Connect; raises :class:`TransportError` (refused, unreachable, timeout)."""
+        self.close()
+        try:
+            s = socket.create_connection((self.host, self.port), timeout=self.connect_timeout_s)
+            s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        except OSError as exc:
+            raise TransportError(f"cannot connect to tcp://{self.host}:{self.port}: {exc}") from exc
+        self._sock = s
+        self._last_data = time.monotonic()
+
+    def read(self, timeout_s: float) -> bytes | None:
+        """Bytes received (at most ``max_read_bytes``), or None after ``timeout_s`` seconds."""
+        if self._sock is None:
+            raise TransportError("TCP connection is not open")
+        try:
+            r, _, _ = select.select([self._sock], [], [], timeout_s)
+            if not r:
+                if self.idle_reconnect_s is not None and time.monotonic() - self._last_data > self.idle_reconnect_s:
+                    raise TransportError(f"no data from tcp://{self.host}:{self.port} for {self.idle_reconnect_s} s")
+                return None
+            data = self._sock.recv(self.max_read_bytes)
+        except OSError as exc:
+            raise TransportError(f"TCP receive failed: {exc}") from exc
+        if not data:
+            raise TransportError(f"tcp://{self.host}:{self.port} closed the connection")
+        self._last_data = time.monotonic()
+        return data
+
+    def close(self) -> None:
+        """Close the connection (idempotent)."""
+        if self._sock is not None:
+            try:
+                self._sock.close()
+            finally:
+                self._sock = None
+
+
+class SerialPort:
+    """A serial line through pyserial: a device path (``/dev/ttyUSB0``, a pseudo-terminal) or a pyserial URL.
+
+    Device paths are read with ``select`` on the file descriptor (no polling); URL handlers without a file
+    descriptor (``socket://``, ``loop://``) are read non-blocking every ``poll_interval_s`` seconds.
+    """
+
+    datagram = False
+
+    def __init__(self, port: str = "/dev/ttyUSB0", baudrate: int = 115200, poll_interval_s: float = 0.001,
+                 max_read_bytes: int = 65536) -> None:
+        self.port, self.baudrate = port, int(baudrate)
+        self.poll_interval_s = float(poll_interval_s)
+        self.max_read_bytes = int(max_read_bytes)
+        self._ser = None
+        self._fd: int | None = None
+
+    def describe(self) -> str:
+        """Port and baud rate."""
+        return f"serial:{self.port}@{self.baudrate}"
+
+    def open(self) -> None:
+        """Open the port; raises :class:`TransportError` (absent device, permission, bad URL)."""
+        import serial
+
+        self.close()
+        try:
+            ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0, do_not_open=True)
+            ser.open()
+        except (serial.SerialException, ValueError, OSError) as exc:
+            raise TransportError(f"cannot open serial port {self.port}: {exc}") from exc
+        self._ser = ser
+        self._fd = None
+        if isinstance(ser, serial.Serial) and type(ser).__module__.startswith("serial.serialposix"):
+            try:
+                self._fd = ser.fileno()
+            except (AttributeError, OSError, serial.SerialException):
+                self._fd = None
+
+    def read(self, timeout_s: float) -> bytes | None:
+        """Bytes available (at most ``max_read_bytes``), or None after ``timeout_s`` seconds."""
+        import serial
+
+        if self._ser is None:
+            raise TransportError("serial port is not open")
+        try:
+            if self._fd is not None:
+                r, _, _ = select.select([self._fd], [], [], timeout_s)
+                if not r:
+                    return None
+                n = self._ser.in_waiting
+                data = self._ser.read(min(max(n, 1), self.max_read_bytes))
+                if not data:
+                    raise TransportError(f"serial port {self.port} reported data but returned none (disconnected?)")
+                return data
+            deadline = time.monotonic() + timeout_s
+            while True:
+                data = self._ser.read(self.max_read_bytes)
+                if data:
+                    return data
+                if time.monotonic() >= deadline:
+                    return None
+                time.sleep(self.poll_interval_s)
+        except (serial.SerialException, OSError) as exc:
+            raise TransportError(f"serial port {self.port} lost: {exc}") from exc
+
+    def write(self, data: bytes) -> None:
+        """Write bytes (used by tests on ``loop://``)."""
+        if self._ser is None:
+            raise TransportError("serial port is not open")
+        self._ser.write(data)
+
+    def close(self) -> None:
+        """Close the port (idempotent)."""
+        if self._ser is not None:
+            try:
+                self._ser.close()
+            except Exception:  # noqa: BLE001 - closing a vanished device may fail in many ways
+                pass
+            self._ser = None
+            self._fd = None
+
+
+def make_transport(tc: TransportConfig):
+    """Transport object for a :class:`TransportConfig`."""
+    if tc.kind == "udp":
+        return UdpListener(tc.udp_host, tc.udp_port, tc.recv_buffer_bytes)
+    if tc.kind == "tcp":
+        return TcpClient(tc.tcp_host, tc.tcp_port, tc.connect_timeout_s, tc.idle_reconnect_s, tc.max_read_bytes)
+    if tc.kind == "serial":
+        return SerialPort(tc.serial_port, tc.baudrate, tc.poll_interval_s, tc.max_read_bytes)
+    raise TransportError(f"unknown transport kind {tc.kind!r}")
