@@ -1,0 +1,174 @@
+"""Online episode logic: motion onset and rest detection on a live stream, driving the recognizer.
+
+The offline evaluation trims recorded trials with a zero-phase filter (:func:`preprocessing.trim_by_speed`);
+a live stream has only past frames. :class:`MotionSegmenter` detects onset when the causal speed estimate
+exceeds ``speed_threshold`` for ``confirm_frames`` consecutive frames (the episode then starts at the first of
+them) and the end when the speed stays below the threshold for ``rest_duration`` seconds.
+:class:`EpisodeRunner` couples it with an :class:`~dmp_recognition.recognition.recognizer.OnlineRecognizer`:
+it is what the ROS recognizer node runs, and what tests run offline on the same frames to predict the node's
+decisions exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dmp_recognition import preprocessing as pp
+from dmp_recognition.recognition.recognizer import FrameOrderError, OnlineRecognizer, RecognitionState
+
+IDLE, OBSERVING, DECIDED = "idle", "observing", "decided"
+
+
+@dataclass
+class SegmentEvent:
+    """An event of :class:`MotionSegmenter`.
+
+    ``kind`` is ``"onset"`` (``t``, ``position``, ``velocity`` of the first moving frame, ``replay`` the frames
+    after it already received) or ``"end"`` (``t`` of the frame that completed the rest, ``reason``).
+    """
+
+    kind: str
+    t: float
+    position: np.ndarray | None = None
+    velocity: np.ndarray | None = None
+    replay: list = field(default_factory=list)
+    reason: str = ""
+
+
+class MotionSegmenter:
+    """Causal onset / rest detection on a stream of hand positions.
+
+    Parameters
+    ----------
+    speed_threshold : float, optional (default: 0.05)
+        m/s, the paper's threshold.
+    confirm_frames : int, optional (default: 3)
+        Consecutive frames above the threshold needed to accept an onset (rejects single tremor spikes).
+    rest_duration : float, optional (default: 0.3)
+        Seconds below the threshold that end a motion.
+    velocity_window : int, optional (default: 5)
+        Frames of the causal velocity fit.
+    """
+
+    def __init__(self, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD, confirm_frames: int = 3,
+                 rest_duration: float = 0.3, velocity_window: int = 5) -> None:
+        if speed_threshold <= 0 or confirm_frames < 1 or rest_duration < 0 or velocity_window < 2:
+            raise ValueError("need speed_threshold > 0, confirm_frames >= 1, rest_duration >= 0, velocity_window >= 2")
+        self.speed_threshold = float(speed_threshold)
+        self.confirm_frames = int(confirm_frames)
+        self.rest_duration = float(rest_duration)
+        self.velocity_window = int(velocity_window)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the history and return to rest."""
+        self._vel = pp.CausalVelocityEstimator(self.velocity_window)
+        self._pending: deque = deque(maxlen=self.confirm_frames)
+        self.moving = False
+        self._rest_since: float | None = None
+        self._t_last = -math.inf
+        self.speed = 0.0
+
+    def push(self, t: float, x: np.ndarray) -> list[SegmentEvent]:
+        """Add a frame (time s, position m; NaN = not visible) and return the events it causes."""
+        if t < self._t_last:
+            raise FrameOrderError(f"frame at t={t:.6f} s is older than the previous one (t={self._t_last:.6f} s)")
+        x = np.asarray(x, dtype=float)
+        if t == self._t_last or not np.all(np.isfinite(x)):
+            return []
+        self._t_last = t
+        self._vel.push(t, x)
+        v = self._vel.velocity()
+        self.speed = 0.0 if v is None else float(np.linalg.norm(v))
+        events: list[SegmentEvent] = []
+        if not self.moving:
+            if v is not None and self.speed > self.speed_threshold:
+                self._pending.append((t, x.copy(), v.copy()))
+                if len(self._pending) == self.confirm_frames:
+                    t0, x0, v0 = self._pending[0]
+                    replay = [(tt, xx) for tt, xx, _ in list(self._pending)[1:]]
+                    events.append(SegmentEvent("onset", t0, x0, v0, replay))
+                    self._pending.clear()
+                    self.moving, self._rest_since = True, None
+            else:
+                self._pending.clear()
+        else:
+            if self.speed <= self.speed_threshold:
+                if self._rest_since is None:
+                    self._rest_since = t
+                if t - self._rest_since >= self.rest_duration:
+                    events.append(SegmentEvent("end", t, reason="rest"))
+                    self.moving, self._rest_since = False, None
+            else:
+                self._rest_since = None
+        return events
+
+
+@dataclass
+class EpisodeUpdate:
+    """What one frame did: the recognizer state (None when idle), events, and a new decision if any."""
+
+    state: RecognitionState | None
+    phase: str
+    events: list
+    new_decision: object = None
+    episode: int = 0
+
+
+class EpisodeRunner:
+    """Segmenter + recognizer: one recognition episode per detected motion, one decision per episode.
+
+    Parameters
+    ----------
+    recognizer : OnlineRecognizer
+    segmenter : MotionSegmenter, optional
+    max_episode_duration : float, optional (default: 5.0)
+        Seconds after which an episode is ended even without a rest.
+    """
+
+    def __init__(self, recognizer: OnlineRecognizer, segmenter: MotionSegmenter | None = None,
+                 max_episode_duration: float = 5.0) -> None:
+        self.recognizer = recognizer
+        self.segmenter = segmenter or MotionSegmenter()
+        self.max_episode_duration = float(max_episode_duration)
+        self.episode = 0
+        self.phase = IDLE
+        self._state: RecognitionState | None = None
+
+    def reset(self) -> None:
+        """End any episode and forget the motion history (e.g. on a reset service call)."""
+        self.recognizer.stop()
+        self.segmenter.reset()
+        self.phase = IDLE
+        self._state = None
+
+    def push(self, t: float, hand: np.ndarray, objects) -> EpisodeUpdate:
+        """Add a frame: time (s), hand position (m, NaN if occluded), object centres (mapping name -> (D,))."""
+        events = self.segmenter.push(t, hand)
+        new_decision = None
+        for ev in events:
+            if ev.kind == "onset":
+                self.episode += 1
+                self._state = self.recognizer.start(ev.t, ev.position, objects, ev.velocity)
+                self.phase = OBSERVING
+                for tt, xx in ev.replay:
+                    self._state = self.recognizer.update(tt, xx)
+            elif ev.kind == "end" and self.phase != IDLE:
+                self.recognizer.stop()
+                self.phase = IDLE
+        if self.phase != IDLE and not any(ev.kind == "onset" for ev in events):
+            self._state = self.recognizer.update(t, hand)
+            if self._state.elapsed > self.max_episode_duration:
+                events.append(SegmentEvent("end", t, reason="max_duration"))
+                self.recognizer.stop()
+                self.segmenter.reset()
+                self.phase = IDLE
+        if self._state is not None and self._state.decision is not None and self.phase == OBSERVING:
+            self.phase = DECIDED
+            new_decision = self._state.decision
+        return EpisodeUpdate(state=self._state if self.phase != IDLE else None, phase=self.phase, events=events,
+                             new_decision=new_decision, episode=self.episode)
