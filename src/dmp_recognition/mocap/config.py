@@ -106,6 +106,15 @@ class FramingConfig:
     time_scale_s: float = 1.0
     time_wrap_period: float | None = None
 
+    @property
+    def carries_tracker_time(self) -> bool:
+        """True when frames carry the tracker's own time (ASCII time token), which a relay re-poll repeats.
+
+        The Astrobee relay stamps each datagram with its own poll time instead, so there only the coordinates
+        tell a re-poll from a new tracker frame.
+        """
+        return self.kind == "ascii" and self.extra_token.startswith("time")
+
     def make(self):
         """A fresh parser object for this framing."""
         if self.kind == "astrobee":

@@ -6,8 +6,11 @@ Steps of :meth:`FrameProcessor.process`, in order:
 1. **Device time**: raw time * ``scale_s``; with ``wrap_period`` set, a backwards step of more than half a
    period is a wrap-around and is unwrapped (counted in ``time_wraps``).
 2. **Repeats**: the relays poll faster than the tracker updates, so the same frame arrives several times. A
-   frame bit-identical (ids and coordinates) to the last received one is a repeat and is not published.
-   (Real markers jitter at the sub-millimetre level, so a new tracker sample never repeats exactly.)
+   frame bit-identical (ids and coordinates) to the last received one is a repeat and is not published. When
+   the framing carries the tracker's time (ASCII time token) the time must be equal too, so a new tracker
+   frame that happens to repeat every coordinate (e.g. all markers occluded) is still published; the Astrobee
+   relay stamps its own poll time, so there only coordinates count (real markers jitter at the
+   sub-millimetre level, so a new tracker sample practically never repeats exactly).
 3. **Half-updated frames**: a read during a tracker buffer update gives some markers new and some old. As in
    PTI's ``bufferUpdateCheck``, a marker whose coordinates equal those of the last published frame although it
    changed in that frame (it was updating) is stale; a frame with stale markers is dropped (counted) and the
@@ -188,10 +191,12 @@ class FrameProcessor:
         self._pending_stale: set = set()
         self._gate: dict = {}
         self._last_pub_time: float | None = None
+        self._time_in_repeats = config.framing.carries_tracker_time
 
     # -- helpers --------------------------------------------------------------------------------------------
-    @staticmethod
-    def _identical(a: RawFrame, b: RawFrame) -> bool:
+    def _identical(self, a: RawFrame, b: RawFrame) -> bool:
+        if self._time_in_repeats and not (a.device_time == b.device_time):
+            return False
         return (a.tcm_id.shape == b.tcm_id.shape and np.array_equal(a.tcm_id, b.tcm_id)
                 and np.array_equal(a.led_id, b.led_id) and np.array_equal(a.xyz_mm, b.xyz_mm))
 
@@ -238,6 +243,7 @@ class FrameProcessor:
         else:
             same = np.zeros(raw.n_markers, dtype=bool)
             ref_moving = same
+        first = self._ref is None
         if h.half_updated == "drop" and self._ref is not None:
             stale = same & ref_moving
             if stale.any():
@@ -251,8 +257,10 @@ class FrameProcessor:
                     st.half_updated += 1
                     return None
         self._pending_stale = set()
+        # a marker "moves" when it changed against the previous published frame (unknown on the first frame)
+        moving = np.zeros(raw.n_markers, dtype=bool) if first else ~same
         self._ref = _Reference(keys=raw.keys(), tcm=raw.tcm_id, led=raw.led_id, xyz=raw.xyz_mm, visible=visible,
-                               moving=~same)
+                               moving=moving)
         return self._publishable(raw, visible, device_time, host_time_s)
 
     def _publishable(self, raw: RawFrame, visible: np.ndarray, device_time: float,

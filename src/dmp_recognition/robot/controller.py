@@ -395,6 +395,8 @@ class RobotController:
                 self.executor.precheck(plan)
             except (ValueError, CommandRefused) as e:
                 return self._refused(str(getattr(e, "reason", e)), d)
+            except RobotError as e:
+                return self._refused(f"backend error: {e}", d)
             try:
                 rid = self.executor.start(plan, now)
             except CommandRefused as e:

@@ -41,6 +41,7 @@ class _Run:
     blink_code_open: str = ""
     claimed: set = field(default_factory=set)
     moved_parts: set = field(default_factory=set)
+    part_deadline: dict = field(default_factory=dict)  # part -> latest time its last move must be done
 
 
 def actuators_of(plan: ReactionPlan) -> set:
@@ -72,19 +73,29 @@ class ReactionExecutor:
 
     # ------------------------------------------------------------------ checks
     def precheck(self, plan: ReactionPlan) -> None:
-        """Refuse (LimitViolation) a plan any of whose keyframes lies outside the allowed ranges; sends nothing."""
-        lim = self.ctl.limits
+        """Refuse (LimitViolation) a plan any of whose keyframes lies outside the allowed ranges; sends nothing.
+
+        Each posture is checked as the full joint vector it will command: listed joints from the keyframe, the
+        others from the previous keyframe of that part, else the current target or encoders.
+        """
+        ctl = self.ctl
+        base: dict = {}
         for s in plan.steps:
             if s.kind == "posture":
-                spec = self.ctl.backend.spec(s.part)
-                lo, hi = lim.lower(s.part), lim.upper(s.part)
+                spec = ctl.backend.spec(s.part)
+                if s.part not in base:
+                    last = ctl.last_target.get(s.part)
+                    base[s.part] = (ctl.backend.positions(s.part) if last is None else last).copy()
+                vec = base[s.part].copy()
                 for j, v in s.joints.items():
-                    i = spec.index(j)
-                    if not (np.isfinite(v) and lo[i] - 1e-9 <= v <= hi[i] + 1e-9):
-                        raise LimitViolation(f"step {s.name}: {s.part}.{j} target {v:.2f} deg outside allowed "
-                                             f"[{lo[i]:.2f}, {hi[i]:.2f}] deg", s.part)
+                    vec[spec.index(j)] = v
+                try:
+                    ctl.limits.check(s.part, vec)
+                except LimitViolation as e:
+                    raise LimitViolation(f"step {s.name}: {e.reason}", s.part) from None
+                base[s.part] = vec
             elif s.kind == "gaze":
-                self.ctl.check_gaze_point(s.point)
+                ctl.check_gaze_point(s.point)
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, plan: ReactionPlan, now: float) -> int:
@@ -169,15 +180,24 @@ class ReactionExecutor:
         while run is not None and run.waiting is None and run.index < len(run.plan.steps):
             s = run.plan.steps[run.index]
             expected = self._start_step(run, s, now)
-            if s.wait:
+            lib = self.ctl.reactions
+            if s.kind == "posture":
+                run.part_deadline[s.part] = now + expected * lib.timeout_factor + lib.timeout_margin
+            if s.wait and s.kind not in ("expression", "face_raw"):
                 run.waiting = s
                 run.step_started = now
-                lib = self.ctl.reactions
                 run.deadline = now + expected * lib.timeout_factor + lib.timeout_margin
             else:
                 run.index += 1
         if run is not None and run.waiting is None and run.index >= len(run.plan.steps) \
                 and run.blink_open_at is None:
+            # every part this reaction moved must have arrived before it is done
+            for part, deadline in run.part_deadline.items():
+                if not self.ctl.backend.motion_done(part):
+                    if now > deadline:
+                        self.cancel(EVENT_ABORTED, f"{part} did not finish its last move in time", now,
+                                    open_eyes=True)
+                    return
             self.run = None
             self._release(run)
             self.ctl.emit(EVENT_DONE, run=run, detail=f"{now - run.started:.3f} s")

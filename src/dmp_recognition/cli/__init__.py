@@ -1,0 +1,1 @@
+"""Command-line entry points (argparse, ``--help``): generate, train, evaluate, reproduce, demo."""

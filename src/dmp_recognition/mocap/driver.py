@@ -1,0 +1,344 @@
+"""The VZ4000 driver process: transport -> framing -> processing -> LCM, with reconnection and status.
+
+:class:`Vz4000Driver` runs in the calling thread (:meth:`~Vz4000Driver.run`) or in a background thread
+(:meth:`~Vz4000Driver.start` / :meth:`~Vz4000Driver.stop`). It publishes every processed frame as
+``dmp_recognition_lcm.marker_frame_t`` on ``lcm.frames_channel`` and a ``driver_status_t`` at
+``lcm.status_rate_hz`` (1 Hz) on ``lcm.status_channel``, prints a status line on stdout every
+``status.stdout_interval_s`` seconds (0 disables), and reopens a lost transport after capped exponential
+back-off delays. ``main`` is the command line of ``scripts/vz4000_driver``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
+
+from dmp_recognition.mocap.config import DriverConfig, load_config, parse_source_url
+from dmp_recognition.mocap.errors import ConfigError, LcmOpenError, TransportError
+from dmp_recognition.mocap.lcm_io import open_lcm, to_lcm
+from dmp_recognition.mocap.processing import FrameProcessor, MarkerFrame
+from dmp_recognition.mocap.transports import Backoff, make_transport
+from dmp_recognition_lcm import driver_status_t
+
+STATE_NAMES = {driver_status_t.STATE_DISCONNECTED: "disconnected", driver_status_t.STATE_CONNECTING: "connecting",
+               driver_status_t.STATE_CONNECTED: "connected"}
+WAIT_SLICE_S = 0.05  # longest sleep while waiting to reconnect, so status keeps its rate
+EXIT_CONFIG = 2
+EXIT_LCM = 3
+
+
+class _RateWindow:
+    """Rates of counters between two calls of :meth:`rates`."""
+
+    def __init__(self) -> None:
+        self._t = time.monotonic()
+        self._parsed = 0
+        self._published = 0
+
+    def rates(self, parsed: int, published: int) -> tuple:
+        now = time.monotonic()
+        dt = max(now - self._t, 1e-9)
+        r = ((parsed - self._parsed) / dt, (published - self._published) / dt)
+        self._t, self._parsed, self._published = now, parsed, published
+        return r
+
+
+def print_stdout(text: str) -> None:
+    """Print one line to stdout and flush (the default status sink)."""
+    print(text, flush=True)
+
+
+class Vz4000Driver:
+    """VZ4000 driver.
+
+    Parameters
+    ----------
+    config : DriverConfig
+        Configuration (transport, framing, markers, calibration, hygiene, LCM, status).
+    lcm_instance : lcm.LCM, optional
+        Publish through this instance instead of opening ``config.lcm.url``.
+    print_fn : callable, optional (default: print to stdout, flushed)
+        Where status lines and connection messages go; None silences them.
+    on_frame : callable, optional
+        ``on_frame(MarkerFrame)`` called for every published frame (in the driver thread).
+
+    Raises
+    ------
+    LcmOpenError
+        LCM cannot open ``config.lcm.url``.
+    """
+
+    def __init__(self, config: DriverConfig, lcm_instance=None, print_fn: Callable | None = print_stdout,
+                 on_frame: Callable | None = None) -> None:
+        self.config = config
+        self.framing = config.framing.make()
+        if self.framing.datagram_only and config.transport.kind != "udp":
+            raise ConfigError(f"framing {self.framing.name} needs the udp transport")
+        self.processor = FrameProcessor(config)
+        self.transport = make_transport(config.transport)
+        self.lc = lcm_instance if lcm_instance is not None else open_lcm(config.lcm.url)
+        self._print = print_fn
+        self.on_frame = on_frame
+        self.state = driver_status_t.STATE_DISCONNECTED
+        self.reconnects = 0
+        self.last_error = ""
+        self._opened_once = False
+        self._open = False
+        self._last_frame_time: float | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._lcm_window = _RateWindow()
+        self._stdout_window = _RateWindow()
+        self._lock = threading.Lock()
+        self._reported_error = ""
+
+    # -- status ---------------------------------------------------------------------------------------------
+    @property
+    def source(self) -> str:
+        """Transport URL and framing name."""
+        return f"{self.transport.describe()} {self.framing.name}"
+
+    def counters(self) -> dict:
+        """All counters (totals) as a dict."""
+        fs, ps = self.framing.stats, self.processor.stats
+        return {"frames_parsed": fs.frames, "frames_published": ps.published, "frames_repeated": ps.repeated,
+                "frames_half_updated": ps.half_updated, "frames_dropped": ps.dropped, "parse_errors": fs.errors,
+                "bytes_discarded": fs.bytes_discarded, "jump_rejections": ps.jump_rejections,
+                "time_wraps": ps.time_wraps, "reconnects": self.reconnects}
+
+    def status_message(self, window: _RateWindow | None = None) -> driver_status_t:
+        """Current ``driver_status_t`` (rates over the window since its last use)."""
+        c = self.counters()
+        in_rate, out_rate = (window or self._lcm_window).rates(c["frames_parsed"], c["frames_published"])
+        msg = driver_status_t()
+        msg.utime = int(time.time() * 1e6)
+        msg.source = self.source
+        msg.connection_state = self.state
+        msg.last_error = self.last_error or self.framing.stats.last_error
+        msg.expected_rate_hz = float(self.config.expected_rate_hz)
+        msg.input_rate_hz = float(in_rate)
+        msg.publish_rate_hz = float(out_rate)
+        msg.seconds_since_last_frame = (-1.0 if self._last_frame_time is None
+                                        else float(time.monotonic() - self._last_frame_time))
+        for k, v in c.items():
+            setattr(msg, k, int(v))
+        return msg
+
+    def status_line(self) -> str:
+        """One-line status for stdout."""
+        m = self.status_message(self._stdout_window)
+        ago = "never" if m.seconds_since_last_frame < 0 else f"{m.seconds_since_last_frame:.2f} s ago"
+        return (f"[vz4000] {m.source} {STATE_NAMES[m.connection_state]} | in {m.input_rate_hz:.1f} Hz "
+                f"out {m.publish_rate_hz:.1f} Hz (expected {m.expected_rate_hz:g}) | published {m.frames_published}"
+                f" repeats {m.frames_repeated} half-updated {m.frames_half_updated} dropped {m.frames_dropped} | "
+                f"parse errors {m.parse_errors} ({m.bytes_discarded} B discarded) | jumps {m.jump_rejections} "
+                f"wraps {m.time_wraps} reconnects {m.reconnects} | last frame {ago}")
+
+    def _say(self, text: str) -> None:
+        if self._print is not None:
+            self._print(text)
+
+    # -- loop -----------------------------------------------------------------------------------------------
+    def _publish(self, frame: MarkerFrame) -> None:
+        self.lc.publish(self.config.lcm.frames_channel, to_lcm(frame).encode())
+        self._last_frame_time = time.monotonic()
+        if self.on_frame is not None:
+            self.on_frame(frame)
+
+    def handle_bytes(self, data: bytes, host_time_s: float | None = None) -> int:
+        """Feed received bytes (one datagram for UDP) through framing and processing; returns frames published."""
+        t = time.time() if host_time_s is None else host_time_s
+        raws = self.framing.feed_datagram(data) if self.transport.datagram else self.framing.feed(data)
+        n = 0
+        for raw in raws:
+            frame = self.processor.process(raw, t)
+            if frame is not None:
+                self._publish(frame)
+                n += 1
+        return n
+
+    def _periodic(self, now: float) -> None:
+        if now >= self._next_status:
+            self.lc.publish(self.config.lcm.status_channel, self.status_message().encode())
+            period = 1.0 / self.config.lcm.status_rate_hz
+            self._next_status = max(self._next_status + period, now + 0.5 * period)
+        iv = self.config.stdout_interval_s
+        if iv > 0 and now >= self._next_print:
+            self._say(self.status_line())
+            self._next_print = max(self._next_print + iv, now + 0.5 * iv)
+
+    def _wait(self, stop: threading.Event, delay: float) -> None:
+        end = time.monotonic() + delay
+        while not stop.is_set():
+            left = end - time.monotonic()
+            if left <= 0:
+                break
+            stop.wait(min(left, WAIT_SLICE_S))
+            self._periodic(time.monotonic())
+
+    def _lost(self, exc: Exception) -> None:
+        self.last_error = str(exc)
+        self.transport.close()
+        self._open = False
+        self.state = driver_status_t.STATE_DISCONNECTED
+        if str(exc) != self._reported_error:
+            self._say(f"[vz4000] {exc}; reconnecting")
+            self._reported_error = str(exc)
+
+    def run(self, stop_event: threading.Event | None = None, duration_s: float | None = None) -> None:
+        """Run until ``stop_event`` is set (or ``duration_s`` seconds have passed)."""
+        stop = stop_event or self._stop
+        tc = self.config.transport
+        backoff = Backoff.from_config(tc.reconnect)
+        now = time.monotonic()
+        self._next_status = now + 1.0 / self.config.lcm.status_rate_hz
+        iv = self.config.stdout_interval_s
+        self._next_print = now + iv if iv > 0 else float("inf")
+        end = None if duration_s is None else now + duration_s
+        try:
+            while not stop.is_set():
+                if end is not None and time.monotonic() >= end:
+                    break
+                if not self._open:
+                    self.state = driver_status_t.STATE_CONNECTING
+                    try:
+                        self.transport.open()
+                    except TransportError as exc:
+                        self._lost(exc)
+                        self._wait(stop, backoff.next_delay())
+                        continue
+                    self._open = True
+                    self.state = driver_status_t.STATE_CONNECTED
+                    self.framing.reset()
+                    self.processor.reset_stream()
+                    if self._opened_once:
+                        self.reconnects += 1
+                    self._opened_once = True
+                    self._reported_error = ""
+                    self._say(f"[vz4000] connected: {self.source}")
+                try:
+                    data = self.transport.read(tc.read_timeout_s)
+                except TransportError as exc:
+                    self._lost(exc)
+                    self._wait(stop, backoff.next_delay())
+                    continue
+                if data:
+                    backoff.reset()
+                    self.handle_bytes(data)
+                self._periodic(time.monotonic())
+        finally:
+            self.transport.close()
+            self._open = False
+            self.state = driver_status_t.STATE_DISCONNECTED
+
+    def start(self) -> Vz4000Driver:
+        """Run in a background thread; returns self."""
+        if self._thread is not None and self._thread.is_alive():
+            raise RuntimeError("driver already running")
+        self._stop.clear()
+        self._thread = threading.Thread(target=self.run, args=(self._stop,), name="vz4000-driver", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop the background thread and close the transport."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=timeout_s)
+            self._thread = None
+
+    @property
+    def port(self) -> int | None:
+        """Bound UDP port (UDP transport only, after the transport opened)."""
+        return getattr(self.transport, "port", None)
+
+    def __enter__(self) -> Vz4000Driver:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+# -------------------------------------------------------------------------------------------------------------
+# command line
+# -------------------------------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    """Argument parser of ``scripts/vz4000_driver``."""
+    p = argparse.ArgumentParser(
+        prog="vz4000_driver",
+        description="VZ4000 motion-capture driver: reads marker frames from a VZ4000 relay (Astrobee UDP "
+                    "datagrams, KU ASCII over TCP, ASCII over serial) and publishes them on LCM "
+                    "(dmp_recognition_lcm.marker_frame_t, metres, calibrated world frame).")
+    p.add_argument("--config", default=None, help="YAML configuration (default: config/vz4000.yaml)")
+    p.add_argument("--source", default=None,
+                   help="override the transport: udp://HOST:PORT (listen), tcp://HOST:PORT (connect), "
+                        "/dev/ttyUSB0, serial:///dev/ttyS0?baudrate=115200, socket://HOST:PORT, loop://")
+    p.add_argument("--baudrate", type=int, default=None, help="serial baud rate (bit/s)")
+    p.add_argument("--framing", choices=("astrobee", "ascii"), default=None, help="override the framing")
+    p.add_argument("--lcm-url", default=None,
+                   help="LCM URL (default: config lcm.url, else $LCM_DEFAULT_URL / LCM's default)")
+    p.add_argument("--frames-channel", default=None, help="LCM channel of the marker frames")
+    p.add_argument("--status-channel", default=None, help="LCM channel of the driver status")
+    p.add_argument("--status-interval", type=float, default=None,
+                   help="seconds between stdout status lines (0: none)")
+    p.add_argument("--rate", type=float, default=None, help="expected device frame rate (Hz)")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--quiet", action="store_true", help="no stdout output except errors")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> DriverConfig:
+    """Configuration file plus command-line overrides."""
+    overrides: dict = {}
+    if args.source:
+        overrides = parse_source_url(args.source)
+    if args.baudrate is not None:
+        overrides.setdefault("transport", {}).setdefault("serial", {})["baudrate"] = args.baudrate
+    if args.framing:
+        overrides.setdefault("framing", {})["kind"] = args.framing
+    lcm = {}
+    if args.lcm_url:
+        lcm["url"] = args.lcm_url
+    if args.frames_channel:
+        lcm["frames_channel"] = args.frames_channel
+    if args.status_channel:
+        lcm["status_channel"] = args.status_channel
+    if lcm:
+        overrides["lcm"] = lcm
+    if args.status_interval is not None:
+        overrides["status"] = {"stdout_interval_s": args.status_interval}
+    if args.rate is not None:
+        overrides["expected_rate_hz"] = args.rate
+    return load_config(args.config, overrides)
+
+
+def main(argv: list | None = None) -> int:
+    """Entry point of ``scripts/vz4000_driver``; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = config_from_args(args)
+        driver = Vz4000Driver(cfg, print_fn=None if args.quiet else print_stdout)
+    except ConfigError as exc:
+        print(f"vz4000_driver: configuration error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    except LcmOpenError as exc:
+        print(f"vz4000_driver: {exc}", file=sys.stderr)
+        return EXIT_LCM
+    stop = threading.Event()
+
+    def _on_signal(signum, _frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    if not args.quiet:
+        print(f"[vz4000] driver: {driver.source} -> LCM {cfg.lcm.url or '(default URL)'} "
+              f"{cfg.lcm.frames_channel} / {cfg.lcm.status_channel}", flush=True)
+    driver.run(stop, duration_s=args.duration)
+    if not args.quiet:
+        print(driver.status_line(), flush=True)
+    return 0
