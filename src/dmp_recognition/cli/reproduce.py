@@ -52,7 +52,8 @@ def main(argv: list | None = None) -> int:
 
         la = load_lasa()
         llib, ltrained = rp.load_or_train(models / "lasa_paper", la.train, a.retrain, progress=not a.quiet)
-        print(f"LASA: {len(la.train)} training / {len(la.test)} test demos; model {'trained' if ltrained else 'loaded'}")
+        state = "trained" if ltrained else "loaded"
+        print(f"LASA: {len(la.train)} training / {len(la.test)} test demos; model {state}")
         lrec = rp.evaluate_trials(llib, la.test, progress=not a.quiet)
         report["lasa"] = rp.lasa_section(lrec, out, threshold=a.threshold)
     report["seconds"] = time.perf_counter() - t_start

@@ -56,7 +56,7 @@ def load_lasa(shapes: list | None = None, rate_hz: float = 30.0, scale: float = 
         for k, demo in enumerate(data.demos):
             t_src = np.asarray(demo.t, dtype=float).ravel()
             pos = np.asarray(demo.pos, dtype=float).T * scale
-            t = np.arange(0.0, t_src[-1] + 1e-9, 1.0 / rate_hz)
+            t = np.arange(0.0, t_src[-1] + 1.0 / rate_hz, 1.0 / rate_hz)  # last frame clamps to the goal
             x = np.column_stack([np.interp(t, t_src, pos[:, d]) for d in range(pos.shape[1])])
             split = "train" if k in TRAIN_DEMOS else "test" if k in TEST_DEMOS else None
             trials.append(Trial(t=t, hand=x, objects={OBJECT: np.zeros(2)}, behaviour=name, object=OBJECT,

@@ -89,7 +89,8 @@ def reaching_section(records: Sequence[TrialRecord], classes: Sequence[tuple], o
     forced = forced_accuracy(records)
     wrong_object = sum(1 for row in summary["per_trial"] if row["decided"] and row["decided"][1] != row["true"][1])
     files = {
-        "figure5": figures.figure5_signals(pick_nine(records, classes), threshold, out_dir / f"{prefix}figure5_signals.png"),
+        "figure5": figures.figure5_signals(pick_nine(records, classes), threshold,
+                                           out_dir / f"{prefix}figure5_signals.png"),
         "figure6": figures.figure6_sweep(rows, out_dir / f"{prefix}figure6_sweep.png", mark=threshold),
         "figure7": figures.figure7_histogram(summary, out_dir / f"{prefix}figure7_histogram.png"),
         "table1": figures.confusion_figure(M, classes, out_dir / f"{prefix}table1_confusion.png",
@@ -111,8 +112,8 @@ def lasa_section(records: Sequence[TrialRecord], out_dir: Path, threshold: float
     files = {
         "forced": figures.forced_accuracy_figure({"paper mode": forced}, out_dir / "lasa_forced_accuracy.png",
                                                  title="LASA: accuracy forced at a fraction of the motion"),
-        "sweep": figures.figure6_sweep(rows, out_dir / "lasa_sweep.png", title="LASA: rate and decision time vs Upsilon",
-                                       mark=threshold),
+        "sweep": figures.figure6_sweep(rows, out_dir / "lasa_sweep.png", mark=threshold,
+                                       title="LASA: rate and decision time vs Upsilon"),
     }
     return {"threshold": threshold, "summary": summary, "sweep": rows, "forced_accuracy": forced,
             "files": {k: v.name for k, v in files.items()}}
@@ -173,7 +174,8 @@ def markdown_report(report: dict) -> str:
         ls = la["summary"]
         lines += ["## LASA handwriting (26 shapes, 4 demonstrations to train, 3 to test)", "",
                   f"At Upsilon = {la['threshold']}: A = {_fmt(ls['accuracy'])}, E (correct) = "
-                  f"{_fmt(ls['earliness_correct'])}, E (all) = {_fmt(ls['earliness_all'])}, HM = {_fmt(ls['hm'], False)}.",
+                  f"{_fmt(ls['earliness_correct'])}, E (all) = {_fmt(ls['earliness_all'])}, "
+                  f"HM = {_fmt(ls['hm'], False)}.",
                   "", "| observed | " + " | ".join(f"{int(100 * f)} %" for f in la["forced_accuracy"]) + " |",
                   "|---|" + "---|" * len(la["forced_accuracy"]),
                   "| accuracy | " + " | ".join(_fmt(v) for v in la["forced_accuracy"].values()) + " |", "",
