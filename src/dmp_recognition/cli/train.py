@@ -29,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="train", help="split of --data to train on (default: train; 'all' = all)")
     p.add_argument("--seed", type=int, default=2010, help="data seed for --generate (default: 2010)")
     p.add_argument("--train-seed", type=int, default=0, help="network initialisation / validation split seed")
-    p.add_argument("--hidden", type=int, nargs="+", default=[64, 64], help="hidden layer widths (default: 64 64)")
+    p.add_argument("--hidden", type=int, nargs="+", default=[32, 32], help="hidden layer widths (default: 32 32)")
     p.add_argument("--max-epochs", type=int, default=3000, help="regression epochs (default: 3000)")
     p.add_argument("--rollout-epochs", type=int, default=0,
                    help="trajectory fine-tuning epochs after regression (default: 0 = the paper's training)")

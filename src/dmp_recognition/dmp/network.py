@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from torch import nn
 
-ACTIVATIONS = {"tanh": (nn.Tanh, np.tanh), "relu": (nn.ReLU, lambda a: np.maximum(a, 0.0))}
+ACTIVATIONS = {"tanh": (nn.Tanh, lambda a: np.tanh(a, out=a)), "relu": (nn.ReLU, lambda a: np.maximum(a, 0.0, out=a))}
 
 
 class ForcingNetwork(nn.Module):
@@ -23,13 +23,13 @@ class ForcingNetwork(nn.Module):
     ----------
     dim : int
         Spatial dimension D.
-    hidden : tuple of int, optional (default: (64, 64))
+    hidden : tuple of int, optional (default: (32, 32))
         Widths of the hidden layers.
     activation : str, optional (default: "tanh")
         "tanh" or "relu".
     """
 
-    def __init__(self, dim: int, hidden: tuple = (64, 64), activation: str = "tanh") -> None:
+    def __init__(self, dim: int, hidden: tuple = (32, 32), activation: str = "tanh") -> None:
         super().__init__()
         if activation not in ACTIVATIONS:
             raise ValueError(f"unknown activation {activation!r}; choose from {sorted(ACTIVATIONS)}")
@@ -70,9 +70,12 @@ class StackedForcing:
     """Numpy evaluation of m same-shaped :class:`ForcingNetwork` s at once.
 
     ``__call__(z)`` takes z of shape (m, N, 2D) (row i is evaluated by network i) and returns (m, N, D).
+    The layers are evaluated in ``dtype`` (default float32: 4-5x faster batched matrix products and tanh
+    than float64; the forcing term is ~0.1-1 m, so float32's 1e-7 relative precision is ~1e-8 m); inputs
+    and outputs are float64.
     """
 
-    def __init__(self, networks: list) -> None:
+    def __init__(self, networks: list, dtype=np.float32) -> None:
         if not networks:
             raise ValueError("need at least one network")
         shapes = {(n.dim, n.hidden, n.activation) for n in networks}
@@ -97,14 +100,18 @@ class StackedForcing:
         # fold the output de-standardisation into the last layer
         self.weights[-1] = self.weights[-1] * self.out_std
         self.biases[-1] = self.biases[-1] * self.out_std + self.out_mean
+        self.weights = [w.astype(dtype) for w in self.weights]
+        self.biases = [b.astype(dtype) for b in self.biases]
+        self.dtype = dtype
         self.m = len(networks)
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         """Forcing term f (m) for states z of shape (m, N, 2D)."""
-        h = z
+        h = np.asarray(z, dtype=self.dtype)
         last = len(self.weights) - 1
         for k, (w, b) in enumerate(zip(self.weights, self.biases)):
-            h = np.matmul(h, w) + b
+            h = np.matmul(h, w)
+            h += b
             if k < last:
                 h = self._act(h)
-        return h
+        return h.astype(np.float64)

@@ -85,6 +85,8 @@ class RecognitionState:
     ratio: float
     decision: Decision | None
     skipped: int = 0
+    rejected: bool = False  # reject option (modes "reject"): no known action explains the motion
+    fit: float = float("nan")  # goodness of fit of the best hypothesis (chi^2 per dof; NaN when not computed)
 
     @property
     def decided(self) -> bool:
@@ -190,8 +192,8 @@ class OnlineRecognizer:
         self._active = True
         return self._state(t0)
 
-    def _state(self, t: float) -> RecognitionState:
-        best, e1, e2 = top_two(self._errors)
+    def _state(self, t: float, top: tuple | None = None) -> RecognitionState:
+        best, e1, e2 = top if top is not None else top_two(self._errors)
         gap = e2 - e1
         ratio = math.exp(gap) if gap < 700 else math.inf
         return RecognitionState(t=t, elapsed=t - self.t0, frames=self._frames, labels=self.labels,
@@ -214,14 +216,19 @@ class OnlineRecognizer:
             self._skipped += 1
             return self._state(self._t_last)
         self._t_last = t
-        self._velocity.push(t, x)
-        out = self.rollout_policy.predict(t, x, self._velocity.velocity())
+        if self.rollout_policy.uses_velocity:
+            self._velocity.push(t, x)
+            velocity = self._velocity.velocity()
+        else:
+            velocity = None
+        out = self.rollout_policy.predict(t, x, velocity)
         if out is not None:
             predicted, lead = out
             self._errors += self.error_model.cost(predicted, x, lead)
         self._frames += 1
+        top = top_two(self._errors)
         if self._decision is None and math.isfinite(self._log_threshold):
-            best, e1, e2 = top_two(self._errors)
+            best, e1, e2 = top
             if e2 - e1 > self._log_threshold:
                 b, o = self.labels[best]
                 gap = e2 - e1
@@ -229,7 +236,7 @@ class OnlineRecognizer:
                                           frame=self._frames - 1, ratio=math.exp(gap) if gap < 700 else math.inf,
                                           threshold=self.threshold,
                                           object_position=self.goals[self.object_names.index(o)].copy())
-        return self._state(t)
+        return self._state(t, top)
 
     @property
     def active(self) -> bool:

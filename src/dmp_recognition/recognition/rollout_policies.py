@@ -17,9 +17,14 @@ import numpy as np
 
 
 class RolloutPolicy:
-    """Base class of rollout policies (see the module docstring)."""
+    """Base class of rollout policies (see the module docstring).
+
+    ``uses_velocity``: whether :meth:`predict` needs the observed velocity (the recognizer then estimates it
+    causally at every frame; paper mode does not need it).
+    """
 
     name = "base"
+    uses_velocity = True
 
     def start(self, library, t0: float, x0: np.ndarray, v0: np.ndarray, goals: np.ndarray) -> None:
         """Begin an episode at time ``t0`` (s) from position ``x0`` (m) and velocity ``v0`` (m/s).
@@ -47,6 +52,7 @@ class OpenLoopFromOnset(RolloutPolicy):
     """
 
     name = "open_loop"
+    uses_velocity = False
 
     def __init__(self, dt: float = 1.0 / 30.0, horizon: float = 3.0, substeps: int = 1) -> None:
         self.dt = float(dt)
