@@ -29,7 +29,7 @@ def update_latency(lib, n_objects: int, frames: int = 3000) -> tuple[float, floa
     rec = OnlineRecognizer(lib, threshold=math.inf)
     x0 = np.array([0.1, -0.25, 0.95])
     times = []
-    for rep in range(frames // 30):
+    for _rep in range(frames // 30):
         rec.start(0.0, x0, objects, np.array([0.1, 0.02, 0.05]))
         for k in range(1, 31):
             x = x0 + 0.01 * k

@@ -48,7 +48,7 @@ def test_missing_folder_and_files(tmp_path):
 
 def test_incompatible_architecture_is_reported(model_copy):
     meta = json.loads((model_copy / "metadata.json").read_text())
-    meta["hidden"] = [32, 32]
+    meta["hidden"] = [h + 1 for h in meta["hidden"]]
     (model_copy / "metadata.json").write_text(json.dumps(meta))
     with pytest.raises(ModelFormatError, match="do not match the architecture"):
         BehaviourLibrary.load(model_copy)

@@ -140,5 +140,6 @@ def test_streaming_decision_equals_offline_rule(reaching_model, reaching_set):
             assert online.decision is None
         else:
             assert online.decision.frame == f
-            assert (online.decision.behaviour, online.decision.object) == offline.labels[int(np.argmin(offline.errors[f]))]
+            winner = offline.labels[int(np.argmin(offline.errors[f]))]
+            assert (online.decision.behaviour, online.decision.object) == winner
             assert log_ratio(offline.errors[f]) > math.log(1.9)

@@ -78,7 +78,8 @@ if [ ! -f "$cat_stamp" ] || [ "$(cat "$cat_stamp")" != "$inputs_hash" ] || [ ! -
     set +u
     [ -n "$ros_existing" ] && source "$ros_existing"
     set -u
-    PATH="$venv/bin:$PATH" catkin_make -DPYTHON_EXECUTABLE="$venv/bin/python" \
+    # --force-cmake: re-run CMake so that new msg/srv files are globbed again
+    PATH="$venv/bin:$PATH" catkin_make --force-cmake -DPYTHON_EXECUTABLE="$venv/bin/python" \
       -DCATKIN_ENABLE_TESTING=ON > "$build/catkin_make.log" 2>&1 \
       || { tail -40 "$build/catkin_make.log" >&2; echo "[bootstrap] catkin_make failed (log: $build/catkin_make.log)" >&2; exit 1; }
   )

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # Run every test/rostest/*.test with rostest; each spawns its own master on a free port (no --reuse-master).
+# Files are given by path: the package-name form cannot resolve them because build/ws/src links back here.
 # Needs tools/env.sh sourced (venv first on PATH so node shebangs find rospy + torch).
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -11,7 +12,7 @@ mkdir -p "$ROS_HOME"
 passed=0; failed=0
 for t in "${tests[@]}"; do
   echo "== rostest $t"
-  if timeout 300 rostest --text dmp_recognition "$(basename "$t")"; then
+  if timeout 300 rostest --text "$PWD/$t"; then
     passed=$((passed + 1))
   else
     failed=$((failed + 1)); echo "rostest FAILED: $t"

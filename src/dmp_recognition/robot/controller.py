@@ -251,6 +251,14 @@ class RobotController:
             self.backend.move(part, t, v)
             self.last_target[part] = t.copy()
 
+    def current_positions(self, part: str) -> np.ndarray:
+        """Encoders of ``part`` (degrees): the last state sample when younger than 1.5 state periods (saves a
+        round trip on real robots), else read from the backend."""
+        cached = self._prev_state.get(part)
+        if cached is not None and self.clock.now() - cached[0] <= 1.5 / self.params.state_rate:
+            return cached[1].copy()
+        return self.backend.positions(part)
+
     def move_posture(self, part: str, joints: dict, duration: float, owner: str, min_speed: float) -> tuple:
         """Constant-time move of the listed joints (deg) in ``duration`` s; the others keep their target.
 
@@ -260,7 +268,7 @@ class RobotController:
         with self._lock:
             self._guard(owner, [part])
             spec = self.backend.spec(part)
-            enc = self.backend.positions(part)
+            enc = self.current_positions(part)
             base = self.last_target.get(part)
             targets = (enc if base is None else base).copy()
             for j, val in joints.items():

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from dmp_recognition.robot.errors import CommandRefused, LimitViolation, RobotError
 from dmp_recognition.robot.model import (
     EVENT_ABORTED,
@@ -85,7 +83,7 @@ class ReactionExecutor:
                 spec = ctl.backend.spec(s.part)
                 if s.part not in base:
                     last = ctl.last_target.get(s.part)
-                    base[s.part] = (ctl.backend.positions(s.part) if last is None else last).copy()
+                    base[s.part] = (ctl.current_positions(s.part) if last is None else last).copy()
                 vec = base[s.part].copy()
                 for j, v in s.joints.items():
                     vec[spec.index(j)] = v

@@ -42,6 +42,7 @@ class _LineServer:
         self._threads: list = []
         self._closed = False
         self.lines: list = []  # every line received, in order
+        self.line_times: list = []  # time.perf_counter() when each line was read
         self.connections = 0
         self._accept_thread = threading.Thread(target=self._accept, name=f"fake-yarp {name}", daemon=True)
         self._accept_thread.start()
@@ -79,6 +80,7 @@ class _LineServer:
         line = b.decode("utf-8", errors="replace").rstrip("\r\n")
         with self._lock:
             self.lines.append(line)
+            self.line_times.append(time.perf_counter())
         return line
 
     @staticmethod

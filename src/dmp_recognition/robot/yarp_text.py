@@ -134,7 +134,7 @@ class TextConnection:
             self.log.add("sent", self.contact.name, text.rstrip("\n"))
         try:
             self._sock.sendall(text.encode("utf-8"))
-        except socket.timeout:
+        except TimeoutError:
             self.close(send_quit=False)
             raise YarpTimeout(f"{self.label}: send timed out after {self.timeout} s") from None
         except OSError as e:
@@ -148,7 +148,7 @@ class TextConnection:
                 raise YarpConnectionClosed(f"connection to {self.label} is closed")
             try:
                 chunk = self._sock.recv(4096)
-            except socket.timeout:
+            except TimeoutError:
                 t = self._sock.gettimeout()
                 self.close(send_quit=False)
                 raise YarpTimeout(f"{self.label}: no reply within {t} s") from None

@@ -1,0 +1,112 @@
+"""Benchmark: decision received -> first robot command issued, and -> head motion started.
+
+Mock backend (in-process, wall clock): time from calling ``RobotController.on_decision`` to the first command in
+the backend's command log, and to the first head command (the mock starts moving when commanded).
+YARP backend against the fake iCub on loopback (text carrier over TCP): time to the first line written by the
+client, to the first face command received by the fake emotionInterface, and to the head's ``set poss`` received
+by the fake controlboard (head motion starts there). Prints median and p99 in milliseconds.
+
+Usage: python bench/bench_robot_reaction.py [--n-mock 2000] [--n-yarp 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import logging
+import time
+
+import numpy as np
+
+from dmp_recognition.robot.clock import WallClock
+from dmp_recognition.robot.config import build_controller, home_postures, load_config, part_specs
+from dmp_recognition.robot.fake_yarp import FakeICub
+from dmp_recognition.robot.model import EVENT_ABORTED, EVENT_STARTED, DecisionInput
+
+CLASSES = [(b, o) for o in ("LO", "RO") for b in ("R", "D", "L")]
+OBJ = {"LO": (0.45, 0.17, 1.15), "RO": (0.45, -0.17, 1.15)}
+
+
+def _stats(ms) -> str:
+    a = np.asarray(ms)
+    return f"{np.median(a):8.3f} {np.percentile(a, 99):8.3f} {a.max():8.3f}"
+
+
+def bench_mock(n: int) -> dict:
+    cfg = load_config(overrides={"blinker": {"enabled": False}})
+    ctl = build_controller(cfg, WallClock())
+    first, head = [], []
+    log = ctl.backend.command_log
+    for i in range(n):
+        b, o = CLASSES[i % 6]
+        d = DecisionInput(b, o, OBJ[o], "world", i)
+        log.clear()
+        gc.disable()
+        t0 = time.perf_counter()
+        ev = ctl.on_decision(d)
+        gc.enable()
+        assert ev.kind == EVENT_STARTED, ev.reason
+        ent = log.entries("sent")
+        first.append((ent[0].wall - t0) * 1e3)
+        head.append((next(e for e in ent if e.target == "head").wall - t0) * 1e3)
+        ctl.executor.cancel(EVENT_ABORTED, "bench", ctl.clock.now(), open_eyes=False)
+        ctl.tick()
+    ctl.close()
+    return {"decision -> first command (mock)": first, "decision -> head motion command (mock)": head}
+
+
+def bench_yarp(n: int) -> dict:
+    cfg0 = load_config()
+    fake = FakeICub("/icubSim", home=home_postures(cfg0, part_specs(cfg0)))
+    try:
+        cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False},
+                                     "yarp": fake.yarp_config()})
+        ctl = build_controller(cfg, WallClock())
+        ctl.arm()
+        first, face, head = [], [], []
+        log = ctl.backend.command_log
+        for i in range(n):
+            b, o = CLASSES[i % 6]
+            ctl.tick()  # fresh state sample (as at the node's state rate)
+            log.clear()
+            n_face, n_head = len(fake.emotions.lines), len(fake.head.lines)
+            t0 = time.perf_counter()
+            ev = ctl.on_decision(DecisionInput(b, o, OBJ[o], "world", i))
+            assert ev.kind == EVENT_STARTED, ev.reason
+            first.append((log.entries("sent")[0].wall - t0) * 1e3)
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline:
+                hl = fake.head.lines[n_head:]
+                if any(x.startswith("set poss") for x in hl) and len(fake.emotions.lines) > n_face:
+                    break
+                time.sleep(0.0005)
+            face.append((fake.emotions.line_times[n_face] - t0) * 1e3)
+            k = next(k for k, x in enumerate(fake.head.lines[n_head:]) if x.startswith("set poss"))
+            head.append((fake.head.line_times[n_head + k] - t0) * 1e3)
+            ctl.executor.cancel(EVENT_ABORTED, "bench", ctl.clock.now(), open_eyes=False)
+        ctl.close()
+    finally:
+        fake.close()
+    return {"decision -> first command line sent (yarp)": first,
+            "decision -> face command at robot (yarp)": face,
+            "decision -> head set poss at robot (yarp)": head}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n-mock", type=int, default=2000, help="decisions on the mock (default 2000)")
+    ap.add_argument("--n-yarp", type=int, default=200, help="decisions over YARP loopback (default 200)")
+    args = ap.parse_args()
+    logging.getLogger("dmp_recognition.robot").setLevel(logging.ERROR)  # the bench aborts every reaction
+    res = bench_mock(args.n_mock)
+    res.update(bench_yarp(args.n_yarp))
+    print(f"{'latency (ms)':44s} {'median':>8s} {'p99':>8s} {'max':>8s}   n")
+    for k, v in res.items():
+        print(f"{k:44s} {_stats(v)}   {len(v)}")
+    med = float(np.median(res["decision -> first command (mock)"]))
+    print(f"goal: decision -> first command <= 5 ms on the mock: {'met' if med <= 5.0 else 'NOT met'}"
+          f" (median {med:.3f} ms)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,240 @@
+"""rospy adapter of the iCub controller (thin): parameters -> :func:`dmp_recognition.robot.config.build_controller`,
+ROS messages <-> the controller's plain-Python calls. All behaviour lives in :mod:`dmp_recognition.robot`.
+
+Inputs: the decision topic (dmp_recognition/Decision), ``~<part>/command`` (trajectory_msgs/JointTrajectory,
+radians), ``~cmd/arm`` (std_msgs/Bool), ``~cmd/estop`` (std_msgs/Bool, true latches), ``~cmd/reset``
+(std_msgs/Empty); services ``~arm`` (std_srvs/SetBool), ``~estop`` and ``~reset`` (std_srvs/Trigger).
+Outputs: joint states (sensor_msgs/JointState, radians, iCub names), ``~face_state`` (dmp_recognition/FaceState),
+``~events`` (dmp_recognition/ReactionEvent), ``~armed`` / ``~estopped`` (std_msgs/Bool, latched),
+``/diagnostics`` (diagnostic_msgs/DiagnosticArray); with the ros backend also one JointTrajectory topic per part
+and ``~face_command``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+
+import rospy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Empty
+from std_srvs.srv import SetBool, SetBoolResponse, Trigger, TriggerResponse
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from dmp_recognition.msg import Decision, FaceState, ReactionEvent
+from dmp_recognition.robot.config import build_controller, load_config, load_yaml, merge
+from dmp_recognition.robot.errors import CommandRefused, RobotError
+from dmp_recognition.robot.model import DecisionInput
+
+_NODE_KEYS = ("config_file", "reactions_file", "overlay_file")
+
+
+def _drop_empty(d: dict) -> dict:
+    """Parameters with empty-string values (unset launch arguments) removed, recursively."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            v = _drop_empty(v)
+            if v:
+                out[k] = v
+        elif v != "":
+            out[k] = v
+    return out
+
+
+class _RosIO:
+    """Publishers the ros backend uses (JointTrajectory per part, face commands)."""
+
+    def __init__(self, topics: dict, face_topic: str):
+        self.pubs = {p: rospy.Publisher(t, JointTrajectory, queue_size=10) for p, t in topics.items()}
+        self.face_pub = rospy.Publisher(face_topic, FaceState, queue_size=10) if face_topic else None
+
+    def publish_trajectory(self, cmd) -> None:
+        msg = JointTrajectory()
+        msg.header.stamp = rospy.Time.now()
+        msg.joint_names = list(cmd.joint_names)
+        pt = JointTrajectoryPoint(positions=list(cmd.positions))
+        pt.time_from_start = rospy.Duration.from_sec(cmd.duration)
+        msg.points = [pt]
+        self.pubs[cmd.part].publish(msg)
+
+    def publish_face(self, face) -> None:
+        if self.face_pub is not None:
+            self.face_pub.publish(face_msg(face))
+
+
+def face_msg(f) -> FaceState:
+    """dmp_recognition/FaceState from a robot.model.FaceState."""
+    m = FaceState(left_eyebrow=f.left_eyebrow, right_eyebrow=f.right_eyebrow, mouth=f.mouth, eyelids=f.eyelids,
+                  eyelids_open=f.eyelids_open, blinks=f.blinks, eyelids_owner=f.eyelids_owner)
+    m.header.stamp = rospy.Time.now()
+    return m
+
+
+def event_msg(e) -> ReactionEvent:
+    """dmp_recognition/ReactionEvent (radians) from a robot.model.ReactionEvent (degrees)."""
+    m = ReactionEvent(kind=e.kind, reaction_id=e.reaction_id, episode=e.episode, behaviour=e.behaviour,
+                      object=e.object, step=e.step, step_kind=e.step_kind, step_index=e.step_index, part=e.part,
+                      joint_names=list(e.joint_names), targets=[math.radians(v) for v in e.targets_deg],
+                      detail=e.detail, reason=e.reason)
+    m.header.stamp = rospy.Time.now()
+    if e.target_point is not None:
+        m.has_target_point = True
+        m.target_point = Point(*e.target_point)
+    return m
+
+
+class IcubControllerNode:
+    """Wires ROS topics and services to a :class:`~dmp_recognition.robot.controller.RobotController`."""
+
+    def __init__(self):
+        params = rospy.get_param("~", {}) or {}
+        overrides = _drop_empty({k: v for k, v in params.items() if k not in _NODE_KEYS})
+        if params.get("overlay_file"):
+            overrides = merge(load_yaml(params["overlay_file"]), overrides)
+        cfg = load_config(params.get("config_file") or None, params.get("reactions_file") or None, overrides)
+        self.cfg = cfg
+        ros_io = None
+        if cfg.get("backend") == "ros":
+            r = cfg.get("ros") or {}
+            ros_io = _RosIO(r.get("topics") or {}, r.get("face_topic", "face_command"))
+        self.ctl = build_controller(cfg, ros_io=ros_io, start=False)
+        self.ctl.add_event_listener(self._on_event)
+        self.ctl.add_state_listener(self._on_state)
+        self.ctl.add_face_listener(self._on_face)
+        self.pub_js = rospy.Publisher(cfg.get("joint_states_topic", "joint_states"), JointState, queue_size=10)
+        self.pub_face = rospy.Publisher("~face_state", FaceState, queue_size=10)
+        self.pub_events = rospy.Publisher("~events", ReactionEvent, queue_size=100)
+        self.pub_diag = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=10)
+        self.pub_armed = rospy.Publisher("~armed", Bool, queue_size=1, latch=True)
+        self.pub_estop = rospy.Publisher("~estopped", Bool, queue_size=1, latch=True)
+        self.ctl.start()
+        if cfg.get("backend") == "ros" and (cfg.get("ros") or {}).get("feedback_topic"):
+            rospy.Subscriber(cfg["ros"]["feedback_topic"], JointState,
+                             lambda m: self.ctl.backend.update_feedback(m.name, m.position), queue_size=10)
+        self._last_flags = None
+        self._publish_flags()
+        rospy.Subscriber(cfg.get("decision_topic", "/recognizer/decision"), Decision, self._on_decision,
+                         queue_size=10)
+        for part in self.ctl.backend.parts():
+            rospy.Subscriber(f"~{part}/command", JointTrajectory, self._on_trajectory, callback_args=part,
+                             queue_size=10)
+        rospy.Subscriber("~cmd/arm", Bool, lambda m: self._arm(m.data))
+        rospy.Subscriber("~cmd/estop", Bool, lambda m: self._estop("e-stop topic") if m.data else None)
+        rospy.Subscriber("~cmd/reset", Empty, lambda m: self._reset())
+        rospy.Service("~arm", SetBool, lambda req: SetBoolResponse(*self._arm(req.data)))
+        rospy.Service("~estop", Trigger, lambda req: TriggerResponse(*self._estop("e-stop service")))
+        rospy.Service("~reset", Trigger, lambda req: TriggerResponse(*self._reset()))
+        self._diag_period = 1.0 / float(cfg.get("diagnostics_rate", 1.0))
+        self._thread = threading.Thread(target=self._loop, name="icub_controller loop", daemon=True)
+        rospy.on_shutdown(self.ctl.close)
+        rospy.loginfo("icub_controller: %s backend, %s, decisions on %s", self.ctl.backend.kind,
+                      "armed" if self.ctl.armed else "disarmed", cfg.get("decision_topic"))
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_decision(self, m: Decision) -> None:
+        p = m.object_position
+        self.ctl.on_decision(DecisionInput(m.behaviour, m.object, (p.x, p.y, p.z), m.header.frame_id, m.episode,
+                                           m.header.stamp.to_sec()))
+
+    def _on_trajectory(self, m: JointTrajectory, part: str) -> None:
+        pts = [([math.degrees(v) for v in pt.positions], pt.time_from_start.to_sec()) for pt in m.points]
+        try:
+            self.ctl.command_trajectory(part, list(m.joint_names), pts)
+        except CommandRefused as e:
+            rospy.logwarn("icub_controller: %s trajectory refused: %s", part, e.reason)
+        except RobotError as e:
+            rospy.logerr("icub_controller: %s trajectory failed: %s", part, e)
+
+    def _arm(self, on: bool) -> tuple:
+        try:
+            msg = self.ctl.arm() if on else self.ctl.disarm("disarm requested over ROS")
+            ok = True
+        except RobotError as e:
+            ok, msg = False, str(getattr(e, "reason", e))
+            rospy.logwarn("icub_controller: %s", msg)
+        self._publish_flags()
+        return ok, msg
+
+    def _estop(self, source: str) -> tuple:
+        msg = self.ctl.estop(source)
+        self._publish_flags()
+        return True, msg
+
+    def _reset(self) -> tuple:
+        msg = self.ctl.reset()
+        self._publish_flags()
+        return True, msg
+
+    def _on_event(self, e) -> None:
+        self.pub_events.publish(event_msg(e))
+
+    def _on_state(self, s) -> None:
+        m = JointState(name=list(s.names), position=list(s.positions), velocity=list(s.velocities))
+        m.header.stamp = rospy.Time.now()
+        self.pub_js.publish(m)
+
+    def _on_face(self, f) -> None:
+        self.pub_face.publish(face_msg(f))
+
+    def _publish_flags(self) -> None:
+        flags = (self.ctl.armed, self.ctl.estop_state.active)
+        if flags != self._last_flags:
+            self._last_flags = flags
+            self.pub_armed.publish(Bool(flags[0]))
+            self.pub_estop.publish(Bool(flags[1]))
+
+    def _diagnostics(self) -> None:
+        st = self.ctl.status()
+        level = DiagnosticStatus.ERROR if st["estop"] else (DiagnosticStatus.OK if st["armed"]
+                                                             else DiagnosticStatus.WARN)
+        msg = f"E-STOP: {st['estop_reason']}" if st["estop"] else st["arm_message"]
+        d = DiagnosticStatus(level=level, name="icub_controller: safety", message=msg,
+                             hardware_id=f"{st['backend']} backend")
+        d.values = [KeyValue(k, str(v)) for k, v in st.items()]
+        arr = DiagnosticArray(status=[d])
+        arr.header.stamp = rospy.Time.now()
+        self.pub_diag.publish(arr)
+
+    # ------------------------------------------------------------------ loop
+    def _loop(self) -> None:
+        rate = rospy.Rate(self.ctl.params.tick_rate)
+        next_diag = 0.0
+        while not rospy.is_shutdown():
+            try:
+                self.ctl.tick()
+            except RobotError as e:
+                rospy.logerr_throttle(1.0, f"icub_controller: {e}")
+            self._publish_flags()
+            now = rospy.get_time()
+            if now >= next_diag:
+                next_diag = now + self._diag_period
+                self._diagnostics()
+            try:
+                rate.sleep()
+            except rospy.ROSInterruptException:
+                return
+
+    def spin(self) -> None:
+        """Run the controller loop until shutdown."""
+        self._thread.start()
+        rospy.spin()
+
+
+def main(argv=None) -> int:
+    """Entry point of scripts/icub_controller_node."""
+    rospy.init_node("icub_controller", argv=argv)
+    try:
+        node = IcubControllerNode()
+    except RobotError as e:
+        rospy.logfatal(f"icub_controller: cannot start: {e}")
+        return 1
+    node.spin()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
