@@ -12,10 +12,13 @@ mkdir -p "$ROS_HOME"
 passed=0; failed=0
 for t in "${tests[@]}"; do
   echo "== rostest $t"
-  if timeout 300 rostest --text "$PWD/$t"; then
+  # not --text: with --text rostest exits 0 even when a test node fails (checked with rostest 1.15.15)
+  log="$ROS_HOME/$(basename "$t" .test).out"
+  if timeout 300 rostest "$PWD/$t" > "$log" 2>&1 && ! grep -q "RESULT: FAIL" "$log"; then
+    tail -6 "$log"
     passed=$((passed + 1))
   else
-    failed=$((failed + 1)); echo "rostest FAILED: $t"
+    failed=$((failed + 1)); cat "$log"; echo "rostest FAILED: $t"
   fi
 done
 echo "rostest: $passed passed, $failed failed"

@@ -190,15 +190,20 @@ def to_object_frame(x: np.ndarray, goal: np.ndarray) -> np.ndarray:
 
 @dataclass
 class CausalVelocityEstimator:
-    """Online velocity from past frames only: least-squares quadratic over the last ``window`` frames.
+    """Online velocity from past frames only: least-squares polynomial over the last ``window`` frames,
+    differentiated at the newest frame.
 
     Parameters
     ----------
     window : int, optional (default: 5)
         Number of most recent valid frames used (5 frames = 0.13 s at 30 Hz).
+    degree : int, optional (default: 2)
+        2 (quadratic) follows an accelerating hand without lag; 1 (straight line) is about 5x less noisy at
+        rest but lags during acceleration (used for onset detection).
     """
 
     window: int = 5
+    degree: int = 2
 
     def __post_init__(self) -> None:
         self.reset()
@@ -226,7 +231,7 @@ class CausalVelocityEstimator:
             return None
         tt = np.asarray(self._t) - self._t[-1]
         xx = np.asarray(self._x)
-        deg = 2 if n >= 4 else 1
+        deg = self.degree if n >= self.degree + 2 else 1
         V = np.vander(tt, deg + 1)  # columns t^deg ... t^0
         coef, *_ = np.linalg.lstsq(V, xx, rcond=None)
         return coef[-2].copy()  # derivative at t = 0 is the linear coefficient

@@ -42,6 +42,10 @@ class SegmentEvent:
 class MotionSegmenter:
     """Causal onset / rest detection on a stream of hand positions.
 
+    The speed compared with the threshold comes from a straight-line fit over the last ``velocity_window``
+    frames (robust to marker noise and tremor at rest); the onset velocity handed to the recognizer comes from
+    a quadratic fit over the same frames (no lag while the hand accelerates).
+
     Parameters
     ----------
     speed_threshold : float, optional (default: 0.05)
@@ -66,7 +70,8 @@ class MotionSegmenter:
 
     def reset(self) -> None:
         """Forget the history and return to rest."""
-        self._vel = pp.CausalVelocityEstimator(self.velocity_window)
+        self._vel = pp.CausalVelocityEstimator(self.velocity_window, degree=2)
+        self._detect = pp.CausalVelocityEstimator(self.velocity_window, degree=1)
         self._pending: deque = deque(maxlen=self.confirm_frames)
         self.moving = False
         self._rest_since: float | None = None
@@ -82,8 +87,10 @@ class MotionSegmenter:
             return []
         self._t_last = t
         self._vel.push(t, x)
+        self._detect.push(t, x)
         v = self._vel.velocity()
-        self.speed = 0.0 if v is None else float(np.linalg.norm(v))
+        v_detect = self._detect.velocity()
+        self.speed = 0.0 if v_detect is None else float(np.linalg.norm(v_detect))
         events: list[SegmentEvent] = []
         if not self.moving:
             if v is not None and self.speed > self.speed_threshold:
