@@ -47,6 +47,7 @@ def main(argv: list | None = None) -> int:
               "date": rp.now(), "data": f"generated reaching set, seed {a.seed}, 300 trials, 60/40 split",
               "model": "paper training (eq. 5 regression), K = 10, D = 2 sqrt(10)"}
     report["reaching"] = rp.reaching_section(records, ts.classes, out, threshold=a.threshold)
+    report["reaching"]["streaming"] = rp.evaluate_streaming(lib, ts.test, threshold=a.threshold)
     if not a.no_lasa:
         from dmp_recognition.datasets.lasa import load_lasa
 
@@ -62,6 +63,9 @@ def main(argv: list | None = None) -> int:
     print(f"\nPaper mode, Upsilon = {a.threshold}: accuracy {100 * s['accuracy']:.1f} % (paper: 90 %), decision at "
           f"{100 * s['earliness_correct']:.1f} % of the motion for correct decisions (paper: 33 %), "
           f"HM {s['hm']:.3f}, {s['decided']}/{s['trials']} decided")
+    st = report["reaching"]["streaming"]
+    print(f"Paper mode with the node's causal onset detection: accuracy {100 * st['accuracy']:.1f} %, decision at "
+          f"{100 * st['earliness_correct']:.1f} % of the motion (correct), HM {st['hm']:.3f}")
     if "lasa" in report:
         ls = report["lasa"]["summary"]
         fa = report["lasa"]["forced_accuracy"]

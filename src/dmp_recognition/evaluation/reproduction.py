@@ -59,6 +59,46 @@ def evaluate_trials(library: BehaviourLibrary, trials: Sequence,
     return out
 
 
+def evaluate_streaming(library: BehaviourLibrary, trials: Sequence, threshold: float = PAPER_THRESHOLD,
+                       speed_threshold: float = 0.05) -> dict:
+    """Paper mode as the ROS node runs it: every frame of each whole trial (rests included) goes through
+    :class:`~dmp_recognition.recognition.episodes.EpisodeRunner` (causal onset and rest detection).
+
+    Decision times are expressed on the same scale as the offline evaluation: (frames from the offline
+    trimmed onset to the deciding frame + 1) / trimmed motion length; a decision before the trimmed onset
+    counts as 0.
+    """
+    from dmp_recognition import preprocessing as pp
+    from dmp_recognition.evaluation.metrics import harmonic_mean
+    from dmp_recognition.recognition.episodes import EpisodeRunner, MotionSegmenter
+
+    correct, fr_all, fr_ok, onset_lag = 0, [], [], []
+    for tr in trials:
+        run = EpisodeRunner(OnlineRecognizer(library, threshold=threshold), MotionSegmenter(speed_threshold))
+        objects = {k: tr.object_position(k) for k in tr.objects}
+        start, stop = pp.trim_by_speed(tr.t, tr.hand, speed_threshold)
+        first = None
+        for k, (t, x) in enumerate(zip(tr.t, tr.hand)):
+            u = run.push(t, x, objects)
+            if u.new_decision is not None and first is None:
+                first = (k, u.new_decision, run.recognizer.t0)
+        if first is None:
+            continue
+        k, d, t0 = first
+        frac = max(0, k - start + 1) / (stop - start)
+        onset_lag.append((t0 - tr.t[start]) * 30.0)
+        fr_all.append(frac)
+        if (d.behaviour, d.object) == tr.label:
+            correct += 1
+            fr_ok.append(frac)
+    A = correct / len(trials)
+    E_all = float(np.mean(fr_all)) if fr_all else math.nan
+    return {"threshold": threshold, "trials": len(trials), "decided": len(fr_all), "accuracy": A,
+            "earliness_correct": float(np.mean(fr_ok)) if fr_ok else math.nan, "earliness_all": E_all,
+            "hm": harmonic_mean(A, E_all),
+            "median_onset_lag_frames": float(np.median(onset_lag)) if onset_lag else math.nan}
+
+
 def pick_nine(records: Sequence[TrialRecord], classes: Sequence[tuple]) -> list[TrialRecord]:
     """Nine trials for figure 5: the first of each class, then the second of the first classes."""
     by_class = {tuple(c): [r for r in records if tuple(r.true_label) == tuple(c)] for c in classes}
@@ -169,6 +209,18 @@ def markdown_report(report: dict) -> str:
               "| observed | " + " | ".join(f"{int(100 * f)} %" for f in r["forced_accuracy"]) + " |",
               "|---|" + "---|" * len(r["forced_accuracy"]),
               "| accuracy | " + " | ".join(_fmt(v) for v in r["forced_accuracy"].values()) + " |", ""]
+    if "streaming" in r:
+        st = r["streaming"]
+        lines += ["### Paper mode as the ROS node runs it (causal onset detection on the whole stream)", "",
+                  "The offline evaluation above starts each episode at the first frame of the motion trimmed "
+                  "offline at 0.05 m/s (as the paper does). The node detects the onset causally (line-fit speed "
+                  f"over 5 frames above 0.05 m/s for 3 frames); that onset comes a median "
+                  f"{st['median_onset_lag_frames']:.1f} frames later, from a state whose velocity is larger and "
+                  "less noisy.", "",
+                  f"At Upsilon = {st['threshold']}: A = {_fmt(st['accuracy'])}, E (correct) = "
+                  f"{_fmt(st['earliness_correct'])}, E (all) = {_fmt(st['earliness_all'])}, HM = "
+                  f"{_fmt(st['hm'], False)}, {st['decided']} / {st['trials']} decided "
+                  "(times on the offline trimmed scale).", ""]
     if "lasa" in report:
         la = report["lasa"]
         ls = la["summary"]

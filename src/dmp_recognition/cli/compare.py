@@ -1,0 +1,381 @@
+"""Compare recognizer modes and baselines on the reaching set, its stress variants and LASA; write the report
+(markdown + JSON + figures + calibration files) to docs/comparison/.
+
+Example::
+
+    python -m dmp_recognition.cli.compare                    # regenerates docs/comparison/
+    python -m dmp_recognition.cli.compare --out /tmp/cmp --no-lasa
+
+Models are the reproduction's (build/models/reaching_paper, build/models/lasa_paper; trained if missing).
+The protocol (operating points chosen on held-out training demonstrations only) is in
+:mod:`dmp_recognition.evaluation.comparison`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from dmp_recognition.cli.common import run_cli
+
+HORIZONS = (3, 5, 10, 15)
+STRESS = {"speed x0.7-1.4": {"speed_scale": (0.7, 1.4)}, "marker noise x5": {"noise_scale": 5.0},
+          "dropout bursts <= 10 frames": {"dropout_max": 10}, "onset 3 frames late": {"onset_delay": 3}}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Argument parser of the comparison CLI."""
+    p = argparse.ArgumentParser(prog="compare", description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default="docs/comparison", help="report folder (default: docs/comparison)")
+    p.add_argument("--models", default="build/models", help="model cache folder (default: build/models)")
+    p.add_argument("--no-lasa", action="store_true", help="skip LASA")
+    p.add_argument("--no-stress", action="store_true", help="skip the stress variants")
+    p.add_argument("--seed", type=int, default=2010, help="data seed (default: 2010)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    return p
+
+
+def _fmt(x, pct=True) -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    return f"{100 * x:.1f} %" if pct else f"{x:.3f}"
+
+
+def run_dataset(name: str, lib, train, test, out: Path, stress_sets: dict | None, progress: bool,
+                leave_out: bool) -> dict:
+    """Every mode and baseline on one data set; returns the JSON-able section (figures written to ``out``)."""
+    from dmp_recognition.baselines import DTWNearestNeighbour, EuclideanKNN, GaussianPrefix
+    from dmp_recognition.evaluation import comparison as cmp
+    from dmp_recognition.evaluation import figures
+    from dmp_recognition.recognition.likelihood import (
+        ResidualNoiseModel,
+        collect_residuals,
+        episode_from_trial,
+        fit_temperature,
+    )
+    from dmp_recognition.recognition.modes import make_recognizer
+    from dmp_recognition.recognition.reanchored import ReanchoredRollout
+
+    t_start = time.perf_counter()
+    fit_trials, val = cmp.validation_split(lib, train)
+    inf = math.inf
+    sec: dict = {"train": len(train), "validation": len(val), "test": len(test), "methods": {}, "horizon": {}}
+    runs: dict = {}  # method -> (recognizer factory or baseline, val records, test records)
+
+    def mode_run(factory, scale=1.0):
+        rv = cmp.scaled(cmp.mode_records(factory(lib), val), scale)
+        rt = cmp.scaled(cmp.mode_records(factory(lib), test), scale)
+        return rv, rt
+
+    # paper mode: at the paper's 1.9 and at its own validation optimum
+    pv, pt = mode_run(lambda lb: make_recognizer(lb, "paper", threshold=inf))
+    sec["methods"]["paper (Upsilon 1.9)"] = cmp.method_result("paper (Upsilon 1.9)", pv, pt, threshold=1.9)
+    sec["methods"]["paper"] = cmp.method_result("paper", pv, pt)
+    runs["paper"] = (lambda lb: make_recognizer(lb, "paper", threshold=inf), 1.0)
+    records = {"paper": (pv, pt)}
+
+    # re-anchored and calibrated, per horizon
+    def calibration(H, bins=1, tempos=(1.0,)):
+        eps = [episode_from_trial(t) for t in val]
+        res = collect_residuals(lib, eps, lambda: ReanchoredRollout(horizon=H, dt=1.0 / 30.0))
+        nm = ResidualNoiseModel.fit(res, dim=lib.dim_, progress_bins=bins, max_lead=H,
+                                    policy={"name": "reanchored", "horizon": H, "leads": "all"})
+        fac = (lambda lb: make_recognizer(lb, "tempo" if len(tempos) > 1 else "calibrated", calibration=nm,
+                                          threshold=inf, **({"tempos": tempos} if len(tempos) > 1 else {})))
+        rv = cmp.mode_records(fac(lib), val)
+        T = fit_temperature([r.errors for r in rv], [r.labels.index(tuple(r.true_label)) for r in rv])
+        nm.temperature = T
+        nm.report = {"fitted_on": f"{len(val)} held-out training demonstrations", "temperature": T}
+        rt = cmp.mode_records(fac(lib), test)
+        return nm, cmp.scaled(rv, T), cmp.scaled(rt, T), fac
+
+    best = {}
+    for kind in ("reanchored", "calibrated"):
+        rows = []
+        for H in HORIZONS:
+            if kind == "reanchored":
+                fac = (lambda lb, H=H: make_recognizer(lb, "reanchored", horizon=H, threshold=inf))
+                rv, rt = mode_run(fac)
+                extra = {}
+            else:
+                nm, rv, rt, fac = calibration(H)
+                extra = {"noise": nm}
+            res = cmp.method_result(f"{kind} H={H}", rv, rt, params={"horizon": H})
+            rows.append((res, rv, rt, fac, extra))
+        sec["horizon"][kind] = [{"horizon": r[0]["params"]["horizon"], "validation_hm": r[0]["validation"]["hm"],
+                                 "threshold": r[0]["threshold"], "test": r[0]["test"], "oracle_hm": r[0]["oracle"]["hm"]}
+                                for r in rows]
+        chosen = max(rows, key=lambda r: r[0]["validation"]["hm"])
+        chosen[0]["name"] = kind
+        sec["methods"][kind] = chosen[0]
+        records[kind] = (chosen[1], chosen[2])
+        best[kind] = chosen
+
+    # progress bins (calibrated, chosen horizon): keep only if the validation HM improves
+    H_cal = best["calibrated"][0]["params"]["horizon"]
+    nm3, rv3, rt3, fac3 = calibration(H_cal, bins=3)
+    res3 = cmp.method_result("calibrated (3 progress bins)", rv3, rt3, params={"horizon": H_cal, "progress_bins": 3})
+    sec["progress_bins"] = {"1": sec["methods"]["calibrated"]["validation"]["hm"], "3": res3["validation"]["hm"],
+                            "test_hm_3": res3["test"]["hm"]}
+    if res3["validation"]["hm"] > sec["methods"]["calibrated"]["validation"]["hm"]:
+        res3["name"] = "calibrated"
+        sec["methods"]["calibrated"] = res3
+        records["calibrated"] = (rv3, rt3)
+        best["calibrated"] = (res3, rv3, rt3, fac3, {"noise": nm3})
+    noise = best["calibrated"][4]["noise"]
+
+    # tempo grid on the calibrated configuration
+    from dmp_recognition.recognition.tempo import DEFAULT_TEMPOS
+
+    nmt, rvt, rtt, fact = calibration(H_cal, bins=noise.progress_bins, tempos=DEFAULT_TEMPOS)
+    sec["methods"]["tempo"] = cmp.method_result("tempo", rvt, rtt,
+                                                params={"horizon": H_cal, "tempos": list(DEFAULT_TEMPOS)})
+    records["tempo"] = (rvt, rtt)
+    best["tempo"] = (sec["methods"]["tempo"], rvt, rtt, fact, {"noise": nmt})
+
+    # reject option on the calibrated mode: threshold from known validation trials
+    c = cmp.reject_threshold_from(records["calibrated"][0])
+    rv_r, rt_r = cmp.with_reject(records["calibrated"][0], c), cmp.with_reject(records["calibrated"][1], c)
+    sec["methods"]["reject"] = cmp.method_result("reject", rv_r, rt_r, params={"reject_threshold": c,
+                                                                                 "horizon": H_cal})
+    noise.report["reject_threshold"] = c
+    records["reject"] = (rv_r, rt_r)
+
+    # baselines
+    for cls in (DTWNearestNeighbour, EuclideanKNN, GaussianPrefix):
+        bv = cls().fit(fit_trials).records(val)
+        full = cls().fit(train)
+        bt = full.records(test)
+        sec["methods"][cls.name] = cmp.method_result(cls.name, bv, bt)
+        records[cls.name] = (bv, bt)
+        runs[cls.name] = full
+
+    # the best mode by validation HM
+    modes = ["reanchored", "calibrated", "tempo", "reject"]
+    best_mode = max(modes, key=lambda m: sec["methods"][m]["validation"]["hm"])
+    sec["best_mode"] = best_mode
+    sec["noise_model"] = noise.to_dict()
+    sec["reliability"] = {"calibrated": cmp.reliability(records["calibrated"][1]),
+                          "paper": cmp.reliability(records["paper"][1])}
+
+    # leave one behaviour out: the reject option must reject (or decide late) the unknown behaviour's trials
+    if leave_out:
+        rows = []
+        for b in lib.behaviours_:
+            sub = cmp.library_subset(lib, [x for x in lib.behaviours_ if x != b])
+            known_val = [t for t in val if t.behaviour != b]
+            fac = best["calibrated"][3]
+            rv = cmp.scaled(cmp.mode_records(fac(sub), known_val), noise.temperature)
+            rt = cmp.scaled(cmp.mode_records(fac(sub), test), noise.temperature)
+            cb = cmp.reject_threshold_from(rv)
+            th = sec["methods"]["calibrated"]["threshold"]
+            unknown = [r for r in rt if r.true_label[0] == b]
+            known = [r for r in rt if r.true_label[0] != b]
+            pv_sub = cmp.mode_records(make_recognizer(sub, "paper", threshold=inf), [t for t in test
+                                                                                      if t.behaviour == b])
+            rows.append({"left_out": b, "reject_threshold": cb,
+                         "unknown_with_reject": cmp.reject_outcome(cmp.with_reject(unknown, cb), th),
+                         "unknown_without_reject": cmp.reject_outcome(unknown, th),
+                         "unknown_paper_mode": cmp.reject_outcome(pv_sub, 1.9),
+                         "known_with_reject": cmp._slim(cmp.summarise(cmp.with_reject(known, cb), th)),
+                         "known_without_reject": cmp._slim(cmp.summarise(known, th))})
+        sec["leave_one_out"] = rows
+
+    # stress variants (operating points unchanged)
+    if stress_sets:
+        sec["stress"] = {}
+        facs = {"paper": (lambda lb: make_recognizer(lb, "paper", threshold=inf), 1.0)}
+        for m in ("reanchored", "calibrated", "tempo"):
+            facs[m] = (best[m][3], best[m][4]["noise"].temperature if "noise" in best[m][4] else 1.0)
+        for sname, (trials, delay) in stress_sets.items():
+            row = {}
+            for m, (fac, T) in facs.items():
+                rt = cmp.scaled(cmp.mode_records(fac(lib), trials, onset_delay=delay), T)
+                for label, th in ((m, sec["methods"][m]["threshold"]),) + (
+                        (("paper (Upsilon 1.9)", 1.9),) if m == "paper" else ()):
+                    row[label] = cmp._slim(cmp.summarise(rt, th))
+                if m == "calibrated":
+                    row["reject"] = cmp._slim(cmp.summarise(cmp.with_reject(rt, c), sec["methods"]["reject"]["threshold"]))
+            for bname in (DTWNearestNeighbour.name, EuclideanKNN.name, GaussianPrefix.name):
+                row[bname] = cmp._slim(cmp.summarise(runs[bname].records(trials, delay),
+                                                     sec["methods"][bname]["threshold"]))
+            sec["stress"][sname] = row
+
+    # figures
+    prefix = f"{name}_"
+    forced = {m: r["forced"] for m, r in sec["methods"].items() if m != "paper (Upsilon 1.9)"}
+    files = {"forced": figures.forced_accuracy_figure(forced, out / f"{prefix}forced_accuracy.png",
+                                                      title=f"{name}: accuracy forced at a fraction of the motion"),
+             "tradeoff": figures.tradeoff_figure({m: r["test_sweep"] for m, r in sec["methods"].items()
+                                                  if m not in ("paper (Upsilon 1.9)",)},
+                                                 out / f"{prefix}tradeoff.png",
+                                                 title=f"{name}: accuracy vs earliness along each threshold sweep "
+                                                       "(test)"),
+             "horizon": horizon_figure(sec["horizon"], out / f"{prefix}horizon.png", name),
+             "reliability": reliability_figure(sec["reliability"], out / f"{prefix}reliability.png", name)}
+    sec["files"] = {k: v.name for k, v in files.items()}
+    sec["noise"] = noise
+    sec["seconds"] = time.perf_counter() - t_start
+    return sec
+
+
+def horizon_figure(rows: dict, path: Path, name: str) -> Path:
+    """Test A, E (all decisions) and HM against the horizon H at the validation-chosen threshold."""
+    import matplotlib.pyplot as plt
+
+    from dmp_recognition.evaluation.figures import _save
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for kind, style in (("reanchored", "--"), ("calibrated", "-")):
+        H = [r["horizon"] for r in rows[kind]]
+        ax.plot(H, [100 * r["test"]["accuracy"] for r in rows[kind]], "o" + style, color="C0", label=f"{kind} A")
+        ax.plot(H, [100 * r["test"]["earliness_all"] for r in rows[kind]], "s" + style, color="C3",
+                label=f"{kind} E")
+        ax.plot(H, [100 * r["test"]["hm"] for r in rows[kind]], "^" + style, color="C2", label=f"{kind} HM x100")
+    ax.set_xlabel("horizon H (frames predicted ahead)")
+    ax.set_ylabel("%")
+    ax.set_ylim(0, 105)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"{name}: horizon trade-off (test, threshold chosen on validation)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def reliability_figure(rel: dict, path: Path, name: str) -> Path:
+    """Reliability diagram: accuracy of the top hypothesis against its signal, every observed test frame."""
+    import matplotlib.pyplot as plt
+
+    from dmp_recognition.evaluation.figures import _save
+
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    ax.plot([0, 1], [0, 1], "k:", lw=0.8)
+    for label, r in rel.items():
+        ax.plot([b["confidence"] for b in r["bins"]], [b["accuracy"] for b in r["bins"]], "o-",
+                label=f"{label} (ECE {r['ece']:.3f})")
+    ax.set_xlabel("top signal (posterior of the best hypothesis)")
+    ax.set_ylabel("fraction of frames where it is the true one")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{name}: reliability of the signals (test)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def markdown(report: dict) -> str:
+    """The comparison report as markdown."""
+    L = ["# Recognizer modes and baselines, side by side", "",
+         f"Generated by `{report['command']}` on {report['date']} in {report['seconds']:.0f} s.", "",
+         "Protocol: same train/test trials for every method. Every operating point (threshold, horizon, progress "
+         "bins, reject threshold) is chosen on the library's held-out training demonstrations (its early-stopping "
+         "validation split); the noise model and its temperature are fitted on them too; baselines choose their "
+         "threshold fitted on the other training trials. Test optima (oracle) are shown for reference only.", ""]
+    for name, sec in report["datasets"].items():
+        L += [f"## {name}", "", f"{sec['train']} training trials ({sec['validation']} of them the validation split), "
+              f"{sec['test']} test trials. Best mode by validation HM: **{sec['best_mode']}**.", "",
+              "| method | parameters | threshold | A | E (correct) | E (all) | HM | decided | val HM | oracle HM |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+        for m, r in sec["methods"].items():
+            t = r["test"]
+            params = ", ".join(f"{k}={v}" for k, v in r["params"].items() if k != "tempos")
+            L.append(f"| {m} | {params} | {r['threshold']:.4g} | {_fmt(t['accuracy'])} | "
+                     f"{_fmt(t['earliness_correct'])} | {_fmt(t['earliness_all'])} | {_fmt(t['hm'], False)} | "
+                     f"{t['decided']}/{t['trials']} | {_fmt((r['validation'] or {}).get('hm'), False)} | "
+                     f"{_fmt(r['oracle']['hm'], False)} |")
+        L += ["", f"![forced]({sec['files']['forced']})", "", f"![tradeoff]({sec['files']['tradeoff']})", "",
+              "### Horizon trade-off (test at the validation-chosen threshold)", "",
+              "| mode | H | val HM | A | E (all) | HM |", "|---|---|---|---|---|---|"]
+        for kind, rows in sec["horizon"].items():
+            for r in rows:
+                L.append(f"| {kind} | {r['horizon']} | {_fmt(r['validation_hm'], False)} | "
+                         f"{_fmt(r['test']['accuracy'])} | {_fmt(r['test']['earliness_all'])} | "
+                         f"{_fmt(r['test']['hm'], False)} |")
+        pb = sec["progress_bins"]
+        L += ["", f"![horizon]({sec['files']['horizon']})", "",
+              f"Progress bins of the noise model: validation HM {pb['1']:.3f} with 1 bin, {pb['3']:.3f} with 3 "
+              f"(kept: {sec['noise_model']['sigma_m'] and len(sec['noise_model']['sigma_m'][0][0])}).", "",
+              "### Calibration", "",
+              f"Temperature {sec['noise_model']['temperature']:.4g}. Expected calibration error of the top signal "
+              f"over every observed test frame: calibrated {sec['reliability']['calibrated']['ece']:.3f}, "
+              f"paper mode {sec['reliability']['paper']['ece']:.3f}.", "",
+              f"![reliability]({sec['files']['reliability']})", ""]
+        if "leave_one_out" in sec:
+            L += ["### Reject option: one behaviour left out of the library", "",
+                  "| left out | reject thr. | unknown: rejected | unknown: decided (<=50 %) | unknown decided, "
+                  "no reject | unknown decided, paper | known A / HM with reject | known A / HM without |",
+                  "|---|---|---|---|---|---|---|---|"]
+            for r in sec["leave_one_out"]:
+                u, u0, up = r["unknown_with_reject"], r["unknown_without_reject"], r["unknown_paper_mode"]
+                kr, k0 = r["known_with_reject"], r["known_without_reject"]
+                L.append(f"| {r['left_out']} | {r['reject_threshold']:.3g} | {_fmt(u['rejected'])} | "
+                         f"{_fmt(u['decided'])} ({_fmt(u['decided_early'])}) | {_fmt(u0['decided'])} | "
+                         f"{_fmt(up['decided'])} | {_fmt(kr['accuracy'])} / {_fmt(kr['hm'], False)} | "
+                         f"{_fmt(k0['accuracy'])} / {_fmt(k0['hm'], False)} |")
+            L.append("")
+        if "stress" in sec:
+            methods = list(next(iter(sec["stress"].values())))
+            L += ["### Stress variants (test trials; models and operating points unchanged)", "",
+                  "Accuracy (HM) per variant; the clean column is the test set above.", "",
+                  "| method | clean | " + " | ".join(sec["stress"]) + " |", "|---|" + "---|" * (len(sec["stress"]) + 1)]
+            for m in methods:
+                clean = sec["methods"][m]["test"]
+                L.append(f"| {m} | {_fmt(clean['accuracy'])} ({_fmt(clean['hm'], False)}) | " + " | ".join(
+                    f"{_fmt(v[m]['accuracy'])} ({_fmt(v[m]['hm'], False)})" for v in sec["stress"].values()) + " |")
+            L.append("")
+    return "\n".join(L)
+
+
+def main(argv: list | None = None) -> int:
+    """Entry point."""
+    from dmp_recognition.datasets.reaching import ReachingParameters, generate_reaching
+    from dmp_recognition.evaluation import reproduction as rp
+
+    a = build_parser().parse_args(argv)
+    t0 = time.perf_counter()
+    out, models = Path(a.out), Path(a.models)
+    out.mkdir(parents=True, exist_ok=True)
+    report = {"command": "python -m dmp_recognition.cli.compare" + (" " + " ".join(argv) if argv else ""),
+              "date": rp.now(), "datasets": {}}
+    ts = generate_reaching(seed=a.seed)
+    lib, _ = rp.load_or_train(models / "reaching_paper", ts.train, progress=not a.quiet)
+    stress = None
+    if not a.no_stress:
+        stress = {}
+        for sname, sw in STRESS.items():
+            delay = int(sw.get("onset_delay", 0))
+            params = {k: v for k, v in sw.items() if k != "onset_delay"}
+            trials = generate_reaching(ReachingParameters(**params), seed=a.seed).test if params else ts.test
+            stress[sname] = (trials, delay)
+    sec = run_dataset("reaching", lib, ts.train, ts.test, out, stress, not a.quiet, leave_out=True)
+    sec.pop("noise").save(out / "calibration_reaching.json")
+    report["datasets"]["reaching"] = sec
+    print(f"reaching done ({sec['seconds']:.0f} s); best mode {sec['best_mode']}")
+    if not a.no_lasa:
+        from dmp_recognition.datasets.lasa import load_lasa
+
+        la = load_lasa()
+        llib, _ = rp.load_or_train(models / "lasa_paper", la.train, progress=not a.quiet)
+        lsec = run_dataset("lasa", llib, la.train, la.test, out, None, not a.quiet, leave_out=False)
+        lsec.pop("noise").save(out / "calibration_lasa.json")
+        report["datasets"]["lasa"] = lsec
+        print(f"LASA done ({lsec['seconds']:.0f} s); best mode {lsec['best_mode']}")
+    report["seconds"] = time.perf_counter() - t0
+    (out / "report.json").write_text(json.dumps(report, indent=1, default=float), encoding="utf-8")
+    (out / "report.md").write_text(markdown(report), encoding="utf-8")
+    for name, sec in report["datasets"].items():
+        for m in ("paper (Upsilon 1.9)", "paper", sec["best_mode"], "Gaussian prefix"):
+            t = sec["methods"][m]["test"]
+            print(f"{name:9s} {m:22s} A {100 * t['accuracy']:5.1f} %  E(all) {100 * t['earliness_all']:5.1f} %  "
+                  f"HM {t['hm']:.3f}")
+    print(f"report: {out / 'report.md'} ({report['seconds']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_cli(main))

@@ -1,0 +1,232 @@
+"""Side-by-side comparison of recognizer modes and baselines (issue 7), written to docs/comparison/.
+
+Protocol (identical for every method):
+
+- training trials = the data set's train split; test trials = its test split (reaching: the generated set,
+  seed 2010, 60/40; LASA: demos 0-3 / 4-6);
+- the operating point (threshold, and the mode's own parameters such as the horizon) is chosen on a
+  *validation* split of the training trials only: the demonstrations the behaviour library held out from
+  gradient training (its early-stopping split, recovered exactly from the library's seed and
+  ``val_fraction``). The noise model and its temperature are fitted on the same held-out demonstrations.
+  Baselines are fitted on the remaining training trials to choose their threshold on that validation split,
+  then refitted on all training trials for the test;
+- the chosen point is applied unchanged to the test trials and to the stress variants. Test-set optima
+  ("oracle") are reported for reference only, never used for a choice.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from dmp_recognition.evaluation.metrics import (
+    TrialRecord,
+    best_operating_point,
+    forced_accuracy,
+    harmonic_mean,
+    summarise,
+    sweep,
+)
+from dmp_recognition.recognition.recognizer import recognize_trial
+from dmp_recognition.recognition.signals import first_decision_frame, recognition_signals
+
+# ln(threshold) from 0.001 to 500: covers summed metres (paper), NLL (calibrated) and baseline scores alike
+THRESHOLDS = tuple(float(np.exp(v)) for v in np.logspace(-3, np.log10(500.0), 64))
+
+
+# ---------------------------------------------------------------------------------------------- records
+@dataclass
+class ModeRecord(TrialRecord):
+    """A :class:`TrialRecord` with the goodness of fit of the best hypothesis after every frame and the reject
+    option applied offline exactly as :class:`~dmp_recognition.recognition.extended.ExtendedRecognizer` does
+    online (``reject_threshold`` = inf: no reject option)."""
+
+    fit: np.ndarray | None = None
+    reject_threshold: float = math.inf
+
+    def rejection_frame(self) -> int | None:
+        """First frame at which the reject option fires, or None."""
+        if not math.isfinite(self.reject_threshold) or self.fit is None:
+            return None
+        bad = np.flatnonzero(self.observed & (np.nan_to_num(self.fit, nan=-1.0) > self.reject_threshold))
+        return int(bad[0]) if bad.size else None
+
+    def decision(self, threshold: float):
+        if not math.isfinite(self.reject_threshold) or self.fit is None:
+            return super().decision(threshold)
+        ok = self.observed & np.isfinite(self.fit) & (self.fit <= self.reject_threshold)
+        f = first_decision_frame(self.errors, threshold, ok)
+        r = self.rejection_frame()
+        if f is None or (r is not None and r < f):
+            return None, None
+        return self.labels[int(np.argmin(self.errors[f]))], f
+
+
+class _Recorder:
+    """Proxy of a recognizer that keeps ``state.fit`` of every frame (recognize_trial drives it)."""
+
+    def __init__(self, rec) -> None:
+        self.rec, self.fits = rec, []
+
+    def start(self, *a):
+        s = self.rec.start(*a)
+        self.fits = [s.fit]
+        return s
+
+    def update(self, *a):
+        s = self.rec.update(*a)
+        self.fits.append(s.fit)
+        return s
+
+    def stop(self):
+        self.rec.stop()
+
+
+def mode_records(recognizer, trials: Sequence, onset_delay: int = 0, desc: str = "", progress: bool = False
+                 ) -> list[ModeRecord]:
+    """Score histories of ``trials`` with ``recognizer`` (threshold inf), via ``recognize_trial``."""
+    out = []
+    proxy = _Recorder(recognizer)
+    for tr in tqdm(trials, desc=desc, disable=not progress, leave=False):
+        res = recognize_trial(proxy, tr, onset_delay=onset_delay)
+        out.append(ModeRecord(trial_id=tr.trial_id, true_label=tuple(res.true_label),
+                              labels=[tuple(x) for x in res.labels], t=res.t - res.t[0], errors=res.errors,
+                              observed=res.observed, motion_frames=res.motion_frames,
+                              fit=np.asarray(proxy.fits, dtype=float)))
+    return out
+
+
+def scaled(records: Sequence[ModeRecord], factor: float) -> list[ModeRecord]:
+    """Copies with scores multiplied by ``factor`` (a temperature; decisions at threshold**factor equal)."""
+    out = []
+    for r in records:
+        c = copy.copy(r)
+        c.errors = r.errors * factor
+        out.append(c)
+    return out
+
+
+def with_reject(records: Sequence[ModeRecord], reject_threshold: float) -> list[ModeRecord]:
+    """Copies with the reject option set to ``reject_threshold``."""
+    out = []
+    for r in records:
+        c = copy.copy(r)
+        c.reject_threshold = float(reject_threshold)
+        out.append(c)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- splits
+def validation_split(library, train_trials: Sequence) -> tuple[list, list]:
+    """(fit, validation) trials: the validation demonstrations the library held out from gradient training.
+
+    Recovers :meth:`BehaviourLibrary._fit_one`'s split exactly (per behaviour, in training order, seed
+    ``library.seed + 1000 * behaviour index``, ``round(val_fraction * n)`` demonstrations when n >= 3).
+    """
+    val_ids = set()
+    for bi, b in enumerate(library.behaviours_):
+        demos = [t for t in train_trials if t.behaviour == b]
+        n_val = int(round(library.val_fraction * len(demos))) if len(demos) >= 3 else 0
+        order = np.random.default_rng(library.seed + 1000 * bi).permutation(len(demos))
+        val_ids.update(demos[i].trial_id for i in order[:n_val])
+    fit = [t for t in train_trials if t.trial_id not in val_ids]
+    val = [t for t in train_trials if t.trial_id in val_ids]
+    return fit, val
+
+
+def library_subset(library, behaviours: Sequence[str]):
+    """A library with only ``behaviours`` (same networks: they are trained independently per behaviour)."""
+    sub = copy.copy(library)
+    sub.behaviours_ = [b for b in library.behaviours_ if b in set(behaviours)]
+    sub.networks_ = {b: library.networks_[b] for b in sub.behaviours_}
+    sub._stacked = None
+    return sub
+
+
+# ---------------------------------------------------------------------------------------------- summaries
+def choose_threshold(val_records: Sequence[TrialRecord], thresholds: Sequence[float] = THRESHOLDS) -> dict:
+    """The validation sweep row with the highest HM (the operating point)."""
+    return best_operating_point(sweep(val_records, thresholds))
+
+
+def _slim(s: dict) -> dict:
+    return {k: v for k, v in s.items() if k != "per_trial"}
+
+
+def method_result(name: str, val_records, test_records, threshold: float | None = None,
+                  thresholds: Sequence[float] = THRESHOLDS, params: dict | None = None) -> dict:
+    """Operating point on validation (unless ``threshold`` is fixed), test summary, sweep and forced accuracy."""
+    val = _slim(summarise(val_records, threshold)) if threshold is not None and val_records else (
+        choose_threshold(val_records, thresholds) if val_records else None)
+    th = threshold if threshold is not None else val["threshold"]
+    test_sweep = sweep(test_records, thresholds)
+    return {"name": name, "params": params or {}, "threshold": th, "validation": val,
+            "test": _slim(summarise(test_records, th)), "test_sweep": test_sweep,
+            "oracle": best_operating_point(test_sweep), "forced": forced_accuracy(test_records)}
+
+
+def reliability(records: Sequence[TrialRecord], bins: int = 10) -> dict:
+    """Reliability of the top signal over every observed frame: per confidence bin, mean confidence,
+    accuracy and count; plus the expected calibration error (ECE)."""
+    conf, hit = [], []
+    for r in records:
+        sig = recognition_signals(r.errors)[r.observed]
+        top = np.argmax(sig, axis=1)
+        conf.append(sig[np.arange(len(top)), top])
+        true = r.labels.index(tuple(r.true_label))
+        hit.append(top == true)
+    conf, hit = np.concatenate(conf), np.concatenate(hit)
+    edges = np.linspace(0, 1, bins + 1)
+    rows, ece = [], 0.0
+    for a, b in zip(edges[:-1], edges[1:]):
+        sel = (conf > a) & (conf <= b) if a > 0 else (conf >= a) & (conf <= b)
+        if sel.any():
+            rows.append({"lo": float(a), "hi": float(b), "confidence": float(conf[sel].mean()),
+                         "accuracy": float(hit[sel].mean()), "count": int(sel.sum())})
+            ece += sel.mean() * abs(conf[sel].mean() - hit[sel].mean())
+    return {"bins": rows, "ece": float(ece), "frames": int(conf.size)}
+
+
+def reject_threshold_from(records: Sequence[ModeRecord], quantile: float = 0.95, margin: float = 1.25) -> float:
+    """Reject threshold from known-behaviour validation records: ``margin`` x the ``quantile`` of each trial's
+    largest fit statistic (so about 1 - quantile of known trials would be rejected before the margin)."""
+    peaks = [np.nanmax(r.fit) for r in records if r.fit is not None and np.isfinite(r.fit).any()]
+    if not peaks:
+        return math.inf
+    return float(margin * np.quantile(peaks, quantile))
+
+
+def reject_outcome(records: Sequence[ModeRecord], threshold: float, early: float = 0.5) -> dict:
+    """Rejected / decided shares of ``records`` and how early the decisions came (fraction of the motion)."""
+    n = len(records)
+    rej = dec = late = 0
+    fr = []
+    for r in records:
+        label, f = r.decision(threshold)
+        if label is None:
+            rej += r.rejection_frame() is not None
+            continue
+        dec += 1
+        frac = (f + 1) / r.motion_frames
+        fr.append(frac)
+        late += frac > early
+    return {"trials": n, "rejected": rej / n, "decided": dec / n, "decided_early": (dec - late) / n,
+            "undecided": (n - rej - dec) / n, "mean_decision_fraction": float(np.mean(fr)) if fr else math.nan}
+
+
+def timed(fn: Callable, *a, **k):
+    """(result, seconds) of ``fn(*a, **k)``."""
+    t = time.perf_counter()
+    out = fn(*a, **k)
+    return out, time.perf_counter() - t
+
+
+def hm_of(summary: dict) -> float:
+    """HM of a summary (recomputed from A and E over all decisions)."""
+    return harmonic_mean(summary["accuracy"], summary["earliness_all"])
