@@ -90,3 +90,25 @@ def test_trajectory_finetuning_does_not_worsen_rollouts():
     lib = BehaviourLibrary(max_epochs=300, patience=50, rollout_epochs=30, progress=False).fit(demos)
     rep = lib.training_report_["behaviours"]["curve"]
     assert rep["rollout_val_rms_m"] <= rep["rollout_val_rms_m_before"] + 1e-9
+
+
+@pytest.mark.parametrize("demos,match", [
+    ([], "no demonstrations"),
+    ([Demonstration(np.zeros(0), np.zeros((0, 3)), np.zeros(3), "a")], "empty"),
+    ([Demonstration(np.arange(10) / 30, np.zeros((9, 3)), np.zeros(3), "a")], "do not match"),
+    ([Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.array([np.nan, 0, 0]), "a")], "NaN"),
+    ([Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.zeros(2), "a")], "goal must have shape"),
+    ([Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.zeros(3), "a")], "never exceeds"),
+    ([Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.zeros(3), "a"),
+      Demonstration(np.arange(40) / 30, np.zeros((40, 2)), np.zeros(2), "b")], "one dimension"),
+])
+def test_bad_demonstrations_are_reported(demos, match):
+    from dmp_recognition.dmp.library import DemonstrationError
+
+    with pytest.raises(DemonstrationError, match=match):
+        BehaviourLibrary(progress=False, max_epochs=10).fit(demos)
+
+
+def test_unfitted_library_is_reported():
+    with pytest.raises(RuntimeError, match="not fitted"):
+        BehaviourLibrary().simulate(np.zeros(3), np.zeros(3), np.zeros((1, 3)), 5, 0.03)
