@@ -84,21 +84,25 @@ def run_dataset(name: str, lib, train, test, out: Path, stress_sets: dict | None
         res = collect_residuals(lib, eps, lambda: ReanchoredRollout(horizon=H, dt=1.0 / 30.0))
         nm = ResidualNoiseModel.fit(res, dim=lib.dim_, progress_bins=bins, max_lead=H,
                                     policy={"name": "reanchored", "horizon": H, "leads": "all"})
-        fac = (lambda lb: make_recognizer(lb, "tempo" if len(tempos) > 1 else "calibrated", calibration=nm,
-                                          threshold=inf, **({"tempos": tempos} if len(tempos) > 1 else {})))
+        def fac(lb):
+            return make_recognizer(lb, "tempo" if len(tempos) > 1 else "calibrated", calibration=nm,
+                                   threshold=inf, **({"tempos": tempos} if len(tempos) > 1 else {}))
+
         rv = cmp.mode_records(fac(lib), val)
         T = fit_temperature([r.errors for r in rv], [r.labels.index(tuple(r.true_label)) for r in rv])
-        nm.temperature = T
+        nm.temperature = T  # from here on fac(...) recognizers score at temperature T (online = offline)
         nm.report = {"fitted_on": f"{len(val)} held-out training demonstrations", "temperature": T}
         rt = cmp.mode_records(fac(lib), test)
-        return nm, cmp.scaled(rv, T), cmp.scaled(rt, T), fac
+        return nm, cmp.scaled(rv, T), rt, fac
 
     best = {}
     for kind in ("reanchored", "calibrated"):
         rows = []
         for H in HORIZONS:
             if kind == "reanchored":
-                fac = (lambda lb, H=H: make_recognizer(lb, "reanchored", horizon=H, threshold=inf))
+                def fac(lb, H=H):
+                    return make_recognizer(lb, "reanchored", horizon=H, threshold=inf)
+
                 rv, rt = mode_run(fac)
                 extra = {}
             else:
@@ -107,8 +111,8 @@ def run_dataset(name: str, lib, train, test, out: Path, stress_sets: dict | None
             res = cmp.method_result(f"{kind} H={H}", rv, rt, params={"horizon": H})
             rows.append((res, rv, rt, fac, extra))
         sec["horizon"][kind] = [{"horizon": r[0]["params"]["horizon"], "validation_hm": r[0]["validation"]["hm"],
-                                 "threshold": r[0]["threshold"], "test": r[0]["test"], "oracle_hm": r[0]["oracle"]["hm"]}
-                                for r in rows]
+                                 "threshold": r[0]["threshold"], "test": r[0]["test"],
+                                 "oracle_hm": r[0]["oracle"]["hm"]} for r in rows]
         chosen = max(rows, key=lambda r: r[0]["validation"]["hm"])
         chosen[0]["name"] = kind
         sec["methods"][kind] = chosen[0]
@@ -169,8 +173,8 @@ def run_dataset(name: str, lib, train, test, out: Path, stress_sets: dict | None
             sub = cmp.library_subset(lib, [x for x in lib.behaviours_ if x != b])
             known_val = [t for t in val if t.behaviour != b]
             fac = best["calibrated"][3]
-            rv = cmp.scaled(cmp.mode_records(fac(sub), known_val), noise.temperature)
-            rt = cmp.scaled(cmp.mode_records(fac(sub), test), noise.temperature)
+            rv = cmp.mode_records(fac(sub), known_val)
+            rt = cmp.mode_records(fac(sub), test)
             cb = cmp.reject_threshold_from(rv)
             th = sec["methods"]["calibrated"]["threshold"]
             unknown = [r for r in rt if r.true_label[0] == b]
@@ -188,18 +192,19 @@ def run_dataset(name: str, lib, train, test, out: Path, stress_sets: dict | None
     # stress variants (operating points unchanged)
     if stress_sets:
         sec["stress"] = {}
-        facs = {"paper": (lambda lb: make_recognizer(lb, "paper", threshold=inf), 1.0)}
+        facs = {"paper": lambda lb: make_recognizer(lb, "paper", threshold=inf)}
         for m in ("reanchored", "calibrated", "tempo"):
-            facs[m] = (best[m][3], best[m][4]["noise"].temperature if "noise" in best[m][4] else 1.0)
+            facs[m] = best[m][3]  # calibrated factories already carry their temperature
         for sname, (trials, delay) in stress_sets.items():
             row = {}
-            for m, (fac, T) in facs.items():
-                rt = cmp.scaled(cmp.mode_records(fac(lib), trials, onset_delay=delay), T)
+            for m, fac in facs.items():
+                rt = cmp.mode_records(fac(lib), trials, onset_delay=delay)
                 for label, th in ((m, sec["methods"][m]["threshold"]),) + (
                         (("paper (Upsilon 1.9)", 1.9),) if m == "paper" else ()):
                     row[label] = cmp._slim(cmp.summarise(rt, th))
                 if m == "calibrated":
-                    row["reject"] = cmp._slim(cmp.summarise(cmp.with_reject(rt, c), sec["methods"]["reject"]["threshold"]))
+                    row["reject"] = cmp._slim(cmp.summarise(cmp.with_reject(rt, c),
+                                                            sec["methods"]["reject"]["threshold"]))
             for bname in (DTWNearestNeighbour.name, EuclideanKNN.name, GaussianPrefix.name):
                 row[bname] = cmp._slim(cmp.summarise(runs[bname].records(trials, delay),
                                                      sec["methods"][bname]["threshold"]))

@@ -1,0 +1,172 @@
+"""The recognizer of the extended modes: several predictions per frame, tempo grid, calibrated scores, reject.
+
+:class:`ExtendedRecognizer` is an :class:`~dmp_recognition.recognition.recognizer.OnlineRecognizer` (same
+``start`` / ``update`` / ``stop`` streaming interface, same :class:`RecognitionState`, usable by
+:func:`~dmp_recognition.recognition.recognizer.recognize_trial` and the episode runner) whose rollout policy may
+return L predictions per hypothesis and tempo maturing at the same frame (shape (L, H, S, D)). It keeps the
+accumulated score of every (hypothesis, tempo); a hypothesis' score is the minimum over its tempos (profile
+likelihood over the tempo grid). Signals are ``softmax(-score)``; with a calibrated error model they are
+posterior probabilities and the threshold is a posterior odds ratio.
+
+Reject option (``reject_threshold`` finite): the goodness of fit of the best hypothesis, the squared
+residual per axis in units of the noise model's variance (chi^2 per degree of freedom, ~1 for a known
+behaviour) averaged over the recent frames (exponential moving average with a time constant of
+``reject_window`` frames), is judged once that hypothesis has ``reject_min_predictions`` scored
+predictions. When it exceeds ``reject_threshold`` the episode is rejected ("no known action":
+``state.rejected``, no decision follows);
+while the reject option is on, a decision also needs the fit to be known and within the threshold.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dmp_recognition.recognition.error_models import ErrorModel
+from dmp_recognition.recognition.likelihood import normalise_prediction
+from dmp_recognition.recognition.recognizer import (
+    Decision,
+    FrameOrderError,
+    OnlineRecognizer,
+    RecognitionState,
+    RecognizerInputError,
+)
+from dmp_recognition.recognition.rollout_policies import RolloutPolicy
+from dmp_recognition.recognition.signals import recognition_signals, top_two
+from dmp_recognition.recognition.tempo import estimate_tempo
+
+DEFAULT_REJECT_MIN_PREDICTIONS = 20  # scored predictions of the best hypothesis before its fit is judged
+DEFAULT_REJECT_WINDOW = 10.0  # frames: time constant of the fit statistic's moving average
+
+
+class ExtendedRecognizer(OnlineRecognizer):
+    """Online recognizer for the modes of :mod:`~dmp_recognition.recognition.modes`.
+
+    Parameters
+    ----------
+    library : BehaviourLibrary
+    threshold : float, optional (default: 1.9)
+        Ratio of the highest to the second signal that decides (posterior odds with a calibrated model).
+    rollout_policy : RolloutPolicy, optional
+        Default :class:`~dmp_recognition.recognition.reanchored.ReanchoredRollout` (H = 10).
+    error_model : ErrorModel, optional
+        Default :class:`~dmp_recognition.recognition.error_models.EuclideanError`. An error model with a
+        ``cost_grid`` method (:class:`~dmp_recognition.recognition.likelihood.CalibratedError`) is given whole
+        (L, H, S, D) blocks and is needed for the fit statistic and the reject option.
+    rate_hz : float, optional (default: 30)
+    reject_threshold : float, optional (default: inf = no reject option)
+        Largest acceptable chi^2 per degree of freedom of the best hypothesis.
+    reject_min_predictions : int, optional (default: 20)
+        Scored predictions of the best hypothesis before its fit is judged.
+    reject_window : float, optional (default: 10)
+        Time constant of the moving average of the fit statistic, frames.
+    """
+
+    def __init__(self, library, threshold: float = 1.9, rollout_policy: RolloutPolicy | None = None,
+                 error_model: ErrorModel | None = None, rate_hz: float = 30.0, reject_threshold: float = math.inf,
+                 reject_min_predictions: int = DEFAULT_REJECT_MIN_PREDICTIONS,
+                 reject_window: float = DEFAULT_REJECT_WINDOW) -> None:
+        if rollout_policy is None:
+            from dmp_recognition.recognition.reanchored import ReanchoredRollout
+
+            rollout_policy = ReanchoredRollout(dt=1.0 / rate_hz)
+        super().__init__(library, threshold=threshold, rollout_policy=rollout_policy, error_model=error_model,
+                         rate_hz=rate_hz)
+        if not reject_threshold > 0:
+            raise RecognizerInputError(f"reject_threshold must be > 0 (chi^2 per dof), got {reject_threshold}")
+        if math.isfinite(reject_threshold) and not hasattr(self.error_model, "cost_grid"):
+            raise RecognizerInputError("the reject option needs a calibrated error model (mode 'calibrated')")
+        if int(reject_min_predictions) < 1:
+            raise RecognizerInputError("reject_min_predictions must be >= 1")
+        self.reject_threshold = float(reject_threshold)
+        self.reject_min_predictions = int(reject_min_predictions)
+        if not reject_window >= 1:
+            raise RecognizerInputError(f"reject_window must be >= 1 frame, got {reject_window}")
+        self._alpha = 1.0 / float(reject_window)
+
+    # ------------------------------------------------------------------ episode
+    def start(self, t0, hand_position, objects, hand_velocity) -> RecognitionState:
+        self._comp = None
+        super().start(t0, hand_position, objects, hand_velocity)
+        H = len(self.labels)
+        S = int(np.size(getattr(self.rollout_policy, "tempos", 1)))
+        self._comp = np.zeros((H, S))
+        self._z2ew = np.zeros((H, S))
+        self._z2n = np.zeros((H, S))
+        self._rejected = False
+        self._fit = math.nan
+        if hasattr(self.error_model, "bind_episode"):
+            n = len(self.object_names)
+            self.error_model.bind_episode(np.asarray(hand_position, float), self.goals, np.arange(H) % n)
+        return self._state(float(t0))
+
+    def _state(self, t: float) -> RecognitionState:
+        best, e1, e2 = top_two(self._errors)
+        gap = e2 - e1
+        ratio = math.exp(gap) if gap < 700 else math.inf
+        return RecognitionState(t=t, elapsed=t - self.t0, frames=self._frames, labels=self.labels,
+                                errors=self._errors.copy(), signals=recognition_signals(self._errors), best=best,
+                                ratio=ratio, decision=self._decision, skipped=self._skipped,
+                                rejected=bool(getattr(self, "_rejected", False)),
+                                fit=float(getattr(self, "_fit", math.nan)))
+
+    def _cost(self, pred: np.ndarray, x: np.ndarray, lead: np.ndarray) -> np.ndarray:
+        if hasattr(self.error_model, "cost_grid"):
+            return self.error_model.cost_grid(pred, x, lead)
+        L, H, S, D = pred.shape
+        flat_lead = np.broadcast_to(np.asarray(lead)[:, None, None], (L, H, S)).reshape(-1)
+        return self.error_model.cost(pred.reshape(-1, D), x, flat_lead).reshape(L, H, S)
+
+    def update(self, t: float, hand_position) -> RecognitionState:
+        if not self._active:
+            raise RuntimeError("call start() before update()")
+        t = float(t)
+        if not math.isfinite(t):
+            raise FrameOrderError(f"frame time must be finite, got {t}")
+        if t < self._t_last:
+            raise FrameOrderError(f"frame at t={t:.6f} s is older than the previous frame (t={self._t_last:.6f} s)")
+        x = np.asarray(hand_position, dtype=float)
+        if x.shape != (self.library.dim_,):
+            raise RecognizerInputError(f"hand_position must have shape ({self.library.dim_},), got {x.shape}")
+        if t == self._t_last or not np.all(np.isfinite(x)):
+            self._skipped += 1
+            return self._state(self._t_last)
+        self._t_last = t
+        self._velocity.push(t, x)
+        out = normalise_prediction(self.rollout_policy.predict(t, x, self._velocity.velocity()))
+        if out is not None:
+            pred, lead = out
+            self._comp += self._cost(pred, x, lead).sum(axis=0)
+            z2 = getattr(self.error_model, "last_z2", None)
+            if z2 is not None:
+                mean = z2.mean(axis=0)
+                self._z2ew = np.where(self._z2n == 0, mean, self._z2ew + self._alpha * (mean - self._z2ew))
+                self._z2n += z2.shape[0]
+            self._errors = self._comp.min(axis=1)
+        self._frames += 1
+        best, e1, e2 = top_two(self._errors)
+        if hasattr(self.error_model, "cost_grid"):
+            s = int(np.argmin(self._comp[best]))
+            n = self._z2n[best, s]
+            self._fit = float(self._z2ew[best, s]) if n >= self.reject_min_predictions else math.nan
+        reject_on = math.isfinite(self.reject_threshold)
+        if self._decision is None and not self._rejected:
+            if reject_on and self._fit > self.reject_threshold:
+                self._rejected = True
+            elif math.isfinite(self._log_threshold) and e2 - e1 > self._log_threshold and (
+                    not reject_on or math.isfinite(self._fit)):
+                b, o = self.labels[best]
+                gap = e2 - e1
+                self._decision = Decision(behaviour=b, object=o, hypothesis=best, t=t, elapsed=t - self.t0,
+                                          frame=self._frames - 1, ratio=math.exp(gap) if gap < 700 else math.inf,
+                                          threshold=self.threshold,
+                                          object_position=self.goals[self.object_names.index(o)].copy())
+        return self._state(t)
+
+    def tempo_estimates(self) -> np.ndarray:
+        """Estimated time-scale of every hypothesis (shape (H,); 1 without a tempo grid)."""
+        tempos = getattr(self.rollout_policy, "tempos", None)
+        if tempos is None or np.size(tempos) < 2:
+            return np.ones(len(self.labels))
+        return estimate_tempo(tempos, self._comp)
