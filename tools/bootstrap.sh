@@ -68,7 +68,18 @@ fi
 
 # ---------------------------------------------------------------- 3. catkin workspace
 mkdir -p "$ws/src"
-[ -L "$ws/src/dmp_recognition" ] || ln -sfn "$here" "$ws/src/dmp_recognition"
+# The package folder in the workspace is a real folder of links to the repository's top-level entries, minus
+# build/ and .venv/: a link to the repository root itself would contain build/ws/src/... again, and roslaunch /
+# rosrun, which walk the package folder following links, would recurse without end.
+pkg="$ws/src/dmp_recognition"
+[ -L "$pkg" ] && rm -f "$pkg"
+mkdir -p "$pkg"
+for entry in "$here"/* "$here"/.[!.]*; do
+  name="$(basename "$entry")"
+  case "$name" in build|.venv|.git|.ci|.pytest_cache|.ruff_cache|.hypothesis|'.[!.]*') continue ;; esac
+  [ -e "$entry" ] && ln -sfn "$entry" "$pkg/$name"
+done
+for link in "$pkg"/* ; do [ -L "$link" ] && [ ! -e "$link" ] && rm -f "$link"; done
 inputs_hash="$( { cat CMakeLists.txt package.xml setup.py; { find msg srv -name '*.msg' -o -name '*.srv' 2>/dev/null || true; } | sort | xargs -r cat; } | sha256sum | cut -d' ' -f1)"
 cat_stamp="$ws/.catkin.sha256"
 if [ ! -f "$cat_stamp" ] || [ "$(cat "$cat_stamp")" != "$inputs_hash" ] || [ ! -f "$ws/devel/setup.bash" ]; then

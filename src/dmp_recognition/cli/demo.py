@@ -1,0 +1,53 @@
+"""The demo on simulated hardware (what ``make demo`` runs): the device simulator streams held-out test trials
+one after another, the VZ4000 driver publishes them on LCM, the recognizer node decides, the mock iCub reacts;
+each trial's true and decided action, decision time, % of the motion and the robot's reaction are printed,
+then the summary.
+
+Examples::
+
+    python -m dmp_recognition.cli.demo                    # about a dozen trials covering all six classes
+    python -m dmp_recognition.cli.demo --all              # every test trial
+    python -m dmp_recognition.cli.demo --console          # the operator console instead of the printout
+    python -m dmp_recognition.cli.demo --log test/data/vz4000_reaching.lcmlog      # a recorded LCM log
+    python -m dmp_recognition.cli.demo --source udp://0.0.0.0:9090 --framing astrobee  # real VZ4000 relay
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Argument parser of the demo CLI."""
+    p = argparse.ArgumentParser(prog="demo", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--trials", type=int, default=12, help="test trials to stream (default: 12, all six classes)")
+    p.add_argument("--all", action="store_true", help="stream every held-out test trial (120)")
+    p.add_argument("--model", help="behaviour library (default: build/models/reaching_paper, trained if missing)")
+    p.add_argument("--mode", default="paper", help="recognizer mode (default: paper)")
+    p.add_argument("--upsilon", type=float, default=1.9, help="decision threshold (default: 1.9)")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (default: 1.0)")
+    p.add_argument("--console", action="store_true", help="open the operator console instead of printing")
+    p.add_argument("--log", help="replay this recorded LCM log instead of the simulator")
+    p.add_argument("--source", help="real hardware: VZ4000 relay address (udp://, tcp://, serial device)")
+    p.add_argument("--framing", default="astrobee", help="real hardware framing: astrobee | ascii")
+    p.add_argument("--robot-backend", default="mock", help="real hardware robot backend: mock | yarp | ros")
+    p.add_argument("--timeout", type=float, help="give up after this many seconds")
+    return p
+
+
+def main(argv: list | None = None) -> int:
+    """Entry point."""
+    a = build_parser().parse_args(argv)
+    from dmp_recognition.ros.demo import run_demo
+
+    hardware = ({"source": a.source, "framing": a.framing, "robot_backend": a.robot_backend} if a.source else None)
+    return run_demo(trials=a.trials, all_trials=a.all, model=a.model, mode=a.mode, upsilon=a.upsilon,
+                    speed=a.speed, console=a.console, log=a.log, hardware=hardware, timeout=a.timeout)
+
+
+if __name__ == "__main__":
+    from dmp_recognition.cli.common import run_cli
+
+    sys.exit(run_cli(main))
