@@ -1,0 +1,42 @@
+<launch>
+  <!-- Demo on simulated hardware: VZ4000 device simulator streaming test trials over a pseudo-terminal
+       (no network port) -> VZ4000 driver -> LCM (private URL) -> recognizer -> mock iCub.
+         roslaunch dmp_recognition demo.launch            (rviz: fixed frame "world", MarkerArray /recognizer/visualization)
+       Trials: the test split of the generated reaching set (written once under $ROS_HOME/dmp_recognition),
+       or trials:=FOLDER (on-disk trial format). -->
+  <arg name="trials" default=""/>
+  <arg name="limit" default="24"/>          <!-- trials streamed (then again with loop) -->
+  <arg name="loop" default="true"/>
+  <arg name="speed" default="1.0"/>         <!-- playback speed; device time (the recognizer's time base) is unchanged -->
+  <arg name="model" default="$(find dmp_recognition)/test/data/model_reaching"/>
+  <arg name="mode" default="paper"/>
+  <arg name="upsilon" default="1.9"/>
+  <arg name="robot" default="true"/>        <!-- start the mock iCub controller -->
+  <!-- private LCM URL: a random port of the LCM group, ttl=0 (nothing leaves this host or meets the default group) -->
+  <arg name="lcm_url" default="$(eval 'udpm://239.255.76.67:%d?ttl=0' % (20000 + abs(hash(anon('lcm'))) % 30000))"/>
+  <arg name="pty" default="/tmp/$(anon vz4000_demo).pty"/>
+  <arg name="loop_flag" value="$(eval '--loop' if arg('loop') else '')"/>
+
+  <node name="vz4000_sim" pkg="dmp_recognition" type="bridge_run.py" output="screen" required="true"
+        args="dmp_recognition.ros.bridge_demo --trials '$(arg trials)' --mode pty --link $(arg pty)
+              --limit $(arg limit) --speed $(arg speed) --events-lcm-url '$(arg lcm_url)'
+              $(arg loop_flag)"/>
+
+  <node name="vz4000_driver" pkg="dmp_recognition" type="bridge_run.py" output="screen" required="true"
+        args="dmp_recognition.mocap.driver --source 'serial://$(arg pty)' --framing ascii
+              --lcm-url '$(arg lcm_url)' --status-interval 0"/>
+
+  <node name="recognizer" pkg="dmp_recognition" type="recognizer_node" output="screen" required="true">
+    <rosparam command="load" file="$(find dmp_recognition)/config/recognizer.yaml"/>
+    <param name="model_path" value="$(arg model)"/>
+    <param name="mode" value="$(arg mode)"/>
+    <param name="upsilon" value="$(arg upsilon)"/>
+    <param name="input/lcm_url" value="$(arg lcm_url)"/>
+    <param name="input/expected_rate_hz" value="$(eval 30.0 * float(arg('speed')))"/>
+  </node>
+
+  <include if="$(arg robot)" file="$(find dmp_recognition)/launch/icub_controller.launch">
+    <arg name="backend" value="mock"/>
+    <arg name="decision_topic" value="/recognizer/decision"/>
+  </include>
+</launch>

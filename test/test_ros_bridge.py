@@ -1,0 +1,147 @@
+"""LCM side and launch helpers of the recognizer node: FrameQueue, LcmReceiver (private LCM URL), the replay
+wrapper around lcm-logplayer, bridge_run, the demo's trial source, and the node's start-up checks."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from dmp_recognition.ros import bridge_demo, bridge_logplayer, bridge_run
+from dmp_recognition.ros import recognizer_testing as rt
+from dmp_recognition.ros.bridge_lcm import FrameQueue, LcmReceiver
+from dmp_recognition.ros.params import load_params
+from dmp_recognition.ros.recognizer_node import StartupError, UnknownModeError, build_pipeline, load_library
+
+ROOT = Path(__file__).resolve().parents[1]
+LOG = ROOT / "test" / "data" / "vz4000_reaching.lcmlog"
+SIDECAR = ROOT / "test" / "data" / "vz4000_reaching.json"
+
+
+def test_frame_queue_drops_oldest_and_counts():
+    q = FrameQueue(3)
+    for k in range(5):
+        q.put(k)
+    assert len(q) == 3 and q.overflows == 2 and q.high_water == 3
+    assert [q.get(0.01) for _ in range(3)] == [2, 3, 4]
+    t0 = time.monotonic()
+    assert q.get(0.05) is None and time.monotonic() - t0 >= 0.04
+    threading.Timer(0.05, q.put, args=("late",)).start()
+    assert q.get(2.0) == "late"
+    with pytest.raises(ValueError):
+        FrameQueue(0)
+
+
+def test_lcm_receiver_queues_raw_messages_of_its_channels():
+    import lcm
+
+    url = rt.unique_lcm_url()
+    q = FrameQueue(100)
+    rx = LcmReceiver(url, ["VZ4000_FRAMES", "VZ4000_STATUS"], q).start()
+    try:
+        lc = lcm.LCM(url)
+        lc.publish("VZ4000_FRAMES", b"frame")
+        lc.publish("VZ4000_FRAMES_OTHER", b"not subscribed (exact channel names)")
+        lc.publish("VZ4000_STATUS", b"status")
+        got = [q.get(2.0), q.get(2.0)]
+        assert [(g.channel, g.data) for g in got] == [("VZ4000_FRAMES", b"frame"), ("VZ4000_STATUS", b"status")]
+        assert all(abs(g.wall - time.time()) < 2.0 for g in got)
+        assert q.get(0.2) is None
+        assert rx.alive and rx.received == {"VZ4000_FRAMES": 1, "VZ4000_STATUS": 1}
+    finally:
+        rx.stop()
+    assert not rx.alive
+
+
+def test_lcm_receiver_reports_a_bad_url():
+    from dmp_recognition.mocap.errors import LcmOpenError
+
+    with pytest.raises(LcmOpenError, match="nosuchprovider"):
+        LcmReceiver("nosuchprovider://x", ["A"], FrameQueue(1))
+
+
+def test_player_command_refuses_the_default_url_and_bad_input(tmp_path):
+    log = tmp_path / "x.lcmlog"
+    log.write_bytes(b"")
+    for url in ("", "udpm://239.255.76.67:7667", "udpm://239.255.76.67:7667?ttl=1"):
+        with pytest.raises(bridge_logplayer.ReplayError, match="refusing LCM URL"):
+            bridge_logplayer.player_command(str(log), url)
+    with pytest.raises(bridge_logplayer.ReplayError, match="no LCM log"):
+        bridge_logplayer.player_command(str(tmp_path / "missing"), "udpm://239.255.76.67:7711?ttl=0")
+    with pytest.raises(bridge_logplayer.ReplayError, match="speed"):
+        bridge_logplayer.player_command(str(log), "udpm://239.255.76.67:7711?ttl=0", speed=0)
+    cmd = bridge_logplayer.player_command(str(log), "udpm://239.255.76.67:7711?ttl=0", 2.0, "^A$")
+    assert Path(cmd[0]).name == "lcm-logplayer" and Path(cmd[0]).is_file()
+    assert cmd[1:] == ["--speed=2", "--lcm-url=udpm://239.255.76.67:7711?ttl=0", "--regexp=^A$", str(log)]
+    assert bridge_logplayer.main([str(tmp_path / "missing"), "--lcm-url", "udpm://239.255.76.67:7711?ttl=0",
+                                  "--wait-for", "none"]) == 2
+
+
+def test_replay_plays_the_shipped_log():
+    """The wrapper plays the recorded log (fast) on a private URL: every frame arrives, in order."""
+    from dmp_recognition.mocap.lcm_io import LcmCollector, decode_marker_frame
+
+    side = json.loads(SIDECAR.read_text())
+    url = rt.unique_lcm_url()
+    with LcmCollector(url, {"VZ4000_FRAMES": decode_marker_frame}) as col:
+        rc = bridge_logplayer.main([str(LOG), "--lcm-url", url, "--speed", "20", "--channels", "^VZ4000_FRAMES$",
+                                    "--wait-for", "none"])
+        assert rc == 0
+        assert col.wait_for("VZ4000_FRAMES", side["num_frames"], timeout_s=5.0)
+        seq = [f.sequence for f in col.get("VZ4000_FRAMES")]
+    assert seq == sorted(seq) and len(seq) == side["num_frames"]
+
+
+def test_bridge_run_strips_ros_arguments_and_checks_the_module(capsys):
+    assert bridge_run.strip_ros_args(["--source", "udp://0.0.0.0:9090", "__name:=drv", "__log:=/x", "a:=b"]) == [
+        "--source", "udp://0.0.0.0:9090"]
+    assert bridge_run.main(["os.path"]) == 2
+    assert "refusing module" in capsys.readouterr().err
+    assert bridge_run.main(["dmp_recognition.nope"]) == 2
+    assert bridge_run.main(["dmp_recognition.ros.params"]) == 2
+    assert "has no main" in capsys.readouterr().err
+    # a module's main gets the arguments without the ROS ones
+    assert bridge_run.main(["dmp_recognition.ros.bridge_env_loader", "__name:=x"]) == 2
+    assert "usage" in capsys.readouterr().err
+
+
+def test_demo_trial_source(tmp_path, reaching_set):
+    order = bridge_demo.interleave(reaching_set.test)
+    assert [tr.label for tr in order[:6]] == sorted({tr.label for tr in reaching_set.test},
+                                                    key=[tr.label for tr in order[:6]].index)
+    assert len({tr.label for tr in order[:6]}) == 6 and len(order) == len(reaching_set.test)
+    folder = bridge_demo.reaching_test_folder(root=tmp_path)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert [t["id"] for t in manifest["trials"]] == [tr.trial_id for tr in order]
+    stamp = (folder / "manifest.json").stat().st_mtime_ns
+    assert bridge_demo.reaching_test_folder(root=tmp_path) == folder
+    assert (folder / "manifest.json").stat().st_mtime_ns == stamp, "written once"
+
+
+def test_node_startup_checks(tmp_path):
+    with pytest.raises(StartupError, match="no such folder"):
+        build_pipeline(load_params({"model_path": str(tmp_path / "missing")}))
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "metadata.json").write_text("{not json")
+    with pytest.raises(StartupError, match="cannot load the model .*bad.*not valid JSON"):
+        build_pipeline(load_params({"model_path": str(tmp_path / "bad")}))
+    with pytest.raises(UnknownModeError, match="not a recognizer mode"):
+        build_pipeline(load_params({"model_path": "test/data/model_reaching", "mode": "nope"}))
+    pipe = build_pipeline(load_params({"model_path": "test/data/model_reaching", "upsilon": 2.2}))
+    assert pipe.threshold == 2.2 and pipe.library.behaviours_ == ["R", "D", "L"]
+
+
+def test_load_library_refuses_a_2d_model(tmp_path):
+    import numpy as np
+
+    from dmp_recognition.dmp.library import BehaviourLibrary, Demonstration
+
+    t = np.arange(40) / 30.0
+    x = np.stack([np.linspace(0.0, 0.3, 40) ** 1.5, np.linspace(0.0, 0.2, 40)], axis=1)
+    lib = BehaviourLibrary(hidden=(4,), max_epochs=2, patience=1, progress=False, speed_threshold=None)
+    lib.fit([Demonstration(t, x, x[-1], "A")]).save(tmp_path / "flat")
+    with pytest.raises(StartupError, match="2-D; the marker frames are 3-D"):
+        load_library(tmp_path / "flat")

@@ -1,0 +1,121 @@
+"""ROS messages of the recognizer node (dmp_recognition.ros.recognizer_messages), without a ROS master."""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+import pytest
+from dmp_recognition.msg import Decision, MarkerFrame, RecognitionSignals
+
+from dmp_recognition.recognition.episodes import IDLE
+from dmp_recognition.ros import recognizer_messages as rm
+from dmp_recognition.ros import recognizer_testing as rt
+from dmp_recognition.ros.params import load_params
+from dmp_recognition.ros.recognizer_node import make_recognizer
+from dmp_recognition.ros.recognizer_pipeline import RecognizerPipeline
+
+T0_US = 1_700_000_000_123_456
+
+
+@pytest.fixture(scope="module")
+def outputs(reaching_model, reaching_set):
+    params = load_params({"model_path": "test/data/model_reaching"})
+    pipe = RecognizerPipeline(params, reaching_model, make_recognizer)
+    outs, viz = [], None
+    for k, f in enumerate(rt.stream_frames(reaching_set.test[:2])):
+        out = pipe.process(rt.frame_message(k, T0_US + int(f.device_time * 1e6), f.device_time, f.markers).encode())
+        outs.append(out)
+        if out.decision is not None and viz is None:
+            viz = rm.visualization_msg(out, params, pipe.observed(), pipe.simulated_paths(0.5))
+    return params, outs, viz
+
+
+def roundtrip(msg):
+    buf = io.BytesIO()
+    msg.serialize(buf)
+    out = type(msg)()
+    out.deserialize(buf.getvalue())
+    return out
+
+
+def test_stamp_is_exact():
+    t = rm.stamp(T0_US)
+    assert t.secs == T0_US // 1_000_000 and t.nsecs == (T0_US % 1_000_000) * 1000
+    assert t.to_nsec() // 1000 == T0_US
+
+
+def test_signals_messages(outputs):
+    _, outs, _ = outputs
+    idle = next(o for o in outs if o.phase == IDLE)
+    m = roundtrip(rm.signals_msg(idle, "paper"))
+    assert m.state == RecognitionSignals.IDLE and list(m.signals) == [] and m.elapsed == 0.0
+    obs = next(o for o in outs if o.phase == "observing" and o.state.frames > 3)
+    m = roundtrip(rm.signals_msg(obs, "paper"))
+    assert m.state == RecognitionSignals.OBSERVING and m.mode == "paper" and m.header.frame_id == "world"
+    assert list(zip(m.behaviours, m.objects)) == [tuple(lab) for lab in obs.state.labels]
+    assert sum(m.signals) == pytest.approx(1.0)
+    np.testing.assert_allclose(m.cumulative_errors, obs.state.errors)
+    assert m.frames == obs.state.frames and m.elapsed == pytest.approx(obs.state.elapsed)
+    assert m.header.stamp.to_nsec() // 1000 == obs.stamp_us
+    dec = next(o for o in outs if o.decision is not None)
+    assert rm.signals_msg(dec, "paper").state == RecognitionSignals.DECIDED
+    assert RecognitionSignals.REJECTED not in rm.PHASE_CODES.values(), "left to modes with a reject option"
+
+
+def test_decision_message(outputs):
+    _, outs, _ = outputs
+    out = next(o for o in outs if o.decision is not None)
+    d = out.decision
+    m = roundtrip(rm.decision_msg(out, "paper"))
+    assert isinstance(m, Decision)
+    assert (m.behaviour, m.object, m.episode, m.mode) == (d.behaviour, d.object, out.episode, "paper")
+    assert m.ratio == pytest.approx(d.ratio) and m.ratio > m.threshold == pytest.approx(1.9)
+    assert m.latency == pytest.approx(d.elapsed) and m.frames == d.frame + 1
+    assert [m.object_position.x, m.object_position.y, m.object_position.z] == pytest.approx(list(d.object_position))
+    assert m.header.stamp.to_nsec() // 1000 == out.decision_stamp_us
+
+
+def test_marker_frame_message_keeps_occlusion(outputs):
+    _, outs, _ = outputs
+    out = next(o for o in outs if o.wrist is None)
+    m = roundtrip(rm.marker_frame_msg(out))
+    assert isinstance(m, MarkerFrame)
+    assert list(m.names) == ["wrist", "LO", "RO"] and list(m.tcm_ids) == [1, 1, 1] and list(m.led_ids) == [1, 2, 3]
+    assert list(m.visible) == [False, True, True]
+    assert math.isnan(m.positions[0].x) and m.positions[1].y == pytest.approx(out.frame.position[1][1])
+    assert m.sequence == out.frame.sequence and m.device_time == pytest.approx(out.frame.device_time)
+
+
+def test_transforms(outputs):
+    params, outs, _ = outputs
+    vis = next(o for o in outs if o.wrist is not None)
+    tfs = rm.transforms(vis, params)
+    assert [t.child_frame_id for t in tfs] == ["wrist", "object_LO", "object_RO"]
+    assert all(t.header.frame_id == "world" and t.transform.rotation.w == 1.0 for t in tfs)
+    assert tfs[0].transform.translation.x == pytest.approx(vis.wrist[0])
+    hidden = next(o for o in outs if o.wrist is None)
+    assert [t.child_frame_id for t in rm.transforms(hidden, params)] == ["object_LO", "object_RO"]
+
+
+def test_visualization_markers(outputs):
+    _, outs, viz = outputs
+    assert viz is not None
+    ns = [mk.ns for mk in viz.markers]
+    assert viz.markers[0].action == viz.markers[0].DELETEALL
+    assert ns.count("hypotheses") == 6 and ns.count("objects") == 2 and ns.count("observed") == 1
+    hyp = [mk for mk in viz.markers if mk.ns == "hypotheses"]
+    widest = max(hyp, key=lambda mk: mk.scale.x)
+    reddest = max(hyp, key=lambda mk: mk.color.r)
+    assert widest.id == reddest.id, "the decided hypothesis has the highest signal and is drawn thicker"
+    assert all(len(mk.points) >= 2 for mk in hyp)
+    dec = next(o for o in outs if o.decision is not None).decision
+    green = [mk for mk in viz.markers if mk.ns == "objects" and mk.color.g > 0.8]
+    assert len(green) == 1 and green[0].pose.position.y == pytest.approx(dec.object_position[1])
+
+
+def test_signal_colour_runs_from_blue_to_red():
+    lo, hi = rm.signal_colour(0.0), rm.signal_colour(1.0)
+    assert lo[2] > lo[0] and hi[0] > hi[2] and hi[3] > lo[3]
+    assert rm.signal_colour(2.0) == hi and rm.signal_colour(-1.0) == lo
