@@ -110,7 +110,7 @@ def main(argv=None) -> int:
     url = unique_lcm_url()
     cfg = load_config(overrides={"transport": {"kind": "tcp"}, "framing": {"kind": "ascii"}, "lcm": {"url": url},
                                  "status": {"stdout_interval_s": 10.0}})
-    opts = SimOptions(rest_s=args.rest, seed=args.seed)
+    opts = SimOptions(rest_s=args.rest, seed=args.seed, wait_for_client=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="vz4000_log_"))

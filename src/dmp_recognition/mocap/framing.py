@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import re
+import struct
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,6 +62,9 @@ class RawFrame:
         Coordinates in millimetres in the tracker's frame, finite; zeros where the device reported none.
     visible : array of bool, shape (N,)
         False where the device reported a coordinate equal to 0.
+    signature : bytes or None
+        The frame's content as sent (ids and coordinates, plus the time when it is tracker time): two frames
+        with equal signatures are the same tracker frame read twice. None when unknown.
     """
 
     device_time: float
@@ -68,6 +72,16 @@ class RawFrame:
     led_id: np.ndarray
     xyz_mm: np.ndarray
     visible: np.ndarray
+    signature: bytes | None = None
+
+    @property
+    def ids(self) -> bytes:
+        """The marker identities as bytes (equal for frames listing the same markers in the same order)."""
+        key = self.__dict__.get("_ids")
+        if key is None:
+            key = self.tcm_id.astype(np.int32).tobytes() + b"|" + self.led_id.astype(np.int32).tobytes()
+            self.__dict__["_ids"] = key
+        return key
 
     @property
     def n_markers(self) -> int:
@@ -104,20 +118,43 @@ def _error(kind: str, message: str) -> FramingError:
     return exc
 
 
-def _make_frame(device_time: float, tcm: np.ndarray, led: np.ndarray, xyz: np.ndarray,
-                max_abs_mm: float) -> RawFrame:
-    """Validate decoded values and build the frame (shared by both framings)."""
-    if not np.isfinite(xyz).all():
-        raise _error("non_finite", "non-finite coordinate")
-    if xyz.size and np.abs(xyz).max() > max_abs_mm:
-        raise _error("out_of_range", f"coordinate beyond {max_abs_mm:g} mm")
+_SMALL = 32  # frames up to this many markers are validated in plain Python (numpy overhead dominates)
+
+
+def _make_frame(device_time: float, tcm: np.ndarray, led: np.ndarray, xyz: np.ndarray, max_abs_mm: float,
+                signature: bytes | None = None) -> RawFrame:
+    """Validate decoded arrays and build the frame (large frames)."""
     n = tcm.shape[0]
-    if n > 1:
-        pairs = tcm.astype(np.int64) * (MAX_ID + 1) + led
-        if np.unique(pairs).shape[0] != n:
-            raise _error("duplicate_marker", "duplicate (tcm, led) pair in one frame")
+    if n:
+        if not np.isfinite(xyz).all():
+            raise _error("non_finite", "non-finite coordinate")
+        if max(xyz.max(), -xyz.min()) > max_abs_mm:
+            raise _error("out_of_range", f"coordinate beyond {max_abs_mm:g} mm")
+    if n > 1 and np.unique(tcm.astype(np.int64) * (MAX_ID + 1) + led).shape[0] != n:
+        raise _error("duplicate_marker", "duplicate (tcm, led) pair in one frame")
     visible = ~(xyz == 0.0).any(axis=1)
-    return RawFrame(device_time=device_time, tcm_id=tcm, led_id=led, xyz_mm=xyz, visible=visible)
+    return RawFrame(device_time=device_time, tcm_id=tcm, led_id=led, xyz_mm=xyz, visible=visible,
+                    signature=signature)
+
+
+def _make_frame_small(device_time: float, keys: list, coords: list, max_abs_mm: float,
+                      signature: bytes | None) -> RawFrame:
+    """Validate decoded Python values and build the frame; ``coords`` is x0, y0, z0, x1, ... (mm)."""
+    lo = -max_abs_mm
+    for v in coords:
+        if not lo <= v <= max_abs_mm:  # also false for NaN
+            if not math.isfinite(v):
+                raise _error("non_finite", "non-finite coordinate")
+            raise _error("out_of_range", f"coordinate beyond {max_abs_mm:g} mm")
+    n = len(keys)
+    if n > 1 and len(set(keys)) != n:
+        raise _error("duplicate_marker", "duplicate (tcm, led) pair in one frame")
+    ids = np.array(keys, dtype=np.int32).reshape(n, 2)
+    xyz = np.array(coords, dtype=np.float64).reshape(n, 3)
+    visible = np.array([coords[i] != 0.0 and coords[i + 1] != 0.0 and coords[i + 2] != 0.0
+                        for i in range(0, 3 * n, 3)], dtype=bool)
+    return RawFrame(device_time=device_time, tcm_id=ids[:, 0].copy(), led_id=ids[:, 1].copy(), xyz_mm=xyz,
+                    visible=visible, signature=signature)
 
 
 class AstrobeeFraming:
@@ -146,6 +183,8 @@ class AstrobeeFraming:
         self.max_markers = int(max_markers)
         self.max_abs_mm = float(max_abs_mm)
         self._dtype = np.dtype("<f8" if byte_order == "little" else ">f8")
+        self._native = self._dtype == np.dtype(np.float64)
+        self._struct_order = "<" if byte_order == "little" else ">"
         self.stats = FramingStats()
 
     def parse(self, data: bytes) -> RawFrame:
@@ -156,16 +195,43 @@ class AstrobeeFraming:
         n = (size - ASTROBEE_HEADER_BYTES) // ASTROBEE_MARKER_BYTES
         if n > self.max_markers:
             raise _error("too_many_markers", f"datagram with {n} markers (max {self.max_markers})")
-        values = np.frombuffer(data, dtype=self._dtype).astype(np.float64)
+        if n <= _SMALL:
+            return self._parse_small(data, n)
+        values = np.frombuffer(data, dtype=self._dtype)
+        if not self._native:
+            values = values.astype(np.float64)
+        if not np.isfinite(values).all():
+            raise _error("non_finite", "non-finite value in datagram")
         t = float(values[0])
-        if not math.isfinite(t):
-            raise _error("non_finite", "non-finite timestamp")
         rows = values[1:].reshape(n, 5)
         ids = rows[:, :2]
-        if not np.isfinite(ids).all() or (ids != np.round(ids)).any() or (ids < 0).any() or (ids > MAX_ID).any():
-            raise _error("bad_id", "tcm / led ids must be integers in 0..65535")
-        ids = ids.astype(np.int32)
-        return _make_frame(t, ids[:, 0].copy(), ids[:, 1].copy(), rows[:, 2:5].copy(), self.max_abs_mm)
+        if n:
+            if ids.min() < 0 or ids.max() > MAX_ID:
+                raise _error("bad_id", "tcm / led ids must be integers in 0..65535")
+            ids_i = ids.astype(np.int32)
+            if (ids_i != ids).any():
+                raise _error("bad_id", "tcm / led ids must be integers in 0..65535")
+        else:
+            ids_i = np.zeros((0, 2), dtype=np.int32)
+        # the relay stamps its own poll time: the marker rows alone identify a tracker frame
+        return _make_frame(t, ids_i[:, 0].copy(), ids_i[:, 1].copy(), rows[:, 2:5].copy(), self.max_abs_mm,
+                           signature=data[ASTROBEE_HEADER_BYTES:])
+
+    def _parse_small(self, data: bytes, n: int) -> RawFrame:
+        values = struct.unpack(f"{self._struct_order}{1 + 5 * n}d", data)
+        t = values[0]
+        if not math.isfinite(t):
+            raise _error("non_finite", "non-finite timestamp")
+        keys, coords = [], []
+        for i in range(1, 1 + 5 * n, 5):
+            a, b = values[i], values[i + 1]
+            if not (a.is_integer() and b.is_integer() and 0 <= a <= MAX_ID and 0 <= b <= MAX_ID):
+                if not (math.isfinite(a) and math.isfinite(b)):
+                    raise _error("non_finite", "non-finite id")
+                raise _error("bad_id", "tcm / led ids must be integers in 0..65535")
+            keys.append((int(a), int(b)))
+            coords.extend(values[i + 2:i + 5])
+        return _make_frame_small(t, keys, coords, self.max_abs_mm, data[ASTROBEE_HEADER_BYTES:])
 
     def feed_datagram(self, data: bytes) -> list:
         """Parse one datagram, counting instead of raising; returns ``[frame]`` or ``[]``."""
@@ -272,17 +338,24 @@ class AsciiLineFraming:
         else:
             extra, body = toks[-1], toks[:-1]
         t = math.nan
+        # with a tracker time the whole line identifies a tracker frame; an ignored token may be a relay counter
+        sig = line if self.time_token else b" ".join(body)
+        id_tokens = body[0::4]
+        del body[0::4]
         try:
             if self.time_token:
                 t = float(extra)
                 if not math.isfinite(t):
                     raise ValueError
-            xyz = np.array([float(v) for v in body[1::4] + body[2::4] + body[3::4]], dtype=np.float64)
+            coords = list(map(float, body))
         except ValueError:
             raise _error("bad_number", "token is not a finite number") from None
-        keys = [self._marker_key(tok) for tok in body[0::4]]
+        keys = [self._marker_key(tok) for tok in id_tokens]
+        if m <= _SMALL:
+            return _make_frame_small(t, keys, coords, self.max_abs_mm, sig)
         ids = np.array(keys, dtype=np.int32)
-        return _make_frame(t, ids[:, 0].copy(), ids[:, 1].copy(), xyz.reshape(3, m).T.copy(), self.max_abs_mm)
+        return _make_frame(t, ids[:, 0].copy(), ids[:, 1].copy(), np.array(coords).reshape(m, 3), self.max_abs_mm,
+                           signature=sig)
 
     def _take_line(self, line: bytes, frames: list) -> None:
         if len(line) > self.max_line_bytes:

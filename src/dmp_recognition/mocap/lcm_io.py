@@ -94,10 +94,13 @@ class LcmCollector:
         Messages kept per channel.
     on_message : callable, optional
         ``on_message(channel, decoded, receive_time_s)`` called in the LCM thread.
+    queue_capacity : int, optional (default: 10000)
+        Messages LCM queues per subscription before it drops (LCM's own default, 30, loses messages at 1 kHz
+        as soon as this thread is held up for 30 ms).
     """
 
     def __init__(self, url: str, channels: dict, maxlen: int = 100_000,
-                 on_message: Callable | None = None) -> None:
+                 on_message: Callable | None = None, queue_capacity: int = 10_000) -> None:
         self.lc = open_lcm(url)
         self.messages = {ch: deque(maxlen=maxlen) for ch in channels}
         self.receive_times = {ch: deque(maxlen=maxlen) for ch in channels}
@@ -106,7 +109,8 @@ class LcmCollector:
         self._cond = threading.Condition()
         self._stop = threading.Event()
         for ch in channels:
-            self.lc.subscribe(ch, self._handler)
+            sub = self.lc.subscribe(ch, self._handler)
+            sub.set_queue_capacity(queue_capacity)
         self._thread = threading.Thread(target=self._run, name="lcm-collector", daemon=True)
 
     def _handler(self, channel: str, data: bytes) -> None:

@@ -13,9 +13,11 @@ Steps of :meth:`FrameProcessor.process`, in order:
    sub-millimetre level, so a new tracker sample practically never repeats exactly).
 3. **Half-updated frames**: a read during a tracker buffer update gives some markers new and some old. As in
    PTI's ``bufferUpdateCheck``, a marker whose coordinates equal those of the last published frame although it
-   changed in that frame (it was updating) is stale; a frame with stale markers is dropped (counted) and the
-   completed frame that follows is published. A marker stale in two consecutive frames is frozen (not an
-   update in progress) and stops counting as stale, so a marker that stops updating cannot block the stream.
+   was updating (it changed in each of the last ``UPDATING_RUN`` published frames, as a jittering real marker
+   does) is stale; a frame with stale markers is dropped (counted) and the completed frame that follows is
+   published. A marker stale in two consecutive frames is frozen (not an update in progress) and stops counting
+   as stale, so a marker that stops updating cannot block the stream; a marker that moved once and then holds
+   perfectly still (only possible in noise-free simulation) is never "updating".
 4. **Visibility**: a coordinate exactly 0 means not visible (``zero_is_invisible``).
 5. **Units and calibration**: ``p_world = R (scale_to_m * p_mm) + t``.
 6. **Names**: configured markers are listed first, in configuration order (absent ones with status MISSING),
@@ -29,7 +31,7 @@ Steps of :meth:`FrameProcessor.process`, in order:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -40,6 +42,7 @@ STATUS_VISIBLE = 0
 STATUS_OCCLUDED = 1
 STATUS_MISSING = 2
 STATUS_JUMP_REJECTED = 3
+UPDATING_RUN = 2  # consecutive changes after which a marker counts as updating every frame
 STATUS_NAMES = {STATUS_VISIBLE: "visible", STATUS_OCCLUDED: "occluded", STATUS_MISSING: "missing",
                 STATUS_JUMP_REJECTED: "jump_rejected"}
 
@@ -148,21 +151,49 @@ class DeviceClock:
         return (raw + (self.wraps + offset) * period) * self.scale_s
 
 
+class _Gate:
+    """Jump-gate state per marker slot, as arrays (vectorised check of a whole frame)."""
+
+    def __init__(self) -> None:
+        self.pos = np.zeros((0, 3))
+        self.time = np.zeros(0)
+        self.rejects = np.zeros(0, dtype=np.int64)
+        self.known = np.zeros(0, dtype=bool)
+
+    def ensure(self, n: int) -> None:
+        k = self.known.shape[0]
+        if n > k:
+            self.pos = np.vstack([self.pos, np.zeros((n - k, 3))])
+            self.time = np.concatenate([self.time, np.zeros(n - k)])
+            self.rejects = np.concatenate([self.rejects, np.zeros(n - k, dtype=np.int64)])
+            self.known = np.concatenate([self.known, np.zeros(n - k, dtype=bool)])
+
+
 @dataclass
-class _GateState:
-    position: np.ndarray
-    time: float
-    rejects: int = 0
+class _Layout:
+    """How the markers of a device frame (one id list) map onto the published marker list."""
+
+    keys: list
+    src: np.ndarray        # (m,) index into the raw frame per output row, -1: missing
+    present: np.ndarray    # (m,) bool
+    idx: np.ndarray        # raw indices of the present rows
+    rows: np.ndarray       # output rows that are present
+    tcm: np.ndarray
+    led: np.ndarray
+    names: list
+    slots: np.ndarray      # jump-gate slot per output row
 
 
 @dataclass
 class _Reference:
+    ids: bytes
     keys: list
-    tcm: np.ndarray
-    led: np.ndarray
     xyz: np.ndarray
     visible: np.ndarray
-    moving: np.ndarray = field(default=None)
+    change_run: np.ndarray
+
+
+_LAYOUT_CACHE_LIMIT = 64
 
 
 class FrameProcessor:
@@ -181,41 +212,74 @@ class FrameProcessor:
         self.clock = DeviceClock(config.framing.time_scale_s, config.framing.time_wrap_period)
         self._configured = list(config.markers)
         self._configured_index = {m.key: i for i, m in enumerate(self._configured)}
-        self._R = config.calibration.rotation.copy()
+        self._R_T = config.calibration.rotation.T.copy() * float(config.scale_to_m)
         self._t = config.calibration.translation.copy()
-        self._scale = float(config.scale_to_m)
         self._frame_id = config.calibration.frame_id
         self._sequence = 0
         self._last_received: RawFrame | None = None
         self._ref: _Reference | None = None
         self._pending_stale: set = set()
-        self._gate: dict = {}
+        self._gate = _Gate()
+        self._gate.ensure(len(self._configured))
+        self._extra_slots: dict = {}
+        self._layouts: dict = {}
         self._last_pub_time: float | None = None
         self._time_in_repeats = config.framing.carries_tracker_time
 
     # -- helpers --------------------------------------------------------------------------------------------
     def _identical(self, a: RawFrame, b: RawFrame) -> bool:
+        if a.signature is not None and b.signature is not None:
+            return a.signature == b.signature
         if self._time_in_repeats and not (a.device_time == b.device_time):
             return False
-        return (a.tcm_id.shape == b.tcm_id.shape and np.array_equal(a.tcm_id, b.tcm_id)
-                and np.array_equal(a.led_id, b.led_id) and np.array_equal(a.xyz_mm, b.xyz_mm))
+        return a.ids == b.ids and np.array_equal(a.xyz_mm, b.xyz_mm)
 
-    def _aligned_reference(self, raw: RawFrame, visible: np.ndarray):
-        """Reference coordinates, visibility and moving flags aligned with ``raw``'s markers."""
+    def _aligned_reference(self, raw: RawFrame):
+        """Reference coordinates, visibility and change runs aligned with ``raw``'s markers."""
         ref = self._ref
+        if ref.ids == raw.ids:
+            return ref.xyz, ref.visible, ref.change_run
         n = raw.n_markers
-        if ref.tcm.shape == raw.tcm_id.shape and np.array_equal(ref.tcm, raw.tcm_id) and np.array_equal(
-                ref.led, raw.led_id):
-            return ref.xyz, ref.visible, ref.moving
         xyz = np.zeros((n, 3))
         vis = np.zeros(n, dtype=bool)
-        mov = np.zeros(n, dtype=bool)
+        run = np.zeros(n, dtype=np.int64)
         where = {k: i for i, k in enumerate(ref.keys)}
         for i, k in enumerate(raw.keys()):
             j = where.get(k)
             if j is not None:
-                xyz[i], vis[i], mov[i] = ref.xyz[j], ref.visible[j], ref.moving[j]
-        return xyz, vis, mov
+                xyz[i], vis[i], run[i] = ref.xyz[j], ref.visible[j], ref.change_run[j]
+        return xyz, vis, run
+
+    def _layout(self, raw: RawFrame) -> _Layout:
+        lay = self._layouts.get(raw.ids)
+        if lay is not None:
+            return lay
+        keys = raw.keys()
+        n_conf = len(self._configured)
+        order = np.full(n_conf, -1, dtype=np.int64)
+        extra = []
+        for i, k in enumerate(keys):
+            j = self._configured_index.get(k)
+            if j is not None:
+                order[j] = i
+            elif self.config.publish_unconfigured:
+                extra.append(i)
+        src = np.concatenate([order, np.asarray(extra, dtype=np.int64)])
+        tcm = np.array([m.tcm for m in self._configured] + [int(raw.tcm_id[i]) for i in extra], dtype=np.int32)
+        led = np.array([m.led for m in self._configured] + [int(raw.led_id[i]) for i in extra], dtype=np.int32)
+        slots = list(range(n_conf))
+        for i in extra:
+            slot = self._extra_slots.setdefault(keys[i], n_conf + len(self._extra_slots))
+            slots.append(slot)
+        self._gate.ensure(n_conf + len(self._extra_slots))
+        present = src >= 0
+        lay = _Layout(keys=keys, src=src, present=present, idx=src[present], rows=np.flatnonzero(present), tcm=tcm,
+                      led=led, names=[m.name for m in self._configured] + [""] * len(extra),
+                      slots=np.asarray(slots, dtype=np.int64))
+        if len(self._layouts) >= _LAYOUT_CACHE_LIMIT:
+            self._layouts.clear()
+        self._layouts[raw.ids] = lay
+        return lay
 
     def reset_stream(self) -> None:
         """Forget the repeat / half-update references (after a reconnection); keeps the jump gate and clock."""
@@ -237,97 +301,75 @@ class FrameProcessor:
         visible = raw.visible if h.zero_is_invisible else np.ones(raw.n_markers, dtype=bool)
 
         # half-updated frames (against the last published frame)
-        if self._ref is not None:
-            ref_xyz, ref_vis, ref_moving = self._aligned_reference(raw, visible)
+        ref = self._ref
+        if ref is not None:
+            ref_xyz, ref_vis, ref_run = self._aligned_reference(raw)
             same = visible & ref_vis & (raw.xyz_mm == ref_xyz).all(axis=1)
+            if h.half_updated == "drop":
+                stale = same & (ref_run >= UPDATING_RUN)
+                if stale.any():
+                    keys = raw.keys()
+                    stale_keys = {keys[i] for i in np.flatnonzero(stale)} - self._pending_stale
+                    if stale_keys:  # markers stale twice in a row are frozen, not being updated
+                        self._pending_stale = stale_keys
+                        st.half_updated += 1
+                        return None
+            # consecutive published frames in which each marker was visible and changed
+            run = np.where(visible & ref_vis & ~same, np.minimum(ref_run + 1, UPDATING_RUN), 0)
         else:
-            same = np.zeros(raw.n_markers, dtype=bool)
-            ref_moving = same
-        first = self._ref is None
-        if h.half_updated == "drop" and self._ref is not None:
-            stale = same & ref_moving
-            if stale.any():
-                keys = raw.keys()
-                stale_keys = {keys[i] for i in np.flatnonzero(stale)}
-                frozen = stale_keys & self._pending_stale
-                if frozen:
-                    stale_keys -= frozen
-                if stale_keys:
-                    self._pending_stale = stale_keys
-                    st.half_updated += 1
-                    return None
+            run = np.zeros(raw.n_markers, dtype=np.int64)
         self._pending_stale = set()
-        # a marker "moves" when it changed against the previous published frame (unknown on the first frame)
-        moving = np.zeros(raw.n_markers, dtype=bool) if first else ~same
-        self._ref = _Reference(keys=raw.keys(), tcm=raw.tcm_id, led=raw.led_id, xyz=raw.xyz_mm, visible=visible,
-                               moving=moving)
+        self._ref = _Reference(ids=raw.ids, keys=raw.keys(), xyz=raw.xyz_mm, visible=visible, change_run=run)
         return self._publishable(raw, visible, device_time, host_time_s)
 
     def _publishable(self, raw: RawFrame, visible: np.ndarray, device_time: float,
                      host_time_s: float) -> MarkerFrame:
         st = self.stats
-        cfg = self.config
-        world = (raw.xyz_mm * self._scale) @ self._R.T + self._t
-        n_conf = len(self._configured)
-        keys = raw.keys()
-        extra = []
-        order = np.full(n_conf, -1, dtype=np.int64)
-        for i, k in enumerate(keys):
-            j = self._configured_index.get(k)
-            if j is not None:
-                order[j] = i
-            elif cfg.publish_unconfigured:
-                extra.append(i)
-        m = n_conf + len(extra)
-        tcm = np.empty(m, dtype=np.int32)
-        led = np.empty(m, dtype=np.int32)
-        names = [spec.name for spec in self._configured] + [""] * len(extra)
+        lay = self._layout(raw)
+        m = lay.src.shape[0]
         pos = np.full((m, 3), np.nan)
         status = np.full(m, STATUS_MISSING, dtype=np.int8)
-        for j, spec in enumerate(self._configured):
-            tcm[j], led[j] = spec.tcm, spec.led
-        src = np.concatenate([order, np.asarray(extra, dtype=np.int64)])
-        if extra:
-            tcm[n_conf:] = raw.tcm_id[extra]
-            led[n_conf:] = raw.led_id[extra]
-        present = src >= 0
-        idx = src[present]
-        vis_src = visible[idx]
-        rows = np.flatnonzero(present)
-        status[rows] = np.where(vis_src, STATUS_VISIBLE, STATUS_OCCLUDED)
-        pos[rows[vis_src]] = world[idx[vis_src]]
-
+        vis_src = visible[lay.idx]
+        status[lay.rows] = np.where(vis_src, STATUS_VISIBLE, STATUS_OCCLUDED)
+        shown = lay.idx[vis_src]
+        pos[lay.rows[vis_src]] = raw.xyz_mm[shown] @ self._R_T + self._t
         t_gate = device_time if math.isfinite(device_time) else host_time_s
         if self.hygiene.jump_gate:
-            self._jump_gate(tcm, led, pos, status, t_gate)
-        if self._last_pub_time is not None and cfg.expected_rate_hz > 0 and math.isfinite(device_time):
-            gap = int(round((device_time - self._last_pub_time) * cfg.expected_rate_hz)) - 1
-            if gap > 0:
-                st.dropped += gap
+            self._jump_gate(lay.slots, pos, status, t_gate)
+        rate = self.config.expected_rate_hz
         if math.isfinite(device_time):
+            if self._last_pub_time is not None and rate > 0:
+                gap = int(round((device_time - self._last_pub_time) * rate)) - 1
+                if gap > 0:
+                    st.dropped += gap
             self._last_pub_time = device_time
         frame = MarkerFrame(utime=int(round(host_time_s * 1e6)), device_time=device_time, sequence=self._sequence,
-                            frame_id=self._frame_id, tcm_id=tcm, led_id=led, names=names, position=pos,
+                            frame_id=self._frame_id, tcm_id=lay.tcm, led_id=lay.led, names=lay.names, position=pos,
                             visible=status == STATUS_VISIBLE, status=status)
         self._sequence += 1
         st.published += 1
         return frame
 
-    def _jump_gate(self, tcm, led, pos, status, t_now: float) -> None:
-        h = self.hygiene
-        for j in np.flatnonzero(status == STATUS_VISIBLE):
-            key = (int(tcm[j]), int(led[j]))
-            g = self._gate.get(key)
-            p = pos[j]
-            if g is not None:
-                dt = max(t_now - g.time, 0.0)
-                limit = h.max_speed_m_s * dt + h.jump_margin_m
-                if float(np.linalg.norm(p - g.position)) > limit and g.rejects < h.max_consecutive_rejects:
-                    g.rejects += 1
-                    self.stats.jump_rejections += 1
-                    status[j] = STATUS_JUMP_REJECTED
-                    pos[j] = np.nan
-                    continue
-                g.position, g.time, g.rejects = p.copy(), t_now, 0
-            else:
-                self._gate[key] = _GateState(position=p.copy(), time=t_now)
+    def _jump_gate(self, slots: np.ndarray, pos: np.ndarray, status: np.ndarray, t_now: float) -> None:
+        h, g = self.hygiene, self._gate
+        vis = status == STATUS_VISIBLE
+        if not vis.any():
+            return
+        rows = np.flatnonzero(vis)
+        sl = slots[rows]
+        p = pos[rows]
+        dist = np.sqrt(((p - g.pos[sl]) ** 2).sum(axis=1))
+        limit = h.max_speed_m_s * np.maximum(t_now - g.time[sl], 0.0) + h.jump_margin_m
+        reject = g.known[sl] & (dist > limit) & (g.rejects[sl] < h.max_consecutive_rejects)
+        if reject.any():
+            bad = rows[reject]
+            status[bad] = STATUS_JUMP_REJECTED
+            pos[bad] = np.nan
+            g.rejects[sl[reject]] += 1
+            self.stats.jump_rejections += int(reject.sum())
+        ok = ~reject
+        acc = sl[ok]
+        g.pos[acc] = p[ok]
+        g.time[acc] = t_now
+        g.rejects[acc] = 0
+        g.known[acc] = True

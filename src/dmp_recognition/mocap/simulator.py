@@ -57,7 +57,7 @@ MODES = ("udp", "tcp", "pty")
 DEFAULT_UDP_TARGET = ("127.0.0.1", 9090)
 DEFAULT_TCP_BIND = ("127.0.0.1", 12345)
 CLIENT_SEND_TIMEOUT_S = 0.2
-_GARBAGE = bytes(range(0x80, 0x100)) + b"#$%&*?@[]^_{|}~QXZ"
+_GARBAGE = bytes(range(0x80, 0x100)) + b"#$%&*?@[]^{|}~QXZ"  # never valid inside a number or an id
 
 
 @dataclass
@@ -93,7 +93,10 @@ class SimOptions:
     ascii_decimals : int (default: 3)
         Decimals of the ASCII coordinates (mm).
     record_send_times : bool (default: False)
-        Keep ``(device_time, send Unix time)`` of every frame sent in :attr:`Vz4000Simulator.send_log`.
+        Keep ``(device_time, send Unix time, device mm (M, 3))`` of every complete frame sent in
+        :attr:`Vz4000Simulator.send_log` (benchmarks and tests).
+    wait_for_client : bool (default: False)
+        tcp mode: start the timeline only once a client has connected (so no trial frame is lost).
     """
 
     rate_hz: float | None = None
@@ -116,6 +119,7 @@ class SimOptions:
     ascii_id_style: str = "channel"
     ascii_decimals: int = 3
     record_send_times: bool = False
+    wait_for_client: bool = False
 
     def validate(self) -> None:
         """Raise :class:`SimulatorError` for an invalid option."""
@@ -281,6 +285,11 @@ class Vz4000Simulator:
         self.send_log: list = []
         self.frames_sent = 0
         self.frames_lost = 0
+        self.frames_corrupted = 0
+        self.repeats_sent = 0
+        self.halves_sent = 0
+        self.half_log: list = []  # (device_time, previous frame delivered intact) per half-updated frame sent
+        self._last_intact = False
         self.current_trial: int | None = None
         self._events_channel = events_channel or self.config.lcm.sim_events_channel
         self._events_lc = None
@@ -458,7 +467,7 @@ class Vz4000Simulator:
         return len(self._clients)
 
     # -- frames ---------------------------------------------------------------------------------------------
-    def _timeline(self):
+    def _timeline(self, one_pass: bool = False):
         o = self.options
         rate = self.rate_hz
         hold = int(round(0.5 * (o.rest_s - o.transition_s) * rate))
@@ -484,7 +493,7 @@ class Vz4000Simulator:
                 for k in range(n):
                     yield _Frame(frames[k], i, first=k == 0, last=k == n - 1, num_frames=n)
                 prev_last = frames[-1]
-            if not o.loop or self._stop.is_set():
+            if one_pass or not o.loop or self._stop.is_set():
                 break
         for _ in range(lead):
             yield _Frame(prev_last, None)
@@ -562,9 +571,16 @@ class Vz4000Simulator:
             self._next_down = now + o.disconnect_every_s
             self._event("up")
 
+    def _wait_for_client(self) -> None:
+        while self.mode == "tcp" and not self._clients and not self._stop.is_set():
+            self._accept()
+            time.sleep(0.005)
+
     def _run(self) -> None:
         o = self.options
         period = 1.0 / (self.rate_hz * o.speed)
+        if o.wait_for_client:
+            self._wait_for_client()
         t0 = time.perf_counter()
         self._next_down = t0 + (o.disconnect_every_s or 0.0)
         try:
@@ -594,6 +610,7 @@ class Vz4000Simulator:
     def _emit(self, mm: np.ndarray, dev_t: float, target: float, period: float) -> None:
         o = self.options
         rng = self._rng
+        prev_intact, self._last_intact = self._last_intact, False
         if self._down:
             self.frames_lost += 1
             return
@@ -604,19 +621,24 @@ class Vz4000Simulator:
             half = self._half(mm)
             if half is not None:
                 self._send(self._encode(dev_t, half))
+                self.halves_sent += 1
+                self.half_log.append((dev_t, prev_intact))
                 self._sleep_until(target + 0.25 * period)
         data = self._encode(dev_t, mm)
         if o.corrupt_prob and rng.random() < o.corrupt_prob:
             self._send(self._corrupt(data))
             self.frames_lost += 1
+            self.frames_corrupted += 1
             return
+        self._last_intact = True
         if o.record_send_times:
-            self.send_log.append((dev_t, time.time()))
+            self.send_log.append((dev_t, time.time(), mm))
         self._send(data)
         self.frames_sent += 1
         if o.repeat_prob and rng.random() < o.repeat_prob:
             self._sleep_until(target + 0.5 * period)
             self._send(data)
+            self.repeats_sent += 1
 
     def start(self) -> Vz4000Simulator:
         """Open the output (bind the TCP server / create the pty) and stream in a background thread."""
@@ -661,6 +683,12 @@ class Vz4000Simulator:
     def error(self) -> BaseException | None:
         """Exception that ended the streaming thread, if any."""
         return self._error
+
+    def planned_frames(self) -> list:
+        """The timeline without faults or noise: ``(k, device_time, world (M, 3) m, trial_index or None)`` per
+        frame k (one pass over the trials; rest frames without their rest noise)."""
+        frames = self._timeline(one_pass=True)
+        return [(k, self._device_time(k), fr.world, fr.trial_index) for k, fr in enumerate(frames)]
 
     def expected_world(self) -> list:
         """Per trial, the world positions (m) it streams: arrays of shape (n, M, 3), markers :attr:`marker_names`."""
@@ -709,6 +737,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rest", type=float, default=1.0, help="rest between trials, s")
     p.add_argument("--transition", type=float, default=0.2, help="wrist hidden between trials, s")
     p.add_argument("--loop", action="store_true", help="start again after the last trial")
+    p.add_argument("--wait-for-client", action="store_true", help="tcp: start streaming when a client connects")
     p.add_argument("--seed", type=int, default=0, help="seed of the faults and noise")
     p.add_argument("--device-time-wrap", type=float, default=None, help="send device time modulo this (s)")
     p.add_argument("--ascii-ids", choices=ID_STYLES, default="channel", help="Channel<N> or <tcm>:<led> ids")
@@ -739,7 +768,8 @@ def main(argv: list | None = None) -> int:
                           repeat_prob=args.repeat_prob, half_prob=args.half_prob, corrupt_prob=args.corrupt_prob,
                           disconnect_every_s=args.disconnect_every, disconnect_for_s=args.disconnect_for,
                           rest_s=args.rest, transition_s=args.transition, loop=args.loop, seed=args.seed,
-                          device_time_wrap=args.device_time_wrap, ascii_id_style=args.ascii_ids)
+                          device_time_wrap=args.device_time_wrap, ascii_id_style=args.ascii_ids,
+                          wait_for_client=args.wait_for_client)
         out = None
         if args.events_jsonl == "-":
             out = sys.stdout
