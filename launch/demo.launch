@@ -8,6 +8,7 @@
   <arg name="limit" default="24"/>          <!-- trials streamed (then again with loop) -->
   <arg name="loop" default="true"/>
   <arg name="speed" default="1.0"/>         <!-- playback speed; device time (the recognizer's time base) is unchanged -->
+  <arg name="rest" default="1.0"/>          <!-- rest between trials, s (make demo uses 4 s: each reaction completes) -->
   <arg name="model" default="$(find dmp_recognition)/test/data/model_reaching"/>
   <arg name="mode" default="paper"/>
   <arg name="upsilon" default="1.9"/>
@@ -16,10 +17,12 @@
   <arg name="lcm_url" default="$(eval 'udpm://239.255.76.67:%d?ttl=0' % (20000 + abs(hash(anon('lcm'))) % 30000))"/>
   <arg name="pty" default="/tmp/$(anon vz4000_demo).pty"/>
   <arg name="loop_flag" value="$(eval '--loop' if arg('loop') else '')"/>
+  <!-- the simulator streams once these services answer (the recognizer, and the robot if started) -->
+  <arg name="wait_flags" value="$(eval '--wait-for /recognizer/reset' + (' --wait-for /icub_controller/arm' if arg('robot') else ''))"/>
 
   <node name="vz4000_sim" pkg="dmp_recognition" type="bridge_run.py" output="screen" required="true"
         args="dmp_recognition.ros.bridge_demo --trials '$(arg trials)' --mode pty --link $(arg pty)
-              --limit $(arg limit) --speed $(arg speed) --events-lcm-url '$(arg lcm_url)'
+              --limit $(arg limit) --speed $(arg speed) --rest $(arg rest) $(arg wait_flags) --events-lcm-url '$(arg lcm_url)'
               $(arg loop_flag)"/>
 
   <node name="vz4000_driver" pkg="dmp_recognition" type="bridge_run.py" output="screen" required="true"

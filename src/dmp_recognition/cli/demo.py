@@ -28,6 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", default="paper", help="recognizer mode (default: paper)")
     p.add_argument("--upsilon", type=float, default=1.9, help="decision threshold (default: 1.9)")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (default: 1.0)")
+    p.add_argument("--rest", type=float, default=4.0,
+                   help="rest between trials, s (default: 4, so that each robot reaction completes)")
     p.add_argument("--console", action="store_true", help="open the operator console instead of printing")
     p.add_argument("--log", help="replay this recorded LCM log instead of the simulator")
     p.add_argument("--source", help="real hardware: VZ4000 relay address (udp://, tcp://, serial device)")
@@ -44,7 +46,8 @@ def main(argv: list | None = None) -> int:
 
     hardware = ({"source": a.source, "framing": a.framing, "robot_backend": a.robot_backend} if a.source else None)
     return run_demo(trials=a.trials, all_trials=a.all, model=a.model, mode=a.mode, upsilon=a.upsilon,
-                    speed=a.speed, console=a.console, log=a.log, hardware=hardware, timeout=a.timeout)
+                    speed=a.speed, console=a.console, log=a.log, hardware=hardware, timeout=a.timeout,
+                    rest=a.rest)
 
 
 if __name__ == "__main__":

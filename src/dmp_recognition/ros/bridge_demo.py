@@ -67,8 +67,19 @@ def main(argv: list | None = None) -> int:
     p = argparse.ArgumentParser(prog="bridge_demo", description=__doc__.split("\n\n")[0])
     p.add_argument("--trials", default="", help="trial folder to stream (default: the generated reaching test split)")
     p.add_argument("--seed", type=int, default=2010, help="seed of the generated reaching set")
+    p.add_argument("--wait-for", action="append", default=[],
+                   help="ROS service to wait for before streaming (repeatable), e.g. /recognizer/reset")
+    p.add_argument("--wait-timeout", type=float, default=60.0, help="seconds to wait for those services")
     args, rest = p.parse_known_args(list(sys.argv[1:] if argv is None else argv))
     from dmp_recognition.mocap import simulator
+
+    if args.wait_for:  # stream only once the consumers are up, so that the first trial is seen whole
+        import rospy
+
+        from dmp_recognition.ros.bridge_logplayer import wait_for_services
+
+        rospy.init_node("vz4000_sim_wait", anonymous=True, disable_signals=True)
+        wait_for_services(args.wait_for, args.wait_timeout)
 
     folder = args.trials or str(reaching_test_folder(args.seed))
     return int(simulator.main([folder, *rest]) or 0)

@@ -40,6 +40,7 @@ class TrialOutcome:
     trial_id: str
     true: tuple
     start_host: float
+    start_device: float = math.nan
     decision: tuple | None = None
     latency: float = math.nan
     decision_host: float = math.nan
@@ -64,6 +65,8 @@ class DemoMonitor:
         self.outcomes: list[TrialOutcome] = []
         self.done = threading.Event()
         self.num_trials = 0
+        self._device_time: dict = {}  # bridged frame stamp (host receive time, us) -> device time (s)
+        self._stamps: list = []
 
     def _motion(self, trial_id: str) -> tuple[float, float] | None:
         from dmp_recognition import preprocessing as pp
@@ -80,7 +83,7 @@ class DemoMonitor:
             self.num_trials = ev.num_trials
             if ev.event == "start":
                 self.outcomes.append(TrialOutcome(ev.trial_index, ev.trial_id, (ev.behaviour, ev.object),
-                                                  ev.utime * 1e-6))
+                                                  ev.utime * 1e-6, ev.device_time))
             elif ev.event == "end" and self.outcomes:
                 cur = self.outcomes[-1]
                 if not cur.ended:
@@ -88,6 +91,15 @@ class DemoMonitor:
                     threading.Timer(1.0, self._report, args=(cur,)).start()  # late reaction events
             elif ev.event == "done":
                 threading.Timer(1.5, self.done.set).start()
+
+    def on_frame(self, msg) -> None:
+        """``/recognizer/marker_frames``: remember each frame's device time by its stamp."""
+        key = int(round(msg.header.stamp.to_sec() * 1e6))
+        with self.lock:
+            self._device_time[key] = msg.device_time
+            self._stamps.append(key)
+            if len(self._stamps) > 2000:
+                self._device_time.pop(self._stamps.pop(0), None)
 
     def on_decision(self, msg) -> None:
         """``/recognizer/decision``: the first decision during a trial is that trial's."""
@@ -98,10 +110,6 @@ class DemoMonitor:
             cur.decision = (msg.behaviour, msg.object)
             cur.latency = float(msg.latency)
             cur.decision_host = msg.header.stamp.to_sec()
-            motion = self._motion(cur.trial_id)
-            if motion is not None and motion[1] > 0:
-                t_in_trial = (cur.decision_host - cur.start_host) * self.speed
-                cur.fraction = max(0.0, (t_in_trial - motion[0]) / motion[1])
 
     def on_reaction(self, msg) -> None:
         """``/icub_controller/events``: reaction started / steps / done / refused."""
@@ -113,7 +121,22 @@ class DemoMonitor:
                     text += f" ({msg.reason})"
                 self.outcomes[-1].reaction.append(text)
 
+    def _fill_fraction(self, o: TrialOutcome) -> None:
+        """% of the motion at the decision, from the deciding frame's device time (immune to start-up delays of
+        the stream); from host times scaled by the playback speed only when that frame was not seen."""
+        motion = self._motion(o.trial_id)
+        if o.decision is None or motion is None or motion[1] <= 0:
+            return
+        with self.lock:
+            dev = self._device_time.get(int(round(o.decision_host * 1e6)), math.nan)
+        if math.isfinite(dev) and math.isfinite(o.start_device):
+            t_in_trial = dev - o.start_device
+        else:
+            t_in_trial = (o.decision_host - o.start_host) * self.speed
+        o.fraction = max(0.0, (t_in_trial - motion[0]) / motion[1])
+
     def _report(self, o: TrialOutcome) -> None:
+        self._fill_fraction(o)
         true = f"{o.true[0]}({o.true[1]})"
         if o.decision is None:
             line = f"[{o.index + 1:2d}/{self.num_trials}] {o.trial_id:10s} true {true:6s} -> no decision"
@@ -159,7 +182,8 @@ def ensure_model(model: Path, progress: bool = True) -> Path:
 
 def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = None, mode: str = "paper",
              upsilon: float = 1.9, speed: float = 1.0, console: bool = False, log: str | None = None,
-             hardware: dict | None = None, timeout: float | None = None, extra_args: list | None = None) -> int:
+             hardware: dict | None = None, timeout: float | None = None, extra_args: list | None = None,
+             rest: float = 4.0) -> int:
     """Run the demo; returns a process exit code (0 when every trial was followed to its end)."""
     import lcm
     import rospy
@@ -186,7 +210,8 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
         launch = ["recognition.launch", f"source:={hardware['source']}", f"framing:={hardware['framing']}",
                   f"robot_backend:={hardware.get('robot_backend', 'mock')}"]
     else:
-        launch = ["demo.launch", f"limit:={limit}", "loop:=false", f"speed:={speed}", f"trials:={folder}"]
+        launch = ["demo.launch", f"limit:={limit}", "loop:=false", f"speed:={speed}", f"trials:={folder}",
+                  f"rest:={rest}"]
     cmd = ["roslaunch", "-p", str(port), "--wait", "dmp_recognition", *launch, *common, *(extra_args or [])]
     print(f"ROS master: {env['ROS_MASTER_URI']} (free port), LCM: {lcm_url}")
     print(f"starting: {' '.join(cmd)}")
@@ -205,8 +230,9 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
                 return 1
             time.sleep(0.2)
         rospy.init_node("demo_monitor", anonymous=True, disable_signals=True)
-        from dmp_recognition.msg import Decision, ReactionEvent
+        from dmp_recognition.msg import Decision, MarkerFrame, ReactionEvent
 
+        rospy.Subscriber("/recognizer/marker_frames", MarkerFrame, monitor.on_frame, queue_size=100)
         rospy.Subscriber("/recognizer/decision", Decision, monitor.on_decision)
         rospy.Subscriber("/icub_controller/events", ReactionEvent, monitor.on_reaction)
         lc = lcm.LCM(lcm_url)
@@ -220,8 +246,9 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
             subprocess.call(console_cmd, env=env)
             rc = 0
             return rc
-        budget = timeout or (60.0 + limit * 6.0 / max(speed, 1e-3))
-        print(f"streaming {limit} held-out test trials (about {limit * 3.5 / speed:.0f} s)\n")
+        budget = timeout or (60.0 + limit * (3.0 + rest) * 1.5 / max(speed, 1e-3))
+        print(f"streaming {limit} held-out test trials with {rest:.0f} s rests "
+              f"(about {limit * (2.6 + rest) / speed:.0f} s)\n")
         t_end = time.monotonic() + budget
         while not monitor.done.wait(0.5):
             if proc.poll() is not None:
