@@ -77,8 +77,11 @@ def test_name_server_query_sends_the_documented_lines(fake, protocol):
     ns = NameServerClient(fake.name_server.host, fake.name_server.port, CLIENT, 0.5, protocol)
     c = ns.query("/icubSim/head/rpc:i")
     assert (c.host, c.port, c.carrier) == (fake.head.host, fake.head.port, "tcp")
+    lines = list(fake.name_server.lines)
+    if lines and lines[-1] == "q":  # the closing "q" may or may not have been read by the fake yet
+        lines = lines[:-1]
     if protocol == "connect":
-        assert fake.name_server.lines[-3:] == [f"CONNECT {CLIENT}", "d", "query /icubSim/head/rpc:i"]
+        assert lines[-3:] == [f"CONNECT {CLIENT}", "d", "query /icubSim/head/rpc:i"]
     else:
         assert fake.name_server.lines[-1] == "NAME_SERVER query /icubSim/head/rpc:i"
     with pytest.raises(YarpPortNotFound, match="/icubSim/torso/rpc:i is not registered"):
