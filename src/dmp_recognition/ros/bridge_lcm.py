@@ -71,6 +71,9 @@ class FrameQueue:
             return len(self._q)
 
 
+LCM_QUEUE_CAPACITY = 10000  # messages LCM itself buffers per subscription before the handler runs
+
+
 class LcmReceiver:
     """Subscribe to LCM channels in a background thread and queue :class:`Received` messages.
 
@@ -96,6 +99,8 @@ class LcmReceiver:
         self.queue = queue
         self.received = {ch: 0 for ch in channels}
         self._subs = [self.lc.subscribe(f"^{re.escape(ch)}$", self._handler) for ch in channels]
+        for sub in self._subs:  # LCM's default of 30 queued messages per subscription drops bursts
+            sub.set_queue_capacity(LCM_QUEUE_CAPACITY)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="recognizer-lcm", daemon=True)
         self.error: BaseException | None = None
