@@ -1,50 +1,90 @@
-"""Per-frame update cost of the recognizer modes (6 hypotheses: the reaching library; 1,000: the same
-library on 334 objects). Prints microseconds per update.
+"""Per-frame update cost of the recognizer modes (6 hypotheses: the reaching library on its 2 objects; 1,002: the
+same library on 334 objects). Prints microseconds per update (median of ``--repeats`` runs).
 
-    python bench/bench_modes_update.py
+    python bench/bench_modes_update.py                 # single-threaded BLAS (the default here, see below)
+    python bench/bench_modes_update.py --blas-threads 0  # BLAS's own default thread count
+
+The network products are small (at most ~1,000 x 32 x 32 per behaviour): multi-threaded OpenBLAS only adds
+synchronisation, and on a loaded 2-core machine its spinning threads make the batched products 10-30x slower.
+The bench therefore sets OPENBLAS_NUM_THREADS=1 (and OMP_NUM_THREADS=1) before numpy is imported unless told
+otherwise; the recognizer node should run with the same environment.
 """
 
+import argparse
 import math
+import os
+import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
-from dmp_recognition.dmp.library import BehaviourLibrary
-from dmp_recognition.recognition.likelihood import ResidualNoiseModel
-from dmp_recognition.recognition.modes import make_recognizer
+def _args():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--blas-threads", type=int, default=1, help="BLAS threads (0 = library default; default 1)")
+    p.add_argument("--repeats", type=int, default=5, help="runs per figure; the median is printed (default 5)")
+    p.add_argument("--horizons", type=int, nargs="+", default=[3, 5, 10], help="horizons H (default 3 5 10)")
+    p.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                   help="wall: perf_counter; cpu: process CPU time (robust on a machine shared with other jobs)")
+    return p.parse_args()
+
+
+ARGS = _args() if __name__ == "__main__" else None
+if ARGS is not None and ARGS.blas_threads > 0:
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, str(ARGS.blas_threads))
+
+import numpy as np  # noqa: E402  (after the thread settings)
+
+from dmp_recognition.dmp.library import BehaviourLibrary  # noqa: E402
+from dmp_recognition.recognition.likelihood import ResidualNoiseModel  # noqa: E402
+from dmp_recognition.recognition.modes import make_recognizer  # noqa: E402
 
 MODEL = Path(__file__).resolve().parents[1] / "test" / "data" / "model_reaching"
 
 
+CLOCK = time.perf_counter
+
+
 def per_update(rec, objects, frames=60) -> float:
+    """Mean time (``CLOCK``) of one ``update`` over ``frames`` frames after 5 warm-up frames, microseconds."""
     x0, v0 = np.array([0.10, -0.25, 0.95]), np.array([0.35, 0.05, 0.12])
     rec.start(0.0, x0, objects, v0)
     for k in range(1, 6):
         rec.update(k / 30, x0 + v0 * k / 30)
-    t = time.perf_counter()
+    t = CLOCK()
     for k in range(6, 6 + frames):
         rec.update(k / 30, x0 + v0 * k / 30)
-    return (time.perf_counter() - t) / frames * 1e6
+    return (CLOCK() - t) / frames * 1e6
 
 
 def main() -> None:
+    global CLOCK
+    args = ARGS or argparse.Namespace(blas_threads=1, repeats=5, horizons=[3, 5, 10], clock="wall")
+    CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     lib = BehaviourLibrary.load(MODEL)
     rng = np.random.default_rng(0)
     small = {"LO": np.array([0.45, 0.17, 1.15]), "RO": np.array([0.45, -0.17, 1.15])}
     big = {f"o{k}": np.array([0.45, 0.0, 1.15]) + rng.normal(0, 0.1, 3) for k in range(334)}
-    for H in (3, 5, 10):
+    print(f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS', 'library default')}; median of {args.repeats} "
+          f"runs; {args.clock} clock; python {sys.version.split()[0]}, numpy {np.__version__}")
+    for H in args.horizons:
         var = np.full((3, H, 1), 0.01 ** 2)
         nm = ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3,
                                 policy={"horizon": H})
-        configs = [("paper", {}), ("reanchored", {"horizon": H}), ("calibrated", {"calibration": nm}),
+        configs = [("paper", {}), ("reanchored", {"horizon": H}),
+                   ("reanchored midpoint", {"horizon": H, "integrator": "midpoint"}),
+                   ("calibrated", {"calibration": nm}),
                    ("calibrated midpoint", {"calibration": nm, "integrator": "midpoint"}),
+                   ("reject euclidean", {"calibration": nm, "reject_threshold": 50.0, "score": "euclidean"}),
                    ("tempo", {"calibration": nm})]
         for name, kw in configs:
             mode = name.split()[0]
-            r6 = per_update(make_recognizer(lib, mode, threshold=math.inf, **kw), small)
-            r1k = per_update(make_recognizer(lib, mode, threshold=math.inf, **kw), big, frames=10)
-            print(f"H={H:2d} {name:22s} 6 hyp: {r6:8.0f} us/update   1002 hyp: {r1k / 1000:7.2f} ms/update")
+            r6 = np.median([per_update(make_recognizer(lib, mode, threshold=math.inf, **kw), small)
+                            for _ in range(args.repeats)])
+            r1k = np.median([per_update(make_recognizer(lib, mode, threshold=math.inf, **kw), big, frames=10)
+                             for _ in range(args.repeats)])
+            print(f"H={H:2d} {name:22s} 6 hyp: {r6:8.0f} us/update   1002 hyp: {r1k / 1000:7.2f} ms/update",
+                  flush=True)
         print()
 
 

@@ -77,3 +77,41 @@ def test_every_mode_runs_online(lib):
             st = rec.update(k / 30, x0 + v0 * k / 30)
         assert np.isclose(st.signals.sum(), 1.0) and np.all(np.isfinite(st.errors)), mode
         assert not math.isnan(st.ratio)
+
+
+def test_reject_with_euclidean_score_keeps_reanchored_scores(lib):
+    """score="euclidean": the scores are exactly the re-anchored mode's; the noise model only adds the fit."""
+    nm = noise_model(lib, H=4)
+    a = make_recognizer(lib, "reanchored", horizon=4, threshold=math.inf)
+    b = make_recognizer(lib, "reject", calibration=nm, reject_threshold=math.inf, score="euclidean",
+                        threshold=math.inf)
+    x0, v0 = np.array([0.1, -0.25, 0.95]), np.array([0.3, 0.1, 0.1])
+    sa, sb = a.start(0.0, x0, OBJECTS, v0), b.start(0.0, x0, OBJECTS, v0)
+    for k in range(1, 15):
+        x = x0 + v0 * k / 30 + 0.02 * np.sin(k / 4)
+        sa, sb = a.update(k / 30, x), b.update(k / 30, x)
+    np.testing.assert_array_equal(sa.errors, sb.errors)
+    assert math.isnan(sa.fit) and math.isfinite(sb.fit) and sb.fit > 0
+    with pytest.raises(ModeError, match="score"):
+        make_recognizer(lib, "reject", calibration=nm, reject_threshold=3.0, score="cosine")
+
+
+def test_accuracy_first_operating_point_spends_the_budget():
+    """Every record is decided correctly at any threshold, later for larger ones: the chosen point is the
+    latest threshold whose mean decision time stays within the 30 % budget."""
+    from dmp_recognition.evaluation.comparison import choose_threshold_within, sweep
+    from dmp_recognition.evaluation.metrics import TrialRecord
+
+    F = 50
+    recs = []
+    for i in range(6):
+        e = np.zeros((F, 2))
+        e[:, 1] = (0.05 + 0.01 * i) * np.arange(F)  # the true hypothesis (column 0) gains steadily
+        recs.append(TrialRecord(trial_id=str(i), true_label=("A", "o"), labels=[("A", "o"), ("B", "o")],
+                                t=np.arange(F) / 30, errors=e, observed=np.ones(F, bool), motion_frames=F))
+    thresholds = tuple(np.exp(np.linspace(0.01, 2.0, 40)))
+    row = choose_threshold_within(recs, 0.3, thresholds)
+    assert row["accuracy"] == 1.0 and row["earliness_all"] <= 0.3
+    later = [r for r in sweep(recs, thresholds) if r["threshold"] > row["threshold"]]
+    assert later and all(r["earliness_all"] > 0.3 for r in later)
+    assert choose_threshold_within(recs, 0.0, thresholds) is None

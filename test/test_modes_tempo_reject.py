@@ -7,8 +7,9 @@ import pytest
 
 from dmp_recognition.dmp.library import BehaviourLibrary
 from dmp_recognition.evaluation.comparison import library_subset
-from dmp_recognition.recognition.likelihood import ResidualNoiseModel
+from dmp_recognition.recognition.likelihood import ResidualNoiseModel, collect_residuals
 from dmp_recognition.recognition.modes import make_recognizer
+from dmp_recognition.recognition.reanchored import ReanchoredRollout
 from dmp_recognition.recognition.tempo import TempoError, check_tempos, estimate_tempo
 
 MODEL = Path(__file__).parent / "data" / "model_reaching"
@@ -68,16 +69,33 @@ def run(rec, xs, x0, v0):
     return st
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation (issue 7 report): the odds rule decides before the fit "
-                   "statistic separates an unknown motion from known ones")
-def test_reject_unknown_behaviour_accepts_known(lib):
+def fitted_noise(lib, known, H=8, seed=11, noise_m=5e-4):
+    """Noise model of the re-anchored predictions fitted on held-out known motions (the calibration protocol:
+    other onsets and another noise draw than the test motions)."""
+    rng = np.random.default_rng(seed)
+    eps = []
+    for b in known:
+        for j in range(2):
+            for _ in range(4):
+                x0 = np.array([0.10, -0.25, 0.95]) + rng.normal(0, 0.01, 3)
+                v0 = np.array([0.35, 0.05, 0.12]) + rng.normal(0, 0.02, 3)
+                xs = lib.simulate(x0, v0, GOALS, 40, DT)[:, lib.behaviour_index(b), j]
+                eps.append({"t": np.arange(41) * DT, "x": xs + rng.normal(0, noise_m, xs.shape), "x0": x0, "v0": v0,
+                            "goals": GOALS, "behaviour": b, "object_index": j})
+    res = collect_residuals(lib, eps, lambda: ReanchoredRollout(horizon=H))
+    return ResidualNoiseModel.fit(res, dim=3, max_lead=H, policy={"horizon": H, "leads": "all"})
+
+
+@pytest.mark.parametrize("score", ["nll", "euclidean"])
+def test_reject_unknown_behaviour_accepts_known(lib, score):
     rng = np.random.default_rng(5)
     known = library_subset(lib, ["R", "D"])
-    nm = noise(["R", "D"])
+    nm = fitted_noise(lib, ["R", "D"])
     nm.temperature = 0.02  # the order of the fitted temperatures (overlapping predictions are correlated)
+    threshold = 19.0 if score == "nll" else 1.9
     x0, v0 = np.array([0.10, -0.25, 0.95]), np.array([0.35, 0.05, 0.12])
     sim = lib.simulate(x0, v0, GOALS, 40, DT)
-    kw = dict(calibration=nm, reject_threshold=4.0, threshold=19.0, reject_min_predictions=36)
+    kw = dict(calibration=nm, reject_threshold=4.0, threshold=threshold, reject_min_predictions=36, score=score)
     # an unknown behaviour: the hand moves up and back, away from both objects (nothing in the library does)
     t = np.arange(41) * DT
     away = np.array([-0.25, 0.0, 0.35])
@@ -85,7 +103,9 @@ def test_reject_unknown_behaviour_accepts_known(lib):
     st = run(make_recognizer(known, "reject", **kw), xs, xs[0], away)
     assert st.rejected and st.decision is None
     # the same without the reject option: the recognizer does pick a (necessarily wrong) known action
-    st = run(make_recognizer(known, "calibrated", calibration=nm, threshold=19.0), xs, xs[0], away)
+    plain = {"calibration": nm} if score == "nll" else {"horizon": 8}
+    st = run(make_recognizer(known, "calibrated" if score == "nll" else "reanchored", threshold=threshold, **plain),
+             xs, xs[0], away)
     assert st.decision is not None and not st.rejected
     for b in ("R", "D"):  # known behaviours: decided correctly, not rejected
         for j in range(2):

@@ -6,7 +6,10 @@ Example::
     python -m dmp_recognition.cli.compare                    # regenerates docs/comparison/
     python -m dmp_recognition.cli.compare --out /tmp/cmp --no-lasa
 
-Models are the reproduction's (build/models/reaching_paper, build/models/lasa_paper; trained if missing).
+Models are the reproduction's (build/models/reaching_paper, build/models/lasa_paper; trained if missing) and, for
+the modes, trajectory fine-tuned libraries (``BehaviourLibrary(rollout_epochs=200)``, build/models/reaching_rollout200,
+build/models/lasa_rollout200; trained if missing: ~35 s for reaching, ~13 min for LASA on 2 busy cores); the method
+names of the modes on the fine-tuned library end in " +ft". Paper mode always runs on the reproduction's library.
 The protocol (operating points chosen on held-out training demonstrations only) is in
 :mod:`dmp_recognition.evaluation.comparison`.
 """
@@ -23,6 +26,7 @@ from pathlib import Path
 from dmp_recognition.cli.common import run_cli
 
 HORIZONS = (3, 5, 10, 15)
+FINETUNE_EPOCHS = 200  # trajectory fine-tuning of the second library (BehaviourLibrary(rollout_epochs=...))
 STRESS = {"speed x0.7-1.4": {"speed_scale": (0.7, 1.4)}, "marker noise x5": {"noise_scale": 5.0},
           "dropout bursts <= 10 frames": {"dropout_max": 10}, "onset 3 frames late": {"onset_delay": 3}}
 
@@ -34,6 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--models", default="build/models", help="model cache folder (default: build/models)")
     p.add_argument("--no-lasa", action="store_true", help="skip LASA")
     p.add_argument("--no-stress", action="store_true", help="skip the stress variants")
+    p.add_argument("--no-finetuned", action="store_true",
+                   help="run the modes on the reproduction's library only (no trajectory fine-tuned library)")
     p.add_argument("--seed", type=int, default=2010, help="data seed (default: 2010)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
@@ -45,9 +51,14 @@ def _fmt(x, pct=True) -> str:
     return f"{100 * x:.1f} %" if pct else f"{x:.3f}"
 
 
-def run_dataset(name: str, lib, train, test, out: Path, stress_sets: dict | None, progress: bool,
+def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict | None, progress: bool,
                 leave_out: bool) -> dict:
-    """Every mode and baseline on one data set; returns the JSON-able section (figures written to ``out``)."""
+    """Every mode and baseline on one data set; returns the JSON-able section (figures written to ``out``).
+
+    ``libs`` maps a library tag to a fitted library: ``""`` is the reproduction's (regression on eq. 5 targets,
+    required; paper mode always runs on it), ``" +ft"`` the trajectory fine-tuned one (optional). Every mode is
+    run on every library; the method name carries the tag.
+    """
     from dmp_recognition.baselines import DTWNearestNeighbour, EuclideanKNN, GaussianPrefix
     from dmp_recognition.evaluation import comparison as cmp
     from dmp_recognition.evaluation import figures
@@ -59,97 +70,144 @@ def run_dataset(name: str, lib, train, test, out: Path, stress_sets: dict | None
     )
     from dmp_recognition.recognition.modes import make_recognizer
     from dmp_recognition.recognition.reanchored import ReanchoredRollout
+    from dmp_recognition.recognition.tempo import DEFAULT_TEMPOS
 
     t_start = time.perf_counter()
+    lib = libs[""]
     fit_trials, val = cmp.validation_split(lib, train)
+    for tag, lb in libs.items():  # same held-out demonstrations, or the protocol would leak
+        if cmp.validation_split(lb, train)[1] != val:
+            raise ValueError(f"library {tag!r} holds out other validation demonstrations than the paper library")
     inf = math.inf
-    sec: dict = {"train": len(train), "validation": len(val), "test": len(test), "methods": {}, "horizon": {}}
-    runs: dict = {}  # method -> (recognizer factory or baseline, val records, test records)
+    sec: dict = {"train": len(train), "validation": len(val), "test": len(test), "methods": {}, "horizon": {},
+                 "progress_bins": {}, "libraries": {tag or "regression": lb.metadata()["hyperparameters"]
+                                                    for tag, lb in libs.items()}}
+    records: dict = {}
+    facs: dict = {}  # method -> (library, factory of recognizers with threshold inf), for stress / leave-one-out
 
-    def mode_run(factory, scale=1.0):
-        rv = cmp.scaled(cmp.mode_records(factory(lib), val), scale)
-        rt = cmp.scaled(cmp.mode_records(factory(lib), test), scale)
+    def mode_run(lb, factory, scale=1.0):
+        rv = cmp.scaled(cmp.mode_records(factory(lb), val), scale)
+        rt = cmp.scaled(cmp.mode_records(factory(lb), test), scale)
         return rv, rt
 
-    # paper mode: at the paper's 1.9 and at its own validation optimum
-    pv, pt = mode_run(lambda lb: make_recognizer(lb, "paper", threshold=inf))
+    def noise_for(lb, H, bins=1, trials=None):
+        eps = [episode_from_trial(t) for t in (val if trials is None else trials)]
+        res = collect_residuals(lb, eps, lambda: ReanchoredRollout(horizon=H, dt=1.0 / 30.0))
+        return ResidualNoiseModel.fit(res, dim=lb.dim_, progress_bins=bins, max_lead=H,
+                                      policy={"name": "reanchored", "horizon": H, "leads": "all"})
+
+    def paper_factory(lb):
+        return make_recognizer(lb, "paper", threshold=inf)
+
+    # paper mode: at the paper's 1.9 and at its own validation optimum (reproduction library only)
+    pv, pt = mode_run(lib, paper_factory)
     sec["methods"]["paper (Upsilon 1.9)"] = cmp.method_result("paper (Upsilon 1.9)", pv, pt, threshold=1.9)
     sec["methods"]["paper"] = cmp.method_result("paper", pv, pt)
-    runs["paper"] = (lambda lb: make_recognizer(lb, "paper", threshold=inf), 1.0)
-    records = {"paper": (pv, pt)}
+    records["paper"] = (pv, pt)
+    facs["paper"] = (lib, paper_factory)
 
-    # re-anchored and calibrated, per horizon
-    def calibration(H, bins=1, tempos=(1.0,)):
-        eps = [episode_from_trial(t) for t in val]
-        res = collect_residuals(lib, eps, lambda: ReanchoredRollout(horizon=H, dt=1.0 / 30.0))
-        nm = ResidualNoiseModel.fit(res, dim=lib.dim_, progress_bins=bins, max_lead=H,
-                                    policy={"name": "reanchored", "horizon": H, "leads": "all"})
-        def fac(lb):
-            return make_recognizer(lb, "tempo" if len(tempos) > 1 else "calibrated", calibration=nm,
+    def calibration(lb, H, bins=1, tempos=(1.0,)):
+        nm = noise_for(lb, H, bins)
+
+        def fac(lb2):
+            return make_recognizer(lb2, "tempo" if len(tempos) > 1 else "calibrated", calibration=nm,
                                    threshold=inf, **({"tempos": tempos} if len(tempos) > 1 else {}))
 
-        rv = cmp.mode_records(fac(lib), val)
+        rv = cmp.mode_records(fac(lb), val)
         T = fit_temperature([r.errors for r in rv], [r.labels.index(tuple(r.true_label)) for r in rv])
         nm.temperature = T  # from here on fac(...) recognizers score at temperature T (online = offline)
         nm.report = {"fitted_on": f"{len(val)} held-out training demonstrations", "temperature": T}
-        rt = cmp.mode_records(fac(lib), test)
+        rt = cmp.mode_records(fac(lb), test)
         return nm, cmp.scaled(rv, T), rt, fac
 
     best = {}
-    for kind in ("reanchored", "calibrated"):
-        rows = []
-        for H in HORIZONS:
-            if kind == "reanchored":
-                def fac(lb, H=H):
-                    return make_recognizer(lb, "reanchored", horizon=H, threshold=inf)
+    noises = {}
+    for tag, lb in libs.items():
+        if tag:  # paper mode on the fine-tuned library, for reference
+            m = f"paper{tag}"
+            pv2, pt2 = mode_run(lb, paper_factory)
+            sec["methods"][m] = cmp.method_result(m, pv2, pt2)
+            records[m] = (pv2, pt2)
+        for kind in ("reanchored", "calibrated"):
+            rows = []
+            for H in HORIZONS:
+                if kind == "reanchored":
+                    def fac(lb2, H=H):
+                        return make_recognizer(lb2, "reanchored", horizon=H, threshold=inf)
 
-                rv, rt = mode_run(fac)
-                extra = {}
-            else:
-                nm, rv, rt, fac = calibration(H)
-                extra = {"noise": nm}
-            res = cmp.method_result(f"{kind} H={H}", rv, rt, params={"horizon": H})
-            rows.append((res, rv, rt, fac, extra))
-        sec["horizon"][kind] = [{"horizon": r[0]["params"]["horizon"], "validation_hm": r[0]["validation"]["hm"],
-                                 "threshold": r[0]["threshold"], "test": r[0]["test"],
-                                 "oracle_hm": r[0]["oracle"]["hm"]} for r in rows]
-        chosen = max(rows, key=lambda r: r[0]["validation"]["hm"])
-        chosen[0]["name"] = kind
-        sec["methods"][kind] = chosen[0]
-        records[kind] = (chosen[1], chosen[2])
-        best[kind] = chosen
+                    rv, rt = mode_run(lb, fac)
+                    extra = {}
+                else:
+                    nm, rv, rt, fac = calibration(lb, H)
+                    extra = {"noise": nm}
+                res = cmp.method_result(f"{kind}{tag} H={H}", rv, rt, params={"horizon": H})
+                rows.append((res, rv, rt, fac, extra))
+            sec["horizon"][kind + tag] = [{"horizon": r[0]["params"]["horizon"],
+                                           "validation_hm": r[0]["validation"]["hm"], "threshold": r[0]["threshold"],
+                                           "test": r[0]["test"], "oracle_hm": r[0]["oracle"]["hm"]} for r in rows]
+            chosen = max(rows, key=lambda r: r[0]["validation"]["hm"])
+            chosen[0]["name"] = kind + tag
+            sec["methods"][kind + tag] = chosen[0]
+            records[kind + tag] = (chosen[1], chosen[2])
+            best[kind + tag] = chosen
+            facs[kind + tag] = (lb, chosen[3])
 
-    # progress bins (calibrated, chosen horizon): keep only if the validation HM improves
-    H_cal = best["calibrated"][0]["params"]["horizon"]
-    nm3, rv3, rt3, fac3 = calibration(H_cal, bins=3)
-    res3 = cmp.method_result("calibrated (3 progress bins)", rv3, rt3, params={"horizon": H_cal, "progress_bins": 3})
-    sec["progress_bins"] = {"1": sec["methods"]["calibrated"]["validation"]["hm"], "3": res3["validation"]["hm"],
-                            "test_hm_3": res3["test"]["hm"]}
-    if res3["validation"]["hm"] > sec["methods"]["calibrated"]["validation"]["hm"]:
-        res3["name"] = "calibrated"
-        sec["methods"]["calibrated"] = res3
-        records["calibrated"] = (rv3, rt3)
-        best["calibrated"] = (res3, rv3, rt3, fac3, {"noise": nm3})
-    noise = best["calibrated"][4]["noise"]
+        # progress bins (calibrated, chosen horizon): keep only if the validation HM improves
+        cal = "calibrated" + tag
+        H_cal = best[cal][0]["params"]["horizon"]
+        nm3, rv3, rt3, fac3 = calibration(lb, H_cal, bins=3)
+        res3 = cmp.method_result(f"{cal} (3 progress bins)", rv3, rt3, params={"horizon": H_cal, "progress_bins": 3})
+        sec["progress_bins"][cal] = {"1": sec["methods"][cal]["validation"]["hm"], "3": res3["validation"]["hm"],
+                                     "test_hm_3": res3["test"]["hm"]}
+        if res3["validation"]["hm"] > sec["methods"][cal]["validation"]["hm"]:
+            res3["name"] = cal
+            sec["methods"][cal] = res3
+            records[cal] = (rv3, rt3)
+            best[cal] = (res3, rv3, rt3, fac3, {"noise": nm3})
+            facs[cal] = (lb, fac3)
+        noises[tag] = best[cal][4]["noise"]
 
-    # tempo grid on the calibrated configuration
-    from dmp_recognition.recognition.tempo import DEFAULT_TEMPOS
+        # tempo grid on the calibrated configuration
+        tm = "tempo" + tag
+        nmt, rvt, rtt, fact = calibration(lb, H_cal, bins=noises[tag].progress_bins, tempos=DEFAULT_TEMPOS)
+        sec["methods"][tm] = cmp.method_result(tm, rvt, rtt, params={"horizon": H_cal, "tempos": list(DEFAULT_TEMPOS)})
+        records[tm] = (rvt, rtt)
+        best[tm] = (sec["methods"][tm], rvt, rtt, fact, {"noise": nmt})
+        facs[tm] = (lb, fact)
 
-    nmt, rvt, rtt, fact = calibration(H_cal, bins=noise.progress_bins, tempos=DEFAULT_TEMPOS)
-    sec["methods"]["tempo"] = cmp.method_result("tempo", rvt, rtt,
-                                                params={"horizon": H_cal, "tempos": list(DEFAULT_TEMPOS)})
-    records["tempo"] = (rvt, rtt)
-    best["tempo"] = (sec["methods"]["tempo"], rvt, rtt, fact, {"noise": nmt})
+    # the best mode by validation HM (every mode on every library)
+    mode_rows = [m for m in sec["methods"] if m.split(" ")[0].split("+")[0] in ("reanchored", "calibrated", "tempo")]
+    best_mode = max(mode_rows, key=lambda m: sec["methods"][m]["validation"]["hm"])
+    best_lib = facs[best_mode][0]
+    best_tag = next(tag for tag, lb in libs.items() if lb is best_lib)
 
-    # reject option on the calibrated mode: threshold from known validation trials
-    c = cmp.reject_threshold_from(records["calibrated"][0])
-    rv_r, rt_r = cmp.with_reject(records["calibrated"][0], c), cmp.with_reject(records["calibrated"][1], c)
-    sec["methods"]["reject"] = cmp.method_result("reject", rv_r, rt_r, params={"reject_threshold": c,
-                                                                                 "horizon": H_cal})
-    noise.report["reject_threshold"] = c
+    # reject option on the best mode: the fit statistic needs a noise model at the best mode's horizon; with a
+    # Euclidean score (reanchored) the noise model only provides the fit, the scores stay Euclidean
+    H_best = sec["methods"][best_mode]["params"]["horizon"]
+    euclid = best_mode.startswith("reanchored")
+
+    def reject_factory(lb_sub, nm):
+        def fac(lb2):
+            return make_recognizer(lb2, "reject", calibration=nm, threshold=inf, reject_threshold=inf,
+                                   horizon=H_best, score="euclidean" if euclid else "nll")
+        return fac
+
+    if euclid:
+        nm_rej = noise_for(best_lib, H_best)
+        rej_v = cmp.mode_records(reject_factory(best_lib, nm_rej)(best_lib), val)
+        rej_t = cmp.mode_records(reject_factory(best_lib, nm_rej)(best_lib), test)
+    else:
+        nm_rej = best[best_mode][4]["noise"]
+        rej_v, rej_t = records[best_mode]
+    c = cmp.reject_threshold_from(rej_v)
+    rv_r, rt_r = cmp.with_reject(rej_v, c), cmp.with_reject(rej_t, c)
+    sec["methods"]["reject"] = cmp.method_result("reject", rv_r, rt_r, params={
+        "on": best_mode, "reject_threshold": c, "horizon": H_best, "score": "euclidean" if euclid else "nll"})
+    nm_rej.report["reject_threshold"] = c
     records["reject"] = (rv_r, rt_r)
 
     # baselines
+    runs = {}
     for cls in (DTWNearestNeighbour, EuclideanKNN, GaussianPrefix):
         bv = cls().fit(fit_trials).records(val)
         full = cls().fit(train)
@@ -158,29 +216,29 @@ def run_dataset(name: str, lib, train, test, out: Path, stress_sets: dict | None
         records[cls.name] = (bv, bt)
         runs[cls.name] = full
 
-    # the best mode by validation HM
-    modes = ["reanchored", "calibrated", "tempo", "reject"]
-    best_mode = max(modes, key=lambda m: sec["methods"][m]["validation"]["hm"])
     sec["best_mode"] = best_mode
+    noise = noises[best_tag]
     sec["noise_model"] = noise.to_dict()
-    sec["reliability"] = {"calibrated": cmp.reliability(records["calibrated"][1]),
+    cal_best = "calibrated" + best_tag
+    sec["reliability"] = {"calibrated": cmp.reliability(records[cal_best][1]),
                           "paper": cmp.reliability(records["paper"][1])}
 
     # leave one behaviour out: the reject option must reject (or decide late) the unknown behaviour's trials
     if leave_out:
         rows = []
         for b in lib.behaviours_:
-            sub = cmp.library_subset(lib, [x for x in lib.behaviours_ if x != b])
+            sub = cmp.library_subset(best_lib, [x for x in best_lib.behaviours_ if x != b])
             known_val = [t for t in val if t.behaviour != b]
-            fac = best["calibrated"][3]
+            nm_sub = noise_for(sub, H_best, trials=known_val) if euclid else nm_rej
+            fac = reject_factory(sub, nm_sub)
             rv = cmp.mode_records(fac(sub), known_val)
             rt = cmp.mode_records(fac(sub), test)
             cb = cmp.reject_threshold_from(rv)
-            th = sec["methods"]["calibrated"]["threshold"]
+            th = sec["methods"][best_mode]["threshold"]
             unknown = [r for r in rt if r.true_label[0] == b]
             known = [r for r in rt if r.true_label[0] != b]
-            pv_sub = cmp.mode_records(make_recognizer(sub, "paper", threshold=inf), [t for t in test
-                                                                                      if t.behaviour == b])
+            pv_sub = cmp.mode_records(make_recognizer(cmp.library_subset(lib, [x for x in lib.behaviours_ if x != b]),
+                                                      "paper", threshold=inf), [t for t in test if t.behaviour == b])
             rows.append({"left_out": b, "reject_threshold": cb,
                          "unknown_with_reject": cmp.reject_outcome(cmp.with_reject(unknown, cb), th),
                          "unknown_without_reject": cmp.reject_outcome(unknown, th),
@@ -192,19 +250,15 @@ def run_dataset(name: str, lib, train, test, out: Path, stress_sets: dict | None
     # stress variants (operating points unchanged)
     if stress_sets:
         sec["stress"] = {}
-        facs = {"paper": lambda lb: make_recognizer(lb, "paper", threshold=inf)}
-        for m in ("reanchored", "calibrated", "tempo"):
-            facs[m] = best[m][3]  # calibrated factories already carry their temperature
         for sname, (trials, delay) in stress_sets.items():
             row = {}
-            for m, fac in facs.items():
-                rt = cmp.mode_records(fac(lib), trials, onset_delay=delay)
+            for m, (lb, fac) in facs.items():
+                rt = cmp.mode_records(fac(lb), trials, onset_delay=delay)
                 for label, th in ((m, sec["methods"][m]["threshold"]),) + (
                         (("paper (Upsilon 1.9)", 1.9),) if m == "paper" else ()):
                     row[label] = cmp._slim(cmp.summarise(rt, th))
-                if m == "calibrated":
-                    row["reject"] = cmp._slim(cmp.summarise(cmp.with_reject(rt, c),
-                                                            sec["methods"]["reject"]["threshold"]))
+            rt = cmp.mode_records(reject_factory(best_lib, nm_rej)(best_lib), trials, onset_delay=delay)
+            row["reject"] = cmp._slim(cmp.summarise(cmp.with_reject(rt, c), sec["methods"]["reject"]["threshold"]))
             for bname in (DTWNearestNeighbour.name, EuclideanKNN.name, GaussianPrefix.name):
                 row[bname] = cmp._slim(cmp.summarise(runs[bname].records(trials, delay),
                                                      sec["methods"][bname]["threshold"]))
@@ -224,6 +278,8 @@ def run_dataset(name: str, lib, train, test, out: Path, stress_sets: dict | None
              "reliability": reliability_figure(sec["reliability"], out / f"{prefix}reliability.png", name)}
     sec["files"] = {k: v.name for k, v in files.items()}
     sec["noise"] = noise
+    sec["reject_noise"] = nm_rej
+    sec["best_library"] = best_tag.strip() or "regression"
     sec["seconds"] = time.perf_counter() - t_start
     return sec
 
@@ -235,12 +291,14 @@ def horizon_figure(rows: dict, path: Path, name: str) -> Path:
     from dmp_recognition.evaluation.figures import _save
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for kind, style in (("reanchored", "--"), ("calibrated", "-")):
-        H = [r["horizon"] for r in rows[kind]]
-        ax.plot(H, [100 * r["test"]["accuracy"] for r in rows[kind]], "o" + style, color="C0", label=f"{kind} A")
-        ax.plot(H, [100 * r["test"]["earliness_all"] for r in rows[kind]], "s" + style, color="C3",
+    styles = ("--", "-", ":", "-.")
+    for k, (kind, kind_rows) in enumerate(rows.items()):
+        style = styles[k % len(styles)]
+        H = [r["horizon"] for r in kind_rows]
+        ax.plot(H, [100 * r["test"]["accuracy"] for r in kind_rows], "o" + style, color="C0", label=f"{kind} A")
+        ax.plot(H, [100 * r["test"]["earliness_all"] for r in kind_rows], "s" + style, color="C3",
                 label=f"{kind} E")
-        ax.plot(H, [100 * r["test"]["hm"] for r in rows[kind]], "^" + style, color="C2", label=f"{kind} HM x100")
+        ax.plot(H, [100 * r["test"]["hm"] for r in kind_rows], "^" + style, color="C2", label=f"{kind} HM x100")
     ax.set_xlabel("horizon H (frames predicted ahead)")
     ax.set_ylabel("%")
     ax.set_ylim(0, 105)
@@ -275,6 +333,8 @@ def reliability_figure(rel: dict, path: Path, name: str) -> Path:
 
 def markdown(report: dict) -> str:
     """The comparison report as markdown."""
+    from dmp_recognition.evaluation import comparison as cmp
+
     L = ["# Recognizer modes and baselines, side by side", "",
          f"Generated by `{report['command']}` on {report['date']} in {report['seconds']:.0f} s.", "",
          "Protocol: same train/test trials for every method. Every operating point (threshold, horizon, progress "
@@ -293,6 +353,17 @@ def markdown(report: dict) -> str:
                      f"{_fmt(t['earliness_correct'])} | {_fmt(t['earliness_all'])} | {_fmt(t['hm'], False)} | "
                      f"{t['decided']}/{t['trials']} | {_fmt((r['validation'] or {}).get('hm'), False)} | "
                      f"{_fmt(r['oracle']['hm'], False)} |")
+        L += ["", "Accuracy-first operating point: the threshold with the highest validation accuracy among those "
+              f"deciding at <= {100 * cmp.EARLINESS_BUDGET:.0f} % of the motion on average (validation), applied "
+              "to the test trials:", "",
+              "| method | threshold | A | E (all) | HM | val A | val E |", "|---|---|---|---|---|---|---|"]
+        for m, r in sec["methods"].items():
+            b = r.get("within_budget")
+            if b is None or m == "paper (Upsilon 1.9)":
+                continue
+            t, v = b["test"], b["validation"]
+            L.append(f"| {m} | {b['threshold']:.4g} | {_fmt(t['accuracy'])} | {_fmt(t['earliness_all'])} | "
+                     f"{_fmt(t['hm'], False)} | {_fmt(v['accuracy'])} | {_fmt(v['earliness_all'])} |")
         L += ["", f"![forced]({sec['files']['forced']})", "", f"![tradeoff]({sec['files']['tradeoff']})", "",
               "### Horizon trade-off (test at the validation-chosen threshold)", "",
               "| mode | H | val HM | A | E (all) | HM |", "|---|---|---|---|---|---|"]
@@ -301,10 +372,11 @@ def markdown(report: dict) -> str:
                 L.append(f"| {kind} | {r['horizon']} | {_fmt(r['validation_hm'], False)} | "
                          f"{_fmt(r['test']['accuracy'])} | {_fmt(r['test']['earliness_all'])} | "
                          f"{_fmt(r['test']['hm'], False)} |")
-        pb = sec["progress_bins"]
-        L += ["", f"![horizon]({sec['files']['horizon']})", "",
-              f"Progress bins of the noise model: validation HM {pb['1']:.3f} with 1 bin, {pb['3']:.3f} with 3 "
-              f"(kept: {sec['noise_model']['sigma_m'] and len(sec['noise_model']['sigma_m'][0][0])}).", "",
+        L += ["", f"![horizon]({sec['files']['horizon']})", ""]
+        for cal, pb in sec["progress_bins"].items():
+            L.append(f"Progress bins of the noise model ({cal}): validation HM {pb['1']:.3f} with 1 bin, "
+                     f"{pb['3']:.3f} with 3 (kept: {3 if pb['3'] > pb['1'] else 1}).")
+        L += ["",
               "### Calibration", "",
               f"Temperature {sec['noise_model']['temperature']:.4g}. Expected calibration error of the top signal "
               f"over every observed test frame: calibrated {sec['reliability']['calibrated']['ece']:.3f}, "
@@ -349,6 +421,10 @@ def main(argv: list | None = None) -> int:
               "date": rp.now(), "datasets": {}}
     ts = generate_reaching(seed=a.seed)
     lib, _ = rp.load_or_train(models / "reaching_paper", ts.train, progress=not a.quiet)
+    libs = {"": lib}
+    if not a.no_finetuned:
+        libs[" +ft"], _ = rp.load_or_train(models / f"reaching_rollout{FINETUNE_EPOCHS}", ts.train,
+                                           progress=not a.quiet, rollout_epochs=FINETUNE_EPOCHS)
     stress = None
     if not a.no_stress:
         stress = {}
@@ -357,8 +433,9 @@ def main(argv: list | None = None) -> int:
             params = {k: v for k, v in sw.items() if k != "onset_delay"}
             trials = generate_reaching(ReachingParameters(**params), seed=a.seed).test if params else ts.test
             stress[sname] = (trials, delay)
-    sec = run_dataset("reaching", lib, ts.train, ts.test, out, stress, not a.quiet, leave_out=True)
+    sec = run_dataset("reaching", libs, ts.train, ts.test, out, stress, not a.quiet, leave_out=True)
     sec.pop("noise").save(out / "calibration_reaching.json")
+    sec.pop("reject_noise").save(out / "reject_calibration_reaching.json")
     report["datasets"]["reaching"] = sec
     print(f"reaching done ({sec['seconds']:.0f} s); best mode {sec['best_mode']}")
     if not a.no_lasa:
@@ -366,8 +443,13 @@ def main(argv: list | None = None) -> int:
 
         la = load_lasa()
         llib, _ = rp.load_or_train(models / "lasa_paper", la.train, progress=not a.quiet)
-        lsec = run_dataset("lasa", llib, la.train, la.test, out, None, not a.quiet, leave_out=False)
+        llibs = {"": llib}
+        if not a.no_finetuned:
+            llibs[" +ft"], _ = rp.load_or_train(models / f"lasa_rollout{FINETUNE_EPOCHS}", la.train,
+                                                progress=not a.quiet, rollout_epochs=FINETUNE_EPOCHS)
+        lsec = run_dataset("lasa", llibs, la.train, la.test, out, None, not a.quiet, leave_out=False)
         lsec.pop("noise").save(out / "calibration_lasa.json")
+        lsec.pop("reject_noise").save(out / "reject_calibration_lasa.json")
         report["datasets"]["lasa"] = lsec
         print(f"LASA done ({lsec['seconds']:.0f} s); best mode {lsec['best_mode']}")
     report["seconds"] = time.perf_counter() - t0

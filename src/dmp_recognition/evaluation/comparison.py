@@ -155,6 +155,23 @@ def choose_threshold(val_records: Sequence[TrialRecord], thresholds: Sequence[fl
     return best_operating_point(sweep(val_records, thresholds))
 
 
+EARLINESS_BUDGET = 0.30  # issue 7's LASA target: decisions at <= 30 % of the motion on average
+
+
+def choose_threshold_within(val_records: Sequence[TrialRecord], max_earliness: float = EARLINESS_BUDGET,
+                            thresholds: Sequence[float] = THRESHOLDS) -> dict | None:
+    """The validation sweep row with the highest accuracy among those whose mean decision time (E over all
+    decisions) is at most ``max_earliness``; ties go to the latest such row (the budget is spent when spending it
+    costs no validation accuracy: with a few dozen validation trials accuracy saturates early). None when no
+    row qualifies."""
+    rows = [r for r in sweep(val_records, thresholds)
+            if math.isfinite(r["earliness_all"]) and r["earliness_all"] <= max_earliness]
+    if not rows:
+        return None
+    top = max(r["accuracy"] for r in rows)
+    return dict([r for r in rows if r["accuracy"] == top][-1])
+
+
 def _slim(s: dict) -> dict:
     return {k: v for k, v in s.items() if k != "per_trial"}
 
@@ -166,9 +183,13 @@ def method_result(name: str, val_records, test_records, threshold: float | None 
         choose_threshold(val_records, thresholds) if val_records else None)
     th = threshold if threshold is not None else val["threshold"]
     test_sweep = sweep(test_records, thresholds)
+    within = choose_threshold_within(val_records, thresholds=thresholds) if val_records else None
+    budget = None if within is None else {"threshold": within["threshold"], "validation": within,
+                                          "test": _slim(summarise(test_records, within["threshold"]))}
     return {"name": name, "params": params or {}, "threshold": th, "validation": val,
             "test": _slim(summarise(test_records, th)), "test_sweep": test_sweep,
-            "oracle": best_operating_point(test_sweep), "forced": forced_accuracy(test_records)}
+            "oracle": best_operating_point(test_sweep), "forced": forced_accuracy(test_records),
+            "within_budget": budget}
 
 
 def reliability(records: Sequence[TrialRecord], bins: int = 10) -> dict:

@@ -40,6 +40,62 @@ DEFAULT_REJECT_MIN_PREDICTIONS = 20  # scored predictions of the best hypothesis
 DEFAULT_REJECT_WINDOW = 10.0  # frames: time constant of the fit statistic's moving average
 
 
+class CausalVelocity:
+    """:class:`~dmp_recognition.preprocessing.CausalVelocityEstimator` (window 5, degree 2) in closed form.
+
+    Same frames, same least-squares polynomial and same degree fallback (a straight line below 4 frames);
+    the linear coefficient is computed from the normal equations in scaled time (tau = t / |t_oldest|, so
+    tau is in [-1, 0]) instead of an SVD per frame: equal to ``numpy.linalg.lstsq`` to ~1e-12 relative
+    (test/test_modes_fastpath.py), ~5 us instead of ~21 us per frame.
+
+    Parameters
+    ----------
+    window : int, optional (default: 5)
+        Most recent valid frames used.
+    """
+
+    def __init__(self, window: int = 5) -> None:
+        self.window = int(window)
+        self._t: list = []
+        self._x: list = []
+
+    def push(self, t: float, x: np.ndarray) -> None:
+        """Add a frame (time s, position m); non-finite positions are ignored."""
+        if not np.all(np.isfinite(x)):
+            return
+        self._t.append(float(t))
+        self._x.append(np.array(x, dtype=float))
+        if len(self._t) > self.window:
+            del self._t[0]
+            del self._x[0]
+
+    def velocity(self) -> np.ndarray | None:
+        """Velocity (m/s) at the newest frame, or None with fewer than two frames."""
+        n = len(self._t)
+        if n < 2:
+            return None
+        t_last = self._t[-1]
+        scale = t_last - self._t[0]
+        tau = [(t - t_last) / scale for t in self._t]
+        if n >= 4:  # quadratic: middle row of the inverse normal matrix [[S4, S3, S2], [S3, S2, S1], [S2, S1, S0]]
+            s1 = sum(tau)
+            t2 = [a * a for a in tau]
+            s2 = sum(t2)
+            s3 = sum(a * b for a, b in zip(t2, tau))
+            s4 = sum(a * a for a in t2)
+            s0 = float(n)
+            c10 = -(s3 * s0 - s1 * s2)
+            c11 = s4 * s0 - s2 * s2
+            c12 = -(s4 * s1 - s3 * s2)
+            det = s4 * (s2 * s0 - s1 * s1) + s3 * c10 + s2 * (s3 * s1 - s2 * s2)
+            w = [(c10 * b + c11 * a + c12) / det for a, b in zip(tau, t2)]
+        else:  # straight line
+            mean = sum(tau) / n
+            den = sum((a - mean) ** 2 for a in tau)
+            w = [(a - mean) / den for a in tau]
+        return np.dot(w, self._x) / scale
+
+
 class ExtendedRecognizer(OnlineRecognizer):
     """Online recognizer for the modes of :mod:`~dmp_recognition.recognition.modes`.
 
@@ -96,13 +152,15 @@ class ExtendedRecognizer(OnlineRecognizer):
         self._z2n = np.zeros((H, S))
         self._rejected = False
         self._fit = math.nan
+        self._velocity = CausalVelocity(self._velocity.window)
+        self._velocity.push(float(t0), np.asarray(hand_position, dtype=float))
         if hasattr(self.error_model, "bind_episode"):
             n = len(self.object_names)
             self.error_model.bind_episode(np.asarray(hand_position, float), self.goals, np.arange(H) % n)
         return self._state(float(t0))
 
-    def _state(self, t: float) -> RecognitionState:
-        best, e1, e2 = top_two(self._errors)
+    def _state(self, t: float, top: tuple | None = None) -> RecognitionState:
+        best, e1, e2 = top if top is not None else top_two(self._errors)
         gap = e2 - e1
         ratio = math.exp(gap) if gap < 700 else math.inf
         return RecognitionState(t=t, elapsed=t - self.t0, frames=self._frames, labels=self.labels,
@@ -134,7 +192,10 @@ class ExtendedRecognizer(OnlineRecognizer):
             return self._state(self._t_last)
         self._t_last = t
         self._velocity.push(t, x)
-        out = normalise_prediction(self.rollout_policy.predict(t, x, self._velocity.velocity()))
+        v = self._velocity.velocity()
+        out = self.rollout_policy.predict(t, x, v)
+        if out is not None and np.ndim(out[0]) != 4:
+            out = normalise_prediction(out)
         if out is not None:
             pred, lead = out
             self._comp += self._cost(pred, x, lead).sum(axis=0)
@@ -145,7 +206,7 @@ class ExtendedRecognizer(OnlineRecognizer):
                 self._z2n += z2.shape[0]
             self._errors = self._comp.min(axis=1)
         self._frames += 1
-        best, e1, e2 = top_two(self._errors)
+        top = best, e1, e2 = top_two(self._errors)
         if hasattr(self.error_model, "cost_grid"):
             s = int(np.argmin(self._comp[best]))
             n = self._z2n[best, s]
@@ -162,7 +223,7 @@ class ExtendedRecognizer(OnlineRecognizer):
                                           frame=self._frames - 1, ratio=math.exp(gap) if gap < 700 else math.inf,
                                           threshold=self.threshold,
                                           object_position=self.goals[self.object_names.index(o)].copy())
-        return self._state(t)
+        return self._state(t, top)
 
     def tempo_estimates(self) -> np.ndarray:
         """Estimated time-scale of every hypothesis (shape (H,); 1 without a tempo grid)."""

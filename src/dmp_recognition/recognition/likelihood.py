@@ -204,13 +204,20 @@ class CalibratedError(ErrorModel):
     noise : ResidualNoiseModel
     temperature : float, optional
         Overrides ``noise.temperature``.
+    score : {"nll", "euclidean"}, optional (default: "nll")
+        Increment of the score: the NLL above, or the paper's Euclidean distance (metres; the noise model
+        then only provides the fit statistic ``last_z2`` of the reject option, the temperature is unused).
     """
 
     name = "calibrated"
+    SCORES = ("nll", "euclidean")
 
-    def __init__(self, noise: ResidualNoiseModel, temperature: float | None = None) -> None:
+    def __init__(self, noise: ResidualNoiseModel, temperature: float | None = None, score: str = "nll") -> None:
         if not isinstance(noise, ResidualNoiseModel):
             raise CalibrationError(f"noise must be a ResidualNoiseModel, got {type(noise).__name__}")
+        if score not in self.SCORES:
+            raise CalibrationError(f"score must be one of {self.SCORES}, got {score!r}")
+        self.score = score
         self.noise = noise
         self.temperature = float(noise.temperature if temperature is None else temperature)
         self._log_var = np.log(noise.var)
@@ -220,6 +227,9 @@ class CalibratedError(ErrorModel):
         super().bind(labels)
         self._b = np.array([self.noise.behaviour_index(b) for b, _ in self.labels])
         self._d0 = None
+        # per (lead, hypothesis) tables of the progress-free model: the per-frame path only indexes them
+        self._lv1 = self._log_var[self._b, :, 0].T.copy()  # (max_lead, H)
+        self._inv1 = np.exp(-self._lv1)
 
     def bind_episode(self, x0: np.ndarray, goals: np.ndarray, object_index: np.ndarray) -> None:
         """Episode geometry for the progress bins: onset position (m), object centres (n, D), object of each
@@ -239,15 +249,22 @@ class CalibratedError(ErrorModel):
         Also sets ``last_z2`` (L, H, S): squared residual per axis in units of the model variance
         (chi^2 per degree of freedom; 1 on average when the model is right).
         """
-        lead_i = np.clip(np.asarray(lead, dtype=int), 1, self.noise.max_lead) - 1
-        pb = progress_bin(self.progress(observed), self.noise.progress_bins) if self.noise.progress_bins > 1 \
-            else np.zeros(len(self.labels), dtype=int)
-        lv = self._log_var[self._b[None, :], lead_i[:, None], pb[None, :]]  # (L, H)
+        lead = np.asarray(lead, dtype=int)
+        lead_i = lead - 1 if 1 <= lead.min() and lead.max() <= self.noise.max_lead else \
+            np.clip(lead, 1, self.noise.max_lead) - 1
+        if self.noise.progress_bins > 1:
+            pb = progress_bin(self.progress(observed), self.noise.progress_bins)
+            lv = self._log_var[self._b[None, :], lead_i[:, None], pb[None, :]]  # (L, H)
+            inv = np.exp(-lv)[..., None]
+        else:
+            lv = self._lv1[lead_i]
+            inv = self._inv1[lead_i][..., None]
         d = predicted - observed
         r2 = np.einsum("lhsd,lhsd->lhs", d, d)
-        inv = np.exp(-lv)[..., None]
         dim = observed.shape[-1]
         self.last_z2 = r2 * inv / dim
+        if self.score == "euclidean":
+            return np.sqrt(r2)
         return self.temperature * (0.5 * r2 * inv + 0.5 * dim * lv[..., None])
 
     def cost(self, predicted, observed, lead_frames=0) -> np.ndarray:

@@ -23,10 +23,17 @@ mode               configuration and parameters (defaults)
 ``reject``         ``calibrated`` (or ``tempo`` with ``tempos``) plus the reject option: "no known action" when
                    the best hypothesis' chi^2 per degree of freedom exceeds ``reject_threshold`` (required
                    unless the calibration file has one; averaged over ``reject_window`` (10) frames) after
-                   ``reject_min_predictions`` (20) predictions.
+                   ``reject_min_predictions`` (20) predictions. ``score`` ("nll"; "euclidean": the scores
+                   and threshold of ``reanchored``, the noise model only gives the fit statistic).
 =================  ==========================================================================================
 
 Unknown modes and parameters raise :class:`ModeError` naming the valid ones.
+
+Recommended (docs/comparison/report.md, operating points chosen on held-out training demonstrations):
+``reanchored`` with ``horizon=3`` and ``threshold`` 1.023 on a trajectory fine-tuned library
+(``BehaviourLibrary(rollout_epochs=200)``, build/models/reaching_rollout200): reaching test A 74.2 %,
+E 31.7 %, HM 0.711 (paper mode at 1.9: HM 0.464; 1-NN DTW 0.665). Run it with single-threaded BLAS
+(``OPENBLAS_NUM_THREADS=1``): its products are small and multi-threaded BLAS only adds contention.
 """
 
 from __future__ import annotations
@@ -69,7 +76,7 @@ MODES = {
     "reject": ModeInfo("reject", "calibrated (or tempo) + 'no known action' when the best fit is too poor",
                        {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
                         "integrator": "rk4", "tempos": (1.0,), "reject_threshold": None,
-                        "reject_min_predictions": 20, "reject_window": 10.0, "rate_hz": 30.0}),
+                        "reject_min_predictions": 20, "reject_window": 10.0, "score": "nll", "rate_hz": 30.0}),
 }
 
 
@@ -140,6 +147,9 @@ def make_recognizer(library, mode: str = "paper", **params) -> OnlineRecognizer:
                                       error_model=EuclideanError(), rate_hz=rate)
         from dmp_recognition.recognition.likelihood import CalibratedError
 
+        if p.get("score", "nll") not in CalibratedError.SCORES:
+            raise ModeError(f"mode {mode!r}: score must be one of {CalibratedError.SCORES}, got {p['score']!r}")
+
         noise = _calibration(p["calibration"])
         horizon = int(p["horizon"] or noise.policy.get("horizon") or noise.max_lead)
         leads = p["leads"] or noise.policy.get("leads", "all")
@@ -153,7 +163,7 @@ def make_recognizer(library, mode: str = "paper", **params) -> OnlineRecognizer:
                 raise ModeError("mode 'reject' needs `reject_threshold` (chi^2 per dof) or a calibration file "
                                 "that stores one")
         return ExtendedRecognizer(library, threshold=float(p["threshold"]), rollout_policy=policy,
-                                  error_model=CalibratedError(noise), rate_hz=rate,
+                                  error_model=CalibratedError(noise, score=p.get("score", "nll")), rate_hz=rate,
                                   reject_threshold=float(reject),
                                   reject_min_predictions=int(p.get("reject_min_predictions", 20)),
                                   reject_window=float(p.get("reject_window", 10.0)))

@@ -77,50 +77,146 @@ class ReanchoredRollout(RolloutPolicy):
         m, n, dim = len(library.behaviours_), self.goals.shape[0], self.goals.shape[1]
         H, S = self.horizon, self.tempos.size
         self.m, self.n, self.dim = m, n, dim
-        self._x = np.zeros((m, H, n, S, dim))  # object-centred positions of the in-flight predictions
-        self._u = np.zeros_like(self._x)  # nominal velocities (velocity / tempo)
+        # joint state of the in-flight predictions: object-centred positions (m) and nominal velocities
+        # (velocity / tempo, m/s) in the last axis
+        self._y = np.zeros((m, H, n, S, 2 * dim))
+        self._x, self._u = self._y[..., :dim], self._y[..., dim:]
         self._age = np.full(H, -1, dtype=int)  # frames since each slot was started; -1 = free
         self._h = np.broadcast_to((self.tempos * self.dt)[None, None, None, :, None], (1, H, n, S, 1)
                                   ).reshape(1, H * n * S, 1).copy()
+        self._stepper = FusedStepper(self.forcing, m, H * n * S, dim, self._h, library.K, library.D,
+                                     self.integrator)
+        self._goals_b = self.goals[None, None, :, None, :]  # (1, 1, n, 1, D) for the world-frame output
+        self._inv_tempo = (1.0 / self.tempos)[:, None]
         self._t = float(t0)
         self._spawn(np.asarray(x0, float), np.asarray(v0, float))
 
     def _spawn(self, x: np.ndarray, v: np.ndarray) -> None:
-        free = np.flatnonzero(self._age < 0)
-        k = int(free[0]) if free.size else int(np.argmax(self._age))
+        age = self._age
+        free = np.flatnonzero(age < 0)
+        k = int(free[0]) if free.size else int(np.argmax(age))
         self._x[:, k] = (x[None, :] - self.goals)[None, :, None, :]
         self._u[:, k] = (v[None, None, :] / self.tempos[:, None])[None, None]
-        self._age[k] = 0
+        age[k] = 0
 
     def _advance(self, steps: int) -> None:
-        m, H, n, S, dim = self._x.shape
-        active = self._age >= 0
-        if steps <= 0 or not active.any():
+        m, H, n, S, dim2 = self._y.shape
+        age = self._age
+        if steps <= 0 or age.max() < 0:
             return
         if steps > H:
-            self._age[:] = -1
+            age[:] = -1
             return
-        x = self._x.reshape(m, H * n * S, dim)
-        u = self._u.reshape(m, H * n * S, dim)
+        y = self._y.reshape(m, H * n * S, dim2)
         for _ in range(steps):
-            x, u = self._step(self.forcing, x, u, self._h, self.library.K, self.library.D)
-            self._age[self._age >= 0] += 1
-            self._age[self._age > H] = -1
-        self._x = x.reshape(m, H, n, S, dim)
-        self._u = u.reshape(m, H, n, S, dim)
+            self._stepper.step(y)  # in place
+            age[age >= 0] += 1
+            age[age > H] = -1
 
     def predict(self, t, x, v):
         steps = max(1, int(round((float(t) - self._t) / self.dt)))
         self._advance(steps)
         self._t = float(t)
-        due = self._age >= 1 if self.leads == "all" else self._age == self.horizon
+        age = self._age
+        due = age >= 1 if self.leads == "all" else age == self.horizon
         out = None
         if due.any():
             idx = np.flatnonzero(due)
-            world = self._x[:, idx] + self.goals[None, None, :, None, :]  # (m, L, n, S, D)
+            world = self._x[:, idx] + self._goals_b  # (m, L, n, S, D)
             pred = np.moveaxis(world, 1, 0).reshape(idx.size, self.m * self.n, self.tempos.size, self.dim)
-            out = (pred, self._age[idx].copy())
-        self._age[self._age >= self.horizon] = -1
+            out = (pred, age[idx].copy())
+        age[age >= self.horizon] = -1
         if v is not None:
             self._spawn(np.asarray(x, float), np.asarray(v, float))
         return out
+
+
+class FusedStepper:
+    """In-place integration steps of equation (1) for a fixed batch, with preallocated buffers.
+
+    Computes exactly what :func:`~dmp_recognition.recognition.tempo.rk4_step` (or ``midpoint_step``) with
+    ``forcing`` = a :class:`~dmp_recognition.dmp.network.StackedForcing` computes (the same floating-point
+    operations in the same order: bit-identical results), on the joint state ``y = [x, u]`` with
+    preallocated buffers, no concatenation of the network input and no temporaries: the per-frame cost of the
+    re-anchored modes.
+
+    Parameters
+    ----------
+    forcing : StackedForcing
+    m, N, dim : int
+        Behaviours, states per behaviour, spatial dimension.
+    h : array broadcastable to (m, N, 1)
+        Nominal step per state, s.
+    K, D : float
+        Spring and damping of equation (1).
+    integrator : {"rk4", "midpoint"}
+    """
+
+    def __init__(self, forcing, m: int, N: int, dim: int, h, K: float, D: float, integrator: str = "rk4") -> None:
+        self.K, self.D = float(K), float(D)
+        self.dim = dim
+        self.integrator = integrator
+        self.h = np.asarray(h, dtype=float)
+        self.h_half = 0.5 * self.h
+        self.h_sixth = self.h / 6.0
+        self.w, self.b, self.act = forcing.weights, forcing.biases, forcing._act
+        self.last = len(self.w) - 1
+        self.z = np.empty((m, N, 2 * dim), dtype=forcing.dtype)
+        self.hid = [np.empty((m, N, w.shape[2]), dtype=forcing.dtype) for w in self.w]
+        self.f = np.empty((m, N, dim))
+        self.tmp = np.empty((m, N, dim))
+        self.tmp2 = np.empty((m, N, 2 * dim))
+        self.k = [np.empty((m, N, 2 * dim)) for _ in range(4)]  # stage derivatives [u, a]
+        self.y = [np.empty((m, N, 2 * dim)) for _ in range(3)]  # stage states
+
+    def _deriv(self, y: np.ndarray, out: np.ndarray) -> None:
+        """out = [v, K (0 - x) - D v + K f([x, v])] for y = [x, v] (dmp_acceleration's operations)."""
+        d = self.dim
+        h = self.z
+        h[...] = y  # float64 -> float32, as StackedForcing's asarray
+        for k, (w, b) in enumerate(zip(self.w, self.b)):
+            o = self.hid[k]
+            np.matmul(h, w, out=o)
+            o += b
+            if k < self.last:
+                self.act(o)
+            h = o
+        f = self.f
+        f[...] = h  # float32 -> float64, as StackedForcing's astype
+        x, v = y[..., :d], y[..., d:]
+        out[..., :d] = v
+        a = out[..., d:]
+        np.multiply(x, -self.K, out=a)  # == K * (0 - x) bit for bit (negation is exact)
+        np.multiply(self.D, v, out=self.tmp)
+        a -= self.tmp
+        f *= self.K
+        a += f
+
+    def _axpy(self, base: np.ndarray, hh: np.ndarray, k: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """out = base + hh * k."""
+        np.multiply(hh, k, out=out)
+        out += base
+        return out
+
+    def step(self, y: np.ndarray) -> None:
+        """Advance the joint states ``y = [x, u]`` (m, N, 2D; object-centred m, nominal m/s) one step, in place."""
+        k1, k2, k3, k4 = self.k
+        y2, y3, y4 = self.y
+        self._deriv(y, k1)
+        if self.integrator == "midpoint":
+            self._deriv(self._axpy(y, self.h_half, k1, y2), k2)
+            np.multiply(self.h, k2, out=self.tmp2)
+            y += self.tmp2
+            return
+        self._deriv(self._axpy(y, self.h_half, k1, y2), k2)
+        self._deriv(self._axpy(y, self.h_half, k2, y3), k3)
+        self._deriv(self._axpy(y, self.h, k3, y4), k4)
+        # y + (h / 6) * (k1 + 2 k2 + 2 k3 + k4)
+        acc, t = self.y[0], self.tmp2
+        np.multiply(2, k2, out=t)
+        np.add(k1, t, out=acc)
+        np.multiply(2, k3, out=t)
+        acc += t
+        acc += k4
+        acc *= self.h_sixth
+        y += acc
