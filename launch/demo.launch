@@ -12,6 +12,7 @@
   <arg name="model" default="$(find dmp_recognition)/test/data/model_reaching"/>
   <arg name="mode" default="paper"/>
   <arg name="upsilon" default="1.9"/>
+  <arg name="mode_params" default="{}"/>      <!-- YAML mapping of the mode's parameters, e.g. "{horizon: 3}" -->
   <arg name="robot" default="true"/>        <!-- start the mock iCub controller -->
   <!-- private LCM URL: a random port of the LCM group, ttl=0 (nothing leaves this host or meets the default group) -->
   <arg name="lcm_url" default="$(eval 'udpm://239.255.76.67:%d?ttl=0' % (20000 + abs(hash(anon('lcm'))) % 30000))"/>
@@ -34,6 +35,7 @@
     <param name="model_path" value="$(arg model)"/>
     <param name="mode" value="$(arg mode)"/>
     <param name="upsilon" value="$(arg upsilon)"/>
+    <rosparam param="mode_params" subst_value="true">$(arg mode_params)</rosparam>
     <param name="input/lcm_url" value="$(arg lcm_url)"/>
     <param name="input/expected_rate_hz" value="$(eval 30.0 * float(arg('speed')))"/>
   </node>

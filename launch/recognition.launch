@@ -15,6 +15,7 @@
   <arg name="model" default="$(find dmp_recognition)/test/data/model_reaching"/>  <!-- use a model trained on your set-up -->
   <arg name="mode" default="paper"/>
   <arg name="upsilon" default="1.9"/>
+  <arg name="mode_params" default="{}"/>      <!-- YAML mapping of the mode's parameters, e.g. "{horizon: 3}" -->
   <arg name="recognizer_config" default="$(find dmp_recognition)/config/recognizer.yaml"/>
   <!-- robot: backend mock | yarp | ros (icub_controller.launch); robot = YARP port prefix ("" = config) -->
   <arg name="robot_backend" default="yarp"/>
@@ -46,6 +47,7 @@
     <param name="model_path" value="$(arg model)"/>
     <param name="mode" value="$(arg mode)"/>
     <param name="upsilon" value="$(arg upsilon)"/>
+    <rosparam param="mode_params" subst_value="true">$(arg mode_params)</rosparam>
     <param name="input/lcm_url" value="$(arg lcm_url)"/>
   </node>
 

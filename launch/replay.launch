@@ -10,6 +10,7 @@
   <arg name="model" default="$(find dmp_recognition)/test/data/model_reaching"/>
   <arg name="mode" default="paper"/>
   <arg name="upsilon" default="1.9"/>
+  <arg name="mode_params" default="{}"/>      <!-- YAML mapping of the mode's parameters, e.g. "{horizon: 3}" -->
   <arg name="stamp_source" default="receive"/>  <!-- receive | host (the recorded driver times) -->
   <arg name="wait_for" default="/recognizer/reset"/>  <!-- ROS service(s) to wait for, comma-separated -->
   <arg name="play" default="true"/>
@@ -23,6 +24,7 @@
     <param name="model_path" value="$(arg model)"/>
     <param name="mode" value="$(arg mode)"/>
     <param name="upsilon" value="$(arg upsilon)"/>
+    <rosparam param="mode_params" subst_value="true">$(arg mode_params)</rosparam>
     <param name="input/lcm_url" value="$(arg lcm_url)"/>
     <param name="input/expected_rate_hz" value="$(arg expected_rate)"/>
     <param name="output/stamp_source" value="$(arg stamp_source)"/>

@@ -78,7 +78,7 @@ class RecognizerReplayCheck(unittest.TestCase):
             threshold=p.upsilon, rollout_rate_hz=p.rollout_rate_hz, rollout_horizon=p.rollout_horizon,
             speed_threshold=s.speed_threshold, confirm_frames=s.confirm_frames, rest_duration=s.rest_duration,
             velocity_window=s.velocity_window, max_episode_duration=s.max_episode_duration,
-            track_loss_reset=s.track_loss_reset, wrist=p.wrist_marker, objects=p.objects)
+            track_loss_reset=s.track_loss_reset, wrist=p.wrist_marker, objects=p.objects, mode_params=p.mode_params)
         cls.lock = threading.Lock()
         cls.signals, cls.decisions = [], []
         subs = [rospy.Subscriber(f"{NODE}/signals", RecognitionSignals, cls._on_signals, queue_size=10000,

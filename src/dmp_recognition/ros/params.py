@@ -201,6 +201,10 @@ class RecognizerParams:
         Sampling rate of the simulated behaviours, Hz (paper mode: the mocap rate).
     rollout_horizon : float (default: 1.0)
         Seconds simulated at onset; extended on demand. A latency knob only: results do not depend on it.
+    mode_params : dict (default: {})
+        Parameters of a mode other than ``paper`` (:mod:`dmp_recognition.recognition.modes`), e.g.
+        ``{horizon: 3, leads: all}`` for ``reanchored``; a relative ``calibration`` path is taken from the package
+        root. The threshold is always ``upsilon``.
     wrist_marker : str (default: "wrist")
         Marker name of the wrist (the recognised end-effector).
     objects : dict of str to str (default: {"LO": "LO", "RO": "RO"})
@@ -212,6 +216,7 @@ class RecognizerParams:
     upsilon: float = 1.9
     rollout_rate_hz: float = 30.0
     rollout_horizon: float = 1.0
+    mode_params: dict = field(default_factory=dict)
     wrist_marker: str = "wrist"
     objects: dict = field(default_factory=lambda: {"LO": "LO", "RO": "RO"})
     segmentation: SegmentationParams = field(default_factory=SegmentationParams)
@@ -341,7 +346,8 @@ def _objects(v, where: str) -> dict:
 # ---------------------------------------------------------------------------------------------------------------
 # the schema
 # ---------------------------------------------------------------------------------------------------------------
-ROOT_KEYS = ("model_path", "mode", "upsilon", "rollout_rate_hz", "rollout_horizon", "markers", "segmentation",
+ROOT_KEYS = ("model_path", "mode", "mode_params", "upsilon", "rollout_rate_hz", "rollout_horizon", "markers",
+             "segmentation",
              "input", "frames", "output", "diagnostics") + FOREIGN_KEYS
 
 
@@ -370,6 +376,17 @@ def load_params(raw: Mapping | None) -> RecognizerParams:
     p.upsilon = _num(d, "upsilon", p.upsilon, "", minimum=1.0, allow_inf=True)
     p.rollout_rate_hz = _num(d, "rollout_rate_hz", p.rollout_rate_hz, "", minimum=0.0, exclusive=True)
     p.rollout_horizon = _num(d, "rollout_horizon", p.rollout_horizon, "", minimum=0.0, exclusive=True)
+    mp = d.get("mode_params") or {}
+    if not isinstance(mp, Mapping):
+        raise ParameterError(f"~mode_params must be a mapping of the mode's parameters, got {mp!r}")
+    p.mode_params = {str(k): v for k, v in mp.items()}
+    if p.mode == "paper" and p.mode_params:
+        raise ParameterError(f"~mode_params {sorted(p.mode_params)} given, but mode 'paper' takes none "
+                             "(its only parameter is ~upsilon)")
+    if "threshold" in p.mode_params:
+        raise ParameterError("~mode_params/threshold: set the threshold with ~upsilon")
+    if isinstance(p.mode_params.get("calibration"), str):
+        p.mode_params["calibration"] = str(resolve_path(p.mode_params["calibration"]))
 
     m = _section(d.get("markers"), "markers", ("wrist", "objects"))
     p.wrist_marker = _name(m.get("wrist", p.wrist_marker), "~markers/wrist")

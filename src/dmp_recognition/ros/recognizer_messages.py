@@ -53,6 +53,8 @@ def signals_msg(out: FrameOutput, mode: str) -> RecognitionSignals:
     m.header.frame_id = out.world_frame
     m.episode = int(out.episode)
     m.state = PHASE_CODES[out.phase]
+    if out.state is not None and getattr(out.state, "rejected", False):
+        m.state = RecognitionSignals.REJECTED  # reject option: "no known action", no decision will follow
     m.mode = mode
     st = out.state
     if st is not None and out.phase != IDLE:

@@ -38,7 +38,6 @@ from dmp_recognition.ros.params import ParameterError, RecognizerParams, check_m
 from dmp_recognition.ros.recognizer_pipeline import FrameOutput, RecognizerPipeline
 from dmp_recognition.srv import LoadModel, LoadModelResponse, SetThreshold, SetThresholdResponse
 
-MODES = ("paper",)
 DEFAULT_NODE_NAME = "recognizer"
 QUEUE_WAIT_S = 0.1         # longest wait of the recognizer thread on an empty queue (bounds the stop latency)
 DIAGNOSTICS_TICK_S = 0.1   # how often the updater checks whether ~diagnostic_period has passed
@@ -60,7 +59,7 @@ class StartupError(RuntimeError):
 
 
 def make_recognizer(mode: str, library, *, threshold: float = 1.9, rate_hz: float = 30.0,
-                    rollout_horizon: float = 1.0) -> OnlineRecognizer:
+                    rollout_horizon: float = 1.0, mode_params: dict | None = None) -> OnlineRecognizer:
     """The recognizer of ``mode``: the one place where recognizer modes are built.
 
     Parameters
@@ -76,17 +75,28 @@ def make_recognizer(mode: str, library, *, threshold: float = 1.9, rate_hz: floa
         Rollout sampling rate, Hz.
     rollout_horizon : float, optional (default: 1.0)
         Seconds simulated at onset (extended on demand; the results do not depend on it).
+    mode_params : dict, optional
+        Parameters of the other modes (``~mode_params``), passed to
+        :func:`dmp_recognition.recognition.modes.make_recognizer`.
 
     Raises
     ------
     UnknownModeError
-        For a mode other than those in :data:`MODES`.
+        For a mode that :mod:`dmp_recognition.recognition.modes` does not know, or parameters it rejects.
     """
     if mode == "paper":
         return OnlineRecognizer(library, threshold=threshold,
                                 rollout_policy=OpenLoopFromOnset(dt=1.0 / rate_hz, horizon=rollout_horizon),
                                 error_model=EuclideanError(), rate_hz=rate_hz)
-    raise UnknownModeError(f"~mode {mode!r} is not a recognizer mode; available: {', '.join(MODES)}")
+    from dmp_recognition.recognition import modes
+
+    if mode not in modes.MODES:
+        names = ", ".join(modes.mode_names())
+        raise UnknownModeError(f"~mode {mode!r} is not a recognizer mode; available: {names}")
+    try:
+        return modes.make_recognizer(library, mode, threshold=threshold, **dict(mode_params or {}))
+    except (modes.ModeError, OSError, ValueError) as exc:
+        raise UnknownModeError(f"~mode {mode!r} with ~mode_params {dict(mode_params or {})}: {exc}") from exc
 
 
 def load_library(path):
@@ -117,7 +127,7 @@ def build_pipeline(params: RecognizerParams) -> RecognizerPipeline:
         raise StartupError(str(exc)) from exc
     library = load_library(folder)
     make_recognizer(params.mode, library, threshold=params.upsilon, rate_hz=params.rollout_rate_hz,
-                    rollout_horizon=params.rollout_horizon)
+                    rollout_horizon=params.rollout_horizon, mode_params=params.mode_params)
     return RecognizerPipeline(params, library, make_recognizer)
 
 

@@ -188,7 +188,7 @@ class RecognizerPipeline:
     # ------------------------------------------------------------------ configuration
     def _build(self, library, threshold: float):
         return self.factory(self.params.mode, library, threshold=threshold, rate_hz=self.params.rollout_rate_hz,
-                            rollout_horizon=self.params.rollout_horizon)
+                            rollout_horizon=self.params.rollout_horizon, mode_params=self.params.mode_params)
 
     def _clear_stream(self) -> None:
         self._last_t: float | None = None

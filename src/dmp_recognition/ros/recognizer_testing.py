@@ -101,7 +101,7 @@ def offline_decisions(frames, library, factory, mode: str = "paper", threshold: 
                       rollout_rate_hz: float = 30.0, rollout_horizon: float = 1.0, speed_threshold: float = 0.05,
                       confirm_frames: int = 3, rest_duration: float = 0.3, velocity_window: int = 5,
                       max_episode_duration: float = 5.0, track_loss_reset: float | None = 0.15,
-                      wrist: str = "wrist", objects: dict | None = None) -> list:
+                      wrist: str = "wrist", objects: dict | None = None, mode_params: dict | None = None) -> list:
     """Decisions the node makes on ``frames`` (sequence of ``(t, {marker name: (3,) or NaN})`` in time order,
     all valid), predicted offline with ``EpisodeRunner``.
 
@@ -110,7 +110,8 @@ def offline_decisions(frames, library, factory, mode: str = "paper", threshold: 
     from dmp_recognition.recognition.episodes import IDLE, EpisodeRunner, MotionSegmenter
 
     objects = objects or {"LO": "LO", "RO": "RO"}
-    rec = factory(mode, library, threshold=threshold, rate_hz=rollout_rate_hz, rollout_horizon=rollout_horizon)
+    rec = factory(mode, library, threshold=threshold, rate_hz=rollout_rate_hz, rollout_horizon=rollout_horizon,
+                  mode_params=mode_params)
     runner = EpisodeRunner(rec, MotionSegmenter(speed_threshold, confirm_frames, rest_duration, velocity_window),
                            max_episode_duration)
     held: dict = {}
