@@ -7,7 +7,7 @@ SHELL := /bin/bash
 ENV := source tools/env.sh
 DEMO_ARGS ?=
 
-.PHONY: setup demo test lint pytest rostest reproduce bench figures clean
+.PHONY: setup demo test lint pytest rostest reproduce compare bench clean
 
 setup:
 	bash tools/bootstrap.sh
@@ -19,6 +19,10 @@ demo: setup
 reproduce: setup
 	$(ENV)
 	python -m dmp_recognition.cli.reproduce
+
+compare: setup
+	$(ENV)
+	python -m dmp_recognition.cli.compare
 
 lint: setup
 	$(ENV)
