@@ -17,6 +17,39 @@ import numpy as np
 from dmp_recognition.dmp.dynamics import DEFAULT_D, DEFAULT_K, dmp_acceleration
 
 
+def rk4_step(forcing, x: np.ndarray, u: np.ndarray, h, K: float = DEFAULT_K, D: float = DEFAULT_D
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """One classical RK4 step of equation (1) (``h`` may be an array: per-hypothesis step).
+
+    Parameters
+    ----------
+    forcing : callable
+        Maps z of shape (m, N, 2D) to f (m, N, D) (a :class:`~dmp_recognition.dmp.network.StackedForcing`).
+    x, u : array, shape (m, N, D)
+        Object-centred position (m) and nominal velocity (m per nominal second).
+    h : float or array broadcastable to (m, N, 1)
+        Nominal step, s (``tempo * dt``).
+    K, D : float
+        Spring and damping of equation (1).
+
+    Returns
+    -------
+    x, u : arrays, shape (m, N, D)
+        State after the step.
+    """
+    def acc(xx, vv):
+        return dmp_acceleration(xx, vv, forcing(np.concatenate([xx, vv], axis=-1)), K, D)
+
+    a1 = acc(x, u)
+    x2, v2 = x + 0.5 * h * u, u + 0.5 * h * a1
+    a2 = acc(x2, v2)
+    x3, v3 = x + 0.5 * h * v2, u + 0.5 * h * a2
+    a3 = acc(x3, v3)
+    x4, v4 = x + h * v3, u + h * a3
+    a4 = acc(x4, v4)
+    return x + (h / 6.0) * (u + 2 * v2 + 2 * v3 + v4), u + (h / 6.0) * (a1 + 2 * a2 + 2 * a3 + a4)
+
+
 def rollout(forcing: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, v0: np.ndarray, steps: int,
             dt: float, K: float = DEFAULT_K, D: float = DEFAULT_D, substeps: int = 1
             ) -> tuple[np.ndarray, np.ndarray]:
@@ -52,20 +85,8 @@ def rollout(forcing: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, v0: np.
     vs = np.empty_like(xs)
     xs[0], vs[0] = x, v
     h = dt / substeps
-
-    def acc(xx: np.ndarray, vv: np.ndarray) -> np.ndarray:
-        return dmp_acceleration(xx, vv, forcing(np.concatenate([xx, vv], axis=-1)), K, D)
-
     for k in range(steps):
         for _ in range(substeps):
-            a1 = acc(x, v)
-            x2, v2 = x + 0.5 * h * v, v + 0.5 * h * a1
-            a2 = acc(x2, v2)
-            x3, v3 = x + 0.5 * h * v2, v + 0.5 * h * a2
-            a3 = acc(x3, v3)
-            x4, v4 = x + h * v3, v + h * a3
-            a4 = acc(x4, v4)
-            x = x + (h / 6.0) * (v + 2 * v2 + 2 * v3 + v4)
-            v = v + (h / 6.0) * (a1 + 2 * a2 + 2 * a3 + a4)
+            x, v = rk4_step(forcing, x, v, h, K, D)
         xs[k + 1], vs[k + 1] = x, v
     return xs, vs

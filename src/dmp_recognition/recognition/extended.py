@@ -27,7 +27,6 @@ from dmp_recognition.recognition.error_models import ErrorModel
 from dmp_recognition.recognition.likelihood import normalise_prediction
 from dmp_recognition.recognition.recognizer import (
     Decision,
-    FrameOrderError,
     OnlineRecognizer,
     RecognitionState,
     RecognizerInputError,
@@ -177,20 +176,11 @@ class ExtendedRecognizer(OnlineRecognizer):
         return self.error_model.cost(pred.reshape(-1, D), x, flat_lead).reshape(L, H, S)
 
     def update(self, t: float, hand_position) -> RecognitionState:
-        if not self._active:
-            raise RuntimeError("call start() before update()")
-        t = float(t)
-        if not math.isfinite(t):
-            raise FrameOrderError(f"frame time must be finite, got {t}")
-        if t < self._t_last:
-            raise FrameOrderError(f"frame at t={t:.6f} s is older than the previous frame (t={self._t_last:.6f} s)")
-        x = np.asarray(hand_position, dtype=float)
-        if x.shape != (self.library.dim_,):
-            raise RecognizerInputError(f"hand_position must have shape ({self.library.dim_},), got {x.shape}")
-        if t == self._t_last or not np.all(np.isfinite(x)):
-            self._skipped += 1
+        """Add one observed frame (time s, hand position m; NaN = occluded) and return the new state."""
+        frame = self._accept_frame(t, hand_position)
+        if frame is None:
             return self._state(self._t_last)
-        self._t_last = t
+        t, x = frame
         self._velocity.push(t, x)
         v = self._velocity.velocity()
         out = self.rollout_policy.predict(t, x, v)

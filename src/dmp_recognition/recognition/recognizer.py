@@ -200,8 +200,9 @@ class OnlineRecognizer:
                                 errors=self._errors.copy(), signals=recognition_signals(self._errors), best=best,
                                 ratio=ratio, decision=self._decision, skipped=self._skipped)
 
-    def update(self, t: float, hand_position: np.ndarray) -> RecognitionState:
-        """Add one observed frame (time s, hand position m; NaN = occluded) and return the new state."""
+    def _accept_frame(self, t: float, hand_position) -> tuple[float, np.ndarray] | None:
+        """Check a frame (time s, position m): raises on bad input, returns None for a frame to skip (same time
+        as the previous one, or occluded / NaN; counted in ``skipped``), else ``(t, x)`` (and records ``t``)."""
         if not self._active:
             raise RuntimeError("call start() before update()")
         t = float(t)
@@ -214,8 +215,16 @@ class OnlineRecognizer:
             raise RecognizerInputError(f"hand_position must have shape ({self.library.dim_},), got {x.shape}")
         if t == self._t_last or not np.all(np.isfinite(x)):
             self._skipped += 1
-            return self._state(self._t_last)
+            return None
         self._t_last = t
+        return t, x
+
+    def update(self, t: float, hand_position: np.ndarray) -> RecognitionState:
+        """Add one observed frame (time s, hand position m; NaN = occluded) and return the new state."""
+        frame = self._accept_frame(t, hand_position)
+        if frame is None:
+            return self._state(self._t_last)
+        t, x = frame
         if self.rollout_policy.uses_velocity:
             self._velocity.push(t, x)
             velocity = self._velocity.velocity()

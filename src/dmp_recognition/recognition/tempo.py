@@ -5,8 +5,8 @@ behaviour ``s`` times faster follows ``y(t) = x(s t)``, which satisfies ``yddot 
 integrate in *nominal* coordinates: position ``x`` and nominal velocity ``u = ydot / s`` (what the network
 was trained on), with the nominal step ``h = s * dt`` for a real-time step ``dt``. Every hypothesis may have
 its own ``s`` (a small grid per hypothesis, see :class:`~dmp_recognition.recognition.reanchored.ReanchoredRollout`),
-so ``h`` broadcasts over the batch. With ``h`` a scalar, :func:`rk4_step` is exactly one step of
-:func:`dmp_recognition.dmp.rollout.rollout` (same classical RK4 scheme).
+so ``h`` broadcasts over the batch. :func:`~dmp_recognition.dmp.rollout.rk4_step` (shared with
+:func:`dmp_recognition.dmp.rollout.rollout`) takes such an ``h``.
 
 The tempo estimate of a hypothesis is the grid value with the smallest accumulated score, refined by a
 parabola through the neighbouring grid points in log-tempo (:func:`estimate_tempo`).
@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from dmp_recognition.dmp.dynamics import DEFAULT_D, DEFAULT_K, dmp_acceleration
+from dmp_recognition.dmp.rollout import rk4_step
 
 DEFAULT_TEMPOS = (0.7, 0.85, 1.0, 1.2, 1.4)  # time-scales of the tempo mode's grid (people are 0.7-1.4x)
 
@@ -33,39 +34,6 @@ def check_tempos(tempos) -> np.ndarray:
     if s.size > 1 and np.any(np.diff(s) <= 0):
         raise TempoError(f"tempos must be strictly increasing, got {list(s)}")
     return s
-
-
-def rk4_step(forcing, x: np.ndarray, u: np.ndarray, h, K: float = DEFAULT_K, D: float = DEFAULT_D
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """One classical RK4 step of equation (1) in nominal time.
-
-    Parameters
-    ----------
-    forcing : callable
-        Maps z of shape (m, N, 2D) to f (m, N, D) (a :class:`~dmp_recognition.dmp.network.StackedForcing`).
-    x, u : array, shape (m, N, D)
-        Object-centred position (m) and nominal velocity (m per nominal second).
-    h : float or array broadcastable to (m, N, 1)
-        Nominal step, s (``tempo * dt``).
-    K, D : float
-        Spring and damping of equation (1).
-
-    Returns
-    -------
-    x, u : arrays, shape (m, N, D)
-        State after the step.
-    """
-    def acc(xx, vv):
-        return dmp_acceleration(xx, vv, forcing(np.concatenate([xx, vv], axis=-1)), K, D)
-
-    a1 = acc(x, u)
-    x2, v2 = x + 0.5 * h * u, u + 0.5 * h * a1
-    a2 = acc(x2, v2)
-    x3, v3 = x + 0.5 * h * v2, u + 0.5 * h * a2
-    a3 = acc(x3, v3)
-    x4, v4 = x + h * v3, u + h * a3
-    a4 = acc(x4, v4)
-    return x + (h / 6.0) * (u + 2 * v2 + 2 * v3 + v4), u + (h / 6.0) * (a1 + 2 * a2 + 2 * a3 + a4)
 
 
 def midpoint_step(forcing, x: np.ndarray, u: np.ndarray, h, K: float = DEFAULT_K, D: float = DEFAULT_D
