@@ -99,7 +99,22 @@ def test_log_to_trials_cli_with_sidecar_labels_and_errors(tmp_path):
     ts = read_trials(out)
     assert len(ts.trials) == 12 and [tr.behaviour for tr in ts.trials][:3] == ["R", "R", "D"]
     assert "wrote 12 trials" in res.stdout
-    res = subprocess.run(cmd + ["--behaviour", "R"], capture_output=True, text=True, env=ENV)
+    first = [tr.label for tr in ts.trials]
+    # a second recording is appended to the folder, the first one kept
+    again = cmd + ["--behaviour", "R", "--object", "LO", "--prefix", "again"]
+    res = subprocess.run(again, capture_output=True, text=True, env=ENV)
+    assert res.returncode == 0, res.stderr
+    both = read_trials(out)
+    assert len(both.trials) == 24 and [tr.label for tr in both.trials[:12]] == first
+    assert all(tr.label == ("R", "LO") for tr in both.trials[12:])
+    # the same trial ids again: refused, nothing overwritten
+    res = subprocess.run(again, capture_output=True, text=True, env=ENV)
+    assert res.returncode == 2 and "already in" in res.stderr
+    assert len(read_trials(out).trials) == 24
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("x")
+    res = subprocess.run(cmd[:3] + [str(tmp_path / "other"), "--behaviour", "R"], capture_output=True, text=True,
+                         env=ENV)
     assert res.returncode == 2 and "not empty" in res.stderr
     labels = tmp_path / "labels.txt"
     labels.write_text("# behaviour,object\nR,LO\nD RO\n")

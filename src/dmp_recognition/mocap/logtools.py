@@ -447,6 +447,29 @@ class LcmLoggerProcess:
 # -------------------------------------------------------------------------------------------------------------
 # command line
 # -------------------------------------------------------------------------------------------------------------
+
+def merge_into_existing(folder, new, replace: bool = False):
+    """``new`` trials appended to the trial set already in ``folder`` (nothing recorded before is lost).
+
+    Raises :class:`LogToolError` when dimensions or object names differ, or when a trial id is already there
+    (unless ``replace``: then the new trial replaces the old one).
+    """
+    from dmp_recognition.datasets.trials import TrialSet, read_trials
+
+    old = read_trials(folder)
+    if old.dim != new.dim or set(old.objects) != set(new.objects):
+        raise LogToolError(f"{folder} holds {old.dim}-D trials with objects {old.objects}; the log gives "
+                           f"{new.dim}-D with {new.objects}")
+    clash = {t.trial_id for t in old.trials} & {t.trial_id for t in new.trials}
+    if clash and not replace:
+        raise LogToolError(f"trial ids {sorted(clash)[:3]} are already in {folder} (use --prefix, or --force to "
+                           "replace them)")
+    keep = [t for t in old.trials if t.trial_id not in clash]
+    behaviours = list(old.behaviours) + [b for b in new.behaviours if b not in old.behaviours]
+    return TrialSet(trials=keep + list(new.trials), objects=list(old.objects), behaviours=behaviours,
+                    rate_hz=old.rate_hz, dim=old.dim, units=old.units, description=old.description,
+                    generator=old.generator)
+
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of ``scripts/lcm_log_to_trials``."""
     p = argparse.ArgumentParser(
@@ -475,7 +498,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=None, help="frame rate, Hz (default: estimated)")
     p.add_argument("--time", choices=("auto", "device", "host"), default="auto", help="time base of the trials")
     p.add_argument("--prefix", default=None, help="trial id prefix (default: the log's file stem)")
-    p.add_argument("--force", action="store_true", help="write into an existing non-empty folder")
+    p.add_argument("--force", action="store_true",
+                   help="replace trials whose ids are already in the folder / write into a non-trial folder")
     return p
 
 
@@ -488,8 +512,9 @@ def main(argv: list | None = None) -> int:
         if sum(given) > 1:
             raise LogToolError("give only one of --labels, --labels-from-sim, --behaviour/--object")
         out = Path(args.out)
-        if out.exists() and any(out.iterdir()) and not args.force:
-            raise LogToolError(f"{out} exists and is not empty (use --force)")
+        has_manifest = (out / "manifest.json").is_file()
+        if out.exists() and any(out.iterdir()) and not has_manifest and not args.force:
+            raise LogToolError(f"{out} exists, is not empty and holds no trial manifest (use --force)")
         log = read_marker_log(args.log, args.channel)
         labels = read_labels_file(args.labels) if args.labels else None
         events = read_sim_events(args.log, args.labels_from_sim) if args.labels_from_sim else None
@@ -498,6 +523,8 @@ def main(argv: list | None = None) -> int:
             split=args.split, id_prefix=args.prefix or Path(args.log).stem, sim_events=events,
             speed_threshold=args.speed_threshold, min_rest_s=args.min_rest, min_motion_s=args.min_motion,
             pad_s=args.pad, min_visible_fraction=args.min_visible, rate_hz=args.rate, time_source=args.time)
+        if has_manifest:
+            ts = merge_into_existing(out, ts, replace=args.force)
         write_trials(out, ts)
     except (LogToolError, TrialFormatError) as exc:
         print(f"lcm_log_to_trials: {exc}", file=sys.stderr)
