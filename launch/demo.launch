@@ -18,8 +18,10 @@
   <arg name="lcm_url" default="$(eval 'udpm://239.255.76.67:%d?ttl=0' % (20000 + abs(hash(anon('lcm'))) % 30000))"/>
   <arg name="pty" default="/tmp/$(anon vz4000_demo).pty"/>
   <arg name="loop_flag" value="$(eval '--loop' if arg('loop') else '')"/>
-  <!-- the simulator streams once these services answer (the recognizer, and the robot if started) -->
-  <arg name="wait_flags" value="$(eval '--wait-for /recognizer/reset' + (' --wait-for /icub_controller/arm' if arg('robot') else ''))"/>
+  <!-- wait:=true: the simulator streams only once the recognizer (and the robot, if started) answer, so that the
+       first trial is seen whole (make demo does this) -->
+  <arg name="wait" default="false"/>
+  <arg name="wait_flags" value="$(eval ('--wait-for /recognizer/reset' + (' --wait-for /icub_controller/arm' if arg('robot') else '')) if arg('wait') else '')"/>
 
   <node name="vz4000_sim" pkg="dmp_recognition" type="bridge_run.py" output="screen" required="true"
         args="dmp_recognition.ros.bridge_demo --trials '$(arg trials)' --mode pty --link $(arg pty)

@@ -62,6 +62,30 @@ def reaching_test_folder(seed: int = 2010, root: Path | None = None) -> Path:
     return folder
 
 
+def wait_for_services_xmlrpc(names: list, timeout_s: float, poll_s: float = 0.1) -> None:
+    """Wait until the ROS master knows every service in ``names``, asking it over XML-RPC.
+
+    rospy is deliberately not initialised in the simulator's process: its threads measurably slowed the
+    simulator's frame timing (41 instead of 60 Hz at speed 2 on 2 cores). Raises ``TimeoutError``.
+    """
+    import time
+    import xmlrpc.client
+
+    master = xmlrpc.client.ServerProxy(os.environ.get("ROS_MASTER_URI", "http://localhost:11311"))
+    deadline = time.monotonic() + timeout_s
+    for name in names:
+        while True:
+            try:
+                code, _, _ = master.lookupService("/vz4000_sim_wait", name)
+            except OSError:
+                code = 0
+            if code == 1:
+                break
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"service {name} did not appear within {timeout_s:g} s")
+            time.sleep(poll_s)
+
+
 def main(argv: list | None = None) -> int:
     """Entry point: ``[--trials DIR] [--seed N] SIMULATOR ARGS...``; returns the simulator's exit code."""
     p = argparse.ArgumentParser(prog="bridge_demo", description=__doc__.split("\n\n")[0])
@@ -74,12 +98,7 @@ def main(argv: list | None = None) -> int:
     from dmp_recognition.mocap import simulator
 
     if args.wait_for:  # stream only once the consumers are up, so that the first trial is seen whole
-        import rospy
-
-        from dmp_recognition.ros.bridge_logplayer import wait_for_services
-
-        rospy.init_node("vz4000_sim_wait", anonymous=True, disable_signals=True)
-        wait_for_services(args.wait_for, args.wait_timeout)
+        wait_for_services_xmlrpc(args.wait_for, args.wait_timeout)
 
     folder = args.trials or str(reaching_test_folder(args.seed))
     return int(simulator.main([folder, *rest]) or 0)

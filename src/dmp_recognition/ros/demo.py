@@ -211,7 +211,7 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
                   f"robot_backend:={hardware.get('robot_backend', 'mock')}"]
     else:
         launch = ["demo.launch", f"limit:={limit}", "loop:=false", f"speed:={speed}", f"trials:={folder}",
-                  f"rest:={rest}"]
+                  f"rest:={rest}", "wait:=true"]
     cmd = ["roslaunch", "-p", str(port), "--wait", "dmp_recognition", *launch, *common, *(extra_args or [])]
     print(f"ROS master: {env['ROS_MASTER_URI']} (free port), LCM: {lcm_url}")
     print(f"starting: {' '.join(cmd)}")
