@@ -210,8 +210,9 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
         launch = ["recognition.launch", f"source:={hardware['source']}", f"framing:={hardware['framing']}",
                   f"robot_backend:={hardware.get('robot_backend', 'mock')}"]
     else:
-        launch = ["demo.launch", f"limit:={limit}", "loop:=false", f"speed:={speed}", f"trials:={folder}",
-                  f"rest:={rest}", "wait:=true"]
+        # with the console the trials loop until the operator quits; printed mode streams them once
+        launch = ["demo.launch", f"limit:={limit}", f"loop:={'true' if console else 'false'}", f"speed:={speed}",
+                  f"trials:={folder}", f"rest:={rest}", "wait:=true"]
     cmd = ["roslaunch", "-p", str(port), "--wait", "dmp_recognition", *launch, *common, *(extra_args or [])]
     print(f"ROS master: {env['ROS_MASTER_URI']} (free port), LCM: {lcm_url}")
     print(f"starting: {' '.join(cmd)}")
@@ -219,7 +220,9 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
                             stderr=subprocess.STDOUT, start_new_session=True)
     launch_log = open(ros_home / "demo_roslaunch.log", "w")  # noqa: SIM115 (closed in finally)
     proc = subprocess.Popen(cmd, env=env, stdout=launch_log, stderr=subprocess.STDOUT, start_new_session=True)
-    monitor = DemoMonitor({tr.trial_id: tr for tr in test_set.trials}, speed=speed)
+    # the console owns the terminal: the per-trial lines then go to the launch log instead
+    printer = (lambda line: print(line, file=launch_log, flush=True)) if console else print
+    monitor = DemoMonitor({tr.trial_id: tr for tr in test_set.trials}, speed=speed, printer=printer)
     stop = threading.Event()
     rc = 1
     try:
