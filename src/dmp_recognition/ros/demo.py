@@ -205,7 +205,7 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
     limit = len(test_set.trials) if all_trials else int(trials)
     common = [f"model:={model_path}", f"mode:={mode}", f"upsilon:={upsilon}", f"lcm_url:={lcm_url}"]
     if log:
-        launch = ["replay.launch", f"log:={Path(log).resolve()}", f"speed:={speed}"]
+        launch = ["demo_replay.launch", f"log:={Path(log).resolve()}", f"speed:={speed}"]
     elif hardware:
         launch = ["recognition.launch", f"source:={hardware['source']}", f"framing:={hardware['framing']}",
                   f"robot_backend:={hardware.get('robot_backend', 'mock')}"]
@@ -266,7 +266,8 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
                   f"{s['decided']} decided; mean decision at {_pct(s['earliness_correct'])} of the motion "
                   f"(correct decisions), {_pct(s['earliness_all'])} (all decisions); robot reactions completed: "
                   f"{s['reactions_done']}")
-        rc = 0 if monitor.done.is_set() and s["trials"] == limit else 1
+        expected = s["trials"] if (log or hardware) else limit
+        rc = 0 if monitor.done.is_set() and s["trials"] == expected and s["trials"] > 0 else 1
         return rc
     finally:
         stop.set()

@@ -1,0 +1,27 @@
+<launch>
+  <!-- The demo on a recorded LCM log (make demo with DEMO_ARGS "log FILE"): replay.launch (lcm-logplayer into the
+       recognizer, the simulator's trial events included for the ground truth) plus the mock iCub. -->
+  <arg name="log"/>
+  <arg name="speed" default="1.0"/>
+  <arg name="model" default="$(find dmp_recognition)/test/data/model_reaching"/>
+  <arg name="mode" default="paper"/>
+  <arg name="mode_params" default="{}"/>
+  <arg name="upsilon" default="1.9"/>
+  <arg name="lcm_url" default="$(eval 'udpm://239.255.76.67:%d?ttl=0' % (20000 + abs(hash(anon('lcm'))) % 30000))"/>
+  <include file="$(find dmp_recognition)/launch/replay.launch">
+    <arg name="log" value="$(arg log)"/>
+    <arg name="speed" value="$(arg speed)"/>
+    <arg name="model" value="$(arg model)"/>
+    <arg name="mode" value="$(arg mode)"/>
+    <arg name="mode_params" value="$(arg mode_params)"/>
+    <arg name="upsilon" value="$(arg upsilon)"/>
+    <arg name="lcm_url" value="$(arg lcm_url)"/>
+    <arg name="channels" value="^VZ4000_.*$"/>
+    <arg name="stamp_source" value="receive"/>
+    <arg name="wait_for" value="/recognizer/reset,/icub_controller/arm"/>
+  </include>
+  <include file="$(find dmp_recognition)/launch/icub_controller.launch">
+    <arg name="backend" value="mock"/>
+    <arg name="decision_topic" value="/recognizer/decision"/>
+  </include>
+</launch>
