@@ -21,9 +21,11 @@
   <!-- wait:=true: the simulator streams only once the recognizer (and the robot, if started) answer, so that the
        first trial is seen whole (make demo does this) -->
   <arg name="wait" default="false"/>
+  <!-- sim_required:=false keeps the stack up after the last trial (make demo shuts it down itself) -->
+  <arg name="sim_required" default="true"/>
   <arg name="wait_flags" value="$(eval ('--wait-for /recognizer/reset' + (' --wait-for /icub_controller/arm' if arg('robot') else '')) if arg('wait') else '')"/>
 
-  <node name="vz4000_sim" pkg="dmp_recognition" type="bridge_run.py" output="screen" required="true"
+  <node name="vz4000_sim" pkg="dmp_recognition" type="bridge_run.py" output="screen" required="$(arg sim_required)"
         args="dmp_recognition.ros.bridge_demo --trials '$(arg trials)' --mode pty --link $(arg pty)
               --limit $(arg limit) --speed $(arg speed) --rest $(arg rest) $(arg wait_flags) --events-lcm-url '$(arg lcm_url)'
               $(arg loop_flag)"/>

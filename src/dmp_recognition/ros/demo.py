@@ -23,6 +23,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[3]
 SIM_CHANNEL = "VZ4000_SIM_TRIALS"
+REPORT_DELAY_S = 3.0  # after the last trial, wait this long for its reaction events before the summary
 
 
 def free_port() -> int:
@@ -47,6 +48,8 @@ class TrialOutcome:
     fraction: float = math.nan
     reaction: list = field(default_factory=list)
     ended: bool = False
+    episode: int = -1
+    reported: bool = False
 
     @property
     def correct(self) -> bool:
@@ -78,19 +81,30 @@ class DemoMonitor:
         return float(tr.t[a] - tr.t[0]), float(tr.t[b - 1] - tr.t[a])
 
     def on_sim_event(self, ev) -> None:
-        """Simulator side channel: ``start`` / ``end`` of a trial, ``done``."""
+        """Simulator side channel: ``start`` / ``end`` of a trial, ``done``.
+
+        A trial's line is printed when the next trial starts (its reaction has had the rest between trials to
+        complete), the last one shortly after ``done``.
+        """
         with self.lock:
             self.num_trials = ev.num_trials
+            previous = self.outcomes[-1] if self.outcomes else None
             if ev.event == "start":
                 self.outcomes.append(TrialOutcome(ev.trial_index, ev.trial_id, (ev.behaviour, ev.object),
                                                   ev.utime * 1e-6, ev.device_time))
-            elif ev.event == "end" and self.outcomes:
-                cur = self.outcomes[-1]
-                if not cur.ended:
-                    cur.ended = True
-                    threading.Timer(1.0, self._report, args=(cur,)).start()  # late reaction events
-            elif ev.event == "done":
-                threading.Timer(1.5, self.done.set).start()
+            elif ev.event == "end" and previous is not None:
+                previous.ended = True
+        if ev.event == "start" and previous is not None:
+            self._report(previous)
+        elif ev.event == "done":
+            last = self.outcomes[-1] if self.outcomes else None
+
+            def finish() -> None:
+                if last is not None:
+                    self._report(last)
+                self.done.set()
+
+            threading.Timer(REPORT_DELAY_S, finish).start()
 
     def on_frame(self, msg) -> None:
         """``/recognizer/marker_frames``: remember each frame's device time by its stamp."""
@@ -108,18 +122,23 @@ class DemoMonitor:
                 return
             cur = self.outcomes[-1]
             cur.decision = (msg.behaviour, msg.object)
+            cur.episode = int(msg.episode)
             cur.latency = float(msg.latency)
             cur.decision_host = msg.header.stamp.to_sec()
 
     def on_reaction(self, msg) -> None:
         """``/icub_controller/events``: reaction started / steps / done / refused."""
         names = {0: "started", 1: "step", 2: "done", 3: "refused", 4: "preempted", 5: "aborted"}
+        text = names.get(msg.kind, str(msg.kind)) + (f" {msg.step}" if msg.step else "")
+        if msg.reason:
+            text += f" ({msg.reason})"
         with self.lock:
-            if self.outcomes:
-                text = names.get(msg.kind, str(msg.kind)) + (f" {msg.step}" if msg.step else "")
-                if msg.reason:
-                    text += f" ({msg.reason})"
-                self.outcomes[-1].reaction.append(text)
+            # the reaction belongs to the trial whose decision (same recognizer episode) started it
+            owner = next((o for o in reversed(self.outcomes) if o.episode == msg.episode), None)
+            if owner is None and self.outcomes:
+                owner = self.outcomes[-1]
+            if owner is not None:
+                owner.reaction.append(text)
 
     def _fill_fraction(self, o: TrialOutcome) -> None:
         """% of the motion at the decision, from the deciding frame's device time (immune to start-up delays of
@@ -136,6 +155,9 @@ class DemoMonitor:
         o.fraction = max(0.0, (t_in_trial - motion[0]) / motion[1])
 
     def _report(self, o: TrialOutcome) -> None:
+        if o.reported:
+            return
+        o.reported = True
         self._fill_fraction(o)
         true = f"{o.true[0]}({o.true[1]})"
         if o.decision is None:
@@ -212,7 +234,7 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
     else:
         # with the console the trials loop until the operator quits; printed mode streams them once
         launch = ["demo.launch", f"limit:={limit}", f"loop:={'true' if console else 'false'}", f"speed:={speed}",
-                  f"trials:={folder}", f"rest:={rest}", "wait:=true"]
+                  f"trials:={folder}", f"rest:={rest}", "wait:=true", "sim_required:=false"]
     cmd = ["roslaunch", "-p", str(port), "--wait", "dmp_recognition", *launch, *common, *(extra_args or [])]
     print(f"ROS master: {env['ROS_MASTER_URI']} (free port), LCM: {lcm_url}")
     print(f"starting: {' '.join(cmd)}")
