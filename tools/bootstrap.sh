@@ -2,7 +2,7 @@
 # One-shot, idempotent set-up of everything dmp_recognition needs on Debian bookworm (as root):
 #   1. ROS 1 + LCM system packages (Debian's own ROS, or an existing ROS under /opt/ros),
 #   2. .venv from /usr/bin/python3 with system site packages, pinned requirements.txt,
-#   3. a catkin workspace in build/ws with this repository linked into src/, built with catkin_make.
+#   3. a catkin workspace in build/ws (src/dmp_recognition: links to this repository), built with catkin_make.
 # A second run does no network work: each step is skipped when its stamp is up to date.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -15,7 +15,7 @@ mkdir -p "$build"
 log() { printf '[bootstrap] %s\n' "$*"; }
 
 # ---------------------------------------------------------------- 1. system packages
-APT_PACKAGES=(
+ROS_PACKAGES=(
   ros-core python3-rospy python3-roslaunch python3-rostest python3-rosbag catkin rosbash
   ros-message-generation ros-message-runtime python3-catkin-pkg python3-genpy python3-yaml
   libstd-msgs-dev ros-std-msgs python3-std-msgs libstd-srvs-dev python3-std-srvs
@@ -25,8 +25,26 @@ APT_PACKAGES=(
   python3-tf2-ros python3-tf2-msgs libtf2-msgs-dev
   ros-geometry-msgs ros-sensor-msgs ros-std-srvs ros-trajectory-msgs ros-diagnostic-msgs ros-visualization-msgs
   librostest-dev
-  python3-venv python3-dev libglib2.0-0 cmake g++ make tmux
 )
+BASE_PACKAGES=(python3-venv python3-dev libglib2.0-0 cmake g++ make tmux)
+
+apt_ensure() {  # install the named Debian packages that are missing (no network when none is)
+  local missing=() p
+  for p in "$@"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  [ ${#missing[@]} -eq 0 ] && return 0
+  if [ "$(id -u)" != 0 ]; then
+    echo "[bootstrap] missing system packages: ${missing[*]}" >&2
+    echo "[bootstrap] run as root (or: sudo apt-get install ${missing[*]})" >&2
+    exit 1
+  fi
+  log "installing ${#missing[@]} Debian packages: ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq
+  apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+}
+
 ros_existing=""
 for d in /opt/ros/*/setup.bash; do
   [ -f "$d" ] && ros_existing="$d" && break
@@ -35,22 +53,9 @@ if [ -n "$ros_existing" ]; then
   log "using existing ROS at $(dirname "$ros_existing")"
   # shellcheck disable=SC1090
   set +u; source "$ros_existing"; set -u
+  apt_ensure "${BASE_PACKAGES[@]}"
 else
-  missing=()
-  for p in "${APT_PACKAGES[@]}"; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-  done
-  if [ ${#missing[@]} -gt 0 ]; then
-    if [ "$(id -u)" != 0 ]; then
-      echo "[bootstrap] missing system packages: ${missing[*]}" >&2
-      echo "[bootstrap] run as root (or: sudo apt-get install ${missing[*]})" >&2
-      exit 1
-    fi
-    log "installing ${#missing[@]} Debian packages (ROS 1 from bookworm)"
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq
-    apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-  fi
+  apt_ensure "${ROS_PACKAGES[@]}" "${BASE_PACKAGES[@]}"
 fi
 
 # ---------------------------------------------------------------- 2. venv + pinned requirements
@@ -97,5 +102,4 @@ if [ ! -f "$cat_stamp" ] || [ "$(cat "$cat_stamp")" != "$inputs_hash" ] || [ ! -
   echo "$inputs_hash" > "$cat_stamp"
 fi
 
-# ---------------------------------------------------------------- 4. LCM types (Python, lcm-gen from the wheel)
 log "ready: venv $venv, workspace $ws (source tools/env.sh to use them)"
