@@ -26,9 +26,8 @@ from pathlib import Path
 from dmp_recognition.cli.common import run_cli
 
 HORIZONS = (3, 5, 10, 15)
+FIT_HORIZON = 15  # frames: horizon of the long-horizon fit gate measured next to the reject option
 FINETUNE_EPOCHS = 200  # trajectory fine-tuning of the second library (BehaviourLibrary(rollout_epochs=...))
-STRESS = {"speed x0.7-1.4": {"speed_scale": (0.7, 1.4)}, "marker noise x5": {"noise_scale": 5.0},
-          "dropout bursts <= 10 frames": {"dropout_max": 10}, "onset 3 frames late": {"onset_delay": 3}}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -239,7 +238,28 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
             known = [r for r in rt if r.true_label[0] != b]
             pv_sub = cmp.mode_records(make_recognizer(cmp.library_subset(lib, [x for x in lib.behaviours_ if x != b]),
                                                       "paper", threshold=inf), [t for t in test if t.behaviour == b])
-            rows.append({"left_out": b, "reject_threshold": cb,
+            row = {}
+            if FIT_HORIZON > H_best:  # long-horizon fit gate: decide with the H_best scores, gate with H = 15
+                nm_long = noise_for(sub, FIT_HORIZON, trials=known_val)
+                nm_long.temperature = nm_sub.temperature
+
+                def fac_long(lb2, nm_long=nm_long):
+                    return make_recognizer(lb2, "reject", calibration=nm_long, threshold=inf, reject_threshold=inf,
+                                           horizon=FIT_HORIZON, score_horizon=H_best,
+                                           score="euclidean" if euclid else "nll")
+
+                rv_l = cmp.mode_records(fac_long(sub), known_val)
+                rt_l = cmp.mode_records(fac_long(sub), test)
+                cl = cmp.reject_threshold_from(rv_l)
+                row = {"long_fit": {
+                    "fit_horizon": FIT_HORIZON, "reject_threshold": cl,
+                    "unknown": cmp.reject_outcome(cmp.with_reject([r for r in rt_l if r.true_label[0] == b], cl), th),
+                    "known": cmp._slim(cmp.summarise(cmp.with_reject([r for r in rt_l if r.true_label[0] != b], cl),
+                                                     th)),
+                    "known_flagged": cmp.reject_outcome(cmp.with_reject(
+                        [r for r in rt_l if r.true_label[0] != b], cl), th)["flagged"]}}
+            rows.append({"left_out": b, "reject_threshold": cb, **row,
+                         "known_flagged": cmp.reject_outcome(cmp.with_reject(known, cb), th)["flagged"],
                          "unknown_with_reject": cmp.reject_outcome(cmp.with_reject(unknown, cb), th),
                          "unknown_without_reject": cmp.reject_outcome(unknown, th),
                          "unknown_paper_mode": cmp.reject_outcome(pv_sub, 1.9),
@@ -252,16 +272,20 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
         sec["stress"] = {}
         for sname, (trials, delay) in stress_sets.items():
             row = {}
+
+            def put(label, clean_records, stressed_records, th, row=row):
+                row[label] = cmp._slim(cmp.summarise(stressed_records, th))
+                row[label]["paired"] = cmp.paired_change(clean_records, stressed_records, th)
+
             for m, (lb, fac) in facs.items():
                 rt = cmp.mode_records(fac(lb), trials, onset_delay=delay)
                 for label, th in ((m, sec["methods"][m]["threshold"]),) + (
                         (("paper (Upsilon 1.9)", 1.9),) if m == "paper" else ()):
-                    row[label] = cmp._slim(cmp.summarise(rt, th))
+                    put(label, records[m][1], rt, th)
             rt = cmp.mode_records(reject_factory(best_lib, nm_rej)(best_lib), trials, onset_delay=delay)
-            row["reject"] = cmp._slim(cmp.summarise(cmp.with_reject(rt, c), sec["methods"]["reject"]["threshold"]))
+            put("reject", records["reject"][1], cmp.with_reject(rt, c), sec["methods"]["reject"]["threshold"])
             for bname in (DTWNearestNeighbour.name, EuclideanKNN.name, GaussianPrefix.name):
-                row[bname] = cmp._slim(cmp.summarise(runs[bname].records(trials, delay),
-                                                     sec["methods"][bname]["threshold"]))
+                put(bname, records[bname][1], runs[bname].records(trials, delay), sec["methods"][bname]["threshold"])
             sec["stress"][sname] = row
 
     # figures
@@ -395,22 +419,59 @@ def markdown(report: dict) -> str:
                          f"{_fmt(up['decided'])} | {_fmt(kr['accuracy'])} / {_fmt(kr['hm'], False)} | "
                          f"{_fmt(k0['accuracy'])} / {_fmt(k0['hm'], False)} |")
             L.append("")
+            if any("long_fit" in r for r in sec["leave_one_out"]):
+                H = next(r["long_fit"]["fit_horizon"] for r in sec["leave_one_out"] if "long_fit" in r)
+                L += [f"Long-horizon fit gate (measured, not adopted unless it helps): decisions from the same "
+                      f"H = {sec['methods']['reject']['params']['horizon']} scores, the fit statistic from the "
+                      f"predictions of leads 1..{H} (mode 'reject' with horizon={H}, score_horizon="
+                      f"{sec['methods']['reject']['params']['horizon']}), threshold calibrated the same way on the "
+                      "known held-out demonstrations. \"flagged\" = the fit exceeds the threshold at any frame, "
+                      "before or after the decision: rejected or retracted with the reject mode's `retract=True` "
+                      "(default False: a decision stands).",
+                      "", "| left out | gate | reject thr. | unknown: rejected | unknown: decided (<=50 %) | "
+                      "unknown: flagged | known: flagged | known A / HM |", "|---|---|---|---|---|---|---|---|"]
+                for r in sec["leave_one_out"]:
+                    u, kr = r["unknown_with_reject"], r["known_with_reject"]
+                    L.append(f"| {r['left_out']} | H = {sec['methods']['reject']['params']['horizon']} | "
+                             f"{r['reject_threshold']:.3g} | {_fmt(u['rejected'])} | {_fmt(u['decided'])} "
+                             f"({_fmt(u['decided_early'])}) | {_fmt(u['flagged'])} | {_fmt(r['known_flagged'])} | "
+                             f"{_fmt(kr['accuracy'])} / {_fmt(kr['hm'], False)} |")
+                    if "long_fit" in r:
+                        lf = r["long_fit"]
+                        u, kr = lf["unknown"], lf["known"]
+                        L.append(f"| {r['left_out']} | H = {H} | {lf['reject_threshold']:.3g} | "
+                                 f"{_fmt(u['rejected'])} | {_fmt(u['decided'])} ({_fmt(u['decided_early'])}) | "
+                                 f"{_fmt(u['flagged'])} | {_fmt(lf['known_flagged'])} | "
+                                 f"{_fmt(kr['accuracy'])} / {_fmt(kr['hm'], False)} |")
+                L.append("")
         if "stress" in sec:
             methods = list(next(iter(sec["stress"].values())))
             L += ["### Stress variants (test trials; models and operating points unchanged)", "",
-                  "Accuracy (HM) per variant; the clean column is the test set above.", "",
+                  "Every variant is a transformation of the same test trials (same ids, "
+                  "dmp_recognition.evaluation.stress): speed = the motion time-warped by a per-trial factor "
+                  "drawn in [0.7, 1.4] (rests kept); noise = extra white noise, total marker noise SD x5; "
+                  "dropout = extra occlusion bursts of 1-10 frames (a burst starts at a frame with probability "
+                  "0.005, as in the generator, so few motions are hit); onset = episode started 3 frames late. "
+                  "Accuracy (change in points vs clean) HM per variant; the clean column is the test set above.", "",
                   "| method | clean | " + " | ".join(sec["stress"]) + " |", "|---|" + "---|" * (len(sec["stress"]) + 1)]
             for m in methods:
                 clean = sec["methods"][m]["test"]
                 L.append(f"| {m} | {_fmt(clean['accuracy'])} ({_fmt(clean['hm'], False)}) | " + " | ".join(
-                    f"{_fmt(v[m]['accuracy'])} ({_fmt(v[m]['hm'], False)})" for v in sec["stress"].values()) + " |")
+                    f"{_fmt(v[m]['accuracy'])} ({100 * (v[m]['accuracy'] - clean['accuracy']):+.1f}) "
+                    f"{_fmt(v[m]['hm'], False)}" for v in sec["stress"].values()) + " |")
+            L += ["", "Paired change on the same trials (trials lost / gained vs clean, exact McNemar p):", "",
+                  "| method | " + " | ".join(sec["stress"]) + " |", "|---|" + "---|" * len(sec["stress"])]
+            for m in methods:
+                L.append(f"| {m} | " + " | ".join(
+                    f"-{v[m]['paired']['lost']} / +{v[m]['paired']['gained']} (p {v[m]['paired']['p_mcnemar']:.2f})"
+                    for v in sec["stress"].values()) + " |")
             L.append("")
     return "\n".join(L)
 
 
 def main(argv: list | None = None) -> int:
     """Entry point."""
-    from dmp_recognition.datasets.reaching import ReachingParameters, generate_reaching
+    from dmp_recognition.datasets.reaching import generate_reaching
     from dmp_recognition.evaluation import reproduction as rp
 
     a = build_parser().parse_args(argv)
@@ -427,12 +488,9 @@ def main(argv: list | None = None) -> int:
                                            progress=not a.quiet, rollout_epochs=FINETUNE_EPOCHS)
     stress = None
     if not a.no_stress:
-        stress = {}
-        for sname, sw in STRESS.items():
-            delay = int(sw.get("onset_delay", 0))
-            params = {k: v for k, v in sw.items() if k != "onset_delay"}
-            trials = generate_reaching(ReachingParameters(**params), seed=a.seed).test if params else ts.test
-            stress[sname] = (trials, delay)
+        from dmp_recognition.evaluation.stress import stress_variants
+
+        stress = stress_variants(ts.test)  # transformations of the same test trials (same ids)
     sec = run_dataset("reaching", libs, ts.train, ts.test, out, stress, not a.quiet, leave_out=True)
     sec.pop("noise").save(out / "calibration_reaching.json")
     sec.pop("reject_noise").save(out / "reject_calibration_reaching.json")

@@ -224,10 +224,12 @@ def reject_threshold_from(records: Sequence[ModeRecord], quantile: float = 0.95,
 
 
 def reject_outcome(records: Sequence[ModeRecord], threshold: float, early: float = 0.5) -> dict:
-    """Rejected / decided shares of ``records`` and how early the decisions came (fraction of the motion)."""
+    """Rejected / decided shares of ``records`` and how early the decisions came (fraction of the motion);
+    ``flagged``: share whose fit exceeds the reject threshold at any frame, before or after a decision."""
     n = len(records)
     rej = dec = late = 0
     fr = []
+    flagged = sum(r.rejection_frame() is not None for r in records) / n
     for r in records:
         label, f = r.decision(threshold)
         if label is None:
@@ -237,7 +239,7 @@ def reject_outcome(records: Sequence[ModeRecord], threshold: float, early: float
         frac = (f + 1) / r.motion_frames
         fr.append(frac)
         late += frac > early
-    return {"trials": n, "rejected": rej / n, "decided": dec / n, "decided_early": (dec - late) / n,
+    return {"trials": n, "rejected": rej / n, "decided": dec / n, "decided_early": (dec - late) / n, "flagged": flagged,
             "undecided": (n - rej - dec) / n, "mean_decision_fraction": float(np.mean(fr)) if fr else math.nan}
 
 
@@ -251,3 +253,21 @@ def timed(fn: Callable, *a, **k):
 def hm_of(summary: dict) -> float:
     """HM of a summary (recomputed from A and E over all decisions)."""
     return harmonic_mean(summary["accuracy"], summary["earliness_all"])
+
+
+def paired_change(clean: Sequence[TrialRecord], stressed: Sequence[TrialRecord], threshold: float) -> dict:
+    """Paired accuracy change of the same trials (stress variant vs clean) at ``threshold``.
+
+    Returns the change in accuracy (fraction), the trials correct only when clean (``lost``) and only when
+    stressed (``gained``), and the exact two-sided McNemar p-value of the change (binomial test on the
+    discordant trials; 1 when there are none). Raises ValueError when the trial ids differ.
+    """
+    from scipy.stats import binomtest
+
+    a, b = summarise(clean, threshold)["per_trial"], summarise(stressed, threshold)["per_trial"]
+    if [r["trial"] for r in a] != [r["trial"] for r in b]:
+        raise ValueError("paired_change needs the same trials in the same order")
+    lost = sum(x["correct"] and not y["correct"] for x, y in zip(a, b))
+    gained = sum(y["correct"] and not x["correct"] for x, y in zip(a, b))
+    p = binomtest(lost, lost + gained, 0.5).pvalue if lost + gained else 1.0
+    return {"change": (gained - lost) / len(a), "lost": int(lost), "gained": int(gained), "p_mcnemar": float(p)}

@@ -14,7 +14,10 @@ behaviour) averaged over the recent frames (exponential moving average with a ti
 ``reject_window`` frames), is judged once that hypothesis has ``reject_min_predictions`` scored
 predictions. When it exceeds ``reject_threshold`` the episode is rejected ("no known action":
 ``state.rejected``, no decision follows);
-while the reject option is on, a decision also needs the fit to be known and within the threshold.
+while the reject option is on, a decision also needs the fit to be known and within the threshold. With
+``retract`` the fit is still judged after the decision, and a poor fit then sets ``state.rejected`` too.
+With ``score_horizon`` below the rollout horizon, only the short leads are scored and the longer leads feed
+only the fit statistic (decide with short-horizon scores, gate with a long-horizon fit).
 """
 
 from __future__ import annotations
@@ -116,12 +119,21 @@ class ExtendedRecognizer(OnlineRecognizer):
         Scored predictions of the best hypothesis before its fit is judged.
     reject_window : float, optional (default: 10)
         Time constant of the moving average of the fit statistic, frames.
+    score_horizon : int, optional (default: None = every lead the rollout policy returns)
+        Largest lead (frames) whose predictions are scored. With a rollout horizon above it, the longer leads
+        only feed the fit statistic: decide with short-horizon scores, gate with a long-horizon fit.
+    fit_min_lead : int, optional (default: 1)
+        Smallest lead (frames) whose predictions feed the fit statistic.
+    retract : bool, optional (default: False)
+        Keep judging the fit after a decision: when it then exceeds ``reject_threshold``, ``state.rejected``
+        becomes True while ``state.decision`` stays (the decision is retracted; a robot may abort its reaction).
     """
 
     def __init__(self, library, threshold: float = 1.9, rollout_policy: RolloutPolicy | None = None,
                  error_model: ErrorModel | None = None, rate_hz: float = 30.0, reject_threshold: float = math.inf,
                  reject_min_predictions: int = DEFAULT_REJECT_MIN_PREDICTIONS,
-                 reject_window: float = DEFAULT_REJECT_WINDOW) -> None:
+                 reject_window: float = DEFAULT_REJECT_WINDOW, score_horizon: int | None = None,
+                 fit_min_lead: int = 1, retract: bool = False) -> None:
         if rollout_policy is None:
             from dmp_recognition.recognition.reanchored import ReanchoredRollout
 
@@ -139,6 +151,13 @@ class ExtendedRecognizer(OnlineRecognizer):
         if not reject_window >= 1:
             raise RecognizerInputError(f"reject_window must be >= 1 frame, got {reject_window}")
         self._alpha = 1.0 / float(reject_window)
+        if score_horizon is not None and int(score_horizon) < 1:
+            raise RecognizerInputError(f"score_horizon must be >= 1 frame, got {score_horizon}")
+        if int(fit_min_lead) < 1:
+            raise RecognizerInputError(f"fit_min_lead must be >= 1 frame, got {fit_min_lead}")
+        self.score_horizon = None if score_horizon is None else int(score_horizon)
+        self.fit_min_lead = int(fit_min_lead)
+        self.retract = bool(retract)
 
     # ------------------------------------------------------------------ episode
     def start(self, t0, hand_position, objects, hand_velocity) -> RecognitionState:
@@ -188,9 +207,14 @@ class ExtendedRecognizer(OnlineRecognizer):
             out = normalise_prediction(out)
         if out is not None:
             pred, lead = out
-            self._comp += self._cost(pred, x, lead).sum(axis=0)
+            cost = self._cost(pred, x, lead)
+            if self.score_horizon is not None:
+                cost = cost[np.asarray(lead) <= self.score_horizon]
+            self._comp += cost.sum(axis=0)
             z2 = getattr(self.error_model, "last_z2", None)
-            if z2 is not None:
+            if z2 is not None and self.fit_min_lead > 1:
+                z2 = z2[np.asarray(lead) >= self.fit_min_lead]
+            if z2 is not None and z2.shape[0]:
                 mean = z2.mean(axis=0)
                 self._z2ew = np.where(self._z2n == 0, mean, self._z2ew + self._alpha * (mean - self._z2ew))
                 self._z2n += z2.shape[0]
@@ -202,6 +226,8 @@ class ExtendedRecognizer(OnlineRecognizer):
             n = self._z2n[best, s]
             self._fit = float(self._z2ew[best, s]) if n >= self.reject_min_predictions else math.nan
         reject_on = math.isfinite(self.reject_threshold)
+        if self.retract and reject_on and self._decision is not None and self._fit > self.reject_threshold:
+            self._rejected = True
         if self._decision is None and not self._rejected:
             if reject_on and self._fit > self.reject_threshold:
                 self._rejected = True

@@ -25,6 +25,9 @@ mode               configuration and parameters (defaults)
                    unless the calibration file has one; averaged over ``reject_window`` (10) frames) after
                    ``reject_min_predictions`` (20) predictions. ``score`` ("nll"; "euclidean": the scores
                    and threshold of ``reanchored``, the noise model only gives the fit statistic).
+                   ``score_horizon`` (None: all leads; else only leads <= it are scored, the longer leads of
+                   ``horizon`` only feed the fit), ``fit_min_lead`` (1: leads >= it feed the fit),
+                   ``retract`` (False; True: a poor fit after the decision still sets ``rejected``).
 =================  ==========================================================================================
 
 Unknown modes and parameters raise :class:`ModeError` naming the valid ones.
@@ -76,7 +79,8 @@ MODES = {
     "reject": ModeInfo("reject", "calibrated (or tempo) + 'no known action' when the best fit is too poor",
                        {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
                         "integrator": "rk4", "tempos": (1.0,), "reject_threshold": None,
-                        "reject_min_predictions": 20, "reject_window": 10.0, "score": "nll", "rate_hz": 30.0}),
+                        "reject_min_predictions": 20, "reject_window": 10.0, "score": "nll",
+                        "score_horizon": None, "fit_min_lead": 1, "retract": False, "rate_hz": 30.0}),
 }
 
 
@@ -166,6 +170,8 @@ def make_recognizer(library, mode: str = "paper", **params) -> OnlineRecognizer:
                                   error_model=CalibratedError(noise, score=p.get("score", "nll")), rate_hz=rate,
                                   reject_threshold=float(reject),
                                   reject_min_predictions=int(p.get("reject_min_predictions", 20)),
-                                  reject_window=float(p.get("reject_window", 10.0)))
+                                  reject_window=float(p.get("reject_window", 10.0)),
+                                  score_horizon=p.get("score_horizon"), fit_min_lead=int(p.get("fit_min_lead", 1)),
+                                  retract=bool(p.get("retract", False)))
     except (ReanchoredError, TempoError, TypeError) as exc:
         raise ModeError(f"mode {mode!r}: {exc}") from None
