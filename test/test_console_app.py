@@ -143,15 +143,16 @@ def test_stack_down_is_shown_and_commands_fail_at_once(tmp_path):
 
 def test_a_hung_service_leaves_the_ui_responsive(tmp_path):
     async def scenario():
-        app, client = make_app(tmp_path, hang={"reset_episode"}, timeout_s=0.5)
+        # the hung call times out after 2 s; a UI that waited for it would take >= 2 s for the two keys
+        app, client = make_app(tmp_path, hang={"reset_episode"}, timeout_s=2.0)
         async with app.run_test(size=SIZE) as pilot:
             t0 = time.monotonic()
             await pilot.press("x")
             await pilot.press("e")
-            assert time.monotonic() - t0 < 0.5
+            assert time.monotonic() - t0 < 1.5
             assert await settle(pilot, lambda: client.commands() == ["reset_episode", "estop"])
             assert await settle(pilot, lambda: any("episode reset FAILED: no answer" in e.text
-                                                   for e in app.state.entries_since(0)), 2.0)
+                                                   for e in app.state.entries_since(0)), 5.0)
         client.stop()
     run(scenario())
 
