@@ -81,16 +81,10 @@ class EpisodeSection:
 
 
 @dataclass
-class RecordingSection:
-    """Recording of demonstrations from the LCM marker stream (see ``config/console.yaml``)."""
+class RecordingParameters:
+    """How a demonstration is cut from the stream (units: s, m/s): shared by the ``recording`` section of
+    ``config/console.yaml`` and the recorder's settings."""
 
-    folder: str = "build/recordings/console"
-    vz4000_config: str = "config/vz4000.yaml"
-    lcm_url: str | None = None
-    channel: str | None = None
-    wrist: str | None = None
-    objects: list | None = None
-    behaviours: list = field(default_factory=lambda: ["R", "D", "L"])
     split: str | None = "train"
     speed_threshold: float = 0.05
     confirm_frames: int = 3
@@ -104,6 +98,19 @@ class RecordingSection:
     max_motion: float = 10.0
     no_frames_timeout: float = 2.0
     keep_raw_log: bool = True
+
+
+@dataclass
+class RecordingSection(RecordingParameters):
+    """Recording of demonstrations from the LCM marker stream (see ``config/console.yaml``)."""
+
+    folder: str = "build/recordings/console"
+    vz4000_config: str = "config/vz4000.yaml"
+    lcm_url: str | None = None
+    channel: str | None = None
+    wrist: str | None = None
+    objects: list | None = None
+    behaviours: list = field(default_factory=lambda: ["R", "D", "L"])
 
 
 @dataclass

@@ -26,12 +26,12 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
-from dmp_recognition.console.config import RecordingSection, RecordingSource
+from dmp_recognition.console.config import RecordingParameters, RecordingSection, RecordingSource
 from dmp_recognition.datasets.trials import Trial, TrialFormatError, TrialSet, read_trials, write_trials
 from dmp_recognition.recognition.episodes import MotionSegmenter
 from dmp_recognition.recognition.recognizer import FrameOrderError
@@ -46,34 +46,19 @@ class RecordingError(RuntimeError):
 
 
 @dataclass
-class RecorderSettings:
-    """Everything a recording needs (units: s, m/s; see ``config/console.yaml`` section ``recording``)."""
+class RecorderSettings(RecordingParameters):
+    """Everything a recording needs: the shared :class:`RecordingParameters` plus the resolved source."""
 
     wrist: str = "wrist"
     objects: list = field(default_factory=lambda: ["LO", "RO"])
     channel: str = "VZ4000_FRAMES"
     lcm_url: str | None = None
-    split: str | None = "train"
-    speed_threshold: float = 0.05
-    confirm_frames: int = 3
-    rest_duration: float = 0.3
-    velocity_window: int = 5
-    pre_roll: float = 1.0
-    post_roll: float = 0.3
-    pad: float = 0.5
-    min_motion: float = 0.3
-    wait_timeout: float = 60.0
-    max_motion: float = 10.0
-    no_frames_timeout: float = 2.0
-    keep_raw_log: bool = True
 
     @classmethod
     def from_config(cls, rec: RecordingSection, source: RecordingSource) -> RecorderSettings:
         """Settings from the ``recording`` section and its resolved source (URL, channel, markers)."""
-        keys = ("split", "speed_threshold", "confirm_frames", "rest_duration", "velocity_window", "pre_roll",
-                "post_roll", "pad", "min_motion", "wait_timeout", "max_motion", "no_frames_timeout", "keep_raw_log")
         return cls(wrist=source.wrist, objects=list(source.objects), channel=source.channel, lcm_url=source.lcm_url,
-                   **{k: getattr(rec, k) for k in keys})
+                   **{f.name: getattr(rec, f.name) for f in fields(RecordingParameters)})
 
 
 @dataclass
