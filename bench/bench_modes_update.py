@@ -86,6 +86,39 @@ def main() -> None:
             print(f"H={H:2d} {name:22s} 6 hyp: {r6:8.0f} us/update   1002 hyp: {r1k / 1000:7.2f} ms/update",
                   flush=True)
         print()
+    boundary_costs(lib, small, big, args.repeats)
+
+
+def boundary_costs(lib, small, big, repeats) -> None:
+    """Once-per-episode costs of the onset prior (added at start) and of the rest check (at the end, finish)."""
+    from dmp_recognition.recognition.onset_prior import OnsetPrior
+    from dmp_recognition.recognition.rest_check import RestCheck
+
+    names = list(lib.behaviours_)
+    prior = OnsetPrior(behaviours=names, mean=np.zeros((3, 3)), sigma=np.full(3, 0.03))
+    rest = RestCheck(behaviours=names, rest=np.zeros((3, 3)), threshold=0.04)
+    x0, v0 = np.array([0.10, -0.25, 0.95]), np.array([0.35, 0.05, 0.12])
+    for objects, label in ((small, "6 hyp"), (big, "1002 hyp")):
+        row = {}
+        for name, kw in (("start", {}), ("start + onset prior", {"onset_prior": prior})):
+            rec = make_recognizer(lib, "reanchored", horizon=3, threshold=math.inf, **kw)
+            ts = []
+            for _ in range(repeats * 4):
+                t = CLOCK()
+                rec.start(0.0, x0, objects, v0)
+                ts.append(CLOCK() - t)
+                rec.stop()
+            row[name] = np.median(ts) * 1e6
+        rec = make_recognizer(lib, "reanchored", horizon=3, threshold=math.inf, rest_check=rest)
+        ts = []
+        for _ in range(repeats * 4):
+            rec.start(0.0, x0, objects, v0)
+            t = CLOCK()
+            rec.finish(0.1, x0)
+            ts.append(CLOCK() - t)
+            rec.stop()
+        row["finish + rest check"] = np.median(ts) * 1e6
+        print(f"episode boundaries, {label}: " + ", ".join(f"{k} {v:.0f} us" for k, v in row.items()), flush=True)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@
 
 backend: mock                     # mock | yarp | ros
 decision_topic: /recognizer/decision
+signals_topic: /recognizer/signals   # dmp_recognition/RecognitionSignals: REJECTED after a decision cancels a running reaction
 joint_states_topic: joint_states  # sensor_msgs/JointState (radians, iCub joint names)
 reactions_file: ""                # "" = the package's config/reactions.yaml
 world_frames: [world]             # Decision.header.frame_id values accepted as the mocap world frame ("" too)

@@ -7,6 +7,8 @@
   <!-- overrides merged over config_file, e.g. $(find dmp_recognition)/config/icub_yarp.yaml for a real robot -->
   <arg name="overlay_file" default=""/>
   <arg name="decision_topic" default="/recognizer/decision"/>
+  <!-- REJECTED on these signals after a decision cancels that episode's running reaction -->
+  <arg name="signals_topic" default="/recognizer/signals"/>
   <arg name="robot" default=""/>  <!-- YARP port prefix, "" = from the config (/icub) -->
   <arg name="ns" default="/"/>
 
@@ -17,6 +19,7 @@
       <param name="overlay_file" value="$(arg overlay_file)"/>
       <param name="backend" value="$(arg backend)"/>
       <param name="decision_topic" value="$(arg decision_topic)"/>
+      <param name="signals_topic" value="$(arg signals_topic)"/>
       <param name="yarp/robot" value="$(arg robot)"/>
     </node>
   </group>

@@ -7,7 +7,8 @@ uint8 REJECTED=3
 
 std_msgs/Header header        # stamp: capture time of the frame these signals include
 uint32 episode                # episode counter since start-up
-uint8 state                   # IDLE, OBSERVING, DECIDED or REJECTED
+uint8 state                   # IDLE, OBSERVING, DECIDED or REJECTED ("no known action": during the
+                              # motion, or on the frame that ends it when the rest check retracts a decision)
 string mode                   # recognizer mode (e.g. "paper")
 string[] behaviours           # per hypothesis: behaviour name
 string[] objects              # per hypothesis: object name

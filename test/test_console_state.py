@@ -130,6 +130,19 @@ def test_rejected_episode_logged_without_decision():
     assert any("episode 3 ended without a decision" in e.text for e in st.entries_since(0))
 
 
+def test_rejection_after_a_decision_retracts_it():
+    """The rest check rejects an episode on its last frame, after its decision: the console shows a retraction."""
+    from dmp_recognition.console import render
+
+    st, clock = make_state()
+    run_episode(st, clock, 4, n_frames=30, decide_at=8, end_state=RecognitionSignals.REJECTED)
+    d = st.snapshot().recognition.decision
+    assert d.episode == 4 and d.status == "retracted" and d.end_reason == "no known action"
+    assert "RETRACTED" in st.snapshot().recognition.last_episode
+    assert any("decision R on LO is retracted" in e.text for e in st.entries_since(0))
+    assert "RETRACTED" in render.decision_text(d).plain
+
+
 def test_joining_an_episode_after_its_decision_is_not_a_rejection():
     st, clock = make_state()
     st.on_signals(signals(9, RecognitionSignals.DECIDED, [0.7, 0.1, 0.1, 0.1], elapsed=0.8))

@@ -128,3 +128,41 @@ def test_paired_change_counts_lost_and_gained_trials():
     assert out["p_mcnemar"] == pytest.approx(0.625)
     with pytest.raises(ValueError):
         paired_change(clean, stressed[::-1], 1.9)
+
+
+def test_stress_draws_are_independent_draws_of_the_same_trials(trials):
+    d = stress.stress_draws(trials, seed=3, draws=3)
+    assert set(d) == set(stress.stress_variants(trials, seed=3))
+    assert len(d["onset 3 frames late"]) == 1 and d["onset 3 frames late"][0][1] == 3
+    first = stress.stress_variants(trials, seed=3)
+    for name in ("speed x0.7-1.4", "marker noise x5", "dropout bursts <= 10 frames"):
+        assert len(d[name]) == 3
+        np.testing.assert_array_equal(d[name][0][0][0].hand, first[name][0][0].hand)  # draw 0 = stress_variants
+        for out, _ in d[name]:
+            assert [t.trial_id for t in out] == [t.trial_id for t in trials]
+    noisy = [out[0].hand for out, _ in d["marker noise x5"]]
+    assert not np.allclose(noisy[0], noisy[1], equal_nan=True)  # different seeds, different noise
+    with pytest.raises(stress.StressError):
+        stress.stress_draws(trials, draws=0)
+
+
+def test_paired_change_over_draws():
+    from dmp_recognition.evaluation.comparison import paired_change_draws
+    from dmp_recognition.evaluation.metrics import TrialRecord
+
+    def rec(i, right):
+        errors = np.array([[0.0, 5.0]] * 3) if right else np.array([[5.0, 0.0]] * 3)
+        return TrialRecord(trial_id=f"t{i}", true_label=("R", "LO"), labels=[("R", "LO"), ("L", "LO")],
+                           t=np.arange(3) / 30, errors=errors, observed=np.ones(3, bool), motion_frames=3)
+
+    clean = [rec(i, 1) for i in range(10)]
+    draws = [[rec(i, i >= k) for i in range(10)] for k in (1, 2, 3)]  # lose 1, 2, 3 trials
+    out = paired_change_draws(clean, draws, 1.9)
+    assert out["draws"] == 3 and out["change"] == pytest.approx(-0.2)
+    assert out["change_se"] == pytest.approx(np.std([-0.1, -0.2, -0.3], ddof=1) / math.sqrt(3))
+    assert (out["lost"], out["gained"]) == (2.0, 0.0)
+    assert 0 < out["p"] < 1
+    one = paired_change_draws(clean, draws[:1], 1.9)
+    assert one["draws"] == 1 and one["change_se"] == 0.0 and one["p"] == pytest.approx(1.0)
+    same = paired_change_draws(clean, [clean, clean], 1.9)
+    assert same["change"] == 0.0 and same["p"] == 1.0

@@ -226,6 +226,26 @@ def test_preempt_policy_stops_safely_and_starts_the_new_reaction():
     assert all(ctl.backend.limit_hits(p) == 0 for p in ctl.backend.parts())
 
 
+def test_retraction_cancels_only_the_running_reaction_of_that_episode():
+    ctl, clock = make_controller()
+    ctl.on_decision(decision("R", "LO", 5))
+    run(ctl, clock, 0.05)  # eyelids closed, arm moving
+    assert not ctl.on_retraction(4)  # another episode: nothing happens
+    assert ctl.executor.busy
+    assert ctl.on_retraction(5, "rest check")
+    assert not ctl.executor.busy
+    ab = [e for e in ctl.events if e.kind == EVENT_ABORTED]
+    assert len(ab) == 1 and "retracted: rest check (episode 5)" in ab[0].reason
+    sent = [e.text for e in ctl.backend.command_log.entries("sent")]
+    assert "stop" in sent and "raw S48" in sent[sent.index("stop"):]  # parts stopped, eyelids reopened
+    assert ctl.backend.face_state().eyelids_open
+    assert not ctl.on_retraction(5)  # nothing runs any more
+    # a finished reaction is left as it is
+    ctl.on_decision(decision("L", "RO", 6))
+    run(ctl, clock, 12.0, until=lambda: not ctl.executor.busy)
+    assert not ctl.on_retraction(6) and ctl.events[-1].kind == EVENT_DONE
+
+
 def test_ignore_policy_refuses_decisions_while_busy():
     r = _reactions_with(lambda r: r.update(preemption="ignore"))
     ctl, clock = make_controller(reactions=r)

@@ -119,3 +119,37 @@ def test_signal_colour_runs_from_blue_to_red():
     lo, hi = rm.signal_colour(0.0), rm.signal_colour(1.0)
     assert lo[2] > lo[0] and hi[0] > hi[2] and hi[3] > lo[3]
     assert rm.signal_colour(2.0) == hi and rm.signal_colour(-1.0) == lo
+
+
+def test_rest_check_rejection_is_published_on_the_frame_that_ends_the_episode(reaching_model, reaching_set,
+                                                                              tmp_path):
+    """Rest points moved 0.5 m away: every episode must end rejected, its decision retracted; the real ones pass."""
+    from dmp_recognition.recognition.rest_check import RestCheck
+
+    real = RestCheck.fit(reaching_set.train, behaviours=reaching_model.behaviours_)
+    real.calibrate(reaching_set.train[:60])
+    moved = RestCheck(behaviours=real.behaviours, rest=real.rest + np.array([0.0, 0.0, 0.5]),
+                      threshold=real.threshold)
+    frames = rt.stream_frames(reaching_set.test[:3])
+    for check, expect in ((moved, True), (real, False)):
+        path = check.save(tmp_path / f"rest_{expect}.json")
+        params = load_params({"model_path": "test/data/model_reaching", "mode": "reanchored",
+                              "upsilon": 1.023, "mode_params": {"horizon": 3, "rest_check": str(path)}})
+        pipe = RecognizerPipeline(params, reaching_model, make_recognizer)
+        outs = [pipe.process(rt.frame_message(k, T0_US + int(f.device_time * 1e6), f.device_time,
+                                              f.markers).encode()) for k, f in enumerate(frames)]
+        ended = [o for o in outs if o.final_state is not None]
+        assert len(ended) == pipe.counters.episodes == 3
+        assert pipe.counters.decisions == 3
+        assert all(o.ended_rejected == expect for o in ended)
+        assert pipe.counters.ended_rejected == (3 if expect else 0)
+        msgs = [roundtrip(rm.signals_msg(o, "reanchored")) for o in ended]
+        assert {m.state for m in msgs} == ({RecognitionSignals.REJECTED} if expect else {RecognitionSignals.IDLE})
+        for m, o in zip(msgs, ended):
+            if expect:  # the rejected episode's last hypotheses go with it
+                assert len(m.signals) == 6 and sum(m.signals) == pytest.approx(1.0) and m.episode == o.episode
+                np.testing.assert_allclose(m.cumulative_errors, o.final_state.errors)
+            else:
+                assert len(m.signals) == 0
+        if expect:
+            assert "ended rejected" in pipe.last_error and all(o.final_state.reject_reason == "rest" for o in ended)

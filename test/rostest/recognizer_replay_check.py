@@ -7,7 +7,11 @@ launch/replay.launch (lcm-logplayer, driver-less) into the recognizer node. Chec
 - the node's decisions equal, exactly (episode, deciding frame, behaviour, object), those of the same frames run
   offline through EpisodeRunner with the node's parameters (read back from the parameter server);
 - for every trial of the JSON sidecar that the paper mode gets right offline, the node's decision in that trial
-  equals the trial's label; one decision per episode.
+  equals the trial's label; one decision per episode;
+- the episodes the node rejects (REJECTED state: reject option, or rest check at the end of the motion) equal the
+  offline ones; with ``~unknown_behaviours`` (behaviours left out of the node's library, recognizer_replay_unknown
+  .test) every trial of those behaviours is rejected or decided only after half of its motion, and no trial of a
+  known behaviour is rejected (issue 7's leave-one-out criterion, online).
 
 The replay starts only when this node advertises ~ready (replay.launch wait_for), i.e. after its subscribers
 are connected, so no message is missed.
@@ -29,7 +33,7 @@ from std_srvs.srv import Trigger, TriggerResponse
 from dmp_recognition.dmp.library import BehaviourLibrary
 from dmp_recognition.ros.params import load_params
 from dmp_recognition.ros.recognizer_node import make_recognizer
-from dmp_recognition.ros.recognizer_testing import offline_decisions
+from dmp_recognition.ros.recognizer_testing import offline_episodes
 from dmp_recognition_lcm import marker_frame_t
 
 NODE = "/recognizer"
@@ -73,7 +77,8 @@ class RecognizerReplayCheck(unittest.TestCase):
         # expected decisions: the same frames offline through EpisodeRunner with the node's parameters
         p, s = cls.params, cls.params.segmentation
         lib = BehaviourLibrary.load(p.model_folder)
-        cls.expected = offline_decisions(
+        cls.unknown = [b for b in str(rospy.get_param("~unknown_behaviours", "")).replace(",", " ").split() if b]
+        cls.expected, cls.expected_rejected = offline_episodes(
             [(cls.t_of_utime[u], m) for u, _, m in cls.frames], lib, make_recognizer, mode=p.mode,
             threshold=p.upsilon, rollout_rate_hz=p.rollout_rate_hz, rollout_horizon=p.rollout_horizon,
             speed_threshold=s.speed_threshold, confirm_frames=s.confirm_frames, rest_duration=s.rest_duration,
@@ -168,7 +173,8 @@ class RecognizerReplayCheck(unittest.TestCase):
         with self.lock:
             got = [(self.t_of_utime.get(self.us(d.header.stamp)), d.behaviour, d.object) for d in self.decisions]
         right = 0
-        for tr in self.sidecar["trials"]:
+        known = [tr for tr in self.sidecar["trials"] if tr["behaviour"] not in self.unknown]
+        for tr in known:
             lo, hi = tr["device_time_start"], tr["device_time_end"]
             label = (tr["behaviour"], tr["object"])
             offline = [(b, o) for _, t, b, o in self.expected if lo <= t <= hi]
@@ -177,8 +183,42 @@ class RecognizerReplayCheck(unittest.TestCase):
             if offline == [label]:
                 right += 1
                 self.assertEqual(node, [label], f"trial {tr['trial_id']}")
-        self.assertGreaterEqual(right, MIN_OFFLINE_CORRECT * len(self.sidecar["trials"]),
-                                f"the paper mode gets only {right} trials right offline")
+        self.assertGreaterEqual(right, MIN_OFFLINE_CORRECT * len(known),
+                                f"the mode gets only {right} of {len(known)} known trials right offline")
+
+    def rejected_episodes(self) -> dict:
+        """Episode -> device time of its first REJECTED signals message."""
+        out = {}
+        with self.lock:
+            for m, _ in self.signals:
+                if m.state == RecognitionSignals.REJECTED and m.episode not in out:
+                    out[m.episode] = self.t_of_utime.get(self.us(m.header.stamp))
+        return out
+
+    def test_rejections_match_offline_episode_runner(self):
+        self.assertEqual(sorted(self.rejected_episodes()), sorted(set(self.expected_rejected)))
+
+    def test_unknown_behaviours_are_rejected_or_decided_late(self):
+        rejected = self.rejected_episodes()
+        with self.lock:
+            decided = [(d.episode, self.t_of_utime.get(self.us(d.header.stamp))) for d in self.decisions]
+        trials = self.sidecar["trials"]
+        for k, tr in enumerate(trials):
+            # the trial's window runs to the next trial's start: the rest check fires after the motion's rest
+            lo, hi = tr["device_time_start"], trials[k + 1]["device_time_start"] if k + 1 < len(trials) else math.inf
+            a, b = tr["motion_start_device_time"], tr["motion_end_device_time"]
+            eps = {e for e, t in list(rejected.items()) + decided if t is not None and lo <= t <= hi}
+            rej = [e for e in eps if e in rejected]
+            if tr["behaviour"] in self.unknown:
+                early = [t for e, t in decided if e in eps and e not in rejected and t is not None
+                         and (t - a) / (b - a) <= 0.5]
+                self.assertTrue(rej or not early, f"unknown trial {tr['trial_id']}: decided at "
+                                f"{early} (<= 50 % of its motion) and never rejected")
+            else:
+                self.assertEqual(rej, [], f"known trial {tr['trial_id']} was rejected (episodes {rej})")
+        if self.unknown:
+            n = sum(tr["behaviour"] in self.unknown for tr in self.sidecar["trials"])
+            self.assertGreater(n, 0, f"the log has no trial of {self.unknown}")
 
 
 if __name__ == "__main__":

@@ -28,6 +28,9 @@ from dmp_recognition.cli.common import run_cli
 HORIZONS = (3, 5, 10, 15)
 FIT_HORIZON = 15  # frames: horizon of the long-horizon fit gate measured next to the reject option
 FINETUNE_EPOCHS = 200  # trajectory fine-tuning of the second library (BehaviourLibrary(rollout_epochs=...))
+PRIOR_WEIGHTS = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0)  # onset-prior weights tried on the chosen re-anchored horizon
+PRIOR_MIN_GAIN = 0.01  # validation HM the onset prior must add to be adopted
+STRESS_DRAWS = 5  # draws of each random stress variant (speed, noise, dropout)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-stress", action="store_true", help="skip the stress variants")
     p.add_argument("--no-finetuned", action="store_true",
                    help="run the modes on the reproduction's library only (no trajectory fine-tuned library)")
+    p.add_argument("--stress-draws", type=int, default=STRESS_DRAWS,
+                   help=f"independent draws of each random stress variant (default: {STRESS_DRAWS})")
     p.add_argument("--seed", type=int, default=2010, help="data seed (default: 2010)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
@@ -58,6 +63,8 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
     required; paper mode always runs on it), ``" +ft"`` the trajectory fine-tuned one (optional). Every mode is
     run on every library; the method name carries the tag.
     """
+    import numpy as np
+
     from dmp_recognition.baselines import DTWNearestNeighbour, EuclideanKNN, GaussianPrefix
     from dmp_recognition.evaluation import comparison as cmp
     from dmp_recognition.evaluation import figures
@@ -68,7 +75,9 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
         fit_temperature,
     )
     from dmp_recognition.recognition.modes import make_recognizer
+    from dmp_recognition.recognition.onset_prior import OnsetPrior
     from dmp_recognition.recognition.reanchored import ReanchoredRollout
+    from dmp_recognition.recognition.rest_check import RestCheck
     from dmp_recognition.recognition.tempo import DEFAULT_TEMPOS
 
     t_start = time.perf_counter()
@@ -121,6 +130,8 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
 
     best = {}
     noises = {}
+    prior = OnsetPrior.fit(fit_trials, behaviours=lib.behaviours_)  # the gradient-training demonstrations only
+    sec["onset_prior"] = {"model": prior.to_dict(), "libraries": {}}
     for tag, lb in libs.items():
         if tag:  # paper mode on the fine-tuned library, for reference
             m = f"paper{tag}"
@@ -150,6 +161,33 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
             records[kind + tag] = (chosen[1], chosen[2])
             best[kind + tag] = chosen
             facs[kind + tag] = (lb, chosen[3])
+
+        # onset prior on the chosen re-anchored configuration: weights tried offline on validation (exactly the
+        # online scores, cmp.with_onset_prior); adopted only if the validation HM gains PRIOR_MIN_GAIN
+        ra = "reanchored" + tag
+        H_ra = best[ra][0]["params"]["horizon"]
+        rv0 = records[ra][0]
+        trial_rows = [{"weight": 0.0, "validation_hm": sec["methods"][ra]["validation"]["hm"]}]
+        for w in PRIOR_WEIGHTS:
+            vh = cmp.choose_threshold(cmp.with_onset_prior(rv0, val, prior, w))["hm"]
+            trial_rows.append({"weight": w, "validation_hm": vh})
+        top = max(trial_rows, key=lambda r: r["validation_hm"])
+        adopted = top["validation_hm"] >= trial_rows[0]["validation_hm"] + PRIOR_MIN_GAIN
+        sec["onset_prior"]["libraries"][ra] = {"horizon": H_ra, "weights": trial_rows, "adopted": adopted,
+                                              "weight": top["weight"] if adopted else 0.0}
+        if adopted:
+            mp = f"{ra} +prior"
+
+            def fac_p(lb2, H=H_ra, w=top["weight"]):
+                return make_recognizer(lb2, "reanchored", horizon=H, threshold=inf, onset_prior=prior,
+                                       onset_prior_weight=w)
+
+            rvp, rtp = mode_run(lb, fac_p)
+            sec["methods"][mp] = cmp.method_result(mp, rvp, rtp, params={"horizon": H_ra,
+                                                                         "onset_prior_weight": top["weight"]})
+            records[mp] = (rvp, rtp)
+            best[mp] = (sec["methods"][mp], rvp, rtp, fac_p, {})
+            facs[mp] = (lb, fac_p)
 
         # progress bins (calibrated, chosen horizon): keep only if the validation HM improves
         cal = "calibrated" + tag
@@ -185,10 +223,14 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
     H_best = sec["methods"][best_mode]["params"]["horizon"]
     euclid = best_mode.startswith("reanchored")
 
-    def reject_factory(lb_sub, nm):
+    w_best = sec["methods"][best_mode]["params"].get("onset_prior_weight", 0.0)
+
+    def reject_factory(lb_sub, nm, rest=None):
         def fac(lb2):
             return make_recognizer(lb2, "reject", calibration=nm, threshold=inf, reject_threshold=inf,
-                                   horizon=H_best, score="euclidean" if euclid else "nll")
+                                   horizon=H_best, score="euclidean" if euclid else "nll",
+                                   onset_prior=prior if w_best else None, onset_prior_weight=w_best,
+                                   rest_check=rest)
         return fac
 
     if euclid:
@@ -201,7 +243,8 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
     c = cmp.reject_threshold_from(rej_v)
     rv_r, rt_r = cmp.with_reject(rej_v, c), cmp.with_reject(rej_t, c)
     sec["methods"]["reject"] = cmp.method_result("reject", rv_r, rt_r, params={
-        "on": best_mode, "reject_threshold": c, "horizon": H_best, "score": "euclidean" if euclid else "nll"})
+        "on": best_mode, "reject_threshold": c, "horizon": H_best, "score": "euclidean" if euclid else "nll",
+        **({"onset_prior_weight": w_best} if w_best else {})})
     nm_rej.report["reject_threshold"] = c
     records["reject"] = (rv_r, rt_r)
 
@@ -222,16 +265,28 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
     sec["reliability"] = {"calibrated": cmp.reliability(records[cal_best][1]),
                           "paper": cmp.reliability(records["paper"][1])}
 
+    # rest check with every behaviour known (rest points from the gradient-training demonstrations, threshold from
+    # the held-out ones): how many known test motions it would wrongly reject at their end
+    rest_full = RestCheck.fit(fit_trials, behaviours=lib.behaviours_)
+    rest_full.calibrate(val)
+    rest_stats = [rest_full.statistic(t) for t in test]
+    sec["rest_check"] = {"model": rest_full.to_dict(), "threshold_m": rest_full.threshold,
+                         "test_ended_rejected": sum(x > rest_full.threshold for x in rest_stats) / len(rest_stats),
+                         "test_max_m": float(max(rest_stats))}
+
     # leave one behaviour out: the reject option must reject (or decide late) the unknown behaviour's trials
     if leave_out:
         rows = []
         for b in lib.behaviours_:
-            sub = cmp.library_subset(best_lib, [x for x in best_lib.behaviours_ if x != b])
+            known_b = [x for x in best_lib.behaviours_ if x != b]
+            sub = cmp.library_subset(best_lib, known_b)
             known_val = [t for t in val if t.behaviour != b]
             nm_sub = noise_for(sub, H_best, trials=known_val) if euclid else nm_rej
-            fac = reject_factory(sub, nm_sub)
+            rc = RestCheck.fit([t for t in fit_trials if t.behaviour != b], behaviours=known_b)
+            rc.calibrate(known_val)
+            fac = reject_factory(sub, nm_sub, rc)
             rv = cmp.mode_records(fac(sub), known_val)
-            rt = cmp.mode_records(fac(sub), test)
+            rt = cmp.with_rest_check(cmp.mode_records(fac(sub), test), rc.threshold)
             cb = cmp.reject_threshold_from(rv)
             th = sec["methods"][best_mode]["threshold"]
             unknown = [r for r in rt if r.true_label[0] == b]
@@ -246,7 +301,8 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
                 def fac_long(lb2, nm_long=nm_long):
                     return make_recognizer(lb2, "reject", calibration=nm_long, threshold=inf, reject_threshold=inf,
                                            horizon=FIT_HORIZON, score_horizon=H_best,
-                                           score="euclidean" if euclid else "nll")
+                                           score="euclidean" if euclid else "nll",
+                                           onset_prior=prior if w_best else None, onset_prior_weight=w_best)
 
                 rv_l = cmp.mode_records(fac_long(sub), known_val)
                 rt_l = cmp.mode_records(fac_long(sub), test)
@@ -258,7 +314,8 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
                                                      th)),
                     "known_flagged": cmp.reject_outcome(cmp.with_reject(
                         [r for r in rt_l if r.true_label[0] != b], cl), th)["flagged"]}}
-            rows.append({"left_out": b, "reject_threshold": cb, **row,
+            rows.append({"left_out": b, "reject_threshold": cb, "rest_threshold": rc.threshold, **row,
+                         "known_ended_rejected": sum(r.ended_rejected() for r in known) / len(known),
                          "known_flagged": cmp.reject_outcome(cmp.with_reject(known, cb), th)["flagged"],
                          "unknown_with_reject": cmp.reject_outcome(cmp.with_reject(unknown, cb), th),
                          "unknown_without_reject": cmp.reject_outcome(unknown, th),
@@ -270,22 +327,25 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
     # stress variants (operating points unchanged)
     if stress_sets:
         sec["stress"] = {}
-        for sname, (trials, delay) in stress_sets.items():
+        for sname, draws in stress_sets.items():
             row = {}
 
-            def put(label, clean_records, stressed_records, th, row=row):
-                row[label] = cmp._slim(cmp.summarise(stressed_records, th))
-                row[label]["paired"] = cmp.paired_change(clean_records, stressed_records, th)
+            def put(label, clean_records, stressed_draws, th, row=row):
+                sums = [cmp.summarise(d, th) for d in stressed_draws]
+                row[label] = {k: float(np.mean([x[k] for x in sums])) for k in ("accuracy", "earliness_all", "hm")}
+                row[label]["paired"] = cmp.paired_change_draws(clean_records, stressed_draws, th)
 
             for m, (lb, fac) in facs.items():
-                rt = cmp.mode_records(fac(lb), trials, onset_delay=delay)
+                rts = [cmp.mode_records(fac(lb), trials, onset_delay=delay) for trials, delay in draws]
                 for label, th in ((m, sec["methods"][m]["threshold"]),) + (
                         (("paper (Upsilon 1.9)", 1.9),) if m == "paper" else ()):
-                    put(label, records[m][1], rt, th)
-            rt = cmp.mode_records(reject_factory(best_lib, nm_rej)(best_lib), trials, onset_delay=delay)
-            put("reject", records["reject"][1], cmp.with_reject(rt, c), sec["methods"]["reject"]["threshold"])
+                    put(label, records[m][1], rts, th)
+            rts = [cmp.with_reject(cmp.mode_records(reject_factory(best_lib, nm_rej)(best_lib), trials,
+                                                    onset_delay=delay), c) for trials, delay in draws]
+            put("reject", records["reject"][1], rts, sec["methods"]["reject"]["threshold"])
             for bname in (DTWNearestNeighbour.name, EuclideanKNN.name, GaussianPrefix.name):
-                put(bname, records[bname][1], runs[bname].records(trials, delay), sec["methods"][bname]["threshold"])
+                put(bname, records[bname][1], [runs[bname].records(trials, delay) for trials, delay in draws],
+                    sec["methods"][bname]["threshold"])
             sec["stress"][sname] = row
 
     # figures
@@ -303,6 +363,8 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
     sec["files"] = {k: v.name for k, v in files.items()}
     sec["noise"] = noise
     sec["reject_noise"] = nm_rej
+    sec["prior"] = prior
+    sec["rest"] = rest_full
     sec["best_library"] = best_tag.strip() or "regression"
     sec["seconds"] = time.perf_counter() - t_start
     return sec
@@ -397,6 +459,21 @@ def markdown(report: dict) -> str:
                          f"{_fmt(r['test']['accuracy'])} | {_fmt(r['test']['earliness_all'])} | "
                          f"{_fmt(r['test']['hm'], False)} |")
         L += ["", f"![horizon]({sec['files']['horizon']})", ""]
+        if "onset_prior" in sec:
+            pm = sec["onset_prior"]["model"]
+            L += ["### Onset prior", "",
+                  "Each hypothesis starts with weight x 0.5 |(x0 - g - mu_b) / sigma|^2 (nats): where behaviour b "
+                  "starts relative to its object (mode parameters `onset_prior`, `onset_prior_weight`; "
+                  "dmp_recognition.recognition.onset_prior), fitted on the gradient-training demonstrations "
+                  f"(pooled sigma {', '.join(f'{100 * s_:.1f}' for s_ in pm['sigma_m'])} cm per axis). Weights are "
+                  "tried on the chosen re-anchored horizon; the prior is adopted only if it adds at least "
+                  f"{PRIOR_MIN_GAIN} validation HM.", "",
+                  "| mode | H | validation HM by weight | adopted |", "|---|---|---|---|"]
+            for m, r in sec["onset_prior"]["libraries"].items():
+                L.append(f"| {m} | {r['horizon']} | " + ", ".join(
+                    f"{w['weight']:g}: {w['validation_hm']:.3f}" for w in r["weights"]) +
+                    f" | {'weight ' + format(r['weight'], 'g') if r['adopted'] else 'no'} |")
+            L.append("")
         for cal, pb in sec["progress_bins"].items():
             L.append(f"Progress bins of the noise model ({cal}): validation HM {pb['1']:.3f} with 1 bin, "
                      f"{pb['3']:.3f} with 3 (kept: {3 if pb['3'] > pb['1'] else 1}).")
@@ -406,17 +483,37 @@ def markdown(report: dict) -> str:
               f"over every observed test frame: calibrated {sec['reliability']['calibrated']['ece']:.3f}, "
               f"paper mode {sec['reliability']['paper']['ece']:.3f}.", "",
               f"![reliability]({sec['files']['reliability']})", ""]
+        if "rest_check" in sec:
+            rc = sec["rest_check"]
+            L += ["### Rest check", "",
+                  "When a motion ends, \"no known action\" if the hand rests farther than the threshold from every "
+                  "hypothesis' demonstrated rest point (object-centred mean of the last trimmed frame of its "
+                  "gradient-training demonstrations; threshold = the largest statistic of the held-out "
+                  "demonstrations + 1 cm; mode parameter `rest_check`, dmp_recognition.recognition.rest_check). "
+                  f"With every behaviour known: threshold {100 * rc['threshold_m']:.1f} cm; test motions ended "
+                  f"rejected {_fmt(rc['test_ended_rejected'])} (largest test statistic {100 * rc['test_max_m']:.1f} "
+                  "cm). The check is blind to behaviours that end at the same place (on LASA every shape ends at the "
+                  "origin).", ""]
         if "leave_one_out" in sec:
             L += ["### Reject option: one behaviour left out of the library", "",
-                  "| left out | reject thr. | unknown: rejected | unknown: decided (<=50 %) | unknown decided, "
-                  "no reject | unknown decided, paper | known A / HM with reject | known A / HM without |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "Per left-out behaviour, on the test trials: the reject option during the motion (fit statistic) "
+                  "and the rest check at its end (rest points and threshold from the known behaviours' training "
+                  "demonstrations only). \"safe\" = issue 7's criterion: rejected before a decision, ended "
+                  "rejected (a decision is then retracted), decided after 50 % of the motion, or never decided.", "",
+                  "| left out | reject thr. | rest thr. | unknown: rejected | unknown: decided (<=50 %) | "
+                  "unknown: ended rejected | unknown: safe | unknown: safe, rest check only | unknown decided, "
+                  "no reject | unknown decided, paper | known: ended rejected | known A / HM with reject | "
+                  "known A / HM without |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
             for r in sec["leave_one_out"]:
                 u, u0, up = r["unknown_with_reject"], r["unknown_without_reject"], r["unknown_paper_mode"]
                 kr, k0 = r["known_with_reject"], r["known_without_reject"]
-                L.append(f"| {r['left_out']} | {r['reject_threshold']:.3g} | {_fmt(u['rejected'])} | "
-                         f"{_fmt(u['decided'])} ({_fmt(u['decided_early'])}) | {_fmt(u0['decided'])} | "
-                         f"{_fmt(up['decided'])} | {_fmt(kr['accuracy'])} / {_fmt(kr['hm'], False)} | "
+                L.append(f"| {r['left_out']} | {r['reject_threshold']:.3g} | {100 * r['rest_threshold']:.1f} cm | "
+                         f"{_fmt(u['rejected'])} | {_fmt(u['decided'])} ({_fmt(u['decided_early'])}) | "
+                         f"{_fmt(u['ended_rejected'])} | {_fmt(u['safe'])} | {_fmt(u0['safe'])} | "
+                         f"{_fmt(u0['decided'])} | "
+                         f"{_fmt(up['decided'])} | {_fmt(r['known_ended_rejected'])} | "
+                         f"{_fmt(kr['accuracy'])} / {_fmt(kr['hm'], False)} | "
                          f"{_fmt(k0['accuracy'])} / {_fmt(k0['hm'], False)} |")
             L.append("")
             if any("long_fit" in r for r in sec["leave_one_out"]):
@@ -446,24 +543,36 @@ def markdown(report: dict) -> str:
                 L.append("")
         if "stress" in sec:
             methods = list(next(iter(sec["stress"].values())))
+            n_draws = max(v[m]["paired"]["draws"] for v in sec["stress"].values() for m in methods)
             L += ["### Stress variants (test trials; models and operating points unchanged)", "",
                   "Every variant is a transformation of the same test trials (same ids, "
                   "dmp_recognition.evaluation.stress): speed = the motion time-warped by a per-trial factor "
                   "drawn in [0.7, 1.4] (rests kept); noise = extra white noise, total marker noise SD x5; "
                   "dropout = extra occlusion bursts of 1-10 frames (a burst starts at a frame with probability "
                   "0.005, as in the generator, so few motions are hit); onset = episode started 3 frames late. "
-                  "Accuracy (change in points vs clean) HM per variant; the clean column is the test set above.", "",
+                  f"The three random variants are drawn {n_draws} times with independent seeds "
+                  "(`--stress-draws`); figures are means over the draws. Accuracy (change in points vs clean "
+                  "+- its standard error over the draws) and HM per variant; the clean column is the test set "
+                  "above.", "",
                   "| method | clean | " + " | ".join(sec["stress"]) + " |", "|---|" + "---|" * (len(sec["stress"]) + 1)]
             for m in methods:
                 clean = sec["methods"][m]["test"]
-                L.append(f"| {m} | {_fmt(clean['accuracy'])} ({_fmt(clean['hm'], False)}) | " + " | ".join(
-                    f"{_fmt(v[m]['accuracy'])} ({100 * (v[m]['accuracy'] - clean['accuracy']):+.1f}) "
-                    f"{_fmt(v[m]['hm'], False)}" for v in sec["stress"].values()) + " |")
-            L += ["", "Paired change on the same trials (trials lost / gained vs clean, exact McNemar p):", "",
+
+                def cell(v, m=m, clean=clean):
+                    pc = v[m]["paired"]
+                    se = f" +- {100 * pc['change_se']:.1f}" if pc["draws"] > 1 else ""
+                    return (f"{_fmt(v[m]['accuracy'])} ({100 * (v[m]['accuracy'] - clean['accuracy']):+.1f}{se}) "
+                            f"{_fmt(v[m]['hm'], False)}")
+
+                L.append(f"| {m} | {_fmt(clean['accuracy'])} ({_fmt(clean['hm'], False)}) | "
+                         + " | ".join(cell(v) for v in sec["stress"].values()) + " |")
+            L += ["", "Paired change on the same trials: trials lost / gained vs clean (mean per draw) and p: exact "
+                  "McNemar for one draw; with several, Wilcoxon signed-rank over the trials of the per-trial change "
+                  "averaged over the draws.", "",
                   "| method | " + " | ".join(sec["stress"]) + " |", "|---|" + "---|" * len(sec["stress"])]
             for m in methods:
                 L.append(f"| {m} | " + " | ".join(
-                    f"-{v[m]['paired']['lost']} / +{v[m]['paired']['gained']} (p {v[m]['paired']['p_mcnemar']:.2f})"
+                    f"-{v[m]['paired']['lost']:.4g} / +{v[m]['paired']['gained']:.4g} (p {v[m]['paired']['p']:.2f})"
                     for v in sec["stress"].values()) + " |")
             L.append("")
     return "\n".join(L)
@@ -488,12 +597,14 @@ def main(argv: list | None = None) -> int:
                                            progress=not a.quiet, rollout_epochs=FINETUNE_EPOCHS)
     stress = None
     if not a.no_stress:
-        from dmp_recognition.evaluation.stress import stress_variants
+        from dmp_recognition.evaluation.stress import stress_draws
 
-        stress = stress_variants(ts.test)  # transformations of the same test trials (same ids)
+        stress = stress_draws(ts.test, draws=a.stress_draws)  # transformations of the same test trials (same ids)
     sec = run_dataset("reaching", libs, ts.train, ts.test, out, stress, not a.quiet, leave_out=True)
     sec.pop("noise").save(out / "calibration_reaching.json")
     sec.pop("reject_noise").save(out / "reject_calibration_reaching.json")
+    sec.pop("prior").save(out / "onset_prior_reaching.json")
+    sec.pop("rest").save(out / "rest_check_reaching.json")
     report["datasets"]["reaching"] = sec
     print(f"reaching done ({sec['seconds']:.0f} s); best mode {sec['best_mode']}")
     if not a.no_lasa:
@@ -508,6 +619,8 @@ def main(argv: list | None = None) -> int:
         lsec = run_dataset("lasa", llibs, la.train, la.test, out, None, not a.quiet, leave_out=False)
         lsec.pop("noise").save(out / "calibration_lasa.json")
         lsec.pop("reject_noise").save(out / "reject_calibration_lasa.json")
+        lsec.pop("prior").save(out / "onset_prior_lasa.json")
+        lsec.pop("rest").save(out / "rest_check_lasa.json")
         report["datasets"]["lasa"] = lsec
         print(f"LASA done ({lsec['seconds']:.0f} s); best mode {lsec['best_mode']}")
     report["seconds"] = time.perf_counter() - t0

@@ -150,6 +150,8 @@ def decision_text(d) -> Text:
         t.append(f"= {d.percent:.0f} % of the motion ({d.motion_duration:.2f} s)", style="bold")
     elif d.status == "unknown":
         t.append(f"(% of motion unknown: {d.end_reason})", style="dim")
+    elif d.status == "retracted":
+        t.append("RETRACTED: no known action (the motion ended where no known behaviour ends)", style="bold red")
     else:
         t.append("(% of motion when the episode ends)", style="dim")
     clock = time.strftime("%H:%M:%S", time.localtime(d.wall))

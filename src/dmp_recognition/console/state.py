@@ -549,6 +549,12 @@ class ConsoleState:
                                            f"onset)")
             return
         d.end_reason = reason
+        if how == "rejected":  # the recognizer rejected the episode after deciding (rest check): retracted
+            d.status, d.end_reason = "retracted", "no known action"
+            r.last_episode = f"episode {ep}: {d.behaviour}/{d.object} RETRACTED: no known action"
+            self.log("warn", "recognizer", f"episode {ep} ended rejected: its decision {d.behaviour} on {d.object} "
+                                           "is retracted (no known action)")
+            return
         if reason == "rest" and motion > 0:
             d.motion_duration = motion
             d.percent = min(100.0, 100.0 * d.latency / motion)

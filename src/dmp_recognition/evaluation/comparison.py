@@ -10,8 +10,12 @@ Protocol (identical for every method):
   ``val_fraction``). The noise model and its temperature are fitted on the same held-out demonstrations.
   Baselines are fitted on the remaining training trials to choose their threshold on that validation split,
   then refitted on all training trials for the test;
-- the chosen point is applied unchanged to the test trials and to the stress variants. Test-set optima
-  ("oracle") are reported for reference only, never used for a choice.
+- the chosen point is applied unchanged to the test trials and to the stress variants (several independent draws
+  of each random variant, :func:`paired_change_draws`). Test-set optima ("oracle") are reported for reference
+  only, never used for a choice;
+- the end-point models (onset prior, rest check) are fitted on the gradient-training demonstrations; the prior's
+  weight and the rest check's threshold come from the validation demonstrations (:func:`with_onset_prior` tries
+  weights offline, exactly as the mode adds them online).
 """
 
 from __future__ import annotations
@@ -49,6 +53,12 @@ class ModeRecord(TrialRecord):
 
     fit: np.ndarray | None = None
     reject_threshold: float = math.inf
+    rest_misfit: float = math.nan  # smallest rest misfit at the end of the motion, m (NaN: no rest check)
+    rest_threshold: float = math.inf  # rest check threshold, m (inf: no rest check)
+
+    def ended_rejected(self) -> bool:
+        """True when the rest check at the end of the motion says "no known action"."""
+        return bool(np.isfinite(self.rest_misfit) and self.rest_misfit > self.rest_threshold)
 
     def rejection_frame(self) -> int | None:
         """First frame at which the reject option fires, or None."""
@@ -84,6 +94,9 @@ class _Recorder:
         self.fits.append(s.fit)
         return s
 
+    def finish(self, *a):
+        return self.rec.finish(*a)
+
     def stop(self):
         self.rec.stop()
 
@@ -98,7 +111,7 @@ def mode_records(recognizer, trials: Sequence, onset_delay: int = 0, desc: str =
         out.append(ModeRecord(trial_id=tr.trial_id, true_label=tuple(res.true_label),
                               labels=[tuple(x) for x in res.labels], t=res.t - res.t[0], errors=res.errors,
                               observed=res.observed, motion_frames=res.motion_frames,
-                              fit=np.asarray(proxy.fits, dtype=float)))
+                              fit=np.asarray(proxy.fits, dtype=float), rest_misfit=res.rest_misfit))
     return out
 
 
@@ -118,6 +131,26 @@ def with_reject(records: Sequence[ModeRecord], reject_threshold: float) -> list[
     for r in records:
         c = copy.copy(r)
         c.reject_threshold = float(reject_threshold)
+        out.append(c)
+    return out
+
+
+def with_onset_prior(records: Sequence[ModeRecord], trials: Sequence, prior, weight: float) -> list[ModeRecord]:
+    """Copies with ``weight`` x the onset-prior cost added to every frame's scores: exactly what the mode's
+    ``onset_prior`` / ``onset_prior_weight`` do online (a constant per hypothesis from onset on), without
+    re-running the rollouts. ``trials`` must contain the records' trials."""
+    from dmp_recognition.recognition.onset_prior import trial_onset
+
+    by_id = {t.trial_id: t for t in trials}
+    out = []
+    for r in records:
+        tr = by_id[r.trial_id]
+        x0, k = trial_onset(tr)
+        names = list(dict.fromkeys(o for _, o in r.labels))
+        goals = np.array([tr.object_position(o, k) for o in names])
+        cost = prior.cost(x0, goals, [b for b, _ in r.labels], [names.index(o) for _, o in r.labels])
+        c = copy.copy(r)
+        c.errors = r.errors + float(weight) * cost[None, :]
         out.append(c)
     return out
 
@@ -223,24 +256,42 @@ def reject_threshold_from(records: Sequence[ModeRecord], quantile: float = 0.95,
     return float(margin * np.quantile(peaks, quantile))
 
 
+def with_rest_check(records: Sequence[ModeRecord], rest_threshold: float) -> list[ModeRecord]:
+    """Copies with the rest check's threshold set to ``rest_threshold`` (m)."""
+    out = []
+    for r in records:
+        c = copy.copy(r)
+        c.rest_threshold = float(rest_threshold)
+        out.append(c)
+    return out
+
+
 def reject_outcome(records: Sequence[ModeRecord], threshold: float, early: float = 0.5) -> dict:
-    """Rejected / decided shares of ``records`` and how early the decisions came (fraction of the motion);
-    ``flagged``: share whose fit exceeds the reject threshold at any frame, before or after a decision."""
+    """Rejected / decided shares of ``records`` and how early the decisions came (fraction of the motion).
+
+    ``flagged``: share whose fit exceeds the reject threshold at any frame, before or after a decision;
+    ``ended_rejected``: share the rest check rejects at the end of the motion; ``safe``: share that is rejected
+    before a decision, ends rejected, is decided late (after ``early``) or never decided: issue 7's criterion for
+    the trials of a behaviour left out of the library."""
     n = len(records)
-    rej = dec = late = 0
+    rej = dec = late = safe = 0
     fr = []
     flagged = sum(r.rejection_frame() is not None for r in records) / n
+    ended = sum(r.ended_rejected() for r in records) / n
     for r in records:
         label, f = r.decision(threshold)
         if label is None:
             rej += r.rejection_frame() is not None
+            safe += 1
             continue
         dec += 1
         frac = (f + 1) / r.motion_frames
         fr.append(frac)
         late += frac > early
+        safe += frac > early or r.ended_rejected()
     return {"trials": n, "rejected": rej / n, "decided": dec / n, "decided_early": (dec - late) / n, "flagged": flagged,
-            "undecided": (n - rej - dec) / n, "mean_decision_fraction": float(np.mean(fr)) if fr else math.nan}
+            "ended_rejected": ended, "safe": safe / n, "undecided": (n - rej - dec) / n,
+            "mean_decision_fraction": float(np.mean(fr)) if fr else math.nan}
 
 
 def timed(fn: Callable, *a, **k):
@@ -271,3 +322,29 @@ def paired_change(clean: Sequence[TrialRecord], stressed: Sequence[TrialRecord],
     gained = sum(y["correct"] and not x["correct"] for x, y in zip(a, b))
     p = binomtest(lost, lost + gained, 0.5).pvalue if lost + gained else 1.0
     return {"change": (gained - lost) / len(a), "lost": int(lost), "gained": int(gained), "p_mcnemar": float(p)}
+
+
+def paired_change_draws(clean: Sequence[TrialRecord], draws: Sequence[Sequence[TrialRecord]], threshold: float
+                        ) -> dict:
+    """Paired accuracy change of the same trials over several stress draws at ``threshold``.
+
+    Returns the mean change over the draws (fraction) and its standard error, the mean number of trials lost and
+    gained per draw, and ``p``: with one draw the exact McNemar p-value (:func:`paired_change`); with several, the
+    Wilcoxon signed-rank p-value of the per-trial change of correctness averaged over the draws (trials are the
+    independent units; 1 when nothing changes).
+    """
+    from scipy.stats import wilcoxon
+
+    per = [paired_change(clean, d, threshold) for d in draws]
+    ch = np.array([p["change"] for p in per])
+    out = {"draws": len(per), "change": float(ch.mean()),
+           "change_se": float(ch.std(ddof=1) / math.sqrt(len(ch))) if len(ch) > 1 else 0.0,
+           "lost": float(np.mean([p["lost"] for p in per])), "gained": float(np.mean([p["gained"] for p in per]))}
+    if len(per) == 1:
+        out["p"] = per[0]["p_mcnemar"]
+        return out
+    base = np.array([r["correct"] for r in summarise(clean, threshold)["per_trial"]], dtype=float)
+    stressed = np.mean([[r["correct"] for r in summarise(d, threshold)["per_trial"]] for d in draws], axis=0)
+    diff = stressed - base
+    out["p"] = float(wilcoxon(diff).pvalue) if np.any(diff != 0) else 1.0
+    return out

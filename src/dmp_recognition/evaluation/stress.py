@@ -16,7 +16,8 @@ differs from the clean accuracy only through the perturbation (no other random t
 - onset detected late is not a transformation of the data (``recognize_trial(..., onset_delay=3)``).
 
 The random draws of a trial depend only on the seed and the trial id (:func:`trial_rng`), not on the order of
-the trials.
+the trials. :func:`stress_draws` repeats the three random variants with independent seeds, so that a variant's
+cost is estimated over several draws rather than one (a single draw of 120 trials moves by several points).
 """
 
 from __future__ import annotations
@@ -144,3 +145,20 @@ def stress_variants(trials: Sequence, seed: int = STRESS_SEED) -> dict:
             f"marker noise x{NOISE_SCALE:g}": (noise, 0),
             f"dropout bursts <= {DROPOUT_MAX} frames": (drop, 0),
             f"onset {ONSET_DELAY} frames late": (list(trials), ONSET_DELAY)}
+
+
+DRAW_SEED_STEP = 10  # seed offset between draws (each draw uses seed, seed + 1, seed + 2 for its variants)
+
+
+def stress_draws(trials: Sequence, seed: int = STRESS_SEED, draws: int = 5) -> dict:
+    """``draws`` independent draws of the random stress variants (one of the deterministic late onset):
+    name -> list of (transformed trials, onset delay in frames). Draw 0 is :func:`stress_variants` with ``seed``."""
+    if int(draws) < 1:
+        raise StressError(f"draws must be >= 1, got {draws}")
+    out: dict = {}
+    for k in range(int(draws)):
+        for name, variant in stress_variants(trials, seed=seed + DRAW_SEED_STEP * k).items():
+            if variant[1] and k:  # the late onset does not depend on the seed
+                continue
+            out.setdefault(name, []).append(variant)
+    return out

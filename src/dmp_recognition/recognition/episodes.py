@@ -117,13 +117,20 @@ class MotionSegmenter:
 
 @dataclass
 class EpisodeUpdate:
-    """What one frame did: the recognizer state (None when idle), events, and a new decision if any."""
+    """What one frame did: the recognizer state (None when idle), events, a new decision if any, and the final
+    state of an episode that ended on this frame."""
 
     state: RecognitionState | None
     phase: str
     events: list
     new_decision: object = None
     episode: int = 0
+    final_state: RecognitionState | None = None  # set on the frame that ended an episode (after its end checks)
+
+    @property
+    def ended_rejected(self) -> bool:
+        """True on the frame that ended an episode the recognizer rejected (e.g. by its rest check)."""
+        return self.final_state is not None and self.final_state.rejected
 
 
 class EpisodeRunner:
@@ -145,6 +152,7 @@ class EpisodeRunner:
         self.episode = 0
         self.phase = IDLE
         self._state: RecognitionState | None = None
+        self._final: RecognitionState | None = None
 
     def reset(self) -> None:
         """End any episode and forget the motion history (e.g. on a reset service call)."""
@@ -165,17 +173,25 @@ class EpisodeRunner:
                 for tt, xx in ev.replay:
                     self._state = self.recognizer.update(tt, xx)
             elif ev.kind == "end" and self.phase != IDLE:
-                self.recognizer.stop()
+                self._finish(t, hand)
                 self.phase = IDLE
         if self.phase != IDLE and not any(ev.kind == "onset" for ev in events):
             self._state = self.recognizer.update(t, hand)
             if self._state.elapsed > self.max_episode_duration:
                 events.append(SegmentEvent("end", t, reason="max_duration"))
-                self.recognizer.stop()
+                self._finish(t, hand)
                 self.segmenter.reset()
                 self.phase = IDLE
         if self._state is not None and self._state.decision is not None and self.phase == OBSERVING:
             self.phase = DECIDED
             new_decision = self._state.decision
+        final = self._final
+        self._final = None
         return EpisodeUpdate(state=self._state if self.phase != IDLE else None, phase=self.phase, events=events,
-                             new_decision=new_decision, episode=self.episode)
+                             new_decision=new_decision, episode=self.episode, final_state=final)
+
+    def _finish(self, t: float, hand) -> None:
+        """End the episode: the recognizer's end-of-motion checks (rest check) on the current position, then stop;
+        the final state goes out with this frame's update."""
+        self._final = self.recognizer.finish(t, hand)
+        self.recognizer.stop()

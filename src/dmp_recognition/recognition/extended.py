@@ -18,6 +18,15 @@ while the reject option is on, a decision also needs the fit to be known and wit
 ``retract`` the fit is still judged after the decision, and a poor fit then sets ``state.rejected`` too.
 With ``score_horizon`` below the rollout horizon, only the short leads are scored and the longer leads feed
 only the fit statistic (decide with short-horizon scores, gate with a long-horizon fit).
+
+Onset prior (``onset_prior`` given): every hypothesis starts with ``onset_prior_weight`` times the prior cost of
+the onset position (:mod:`~dmp_recognition.recognition.onset_prior`), the ``p(x0 | b, o)`` factor of a generative
+score that the paper leaves out.
+
+Rest check (``rest_check`` given): :meth:`ExtendedRecognizer.finish`, called when the motion has ended, compares
+the rest position with every hypothesis' demonstrated rest point (:mod:`~dmp_recognition.recognition.rest_check`);
+above the check's threshold the episode ends rejected (``state.rejected``, ``state.reject_reason == "rest"``),
+also after a decision (a retraction).
 """
 
 from __future__ import annotations
@@ -28,12 +37,14 @@ import numpy as np
 
 from dmp_recognition.recognition.error_models import ErrorModel
 from dmp_recognition.recognition.likelihood import normalise_prediction
+from dmp_recognition.recognition.onset_prior import as_onset_prior
 from dmp_recognition.recognition.recognizer import (
     Decision,
     OnlineRecognizer,
     RecognitionState,
     RecognizerInputError,
 )
+from dmp_recognition.recognition.rest_check import as_rest_check
 from dmp_recognition.recognition.rollout_policies import RolloutPolicy
 from dmp_recognition.recognition.signals import recognition_signals, top_two
 from dmp_recognition.recognition.tempo import estimate_tempo
@@ -127,13 +138,22 @@ class ExtendedRecognizer(OnlineRecognizer):
     retract : bool, optional (default: False)
         Keep judging the fit after a decision: when it then exceeds ``reject_threshold``, ``state.rejected``
         becomes True while ``state.decision`` stays (the decision is retracted; a robot may abort its reaction).
+    onset_prior : OnsetPrior or path, optional (default: None = no prior)
+        Where each behaviour starts relative to its object (:class:`~dmp_recognition.recognition.onset_prior.
+        OnsetPrior`); must cover the library's behaviours.
+    onset_prior_weight : float, optional (default: 1.0)
+        Scale of the prior cost (nats) added to each hypothesis' score at onset; 0 switches the prior off.
+    rest_check : RestCheck or path, optional (default: None = no check)
+        Demonstrated rest points and threshold (:class:`~dmp_recognition.recognition.rest_check.RestCheck`, with
+        a finite threshold); must cover the library's behaviours.
     """
 
     def __init__(self, library, threshold: float = 1.9, rollout_policy: RolloutPolicy | None = None,
                  error_model: ErrorModel | None = None, rate_hz: float = 30.0, reject_threshold: float = math.inf,
                  reject_min_predictions: int = DEFAULT_REJECT_MIN_PREDICTIONS,
                  reject_window: float = DEFAULT_REJECT_WINDOW, score_horizon: int | None = None,
-                 fit_min_lead: int = 1, retract: bool = False) -> None:
+                 fit_min_lead: int = 1, retract: bool = False, onset_prior=None,
+                 onset_prior_weight: float = 1.0, rest_check=None) -> None:
         if rollout_policy is None:
             from dmp_recognition.recognition.reanchored import ReanchoredRollout
 
@@ -158,6 +178,19 @@ class ExtendedRecognizer(OnlineRecognizer):
         self.score_horizon = None if score_horizon is None else int(score_horizon)
         self.fit_min_lead = int(fit_min_lead)
         self.retract = bool(retract)
+        self.onset_prior = as_onset_prior(onset_prior)
+        if self.onset_prior is not None:
+            self.onset_prior.check_library(library)
+        w = float(onset_prior_weight)
+        if not (w >= 0 and math.isfinite(w)):
+            raise RecognizerInputError(f"onset_prior_weight must be a finite number >= 0, got {onset_prior_weight}")
+        self.onset_prior_weight = w
+        self.rest_check = as_rest_check(rest_check)
+        if self.rest_check is not None:
+            self.rest_check.check_library(library)
+            if not math.isfinite(self.rest_check.threshold):
+                raise RecognizerInputError("the rest check has no threshold: calibrate it (RestCheck.calibrate) "
+                                           "on known held-out demonstrations first")
 
     # ------------------------------------------------------------------ episode
     def start(self, t0, hand_position, objects, hand_velocity) -> RecognitionState:
@@ -166,9 +199,18 @@ class ExtendedRecognizer(OnlineRecognizer):
         H = len(self.labels)
         S = int(np.size(getattr(self.rollout_policy, "tempos", 1)))
         self._comp = np.zeros((H, S))
+        if self.onset_prior is not None and self.onset_prior_weight > 0:
+            n = len(self.object_names)
+            prior = self.onset_prior.cost(np.asarray(hand_position, float), self.goals,
+                                          [b for b, _ in self.labels], np.arange(H) % n)
+            self._comp += self.onset_prior_weight * prior[:, None]
+            self._errors = self._comp.min(axis=1)
         self._z2ew = np.zeros((H, S))
         self._z2n = np.zeros((H, S))
         self._rejected = False
+        self._reason = ""
+        self._rest_misfit = math.nan
+        self._x_last = np.asarray(hand_position, dtype=float).copy()
         self._fit = math.nan
         self._velocity = CausalVelocity(self._velocity.window)
         self._velocity.push(float(t0), np.asarray(hand_position, dtype=float))
@@ -185,7 +227,8 @@ class ExtendedRecognizer(OnlineRecognizer):
                                 errors=self._errors.copy(), signals=recognition_signals(self._errors), best=best,
                                 ratio=ratio, decision=self._decision, skipped=self._skipped,
                                 rejected=bool(getattr(self, "_rejected", False)),
-                                fit=float(getattr(self, "_fit", math.nan)))
+                                fit=float(getattr(self, "_fit", math.nan)), reject_reason=getattr(self, "_reason", ""),
+                                rest_misfit=float(getattr(self, "_rest_misfit", math.nan)))
 
     def _cost(self, pred: np.ndarray, x: np.ndarray, lead: np.ndarray) -> np.ndarray:
         if hasattr(self.error_model, "cost_grid"):
@@ -200,6 +243,7 @@ class ExtendedRecognizer(OnlineRecognizer):
         if frame is None:
             return self._state(self._t_last)
         t, x = frame
+        self._x_last = x
         self._velocity.push(t, x)
         v = self._velocity.velocity()
         out = self.rollout_policy.predict(t, x, v)
@@ -227,10 +271,10 @@ class ExtendedRecognizer(OnlineRecognizer):
             self._fit = float(self._z2ew[best, s]) if n >= self.reject_min_predictions else math.nan
         reject_on = math.isfinite(self.reject_threshold)
         if self.retract and reject_on and self._decision is not None and self._fit > self.reject_threshold:
-            self._rejected = True
+            self._rejected, self._reason = True, self._reason or "fit"
         if self._decision is None and not self._rejected:
             if reject_on and self._fit > self.reject_threshold:
-                self._rejected = True
+                self._rejected, self._reason = True, "fit"
             elif math.isfinite(self._log_threshold) and e2 - e1 > self._log_threshold and (
                     not reject_on or math.isfinite(self._fit)):
                 b, o = self.labels[best]
@@ -240,6 +284,26 @@ class ExtendedRecognizer(OnlineRecognizer):
                                           threshold=self.threshold,
                                           object_position=self.goals[self.object_names.index(o)].copy())
         return self._state(t, top)
+
+    def finish(self, t: float, hand_position=None) -> RecognitionState:
+        """End of the motion at time ``t`` (s): run the rest check on the rest position ``hand_position`` (m; None
+        or NaN: the last observed frame). Sets ``state.rest_misfit`` (m) and, above the check's threshold,
+        ``state.rejected`` with ``reject_reason`` "rest" (a decision taken earlier stays in ``state.decision``:
+        it is retracted). Without a rest check the state is returned unchanged."""
+        if not self._active:
+            raise RuntimeError("call start() before finish()")
+        if self.rest_check is not None:
+            x = self._x_last if hand_position is None else np.asarray(hand_position, dtype=float)
+            if x.shape != (self.library.dim_,):
+                raise RecognizerInputError(f"hand_position must have shape ({self.library.dim_},), got {x.shape}")
+            if not np.all(np.isfinite(x)):
+                x = self._x_last
+            n = len(self.object_names)
+            miss = self.rest_check.misfit(x, self.goals, [b for b, _ in self.labels], np.arange(len(self.labels)) % n)
+            self._rest_misfit = float(miss.min())
+            if self._rest_misfit > self.rest_check.threshold and not self._rejected:
+                self._rejected, self._reason = True, "rest"
+        return self._state(max(float(t), self._t_last) if math.isfinite(float(t)) else self._t_last)
 
     def tempo_estimates(self) -> np.ndarray:
         """Estimated time-scale of every hypothesis (shape (H,); 1 without a tempo grid)."""

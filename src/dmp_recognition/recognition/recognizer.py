@@ -87,6 +87,8 @@ class RecognitionState:
     skipped: int = 0
     rejected: bool = False  # reject option (modes "reject"): no known action explains the motion
     fit: float = float("nan")  # goodness of fit of the best hypothesis (chi^2 per dof; NaN when not computed)
+    reject_reason: str = ""  # why ``rejected``: "fit" (during the motion) or "rest" (rest check at its end)
+    rest_misfit: float = float("nan")  # smallest rest misfit at the episode end, m (NaN before / without a check)
 
     @property
     def decided(self) -> bool:
@@ -247,6 +249,14 @@ class OnlineRecognizer:
                                           object_position=self.goals[self.object_names.index(o)].copy())
         return self._state(t, top)
 
+    def finish(self, t: float, hand_position=None) -> RecognitionState:
+        """End-of-motion checks at time ``t`` (s) with the hand's rest position (m; None or NaN: the last observed
+        one), before :meth:`stop`. Paper mode has none and returns the current state; the extended modes run their
+        rest check here (:mod:`~dmp_recognition.recognition.rest_check`)."""
+        if not self._active:
+            raise RuntimeError("call start() before finish()")
+        return self._state(self._t_last)
+
     @property
     def active(self) -> bool:
         """True between :meth:`start` and :meth:`stop`."""
@@ -287,6 +297,8 @@ class RecognitionResult:
     stop: int
     true_label: tuple | None = None
     meta: dict = field(default_factory=dict)
+    rejected: bool = False  # the episode ended rejected ("no known action": reject option or rest check)
+    rest_misfit: float = float("nan")  # smallest rest misfit at the end, m (NaN without a rest check)
 
     @property
     def motion_frames(self) -> int:
@@ -323,7 +335,8 @@ def recognize_trial(recognizer: OnlineRecognizer, trial, speed_threshold: float 
 
     The motion is trimmed with ``speed_threshold`` (m/s) as in the paper; the episode starts at the first
     trimmed frame that is observed (plus ``onset_delay`` frames, a stress test of late onset detection),
-    with the velocity estimated from past frames only, and ends at the trimmed end.
+    with the velocity estimated from past frames only, and ends at the trimmed end, where
+    :meth:`OnlineRecognizer.finish` gets the last observed frame as the rest position.
     """
     t, x = trial.t, trial.hand
     onset, stop = pp.trim_by_speed(t, x, threshold=speed_threshold)
@@ -342,6 +355,8 @@ def recognize_trial(recognizer: OnlineRecognizer, trial, speed_threshold: float 
         state = recognizer.update(t[onset + k], x[onset + k])
         errors[k], signals[k] = state.errors, state.signals
         observed[k] = bool(np.all(np.isfinite(x[onset + k])))
+    seen = np.flatnonzero(observed)
+    state = recognizer.finish(t[onset + int(seen[-1])], x[onset + int(seen[-1])])
     decision = state.decision
     if decision is not None:
         # the recognizer counts observed frames; report the decision frame as an index into the motion
@@ -349,4 +364,5 @@ def recognize_trial(recognizer: OnlineRecognizer, trial, speed_threshold: float 
     recognizer.stop()
     return RecognitionResult(labels=list(state.labels), t=t[onset:stop].copy(), errors=errors, signals=signals,
                              observed=observed, decision=decision, onset=onset, stop=stop,
-                             true_label=trial.label if trial.behaviour is not None else None)
+                             true_label=trial.label if trial.behaviour is not None else None,
+                             rejected=bool(state.rejected), rest_misfit=float(state.rest_misfit))

@@ -77,7 +77,8 @@ def first_decision_frame(errors_history: np.ndarray, threshold: float, valid: np
     e = np.sort(np.asarray(errors_history, dtype=float), axis=1)
     if e.shape[1] < 2 or not math.isfinite(threshold):
         return None
-    fires = (e[:, 1] - e[:, 0]) > math.log(threshold)
+    with np.errstate(invalid="ignore"):  # both best scores inf (no evidence yet, e.g. a baseline): nan, no decision
+        fires = (e[:, 1] - e[:, 0]) > math.log(threshold)
     if valid is not None:
         fires &= np.asarray(valid, dtype=bool)
     idx = np.flatnonzero(fires)

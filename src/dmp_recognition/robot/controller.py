@@ -16,6 +16,10 @@ Reaction preemption policy (``reactions.preemption``):
 - ``ignore``: every decision during a reaction is refused (event ``refused``, reason ``busy``).
 
 Decisions are refused while disarmed or e-stopped, and when a part they need is owned by a manual trajectory.
+
+Retraction (:meth:`RobotController.on_retraction`): when the recognizer rejects an episode it already decided
+("no known action", e.g. its rest check at the end of the motion), a reaction of that episode that is still running
+is cancelled the same safe way (event ``aborted``, reason ``retracted: ...``); a finished one is left as it is.
 """
 
 from __future__ import annotations
@@ -415,6 +419,17 @@ class RobotController:
                 self.executor.cancel(EVENT_ABORTED, f"backend error: {e}", now, open_eyes=False)
                 return self._refused(f"backend error: {e}", d)
             return next(e for e in reversed(self.events) if e.reaction_id == rid and e.kind == EVENT_STARTED)
+
+    def on_retraction(self, episode: int, reason: str = "no known action") -> bool:
+        """The recognizer rejected ``episode`` after its decision: cancel that episode's reaction if it still runs
+        (parts stopped, eyelids reopened, actuators released, ``aborted`` event). Returns True if one was cancelled."""
+        with self._lock:
+            run = self.executor.run
+            if run is None or int(run.plan.decision.episode) != int(episode):
+                return False
+            self.executor.cancel(EVENT_ABORTED, f"retracted: {reason} (episode {episode})", self.clock.now(),
+                                 open_eyes=True)
+            return True
 
     # ------------------------------------------------------------------ manual trajectories
     def command_trajectory(self, part: str, joint_names, points) -> None:

@@ -24,7 +24,7 @@ from std_msgs.msg import Bool, Empty
 from std_srvs.srv import SetBool, SetBoolResponse, Trigger, TriggerResponse
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from dmp_recognition.msg import Decision, FaceState, ReactionEvent
+from dmp_recognition.msg import Decision, FaceState, ReactionEvent, RecognitionSignals
 from dmp_recognition.robot.config import build_controller, load_config, load_yaml, merge
 from dmp_recognition.robot.errors import CommandRefused, RobotError
 from dmp_recognition.robot.model import DecisionInput
@@ -119,6 +119,9 @@ class IcubControllerNode:
         self._publish_flags()
         rospy.Subscriber(cfg.get("decision_topic", "/recognizer/decision"), Decision, self._on_decision,
                          queue_size=10)
+        self._retracted = set()
+        rospy.Subscriber(cfg.get("signals_topic", "/recognizer/signals"), RecognitionSignals, self._on_signals,
+                         queue_size=100)
         for part in self.ctl.backend.parts():
             rospy.Subscriber(f"~{part}/command", JointTrajectory, self._on_trajectory, callback_args=part,
                              queue_size=10)
@@ -139,6 +142,15 @@ class IcubControllerNode:
         p = m.object_position
         self.ctl.on_decision(DecisionInput(m.behaviour, m.object, (p.x, p.y, p.z), m.header.frame_id, m.episode,
                                            m.header.stamp.to_sec()))
+
+    def _on_signals(self, m: RecognitionSignals) -> None:
+        """REJECTED after a decision ("no known action"): cancel that episode's reaction if it still runs."""
+        if m.state != RecognitionSignals.REJECTED or m.episode in self._retracted:
+            return
+        self._retracted.add(m.episode)
+        if self.ctl.on_retraction(m.episode):
+            rospy.logwarn("icub_controller: episode %d rejected by the recognizer (no known action): reaction "
+                          "cancelled", m.episode)
 
     def _on_trajectory(self, m: JointTrajectory, part: str) -> None:
         pts = [([math.degrees(v) for v in pt.positions], pt.time_from_start.to_sec()) for pt in m.points]

@@ -203,8 +203,8 @@ class RecognizerParams:
         Seconds simulated at onset; extended on demand. A latency knob only: results do not depend on it.
     mode_params : dict (default: {})
         Parameters of a mode other than ``paper`` (:mod:`dmp_recognition.recognition.modes`), e.g.
-        ``{horizon: 3, leads: all}`` for ``reanchored``; a relative ``calibration`` path is taken from the package
-        root. The threshold is always ``upsilon``.
+        ``{horizon: 3, leads: all}`` for ``reanchored``; relative ``calibration``, ``onset_prior`` and
+        ``rest_check`` paths are taken from the package root. The threshold is always ``upsilon``.
     wrist_marker : str (default: "wrist")
         Marker name of the wrist (the recognised end-effector).
     objects : dict of str to str (default: {"LO": "LO", "RO": "RO"})
@@ -385,8 +385,9 @@ def load_params(raw: Mapping | None) -> RecognizerParams:
                              "(its only parameter is ~upsilon)")
     if "threshold" in p.mode_params:
         raise ParameterError("~mode_params/threshold: set the threshold with ~upsilon")
-    if isinstance(p.mode_params.get("calibration"), str):
-        p.mode_params["calibration"] = str(resolve_path(p.mode_params["calibration"]))
+    for key in ("calibration", "onset_prior", "rest_check"):  # model files: package:// or relative paths
+        if isinstance(p.mode_params.get(key), str):
+            p.mode_params[key] = str(resolve_path(p.mode_params[key]))
 
     m = _section(d.get("markers"), "markers", ("wrist", "objects"))
     p.wrist_marker = _name(m.get("wrist", p.wrist_marker), "~markers/wrist")

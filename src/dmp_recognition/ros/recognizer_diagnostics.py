@@ -260,6 +260,7 @@ def fill_episodes(stat, snap: dict, deltas: dict):
     stat.add("Episodes", c.episodes)
     stat.add("Decisions", c.decisions)
     stat.add("Ended without decision", c.undecided)
+    stat.add("Ended rejected (no known action)", c.ended_rejected)
     stat.add("Resets", c.resets)
     stat.add("Episodes that could not start", c.episode_errors)
     stat.add("Episodes started without every object", c.onsets_missing_objects)

@@ -47,17 +47,20 @@ def stamp(us: int) -> rospy.Time:
 
 
 def signals_msg(out: FrameOutput, mode: str) -> RecognitionSignals:
-    """RecognitionSignals of a processed frame (phase idle: no hypotheses, elapsed 0)."""
+    """RecognitionSignals of a processed frame (phase idle: no hypotheses, elapsed 0; the frame that ends a
+    rejected episode: state REJECTED with that episode's last hypotheses)."""
     m = RecognitionSignals()
     m.header.stamp = stamp(out.stamp_us)
     m.header.frame_id = out.world_frame
     m.episode = int(out.episode)
     m.state = PHASE_CODES[out.phase]
-    if out.state is not None and getattr(out.state, "rejected", False):
-        m.state = RecognitionSignals.REJECTED  # reject option: "no known action", no decision will follow
+    if (out.state is not None and getattr(out.state, "rejected", False)) or out.ended_rejected:
+        m.state = RecognitionSignals.REJECTED  # "no known action": no decision follows / the one taken is retracted
     m.mode = mode
     st = out.state
-    if st is not None and out.phase != IDLE:
+    if out.ended_rejected and out.final_state is not None:  # the ended episode's last hypotheses, now rejected
+        st = out.final_state
+    if st is not None and (out.phase != IDLE or out.ended_rejected):
         m.behaviours = [b for b, _ in st.labels]
         m.objects = [o for _, o in st.labels]
         m.signals = [float(v) for v in st.signals]

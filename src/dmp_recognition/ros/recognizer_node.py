@@ -244,6 +244,14 @@ class RecognizerNode:
             d = out.decision
             rospy.loginfo(f"recognizer: episode {out.episode}: {d.behaviour} on {d.object} (ratio {d.ratio:.3g}, "
                           f"{d.elapsed * 1e3:.0f} ms after onset, {d.frame + 1} frames)")
+        if out.ended_rejected:
+            st = out.final_state
+            why = st.reject_reason or "reject option"
+            if st.reject_reason == "rest":
+                why += f", rest misfit {100 * st.rest_misfit:.1f} cm"
+            retracted = "" if st.decision is None else (
+                f"; its decision {st.decision.behaviour} on {st.decision.object} is retracted")
+            rospy.logwarn(f"recognizer: episode {out.episode} ended rejected: no known action ({why}){retracted}")
 
     def _publish_viz(self, _event=None) -> None:
         out = self._last_out

@@ -29,7 +29,9 @@ Rules applied to every frame, in order (each counted in :class:`PipelineCounters
    (no object known at all) is counted (``episode_errors``) and the runner is reset.
 
 An episode that ends (rest, maximum duration) without a decision is flagged once (``FrameOutput.ended_undecided``,
-counter ``undecided``); the ``REJECTED`` state of ``RecognitionSignals`` is left to modes with a reject option.
+counter ``undecided``); the ``REJECTED`` state of ``RecognitionSignals`` is left to modes with a reject option
+(during the motion) or a rest check (on the frame that ends the episode: ``FrameOutput.ended_rejected``, counter
+``ended_rejected``; a decision taken in that episode is retracted).
 """
 
 from __future__ import annotations
@@ -78,6 +80,7 @@ class PipelineCounters:
     episodes: int = 0
     decisions: int = 0
     undecided: int = 0
+    ended_rejected: int = 0  # episodes the recognizer rejected when they ended (rest check)
     resets: int = 0
     internal_errors: int = 0
 
@@ -125,8 +128,11 @@ class FrameOutput:
         Segmenter events of this frame (onset / end) plus ``"reset"`` kinds from the rules above.
     ended_undecided : bool
         The episode ended at this frame without a decision.
+    ended_rejected : bool
+        The episode ended at this frame and its end-of-motion check (rest check) said "no known action"; a
+        decision taken earlier in it is retracted.
     final_state : RecognitionState or None
-        With ``ended_undecided``: the last state of that episode.
+        When an episode ended at this frame: its last state (after its end-of-motion checks).
     """
 
     frame: MarkerFrame | None
@@ -145,6 +151,7 @@ class FrameOutput:
     decision_stamp_us: int = 0
     events: list = field(default_factory=list)
     ended_undecided: bool = False
+    ended_rejected: bool = False
     final_state: RecognitionState | None = None
 
 
@@ -442,6 +449,13 @@ class RecognizerPipeline:
             self._episode_state = upd.state
             if wrist is not None:
                 self.observed_path.append(wrist.copy())
+        if upd.final_state is not None:
+            self._episode_state = out.final_state = upd.final_state
+            if upd.ended_rejected:
+                c.ended_rejected += 1
+                out.ended_rejected = True
+                self.last_error = (f"episode {upd.episode} ended rejected: no known action "
+                                   f"({upd.final_state.reject_reason or 'reject option'})")
         if ended and prev_phase == OBSERVING and upd.new_decision is None and not onset:
             c.undecided += 1
             out.ended_undecided, out.final_state = True, self._episode_state

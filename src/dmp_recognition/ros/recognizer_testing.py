@@ -97,16 +97,23 @@ def stream_frames(trials, rate_hz: float = 30.0, rest_s: float = 1.0, transition
     return [StreamFrame(device_time=k / rate_hz, markers=m, trial_index=i) for k, (m, i) in enumerate(rows)]
 
 
-def offline_decisions(frames, library, factory, mode: str = "paper", threshold: float = 1.9,
-                      rollout_rate_hz: float = 30.0, rollout_horizon: float = 1.0, speed_threshold: float = 0.05,
-                      confirm_frames: int = 3, rest_duration: float = 0.3, velocity_window: int = 5,
-                      max_episode_duration: float = 5.0, track_loss_reset: float | None = 0.15,
-                      wrist: str = "wrist", objects: dict | None = None, mode_params: dict | None = None) -> list:
+def offline_decisions(frames, library, factory, **kw) -> list:
     """Decisions the node makes on ``frames`` (sequence of ``(t, {marker name: (3,) or NaN})`` in time order,
-    all valid), predicted offline with ``EpisodeRunner``.
+    all valid), predicted offline with ``EpisodeRunner``; keyword arguments as :func:`offline_episodes`.
 
     Returns a list of ``(episode, t of the deciding frame, behaviour, object)``.
     """
+    return offline_episodes(frames, library, factory, **kw)[0]
+
+
+def offline_episodes(frames, library, factory, mode: str = "paper", threshold: float = 1.9,
+                     rollout_rate_hz: float = 30.0, rollout_horizon: float = 1.0, speed_threshold: float = 0.05,
+                     confirm_frames: int = 3, rest_duration: float = 0.3, velocity_window: int = 5,
+                     max_episode_duration: float = 5.0, track_loss_reset: float | None = 0.15,
+                     wrist: str = "wrist", objects: dict | None = None, mode_params: dict | None = None) -> tuple:
+    """What the node does on ``frames``, predicted offline with ``EpisodeRunner`` (see
+    :func:`offline_decisions`): ``(decisions, ended_rejected)``, the second the episode numbers that ended
+    rejected (rest check)."""
     from dmp_recognition.recognition.episodes import IDLE, EpisodeRunner, MotionSegmenter
 
     objects = objects or {"LO": "LO", "RO": "RO"}
@@ -116,7 +123,7 @@ def offline_decisions(frames, library, factory, mode: str = "paper", threshold: 
                            max_episode_duration)
     held: dict = {}
     last_visible = None
-    out = []
+    out, rejected = [], []
     for t, markers in frames:
         hand = np.asarray(markers.get(wrist, np.full(3, np.nan)), dtype=float)
         for obj, marker in objects.items():
@@ -132,7 +139,9 @@ def offline_decisions(frames, library, factory, mode: str = "paper", threshold: 
         if upd.new_decision is not None:
             d = upd.new_decision
             out.append((upd.episode, d.t, d.behaviour, d.object))
-    return out
+        if upd.ended_rejected:
+            rejected.append(upd.episode)
+    return out, rejected
 
 
 class RosMaster:
