@@ -72,6 +72,8 @@ def main() -> None:
         nm = ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3,
                                 policy={"horizon": H})
         configs = [("paper", {}), ("reanchored", {"horizon": H}),
+                   ("reanchored tempo-shared", {"horizon": H, "tempos": (0.7, 0.85, 1.0, 1.2, 1.4),
+                                                "tempo_pooling": "shared"}),
                    ("reanchored midpoint", {"horizon": H, "integrator": "midpoint"}),
                    ("calibrated", {"calibration": nm}),
                    ("calibrated midpoint", {"calibration": nm, "integrator": "midpoint"}),

@@ -1,5 +1,6 @@
 """Tempo adaptation recovers a known time-scale; the reject option rejects an unknown behaviour."""
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +11,7 @@ from dmp_recognition.evaluation.comparison import library_subset
 from dmp_recognition.recognition.likelihood import ResidualNoiseModel, collect_residuals
 from dmp_recognition.recognition.modes import make_recognizer
 from dmp_recognition.recognition.reanchored import ReanchoredRollout
+from dmp_recognition.recognition.recognizer import RecognizerInputError
 from dmp_recognition.recognition.tempo import TempoError, check_tempos, estimate_tempo
 
 MODEL = Path(__file__).parent / "data" / "model_reaching"
@@ -113,3 +115,27 @@ def test_reject_unknown_behaviour_accepts_known(lib, score):
             st = run(make_recognizer(known, "reject", **kw), xs, x0, v0)
             assert not st.rejected and st.decision is not None
             assert (st.decision.behaviour, st.decision.object) == (b, ("LO", "RO")[j])
+
+
+@pytest.mark.parametrize("s", [0.8, 1.25])
+def test_shared_tempo_scores_every_hypothesis_at_the_best_tempo(lib, s):
+    """tempo_pooling="shared": the generating hypothesis wins at (about) its tempo, and every hypothesis is scored in
+    that same tempo column, so the others cannot escape to their own best tempo (their scores are >= per-hypothesis
+    pooling's, equal for the winner)."""
+    grid = (0.7, 0.85, 1.0, 1.2, 1.4)
+    shared = make_recognizer(lib, "reanchored", horizon=3, threshold=math.inf, tempos=grid, tempo_pooling="shared")
+    own = make_recognizer(lib, "reanchored", horizon=3, threshold=math.inf, tempos=grid)
+    x0, v0, xs = scaled_trajectory(lib, "R", 1, s)
+    for rec in (shared, own):
+        rec.start(0.0, x0, OBJECTS, v0)
+        for k in range(1, len(xs)):
+            st = rec.update(k * DT, xs[k])
+        assert st.labels[st.best] == ("R", "RO")
+    col = int(np.unravel_index(np.argmin(shared._comp), shared._comp.shape)[1])
+    assert abs(grid[col] - s) <= 0.16  # the grid point next to the true time-scale
+    np.testing.assert_array_equal(shared._errors, shared._comp[:, col])
+    np.testing.assert_allclose(own._comp, shared._comp)  # same (hypothesis, tempo) scores, pooled differently
+    assert np.all(shared._errors >= own._errors - 1e-12)
+    assert shared._errors[st.best] == pytest.approx(own._errors[st.best])
+    with pytest.raises(RecognizerInputError, match="tempo_pooling"):
+        make_recognizer(lib, "reanchored", tempos=grid, tempo_pooling="median")

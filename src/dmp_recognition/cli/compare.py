@@ -33,6 +33,13 @@ PRIOR_MIN_GAIN = 0.01  # validation HM the onset prior must add to be adopted
 STRESS_DRAWS = 5  # draws of each random stress variant (speed, noise, dropout)
 
 
+def within_cost_target(method: str) -> bool:
+    """False for the modes whose per-frame update exceeds issue 7's cost target (200 us for 6 hypotheses, 5 ms for
+    1,000): the 5-tempo grids (``tempo``, ``... tempo-shared``: 10.9-11.2 ms for 1,002, bench/bench_modes_update.py).
+    They are measured and reported, but not chosen as the best mode."""
+    return not (method.startswith("tempo") or "tempo-shared" in method)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the comparison CLI."""
     p = argparse.ArgumentParser(prog="compare", description=__doc__.split("\n\n")[0])
@@ -189,6 +196,19 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
             best[mp] = (sec["methods"][mp], rvp, rtp, fac_p, {})
             facs[mp] = (lb, fac_p)
 
+        # one tempo for the observed person (tempo grid shared by every hypothesis) on the chosen re-anchored horizon
+        ts_name = f"{ra} tempo-shared"
+
+        def fac_ts(lb2, H=H_ra):
+            return make_recognizer(lb2, "reanchored", horizon=H, threshold=inf, tempos=DEFAULT_TEMPOS,
+                                   tempo_pooling="shared")
+
+        rvs, rts = mode_run(lb, fac_ts)
+        sec["methods"][ts_name] = cmp.method_result(ts_name, rvs, rts, params={
+            "horizon": H_ra, "tempos": list(DEFAULT_TEMPOS), "tempo_pooling": "shared"})
+        records[ts_name] = (rvs, rts)
+        facs[ts_name] = (lb, fac_ts)
+
         # progress bins (calibrated, chosen horizon): keep only if the validation HM improves
         cal = "calibrated" + tag
         H_cal = best[cal][0]["params"]["horizon"]
@@ -212,8 +232,9 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
         best[tm] = (sec["methods"][tm], rvt, rtt, fact, {"noise": nmt})
         facs[tm] = (lb, fact)
 
-    # the best mode by validation HM (every mode on every library)
-    mode_rows = [m for m in sec["methods"] if m.split(" ")[0].split("+")[0] in ("reanchored", "calibrated", "tempo")]
+    # the best mode by validation HM (every mode on every library) among those within the per-frame cost target
+    mode_rows = [m for m in sec["methods"] if m.split(" ")[0].split("+")[0] in ("reanchored", "calibrated", "tempo")
+                 and within_cost_target(m)]
     best_mode = max(mode_rows, key=lambda m: sec["methods"][m]["validation"]["hm"])
     best_lib = facs[best_mode][0]
     best_tag = next(tag for tag, lb in libs.items() if lb is best_lib)
@@ -429,7 +450,9 @@ def markdown(report: dict) -> str:
          "threshold fitted on the other training trials. Test optima (oracle) are shown for reference only.", ""]
     for name, sec in report["datasets"].items():
         L += [f"## {name}", "", f"{sec['train']} training trials ({sec['validation']} of them the validation split), "
-              f"{sec['test']} test trials. Best mode by validation HM: **{sec['best_mode']}**.", "",
+              f"{sec['test']} test trials. Best mode by validation HM: **{sec['best_mode']}** (among the modes within "
+              "the per-frame cost target; the 5-tempo grids `tempo` and `tempo-shared` cost 10.9-11.2 ms per frame "
+              "for 1,002 hypotheses, bench/bench_modes_update.py, and are shown but not chosen).", "",
               "| method | parameters | threshold | A | E (correct) | E (all) | HM | decided | val HM | oracle HM |",
               "|---|---|---|---|---|---|---|---|---|---|"]
         for m, r in sec["methods"].items():

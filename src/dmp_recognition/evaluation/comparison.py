@@ -125,14 +125,20 @@ def scaled(records: Sequence[ModeRecord], factor: float) -> list[ModeRecord]:
     return out
 
 
-def with_reject(records: Sequence[ModeRecord], reject_threshold: float) -> list[ModeRecord]:
-    """Copies with the reject option set to ``reject_threshold``."""
+def _copies(records: Sequence[ModeRecord], **attributes) -> list[ModeRecord]:
+    """Shallow copies of ``records`` with ``attributes`` set."""
     out = []
     for r in records:
         c = copy.copy(r)
-        c.reject_threshold = float(reject_threshold)
+        for k, v in attributes.items():
+            setattr(c, k, v)
         out.append(c)
     return out
+
+
+def with_reject(records: Sequence[ModeRecord], reject_threshold: float) -> list[ModeRecord]:
+    """Copies with the reject option set to ``reject_threshold``."""
+    return _copies(records, reject_threshold=float(reject_threshold))
 
 
 def with_onset_prior(records: Sequence[ModeRecord], trials: Sequence, prior, weight: float) -> list[ModeRecord]:
@@ -258,12 +264,7 @@ def reject_threshold_from(records: Sequence[ModeRecord], quantile: float = 0.95,
 
 def with_rest_check(records: Sequence[ModeRecord], rest_threshold: float) -> list[ModeRecord]:
     """Copies with the rest check's threshold set to ``rest_threshold`` (m)."""
-    out = []
-    for r in records:
-        c = copy.copy(r)
-        c.rest_threshold = float(rest_threshold)
-        out.append(c)
-    return out
+    return _copies(records, rest_threshold=float(rest_threshold))
 
 
 def reject_outcome(records: Sequence[ModeRecord], threshold: float, early: float = 0.5) -> dict:

@@ -49,6 +49,7 @@ from dmp_recognition.recognition.rollout_policies import RolloutPolicy
 from dmp_recognition.recognition.signals import recognition_signals, top_two
 from dmp_recognition.recognition.tempo import estimate_tempo
 
+TEMPO_POOLINGS = ("hypothesis", "shared")
 DEFAULT_REJECT_MIN_PREDICTIONS = 20  # scored predictions of the best hypothesis before its fit is judged
 DEFAULT_REJECT_WINDOW = 10.0  # frames: time constant of the fit statistic's moving average
 
@@ -143,6 +144,9 @@ class ExtendedRecognizer(OnlineRecognizer):
         OnsetPrior`); must cover the library's behaviours.
     onset_prior_weight : float, optional (default: 1.0)
         Scale of the prior cost (nats) added to each hypothesis' score at onset; 0 switches the prior off.
+    tempo_pooling : {"hypothesis", "shared"}, optional (default: "hypothesis")
+        With a tempo grid: each hypothesis scored at its own best tempo, or all at the tempo of the best
+        (hypothesis, tempo) pair.
     rest_check : RestCheck or path, optional (default: None = no check)
         Demonstrated rest points and threshold (:class:`~dmp_recognition.recognition.rest_check.RestCheck`, with
         a finite threshold); must cover the library's behaviours.
@@ -153,7 +157,7 @@ class ExtendedRecognizer(OnlineRecognizer):
                  reject_min_predictions: int = DEFAULT_REJECT_MIN_PREDICTIONS,
                  reject_window: float = DEFAULT_REJECT_WINDOW, score_horizon: int | None = None,
                  fit_min_lead: int = 1, retract: bool = False, onset_prior=None,
-                 onset_prior_weight: float = 1.0, rest_check=None) -> None:
+                 onset_prior_weight: float = 1.0, rest_check=None, tempo_pooling: str = "hypothesis") -> None:
         if rollout_policy is None:
             from dmp_recognition.recognition.reanchored import ReanchoredRollout
 
@@ -185,6 +189,9 @@ class ExtendedRecognizer(OnlineRecognizer):
         if not (w >= 0 and math.isfinite(w)):
             raise RecognizerInputError(f"onset_prior_weight must be a finite number >= 0, got {onset_prior_weight}")
         self.onset_prior_weight = w
+        if tempo_pooling not in TEMPO_POOLINGS:
+            raise RecognizerInputError(f"tempo_pooling must be one of {TEMPO_POOLINGS}, got {tempo_pooling!r}")
+        self.tempo_pooling = tempo_pooling
         self.rest_check = as_rest_check(rest_check)
         if self.rest_check is not None:
             self.rest_check.check_library(library)
@@ -204,7 +211,7 @@ class ExtendedRecognizer(OnlineRecognizer):
             prior = self.onset_prior.cost(np.asarray(hand_position, float), self.goals,
                                           [b for b, _ in self.labels], np.arange(H) % n)
             self._comp += self.onset_prior_weight * prior[:, None]
-            self._errors = self._comp.min(axis=1)
+            self._errors = self._pool()
         self._z2ew = np.zeros((H, S))
         self._z2n = np.zeros((H, S))
         self._rejected = False
@@ -262,7 +269,7 @@ class ExtendedRecognizer(OnlineRecognizer):
                 mean = z2.mean(axis=0)
                 self._z2ew = np.where(self._z2n == 0, mean, self._z2ew + self._alpha * (mean - self._z2ew))
                 self._z2n += z2.shape[0]
-            self._errors = self._comp.min(axis=1)
+            self._errors = self._pool()
         self._frames += 1
         top = best, e1, e2 = top_two(self._errors)
         if hasattr(self.error_model, "cost_grid"):
@@ -304,6 +311,15 @@ class ExtendedRecognizer(OnlineRecognizer):
             if self._rest_misfit > self.rest_check.threshold and not self._rejected:
                 self._rejected, self._reason = True, "rest"
         return self._state(max(float(t), self._t_last) if math.isfinite(float(t)) else self._t_last)
+
+    def _pool(self) -> np.ndarray:
+        """Scores of the hypotheses from their (hypothesis, tempo) scores: each hypothesis at its own best tempo
+        (``tempo_pooling="hypothesis"``) or every hypothesis at the tempo of the best pair (``"shared"``: one
+        tempo for the observed person, so the hypotheses are compared at the same speed)."""
+        if self.tempo_pooling == "shared" and self._comp.shape[1] > 1:
+            s = int(np.unravel_index(np.argmin(self._comp), self._comp.shape)[1])
+            return self._comp[:, s].copy()
+        return self._comp.min(axis=1)
 
     def tempo_estimates(self) -> np.ndarray:
         """Estimated time-scale of every hypothesis (shape (H,); 1 without a tempo grid)."""

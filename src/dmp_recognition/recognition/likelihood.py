@@ -18,7 +18,6 @@ The model is fitted on held-out training demonstrations (:func:`collect_residual
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Callable, Sequence
@@ -29,6 +28,7 @@ import numpy as np
 
 from dmp_recognition import preprocessing as pp
 from dmp_recognition.recognition.error_models import ErrorModel
+from dmp_recognition.recognition.model_files import read_json, write_json
 
 CALIBRATION_FORMAT = "dmp_recognition.residual_noise_model"
 CALIBRATION_VERSION = 1
@@ -160,27 +160,12 @@ class ResidualNoiseModel:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the model as JSON to ``path`` (a file); returns the path."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=1), encoding="utf-8")
-        os.replace(tmp, path)
-        return path
+        return write_json(path, self.to_dict())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> ResidualNoiseModel:
         """Read a model written by :meth:`save`; raises :class:`CalibrationError` naming the problem."""
-        path = Path(path)
-        try:
-            d = json.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise CalibrationError(f"calibration file {path} does not exist") from None
-        except (OSError, ValueError) as exc:
-            raise CalibrationError(f"calibration file {path} is not valid JSON: {exc}") from None
-        if not isinstance(d, dict) or d.get("format") != CALIBRATION_FORMAT:
-            raise CalibrationError(f"{path} is not a {CALIBRATION_FORMAT} file")
-        if d.get("version") != CALIBRATION_VERSION:
-            raise CalibrationError(f"{path}: version {d.get('version')} is not supported")
+        d = read_json(path, CALIBRATION_FORMAT, CALIBRATION_VERSION, CalibrationError, "calibration")
         try:
             sig = np.asarray(d["sigma_m"], dtype=float)
             counts = np.asarray(d["counts"], dtype=float)

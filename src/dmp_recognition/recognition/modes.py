@@ -12,7 +12,9 @@ mode               configuration and parameters (defaults)
 ``reanchored``     Re-anchored prediction: from every observed state each hypothesis predicts ``horizon``
                    frames ahead; the Euclidean error of each prediction is added when its frame arrives.
                    ``threshold`` (1.9), ``horizon`` (10 frames), ``leads`` ("all": leads 1..H; "last": H),
-                   ``integrator`` ("rk4" | "midpoint").
+                   ``integrator`` ("rk4" | "midpoint"), ``tempos`` ((1.0,): a time-scale grid per hypothesis)
+                   and ``tempo_pooling`` ("hypothesis": each at its best tempo; "shared": all at the tempo of
+                   the best hypothesis).
 ``calibrated``     Re-anchored prediction scored by the negative log-likelihood under a residual noise model
                    per behaviour, lead and progress, fitted on held-out training demonstrations and
                    temperature-scaled: signals are posteriors, ``threshold`` is a posterior odds ratio.
@@ -81,7 +83,8 @@ MODES = {
                       {"threshold": PAPER_THRESHOLD, "rate_hz": 30.0}),
     "reanchored": ModeInfo("reanchored", "predict `horizon` frames ahead from every observed state, Euclidean error",
                            {"threshold": PAPER_THRESHOLD, "horizon": 10, "leads": "all", "integrator": "rk4",
-                            "rate_hz": 30.0, **ENDPOINT_PARAMETERS}),
+                            "tempos": (1.0,), "tempo_pooling": "hypothesis", "rate_hz": 30.0,
+                            **ENDPOINT_PARAMETERS}),
     "calibrated": ModeInfo("calibrated", "re-anchored prediction, NLL under a fitted residual noise model; odds rule",
                            {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
                             "integrator": "rk4", "rate_hz": 30.0, **ENDPOINT_PARAMETERS}),
@@ -167,10 +170,11 @@ def make_recognizer(library, mode: str = "paper", **params) -> OnlineRecognizer:
     try:
         if mode == "reanchored":
             policy = ReanchoredRollout(horizon=int(p["horizon"]), leads=p["leads"], dt=1.0 / rate,
-                                       integrator=p["integrator"])
+                                       integrator=p["integrator"], tempos=p["tempos"])
             return ExtendedRecognizer(library, threshold=float(p["threshold"]), rollout_policy=policy,
                                       error_model=EuclideanError(), rate_hz=rate, onset_prior=p["onset_prior"],
-                                      onset_prior_weight=float(p["onset_prior_weight"]), rest_check=p["rest_check"])
+                                      onset_prior_weight=float(p["onset_prior_weight"]), rest_check=p["rest_check"],
+                                      tempo_pooling=p["tempo_pooling"])
         from dmp_recognition.recognition.likelihood import CalibratedError
 
         if p.get("score", "nll") not in CalibratedError.SCORES:

@@ -20,7 +20,6 @@ trimming, the first observed frame). The model is stored as JSON (:meth:`OnsetPr
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -29,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from dmp_recognition import preprocessing as pp
+from dmp_recognition.recognition.model_files import read_json, write_json
 
 ONSET_PRIOR_FORMAT = "dmp_recognition.onset_prior"
 ONSET_PRIOR_VERSION = 1
@@ -63,32 +63,6 @@ def object_centred_positions(trials: Sequence, behaviours: Sequence[str], where,
     if empty:
         raise error(f"no training trial of behaviour(s) {empty}")
     return {b: np.asarray(v) for b, v in rel.items()}
-
-
-def write_json(path: str | os.PathLike, data: dict) -> Path:
-    """Write ``data`` as JSON to ``path`` atomically (temporary file, then rename); returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1), encoding="utf-8")
-    os.replace(tmp, path)
-    return path
-
-
-def read_json(path: str | os.PathLike, fmt: str, version: int, error=ValueError, what: str = "model") -> dict:
-    """Read a JSON model file of format ``fmt`` and ``version``; raises ``error`` naming the problem."""
-    path = Path(path)
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise error(f"{what} file {path} does not exist") from None
-    except (OSError, ValueError) as exc:
-        raise error(f"{what} file {path} is not valid JSON: {exc}") from None
-    if not isinstance(d, dict) or d.get("format") != fmt:
-        raise error(f"{path} is not a {fmt} file")
-    if d.get("version") != version:
-        raise error(f"{path}: version {d.get('version')} is not supported")
-    return d
 
 
 def check_library_behaviours(behaviours: Sequence[str], dim: int, library, what: str, error=ValueError) -> None:
@@ -199,4 +173,4 @@ def as_onset_prior(value) -> OnsetPrior | None:
 
 
 __all__ = ["OnsetPrior", "OnsetPriorError", "as_onset_prior", "trial_onset", "object_centred_positions",
-           "write_json", "read_json", "check_library_behaviours", "ONSET_PRIOR_FORMAT"]
+           "check_library_behaviours", "ONSET_PRIOR_FORMAT"]

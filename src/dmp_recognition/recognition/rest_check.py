@@ -29,12 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from dmp_recognition import preprocessing as pp
-from dmp_recognition.recognition.onset_prior import (
-    check_library_behaviours,
-    object_centred_positions,
-    read_json,
-    write_json,
-)
+from dmp_recognition.recognition.model_files import read_json, write_json
+from dmp_recognition.recognition.onset_prior import check_library_behaviours, object_centred_positions
 
 REST_CHECK_FORMAT = "dmp_recognition.rest_check"
 REST_CHECK_VERSION = 1
