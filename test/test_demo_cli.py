@@ -29,3 +29,23 @@ def test_demo_prints_each_trial_and_the_summary_and_shuts_down(tmp_path):
     with socket.socket() as s:
         s.settimeout(2.0)
         assert s.connect_ex(("127.0.0.1", port)) != 0
+
+
+def test_recommended_and_unknown_options_choose_the_shipped_models(monkeypatch):
+    import pytest
+
+    from dmp_recognition.cli import demo
+    from dmp_recognition.ros import demo as ros_demo
+
+    seen = {}
+    monkeypatch.setattr(ros_demo, "run_demo", lambda **kw: seen.update(kw) or 0)
+    assert demo.main(["--recommended"]) == 0
+    assert seen["mode"] == "reanchored" and seen["upsilon"] == demo.RECOMMENDED_UPSILON
+    assert seen["model"].endswith("test/data/model_reaching_ft") and Path(seen["model"], "metadata.json").exists()
+    assert "rest_check_reaching.json" in seen["mode_params"] and "horizon: 3" in seen["mode_params"]
+    assert demo.main(["--recommended", "--unknown", "L"]) == 0
+    assert seen["model"].endswith("model_reaching_ft_RD") and "rest_check_reaching_RD.json" in seen["mode_params"]
+    assert demo.main(["--mode", "reanchored", "--mode-params", "{horizon: 5}"]) == 0
+    assert seen["mode_params"] == "{horizon: 5}" and seen["model"] is None
+    with pytest.raises(SystemExit):
+        demo.main(["--unknown", "L"])

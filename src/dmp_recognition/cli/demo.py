@@ -9,6 +9,8 @@ Examples::
     python -m dmp_recognition.cli.demo --all              # every test trial
     python -m dmp_recognition.cli.demo --console          # the operator console instead of the printout
     python -m dmp_recognition.cli.demo --log test/data/vz4000_reaching.lcmlog      # a recorded LCM log
+    python -m dmp_recognition.cli.demo --recommended      # the recommended mode of docs/comparison/report.md
+    python -m dmp_recognition.cli.demo --recommended --unknown L   # library without L: L trials end REJECTED
     python -m dmp_recognition.cli.demo --source udp://0.0.0.0:9090 --framing astrobee  # real VZ4000 relay
 """
 
@@ -16,6 +18,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+DATA = Path(__file__).resolve().parents[3] / "test" / "data"  # the package's shipped models and rest checks
+RECOMMENDED_UPSILON = 1.023
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -27,6 +33,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", help="behaviour library (default: build/models/reaching_paper, trained if missing)")
     p.add_argument("--mode", default="paper", help="recognizer mode (default: paper)")
     p.add_argument("--upsilon", type=float, default=1.9, help="decision threshold (default: 1.9)")
+    p.add_argument("--mode-params", help='YAML mapping of the mode\'s parameters, e.g. "{horizon: 3}"')
+    p.add_argument("--recommended", action="store_true",
+                   help="the recommended mode (docs/comparison/report.md): reanchored, horizon 3, threshold "
+                        f"{RECOMMENDED_UPSILON}, the fine-tuned library test/data/model_reaching_ft, the rest check")
+    p.add_argument("--unknown", choices=("L",),
+                   help="with --recommended: the library without this behaviour (test/data/model_reaching_ft_RD) "
+                        "and its rest check, so its trials are an unknown action")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (default: 1.0)")
     p.add_argument("--rest", type=float, default=4.0,
                    help="rest between trials, s (default: 4, so that each robot reaction completes)")
@@ -41,13 +54,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list | None = None) -> int:
     """Entry point."""
-    a = build_parser().parse_args(argv)
+    p = build_parser()
+    a = p.parse_args(argv)
     from dmp_recognition.ros.demo import run_demo
 
+    mode, upsilon, model, mode_params = a.mode, a.upsilon, a.model, a.mode_params
+    if a.unknown and not a.recommended:
+        p.error("--unknown needs --recommended")
+    if a.recommended:
+        suffix = "_RD" if a.unknown else ""
+        mode, upsilon = "reanchored", RECOMMENDED_UPSILON
+        model = model or str(DATA / f"model_reaching_ft{suffix}")
+        mode_params = mode_params or (f"{{horizon: 3, leads: all, rest_check: "
+                                      f"{DATA / f'rest_check_reaching{suffix}.json'}}}")
     hardware = ({"source": a.source, "framing": a.framing, "robot_backend": a.robot_backend} if a.source else None)
-    return run_demo(trials=a.trials, all_trials=a.all, model=a.model, mode=a.mode, upsilon=a.upsilon,
+    return run_demo(trials=a.trials, all_trials=a.all, model=model, mode=mode, upsilon=upsilon,
                     speed=a.speed, console=a.console, log=a.log, hardware=hardware, timeout=a.timeout,
-                    rest=a.rest)
+                    rest=a.rest, mode_params=mode_params)
 
 
 if __name__ == "__main__":

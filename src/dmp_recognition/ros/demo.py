@@ -50,6 +50,7 @@ class TrialOutcome:
     ended: bool = False
     episode: int = -1
     reported: bool = False
+    rejected: bool = False  # the recognizer said "no known action" (during the motion or at its end)
 
     @property
     def correct(self) -> bool:
@@ -126,6 +127,19 @@ class DemoMonitor:
             cur.latency = float(msg.latency)
             cur.decision_host = msg.header.stamp.to_sec()
 
+    def on_signals(self, msg) -> None:
+        """``/recognizer/signals``: a REJECTED state marks the trial of that episode (or the current one)."""
+        from dmp_recognition.msg import RecognitionSignals
+
+        if msg.state != RecognitionSignals.REJECTED:
+            return
+        with self.lock:
+            owner = next((o for o in reversed(self.outcomes) if o.episode == msg.episode), None)
+            if owner is None and self.outcomes:
+                owner = self.outcomes[-1]
+            if owner is not None:
+                owner.rejected = True
+
     def on_reaction(self, msg) -> None:
         """``/icub_controller/events``: reaction started / steps / done / refused."""
         names = {0: "started", 1: "step", 2: "done", 3: "refused", 4: "preempted", 5: "aborted"}
@@ -161,12 +175,15 @@ class DemoMonitor:
         self._fill_fraction(o)
         true = f"{o.true[0]}({o.true[1]})"
         if o.decision is None:
-            line = f"[{o.index + 1:2d}/{self.num_trials}] {o.trial_id:10s} true {true:6s} -> no decision"
+            line = (f"[{o.index + 1:2d}/{self.num_trials}] {o.trial_id:10s} true {true:6s} -> "
+                    + ("REJECTED: no known action" if o.rejected else "no decision"))
         else:
             dec = f"{o.decision[0]}({o.decision[1]})"
             pct = "n/a" if not math.isfinite(o.fraction) else f"{100 * o.fraction:5.1f} %"
             line = (f"[{o.index + 1:2d}/{self.num_trials}] {o.trial_id:10s} true {true:6s} -> decided {dec:6s} "
                     f"{'ok   ' if o.correct else 'WRONG'} after {o.latency:.2f} s from onset, at {pct} of the motion")
+            if o.rejected:
+                line += ", then RETRACTED at its end (no known action)"
         steps = [r.split(" ", 1)[1] for r in o.reaction if r.startswith("step ")]
         others = [r for r in o.reaction if not r.startswith("step")]
         robot = ", ".join(others[:3]) if others else "no reaction event"
@@ -183,11 +200,13 @@ class DemoMonitor:
             fr_ok = [o.fraction for o in ok if math.isfinite(o.fraction)]
             fr_all = [o.fraction for o in dec if math.isfinite(o.fraction)]
             reacted = sum(any(r.startswith("done") for r in o.reaction) for o in self.outcomes)
+            rejected = sum(o.rejected for o in self.outcomes)
         def mean(v: list) -> float:
             return sum(v) / len(v) if v else math.nan
 
         return {"trials": n, "decided": len(dec), "correct": len(ok), "accuracy": len(ok) / n if n else math.nan,
-                "earliness_correct": mean(fr_ok), "earliness_all": mean(fr_all), "reactions_done": reacted}
+                "earliness_correct": mean(fr_ok), "earliness_all": mean(fr_all), "reactions_done": reacted,
+                "rejected": rejected}
 
 
 def ensure_model(model: Path, progress: bool = True) -> Path:
@@ -205,8 +224,12 @@ def ensure_model(model: Path, progress: bool = True) -> Path:
 def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = None, mode: str = "paper",
              upsilon: float = 1.9, speed: float = 1.0, console: bool = False, log: str | None = None,
              hardware: dict | None = None, timeout: float | None = None, extra_args: list | None = None,
-             rest: float = 4.0) -> int:
-    """Run the demo; returns a process exit code (0 when every trial was followed to its end)."""
+             rest: float = 4.0, mode_params: str | None = None) -> int:
+    """Run the demo; returns a process exit code (0 when every trial was followed to its end).
+
+    ``mode_params``: YAML mapping of the mode's parameters (roslaunch arg ``mode_params``), e.g.
+    ``"{horizon: 3, rest_check: test/data/rest_check_reaching.json}"``.
+    """
     import lcm
     import rospy
 
@@ -226,6 +249,8 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
     test_set = read_trials(folder)
     limit = len(test_set.trials) if all_trials else int(trials)
     common = [f"model:={model_path}", f"mode:={mode}", f"upsilon:={upsilon}", f"lcm_url:={lcm_url}"]
+    if mode_params:
+        common.append(f"mode_params:={mode_params}")
     if log:
         launch = ["demo_replay.launch", f"log:={Path(log).resolve()}", f"speed:={speed}"]
     elif hardware:
@@ -255,11 +280,12 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
                 return 1
             time.sleep(0.2)
         rospy.init_node("demo_monitor", anonymous=True, disable_signals=True)
-        from dmp_recognition.msg import Decision, MarkerFrame, ReactionEvent
+        from dmp_recognition.msg import Decision, MarkerFrame, ReactionEvent, RecognitionSignals
 
         rospy.Subscriber("/recognizer/marker_frames", MarkerFrame, monitor.on_frame, queue_size=100)
         rospy.Subscriber("/recognizer/decision", Decision, monitor.on_decision)
         rospy.Subscriber("/icub_controller/events", ReactionEvent, monitor.on_reaction)
+        rospy.Subscriber("/recognizer/signals", RecognitionSignals, monitor.on_signals, queue_size=100)
         lc = lcm.LCM(lcm_url)
         from dmp_recognition_lcm import sim_trial_event_t
 
@@ -287,7 +313,8 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
             print(f"\nsummary: {s['correct']}/{s['trials']} correct (accuracy {100 * s['accuracy']:.1f} %), "
                   f"{s['decided']} decided; mean decision at {_pct(s['earliness_correct'])} of the motion "
                   f"(correct decisions), {_pct(s['earliness_all'])} (all decisions); robot reactions completed: "
-                  f"{s['reactions_done']}")
+                  f"{s['reactions_done']}" + (f"; rejected (no known action): {s['rejected']}"
+                                              if s["rejected"] else ""))
         expected = s["trials"] if (log or hardware) else limit
         rc = 0 if monitor.done.is_set() and s["trials"] == expected and s["trials"] > 0 else 1
         return rc
