@@ -72,8 +72,10 @@ def main() -> None:
         nm = ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3,
                                 policy={"horizon": H})
         configs = [("paper", {}), ("reanchored", {"horizon": H}),
-                   ("reanchored tempo-shared", {"horizon": H, "tempos": (0.7, 0.85, 1.0, 1.2, 1.4),
+                   ("reanchored tempo-shared", {"horizon": H, "tempos": (0.75, 1.0, 1.33),
                                                 "tempo_pooling": "shared"}),
+                   ("reanchored tempo-shared midpoint", {"horizon": H, "tempos": (0.75, 1.0, 1.33),
+                                                         "tempo_pooling": "shared", "integrator": "midpoint"}),
                    ("reanchored midpoint", {"horizon": H, "integrator": "midpoint"}),
                    ("calibrated", {"calibration": nm}),
                    ("calibrated midpoint", {"calibration": nm, "integrator": "midpoint"}),
@@ -85,7 +87,7 @@ def main() -> None:
                             for _ in range(args.repeats)])
             r1k = np.median([per_update(make_recognizer(lib, mode, threshold=math.inf, **kw), big, frames=10)
                              for _ in range(args.repeats)])
-            print(f"H={H:2d} {name:22s} 6 hyp: {r6:8.0f} us/update   1002 hyp: {r1k / 1000:7.2f} ms/update",
+            print(f"H={H:2d} {name:32s} 6 hyp: {r6:8.0f} us/update   1002 hyp: {r1k / 1000:7.2f} ms/update",
                   flush=True)
         print()
     boundary_costs(lib, small, big, args.repeats)

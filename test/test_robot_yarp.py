@@ -231,6 +231,10 @@ def test_yarp_backend_starts_disarmed_reads_limits_and_reacts(fake):
         assert ev.kind == EVENT_STARTED, ev.reason
         assert fake.emotions.texts()[:3] == ["set leb sur", "set reb sur", "set raw S24"]
         assert fake.blinker.texts() == ["stop"]  # external blinker paused around the scripted blink
+        # the gaze target goes out on a streaming port (no reply to wait for): give the fake's reader a moment
+        deadline = time.monotonic() + 2.0
+        while not fake.gaze_stream.points and time.monotonic() < deadline:
+            time.sleep(0.01)
         assert len(fake.gaze_stream.points) == 1 and fake.gaze_stream.texts("do")
         x, y, z = fake.gaze_stream.points[0]
         assert (x, y, z) == pytest.approx((-0.50, -0.17, 0.30))

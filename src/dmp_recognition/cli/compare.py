@@ -31,13 +31,16 @@ FINETUNE_EPOCHS = 200  # trajectory fine-tuning of the second library (Behaviour
 PRIOR_WEIGHTS = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0)  # onset-prior weights tried on the chosen re-anchored horizon
 PRIOR_MIN_GAIN = 0.01  # validation HM the onset prior must add to be adopted
 STRESS_DRAWS = 5  # draws of each random stress variant (speed, noise, dropout)
+SHARED_TEMPOS = (0.75, 1.0, 1.33)  # tempo grid shared by every hypothesis (re-anchored variants)
 
 
 def within_cost_target(method: str) -> bool:
     """False for the modes whose per-frame update exceeds issue 7's cost target (200 us for 6 hypotheses, 5 ms for
-    1,000): the 5-tempo grids (``tempo``, ``... tempo-shared``: 10.9-11.2 ms for 1,002, bench/bench_modes_update.py).
-    They are measured and reported, but not chosen as the best mode."""
-    return not (method.startswith("tempo") or "tempo-shared" in method)
+    1,000; ``python bench/bench_modes_update.py --horizons 3 --clock cpu``): the 5-tempo grid of ``tempo`` (11.8 ms
+    for 1,002 hypotheses) and the shared 3-tempo grid with RK4 (``... tempo-shared``, 6.2 ms; with the midpoint
+    integrator, ``... tempo-shared midpoint``, 3.3 ms, it is within). They are measured and reported, but not chosen
+    as the best mode."""
+    return not (method.startswith("tempo") or method.endswith("tempo-shared"))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -196,18 +199,22 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
             best[mp] = (sec["methods"][mp], rvp, rtp, fac_p, {})
             facs[mp] = (lb, fac_p)
 
-        # one tempo for the observed person (tempo grid shared by every hypothesis) on the chosen re-anchored horizon
-        ts_name = f"{ra} tempo-shared"
+        # integrator and one tempo for the observed person (a tempo grid shared by every hypothesis) on the chosen
+        # re-anchored horizon; variants over the per-frame cost target are measured but never chosen
+        for integrator, tempos in (("midpoint", (1.0,)), ("rk4", SHARED_TEMPOS), ("midpoint", SHARED_TEMPOS)):
+            vname = ra + (" tempo-shared" if len(tempos) > 1 else "") + (
+                " midpoint" if integrator == "midpoint" else "")
 
-        def fac_ts(lb2, H=H_ra):
-            return make_recognizer(lb2, "reanchored", horizon=H, threshold=inf, tempos=DEFAULT_TEMPOS,
-                                   tempo_pooling="shared")
+            def fac_v(lb2, H=H_ra, integrator=integrator, tempos=tempos):
+                return make_recognizer(lb2, "reanchored", horizon=H, threshold=inf, integrator=integrator,
+                                       tempos=tempos, tempo_pooling="shared")
 
-        rvs, rts = mode_run(lb, fac_ts)
-        sec["methods"][ts_name] = cmp.method_result(ts_name, rvs, rts, params={
-            "horizon": H_ra, "tempos": list(DEFAULT_TEMPOS), "tempo_pooling": "shared"})
-        records[ts_name] = (rvs, rts)
-        facs[ts_name] = (lb, fac_ts)
+            rvv, rtv = mode_run(lb, fac_v)
+            sec["methods"][vname] = cmp.method_result(vname, rvv, rtv, params={
+                "horizon": H_ra, "integrator": integrator,
+                **({"tempos": list(tempos), "tempo_pooling": "shared"} if len(tempos) > 1 else {})})
+            records[vname] = (rvv, rtv)
+            facs[vname] = (lb, fac_v)
 
         # progress bins (calibrated, chosen horizon): keep only if the validation HM improves
         cal = "calibrated" + tag
@@ -232,10 +239,31 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
         best[tm] = (sec["methods"][tm], rvt, rtt, fact, {"noise": nmt})
         facs[tm] = (lb, fact)
 
-    # the best mode by validation HM (every mode on every library) among those within the per-frame cost target
+    # the best mode (every mode on every library, among those within the per-frame cost target): by validation HM;
+    # with stress variants, by the validation HM averaged over the clean validation trials and their four stress
+    # variants (the same transformations, one draw, at the clean operating point): robust selection on validation
     mode_rows = [m for m in sec["methods"] if m.split(" ")[0].split("+")[0] in ("reanchored", "calibrated", "tempo")
                  and within_cost_target(m)]
-    best_mode = max(mode_rows, key=lambda m: sec["methods"][m]["validation"]["hm"])
+    score = {m: sec["methods"][m]["validation"]["hm"] for m in mode_rows}
+    if stress_sets:
+        from dmp_recognition.evaluation.stress import stress_variants
+
+        val_stress = stress_variants(val)
+        sel = {}
+        for m in mode_rows:
+            lb_m, fac_m = facs[m]
+            th = sec["methods"][m]["threshold"]
+            hms = {v: cmp.summarise(cmp.mode_records(fac_m(lb_m), trials, onset_delay=delay), th)["hm"]
+                   for v, (trials, delay) in val_stress.items()}
+            hms = {k: (0.0 if not math.isfinite(x) else x) for k, x in hms.items()}
+            score[m] = (sec["methods"][m]["validation"]["hm"] + sum(hms.values())) / (1 + len(hms))
+            sel[m] = {"clean": sec["methods"][m]["validation"]["hm"], **hms, "mean": score[m]}
+        sec["selection"] = {"rule": "validation HM averaged over the clean validation trials and their stress variants",
+                            "modes": sel}
+    else:
+        sec["selection"] = {"rule": "validation HM", "modes": {m: {"clean": score[m], "mean": score[m]}
+                                                               for m in mode_rows}}
+    best_mode = max(mode_rows, key=lambda m: score[m])
     best_lib = facs[best_mode][0]
     best_tag = next(tag for tag, lb in libs.items() if lb is best_lib)
 
@@ -245,13 +273,16 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
     euclid = best_mode.startswith("reanchored")
 
     w_best = sec["methods"][best_mode]["params"].get("onset_prior_weight", 0.0)
+    bp = sec["methods"][best_mode]["params"]
+    best_dyn = {"integrator": bp.get("integrator", "rk4"), "tempos": tuple(bp.get("tempos", (1.0,))),
+                "tempo_pooling": bp.get("tempo_pooling", "hypothesis")}
 
     def reject_factory(lb_sub, nm, rest=None):
         def fac(lb2):
             return make_recognizer(lb2, "reject", calibration=nm, threshold=inf, reject_threshold=inf,
                                    horizon=H_best, score="euclidean" if euclid else "nll",
                                    onset_prior=prior if w_best else None, onset_prior_weight=w_best,
-                                   rest_check=rest)
+                                   rest_check=rest, **best_dyn)
         return fac
 
     if euclid:
@@ -265,7 +296,8 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
     rv_r, rt_r = cmp.with_reject(rej_v, c), cmp.with_reject(rej_t, c)
     sec["methods"]["reject"] = cmp.method_result("reject", rv_r, rt_r, params={
         "on": best_mode, "reject_threshold": c, "horizon": H_best, "score": "euclidean" if euclid else "nll",
-        **({"onset_prior_weight": w_best} if w_best else {})})
+        **({"onset_prior_weight": w_best} if w_best else {}),
+        **({k: v for k, v in bp.items() if k in ("integrator", "tempos", "tempo_pooling")})})
     nm_rej.report["reject_threshold"] = c
     records["reject"] = (rv_r, rt_r)
 
@@ -323,7 +355,8 @@ def run_dataset(name: str, libs: dict, train, test, out: Path, stress_sets: dict
                     return make_recognizer(lb2, "reject", calibration=nm_long, threshold=inf, reject_threshold=inf,
                                            horizon=FIT_HORIZON, score_horizon=H_best,
                                            score="euclidean" if euclid else "nll",
-                                           onset_prior=prior if w_best else None, onset_prior_weight=w_best)
+                                           onset_prior=prior if w_best else None, onset_prior_weight=w_best,
+                                           **best_dyn)
 
                 rv_l = cmp.mode_records(fac_long(sub), known_val)
                 rt_l = cmp.mode_records(fac_long(sub), test)
@@ -450,10 +483,23 @@ def markdown(report: dict) -> str:
          "threshold fitted on the other training trials. Test optima (oracle) are shown for reference only.", ""]
     for name, sec in report["datasets"].items():
         L += [f"## {name}", "", f"{sec['train']} training trials ({sec['validation']} of them the validation split), "
-              f"{sec['test']} test trials. Best mode by validation HM: **{sec['best_mode']}** (among the modes within "
-              "the per-frame cost target; the 5-tempo grids `tempo` and `tempo-shared` cost 10.9-11.2 ms per frame "
-              "for 1,002 hypotheses, bench/bench_modes_update.py, and are shown but not chosen).", "",
-              "| method | parameters | threshold | A | E (correct) | E (all) | HM | decided | val HM | oracle HM |",
+              f"{sec['test']} test trials. Best mode: **{sec['best_mode']}** (by the selection rule, among the "
+              "modes within "
+              "the per-frame cost target of 5 ms for 1,000 hypotheses: `tempo` (5 tempos, 11.8 ms for 1,002) and "
+              "`tempo-shared` with RK4 (3 tempos, 6.2 ms) are shown but not chosen; bench/bench_modes_update.py).",
+              ""]
+        if "selection" in sec and len(next(iter(sec["selection"]["modes"].values()))) > 2:
+            sel = sec["selection"]["modes"]
+            cols = [k for k in next(iter(sel.values())) if k not in ("clean", "mean")]
+            L += [f"Selection rule: {sec['selection']['rule']} (chosen on validation only; the test columns below "
+                  "are never used for a choice).", "",
+                  "| mode | val HM clean | " + " | ".join(f"val HM {c}" for c in cols) + " | mean |",
+                  "|---|---|" + "---|" * len(cols) + "---|"]
+            for m, r in sorted(sel.items(), key=lambda kv: -kv[1]["mean"]):
+                L.append(f"| {'**' + m + '**' if m == sec['best_mode'] else m} | {r['clean']:.3f} | "
+                         + " | ".join(f"{r[c]:.3f}" for c in cols) + f" | {r['mean']:.3f} |")
+            L.append("")
+        L += ["| method | parameters | threshold | A | E (correct) | E (all) | HM | decided | val HM | oracle HM |",
               "|---|---|---|---|---|---|---|---|---|---|"]
         for m, r in sec["methods"].items():
             t = r["test"]

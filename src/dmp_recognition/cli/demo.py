@@ -21,7 +21,8 @@ import sys
 from pathlib import Path
 
 DATA = Path(__file__).resolve().parents[3] / "test" / "data"  # the package's shipped models and rest checks
-RECOMMENDED_UPSILON = 1.023
+RECOMMENDED_UPSILON = 1.035
+RECOMMENDED_PARAMS = "horizon: 3, leads: all, integrator: midpoint, tempos: [0.75, 1.0, 1.33], tempo_pooling: shared"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,8 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--upsilon", type=float, default=1.9, help="decision threshold (default: 1.9)")
     p.add_argument("--mode-params", help='YAML mapping of the mode\'s parameters, e.g. "{horizon: 3}"')
     p.add_argument("--recommended", action="store_true",
-                   help="the recommended mode (docs/comparison/report.md): reanchored, horizon 3, threshold "
-                        f"{RECOMMENDED_UPSILON}, the fine-tuned library test/data/model_reaching_ft, the rest check")
+                   help="the recommended mode (docs/comparison/report.md): reanchored, horizon 3, midpoint steps, "
+                        f"a shared tempo, threshold {RECOMMENDED_UPSILON}, the fine-tuned library "
+                        "test/data/model_reaching_ft, the rest check")
     p.add_argument("--unknown", choices=("L",),
                    help="with --recommended: the library without this behaviour (test/data/model_reaching_ft_RD) "
                         "and its rest check, so its trials are an unknown action")
@@ -65,7 +67,7 @@ def main(argv: list | None = None) -> int:
         suffix = "_RD" if a.unknown else ""
         mode, upsilon = "reanchored", RECOMMENDED_UPSILON
         model = model or str(DATA / f"model_reaching_ft{suffix}")
-        mode_params = mode_params or (f"{{horizon: 3, leads: all, rest_check: "
+        mode_params = mode_params or (f"{{{RECOMMENDED_PARAMS}, rest_check: "
                                       f"{DATA / f'rest_check_reaching{suffix}.json'}}}")
     hardware = ({"source": a.source, "framing": a.framing, "robot_backend": a.robot_backend} if a.source else None)
     return run_demo(trials=a.trials, all_trials=a.all, model=model, mode=mode, upsilon=upsilon,

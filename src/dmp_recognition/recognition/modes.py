@@ -32,8 +32,9 @@ mode               configuration and parameters (defaults)
                    ``retract`` (False; True: a poor fit after the decision still sets ``rejected``).
 =================  ==========================================================================================
 
-Every mode but ``paper`` also takes ``onset_prior`` (an :class:`~dmp_recognition.recognition.onset_prior.OnsetPrior`
-or the path of its JSON file; default None = no prior) and ``onset_prior_weight`` (1.0): each hypothesis starts
+Every mode but ``paper`` also takes ``tempo_pooling`` ("hypothesis" | "shared", see ``reanchored``),
+``onset_prior`` (an :class:`~dmp_recognition.recognition.onset_prior.OnsetPrior` or the path of its JSON file;
+default None = no prior) and ``onset_prior_weight`` (1.0): each hypothesis starts
 with that weight times the prior cost (nats) of the onset position relative to its object, the ``p(x0 | b, o)``
 factor of a generative score (:mod:`~dmp_recognition.recognition.onset_prior`); and ``rest_check`` (a calibrated
 :class:`~dmp_recognition.recognition.rest_check.RestCheck` or the path of its JSON file; default None): when the
@@ -42,14 +43,15 @@ motion ends, "no known action" if the hand rests where no known behaviour ends
 
 Unknown modes and parameters raise :class:`ModeError` naming the valid ones.
 
-Recommended (docs/comparison/report.md, operating points chosen on held-out training demonstrations):
-``reanchored`` with ``horizon=3`` and ``threshold`` 1.023 on a trajectory fine-tuned library
-(``BehaviourLibrary(rollout_epochs=200)``, build/models/reaching_rollout200), with the rest check
-(``rest_check``, docs/comparison/rest_check_reaching.json): reaching test A 74.2 %, E 31.7 %, HM 0.711 (paper mode
-at 1.9: HM 0.464; 1-NN DTW 0.665); with one behaviour left out, every trial of it ends rejected and no known one
-does. On LASA add the onset prior (weight 0.1, horizon 15): 96.2 % at 19.6 % of the motion at the accuracy-first
-operating point. Run it with single-threaded BLAS (``OPENBLAS_NUM_THREADS=1``): its products are small and
-multi-threaded BLAS only adds contention.
+Recommended (docs/comparison/report.md; the best mode by validation HM averaged over the clean and stressed
+validation demonstrations): ``reanchored`` with ``horizon=3``, ``integrator="midpoint"``,
+``tempos=(0.75, 1.0, 1.33)``, ``tempo_pooling="shared"`` and ``threshold`` 1.035 on a trajectory fine-tuned library
+(``BehaviourLibrary(rollout_epochs=200)``, build/models/reaching_rollout200 = test/data/model_reaching_ft), with the
+rest check (``rest_check``, test/data/rest_check_reaching.json): reaching test A 70.0 %, E 33.3 %, HM 0.683 (paper
+mode at 1.9: HM 0.464; 1-NN DTW 0.665), no accuracy lost under the stress variants, and with one behaviour left out
+every trial of it ends rejected and no known one does. On LASA add the onset prior (``reanchored``, horizon 15,
+weight 0.1): 96.2 % at 19.6 % of the motion at the accuracy-first operating point. Run it with single-threaded BLAS
+(``OPENBLAS_NUM_THREADS=1``): its products are small and multi-threaded BLAS only adds contention.
 """
 
 from __future__ import annotations
@@ -62,7 +64,8 @@ from dmp_recognition.recognition.recognizer import OnlineRecognizer, RecognizerI
 
 PAPER_THRESHOLD = 1.9
 CALIBRATED_THRESHOLD = 19.0  # posterior odds 95 : 5
-ENDPOINT_PARAMETERS = {"onset_prior": None, "onset_prior_weight": 1.0, "rest_check": None}  # every mode but paper
+COMMON_PARAMETERS = {"onset_prior": None, "onset_prior_weight": 1.0, "rest_check": None,  # every mode but paper
+                       "tempo_pooling": "hypothesis"}
 
 
 class ModeError(RecognizerInputError):
@@ -83,21 +86,20 @@ MODES = {
                       {"threshold": PAPER_THRESHOLD, "rate_hz": 30.0}),
     "reanchored": ModeInfo("reanchored", "predict `horizon` frames ahead from every observed state, Euclidean error",
                            {"threshold": PAPER_THRESHOLD, "horizon": 10, "leads": "all", "integrator": "rk4",
-                            "tempos": (1.0,), "tempo_pooling": "hypothesis", "rate_hz": 30.0,
-                            **ENDPOINT_PARAMETERS}),
+                            "tempos": (1.0,), "rate_hz": 30.0, **COMMON_PARAMETERS}),
     "calibrated": ModeInfo("calibrated", "re-anchored prediction, NLL under a fitted residual noise model; odds rule",
                            {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
-                            "integrator": "rk4", "rate_hz": 30.0, **ENDPOINT_PARAMETERS}),
+                            "integrator": "rk4", "rate_hz": 30.0, **COMMON_PARAMETERS}),
     "tempo": ModeInfo("tempo", "calibrated + a grid of time-scales per hypothesis",
                       {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
                        "integrator": "rk4", "tempos": (0.7, 0.85, 1.0, 1.2, 1.4), "rate_hz": 30.0,
-                       **ENDPOINT_PARAMETERS}),
+                       **COMMON_PARAMETERS}),
     "reject": ModeInfo("reject", "calibrated (or tempo) + 'no known action' when the best fit is too poor",
                        {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
                         "integrator": "rk4", "tempos": (1.0,), "reject_threshold": None,
                         "reject_min_predictions": 20, "reject_window": 10.0, "score": "nll",
                         "score_horizon": None, "fit_min_lead": 1, "retract": False, "rate_hz": 30.0,
-                        **ENDPOINT_PARAMETERS}),
+                        **COMMON_PARAMETERS}),
 }
 
 
@@ -199,6 +201,7 @@ def make_recognizer(library, mode: str = "paper", **params) -> OnlineRecognizer:
                                   reject_window=float(p.get("reject_window", 10.0)),
                                   score_horizon=p.get("score_horizon"), fit_min_lead=int(p.get("fit_min_lead", 1)),
                                   retract=bool(p.get("retract", False)), onset_prior=p["onset_prior"],
-                                  onset_prior_weight=float(p["onset_prior_weight"]), rest_check=p["rest_check"])
+                                  onset_prior_weight=float(p["onset_prior_weight"]), rest_check=p["rest_check"],
+                                  tempo_pooling=p["tempo_pooling"])
     except (ReanchoredError, TempoError, TypeError) as exc:
         raise ModeError(f"mode {mode!r}: {exc}") from None
