@@ -18,6 +18,32 @@ def test_segmenter_finds_onset_and_rest_of_a_generated_trial(reaching_set):
         assert ends and stop - 0.5 <= ends[0] <= stop + 1.0, (tr.trial_id, events)
 
 
+def test_end_event_carries_the_mean_rest_position(reaching_set):
+    """The rest check compares where the hand came to rest: the mean over the rest frames, close to the last
+    trimmed frame the offline evaluation uses (the generator's rest has 1 mm tremor)."""
+    from dmp_recognition.recognition.rest_check import trial_rest
+
+    for tr in reaching_set.test[:10]:
+        seg = MotionSegmenter()
+        seen, end = [], None
+        for t, x in zip(tr.t, tr.hand):
+            evs = seg.push(t, x)
+            if np.all(np.isfinite(x)):
+                seen.append((t, seg.speed, x))
+            end = next((e for e in evs if e.kind == "end"), end)
+            if end is not None:
+                break
+        assert end is not None and end.position is not None, tr.trial_id
+        # the frames of the rest window: speed at or below the threshold since the rest began
+        rest = []
+        for _t, speed, x in reversed(seen):
+            if speed > seg.speed_threshold:
+                break
+            rest.append(x)
+        np.testing.assert_allclose(end.position, np.mean(rest, axis=0), atol=1e-12)
+        assert np.linalg.norm(end.position - trial_rest(tr)[0]) < 0.01, tr.trial_id
+
+
 def test_single_spike_is_not_an_onset():
     seg = MotionSegmenter(confirm_frames=3)
     t = np.arange(0, 2, 1 / 30)

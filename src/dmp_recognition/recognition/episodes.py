@@ -28,7 +28,8 @@ class SegmentEvent:
     """An event of :class:`MotionSegmenter`.
 
     ``kind`` is ``"onset"`` (``t``, ``position``, ``velocity`` of the first moving frame, ``replay`` the frames
-    after it already received) or ``"end"`` (``t`` of the frame that completed the rest, ``reason``).
+    after it already received) or ``"end"`` (``t`` of the frame that completed the rest, ``reason``, ``position``
+    the mean hand position over the rest, metres: where the hand came to rest, for the rest check).
     """
 
     kind: str
@@ -75,6 +76,7 @@ class MotionSegmenter:
         self._pending: deque = deque(maxlen=self.confirm_frames)
         self.moving = False
         self._rest_since: float | None = None
+        self._rest_positions: list = []
         self._t_last = -math.inf
         self.speed = 0.0
 
@@ -106,9 +108,11 @@ class MotionSegmenter:
         else:
             if self.speed <= self.speed_threshold:
                 if self._rest_since is None:
-                    self._rest_since = t
+                    self._rest_since, self._rest_positions = t, []
+                self._rest_positions.append(x.copy())
                 if t - self._rest_since >= self.rest_duration:
-                    events.append(SegmentEvent("end", t, reason="rest"))
+                    events.append(SegmentEvent("end", t, position=np.mean(self._rest_positions, axis=0),
+                                               reason="rest"))
                     self.moving, self._rest_since = False, None
             else:
                 self._rest_since = None
@@ -173,7 +177,7 @@ class EpisodeRunner:
                 for tt, xx in ev.replay:
                     self._state = self.recognizer.update(tt, xx)
             elif ev.kind == "end" and self.phase != IDLE:
-                self._finish(t, hand)
+                self._finish(t, ev.position if ev.position is not None else hand)
                 self.phase = IDLE
         if self.phase != IDLE and not any(ev.kind == "onset" for ev in events):
             self._state = self.recognizer.update(t, hand)

@@ -7,6 +7,9 @@ episode ends, computes for every hypothesis (b, o)::
 
     rest misfit_{b,o} = |x_rest - (g_o + r_b)|                    (metres)
 
+``x_rest`` is where the hand came to rest: online the mean hand position over the rest that ended the episode
+(:class:`~dmp_recognition.recognition.episodes.MotionSegmenter`), offline the last observed frame of the trimmed
+motion (within 1 cm of it on the reaching set, test/test_core_episodes.py).
 The statistic is the smallest misfit over the hypotheses (the nearest known way to end); above ``threshold`` the
 episode ends rejected, whether or not a decision was taken earlier (a decision is then retracted: the robot may
 abort its reaction). The threshold is set on known held-out demonstrations (:meth:`RestCheck.calibrate`: their
