@@ -647,6 +647,16 @@ def markdown(report: dict) -> str:
     return "\n".join(L)
 
 
+MODEL_FILES = {"noise": "calibration", "reject_noise": "reject_calibration", "prior": "onset_prior",
+               "rest": "rest_check"}  # section key -> file stem: the JSON model files a data set's run writes
+
+
+def save_model_files(sec: dict, out: Path, name: str) -> None:
+    """Move the fitted noise models, onset prior and rest check out of ``sec`` into ``out/<stem>_<name>.json``."""
+    for key, stem in MODEL_FILES.items():
+        sec.pop(key).save(out / f"{stem}_{name}.json")
+
+
 def main(argv: list | None = None) -> int:
     """Entry point."""
     from dmp_recognition.datasets.reaching import generate_reaching
@@ -670,10 +680,7 @@ def main(argv: list | None = None) -> int:
 
         stress = stress_draws(ts.test, draws=a.stress_draws)  # transformations of the same test trials (same ids)
     sec = run_dataset("reaching", libs, ts.train, ts.test, out, stress, not a.quiet, leave_out=True)
-    sec.pop("noise").save(out / "calibration_reaching.json")
-    sec.pop("reject_noise").save(out / "reject_calibration_reaching.json")
-    sec.pop("prior").save(out / "onset_prior_reaching.json")
-    sec.pop("rest").save(out / "rest_check_reaching.json")
+    save_model_files(sec, out, "reaching")
     report["datasets"]["reaching"] = sec
     print(f"reaching done ({sec['seconds']:.0f} s); best mode {sec['best_mode']}")
     if not a.no_lasa:
@@ -686,10 +693,7 @@ def main(argv: list | None = None) -> int:
             llibs[" +ft"], _ = rp.load_or_train(models / f"lasa_rollout{FINETUNE_EPOCHS}", la.train,
                                                 progress=not a.quiet, rollout_epochs=FINETUNE_EPOCHS)
         lsec = run_dataset("lasa", llibs, la.train, la.test, out, None, not a.quiet, leave_out=False)
-        lsec.pop("noise").save(out / "calibration_lasa.json")
-        lsec.pop("reject_noise").save(out / "reject_calibration_lasa.json")
-        lsec.pop("prior").save(out / "onset_prior_lasa.json")
-        lsec.pop("rest").save(out / "rest_check_lasa.json")
+        save_model_files(lsec, out, "lasa")
         report["datasets"]["lasa"] = lsec
         print(f"LASA done ({lsec['seconds']:.0f} s); best mode {lsec['best_mode']}")
     report["seconds"] = time.perf_counter() - t0

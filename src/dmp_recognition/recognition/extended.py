@@ -39,10 +39,10 @@ from dmp_recognition.recognition.error_models import ErrorModel
 from dmp_recognition.recognition.likelihood import normalise_prediction
 from dmp_recognition.recognition.onset_prior import as_onset_prior
 from dmp_recognition.recognition.recognizer import (
-    Decision,
     OnlineRecognizer,
     RecognitionState,
     RecognizerInputError,
+    signal_ratio,
 )
 from dmp_recognition.recognition.rest_check import as_rest_check
 from dmp_recognition.recognition.rollout_policies import RolloutPolicy
@@ -228,8 +228,7 @@ class ExtendedRecognizer(OnlineRecognizer):
 
     def _state(self, t: float, top: tuple | None = None) -> RecognitionState:
         best, e1, e2 = top if top is not None else top_two(self._errors)
-        gap = e2 - e1
-        ratio = math.exp(gap) if gap < 700 else math.inf
+        ratio = signal_ratio(e2 - e1)
         return RecognitionState(t=t, elapsed=t - self.t0, frames=self._frames, labels=self.labels,
                                 errors=self._errors.copy(), signals=recognition_signals(self._errors), best=best,
                                 ratio=ratio, decision=self._decision, skipped=self._skipped,
@@ -284,12 +283,7 @@ class ExtendedRecognizer(OnlineRecognizer):
                 self._rejected, self._reason = True, "fit"
             elif math.isfinite(self._log_threshold) and e2 - e1 > self._log_threshold and (
                     not reject_on or math.isfinite(self._fit)):
-                b, o = self.labels[best]
-                gap = e2 - e1
-                self._decision = Decision(behaviour=b, object=o, hypothesis=best, t=t, elapsed=t - self.t0,
-                                          frame=self._frames - 1, ratio=math.exp(gap) if gap < 700 else math.inf,
-                                          threshold=self.threshold,
-                                          object_position=self.goals[self.object_names.index(o)].copy())
+                self._decision = self._make_decision(best, e2 - e1, t)
         return self._state(t, top)
 
     def finish(self, t: float, hand_position=None) -> RecognitionState:

@@ -29,6 +29,7 @@ import numpy as np
 
 from dmp_recognition import preprocessing as pp
 from dmp_recognition.recognition.model_files import read_json, write_json
+from dmp_recognition.recognition.recognizer import episode_bounds
 
 ONSET_PRIOR_FORMAT = "dmp_recognition.onset_prior"
 ONSET_PRIOR_VERSION = 1
@@ -41,10 +42,8 @@ class OnsetPriorError(ValueError):
 
 def trial_onset(trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD) -> tuple[np.ndarray, int]:
     """Observed hand position (m) and frame index of a trial's motion onset, as ``recognize_trial`` finds it."""
-    onset, stop = pp.trim_by_speed(trial.t, trial.hand, threshold=speed_threshold)
-    while onset < stop - 1 and not np.all(np.isfinite(trial.hand[onset])):
-        onset += 1
-    return np.asarray(trial.hand[onset], dtype=float), int(onset)
+    onset, _ = episode_bounds(trial, speed_threshold)
+    return np.asarray(trial.hand[onset], dtype=float), onset
 
 
 def object_centred_positions(trials: Sequence, behaviours: Sequence[str], where, error=ValueError) -> dict:

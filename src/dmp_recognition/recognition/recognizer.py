@@ -196,8 +196,7 @@ class OnlineRecognizer:
 
     def _state(self, t: float, top: tuple | None = None) -> RecognitionState:
         best, e1, e2 = top if top is not None else top_two(self._errors)
-        gap = e2 - e1
-        ratio = math.exp(gap) if gap < 700 else math.inf
+        ratio = signal_ratio(e2 - e1)
         return RecognitionState(t=t, elapsed=t - self.t0, frames=self._frames, labels=self.labels,
                                 errors=self._errors.copy(), signals=recognition_signals(self._errors), best=best,
                                 ratio=ratio, decision=self._decision, skipped=self._skipped)
@@ -241,13 +240,15 @@ class OnlineRecognizer:
         if self._decision is None and math.isfinite(self._log_threshold):
             best, e1, e2 = top
             if e2 - e1 > self._log_threshold:
-                b, o = self.labels[best]
-                gap = e2 - e1
-                self._decision = Decision(behaviour=b, object=o, hypothesis=best, t=t, elapsed=t - self.t0,
-                                          frame=self._frames - 1, ratio=math.exp(gap) if gap < 700 else math.inf,
-                                          threshold=self.threshold,
-                                          object_position=self.goals[self.object_names.index(o)].copy())
+                self._decision = self._make_decision(best, e2 - e1, t)
         return self._state(t, top)
+
+    def _make_decision(self, best: int, gap: float, t: float) -> Decision:
+        """The decision for hypothesis ``best`` with score gap ``gap`` at frame time ``t`` (the current frame)."""
+        b, o = self.labels[best]
+        return Decision(behaviour=b, object=o, hypothesis=best, t=t, elapsed=t - self.t0, frame=self._frames - 1,
+                        ratio=signal_ratio(gap), threshold=self.threshold,
+                        object_position=self.goals[self.object_names.index(o)].copy())
 
     def finish(self, t: float, hand_position=None) -> RecognitionState:
         """End-of-motion checks at time ``t`` (s) with the hand's rest position (m; None or NaN: the last observed
@@ -320,6 +321,23 @@ class RecognitionResult:
         return self.decision is not None and (self.decision.behaviour, self.decision.object) == self.true_label
 
 
+def signal_ratio(gap: float) -> float:
+    """rs_1 / rs_2 of two hypotheses whose scores differ by ``gap`` (eq. 7: exp(gap); inf beyond float range)."""
+    return math.exp(gap) if gap < 700 else math.inf
+
+
+def episode_bounds(trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD, onset_delay: int = 0
+                   ) -> tuple[int, int]:
+    """(onset, stop) frame indices of a trial's episode as :func:`recognize_trial` runs it: the speed-trimmed
+    motion, started ``onset_delay`` frames late and at its first observed frame."""
+    x = trial.hand
+    onset, stop = pp.trim_by_speed(trial.t, x, threshold=speed_threshold)
+    onset = min(onset + int(onset_delay), stop - 1)
+    while onset < stop - 1 and not np.all(np.isfinite(x[onset])):
+        onset += 1
+    return int(onset), int(stop)
+
+
 def onset_state(t: np.ndarray, x: np.ndarray, onset: int, window: int = 5) -> tuple[np.ndarray, np.ndarray]:
     """Observed position and causal velocity estimate at frame ``onset`` (past frames only)."""
     est = pp.CausalVelocityEstimator(window=window)
@@ -339,10 +357,7 @@ def recognize_trial(recognizer: OnlineRecognizer, trial, speed_threshold: float 
     :meth:`OnlineRecognizer.finish` gets the last observed frame as the rest position.
     """
     t, x = trial.t, trial.hand
-    onset, stop = pp.trim_by_speed(t, x, threshold=speed_threshold)
-    onset = min(onset + int(onset_delay), stop - 1)
-    while onset < stop - 1 and not np.all(np.isfinite(x[onset])):
-        onset += 1
+    onset, stop = episode_bounds(trial, speed_threshold, onset_delay)
     x0, v0 = onset_state(t, x, onset)
     objects = {name: trial.object_position(name, onset) for name in trial.objects}
     state = recognizer.start(t[onset], x0, objects, v0)

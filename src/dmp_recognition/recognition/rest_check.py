@@ -34,6 +34,7 @@ import numpy as np
 from dmp_recognition import preprocessing as pp
 from dmp_recognition.recognition.model_files import read_json, write_json
 from dmp_recognition.recognition.onset_prior import check_library_behaviours, object_centred_positions
+from dmp_recognition.recognition.recognizer import episode_bounds
 
 REST_CHECK_FORMAT = "dmp_recognition.rest_check"
 REST_CHECK_VERSION = 1
@@ -47,7 +48,7 @@ class RestCheckError(ValueError):
 def trial_rest(trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD) -> tuple[np.ndarray, int]:
     """Last observed hand position (m) of a trial's trimmed motion and its frame index (what
     :func:`~dmp_recognition.recognition.recognizer.recognize_trial` ends the episode with)."""
-    onset, stop = pp.trim_by_speed(trial.t, trial.hand, threshold=speed_threshold)
+    onset, stop = episode_bounds(trial, speed_threshold)
     for k in range(stop - 1, onset - 1, -1):
         if np.all(np.isfinite(trial.hand[k])):
             return np.asarray(trial.hand[k], dtype=float), int(onset)
