@@ -68,7 +68,7 @@ def _adapter(cls: type) -> TypeAdapter:
     return _ADAPTERS[cls]
 
 
-def _prepare(cls: type, data: Any, path: str) -> Any:
+def _prepare(cls: Any, data: Any, path: str) -> Any:
     """Walk ``data`` along the dataclass' type hints: lists become tuples where a field is a tuple, and the
     coercions pydantic's lax mode would make are refused (``'no'`` or ``1`` for a bool, ``"5"`` for a number)."""
     if not isinstance(data, Mapping) or not dataclasses.is_dataclass(cls):
