@@ -7,7 +7,7 @@ SHELL := /bin/bash
 ENV := source tools/env.sh
 DEMO_ARGS ?=
 
-.PHONY: setup demo test lint pytest rostest reproduce compare bench clean
+.PHONY: setup demo test lint pytest rostest reproduce compare bench fuzz soak clean
 
 setup:
 	bash tools/bootstrap.sh
@@ -45,6 +45,14 @@ test: setup
 bench: setup
 	$(ENV)
 	for b in bench/bench_*.py; do echo "== $$b"; python "$$b"; done
+
+fuzz: setup
+	$(ENV)
+	for f in bench/fuzz_*.py; do echo "== $$f"; python "$$f"; done
+
+soak: setup
+	$(ENV)
+	python bench/soak_demo.py --minutes 30 --speed 4
 
 clean:
 	rm -rf build
