@@ -81,7 +81,7 @@ yarp:
     face_raw: ""                  # e.g. "{robot}/face/raw/in"; "" = raw codes through emotions (set raw S24)
     gaze: ""                      # "" = head joints; "/iKinGazeCtrl/xd:i" (stream) or "/iKinGazeCtrl/rpc"
     blinker: ""                   # e.g. /iCubBlinker/rpc (paused with stop / resumed with start)
-  emotions_reply: true            # false when the face port never replies (a plain reader)
+  emotions_reply: auto            # auto: wait for the first reply once, then only if the face answers
   blinker_pause: stop
   blinker_resume: start
   set_position_mode: true         # put joints that are not in pos mode into it when arming

@@ -21,7 +21,7 @@ from dmp_recognition.robot.errors import (
     YarpPortNotFound,
     YarpTimeout,
 )
-from dmp_recognition.robot.fake_yarp import FakeControlBoard, FakeICub
+from dmp_recognition.testing.fake_yarp import FakeControlBoard, FakeICub
 from dmp_recognition.robot.model import DEFAULT_LIMITS_DEG, EVENT_DONE, EVENT_STARTED
 from dmp_recognition.robot.yarp_backend import ControlBoardClient, YarpBackend
 from dmp_recognition.robot.yarp_text import NameServerClient, TextConnection, YarpPort, read_yarp_conf
@@ -105,7 +105,7 @@ def test_yarp_conf_file(tmp_path):
     p.write_text("192.168.0.3 10000 yarp\n")
     assert read_yarp_conf(p) == ("192.168.0.3", 10000)
     p.write_text("garbage")
-    with pytest.raises(YarpError, match="expected '<ip> <port>'"):
+    with pytest.raises(YarpError, match=r"expected '<ip> <port> \[yarp\]'"):
         read_yarp_conf(p)
     with pytest.raises(YarpError, match="no YARP conf file"):
         read_yarp_conf(tmp_path / "missing.conf")
@@ -113,6 +113,7 @@ def test_yarp_conf_file(tmp_path):
 
 # ---------------------------------------------------------------- controlboard client
 def test_controlboard_client_sends_exactly_the_expected_lines(fake):
+    fake.head.ramp = True  # a physical robot moves at the reference speed (fakeMotionControl jumps)
     log = CommandLog()
     cb = _board(fake, log=log)
     assert cb.axes() == 6
@@ -142,8 +143,10 @@ def test_fail_and_nak_replies_raise_clear_errors(fake):
     fake.head.fail_next = 1
     with pytest.raises(YarpCommandFailed, match=r"'set poss \(.*\)' answered '\[fail\]'"):
         cb.position_move([0.0] * 6)
-    with pytest.raises(YarpCommandFailed, match="get llim 9"):
-        cb.limits(9)  # joint index out of range -> [fail]
+    n = len(fake.head.received)
+    with pytest.raises(YarpCommandFailed, match="joint 9 out of range"):
+        cb.limits(9)  # YARP answers [ok] with another joint's limits: the client checks the index itself
+    assert all(t != "get llim 9" for _, t in fake.head.received[n:])
     with pytest.raises(YarpCommandFailed):
         cb.position_move([0.0] * 5)  # wrong list size -> [fail]
     fake.head.classic = False

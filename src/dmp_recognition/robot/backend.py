@@ -12,6 +12,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
+from datetime import UTC, datetime
 
 import numpy as np
 
@@ -27,23 +28,32 @@ class LogEntry:
 
     Attributes
     ----------
-    wall : float
+    perf : float
         ``time.perf_counter()`` when logged, seconds (for latency measurements).
     t : float
         Backend clock time, seconds.
     direction : str
-        ``"sent"``, ``"recv"`` or ``"note"``.
+        ``"sent"``, ``"recv"``, ``"stale"`` (a reply read before the next message: it came late or unasked),
+        ``"fail"`` (a timeout, a closed or refused connection, a command that could not be delivered) or ``"note"``.
     target : str
         Port name or part the line concerns.
     text : str
         The command or reply text.
+    wall : float
+        Wall-clock time (``time.time()``, seconds since the epoch) when logged.
     """
 
-    wall: float
+    perf: float
     t: float
     direction: str
     target: str
     text: str
+    wall: float = 0.0
+
+    @property
+    def iso(self) -> str:
+        """Wall-clock time as ISO 8601 UTC with microseconds."""
+        return datetime.fromtimestamp(self.wall, UTC).isoformat(timespec="microseconds")
 
 
 class CommandLog:
@@ -54,7 +64,8 @@ class CommandLog:
     max_entries : int, optional (default: 10000)
         Entries kept in memory (oldest dropped first).
     path : str, optional
-        File to append every entry to (one tab-separated line each); None for none.
+        File to append every entry to (one tab-separated line each: ISO wall-clock time, backend time, direction,
+        target, text); None for none.
     clock : callable, optional
         Returns the backend time in seconds (default ``time.monotonic``).
     """
@@ -72,13 +83,16 @@ class CommandLog:
 
     def add(self, direction: str, target: str, text: str) -> LogEntry:
         """Append one entry and return it."""
-        e = LogEntry(time.perf_counter(), self._clock(), direction, target, text)
+        e = LogEntry(time.perf_counter(), self._clock(), direction, target, text, time.time())
         with self._lock:
             self._entries.append(e)
             if self._file is not None:
-                self._file.write(f"{e.t:.6f}\t{direction}\t{target}\t{text}\n")
+                self._file.write(f"{e.iso}\t{e.t:.6f}\t{direction}\t{target}\t{text}\n")
                 self._file.flush()
-        log.debug("%s %s %s", direction, target, text)
+        if direction == "fail":
+            log.warning("%s: %s", target, text)
+        else:
+            log.debug("%s %s %s", direction, target, text)
         for fn in self._listeners:
             fn(e)
         return e
@@ -133,6 +147,10 @@ class RobotBackend:
     def close(self) -> None:
         """Release every connection."""
         self.command_log.close()
+
+    def prepare_stop(self) -> list:
+        """Make the stop path ready before motion is allowed (called when arming); returns warnings (str)."""
+        return []
 
     def parts(self) -> tuple:
         """Names of the controlboard parts (``"head"``, ``"right_arm"``)."""

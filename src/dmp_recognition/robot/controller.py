@@ -151,6 +151,8 @@ class RobotController:
         self._prev_state: dict = {}
         self.blinker: Blinker | None = None
         self.started = False
+        self.armed_once = False
+        self.arm_warnings: list = []
 
     # ------------------------------------------------------------------ listeners
     def add_event_listener(self, fn) -> None:
@@ -195,10 +197,11 @@ class RobotController:
                     self.arm()
 
     def close(self) -> None:
-        """Stop every part (best effort) and close the backend."""
+        """Stop every part (best effort; only when it was ever armed: nothing moved otherwise) and close the
+        backend."""
         with self._lock:
             try:
-                if self.started:
+                if self.started and self.armed_once:
                     self.backend.stop_all()
             except RobotError as e:
                 log.warning("stopping at close failed: %s", e)
@@ -329,11 +332,43 @@ class RobotController:
             self.backend.ping()
             for p in self.backend.parts():
                 self.backend.ensure_position_mode(p)
+            warnings = list(self.backend.prepare_stop())
+            warnings += self._rest_warnings()
             self.last_target.clear()
             self.armed = True
-            self.arm_message = "armed"
+            self.armed_once = True
+            self.arm_warnings = warnings
+            self.arm_message = "armed" + ("; WARNING: " + "; ".join(warnings) if warnings else "")
+            for w in warnings:
+                log.warning("arm: %s", w)
             log.info("armed (%s backend)", self.backend.kind)
-            return "armed"
+            return self.arm_message
+
+    def _rest_warnings(self) -> list:
+        """Joints resting outside their allowed range: a reaction commands every joint of the parts it moves
+        (unlisted joints keep their position), so each such joint makes every reaction on its part refused."""
+        out = []
+        moved = {s.part for s in self.reactions.postures.values()}
+        if self.reactions.gaze_mode != "controller":
+            moved.add("head")
+        for part in self.backend.parts():
+            if part not in moved:
+                continue
+            try:
+                enc = self.backend.positions(part)
+            except RobotError:
+                continue
+            lo, hi = self.limits.lower(part), self.limits.upper(part)
+            spec = self.backend.spec(part)
+            used = self.reactions.joints_used(part)
+            for i in np.nonzero((enc < lo - 1e-9) | (enc > hi + 1e-9))[0]:
+                j = spec.joints[i]
+                what = ("moved by the reactions" if j in used else
+                        "not moved by any reaction, but commanded at its position")
+                out.append(f"{part}.{j} rests at {enc[i]:.2f} deg outside its allowed [{lo[i]:.2f}, {hi[i]:.2f}] "
+                           f"deg ({what}): every reaction moving {part} will be refused until it is homed inside "
+                           f"its limits")
+        return out
 
     def disarm(self, reason: str = "disarm requested") -> str:
         """Disarm: abort the reaction and manual trajectories and stop every part."""
@@ -351,24 +386,41 @@ class RobotController:
                     log.warning("stop at disarm failed: %s", e)
             return self.arm_message
 
+    def _stop_every_part(self) -> dict:
+        """Stop each part; ``{part: error}`` for the parts whose stop could not be delivered."""
+        failed = {}
+        for p in self.backend.parts():
+            try:
+                self.backend.stop(p)
+            except Exception as e:  # noqa: BLE001 - keep stopping the other parts, report every failure
+                failed[p] = str(getattr(e, "reason", e))
+        return failed
+
     def estop(self, reason: str = "e-stop requested") -> str:
-        """Latch the e-stop: stop every part at once, abort the reaction, disarm. Stays until :meth:`reset`."""
+        """Latch the e-stop: stop every part at once, abort the reaction, disarm. Stays until :meth:`reset`.
+
+        The stop is sent twice (at once, and again after any command in flight); a part counts as stopped when
+        either stop was acknowledged. ``estop_state.delivered`` is False (and the message says so) when some part
+        could not be reached.
+        """
         self.estop_state.trigger(reason)  # first: every guarded command is refused from now on
         self.armed = False
-        try:
-            self.backend.stop_all()  # fast path, does not wait for a command in flight
-        except RobotError as e:
-            log.error("e-stop: stopping failed: %s", e)
+        first = self._stop_every_part()  # fast path, does not wait for a command in flight
         with self._lock:  # any command that was in flight has been sent by now: stop again after it
-            try:
-                self.backend.stop_all()
-            except RobotError as e:
-                log.error("e-stop: stopping failed: %s", e)
+            second = self._stop_every_part()
+            failed = {p: f"{first[p]}; again: {second[p]}" for p in first if p in second}
+            self.estop_state.delivered = not failed
+            self.estop_state.undelivered = failed
             now = self.clock.now()
             self.executor.cancel(EVENT_ABORTED, f"e-stop: {reason}", now, open_eyes=False)
             self._cancel_manual(f"e-stop: {reason}", stop=False)
             self.last_target.clear()
             self.arm_message = f"disarmed by e-stop: {reason}"
+        if failed:
+            msg = (f"e-stop latched: {self.estop_state.reason}; STOP NOT DELIVERED to "
+                   + "; ".join(f"{p} ({e})" for p, e in failed.items()))
+            log.error(msg)
+            return msg
         log.error("E-STOP latched: %s", reason)
         return f"e-stop latched: {self.estop_state.reason}"
 
@@ -413,10 +465,10 @@ class RobotController:
                 rid = self.executor.start(plan, now)
             except CommandRefused as e:
                 if self.executor.run is not None:
-                    self.executor.cancel(EVENT_ABORTED, e.reason, now, open_eyes=False)
+                    self.executor.cancel(EVENT_ABORTED, e.reason, now, open_eyes=True)
                 return self._refused(e.reason, d)
             except RobotError as e:
-                self.executor.cancel(EVENT_ABORTED, f"backend error: {e}", now, open_eyes=False)
+                self.executor.cancel(EVENT_ABORTED, f"backend error: {e}", now, open_eyes=True)
                 return self._refused(f"backend error: {e}", d)
             return next(e for e in reversed(self.events) if e.reaction_id == rid and e.kind == EVENT_STARTED)
 
@@ -586,6 +638,9 @@ class RobotController:
                 "arm_message": self.arm_message,
                 "estop": self.estop_state.active,
                 "estop_reason": self.estop_state.reason,
+                "estop_delivered": self.estop_state.delivered,
+                "estop_undelivered": dict(self.estop_state.undelivered),
+                "arm_warnings": list(self.arm_warnings),
                 "watchdog_silent_s": round(self.watchdog.silent_for(now), 3),
                 "watchdog_last_error": self.watchdog.last_error,
                 "reaction": "" if run is None else f"{run.id} {run.plan.decision.behaviour}/"

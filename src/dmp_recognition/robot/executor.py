@@ -161,8 +161,8 @@ class ReactionExecutor:
                 run.waiting = None
                 run.index += 1
             self._advance(now)
-        except RobotError as e:
-            self.cancel(EVENT_ABORTED, str(getattr(e, "reason", e)), now, open_eyes=False)
+        except RobotError as e:  # eyelids a blink closed are reopened (the face may still answer)
+            self.cancel(EVENT_ABORTED, str(getattr(e, "reason", e)), now, open_eyes=True)
 
     def _complete(self, run: _Run, s: PlannedStep, now: float) -> bool:
         if s.kind == "posture":

@@ -220,6 +220,13 @@ class ReactionLibrary:
             out.append(dict(s, name=s.get("name", f"{kind}_{i}")))
         return out
 
+    def joints_used(self, part: str) -> set:
+        """Joints of ``part`` that some posture (or the head-joint gaze) sets explicitly."""
+        out = {j for p in self.postures.values() if p.part == part for j in p.joints}
+        if part == HEAD:
+            out |= set(self.gaze_fixed) | {"neck_yaw", "neck_pitch"}
+        return out
+
     @property
     def behaviours(self) -> tuple:
         """Behaviours with a configured side."""

@@ -127,6 +127,8 @@ class EStop:
         self.active = False
         self.reason = ""
         self.count = 0
+        self.delivered = True      # the last e-stop's stop reached every part
+        self.undelivered: dict = {}  # part -> why the stop could not be delivered (last e-stop)
 
     def trigger(self, reason: str) -> bool:
         """Latch the stop with ``reason``; returns True when it was not active before."""
@@ -142,6 +144,7 @@ class EStop:
         with self._lock:
             was = self.active
             self.active, self.reason = False, ""
+            self.delivered, self.undelivered = True, {}
             return was
 
 

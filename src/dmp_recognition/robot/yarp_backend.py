@@ -3,21 +3,36 @@ the text carrier (:mod:`dmp_recognition.robot.yarp_text`). Degrees toward YARP.
 
 Controlboard (``/<robot>/<part>/rpc:i``): ``get axes``, ``get encs``, ``get dons``, ``get llim <j>``,
 ``get icmd cmod <j>`` / ``set icmd cmod <j> pos``, ``set vels (...)``, ``set poss (...)``, ``set stos``.
-A move is the ctpService pattern: reference speeds, then ``set poss``; completion by ``get dons``.
-Face (``/<robot>/face/emotions/in``): ``set leb sur``, ``set reb sur``, ``set raw S24`` (or the raw code alone with
-``do`` to ``/<robot>/face/raw/in``). Gaze: three floats with ``do`` to ``/iKinGazeCtrl/xd:i``, or
-``look 3D (x y z)`` to ``/iKinGazeCtrl/rpc`` (reply ``[ack]``). Blinker: ``stop`` / ``start`` to its rpc port.
+A move is the ctpService pattern: reference speeds, then ``set poss``. A move is done when ``get dons`` says so
+*or* when the encoders stay within ``done_tolerance_deg`` of the targets for ``done_samples`` reads (real
+fakeMotionControl never reports done). Face (``/<robot>/face/emotions/in``): ``set leb sur``, ``set reb sur``,
+``set raw S24`` (or the raw code alone with ``do`` to ``/<robot>/face/raw/in``). Gaze: three floats with ``do``
+to ``/iKinGazeCtrl/xd:i``, or ``look 3D (x y z)`` to ``/iKinGazeCtrl/rpc`` (reply ``[ack]``). Blinker: ``stop`` /
+``start`` to its rpc port.
+
+Connections and their sender names (YARP keeps one connection per sender name and port): ``<client_name>/<pid>``
+(``<pid>-<k>`` for the k-th backend of a process) followed by ``/<part>/cmd`` and ``/<part>/stop`` for each
+controlboard and ``/emotions/cmd``, ``/face_raw/cmd``, ``/gaze/cmd``, ``/blinker/cmd``. The stop connections are
+opened when arming (:meth:`YarpBackend.prepare_stop`), so an e-stop needs neither the name server nor the
+command connection; when the stop connection is gone the stop falls back to the live command connection, then
+reconnects both, and reports failure when ``set stos`` could not be delivered.
 """
 
 from __future__ import annotations
 
+import logging
 import threading
+from dataclasses import dataclass, field
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import Field
 
+from dmp_recognition import schema
 from dmp_recognition.robot.backend import CommandLog, RobotBackend
 from dmp_recognition.robot.bottle import Vocab, format_bottle, parse_reply
 from dmp_recognition.robot.errors import (
+    BackendError,
     ControlModeError,
     RobotConfigError,
     UnsupportedCommand,
@@ -25,11 +40,76 @@ from dmp_recognition.robot.errors import (
     YarpError,
     YarpNak,
     YarpProtocolError,
+    YarpTimeout,
 )
 from dmp_recognition.robot.model import FaceState
-from dmp_recognition.robot.yarp_text import NameServerClient, YarpPort, read_yarp_conf
+from dmp_recognition.robot.yarp_text import NameServerClient, YarpPort, connection_name, instance_name
 
 V = Vocab
+log = logging.getLogger("dmp_recognition.robot.yarp")
+
+Seconds = Annotated[float, Field(gt=0, le=60)]
+
+
+@schema.section
+@dataclass
+class NameServerSection:
+    """``yarp.name_server``: where the YARP name server is.
+
+    ``host`` empty: read ``<ip> <port>`` from the YARP 3 conf file of ``namespace`` (empty: ``$YARP_NAMESPACE``,
+    else ``yarp_namespace.conf``, else ``/root``) in ``$YARP_CONFIG_HOME`` / ``$XDG_CONFIG_HOME/yarp`` /
+    ``~/.config/yarp``, or from ``conf_file`` when set.
+    """
+
+    host: str = ""
+    port: Annotated[int, Field(ge=1, le=65535)] = 10000
+    namespace: str = ""
+    conf_file: str = ""
+    protocol: Literal["connect", "legacy"] = "connect"
+
+
+@schema.section
+@dataclass
+class YarpPortsSection:
+    """``yarp.ports``: port names (``{robot}`` = the robot prefix; ``""`` = not used)."""
+
+    head: str = "{robot}/head/rpc:i"
+    right_arm: str = "{robot}/right_arm/rpc:i"
+    emotions: str = "{robot}/face/emotions/in"
+    face_raw: str = ""
+    gaze: str = ""
+    blinker: str = ""
+
+
+@schema.section
+@dataclass
+class YarpSection:
+    """``yarp:`` section of config/icub.yaml (seconds, degrees)."""
+
+    robot: str = "/icub"
+    client_name: str = "/dmp_recognition/icub_controller"
+    name_server: NameServerSection = field(default_factory=NameServerSection)
+    timeout: Seconds = 0.5
+    connect_timeout: Seconds = 1.0
+    reconnect_attempts: Annotated[int, Field(ge=1, le=20)] = 2
+    reconnect_backoff: Annotated[float, Field(ge=0, le=10)] = 0.2
+    vocab_style: Literal["bare", "brackets"] = "bare"
+    stop_connection: bool = True
+    stop_attempts: Annotated[int, Field(ge=1, le=10)] = 2
+    ports: YarpPortsSection = field(default_factory=YarpPortsSection)
+    emotions_reply: Literal["auto", True, False] = "auto"
+    emotions_detect_timeout: Seconds = 0.3
+    blinker_pause: str = "stop"
+    blinker_resume: str = "start"
+    set_position_mode: bool = True
+    done_tolerance_deg: Annotated[float, Field(gt=0, le=10)] = 0.5
+    done_samples: Annotated[int, Field(ge=1, le=100)] = 3
+
+
+def normalise_robot(robot: str) -> str:
+    """Robot port prefix with exactly one leading slash (``icubSim`` -> ``/icubSim``; ``""`` stays ``""``)."""
+    robot = (robot or "").strip().strip("/")
+    return f"/{robot}" if robot else ""
 
 
 class ControlBoardClient:
@@ -46,8 +126,9 @@ class ControlBoardClient:
 
     def __init__(self, port: YarpPort, stop_port: YarpPort | None = None, vocab_style: str = "bare"):
         self.port = port
-        self.stop_port = stop_port or port
+        self.stop_port = stop_port
         self.vocab_style = vocab_style
+        self.n: int | None = None  # joints, once read with axes()
 
     def _rpc(self, items, echo=(), read: bool = False, port: YarpPort | None = None):
         port = port or self.port
@@ -66,9 +147,10 @@ class ControlBoardClient:
         """Number of joints (``get axes``)."""
         r = self._rpc([V("get"), V("axes")], ("axes",), read=True)
         try:
-            return int(r.values[0])
+            self.n = int(r.values[0])
         except (IndexError, TypeError, ValueError):
             raise YarpProtocolError(f"{self.port.name}: cannot read axes from {r.text!r}") from None
+        return self.n
 
     def encoders(self) -> np.ndarray:
         """All encoders, degrees (``get encs``)."""
@@ -88,7 +170,12 @@ class ControlBoardClient:
         return all(int(v) != 0 for v in vals)
 
     def limits(self, j: int) -> tuple:
-        """(min, max) position limits of joint ``j``, degrees (``get llim j``)."""
+        """(min, max) position limits of joint ``j``, degrees (``get llim j``). The index is checked here: YARP 3.12
+        answers another joint's limits for an index out of range."""
+        n = self.n if self.n is not None else self.axes()
+        if not 0 <= int(j) < n:
+            raise YarpCommandFailed(f"{self.port.name}: joint {j} out of range (the part has {n} joints); "
+                                    f"'get llim {j}' not sent")
         r = self._rpc([V("get"), V("llim"), int(j)], ("llim",), read=True)
         nums = [v for v in r.values if isinstance(v, (int, float))]
         if len(nums) == 3 and int(nums[0]) == j:   # some servers echo the joint index
@@ -117,9 +204,13 @@ class ControlBoardClient:
         """Targets of every joint, degrees (``set poss (...)``)."""
         self._rpc([V("set"), V("poss"), [float(v) for v in targets]])
 
+    def stop_text(self) -> str:
+        """The bottle text of a stop of every joint (``set stos``)."""
+        return format_bottle([V("set"), V("stos")], self.vocab_style)
+
     def stop(self) -> None:
-        """``set stos`` on the stop connection."""
-        self._rpc([V("set"), V("stos")], port=self.stop_port)
+        """``set stos`` on the stop connection (else the command connection), no fallback."""
+        self._rpc([V("set"), V("stos")], port=self.stop_port or self.port)
 
 
 class YarpBackend(RobotBackend):
@@ -134,14 +225,17 @@ class YarpBackend(RobotBackend):
         Port names: ``head``, ``right_arm``, ``emotions``, ``face_raw``, ``gaze``, ``blinker`` (``{robot}`` is
         replaced by the robot prefix; ``""`` = not used).
     robot : str (default: "/icub")
-        Port prefix (``/icubSim`` for the simulator).
+        Port prefix, with or without the leading slash (``icubSim`` = ``/icubSim``).
     client_name : str
-        Our name, sent with ``CONNECT``.
+        Base of our sender names (see the module docstring for the full names).
     timeout, connect_timeout : float
         Seconds for every socket operation / connect.
     reconnect_attempts : int, reconnect_backoff : float
-    emotions_reply : bool (default: True)
-        The emotions port answers ``[ok]`` (False: send with ``do``, expect nothing).
+        Connection attempts per call (also while the name server has not got the port registered again) and the
+        seconds between them.
+    emotions_reply : "auto", True or False (default: "auto")
+        Whether the emotions port answers: ``auto`` waits ``emotions_detect_timeout`` s for the first reply and,
+        when none comes, treats the port as a plain reader (commands sent, no reply awaited from then on).
     blinker_pause, blinker_resume : str
         Commands of the blinker module.
     set_position_mode : bool (default: True)
@@ -150,6 +244,12 @@ class YarpBackend(RobotBackend):
         Dedicated connection per part for ``set stos``.
     vocab_style : str (default: "bare")
     command_log : CommandLog, optional
+    stop_attempts : int (default: 2)
+        Rounds of (stop connection, command connection, then both reconnected) before a stop is reported failed.
+    done_tolerance_deg : float, done_samples : int
+        Encoder-based motion-done detection: within this many degrees of every target for this many reads.
+    emotions_detect_timeout : float
+        Seconds the ``auto`` mode waits for the face's first reply.
     """
 
     kind = "yarp"
@@ -158,61 +258,86 @@ class YarpBackend(RobotBackend):
     def __init__(self, specs: dict, resolver: NameServerClient, ports: dict, robot: str = "/icub",
                  client_name: str = "/dmp_recognition/icub_controller", timeout: float = 0.5,
                  connect_timeout: float = 1.0, reconnect_attempts: int = 2, reconnect_backoff: float = 0.2,
-                 emotions_reply: bool = True, blinker_pause: str = "stop", blinker_resume: str = "start",
+                 emotions_reply="auto", blinker_pause: str = "stop", blinker_resume: str = "start",
                  set_position_mode: bool = True, stop_connection: bool = True, vocab_style: str = "bare",
-                 command_log: CommandLog | None = None):
+                 command_log: CommandLog | None = None, stop_attempts: int = 2, done_tolerance_deg: float = 0.5,
+                 done_samples: int = 3, emotions_detect_timeout: float = 0.3):
         super().__init__(specs, command_log)
-        self.robot = robot
+        if emotions_reply not in ("auto", True, False):
+            raise RobotConfigError(f"yarp.emotions_reply: {emotions_reply!r} not in (auto, true, false)")
+        self.robot = normalise_robot(robot)
         self.resolver = resolver
-        self.port_names = {k: (v or "").replace("{robot}", robot) for k, v in ports.items()}
+        self.port_names = {k: (v or "").replace("{robot}", self.robot) for k, v in ports.items()}
         for part in specs:
             if not self.port_names.get(part):
                 raise RobotConfigError(f"yarp.ports.{part}: no controlboard port configured")
         self.client_name = client_name
-        self._port_args = dict(resolver=resolver, client_name=client_name, timeout=timeout,
-                               connect_timeout=connect_timeout, attempts=reconnect_attempts,
-                               backoff=reconnect_backoff, log=self.command_log)
+        self.instance = instance_name(client_name)
+        self._port_args = dict(resolver=resolver, timeout=timeout, connect_timeout=connect_timeout,
+                               attempts=reconnect_attempts, backoff=reconnect_backoff, log=self.command_log)
         self.emotions_reply = emotions_reply
+        self.emotions_detect_timeout = float(emotions_detect_timeout)
+        self._face_replies: bool | None = None if emotions_reply == "auto" else bool(emotions_reply)
         self.blinker_pause_cmd, self.blinker_resume_cmd = blinker_pause, blinker_resume
         self.set_position_mode = set_position_mode
         self.vocab_style = vocab_style
+        self.stop_attempts = max(1, int(stop_attempts))
+        self.done_tolerance_deg = float(done_tolerance_deg)
+        self.done_samples = max(1, int(done_samples))
         self.boards: dict = {}
         for part in specs:
             name = self.port_names[part]
-            stop = YarpPort(name, **self._port_args) if stop_connection else None
-            self.boards[part] = ControlBoardClient(YarpPort(name, **self._port_args), stop, vocab_style)
+            cmd = YarpPort(name, client_name=connection_name(self.instance, part, "cmd"), **self._port_args)
+            stop = YarpPort(name, client_name=connection_name(self.instance, part, "stop"),
+                            **self._port_args) if stop_connection else None
+            self.boards[part] = ControlBoardClient(cmd, stop, vocab_style)
         self._ports: dict = {}
         for key in ("emotions", "face_raw", "gaze", "blinker"):
             if self.port_names.get(key):
-                self._ports[key] = YarpPort(self.port_names[key], **self._port_args)
+                self._ports[key] = YarpPort(self.port_names[key], client_name=connection_name(self.instance, key,
+                                                                                              "cmd"),
+                                            **self._port_args)
         gaze = self.port_names.get("gaze", "")
         self.has_gaze_controller = bool(gaze)
         self.gaze_stream = gaze.endswith(":i") or gaze.endswith("xd")
         self._hw_limits: dict = {}
+        self._targets: dict = {}   # part -> last commanded targets (deg), for encoder-based done detection
+        self._settled: dict = {}   # part -> consecutive encoder reads within tolerance
         self._face = FaceState()
         self._face_lock = threading.Lock()
         self.connected = False
 
     @classmethod
-    def from_config(cls, specs: dict, y: dict, clock, command_log: CommandLog) -> YarpBackend:
-        """Build from the ``yarp:`` section of config/icub.yaml."""
-        ns = y.get("name_server") or {}
-        host, port = ns.get("host") or "", int(ns.get("port", 10000))
-        if not host:
-            host, port = read_yarp_conf(ns.get("conf_file") or None)
-        client = y.get("client_name", "/dmp_recognition/icub_controller")
-        timeout = float(y.get("timeout", 0.5))
-        resolver = NameServerClient(host, port, client, float(y.get("connect_timeout", 1.0)),
-                                    ns.get("protocol", "connect"), command_log)
-        ports = {"head": "{robot}/head/rpc:i", "right_arm": "{robot}/right_arm/rpc:i",
-                 "emotions": "{robot}/face/emotions/in"}
-        ports.update(y.get("ports") or {})
-        return cls(specs, resolver, ports, y.get("robot", "/icub"), client, timeout,
-                   float(y.get("connect_timeout", 1.0)), int(y.get("reconnect_attempts", 2)),
-                   float(y.get("reconnect_backoff", 0.2)), bool(y.get("emotions_reply", True)),
-                   str(y.get("blinker_pause", "stop")), str(y.get("blinker_resume", "start")),
-                   bool(y.get("set_position_mode", True)), bool(y.get("stop_connection", True)),
-                   str(y.get("vocab_style", "bare")), command_log)
+    def from_config(cls, specs: dict, y, clock, command_log: CommandLog) -> YarpBackend:
+        """Build from the ``yarp:`` section of config/icub.yaml (a :class:`YarpSection` or a mapping, validated)."""
+        if not isinstance(y, YarpSection):
+            y = schema.validate(YarpSection, y or {}, where="yarp")
+        ns = y.name_server
+        client = y.client_name
+        if ns.host:
+            resolver = NameServerClient(ns.host, ns.port, client, y.connect_timeout, ns.protocol, command_log)
+        else:
+            try:
+                resolver = NameServerClient.from_conf(ns.conf_file or None, ns.namespace or None, client,
+                                                      y.connect_timeout, ns.protocol, command_log)
+            except YarpError as e:
+                raise RobotConfigError(f"yarp.name_server: {e}") from None
+        ports = schema.to_dict(y.ports)
+        return cls(specs, resolver, ports, y.robot, client, y.timeout, y.connect_timeout, y.reconnect_attempts,
+                   y.reconnect_backoff, y.emotions_reply, y.blinker_pause, y.blinker_resume, y.set_position_mode,
+                   y.stop_connection, y.vocab_style, command_log, y.stop_attempts, y.done_tolerance_deg,
+                   y.done_samples, y.emotions_detect_timeout)
+
+    def connection_names(self) -> dict:
+        """Sender name of every connection, ``{(key, role): name}``."""
+        out = {}
+        for part, cb in self.boards.items():
+            out[(part, "cmd")] = cb.port.client_name
+            if cb.stop_port is not None:
+                out[(part, "stop")] = cb.stop_port.client_name
+        for key, p in self._ports.items():
+            out[(key, "cmd")] = p.client_name
+        return out
 
     # ------------------------------------------------------------------ lifecycle
     def connect(self) -> None:
@@ -226,11 +351,26 @@ class YarpBackend(RobotBackend):
             self._hw_limits[part] = (np.array([a for a, _ in lims]), np.array([b for _, b in lims]))
         self.connected = True
 
+    def prepare_stop(self) -> list:
+        """Open every part's stop connection now (called when arming) so an e-stop needs no name server; returns
+        warnings for the parts whose stop connection could not be opened (their stop falls back to the command
+        connection)."""
+        warnings = []
+        for part, cb in self.boards.items():
+            if cb.stop_port is None:
+                continue
+            try:
+                cb.stop_port.connect()
+            except BackendError as e:
+                warnings.append(f"{part}: stop connection not opened ({e}); stops use the command connection")
+                self.command_log.add("fail", cb.port.name, warnings[-1])
+        return warnings
+
     def close(self) -> None:
-        """Close every connection (sends ``q``)."""
+        """Close every connection (sends ``q``; no motion command)."""
         for cb in self.boards.values():
             cb.port.close()
-            if cb.stop_port is not cb.port:
+            if cb.stop_port is not None:
                 cb.stop_port.close()
         for p in self._ports.values():
             p.close()
@@ -249,8 +389,20 @@ class YarpBackend(RobotBackend):
         return enc
 
     def motion_done(self, part: str) -> bool:
-        """``get dons`` of ``part``."""
-        return self.boards[part].motion_done()
+        """True when ``get dons`` says so, or when the encoders have been within ``done_tolerance_deg`` of the last
+        targets for ``done_samples`` consecutive reads (``get dons`` may stay 0 forever)."""
+        if self.boards[part].motion_done():
+            self._settled[part] = 0
+            return True
+        target = self._targets.get(part)
+        if target is None:
+            return True  # nothing commanded since the last stop
+        enc = self.positions(part)
+        if np.all(np.abs(enc - target) <= self.done_tolerance_deg):
+            self._settled[part] = self._settled.get(part, 0) + 1
+        else:
+            self._settled[part] = 0
+        return self._settled[part] >= self.done_samples
 
     def ensure_position_mode(self, part: str) -> None:
         """Every joint of ``part`` in ``pos`` mode (set it when ``set_position_mode``), else ControlModeError."""
@@ -271,12 +423,35 @@ class YarpBackend(RobotBackend):
     def move(self, part: str, targets, speeds) -> None:
         """``set vels`` then ``set poss`` (ctpService pattern)."""
         cb = self.boards[part]
+        t = np.asarray(targets, dtype=float)
         cb.set_ref_speeds(np.abs(np.asarray(speeds, dtype=float)))
-        cb.position_move(np.asarray(targets, dtype=float))
+        self._settled[part] = 0
+        self._targets[part] = t.copy()
+        cb.position_move(t)
 
     def stop(self, part: str) -> None:
-        """``set stos`` of ``part`` (dedicated connection)."""
-        self.boards[part].stop()
+        """``set stos`` of ``part``: the stop connection, else the live command connection, then both reconnected,
+        ``stop_attempts`` rounds; YarpError naming every failure when no ``[ok]`` came back."""
+        cb = self.boards[part]
+        text = cb.stop_text()
+        self._targets.pop(part, None)
+        errors = []
+        for _ in range(self.stop_attempts):
+            for port, fresh in ((cb.stop_port, False), (cb.port, False), (cb.stop_port, True), (cb.port, True)):
+                if port is None or (not fresh and not port.is_connected):
+                    continue
+                try:
+                    line = port.rpc(text, retry=True) if fresh else port.try_rpc(text)
+                except BackendError as e:
+                    errors.append(f"{port.client_name}: {e}")
+                    continue
+                r = parse_reply(line)
+                if r.ok:
+                    return
+                errors.append(f"{port.client_name}: answered {line!r}")
+        msg = f"{part}: set stos NOT delivered to {cb.port.name} ({'; '.join(errors) or 'no connection'})"
+        self.command_log.add("fail", cb.port.name, msg)
+        raise YarpError(msg)
 
     # ------------------------------------------------------------------ face, gaze, blinker
     def _port(self, key: str) -> YarpPort:
@@ -291,14 +466,35 @@ class YarpBackend(RobotBackend):
         if not r.ok:
             raise YarpCommandFailed(f"{port.name}: '{text}' answered {line!r}")
 
+    @property
+    def face_replies(self) -> bool | None:
+        """Whether the emotions port answers (None: not known yet, ``auto`` mode before the first command)."""
+        return self._face_replies
+
+    def _face_send(self, port: YarpPort, text: str) -> None:
+        if self._face_replies is True:
+            self._expect_ok(port, text)
+        elif self._face_replies is False:
+            port.write(text)
+        else:
+            try:
+                line = port.rpc(text, timeout=self.emotions_detect_timeout)
+            except YarpTimeout:
+                self._face_replies = False
+                msg = (f"no reply within {self.emotions_detect_timeout} s: a plain reader; face commands are sent "
+                       f"without waiting from now on (yarp.emotions_reply: auto)")
+                self.command_log.add("note", port.name, msg)
+                log.warning("%s: %s", port.name, msg)
+                return
+            self._face_replies = True
+            r = parse_reply(line)
+            if not r.ok:
+                raise YarpCommandFailed(f"{port.name}: '{text}' answered {line!r}")
+
     def set_face(self, part: str, emotion: str) -> None:
         """``set <part> <emotion>`` to the emotionInterface."""
         port = self._port("emotions")
-        text = format_bottle([V("set"), V(part), V(emotion)], self.vocab_style)
-        if self.emotions_reply:
-            self._expect_ok(port, text)
-        else:
-            port.write(text)
+        self._face_send(port, format_bottle([V("set"), V(part), V(emotion)], self.vocab_style))
         with self._face_lock:
             for p in ("leb", "reb", "mou", "eli") if part == "all" else (part,):
                 setattr(self._face, {"leb": "left_eyebrow", "reb": "right_eyebrow", "mou": "mouth",
@@ -309,12 +505,7 @@ class YarpBackend(RobotBackend):
         if "face_raw" in self._ports:
             self._ports["face_raw"].write(code)
         else:
-            port = self._port("emotions")
-            text = format_bottle([V("set"), V("raw"), code], self.vocab_style)
-            if self.emotions_reply:
-                self._expect_ok(port, text)
-            else:
-                port.write(text)
+            self._face_send(self._port("emotions"), format_bottle([V("set"), V("raw"), code], self.vocab_style))
         with self._face_lock:
             attr = {"L": "left_eyebrow", "R": "right_eyebrow", "M": "mouth", "S": "eyelids"}.get(code[:1])
             if attr:

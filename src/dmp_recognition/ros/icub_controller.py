@@ -172,9 +172,12 @@ class IcubControllerNode:
         return ok, msg
 
     def _estop(self, source: str) -> tuple:
+        """Latch the e-stop; success is False when the stop could not be delivered to every part."""
         msg = self.ctl.estop(source)
         self._publish_flags()
-        return True, msg
+        if not self.ctl.estop_state.delivered:
+            rospy.logerr("icub_controller: %s", msg)
+        return self.ctl.estop_state.delivered, msg
 
     def _reset(self) -> tuple:
         msg = self.ctl.reset()
@@ -204,6 +207,9 @@ class IcubControllerNode:
         level = DiagnosticStatus.ERROR if st["estop"] else (DiagnosticStatus.OK if st["armed"]
                                                              else DiagnosticStatus.WARN)
         msg = f"E-STOP: {st['estop_reason']}" if st["estop"] else st["arm_message"]
+        if not st["estop_delivered"]:
+            level = DiagnosticStatus.ERROR
+            msg = ("E-STOP NOT DELIVERED to " + ", ".join(st["estop_undelivered"]) + f": {msg}")
         d = DiagnosticStatus(level=level, name="icub_controller: safety", message=msg,
                              hardware_id=f"{st['backend']} backend")
         d.values = [KeyValue(k, str(v)) for k, v in st.items()]

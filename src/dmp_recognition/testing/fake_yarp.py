@@ -1,15 +1,32 @@
-"""Fake YARP peers that follow the documented text protocol: a name server and the iCub ports the YARP backend
-talks to. First-class code: used by the tests and the benchmark, and usable by hand::
+"""Fake YARP peers that behave like YARP 3.12 on the wire: a name server and the iCub ports the YARP backend talks
+to. First-class code: used by the tests and the benchmark, and usable by hand::
 
-    python -m dmp_recognition.robot.fake_yarp --robot /icubSim     # prints the name server address
+    python -m dmp_recognition.testing.fake_yarp --robot /icubSim     # prints the name server address
 
 then ``yarp.name_server: {host: 127.0.0.1, port: <printed port>}`` (or a yarp.conf with that line) makes the
 controller node drive the fake robot. Every server binds 127.0.0.1 on a free port (port 0).
 
-Replies imitate YARP 3.12 controlboards: ``[is] <vocab> <values> [tsta] <seq> <time> [ok]`` (the stamp can be
-turned off), ``[ok]`` for set commands, ``[fail]`` for bad indices / unknown get vocabs, ``[nak]`` for unparseable
-or non-classic commands. Fault injection per port: ``fail_next``, ``reply_delay``, ``silent``, ``close_next``,
-``classic = False`` (a YARP 4 style port that answers ``[nak]`` to the classic vocabulary).
+What it does like real YARP (by default):
+
+- one connection per sender name: a second ``CONNECT <name>`` with a name already connected to a port closes the
+  older socket at once;
+- ports with a replier (controlboards, emotionInterface, gaze rpc, blinker) answer ``do`` exactly like ``d``;
+  plain readers (raw face port, gaze ``xd:i`` stream) answer neither;
+- replies ``[is] <vocab> <values> [tsta] <seq> <time> [ok]`` (seq from 0, time with ~20 digits), ``[ok]`` for
+  ``set``, ``[fail]`` for a bad joint index on ``set`` / unknown ``get`` vocab, ``[nak]`` for unknown commands;
+  with ``CONNACK`` every reply is followed by ``<ACK>`` and ``q`` is answered by ``<ACK>`` before closing;
+- no limits and no ramp: targets are applied unclipped and at once; ``set poss`` answers ``[ok]`` in any control
+  mode (joints not in position mode do not move); ``get llim`` does not check the joint index;
+- ``dons_always_zero``: ``get dons`` / ``get don`` stay 0 forever (fakeMotionControl);
+- a face port served by a plain reader never answers (``FakeEmotionInterface(replies=False)``);
+- :meth:`FakeYarpNameServer.restart` forgets every registration (ports must register again).
+
+Options beyond real YARP: ``ramp=True`` moves joints at their reference speeds (a physical robot does), fault
+injection per port (``fail_next``, ``reply_delay``, ``silent``, ``close_next``, ``classic = False`` for a YARP 4
+style port answering ``[nak]`` to the classic vocabulary). Not modelled: carriers other than text (tcp/fast_tcp
+binary bottles, udp, mcast), port registration by clients, ``state:o`` streaming, real controlboard dynamics
+(acceleration, tracking error, interaction/compliance modes), per-joint ``posd``/``vel`` control, the device's
+~20 ms update lag on encoder reads, and a LAN address in registrations.
 """
 
 from __future__ import annotations
@@ -32,25 +49,32 @@ class _LineServer:
 
     def __init__(self, name: str, host: str = HOST, port: int = 0):
         self.name = name
-        self._srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self._srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self._srv.bind((host, port))
-        self._srv.listen(16)
-        self.host, self.port = self._srv.getsockname()
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()
+        self._listen(host, port)
         self._clients: list = []
         self._threads: list = []
         self._closed = False
         self.lines: list = []  # every line received, in order
         self.line_times: list = []  # time.perf_counter() when each line was read
         self.connections = 0
-        self._accept_thread = threading.Thread(target=self._accept, name=f"fake-yarp {name}", daemon=True)
+        self._start_accepting()
+
+    def _listen(self, host: str, port: int) -> None:
+        self._srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self._srv.bind((host, port))
+        self._srv.listen(16)
+        self.host, self.port = self._srv.getsockname()
+
+    def _start_accepting(self) -> None:
+        self._accept_thread = threading.Thread(target=self._accept, args=(self._srv,), name=f"fake-yarp {self.name}",
+                                               daemon=True)
         self._accept_thread.start()
 
-    def _accept(self) -> None:
+    def _accept(self, srv: socket.socket) -> None:
         while not self._closed:
             try:
-                c, _ = self._srv.accept()
+                c, _ = srv.accept()
             except OSError:
                 return
             with self._lock:
@@ -67,6 +91,9 @@ class _LineServer:
         except (OSError, ValueError):
             pass
         finally:
+            with self._lock:
+                if c in self._clients:
+                    self._clients.remove(c)
             try:
                 f.close()
                 c.close()
@@ -102,13 +129,21 @@ class _LineServer:
                     pass
             self._clients.clear()
 
-    def close(self) -> None:
-        """Stop listening and close every connection."""
-        self._closed = True
+    def _close_listener(self) -> None:
+        try:
+            self._srv.shutdown(socket.SHUT_RDWR)  # wakes the accept() of the server thread (Linux)
+        except OSError:
+            pass
         try:
             self._srv.close()
         except OSError:
             pass
+        self._accept_thread.join(timeout=2.0)
+
+    def close(self) -> None:
+        """Stop listening and close every connection."""
+        self._closed = True
+        self._close_listener()
         self.drop_connections()
 
 
@@ -128,6 +163,23 @@ class FakeYarpNameServer(_LineServer):
         """Forget a port."""
         with self._lock:
             self.registry.pop(name, None)
+
+    def stop(self) -> None:
+        """Go down like a killed yarpserver: stop listening, drop every connection, forget every registration."""
+        with self._lock:
+            self.registry.clear()
+        self._close_listener()
+        self.drop_connections()
+
+    def start(self) -> None:
+        """Come back on the same address with an empty registry (ports must register again)."""
+        self._listen(self.host, self.port)
+        self._start_accepting()
+
+    def restart(self) -> None:
+        """:meth:`stop` then :meth:`start`: every registration is lost."""
+        self.stop()
+        self.start()
 
     def _answer(self, c, query: str) -> None:
         w = query.split()
@@ -175,7 +227,16 @@ class FakeTextPort(_LineServer):
         Never reply to ``d`` (like a plain reader port).
     close_next : bool
         Close the connection on the next message, without reply.
+    replier : bool
+        True (class default) for ports served by a replier: ``d`` and ``do`` are both answered. False for plain
+        readers, which answer neither.
+    clients : list of str
+        Sender names in the order they connected.
+    takeovers : int
+        Connections closed because a newer one used the same sender name.
     """
+
+    replier = True
 
     def __init__(self, name: str, host: str = HOST, port: int = 0):
         super().__init__(name, host, port)
@@ -185,6 +246,8 @@ class FakeTextPort(_LineServer):
         self.silent = False
         self.close_next = False
         self.clients: list = []
+        self.takeovers = 0
+        self._by_name: dict = {}
 
     def handle_rpc(self, text: str) -> str | None:
         """Reply line to an RPC (None: no reply)."""
@@ -201,10 +264,31 @@ class FakeTextPort(_LineServer):
         client = first.split(" ", 1)[1] if " " in first else ""
         with self._lock:
             self.clients.append(client)
+            older = self._by_name.get(client)
+            self._by_name[client] = c
+        if older is not None:  # YARP: one connection per sender name, the older one is closed at once
+            with self._lock:
+                self.takeovers += 1
+            try:
+                older.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
         self._send(c, f"Welcome {client}")
+        try:
+            self._serve_messages(c, f, ack)
+        finally:
+            with self._lock:
+                if self._by_name.get(client) is c:
+                    del self._by_name[client]
+
+    def _serve_messages(self, c, f, ack: bool) -> None:
         while True:
             line = self._readline(f)
-            if line is None or line == "q":
+            if line is None:
+                return
+            if line == "q":
+                if ack:
+                    self._send(c, "<ACK>")
                 return
             if line not in ("d", "do"):
                 continue
@@ -220,8 +304,7 @@ class FakeTextPort(_LineServer):
                 return
             if line == "do":
                 self.handle_stream(body)
-                if ack:
-                    self._send(c, "<ACK>")
+            if not self.replier:
                 continue
             if self.reply_delay > 0:
                 time.sleep(self.reply_delay)
@@ -257,14 +340,21 @@ class FakeControlBoard(FakeTextPort):
         Add the ``[tsta] <seq> <time>`` envelope to get replies (YARP >= 3).
     classic : bool, optional (default: True)
         False: answer ``[nak]`` to every command (YARP 4 moved this vocabulary).
+    ramp : bool, optional (default: False)
+        False (fakeMotionControl): targets are reached at once. True: joints move at their reference speeds.
+    dons_always_zero : bool, optional (default: False)
+        ``get dons`` / ``get don`` answer 0 forever (fakeMotionControl never reports done).
     """
 
-    def __init__(self, name: str, limits, home=None, stamp: bool = True, classic: bool = True):
+    def __init__(self, name: str, limits, home=None, stamp: bool = True, classic: bool = True, ramp: bool = False,
+                 dons_always_zero: bool = False):
         super().__init__(name)
         self.lo = np.array([a for a, _ in limits], dtype=float)
         self.hi = np.array([b for _, b in limits], dtype=float)
         self.n = len(self.lo)
-        self._pos = np.clip(np.zeros(self.n) if home is None else np.asarray(home, float), self.lo, self.hi)
+        self.ramp = ramp
+        self.dons_always_zero = dons_always_zero
+        self._pos = np.zeros(self.n) if home is None else np.asarray(home, float).copy()
         self._target = self._pos.copy()
         self._speed = np.full(self.n, 10.0)
         self._t = time.monotonic()
@@ -273,10 +363,15 @@ class FakeControlBoard(FakeTextPort):
         self.classic = classic
         self._seq = 0
         self.stops = 0
+        self.stop_times: list = []  # time.perf_counter() of every set stos / set sto
+        self.max_abs_target = 0.0   # largest |target| ever commanded, degrees (unclipped, like the device)
 
     def _update(self) -> None:
         now = time.monotonic()
         dt, self._t = now - self._t, now
+        if not self.ramp:
+            self._pos = self._target.copy()
+            return
         d = self._target - self._pos
         step = self._speed * dt
         self._pos = np.where(np.abs(d) <= step, self._target, self._pos + np.sign(d) * step)
@@ -288,8 +383,8 @@ class FakeControlBoard(FakeTextPort):
             return self._pos.copy()
 
     def _is(self, body: str) -> str:
+        st = f" [tsta] {self._seq} {time.time():.11f}" if self.stamp else ""
         self._seq += 1
-        st = f" [tsta] {self._seq} {time.time():.3f}" if self.stamp else ""
         return f"[is] {body}{st} [ok]"
 
     def handle_rpc(self, text: str) -> str:
@@ -320,12 +415,13 @@ class FakeControlBoard(FakeTextPort):
         if what == "enc":
             return self._is(f"enc {_fmt(self._pos[self._joint(b[2])])}")
         if what == "dons":
-            return self._is(f"dons {int(np.allclose(self._pos, self._target))}")
+            return self._is(f"dons {int(not self.dons_always_zero and np.allclose(self._pos, self._target))}")
         if what == "don":
             j = self._joint(b[2])
-            return self._is(f"don {int(abs(self._pos[j] - self._target[j]) < 1e-9)}")
-        if what == "llim":
-            j = self._joint(b[2])
+            done = not self.dons_always_zero and abs(self._pos[j] - self._target[j]) < 1e-9
+            return self._is(f"don {int(done)}")
+        if what == "llim":  # no index check (YARP 3.12): another joint's limits for an index out of range
+            j = int(b[2]) % self.n
             return self._is(f"llim {_fmt(self.lo[j])} {_fmt(self.hi[j])}")
         if what == "icmd" and b[2] == "cmod":
             j = self._joint(b[3])
@@ -341,13 +437,16 @@ class FakeControlBoard(FakeTextPort):
 
     def _set(self, b) -> str:
         what = b[1]
-        if what == "poss":
-            if any(m != "pos" for m in self.modes):
-                return "[fail]"
-            self._target = np.clip(self._values(b[2]), self.lo, self.hi)
+        if what == "poss":  # [ok] in any mode; joints not in position mode do not move; no clipping
+            v = self._values(b[2])
+            inpos = np.array([m == "pos" for m in self.modes])
+            self._target = np.where(inpos, v, self._target)
+            self.max_abs_target = max(self.max_abs_target, float(np.max(np.abs(v))))
         elif what == "pos":
             j = self._joint(b[2])
-            self._target[j] = float(np.clip(float(b[3]), self.lo[j], self.hi[j]))
+            if self.modes[j] == "pos":
+                self._target[j] = float(b[3])
+                self.max_abs_target = max(self.max_abs_target, abs(float(b[3])))
         elif what == "vels":
             self._speed = np.abs(self._values(b[2]))
         elif what == "vel":
@@ -357,9 +456,11 @@ class FakeControlBoard(FakeTextPort):
         elif what == "stos":
             self._target = self._pos.copy()
             self.stops += 1
+            self.stop_times.append(time.perf_counter())
         elif what == "sto":
             j = self._joint(b[2])
             self._target[j] = self._pos[j]
+            self.stop_times.append(time.perf_counter())
         elif what == "icmd" and b[2] == "cmod":
             j = self._joint(b[3])
             if str(b[4]) not in ("idl", "pos", "posd", "vel", "torq"):
@@ -371,12 +472,21 @@ class FakeControlBoard(FakeTextPort):
 
 
 class FakeEmotionInterface(FakeTextPort):
-    """emotionInterface: ``set <leb|reb|mou|eli|all> <emotion>`` and ``set raw <code>`` -> ``[ok]``/``[fail]``."""
+    """emotionInterface: ``set <leb|reb|mou|eli|all> <emotion>`` and ``set raw <code>`` -> ``[ok]``/``[fail]``.
 
-    def __init__(self, name: str):
+    ``replies=False``: a face port served by a plain reader (``yarp read``, common with the simulator): the
+    commands are consumed (and applied to :attr:`state`) but never answered.
+    """
+
+    def __init__(self, name: str, replies: bool = True):
         super().__init__(name)
         self.state = {"leb": "neu", "reb": "neu", "mou": "neu", "eli": "neu"}
         self.raw: list = []
+        self.replier = replies
+
+    def handle_stream(self, text: str) -> None:
+        if not self.replier:
+            self.handle_rpc(text)
 
     def handle_rpc(self, text: str) -> str:
         try:
@@ -396,20 +506,27 @@ class FakeEmotionInterface(FakeTextPort):
 
 
 class FakeRawFacePort(FakeTextPort):
-    """Raw face port (``/icub/face/raw/in``): consumes ``do`` strings, never replies."""
+    """Raw face port (``/icub/face/raw/in``): a plain reader, consumes strings, never replies."""
+
+    replier = False
 
     def handle_rpc(self, text: str) -> None:
         return None
 
 
 class FakeGazeController(FakeTextPort):
-    """iKinGazeCtrl stand-in: ``do x y z`` streamed fixation points, RPC ``look 3D (x y z)`` -> ``[ack]``."""
+    """iKinGazeCtrl stand-in: ``x y z`` streamed to ``xd:i`` (a plain reader, no reply), RPC ``look 3D (x y z)`` on
+    ``/iKinGazeCtrl/rpc`` -> ``[ack]``."""
 
-    def __init__(self, name: str):
+    def __init__(self, name: str, stream: bool = False):
         super().__init__(name)
         self.points: list = []
+        self.replier = not stream
 
     def handle_stream(self, text: str) -> None:
+        if self.replier:
+            self.handle_rpc(text)
+            return
         try:
             v = parse_bottle(text)
             if len(v) == 3:
@@ -461,29 +578,52 @@ class FakeICub:
         Controlboard replies carry the ``[tsta]`` envelope.
     home : dict, optional
         Start positions per part (degrees).
+    ramp : bool (default: False)
+        Joints move at their reference speeds (False: targets reached at once, like fakeMotionControl).
+    dons_always_zero : bool (default: False)
+        ``get dons`` answers 0 forever.
+    face_replies : bool (default: True)
+        False: the emotions port is a plain reader that never answers.
     """
 
     def __init__(self, robot: str = "/icub", gaze: bool = True, blinker: bool = True, stamp: bool = True,
-                 home: dict | None = None):
+                 home: dict | None = None, ramp: bool = False, dons_always_zero: bool = False,
+                 face_replies: bool = True):
         home = home or {}
         self.robot = robot
         self.name_server = FakeYarpNameServer()
-        self.head = FakeControlBoard(f"{robot}/head/rpc:i", DEFAULT_LIMITS_DEG["head"], home.get("head"), stamp)
+        self.head = FakeControlBoard(f"{robot}/head/rpc:i", DEFAULT_LIMITS_DEG["head"], home.get("head"), stamp,
+                                     ramp=ramp, dons_always_zero=dons_always_zero)
         self.right_arm = FakeControlBoard(f"{robot}/right_arm/rpc:i", DEFAULT_LIMITS_DEG["right_arm"],
-                                          home.get("right_arm"), stamp)
-        self.emotions = FakeEmotionInterface(f"{robot}/face/emotions/in")
+                                          home.get("right_arm"), stamp, ramp=ramp, dons_always_zero=dons_always_zero)
+        self.emotions = FakeEmotionInterface(f"{robot}/face/emotions/in", replies=face_replies)
         self.face_raw = FakeRawFacePort(f"{robot}/face/raw/in")
         self.ports = [self.head, self.right_arm, self.emotions, self.face_raw]
         self.gaze_stream = self.gaze_rpc = self.blinker = None
         if gaze:
-            self.gaze_stream = FakeGazeController("/iKinGazeCtrl/xd:i")
+            self.gaze_stream = FakeGazeController("/iKinGazeCtrl/xd:i", stream=True)
             self.gaze_rpc = FakeGazeController("/iKinGazeCtrl/rpc")
             self.ports += [self.gaze_stream, self.gaze_rpc]
         if blinker:
             self.blinker = FakeBlinker("/iCubBlinker/rpc")
             self.ports.append(self.blinker)
+        self.register_all()
+
+    def register_all(self) -> None:
+        """Register every port on the name server (what each module does at start-up)."""
         for p in self.ports:
             self.name_server.register(p.name, p.host, p.port)
+
+    def restart_name_server(self, register: bool = True) -> None:
+        """Restart the name server (every registration lost); ``register``: the modules register again."""
+        self.name_server.restart()
+        if register:
+            self.register_all()
+
+    @property
+    def boards(self) -> list:
+        """The controlboards."""
+        return [self.head, self.right_arm]
 
     def yarp_config(self, **overrides) -> dict:
         """``yarp:`` section of config/icub.yaml pointing at this fake robot (overrides merged on top)."""
@@ -518,8 +658,12 @@ def main(argv=None) -> int:
     ap.add_argument("--no-gaze", action="store_true", help="do not run the iKinGazeCtrl ports")
     ap.add_argument("--no-blinker", action="store_true", help="do not run /iCubBlinker/rpc")
     ap.add_argument("--no-stamp", action="store_true", help="controlboard replies without [tsta] envelope")
+    ap.add_argument("--ramp", action="store_true", help="joints move at their reference speeds (default: at once)")
+    ap.add_argument("--dons-zero", action="store_true", help="get dons always answers 0")
+    ap.add_argument("--silent-face", action="store_true", help="the emotions port never replies (plain reader)")
     args = ap.parse_args(argv)
-    fake = FakeICub(args.robot, not args.no_gaze, not args.no_blinker, not args.no_stamp)
+    fake = FakeICub(args.robot, not args.no_gaze, not args.no_blinker, not args.no_stamp, ramp=args.ramp,
+                    dons_always_zero=args.dons_zero, face_replies=not args.silent_face)
     ns = fake.name_server
     print(f"fake YARP name server at {ns.host} {ns.port}  (yarp.conf line: '{ns.host} {ns.port} yarp')", flush=True)
     for p in fake.ports:
