@@ -20,8 +20,8 @@ import numpy as np
 
 from dmp_recognition.robot.clock import WallClock
 from dmp_recognition.robot.config import build_controller, home_postures, load_config, part_specs
-from dmp_recognition.testing.fake_yarp import FakeICub
 from dmp_recognition.robot.model import EVENT_ABORTED, EVENT_STARTED, DecisionInput
+from dmp_recognition.testing.fake_yarp import FakeICub
 
 CLASSES = [(b, o) for o in ("LO", "RO") for b in ("R", "D", "L")]
 OBJ = {"LO": (0.45, 0.17, 1.15), "RO": (0.45, -0.17, 1.15)}

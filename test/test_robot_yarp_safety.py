@@ -253,7 +253,7 @@ def test_estop_falls_back_to_the_command_connection_when_the_stop_connection_is_
     try:
         ctl.arm()
         fake.name_server.stop()
-        for part, cb in ctl.backend.boards.items():
+        for _part, cb in ctl.backend.boards.items():
             cb.stop_port._drop()   # stop connections lost, no name server to reopen them
         t0 = time.perf_counter()
         ctl.estop("fallback")
