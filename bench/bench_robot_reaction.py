@@ -1,12 +1,17 @@
-"""Benchmark: decision received -> first robot command issued, and -> head motion started.
+"""Benchmark: decision received -> first robot command issued, and -> head motion started; e-stop latency; the
+full reaction's duration against the timeline of config/reactions.yaml.
 
 Mock backend (in-process, wall clock): time from calling ``RobotController.on_decision`` to the first command in
 the backend's command log, and to the first head command (the mock starts moving when commanded).
 YARP backend against the fake iCub on loopback (text carrier over TCP): time to the first line written by the
 client, to the first face command received by the fake emotionInterface, and to the head's ``set poss`` received
-by the fake controlboard (head motion starts there). Prints median and p99 in milliseconds.
+by the fake controlboard (head motion starts there); e-stop request (``RobotController.estop`` called while a
+reaction runs) -> ``set stos`` received by the last controlboard (goal <= 20 ms median). Prints median, p99 and
+max in milliseconds. Then one full reaction per class over YARP on a fake that moves at the reference speeds and
+never reports ``get dons`` (done from the encoders): measured duration vs the YAML timeline (waited steps' move
+times, holds, and the last part's arrival).
 
-Usage: python bench/bench_robot_reaction.py [--n-mock 2000] [--n-yarp 200]
+Usage: python bench/bench_robot_reaction.py [--n-mock 2000] [--n-yarp 200] [--n-estop 100] [--no-timeline]
 """
 
 from __future__ import annotations
@@ -47,8 +52,8 @@ def bench_mock(n: int) -> dict:
         gc.enable()
         assert ev.kind == EVENT_STARTED, ev.reason
         ent = log.entries("sent")
-        first.append((ent[0].wall - t0) * 1e3)
-        head.append((next(e for e in ent if e.target == "head").wall - t0) * 1e3)
+        first.append((ent[0].perf - t0) * 1e3)
+        head.append((next(e for e in ent if e.target == "head").perf - t0) * 1e3)
         ctl.executor.cancel(EVENT_ABORTED, "bench", ctl.clock.now(), open_eyes=False)
         ctl.tick()
     ctl.close()
@@ -73,7 +78,7 @@ def bench_yarp(n: int) -> dict:
             t0 = time.perf_counter()
             ev = ctl.on_decision(DecisionInput(b, o, OBJ[o], "world", i))
             assert ev.kind == EVENT_STARTED, ev.reason
-            first.append((log.entries("sent")[0].wall - t0) * 1e3)
+            first.append((log.entries("sent")[0].perf - t0) * 1e3)
             deadline = time.monotonic() + 1.0
             while time.monotonic() < deadline:
                 hl = fake.head.lines[n_head:]
@@ -92,20 +97,103 @@ def bench_yarp(n: int) -> dict:
             "decision -> head set poss at robot (yarp)": head}
 
 
+def bench_estop(n: int) -> dict:
+    """e-stop request -> ``set stos`` received by the last controlboard, while a reaction runs (YARP loopback)."""
+    cfg0 = load_config()
+    fake = FakeICub("/icubSim", home=home_postures(cfg0, part_specs(cfg0)), ramp=True)
+    out = []
+    try:
+        cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False},
+                                     "yarp": fake.yarp_config()})
+        ctl = build_controller(cfg, WallClock())
+        for i in range(n):
+            ctl.arm()
+            b, o = CLASSES[i % 6]
+            ctl.tick()
+            ev = ctl.on_decision(DecisionInput(b, o, OBJ[o], "world", i))
+            assert ev.kind == EVENT_STARTED, ev.reason
+            ctl.tick()
+            n_head, n_arm = len(fake.head.stop_times), len(fake.right_arm.stop_times)
+            t0 = time.perf_counter()
+            ctl.estop("bench")
+            assert ctl.estop_state.delivered
+            deadline = time.monotonic() + 1.0
+            while (len(fake.head.stop_times) <= n_head or len(fake.right_arm.stop_times) <= n_arm) \
+                    and time.monotonic() < deadline:
+                time.sleep(0.0002)
+            last = max(fake.head.stop_times[n_head], fake.right_arm.stop_times[n_arm])
+            out.append((last - t0) * 1e3)
+            ctl.reset()
+        ctl.close()
+    finally:
+        fake.close()
+    return {"e-stop request -> last part stopped (yarp)": out}
+
+
+def yaml_timeline(plan) -> float:
+    """Seconds the plan takes by its YAML durations: waited steps run in sequence, non-waited moves overlap, the
+    reaction ends when the last part's move is done (moves take their keyframe duration)."""
+    t, part_end = 0.0, {}
+    for s in plan.steps:
+        d = s.duration if s.kind in ("posture", "hold", "gaze") else 0.0
+        if s.kind == "posture":
+            part_end[s.part] = max(part_end.get(s.part, 0.0), t) + d
+            if s.wait:
+                t = part_end[s.part]
+        elif s.wait and s.kind in ("hold", "gaze"):
+            t += d
+    return max([t, *part_end.values()])
+
+
+def bench_timeline() -> list:
+    """(class, measured s, YAML timeline s) of one full reaction per class over YARP, dons always 0."""
+    cfg0 = load_config()
+    rows = []
+    with FakeICub("/icubSim", home=home_postures(cfg0, part_specs(cfg0)), ramp=True, dons_always_zero=True) as fake:
+        cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False},
+                                     "yarp": fake.yarp_config()})
+        ctl = build_controller(cfg, WallClock())
+        ctl.arm()
+        for i, (b, o) in enumerate(CLASSES):
+            d = DecisionInput(b, o, OBJ[o], "world", i)
+            plan = ctl.reactions.plan(d, ctl.backend.has_gaze_controller)
+            ctl.tick()
+            t0 = time.monotonic()
+            ev = ctl.on_decision(d)
+            assert ev.kind == EVENT_STARTED, ev.reason
+            while ctl.executor.busy and time.monotonic() - t0 < 30.0:
+                ctl.tick()
+                time.sleep(0.01)   # the node's 100 Hz loop
+            last = ctl.events[-1]
+            rows.append((f"{b}/{o}", time.monotonic() - t0, yaml_timeline(plan), last.kind_name))
+        ctl.close()
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n-mock", type=int, default=2000, help="decisions on the mock (default 2000)")
     ap.add_argument("--n-yarp", type=int, default=200, help="decisions over YARP loopback (default 200)")
+    ap.add_argument("--n-estop", type=int, default=100, help="e-stops over YARP loopback (default 100)")
+    ap.add_argument("--no-timeline", action="store_true", help="skip the full reactions (about 30 s)")
     args = ap.parse_args()
-    logging.getLogger("dmp_recognition.robot").setLevel(logging.ERROR)  # the bench aborts every reaction
+    logging.getLogger("dmp_recognition.robot").setLevel(logging.CRITICAL)  # the bench aborts every reaction
     res = bench_mock(args.n_mock)
     res.update(bench_yarp(args.n_yarp))
+    res.update(bench_estop(args.n_estop))
     print(f"{'latency (ms)':44s} {'median':>8s} {'p99':>8s} {'max':>8s}   n")
     for k, v in res.items():
         print(f"{k:44s} {_stats(v)}   {len(v)}")
     med = float(np.median(res["decision -> first command (mock)"]))
     print(f"goal: decision -> first command <= 5 ms on the mock: {'met' if med <= 5.0 else 'NOT met'}"
           f" (median {med:.3f} ms)")
+    med = float(np.median(res["e-stop request -> last part stopped (yarp)"]))
+    print(f"goal: e-stop request -> last part stopped <= 20 ms over YARP: {'met' if med <= 20.0 else 'NOT met'}"
+          f" (median {med:.3f} ms)")
+    if not args.no_timeline:
+        print(f"\n{'full reaction (yarp, dons always 0)':36s} {'measured s':>10s} {'YAML s':>8s} {'excess s':>9s}  end")
+        for name, got, want, end in bench_timeline():
+            print(f"{name:36s} {got:10.3f} {want:8.3f} {got - want:9.3f}  {end}")
 
 
 if __name__ == "__main__":
