@@ -24,6 +24,8 @@ controller:
   start_armed: true               # honoured by the mock only; real backends always start disarmed
   manual_min_speed: 1.0           # deg/s
   manual_timeout_margin: 2.0      # s
+  input_timeout: 0.0              # s, input watchdog (0 = off): once the recognizer was heard since arming
+                                  # (decisions or signals), silence this long stops every part and disarms
 
 diagnostics_rate: 1.0             # Hz (node)
 

@@ -88,6 +88,10 @@ class ControllerParams:
         Frame ids accepted for decision object positions ("" is always accepted as the world frame).
     blinker : dict or None
         ``{enabled, min_interval, max_interval, seed}`` of the built-in blinker (None: no built-in blinker).
+    input_timeout : float (default: 0.0)
+        Input watchdog, seconds (0: off). Once the recognizer has been heard since arming (a decision or a
+        signals message, :meth:`RobotController.feed_input`), silence for longer than this stops every part and
+        disarms: decisions were expected and none can come.
     """
 
     tick_rate: float = 100.0
@@ -98,6 +102,7 @@ class ControllerParams:
     manual_timeout_margin: float = 2.0
     world_frames: tuple = ("world",)
     blinker: dict | None = None
+    input_timeout: float = 0.0
 
 
 @dataclass
@@ -153,6 +158,8 @@ class RobotController:
         self.started = False
         self.armed_once = False
         self.arm_warnings: list = []
+        self._last_input: float | None = None  # clock time of the last recognizer input since arming
+        self.input_watchdog_trips = 0
 
     # ------------------------------------------------------------------ listeners
     def add_event_listener(self, fn) -> None:
@@ -299,14 +306,20 @@ class RobotController:
             self.backend.set_face_raw(code)
 
     def check_gaze_point(self, point) -> None:
-        """Refuse (LimitViolation) a gaze point that is not finite or lies outside the configured workspace."""
-        p = np.asarray(point, dtype=float).reshape(3)
+        """Refuse (LimitViolation) a target point (root frame, metres) that is not finite or lies outside the
+        configured workspace (``reactions.gaze.workspace``); used for every reaction target, whichever backend or
+        head-joint fallback does the gaze."""
+        try:
+            p = np.asarray(point, dtype=float).reshape(3)
+        except (TypeError, ValueError):
+            raise LimitViolation(f"target {point!r} is not three numbers", "gaze") from None
         if not np.all(np.isfinite(p)):
-            raise LimitViolation(f"gaze target {p.tolist()} is not finite", "gaze")
+            raise LimitViolation(f"target {p.tolist()} is not finite", "gaze")
         ws = self.reactions.gaze_workspace
         if ws is not None and (np.any(p < ws[0]) or np.any(p > ws[1])):
-            raise LimitViolation(f"gaze target {np.round(p, 3).tolist()} m outside the gaze workspace "
-                                 f"{ws[0].tolist()}..{ws[1].tolist()} m (root frame)", "gaze")
+            shown = [float(f"{v:.4g}") for v in p]
+            raise LimitViolation(f"target {shown} m outside the workspace {ws[0].tolist()}..{ws[1].tolist()} m "
+                                 f"(root frame, reactions.gaze.workspace)", "gaze")
 
     def look_at(self, point, owner: str) -> None:
         """Guarded gaze-controller fixation of a root-frame point (metres)."""
@@ -335,6 +348,7 @@ class RobotController:
             warnings = list(self.backend.prepare_stop())
             warnings += self._rest_warnings()
             self.last_target.clear()
+            self._last_input = None
             self.armed = True
             self.armed_once = True
             self.arm_warnings = warnings
@@ -431,11 +445,58 @@ class RobotController:
             self.watchdog.feed(self.clock.now())
             return "e-stop reset; arm to move" if was else "e-stop was not latched"
 
+    # ------------------------------------------------------------------ input watchdog
+    def feed_input(self, now: float | None = None) -> None:
+        """The recognizer was heard (a decision or a signals message) at ``now`` (default: the clock's time)."""
+        self._last_input = self.clock.now() if now is None else float(now)
+
+    def _check_input_watchdog(self, now: float) -> None:
+        timeout = self.params.input_timeout
+        if timeout <= 0 or not self.armed or self._last_input is None:
+            return
+        silent = now - self._last_input
+        if silent > timeout:
+            self.input_watchdog_trips += 1
+            self._last_input = None
+            reason = (f"input watchdog: recognizer silent for {silent:.2f} s (> {timeout:.2f} s, "
+                      f"controller.input_timeout)")
+            log.error(reason)
+            self.disarm(reason)
+
     # ------------------------------------------------------------------ decisions
+    @staticmethod
+    def malformed(d) -> str:
+        """Why ``d`` is not a well-formed DecisionInput ("" when it is)."""
+        if not isinstance(d, DecisionInput):
+            return f"not a decision: {type(d).__name__}"
+        for name in ("behaviour", "object", "frame_id"):
+            v = getattr(d, name)
+            if not isinstance(v, str) or len(v) > 64:
+                return f"{name} must be a string of at most 64 characters (got {repr(v)[:40]})"
+        if isinstance(d.episode, bool) or not isinstance(d.episode, (int, np.integer)):
+            return f"episode must be an integer (got {repr(d.episode)[:40]})"
+        if d.position is not None:
+            try:
+                ok = len(d.position) == 3 and all(
+                    isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
+                    for v in d.position)
+            except TypeError:
+                ok = False
+            if not ok:
+                return f"position must be three numbers or None (got {repr(d.position)[:40]})"
+        return ""
+
     def on_decision(self, d: DecisionInput) -> ReactionEvent:
-        """React to a decision now (first commands issued before returning). Returns the started/refused event."""
+        """React to a decision now (first commands issued before returning). Returns the started/refused event.
+
+        A malformed decision, an unknown class, a target outside the workspace, a wrong frame, a disarmed or
+        e-stopped controller: each is a ``refused`` event with the reason; nothing is sent."""
         with self._lock:
             now = self.clock.now()
+            bad = self.malformed(d)
+            if bad:
+                return self._refused(f"malformed decision: {bad}")
+            self.feed_input(now)
             if d.frame_id and d.frame_id not in self.params.world_frames:
                 return self._refused(f"decision position in frame {d.frame_id!r}, expected one of "
                                      f"{list(self.params.world_frames)}", d)
@@ -583,6 +644,7 @@ class RobotController:
                 period = 1.0 / self.params.state_rate
                 self._next_state = max(self._next_state + period, now)
                 out_state, out_face = self._read_state(now)
+            self._check_input_watchdog(now)
             if self.watchdog.expired(now) and not self.estop_state.active:
                 self.estop(f"watchdog: backend silent for {self.watchdog.silent_for(now):.2f} s "
                            f"(> {self.watchdog.timeout:.2f} s): {self.watchdog.last_error}")
@@ -648,6 +710,9 @@ class RobotController:
                 "owners": self.ownership.snapshot(),
                 "manual": sorted(self._manual),
                 "refusals": self.refusals,
+                "input_timeout": self.params.input_timeout,
+                "input_silent_s": (None if self._last_input is None else round(now - self._last_input, 3)),
+                "input_watchdog_trips": self.input_watchdog_trips,
                 "last_refusal": self.last_refusal,
                 "limits_source": dict(self.limits.source),
                 "preemption": self.reactions.preemption,

@@ -77,6 +77,10 @@ class ReactionExecutor:
         others from the previous keyframe of that part, else the current target or encoders.
         """
         ctl = self.ctl
+        try:
+            ctl.check_gaze_point(plan.target_root)  # the reaction's target, whatever does the gaze
+        except LimitViolation as e:
+            raise LimitViolation(f"{plan.target_source} {e.reason}", "gaze") from None
         base: dict = {}
         for s in plan.steps:
             if s.kind == "posture":
@@ -89,6 +93,8 @@ class ReactionExecutor:
                     vec[spec.index(j)] = v
                 try:
                     ctl.limits.check(s.part, vec)
+                    if s.point is not None:
+                        ctl.check_gaze_point(s.point)
                 except LimitViolation as e:
                     raise LimitViolation(f"step {s.name}: {e.reason}", s.part) from None
                 base[s.part] = vec

@@ -144,7 +144,9 @@ class IcubControllerNode:
                                            m.header.stamp.to_sec()))
 
     def _on_signals(self, m: RecognitionSignals) -> None:
-        """REJECTED after a decision ("no known action"): cancel that episode's reaction if it still runs."""
+        """Feeds the input watchdog; REJECTED after a decision ("no known action"): cancel that episode's reaction
+        if it still runs."""
+        self.ctl.feed_input()
         if m.state != RecognitionSignals.REJECTED or m.episode in self._retracted:
             return
         self._retracted.add(m.episode)
