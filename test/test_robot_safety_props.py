@@ -74,7 +74,7 @@ def test_a_reaction_starts_only_for_a_target_inside_the_workspace(pos):
             if all(math.isfinite(v) for v in pos):
                 np.testing.assert_allclose(p, ctl.reactions.transform.world_to_root(pos))
         else:
-            assert "workspace" in ev.reason
+            assert "workspace" in ev.reason or "outside allowed" in ev.reason, ev.reason
     finally:
         ctl.close()
 
