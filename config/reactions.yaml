@@ -1,4 +1,6 @@
-# Reactions of the iCub to a recognition decision (paper section 6), as data.
+# Reactions of the iCub to a recognition decision (paper section 6), as data. Types, ranges and defaults are in
+# dmp_recognition/robot/config_schema.py (ReactionsConfig): postures, counter_action and sequence are the reaction
+# itself; the other sections have defaults (shown commented) and carry overrides only. Unknown keys are errors.
 # Units: joint values in degrees (iCub/YARP convention), durations in seconds, points in metres (robot root
 # frame: x backwards, y to the robot's right, z up). Loaded by dmp_recognition.robot.reactions.ReactionLibrary.
 
@@ -7,34 +9,34 @@
 #            (event "preempted") and starts the new reaction from the current posture; the same class again is
 #            refused as a duplicate.
 #   ignore:  every decision during a reaction is refused (event "refused", reason "busy").
-preemption: preempt
+# preemption: preempt
 
 # Named expressions: emotionInterface commands (part emotion). "Raise both eyebrows" = leb sur + reb sur.
-expressions:
-  surprise: {leb: sur, reb: sur}
-  neutral: {leb: neu, reb: neu}
+# expressions:
+#   surprise: {leb: sur, reb: sur}
+#   neutral: {leb: neu, reb: neu}
 
 # Scripted blink: raw eyelid codes (robot specific; the simulator documents S24 closed ... S48 open).
-blink:
-  closed: S24
-  open: S48
-  closed_time: 0.12
+# blink:
+#   closed: S24
+#   open: S48
+#   closed_time: 0.12
 
-gaze:
-  # auto: gaze controller (iKinGazeCtrl) when the backend has one, else head joints.
-  mode: auto
-  duration: 0.5            # head-joint gaze: constant-time move, s
-  settle_time: 0.8         # gaze-controller gaze: time given to the controller, s
-  neck_origin: [-0.03, 0.0, 0.25]   # centre of the neck rotations in the root frame, m
-  yaw_sign: 1.0            # +1: positive neck_yaw turns the head to the robot's left
-  pitch_sign: 1.0          # +1: positive neck_pitch raises the gaze
-  fixed: {neck_roll: 0.0, eyes_tilt: 0.0, eyes_version: 0.0, eyes_vergence: 10.0}
-  # Used when a decision carries no valid object position (root frame, m).
-  fallback_targets:
-    LO: [-0.50, 0.17, 0.30]
-    RO: [-0.50, -0.17, 0.30]
-  # Gaze-controller targets outside this box (root frame, m) are refused.
-  workspace: {min: [-1.5, -1.0, -0.5], max: [-0.1, 1.0, 1.0]}
+# gaze:
+#   # auto: gaze controller (iKinGazeCtrl) when the backend has one, else head joints.
+#   mode: auto
+#   duration: 0.5            # head-joint gaze: constant-time move, s
+#   settle_time: 0.8         # gaze-controller gaze: time given to the controller, s
+#   neck_origin: [-0.03, 0.0, 0.25]   # centre of the neck rotations in the root frame, m
+#   yaw_sign: 1.0            # +1: positive neck_yaw turns the head to the robot's left
+#   pitch_sign: 1.0          # +1: positive neck_pitch raises the gaze
+#   fixed: {neck_roll: 0.0, eyes_tilt: 0.0, eyes_version: 0.0, eyes_vergence: 10.0}
+#   # Used when a decision carries no valid object position (root frame, m).
+#   fallback_targets:
+#     LO: [-0.50, 0.17, 0.30]
+#     RO: [-0.50, -0.17, 0.30]
+#   # Reaction targets outside this box (root frame, m) are refused, whatever does the gaze.
+#   workspace: {min: [-1.5, -1.0, -0.5], max: [-0.1, 1.0, 1.0]}
 
 # Named keyframes: part, joint targets (deg; unlisted joints keep their target) and the move time (s).
 postures:
@@ -105,8 +107,8 @@ sequence:
   - {name: head_home, do: posture, posture: head_home}
   - {name: neutral, do: expression, expression: neutral}
 
-motion:
-  timeout_factor: 1.5   # a waited move is aborted after timeout_factor * expected time + timeout_margin
-  timeout_margin: 1.0   # s
-  min_speed: 1.0        # deg/s, smallest reference speed of a keyframe move
-  done_grace: 0.05      # s, "motion done" is not trusted earlier (encoders lag the command)
+# motion:
+#   timeout_factor: 1.5   # a waited move is aborted after timeout_factor * expected time + timeout_margin
+#   timeout_margin: 1.0   # s
+#   min_speed: 1.0        # deg/s, smallest reference speed of a keyframe move
+#   done_grace: 0.05      # s, "motion done" is not trusted earlier (encoders lag the command)

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from test_robot_helpers import decision, make_controller, run
 
+from dmp_recognition import schema
 from dmp_recognition.robot.clock import SimClock
-from dmp_recognition.robot.config import build_controller, load_config, part_specs
+from dmp_recognition.robot.config import build_controller, load_config, part_specs, robot_config
 from dmp_recognition.robot.errors import BackendError, BackendUnavailable, RobotConfigError
 from dmp_recognition.robot.mock import MockICub
 from dmp_recognition.robot.model import EVENT_DONE, EVENT_STARTED
@@ -66,7 +67,7 @@ def test_mock_mechanical_limits_face_codes_and_faults():
 
 
 def test_root_transform_maps_world_points_and_round_trips():
-    t = RootTransform.from_config(load_config()["root_in_world"])
+    t = RootTransform.from_config(schema.to_dict(robot_config(load_config()).root_in_world))
     np.testing.assert_allclose(t.world_to_root((0.45, 0.17, 1.15)), (-0.50, 0.17, 0.30), atol=1e-12)
     r = RootTransform((1.0, 2.0, 0.5), (0.0, 0.0, 90.0))
     np.testing.assert_allclose(r.world_to_root((1.0, 3.0, 0.5)), (1.0, 0.0, 0.0), atol=1e-12)
@@ -82,9 +83,9 @@ def test_root_transform_maps_world_points_and_round_trips():
     (lambda r: r.update(preemption="sometimes"), "preemption"),
     (lambda r: r["counter_action"]["gestures"]["LO"].update(near=["no_such_posture"]), "unknown posture"),
     (lambda r: r["postures"]["arm_home"]["joints"].update(r_knee=3.0), "no joint 'r_knee'"),
-    (lambda r: r["postures"]["arm_home"].update(duration=0), "positive"),
-    (lambda r: r["expressions"].update(bad={"leb": "grin"}), "unknown face part/emotion"),
-    (lambda r: r["sequence"].append({"do": "dance"}), "'dance' not in"),
+    (lambda r: r["postures"]["arm_home"].update(duration=0), r"postures.arm_home.duration: .*greater than 0"),
+    (lambda r: r.setdefault("expressions", {}).update(bad={"leb": "grin"}), r"expressions.bad.leb: .*'neu'"),
+    (lambda r: r["sequence"].append({"do": "dance"}), r"sequence.8.do: .*'expression'"),
     (lambda r: r["counter_action"]["side"].update(R="above"), "no gesture for it"),
 ])
 def test_reaction_config_errors_are_clear(change, match):
@@ -106,7 +107,7 @@ def test_robot_config_errors_are_clear():
                          SimClock())
     with pytest.raises(RobotConfigError, match="unknown key"):
         build_controller(load_config(overrides={"controller": {"tick_hz": 3}}), SimClock())
-    with pytest.raises(RobotConfigError, match="cannot read"):
+    with pytest.raises(RobotConfigError, match="no such file"):
         load_config("/nonexistent/icub.yaml")
 
 

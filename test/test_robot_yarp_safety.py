@@ -408,3 +408,18 @@ def test_command_log_records_timeouts_with_wall_clock_time(fake):
     finally:
         fake.head.silent = False
         ctl.close()
+
+
+def test_a_silent_part_does_not_delay_the_stop_of_the_others(fake):
+    ctl = _controller(fake, timeout=1.0)
+    try:
+        ctl.arm()
+        fake.head.silent = True
+        t0 = time.perf_counter()
+        msg = ctl.estop("head silent")
+        assert _stos_after(fake.right_arm, t0)
+        assert fake.right_arm.stop_times[-2] - t0 < 0.8   # not behind the head's 1 s timeouts
+        assert not ctl.estop_state.delivered and set(ctl.estop_state.undelivered) == {"head"}, msg
+    finally:
+        fake.head.silent = False
+        ctl.close()

@@ -198,6 +198,16 @@ class RobotBackend:
         """Stop every joint of ``part`` now."""
         raise NotImplementedError
 
+    def stop_parts(self, parts) -> dict:
+        """Stop each of ``parts``; returns ``{part: reason}`` for those that could not be stopped (never raises)."""
+        failed = {}
+        for p in parts:
+            try:
+                self.stop(p)
+            except Exception as e:  # noqa: BLE001 - keep stopping the other parts, report every failure
+                failed[p] = str(getattr(e, "reason", e))
+        return failed
+
     def stop_all(self) -> None:
         """Stop every part; tries all parts even when one fails, then raises the first error."""
         first = None

@@ -401,14 +401,8 @@ class RobotController:
             return self.arm_message
 
     def _stop_every_part(self) -> dict:
-        """Stop each part; ``{part: error}`` for the parts whose stop could not be delivered."""
-        failed = {}
-        for p in self.backend.parts():
-            try:
-                self.backend.stop(p)
-            except Exception as e:  # noqa: BLE001 - keep stopping the other parts, report every failure
-                failed[p] = str(getattr(e, "reason", e))
-        return failed
+        """Stop each part (in parallel where the backend can); ``{part: error}`` for those not reached."""
+        return self.backend.stop_parts(self.backend.parts())
 
     def estop(self, reason: str = "e-stop requested") -> str:
         """Latch the e-stop: stop every part at once, abort the reaction, disarm. Stays until :meth:`reset`.

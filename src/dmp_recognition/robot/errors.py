@@ -2,13 +2,30 @@
 
 from __future__ import annotations
 
+from dmp_recognition.schema import ConfigError
+
 
 class RobotError(Exception):
     """Base class of every error raised by :mod:`dmp_recognition.robot`."""
 
 
-class RobotConfigError(RobotError, ValueError):
-    """A robot, safety or reaction configuration is invalid (the message names the key and the problem)."""
+class RobotConfigError(RobotError, ConfigError):
+    """A robot, safety or reaction configuration is invalid (one line naming the key and the problem).
+
+    ``RobotConfigError("key.path: reason")`` or ``RobotConfigError("key.path", "reason")``; it is a
+    :class:`dmp_recognition.schema.ConfigError`, so CLIs and the node report it and exit 2.
+    """
+
+    def __init__(self, key_or_message: str, reason: str | None = None):
+        if reason is None:
+            ConfigError.__init__(self, "", key_or_message)
+        else:
+            ConfigError.__init__(self, key_or_message, reason)
+
+    @classmethod
+    def from_config_error(cls, e: ConfigError) -> RobotConfigError:
+        """The same key and reason as a RobotConfigError."""
+        return cls(e.key, e.reason) if e.key else cls(e.reason)
 
 
 class CommandRefused(RobotError):

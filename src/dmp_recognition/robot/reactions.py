@@ -8,12 +8,13 @@ human approaches from. Joint values in degrees, durations in seconds, points in 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from dmp_recognition.robot.errors import RobotConfigError
-from dmp_recognition.robot.model import FACE_EMOTIONS, FACE_PARTS, HEAD, DecisionInput
+from dmp_recognition.robot.model import HEAD, DecisionInput
 from dmp_recognition.robot.transform import RootTransform, head_angles_for_point
 
 STEP_KINDS = ("expression", "blink", "gaze", "posture", "counter_action", "hold", "face_raw")
@@ -88,136 +89,99 @@ class ReactionPlan:
     target_source: str
 
 
-def _require(cfg: dict, key: str, where: str):
-    if key not in cfg:
-        raise RobotConfigError(f"{where}: missing key {key!r}")
-    return cfg[key]
-
-
-def _float(v, where: str, positive: bool = False) -> float:
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise RobotConfigError(f"{where}: expected a number, got {v!r}") from None
-    if not np.isfinite(f) or (positive and f <= 0):
-        raise RobotConfigError(f"{where}: expected a {'positive ' if positive else ''}finite number, got {v!r}")
-    return f
-
-
 class ReactionLibrary:
     """Validated reaction configuration and the planner (decision -> steps).
 
     Parameters
     ----------
-    cfg : dict
-        Content of config/reactions.yaml (see that file for every key).
+    cfg : ReactionsConfig or dict
+        Content of config/reactions.yaml (see :class:`~dmp_recognition.robot.config_schema.ReactionsConfig`; a
+        mapping is validated first).
     specs : dict of str to PartSpec
         Parts and joint names (to validate the postures).
     transform : RootTransform
         World (mocap) -> robot root frame.
     """
 
-    def __init__(self, cfg: dict, specs: dict, transform: RootTransform):
-        if not isinstance(cfg, dict):
-            raise RobotConfigError("reactions: expected a mapping")
+    def __init__(self, cfg, specs: dict, transform: RootTransform):
+        from dmp_recognition.robot.config import reactions_config
+
+        rx = reactions_config(cfg)
+        self.config = rx
         self.specs = specs
         self.transform = transform
-        self.preemption = cfg.get("preemption", "preempt")
-        if self.preemption not in PREEMPTION_POLICIES:
-            raise RobotConfigError(f"reactions.preemption: {self.preemption!r} not in {PREEMPTION_POLICIES}")
-        self.expressions = self._load_expressions(cfg.get("expressions") or {})
-        b = cfg.get("blink") or {}
-        self.blink_closed = str(b.get("closed", "S24"))
-        self.blink_open = str(b.get("open", "S48"))
-        self.blink_closed_time = _float(b.get("closed_time", 0.12), "reactions.blink.closed_time", positive=True)
-        self.postures = self._load_postures(_require(cfg, "postures", "reactions"))
-        self._load_gaze(cfg.get("gaze") or {})
-        self._load_counter_action(_require(cfg, "counter_action", "reactions"))
-        self.sequence = self._load_sequence(_require(cfg, "sequence", "reactions"))
-        m = cfg.get("motion") or {}
-        self.timeout_factor = _float(m.get("timeout_factor", 1.5), "reactions.motion.timeout_factor", True)
-        self.timeout_margin = _float(m.get("timeout_margin", 1.0), "reactions.motion.timeout_margin")
-        self.min_speed = _float(m.get("min_speed", 1.0), "reactions.motion.min_speed", True)
-        self.done_grace = _float(m.get("done_grace", 0.05), "reactions.motion.done_grace")
+        self.preemption = rx.preemption
+        self.expressions = {name: [(str(p), str(e)) for p, e in cmds.items()] for name, cmds in rx.expressions.items()}
+        self.blink_closed = rx.blink.closed
+        self.blink_open = rx.blink.open
+        self.blink_closed_time = rx.blink.closed_time
+        self.postures = self._load_postures(rx.postures)
+        self._load_gaze(rx.gaze)
+        self._load_counter_action(rx.counter_action)
+        self.sequence = self._load_sequence(rx.sequence)
+        m = rx.motion
+        self.timeout_factor = m.timeout_factor
+        self.timeout_margin = m.timeout_margin
+        self.min_speed = m.min_speed
+        self.done_grace = m.done_grace
 
     # ------------------------------------------------------------------ loading
-    def _load_expressions(self, cfg: dict) -> dict:
-        out = {}
-        for name, cmds in cfg.items():
-            items = list(cmds.items()) if isinstance(cmds, dict) else [tuple(c) for c in cmds]
-            for part, emo in items:
-                if part not in FACE_PARTS or emo not in FACE_EMOTIONS:
-                    raise RobotConfigError(f"reactions.expressions.{name}: unknown face part/emotion {part!r} "
-                                           f"{emo!r} (parts {FACE_PARTS}, emotions {FACE_EMOTIONS})")
-            out[name] = [(str(p), str(e)) for p, e in items]
-        return out
-
     def _load_postures(self, cfg: dict) -> dict:
         out = {}
         for name, p in cfg.items():
             where = f"reactions.postures.{name}"
-            part = _require(p, "part", where)
-            if part not in self.specs:
-                raise RobotConfigError(f"{where}.part: unknown part {part!r} (parts: {', '.join(self.specs)})")
-            joints = {}
-            for j, v in (_require(p, "joints", where) or {}).items():
-                if j not in self.specs[part].joints:
-                    raise RobotConfigError(f"{where}.joints: {part} has no joint {j!r}")
-                joints[j] = _float(v, f"{where}.joints.{j}")
-            out[name] = Posture(name, part, joints, _float(_require(p, "duration", where), f"{where}.duration",
-                                                           positive=True))
+            if p.part not in self.specs:
+                raise RobotConfigError(f"{where}.part", f"unknown part {p.part!r} (parts: {', '.join(self.specs)})")
+            for j in p.joints:
+                if j not in self.specs[p.part].joints:
+                    raise RobotConfigError(f"{where}.joints.{j}", f"{p.part} has no joint {j!r}")
+            out[name] = Posture(name, p.part, {j: float(v) for j, v in p.joints.items()}, float(p.duration))
         return out
 
-    def _load_gaze(self, g: dict) -> None:
-        self.gaze_mode = g.get("mode", "auto")
-        if self.gaze_mode not in GAZE_MODES:
-            raise RobotConfigError(f"reactions.gaze.mode: {self.gaze_mode!r} not in {GAZE_MODES}")
-        self.gaze_duration = _float(g.get("duration", 0.6), "reactions.gaze.duration", positive=True)
-        self.gaze_settle = _float(g.get("settle_time", 0.8), "reactions.gaze.settle_time", positive=True)
-        self.neck_origin = tuple(float(v) for v in g.get("neck_origin", (0.0, 0.0, 0.0)))
-        self.yaw_sign = _float(g.get("yaw_sign", 1.0), "reactions.gaze.yaw_sign")
-        self.pitch_sign = _float(g.get("pitch_sign", 1.0), "reactions.gaze.pitch_sign")
+    def _load_gaze(self, g) -> None:
+        self.gaze_mode = g.mode
+        self.gaze_duration = g.duration
+        self.gaze_settle = g.settle_time
+        self.neck_origin = tuple(float(v) for v in g.neck_origin)
+        self.yaw_sign = float(g.yaw_sign)
+        self.pitch_sign = float(g.pitch_sign)
         self.gaze_fixed = {}
-        for j, v in (g.get("fixed") or {}).items():
+        for j, v in g.fixed.items():
             if HEAD not in self.specs or j not in self.specs[HEAD].joints:
-                raise RobotConfigError(f"reactions.gaze.fixed: head has no joint {j!r}")
-            self.gaze_fixed[j] = _float(v, f"reactions.gaze.fixed.{j}")
-        self.fallback_targets = {k: tuple(float(x) for x in v) for k, v in (g.get("fallback_targets") or {}).items()}
-        ws = g.get("workspace")
-        self.gaze_workspace = None if ws is None else (np.asarray(ws["min"], float), np.asarray(ws["max"], float))
+                raise RobotConfigError(f"reactions.gaze.fixed.{j}", f"head has no joint {j!r}")
+            self.gaze_fixed[j] = float(v)
+        self.fallback_targets = {k: tuple(float(x) for x in v) for k, v in g.fallback_targets.items()}
+        ws = g.workspace
+        self.gaze_workspace = (np.asarray(ws.min, float), np.asarray(ws.max, float))
 
-    def _load_counter_action(self, c: dict) -> None:
-        self.side_of_behaviour = dict(_require(c, "side", "reactions.counter_action"))
+    def _load_counter_action(self, c) -> None:
+        self.side_of_behaviour = dict(c.side)
         self.gestures = {}
-        for obj, sides in _require(c, "gestures", "reactions.counter_action").items():
+        for obj, sides in c.gestures.items():
             self.gestures[obj] = {}
             for side, names in sides.items():
-                names = [names] if isinstance(names, str) else list(names)
                 for n in names:
                     if n not in self.postures:
-                        raise RobotConfigError(f"reactions.counter_action.gestures.{obj}.{side}: unknown posture "
-                                               f"{n!r}")
-                self.gestures[obj][side] = names
+                        raise RobotConfigError(f"reactions.counter_action.gestures.{obj}.{side}",
+                                               f"unknown posture {n!r}")
+                self.gestures[obj][side] = list(names)
         for beh, side in self.side_of_behaviour.items():
             for obj, sides in self.gestures.items():
                 if side not in sides:
-                    raise RobotConfigError(f"reactions.counter_action: behaviour {beh} maps to side {side!r} but "
-                                           f"object {obj} has no gesture for it")
+                    raise RobotConfigError(f"reactions.counter_action.side.{beh}",
+                                           f"maps to side {side!r} but object {obj} has no gesture for it")
 
     def _load_sequence(self, seq: list) -> list:
         out = []
         for i, s in enumerate(seq):
-            where = f"reactions.sequence[{i}]"
-            kind = _require(s, "do", where)
-            if kind not in STEP_KINDS:
-                raise RobotConfigError(f"{where}.do: {kind!r} not in {STEP_KINDS}")
-            if kind == "expression" and s.get("expression") not in self.expressions:
-                raise RobotConfigError(f"{where}: unknown expression {s.get('expression')!r}")
-            if kind == "posture" and s.get("posture") not in self.postures:
-                raise RobotConfigError(f"{where}: unknown posture {s.get('posture')!r}")
-            if kind == "hold":
-                _float(_require(s, "duration", where), f"{where}.duration", positive=True)
-            out.append(dict(s, name=s.get("name", f"{kind}_{i}")))
+            where = f"reactions.sequence.{i}"
+            if s.do == "expression" and s.expression not in self.expressions:
+                raise RobotConfigError(f"{where}.expression", f"unknown expression {s.expression!r}")
+            if s.do == "posture" and s.posture not in self.postures:
+                raise RobotConfigError(f"{where}.posture", f"unknown posture {s.posture!r}")
+            d = {k: v for k, v in dataclasses.asdict(s).items() if v is not None}
+            d["name"] = s.name or f"{s.do}_{i}"
+            out.append(d)
         return out
 
     def joints_used(self, part: str) -> set:

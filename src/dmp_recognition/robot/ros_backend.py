@@ -75,10 +75,10 @@ class RosTrajectoryBackend(RobotBackend):
         self._face = FaceState()
 
     @classmethod
-    def from_config(cls, specs, r: dict, clock, io, command_log, home) -> RosTrajectoryBackend:
-        """Build from the ``ros:`` section of config/icub.yaml."""
-        return cls(specs, clock, io, bool(r.get("feedback_topic")), float(r.get("feedback_timeout", 0.5)),
-                   float(r.get("stop_duration", 0.1)), home, command_log)
+    def from_config(cls, specs, r, clock, io, command_log, home) -> RosTrajectoryBackend:
+        """Build from the validated ``ros:`` section of config/icub.yaml (config_schema.RosSection)."""
+        return cls(specs, clock, io, bool(r.feedback_topic), r.feedback_timeout, r.stop_duration, home,
+                   command_log)
 
     def update_feedback(self, names, positions_rad) -> None:
         """Joint state of the robot (iCub names, radians); unknown names are ignored."""

@@ -95,7 +95,7 @@ class YarpSection:
     reconnect_backoff: Annotated[float, Field(ge=0, le=10)] = 0.2
     vocab_style: Literal["bare", "brackets"] = "bare"
     stop_connection: bool = True
-    stop_attempts: Annotated[int, Field(ge=1, le=10)] = 2
+    stop_attempts: Annotated[int, Field(ge=1, le=10)] = 1
     ports: YarpPortsSection = field(default_factory=YarpPortsSection)
     emotions_reply: Literal["auto", True, False] = "auto"
     emotions_detect_timeout: Seconds = 0.3
@@ -244,8 +244,9 @@ class YarpBackend(RobotBackend):
         Dedicated connection per part for ``set stos``.
     vocab_style : str (default: "bare")
     command_log : CommandLog, optional
-    stop_attempts : int (default: 2)
-        Rounds of (stop connection, command connection, then both reconnected) before a stop is reported failed.
+    stop_attempts : int (default: 1)
+        Rounds of (stop connection, command connection, then both reconnected) before a stop is reported failed
+        (the controller's e-stop sends every stop twice, so it retries anyway).
     done_tolerance_deg : float, done_samples : int
         Encoder-based motion-done detection: within this many degrees of every target for this many reads.
     emotions_detect_timeout : float
@@ -260,7 +261,7 @@ class YarpBackend(RobotBackend):
                  connect_timeout: float = 1.0, reconnect_attempts: int = 2, reconnect_backoff: float = 0.2,
                  emotions_reply="auto", blinker_pause: str = "stop", blinker_resume: str = "start",
                  set_position_mode: bool = True, stop_connection: bool = True, vocab_style: str = "bare",
-                 command_log: CommandLog | None = None, stop_attempts: int = 2, done_tolerance_deg: float = 0.5,
+                 command_log: CommandLog | None = None, stop_attempts: int = 1, done_tolerance_deg: float = 0.5,
                  done_samples: int = 3, emotions_detect_timeout: float = 0.3):
         super().__init__(specs, command_log)
         if emotions_reply not in ("auto", True, False):
@@ -429,6 +430,28 @@ class YarpBackend(RobotBackend):
         self._targets[part] = t.copy()
         cb.position_move(t)
 
+    def stop_parts(self, parts) -> dict:
+        """Stop the parts in parallel (one thread each: a silent part does not delay the others); returns
+        ``{part: reason}`` for those whose stop was not delivered."""
+        parts = list(parts)
+        failed: dict = {}
+
+        def one(p):
+            try:
+                self.stop(p)
+            except Exception as e:  # noqa: BLE001 - every failure is reported to the caller
+                failed[p] = str(getattr(e, "reason", e))
+
+        if len(parts) == 1:
+            one(parts[0])
+            return failed
+        threads = [threading.Thread(target=one, args=(p,), name=f"stop {p}", daemon=True) for p in parts]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        return failed
+
     def stop(self, part: str) -> None:
         """``set stos`` of ``part``: the stop connection, else the live command connection, then both reconnected,
         ``stop_attempts`` rounds; YarpError naming every failure when no ``[ok]`` came back."""
@@ -441,7 +464,7 @@ class YarpBackend(RobotBackend):
                 if port is None or (not fresh and not port.is_connected):
                     continue
                 try:
-                    line = port.rpc(text, retry=True) if fresh else port.try_rpc(text)
+                    line = port.rpc(text) if fresh else port.try_rpc(text)
                 except BackendError as e:
                     errors.append(f"{port.client_name}: {e}")
                     continue

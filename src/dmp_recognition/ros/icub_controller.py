@@ -24,8 +24,9 @@ from std_msgs.msg import Bool, Empty
 from std_srvs.srv import SetBool, SetBoolResponse, Trigger, TriggerResponse
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from dmp_recognition import schema
 from dmp_recognition.msg import Decision, FaceState, ReactionEvent, RecognitionSignals
-from dmp_recognition.robot.config import build_controller, load_config, load_yaml, merge
+from dmp_recognition.robot.config import build_controller, load_config, load_yaml, merge, robot_config
 from dmp_recognition.robot.errors import CommandRefused, RobotError
 from dmp_recognition.robot.model import DecisionInput
 
@@ -87,40 +88,51 @@ def event_msg(e) -> ReactionEvent:
     return m
 
 
+def node_config(params: dict) -> dict:
+    """The node's configuration from its private parameters (``config_file``, ``overlay_file``,
+    ``reactions_file`` and overrides of any key); validated, RobotConfigError (a schema ConfigError) naming the
+    key otherwise."""
+    params = params or {}
+    overrides = _drop_empty({k: v for k, v in params.items() if k not in _NODE_KEYS})
+    if params.get("overlay_file"):
+        overrides = merge(load_yaml(params["overlay_file"]), overrides)
+    cfg = load_config(params.get("config_file") or None, params.get("reactions_file") or None, overrides)
+    from dmp_recognition.robot.config import reactions_config
+
+    reactions_config(cfg["_reactions"])
+    return cfg
+
+
 class IcubControllerNode:
     """Wires ROS topics and services to a :class:`~dmp_recognition.robot.controller.RobotController`."""
 
     def __init__(self):
-        params = rospy.get_param("~", {}) or {}
-        overrides = _drop_empty({k: v for k, v in params.items() if k not in _NODE_KEYS})
-        if params.get("overlay_file"):
-            overrides = merge(load_yaml(params["overlay_file"]), overrides)
-        cfg = load_config(params.get("config_file") or None, params.get("reactions_file") or None, overrides)
+        cfg = node_config(rospy.get_param("~", {}) or {})
         self.cfg = cfg
+        rc = self.rc = robot_config(cfg)
         ros_io = None
-        if cfg.get("backend") == "ros":
-            r = cfg.get("ros") or {}
-            ros_io = _RosIO(r.get("topics") or {}, r.get("face_topic", "face_command"))
+        if rc.backend == "ros":
+            ros_io = _RosIO(schema.to_dict(rc.ros.topics), rc.ros.face_topic)
         self.ctl = build_controller(cfg, ros_io=ros_io, start=False)
         self.ctl.add_event_listener(self._on_event)
         self.ctl.add_state_listener(self._on_state)
         self.ctl.add_face_listener(self._on_face)
-        self.pub_js = rospy.Publisher(cfg.get("joint_states_topic", "joint_states"), JointState, queue_size=10)
+        self.pub_js = rospy.Publisher(rc.joint_states_topic, JointState, queue_size=10)
         self.pub_face = rospy.Publisher("~face_state", FaceState, queue_size=10)
         self.pub_events = rospy.Publisher("~events", ReactionEvent, queue_size=100)
         self.pub_diag = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=10)
         self.pub_armed = rospy.Publisher("~armed", Bool, queue_size=1, latch=True)
         self.pub_estop = rospy.Publisher("~estopped", Bool, queue_size=1, latch=True)
         self.ctl.start()
-        if cfg.get("backend") == "ros" and (cfg.get("ros") or {}).get("feedback_topic"):
-            rospy.Subscriber(cfg["ros"]["feedback_topic"], JointState,
+        if rc.backend == "ros" and rc.ros.feedback_topic:
+            rospy.Subscriber(rc.ros.feedback_topic, JointState,
                              lambda m: self.ctl.backend.update_feedback(m.name, m.position), queue_size=10)
         self._last_flags = None
         self._publish_flags()
-        rospy.Subscriber(cfg.get("decision_topic", "/recognizer/decision"), Decision, self._on_decision,
+        rospy.Subscriber(rc.decision_topic, Decision, self._on_decision,
                          queue_size=10)
         self._retracted = set()
-        rospy.Subscriber(cfg.get("signals_topic", "/recognizer/signals"), RecognitionSignals, self._on_signals,
+        rospy.Subscriber(rc.signals_topic, RecognitionSignals, self._on_signals,
                          queue_size=100)
         for part in self.ctl.backend.parts():
             rospy.Subscriber(f"~{part}/command", JointTrajectory, self._on_trajectory, callback_args=part,
@@ -131,11 +143,11 @@ class IcubControllerNode:
         rospy.Service("~arm", SetBool, lambda req: SetBoolResponse(*self._arm(req.data)))
         rospy.Service("~estop", Trigger, lambda req: TriggerResponse(*self._estop("e-stop service")))
         rospy.Service("~reset", Trigger, lambda req: TriggerResponse(*self._reset()))
-        self._diag_period = 1.0 / float(cfg.get("diagnostics_rate", 1.0))
+        self._diag_period = 1.0 / rc.diagnostics_rate
         self._thread = threading.Thread(target=self._loop, name="icub_controller loop", daemon=True)
         rospy.on_shutdown(self.ctl.close)
         rospy.loginfo("icub_controller: %s backend, %s, decisions on %s", self.ctl.backend.kind,
-                      "armed" if self.ctl.armed else "disarmed", cfg.get("decision_topic"))
+                      "armed" if self.ctl.armed else "disarmed", rc.decision_topic)
 
     # ------------------------------------------------------------------ callbacks
     def _on_decision(self, m: Decision) -> None:
@@ -248,7 +260,8 @@ def main(argv=None) -> int:
     """Entry point of scripts/icub_controller_node."""
     rospy.init_node("icub_controller", argv=argv)
     try:
-        node = IcubControllerNode()
+        with schema.exit_on_config_error("icub_controller"):  # one line naming the key, exit status 2
+            node = IcubControllerNode()
     except RobotError as e:
         rospy.logfatal(f"icub_controller: cannot start: {e}")
         return 1
