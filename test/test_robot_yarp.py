@@ -21,10 +21,10 @@ from dmp_recognition.robot.errors import (
     YarpPortNotFound,
     YarpTimeout,
 )
-from dmp_recognition.testing.fake_yarp import FakeControlBoard, FakeICub
 from dmp_recognition.robot.model import DEFAULT_LIMITS_DEG, EVENT_DONE, EVENT_STARTED
 from dmp_recognition.robot.yarp_backend import ControlBoardClient, YarpBackend
 from dmp_recognition.robot.yarp_text import NameServerClient, TextConnection, YarpPort, read_yarp_conf
+from dmp_recognition.testing.fake_yarp import FakeControlBoard, FakeICub
 
 CLIENT = "/test/client"
 
