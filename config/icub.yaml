@@ -12,6 +12,8 @@
 # joint_states_topic: joint_states    # sensor_msgs/JointState (radians, iCub joint names)
 # reactions_file: ""                  # "" = the package's config/reactions.yaml
 # world_frames: [world]               # Decision.header.frame_id values accepted as the mocap world frame ("" too)
+# root_frame: root_link               # header.frame_id of ~events (the frame of target_point: the robot root frame)
+# face_frame: head                    # header.frame_id of ~face_state
 
 # Pose of the robot root frame (x backwards, y right, z up) in the mocap world frame of the reaching set-up
 # (origin on the floor below the actor, x towards the robot, y to the actor's left, z up). The robot sits

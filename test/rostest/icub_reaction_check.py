@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """rostest node: a Decision makes the mock iCub react (events in order, eyebrows raised, head and arm joint states
-move toward the object), then the e-stop latches and refuses decisions until reset and re-armed."""
+move toward the object), then the e-stop latches and refuses decisions until reset and re-armed; diagnostics carry
+the safety state and the frequency checks, events and face states carry their frame ids."""
 
 import math
 import threading
@@ -9,6 +10,7 @@ import unittest
 
 import rospy
 import rostest
+from diagnostic_msgs.msg import DiagnosticArray
 from dmp_recognition.msg import Decision, FaceState, ReactionEvent
 from geometry_msgs.msg import Point
 from sensor_msgs.msg import JointState
@@ -29,6 +31,8 @@ class IcubReactionCheck(unittest.TestCase):
         rospy.Subscriber(f"{NODE}/face_state", FaceState, lambda m: cls._add(cls.faces, m), queue_size=100)
         cls.armed = []
         rospy.Subscriber(f"{NODE}/armed", Bool, lambda m: cls._add(cls.armed, m.data))
+        cls.diags = []
+        rospy.Subscriber("/diagnostics", DiagnosticArray, lambda m: cls._add(cls.diags, m), queue_size=100)
         cls.pub = rospy.Publisher("/recognizer/decision", Decision, queue_size=10)
 
     @classmethod
@@ -80,6 +84,18 @@ class IcubReactionCheck(unittest.TestCase):
         self.assertAlmostEqual(look.target_point.x, -0.50, places=3)  # world (0.45, .17, 1.15) -> root frame
         self.assertAlmostEqual(look.target_point.y, 0.17, places=3)
         self.assertTrue(any(f.blinks >= 1 for f in self.faces))
+        self.assertEqual(look.header.frame_id, "root_link")
+        self.assertEqual(self.faces[-1].header.frame_id, "head")
+
+        def statuses():
+            return {s.name.split(": ", 1)[-1]: s for d in self.diags for s in d.status
+                    if s.name.startswith("icub_controller: ")}
+        self.wait_for(lambda: {"safety", "controller loop", "joint_states topic status"} <= set(statuses()), 10.0,
+                      "diagnostics with the safety task and both frequency checks")
+        st = statuses()
+        self.assertEqual(st["safety"].hardware_id, "mock backend")
+        self.assertIn("estop_delivered", {kv.key for kv in st["safety"].values})
+        self.assertIn("Actual frequency (Hz)", {kv.key for kv in st["joint_states topic status"].values})
 
         # e-stop (service) latches: decisions refused until reset and re-armed
         estop = rospy.ServiceProxy(f"{NODE}/estop", Trigger)

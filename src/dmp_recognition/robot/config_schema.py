@@ -168,6 +168,8 @@ class RobotConfig:
     joint_states_topic: str = "joint_states"
     reactions_file: str = ""
     world_frames: tuple[str, ...] = ("world",)
+    root_frame: str = "root_link"
+    face_frame: str = "head"
     root_in_world: RootInWorldSection = field(default_factory=RootInWorldSection)
     controller: ControllerSection = field(default_factory=ControllerSection)
     diagnostics_rate: Annotated[float, Field(gt=0, le=100)] = 1.0

@@ -4,10 +4,11 @@ ROS messages <-> the controller's plain-Python calls. All behaviour lives in :mo
 Inputs: the decision topic (dmp_recognition/Decision), ``~<part>/command`` (trajectory_msgs/JointTrajectory,
 radians), ``~cmd/arm`` (std_msgs/Bool), ``~cmd/estop`` (std_msgs/Bool, true latches), ``~cmd/reset``
 (std_msgs/Empty); services ``~arm`` (std_srvs/SetBool), ``~estop`` and ``~reset`` (std_srvs/Trigger).
-Outputs: joint states (sensor_msgs/JointState, radians, iCub names), ``~face_state`` (dmp_recognition/FaceState),
-``~events`` (dmp_recognition/ReactionEvent), ``~armed`` / ``~estopped`` (std_msgs/Bool, latched),
-``/diagnostics`` (diagnostic_msgs/DiagnosticArray); with the ros backend also one JointTrajectory topic per part
-and ``~face_command``.
+Outputs: joint states (sensor_msgs/JointState, radians, iCub names), ``~face_state`` (dmp_recognition/FaceState,
+header frame ``face_frame``), ``~events`` (dmp_recognition/ReactionEvent, header frame ``root_frame``: the frame of
+``target_point``), ``~armed`` / ``~estopped`` (std_msgs/Bool, latched), ``/diagnostics`` through
+diagnostic_updater (tasks ``safety``, ``controller loop`` and ``joint_states topic status`` with their frequency
+checks); with the ros backend also one JointTrajectory topic per part and ``~face_command``.
 """
 
 from __future__ import annotations
@@ -16,8 +17,9 @@ import math
 import sys
 import threading
 
+import diagnostic_updater
 import rospy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Empty
@@ -67,21 +69,24 @@ class _RosIO:
             self.face_pub.publish(face_msg(face))
 
 
-def face_msg(f) -> FaceState:
-    """dmp_recognition/FaceState from a robot.model.FaceState."""
+def face_msg(f, frame_id: str = "head") -> FaceState:
+    """dmp_recognition/FaceState from a robot.model.FaceState (header: now, ``frame_id``)."""
     m = FaceState(left_eyebrow=f.left_eyebrow, right_eyebrow=f.right_eyebrow, mouth=f.mouth, eyelids=f.eyelids,
                   eyelids_open=f.eyelids_open, blinks=f.blinks, eyelids_owner=f.eyelids_owner)
     m.header.stamp = rospy.Time.now()
+    m.header.frame_id = frame_id
     return m
 
 
-def event_msg(e) -> ReactionEvent:
-    """dmp_recognition/ReactionEvent (radians) from a robot.model.ReactionEvent (degrees)."""
+def event_msg(e, frame_id: str = "root_link") -> ReactionEvent:
+    """dmp_recognition/ReactionEvent (radians) from a robot.model.ReactionEvent (degrees); the header's
+    ``frame_id`` is the robot root frame ``target_point`` is expressed in."""
     m = ReactionEvent(kind=e.kind, reaction_id=e.reaction_id, episode=e.episode, behaviour=e.behaviour,
                       object=e.object, step=e.step, step_kind=e.step_kind, step_index=e.step_index, part=e.part,
                       joint_names=list(e.joint_names), targets=[math.radians(v) for v in e.targets_deg],
                       detail=e.detail, reason=e.reason)
     m.header.stamp = rospy.Time.now()
+    m.header.frame_id = frame_id
     if e.target_point is not None:
         m.has_target_point = True
         m.target_point = Point(*e.target_point)
@@ -103,6 +108,24 @@ def node_config(params: dict) -> dict:
     return cfg
 
 
+def fill_safety(stat, st: dict):
+    """Fill a diagnostic_updater.DiagnosticStatusWrapper from :meth:`RobotController.status`: ERROR while the
+    e-stop is latched or the last e-stop was not delivered, WARN while disarmed or with arming warnings, else OK."""
+    if not st["estop_delivered"]:
+        level = DiagnosticStatus.ERROR
+        msg = "E-STOP NOT DELIVERED to " + ", ".join(st["estop_undelivered"]) + f": E-STOP: {st['estop_reason']}"
+    elif st["estop"]:
+        level, msg = DiagnosticStatus.ERROR, f"E-STOP: {st['estop_reason']}"
+    elif not st["armed"] or st.get("arm_warnings"):
+        level, msg = DiagnosticStatus.WARN, st["arm_message"]
+    else:
+        level, msg = DiagnosticStatus.OK, st["arm_message"]
+    stat.summary(level, msg)
+    for k, v in st.items():
+        stat.add(k, str(v))
+    return stat
+
+
 class IcubControllerNode:
     """Wires ROS topics and services to a :class:`~dmp_recognition.robot.controller.RobotController`."""
 
@@ -120,7 +143,19 @@ class IcubControllerNode:
         self.pub_js = rospy.Publisher(rc.joint_states_topic, JointState, queue_size=10)
         self.pub_face = rospy.Publisher("~face_state", FaceState, queue_size=10)
         self.pub_events = rospy.Publisher("~events", ReactionEvent, queue_size=100)
-        self.pub_diag = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=10)
+        self.root_frame, self.face_frame = rc.root_frame, rc.face_frame
+        self.updater = diagnostic_updater.Updater()
+        self.updater.setHardwareID(f"{self.ctl.backend.kind} backend")
+        self.updater.period = 1.0 / rc.diagnostics_rate
+        self.updater.add("safety", lambda stat: fill_safety(stat, self.ctl.status()))
+        sr, tr = self.ctl.params.state_rate, self.ctl.params.tick_rate
+        self._js_bounds = {"min": sr, "max": sr}      # kept alive: the frequency checks read them
+        self._loop_bounds = {"min": tr, "max": tr}
+        self.js_freq = diagnostic_updater.HeaderlessTopicDiagnostic(
+            "joint_states", self.updater, diagnostic_updater.FrequencyStatusParam(self._js_bounds, 0.1, 10))
+        self.loop_freq = diagnostic_updater.FrequencyStatus(
+            diagnostic_updater.FrequencyStatusParam(self._loop_bounds, 0.1, 10), "controller loop")
+        self.updater.add(self.loop_freq)
         self.pub_armed = rospy.Publisher("~armed", Bool, queue_size=1, latch=True)
         self.pub_estop = rospy.Publisher("~estopped", Bool, queue_size=1, latch=True)
         self.ctl.start()
@@ -143,7 +178,6 @@ class IcubControllerNode:
         rospy.Service("~arm", SetBool, lambda req: SetBoolResponse(*self._arm(req.data)))
         rospy.Service("~estop", Trigger, lambda req: TriggerResponse(*self._estop("e-stop service")))
         rospy.Service("~reset", Trigger, lambda req: TriggerResponse(*self._reset()))
-        self._diag_period = 1.0 / rc.diagnostics_rate
         self._thread = threading.Thread(target=self._loop, name="icub_controller loop", daemon=True)
         rospy.on_shutdown(self.ctl.close)
         rospy.loginfo("icub_controller: %s backend, %s, decisions on %s", self.ctl.backend.kind,
@@ -199,15 +233,16 @@ class IcubControllerNode:
         return True, msg
 
     def _on_event(self, e) -> None:
-        self.pub_events.publish(event_msg(e))
+        self.pub_events.publish(event_msg(e, self.root_frame))
 
     def _on_state(self, s) -> None:
         m = JointState(name=list(s.names), position=list(s.positions), velocity=list(s.velocities))
         m.header.stamp = rospy.Time.now()
         self.pub_js.publish(m)
+        self.js_freq.tick()
 
     def _on_face(self, f) -> None:
-        self.pub_face.publish(face_msg(f))
+        self.pub_face.publish(face_msg(f, self.face_frame))
 
     def _publish_flags(self) -> None:
         flags = (self.ctl.armed, self.ctl.estop_state.active)
@@ -216,35 +251,17 @@ class IcubControllerNode:
             self.pub_armed.publish(Bool(flags[0]))
             self.pub_estop.publish(Bool(flags[1]))
 
-    def _diagnostics(self) -> None:
-        st = self.ctl.status()
-        level = DiagnosticStatus.ERROR if st["estop"] else (DiagnosticStatus.OK if st["armed"]
-                                                             else DiagnosticStatus.WARN)
-        msg = f"E-STOP: {st['estop_reason']}" if st["estop"] else st["arm_message"]
-        if not st["estop_delivered"]:
-            level = DiagnosticStatus.ERROR
-            msg = ("E-STOP NOT DELIVERED to " + ", ".join(st["estop_undelivered"]) + f": {msg}")
-        d = DiagnosticStatus(level=level, name="icub_controller: safety", message=msg,
-                             hardware_id=f"{st['backend']} backend")
-        d.values = [KeyValue(k, str(v)) for k, v in st.items()]
-        arr = DiagnosticArray(status=[d])
-        arr.header.stamp = rospy.Time.now()
-        self.pub_diag.publish(arr)
-
     # ------------------------------------------------------------------ loop
     def _loop(self) -> None:
         rate = rospy.Rate(self.ctl.params.tick_rate)
-        next_diag = 0.0
         while not rospy.is_shutdown():
             try:
                 self.ctl.tick()
             except RobotError as e:
                 rospy.logerr_throttle(1.0, f"icub_controller: {e}")
+            self.loop_freq.tick()
             self._publish_flags()
-            now = rospy.get_time()
-            if now >= next_diag:
-                next_diag = now + self._diag_period
-                self._diagnostics()
+            self.updater.update()
             try:
                 rate.sleep()
             except rospy.ROSInterruptException:
