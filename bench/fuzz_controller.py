@@ -3,8 +3,9 @@ arming and manual trajectories, on the mock iCub with a simulated clock.
 
 Every input goes through ``RobotController.on_decision`` (or the other entry points); a *crash* is any exception
 escaping it, a *hang* an input that takes longer than ``--hang`` seconds of wall time, a *violation* a command the
-mock received outside the allowed joint range (limits and envelope) or a mechanical limit hit, or a motion command
-while the e-stop was latched. Prints inputs, crashes, hangs, violations, RSS growth (MiB) and inputs per second.
+mock received outside the allowed joint range (limits and envelope), a reaction or gaze target outside the
+workspace, a mechanical limit hit, or a motion command while the e-stop was latched. Prints inputs, crashes, hangs,
+violations, peak-RSS growth (MiB; whole run and its second half: bounded logs fill up first) and inputs per second.
 
 Usage: python bench/fuzz_controller.py [--inputs 1000000] [--seconds 600] [--seed 0] [--hang 1.0]
 Exit status 1 when a crash, hang or violation was found.
@@ -149,6 +150,7 @@ def run(inputs: int, seconds: float, seed: int, hang: float = 1.0, quiet: bool =
     ctl, clock, chk = make(seed)
     rss0 = rss_mib()
     crashes, hangs, first_crash = 0, 0, ""
+    samples: list = []  # peak RSS every 2000 inputs
     t_start = time.monotonic()
     n = 0
     while n < inputs and time.monotonic() - t_start < seconds:
@@ -162,12 +164,14 @@ def run(inputs: int, seconds: float, seed: int, hang: float = 1.0, quiet: bool =
         if time.monotonic() - t0 > hang:
             hangs += 1
         n += 1
-        if n % 5000 == 0:
-            ctl.events.clear()  # the controller keeps a bounded deque anyway; the mock's log is bounded too
+        if n % 2000 == 0:
+            samples.append(rss_mib())
     elapsed = time.monotonic() - t_start
+    half = samples[len(samples) // 2] if samples else rss0
     out = {"inputs": n, "crashes": crashes, "hangs": hangs, "violations": len(chk.violations),
            "limit_hits": int(sum(j.limit_hits for j in getattr(ctl.backend, "_joints", {}).values())),
-           "rss_growth_mib": round(rss_mib() - rss0, 1), "inputs_per_s": round(n / max(elapsed, 1e-9)),
+           "rss_growth_mib": round(rss_mib() - rss0, 1), "rss_growth_2nd_half_mib": round(rss_mib() - half, 1),
+           "inputs_per_s": round(n / max(elapsed, 1e-9)),
            "seconds": round(elapsed, 1), "first_crash": first_crash, "first_violation": (chk.violations or [""])[0]}
     ctl.close()
     return out
@@ -185,7 +189,8 @@ def main(argv=None) -> int:
         ap.error("--inputs must be >= 1 and --seconds > 0")
     res = run(args.inputs, args.seconds, args.seed, args.hang)
     print(f"inputs {res['inputs']}  crashes {res['crashes']}  hangs {res['hangs']}  violations {res['violations']}  "
-          f"limit hits {res['limit_hits']}  RSS growth {res['rss_growth_mib']} MiB  "
+          f"limit hits {res['limit_hits']}  RSS growth {res['rss_growth_mib']} MiB "
+          f"({res['rss_growth_2nd_half_mib']} MiB in the second half)  "
           f"{res['inputs_per_s']} inputs/s  {res['seconds']} s")
     if res["first_crash"]:
         print("first crash:\n" + res["first_crash"], file=sys.stderr)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 import threading
+from collections import deque
 
 import numpy as np
 
@@ -108,7 +109,7 @@ class MockICub(RobotBackend):
         self._face = FaceState()
         self.eyelids_closed_code = eyelids_closed
         self.eyelids_open_code = eyelids_open
-        self.face_history: list = []  # (t, part, value)
+        self.face_history: deque = deque(maxlen=10000)  # (t, part, value), the latest only (runs all day)
         #: Fault injection: None, "reads" (state queries fail, commands work) or "unresponsive" (everything fails).
         self.fault: str | None = None
 
