@@ -11,7 +11,7 @@ from dmp_recognition.msg import Decision, MarkerFrame, RecognitionSignals
 
 from dmp_recognition.recognition.episodes import IDLE
 from dmp_recognition.ros import recognizer_messages as rm
-from dmp_recognition.ros import recognizer_testing as rt
+from dmp_recognition.testing import recognizer_testing as rt
 from dmp_recognition.ros.params import load_params
 from dmp_recognition.ros.recognizer_node import make_recognizer
 from dmp_recognition.ros.recognizer_pipeline import RecognizerPipeline
