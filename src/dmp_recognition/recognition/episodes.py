@@ -145,7 +145,9 @@ class EpisodeRunner:
     recognizer : OnlineRecognizer
     segmenter : MotionSegmenter, optional
     max_episode_duration : float, optional (default: 5.0)
-        Seconds after which an episode is ended even without a rest.
+        Seconds after which an episode is ended even without a rest: the first frame later than that after
+        onset ends it (reason ``max_duration``) and is not given to the recognizer, so a frame far in the future
+        never extends a rollout.
     """
 
     def __init__(self, recognizer: OnlineRecognizer, segmenter: MotionSegmenter | None = None,
@@ -155,6 +157,7 @@ class EpisodeRunner:
         self.max_episode_duration = float(max_episode_duration)
         self.episode = 0
         self.phase = IDLE
+        self._t0 = math.nan
         self._state: RecognitionState | None = None
         self._final: RecognitionState | None = None
 
@@ -173,6 +176,7 @@ class EpisodeRunner:
             if ev.kind == "onset":
                 self.episode += 1
                 self._state = self.recognizer.start(ev.t, ev.position, objects, ev.velocity)
+                self._t0 = float(ev.t)
                 self.phase = OBSERVING
                 for tt, xx in ev.replay:
                     self._state = self.recognizer.update(tt, xx)
@@ -180,12 +184,15 @@ class EpisodeRunner:
                 self._finish(t, ev.position if ev.position is not None else hand)
                 self.phase = IDLE
         if self.phase != IDLE and not any(ev.kind == "onset" for ev in events):
-            self._state = self.recognizer.update(t, hand)
-            if self._state.elapsed > self.max_episode_duration:
+            if t - self._t0 > self.max_episode_duration:
+                # beyond the episode limit (a long motion, or a jump forward in time): the episode ends without
+                # this frame, so no rollout is ever extended past the limit
                 events.append(SegmentEvent("end", t, reason="max_duration"))
                 self._finish(t, hand)
                 self.segmenter.reset()
                 self.phase = IDLE
+            else:
+                self._state = self.recognizer.update(t, hand)
         if self._state is not None and self._state.decision is not None and self.phase == OBSERVING:
             self.phase = DECIDED
             new_decision = self._state.decision

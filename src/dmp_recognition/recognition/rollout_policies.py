@@ -15,6 +15,14 @@ from __future__ import annotations
 
 import numpy as np
 
+#: longest simulated time of one rollout, s: a frame later than this after onset is refused, never simulated
+#: (an episode lasts at most ``segmentation.max_episode_duration``, 5 s by default)
+DEFAULT_MAX_DURATION = 60.0
+
+
+class RolloutLimitError(ValueError):
+    """A frame lies beyond the longest rollout a policy simulates (a time jump): refused, never extended to."""
+
 
 class RolloutPolicy:
     """Base class of rollout policies (see the module docstring).
@@ -49,15 +57,26 @@ class OpenLoopFromOnset(RolloutPolicy):
         Initial rollout length, s; extended by ``horizon`` whenever a frame arrives beyond it.
     substeps : int, optional (default: 1)
         RK4 steps per sample (see :mod:`dmp_recognition.dmp.rollout`).
+    max_duration : float, optional (default: 60.0)
+        Longest simulated time after onset, s: the rollout never grows beyond ``max_duration / dt + 1`` samples,
+        and a frame later than that raises :class:`RolloutLimitError` (whatever the input's time stamps).
     """
 
     name = "open_loop"
     uses_velocity = False
 
-    def __init__(self, dt: float = 1.0 / 30.0, horizon: float = 3.0, substeps: int = 1) -> None:
+    def __init__(self, dt: float = 1.0 / 30.0, horizon: float = 3.0, substeps: int = 1,
+                 max_duration: float = DEFAULT_MAX_DURATION) -> None:
         self.dt = float(dt)
         self.horizon = float(horizon)
         self.substeps = int(substeps)
+        self.max_duration = float(max_duration)
+        if not (self.dt > 0 and np.isfinite(self.dt) and self.horizon > 0 and self.max_duration > 0
+                and np.isfinite(self.max_duration) and self.substeps >= 1):
+            raise ValueError(f"need dt > 0, horizon > 0, finite max_duration > 0 and substeps >= 1 (got dt={dt}, "
+                             f"horizon={horizon}, max_duration={max_duration}, substeps={substeps})")
+        #: most samples a rollout holds (onset sample included)
+        self.max_samples = int(np.ceil(self.max_duration / self.dt)) + 2
 
     def start(self, library, t0, x0, v0, goals) -> None:
         from dmp_recognition.dmp.rollout import rollout
@@ -67,7 +86,7 @@ class OpenLoopFromOnset(RolloutPolicy):
         self.t0 = float(t0)
         self.goals = np.asarray(goals, dtype=float)
         m, n, dim = len(library.behaviours_), self.goals.shape[0], self.goals.shape[1]
-        steps = max(1, int(np.ceil(self.horizon / self.dt)))
+        steps = max(1, min(int(np.ceil(min(self.horizon, self.max_duration) / self.dt)), self.max_samples - 1))
         xr = np.broadcast_to(np.asarray(x0, float) - self.goals, (m, n, dim))
         vr = np.broadcast_to(np.asarray(v0, float), (m, n, dim))
         xs, vs = rollout(library.stacked, xr, vr, steps, self.dt, library.K, library.D, self.substeps)
@@ -76,7 +95,11 @@ class OpenLoopFromOnset(RolloutPolicy):
 
     def _extend(self, needed: int) -> None:
         lib = self.library
-        steps = max(needed - (self._xs_rel.shape[0] - 1), int(np.ceil(self.horizon / self.dt)))
+        have = self._xs_rel.shape[0]
+        steps = max(needed - (have - 1), int(np.ceil(min(self.horizon, self.max_duration) / self.dt)))
+        steps = min(steps, self.max_samples - have)
+        if steps <= 0:
+            return
         xs, vs = self._rollout(lib.stacked, self._xs_rel[-1], self._vs_rel[-1], steps, self.dt, lib.K, lib.D,
                                self.substeps)
         self._xs_rel = np.concatenate([self._xs_rel, xs[1:]])
@@ -85,8 +108,15 @@ class OpenLoopFromOnset(RolloutPolicy):
         self._flat = (self._xs_rel + self.goals[None, None]).reshape(self._xs_rel.shape[0], m * n, dim)
 
     def positions_at(self, t: float) -> np.ndarray:
-        """Simulated positions of all hypotheses at time ``t`` (s), shape (H, D), metres."""
-        k = (t - self.t0) / self.dt
+        """Simulated positions of all hypotheses at time ``t`` (s), shape (H, D), metres.
+
+        Raises :class:`RolloutLimitError` for a time before onset or more than ``max_duration`` after it.
+        """
+        elapsed = float(t) - self.t0
+        if not (0.0 <= elapsed <= self.max_duration):
+            raise RolloutLimitError(f"frame at {elapsed:.6g} s after onset is outside the rollout "
+                                    f"(0 to {self.max_duration:g} s): a time jump, not simulated")
+        k = elapsed / self.dt
         i = int(k)
         w = k - i
         if w > 1.0 - 1e-6:
