@@ -34,7 +34,7 @@
         args="dmp_recognition.mocap.driver --source 'serial://$(arg pty)' --framing ascii
               --lcm-url '$(arg lcm_url)' --status-interval 0"/>
 
-  <node name="recognizer" pkg="dmp_recognition" type="recognizer_node" output="screen" required="true">
+  <node name="recognizer" pkg="dmp_recognition" type="recognizer_node" output="screen" clear_params="true" required="true">
     <rosparam command="load" file="$(find dmp_recognition)/config/recognizer.yaml"/>
     <param name="model_path" value="$(arg model)"/>
     <param name="mode" value="$(arg mode)"/>

@@ -41,7 +41,7 @@
         args="dmp_recognition.mocap.driver --config '$(arg driver_config)' --source '$(arg source)'
               --framing $(arg framing) --lcm-url '$(arg lcm_url)'"/>
 
-  <node machine="recognition" name="recognizer" pkg="dmp_recognition" type="recognizer_node" output="screen"
+  <node machine="recognition" name="recognizer" pkg="dmp_recognition" type="recognizer_node" output="screen" clear_params="true"
         required="true">
     <rosparam command="load" file="$(arg recognizer_config)"/>
     <param name="model_path" value="$(arg model)"/>

@@ -19,7 +19,7 @@
   <arg name="wait_flags" value="$(eval ' '.join('--wait-for ' + s for s in str(arg('wait_for')).split(',') if s))"/>
   <arg name="expected_rate" value="$(eval float(arg('rate_hz')) * float(arg('speed')))"/>
 
-  <node name="recognizer" pkg="dmp_recognition" type="recognizer_node" output="screen" required="true">
+  <node name="recognizer" pkg="dmp_recognition" type="recognizer_node" output="screen" clear_params="true" required="true">
     <rosparam command="load" file="$(find dmp_recognition)/config/recognizer.yaml"/>
     <param name="model_path" value="$(arg model)"/>
     <param name="mode" value="$(arg mode)"/>

@@ -1,36 +1,65 @@
 """Parameters of the recognizer node: the private ROS parameter tree (``config/recognizer.yaml``) ->
-:class:`RecognizerParams`, validated at start-up.
+:class:`RecognizerParams`, validated at start-up by the package's schema layer (:mod:`dmp_recognition.schema`).
 
 No rospy here: :func:`load_params` takes the mapping ``rospy.get_param("~")`` returns, so the validation is
-tested without a ROS master. Every key is documented in ``config/recognizer.yaml``; unknown keys are errors
-(a typo must not silently fall back to a default), missing keys take the defaults below, and every value is
-checked for type and range. Units: metres, seconds, Hz, m/s.
+tested without a ROS master. The defaults live once, in the section dataclasses below (``config/recognizer.yaml``
+documents them with comments); every key has a type and a range, unknown keys are errors (a typo must not
+silently fall back to a default), and every error is one line naming the parameter as it is set
+(``~segmentation/speed_threshold: ...``). Units: metres, seconds, Hz, m/s, m/s^2.
+
+Stale parameters: the launch files start the node with ``clear_params="true"``, so roslaunch deletes the node's
+private namespace before it loads this launch's parameters, and every key the node sees was set by this launch;
+an unknown key is then always a typo of this launch and an error. A node started by hand (``rosrun``) on a master
+that still holds a mistyped key from an earlier run gets the same one-line error, which says how to delete it.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, StringConstraints
+
+from dmp_recognition import paths, schema
 
 TIME_SOURCES = ("auto", "device", "host")
 STAMP_SOURCES = ("host", "receive")
 DEFAULT_FRAMES_CHANNEL = "VZ4000_FRAMES"   # config/vz4000.yaml lcm.frames_channel
 DEFAULT_STATUS_CHANNEL = "VZ4000_STATUS"   # config/vz4000.yaml lcm.status_channel
-# keys of the private namespace that belong to libraries the node uses, not to this schema
-FOREIGN_KEYS = ("diagnostic_period",)
+#: longest episode / rollout the node accepts, s (also the rollout policy's hard bound)
+MAX_EPISODE_S = 60.0
+#: highest rate of a timer of the node (rviz markers), Hz: rospy timers at higher rates only burn the CPU
+MAX_TIMER_HZ = 100.0
+HOUR_S = 3600.0
+
+Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, pattern=r"^\S+$")]
+Text = Annotated[str, StringConstraints(strip_whitespace=True)]
+NonEmpty = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
+Seconds = Annotated[float, Field(gt=0, le=HOUR_S)]
+Fraction = Annotated[float, Field(ge=0, le=1)]
+Point3 = tuple[float, float, float]
 
 
-class ParameterError(ValueError):
-    """A recognizer node parameter is missing, unknown, of the wrong type or out of range."""
+class ParameterError(schema.ConfigError):
+    """A recognizer node parameter is missing, unknown, of the wrong type or out of range (one line, names it).
+
+    ``ParameterError(key, reason)`` prints ``key: reason``; ``ParameterError(message)`` prints the message.
+    """
+
+    def __init__(self, key: str, reason: str | None = None) -> None:
+        if reason is None:
+            key, reason = "", key
+        super().__init__(key, reason)
 
 
 def package_root() -> Path:
-    """The package root (folder of package.xml) in the source tree."""
-    return Path(__file__).resolve().parents[3]
+    """The package's share folder (source tree, devel or install space)."""
+    return paths.package_root()
 
 
+@schema.section
 @dataclass
 class SegmentationParams:
     """Episode logic (:class:`~dmp_recognition.recognition.episodes.MotionSegmenter` and ``EpisodeRunner``).
@@ -46,21 +75,22 @@ class SegmentationParams:
     velocity_window : int (default: 5)
         Frames of the causal velocity fit.
     max_episode_duration : float (default: 5.0)
-        Seconds after which an episode ends without a rest.
+        Seconds after which an episode ends without a rest (at most 60 s: the rollouts' bound).
     track_loss_reset : float or None (default: 0.15)
         While idle, a wrist that reappears after being invisible for more than this many seconds starts a fresh
         motion history (the velocity estimate would otherwise span the jump, e.g. the actor returning to the
         start pose out of view, and fake an onset). None disables the rule.
     """
 
-    speed_threshold: float = 0.05
-    confirm_frames: int = 3
-    rest_duration: float = 0.3
-    velocity_window: int = 5
-    max_episode_duration: float = 5.0
-    track_loss_reset: float | None = 0.15
+    speed_threshold: Annotated[float, Field(gt=0, le=10)] = 0.05
+    confirm_frames: Annotated[int, Field(ge=1, le=100)] = 3
+    rest_duration: Annotated[float, Field(ge=0, le=MAX_EPISODE_S)] = 0.3
+    velocity_window: Annotated[int, Field(ge=2, le=1000)] = 5
+    max_episode_duration: Annotated[float, Field(gt=0, le=MAX_EPISODE_S)] = 5.0
+    track_loss_reset: Seconds | None = 0.15
 
 
+@schema.section
 @dataclass
 class InputParams:
     """LCM input.
@@ -79,24 +109,65 @@ class InputParams:
     time_reset_threshold : float (default: 1.0)
         A frame older than the previous one by more than this (s) is a restarted stream (a replayed log, a
         device time reset): the episode logic restarts. Smaller backward steps are out-of-order frames (dropped).
+    max_frame_gap : float or None (default: 1.0)
+        A frame newer than the previous one by more than this (s) is a jump forward in time (a stalled or
+        restarted stream, a corrupt time stamp): an episode in progress ends there (counted ``time_jumps``) and
+        the motion history restarts. None: only the episode limit (``segmentation.max_episode_duration``) applies.
     object_hold : float (default: 10.0)
-        Seconds an occluded object marker keeps its last visible position.
+        Seconds an occluded object marker keeps its last visible position (.inf: for ever).
     queue_size : int (default: 1000)
         Frames buffered between the LCM thread and the recognizer thread; when full the oldest is dropped.
     expected_rate_hz : float (default: 30.0)
         Input rate the diagnostics expect.
     """
 
-    lcm_url: str = ""
-    channel: str = DEFAULT_FRAMES_CHANNEL
-    status_channel: str = DEFAULT_STATUS_CHANNEL
-    time_source: str = "auto"
-    time_reset_threshold: float = 1.0
-    object_hold: float = 10.0
-    queue_size: int = 1000
-    expected_rate_hz: float = 30.0
+    lcm_url: Text = ""
+    channel: NonEmpty = DEFAULT_FRAMES_CHANNEL
+    status_channel: Text = DEFAULT_STATUS_CHANNEL
+    time_source: Literal["auto", "device", "host"] = "auto"
+    time_reset_threshold: Seconds = 1.0
+    max_frame_gap: Seconds | None = 1.0
+    object_hold: Annotated[float, Field(ge=0, allow_inf_nan=True)] = 10.0
+    queue_size: Annotated[int, Field(ge=1, le=1_000_000)] = 1000
+    expected_rate_hz: Annotated[float, Field(gt=0, le=10_000)] = 30.0
 
 
+@schema.section
+@dataclass
+class GateParams:
+    """Plausibility gates of the input, applied before the episode logic. A wrist position that fails one is
+    treated as not seen (counted per reason); an object position outside the workspace is never held. So no
+    implausible frame starts, extends or decides an episode, and no decision carries a position outside the
+    workspace.
+
+    Attributes
+    ----------
+    workspace_min, workspace_max : (x, y, z) (default: (-1, -1.5, 0) and (2, 1.5, 2.5))
+        Corners of the axis-aligned box (metres, world frame of the driver's calibration) in which the wrist and
+        the objects can be; the default fits the demo's and the shipped data's table set-up with a metre to spare.
+    max_speed : float (default: 10.0)
+        Highest plausible wrist speed between two accepted frames, m/s (human reaching peaks near 2-4 m/s).
+    max_acceleration : float (default: 500.0)
+        Highest plausible wrist acceleration over three accepted frames (finite differences, so marker noise
+        counts too), m/s^2.
+    min_frame_interval : float (default: 0.005)
+        Frames closer in time than this to the previous frame (s; 0.005 = a 200 Hz stream, twice the VZ4000
+        relay's rate) are implausible and dropped (counted ``implausible_interval``): noise stamped at kHz rates
+        would otherwise fake motion. 0 disables the gate.
+    reference_timeout : float (default: 0.25)
+        Seconds an accepted wrist position stays the reference of the speed and acceleration gates; after a
+        longer gap the next position is accepted as a new reference.
+    """
+
+    workspace_min: Point3 = (-1.0, -1.5, 0.0)
+    workspace_max: Point3 = (2.0, 1.5, 2.5)
+    max_speed: Annotated[float, Field(gt=0, le=1000)] = 10.0
+    max_acceleration: Annotated[float, Field(gt=0, le=1e6)] = 500.0
+    min_frame_interval: Annotated[float, Field(ge=0, le=1)] = 0.005
+    reference_timeout: Annotated[float, Field(gt=0, le=60)] = 0.25
+
+
+@schema.section
 @dataclass
 class FrameParams:
     """TF frame ids.
@@ -112,11 +183,12 @@ class FrameParams:
         TF child frame of object ``O`` is ``object_prefix + O``.
     """
 
-    world: str = ""
-    wrist: str = "wrist"
-    object_prefix: str = "object_"
+    world: Text = ""
+    wrist: Name = "wrist"
+    object_prefix: Text = "object_"
 
 
+@schema.section
 @dataclass
 class OutputParams:
     """What the node publishes.
@@ -129,7 +201,7 @@ class OutputParams:
     tf, marker_frames, visualization : bool (default: True)
         Publish TF frames, the bridged ``~marker_frames``, the rviz ``~visualization`` markers.
     visualization_rate_hz : float (default: 10.0)
-        Highest rate of ``~visualization``.
+        Highest rate of ``~visualization``, Hz (0.01 to 100).
     path_points : int (default: 300)
         Longest observed path drawn (frames).
     lookahead : float (default: 0.5)
@@ -140,18 +212,19 @@ class OutputParams:
         rospy publisher queue size.
     """
 
-    stamp_source: str = "host"
+    stamp_source: Literal["host", "receive"] = "host"
     tf: bool = True
     marker_frames: bool = True
     visualization: bool = True
-    visualization_rate_hz: float = 10.0
-    path_points: int = 300
-    lookahead: float = 0.5
-    line_width: float = 0.005
-    object_scale: float = 0.05
-    queue_size: int = 100
+    visualization_rate_hz: Annotated[float, Field(ge=0.01, le=MAX_TIMER_HZ)] = 10.0
+    path_points: Annotated[int, Field(ge=2, le=100_000)] = 300
+    lookahead: Annotated[float, Field(ge=0, le=MAX_EPISODE_S)] = 0.5
+    line_width: Annotated[float, Field(gt=0, le=1)] = 0.005
+    object_scale: Annotated[float, Field(gt=0, le=10)] = 0.05
+    queue_size: Annotated[int, Field(ge=1, le=10_000)] = 100
 
 
+@schema.section
 @dataclass
 class DiagnosticsParams:
     """Diagnostics (``/diagnostics``, diagnostic_updater; its period is ``~diagnostic_period``, default 1 s).
@@ -175,14 +248,46 @@ class DiagnosticsParams:
         Warn when more than this fraction of the window's frames have no visible wrist.
     """
 
-    hardware_id: str = "vz4000"
-    window: float = 5.0
-    rate_tolerance: float = 0.2
-    stale_timeout: float = 1.0
+    hardware_id: NonEmpty = "vz4000"
+    window: Seconds = 5.0
+    rate_tolerance: Annotated[float, Field(gt=0, le=1)] = 0.2
+    stale_timeout: Seconds = 1.0
     check_input_latency: bool = True
-    late_threshold: float = 0.05
-    latency_warn: float = 0.01
-    occlusion_warn: float = 0.2
+    late_threshold: Annotated[float, Field(gt=0, le=60)] = 0.05
+    latency_warn: Annotated[float, Field(gt=0, le=60)] = 0.01
+    occlusion_warn: Fraction = 0.2
+
+
+@schema.section
+@dataclass
+class MarkerParams:
+    """Marker names: ``wrist`` and ``objects`` (a list of names, object = marker name, or a mapping
+    object name -> marker name)."""
+
+    wrist: Name = "wrist"
+    objects: Any = field(default_factory=lambda: ["LO", "RO"])
+
+
+@schema.section
+@dataclass
+class _Tree:
+    """The whole private parameter tree as set on the master (see ``config/recognizer.yaml``)."""
+
+    model_path: Text = ""
+    mode: NonEmpty = "paper"
+    upsilon: Annotated[float, Field(ge=1, allow_inf_nan=True)] = 1.9
+    rollout_rate_hz: Annotated[float, Field(gt=0, le=1000)] = 30.0
+    rollout_horizon: Annotated[float, Field(gt=0, le=MAX_EPISODE_S)] = 1.0
+    mode_params: dict[str, Any] = field(default_factory=dict)
+    markers: MarkerParams = field(default_factory=MarkerParams)
+    segmentation: SegmentationParams = field(default_factory=SegmentationParams)
+    input: InputParams = field(default_factory=InputParams)
+    gates: GateParams = field(default_factory=GateParams)
+    frames: FrameParams = field(default_factory=FrameParams)
+    output: OutputParams = field(default_factory=OutputParams)
+    diagnostics: DiagnosticsParams = field(default_factory=DiagnosticsParams)
+    # read by diagnostic_updater (a library the node uses), validated here so that 0 is refused at start-up
+    diagnostic_period: Annotated[float, Field(ge=0.01, le=HOUR_S)] = 1.0
 
 
 @dataclass
@@ -200,7 +305,8 @@ class RecognizerParams:
     rollout_rate_hz : float (default: 30.0)
         Sampling rate of the simulated behaviours, Hz (paper mode: the mocap rate).
     rollout_horizon : float (default: 1.0)
-        Seconds simulated at onset; extended on demand. A latency knob only: results do not depend on it.
+        Seconds simulated at onset (at most 60); extended on demand up to the episode limit. A latency knob only:
+        results do not depend on it.
     mode_params : dict (default: {})
         Parameters of a mode other than ``paper`` (:mod:`dmp_recognition.recognition.modes`), e.g.
         ``{horizon: 3, leads: all}`` for ``reanchored``; relative ``calibration``, ``onset_prior`` and
@@ -221,6 +327,7 @@ class RecognizerParams:
     objects: dict = field(default_factory=lambda: {"LO": "LO", "RO": "RO"})
     segmentation: SegmentationParams = field(default_factory=SegmentationParams)
     input: InputParams = field(default_factory=InputParams)
+    gates: GateParams = field(default_factory=GateParams)
     frames: FrameParams = field(default_factory=FrameParams)
     output: OutputParams = field(default_factory=OutputParams)
     diagnostics: DiagnosticsParams = field(default_factory=DiagnosticsParams)
@@ -233,122 +340,73 @@ class RecognizerParams:
 
 def resolve_path(path: str) -> Path:
     """Absolute path of ``path`` (``~`` expanded; relative paths are taken from the package root)."""
-    p = Path(path).expanduser()
-    return p if p.is_absolute() else package_root() / p
+    return paths.share_path(path)
 
 
-# ---------------------------------------------------------------------------------------------------------------
-# validation helpers
-# ---------------------------------------------------------------------------------------------------------------
-def _section(d, where: str, keys: tuple) -> dict:
-    if d is None:
-        return {}
-    if not isinstance(d, Mapping):
-        raise ParameterError(f"~{where} must be a mapping of parameters, got {type(d).__name__} {d!r}")
-    unknown = sorted(str(k) for k in d if k not in keys)
-    if unknown:
-        raise ParameterError(f"unknown parameter(s) {', '.join('~' + _join(where, k) for k in unknown)}; "
-                             f"known under ~{where or '(root)'}: {', '.join(keys)}")
-    return dict(d)
+def ros_key(dotted: str) -> str:
+    """``segmentation.speed_threshold`` -> ``~segmentation/speed_threshold`` (the name as set with rosparam)."""
+    return "~" + dotted.replace(".", "/") if dotted else "~"
 
 
-def _join(where: str, key: str) -> str:
-    return f"{where}/{key}" if where else key
+def _error(dotted: str, reason: str) -> ParameterError:
+    return ParameterError(ros_key(dotted), reason)
 
 
-def _num(d: dict, key: str, default, where: str, *, integer: bool = False, minimum: float | None = None,
-         exclusive: bool = False, maximum: float | None = None, allow_none: bool = False, allow_inf: bool = False):
-    name = "~" + _join(where, key)
-    if key not in d:
-        return default
-    v = d[key]
-    if v is None or (isinstance(v, str) and v.strip().lower() in ("", "none", "null")):
-        if allow_none:
-            return None
-        raise ParameterError(f"{name} must be a number, got {v!r}")
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        if isinstance(v, str):
-            try:
-                v = float(v)
-            except ValueError:
-                raise ParameterError(f"{name} must be a number, got the string {d[key]!r}") from None
-        else:
-            raise ParameterError(f"{name} must be a number, got {type(v).__name__} {v!r}")
-    if integer:
-        if isinstance(v, float) and not v.is_integer():
-            raise ParameterError(f"{name} must be an integer, got {v!r}")
-        v = int(v)
-    else:
-        v = float(v)
-        if math.isnan(v) or (math.isinf(v) and not allow_inf):
-            raise ParameterError(f"{name} must be finite, got {v!r}")
-    if minimum is not None and (v <= minimum if exclusive else v < minimum):
-        raise ParameterError(f"{name} must be {'>' if exclusive else '>='} {minimum:g}, got {v!r}")
-    if maximum is not None and v > maximum:
-        raise ParameterError(f"{name} must be <= {maximum:g}, got {v!r}")
-    return v
-
-
-def _str(d: dict, key: str, default, where: str, *, choices: tuple | None = None, nonempty: bool = False):
-    name = "~" + _join(where, key)
-    if key not in d:
-        v = default
-    else:
-        v = d[key]
-        if v is None:
-            v = ""
-        if not isinstance(v, str):
-            raise ParameterError(f"{name} must be a string, got {type(v).__name__} {v!r}")
-    if nonempty and not v.strip():
-        raise ParameterError(f"{name} must not be empty")
-    if choices is not None and v not in choices:
-        raise ParameterError(f"{name} must be one of {', '.join(choices)}, got {v!r}")
-    return v
-
-
-def _bool(d: dict, key: str, default: bool, where: str) -> bool:
-    name = "~" + _join(where, key)
-    if key not in d:
-        return default
-    v = d[key]
-    if isinstance(v, bool):
-        return v
-    if isinstance(v, str) and v.strip().lower() in ("true", "false"):
-        return v.strip().lower() == "true"
-    raise ParameterError(f"{name} must be true or false, got {v!r}")
-
-
-def _name(v, where: str) -> str:
-    if not isinstance(v, str) or not v.strip() or any(c.isspace() for c in v):
-        raise ParameterError(f"{where} must be a non-empty name without spaces, got {v!r}")
-    return v
-
-
-def _objects(v, where: str) -> dict:
+def _objects(v: Any) -> dict:
     """Object name -> marker name, from a list of names (marker = object name) or a mapping."""
+    where = "markers.objects"
+
+    def name(x, key: str) -> str:
+        if not isinstance(x, str) or not x.strip() or any(c.isspace() for c in x):
+            raise _error(key, f"must be a non-empty name without spaces (got {x!r})")
+        return x
+
     if isinstance(v, Mapping):
-        out = {_name(k, f"{where} key"): _name(m, f"{where}/{k}") for k, m in v.items()}
-    elif isinstance(v, (list, tuple)):
-        names = [_name(k, f"{where}[{i}]") for i, k in enumerate(v)]
+        out = {name(k, where): name(m, f"{where}.{k}") for k, m in v.items()}
+    elif isinstance(v, list | tuple):
+        names = [name(k, f"{where}.{i}") for i, k in enumerate(v)]
         if len(set(names)) != len(names):
-            raise ParameterError(f"{where} lists an object twice: {names}")
+            raise _error(where, f"lists an object twice ({names})")
         out = {k: k for k in names}
     else:
-        raise ParameterError(f"{where} must be a list of object names or a mapping object -> marker name, got {v!r}")
+        raise _error(where, f"must be a list of object names or a mapping object -> marker name (got {v!r})")
     if not out:
-        raise ParameterError(f"{where} must name at least one object")
+        raise _error(where, "must name at least one object")
     markers = list(out.values())
     if len(set(markers)) != len(markers):
-        raise ParameterError(f"{where} maps two objects to the same marker: {out}")
+        raise _error(where, f"maps two objects to the same marker ({out})")
     return out
 
 
-# ---------------------------------------------------------------------------------------------------------------
-# the schema
-# ---------------------------------------------------------------------------------------------------------------
-ROOT_KEYS = ("model_path", "mode", "mode_params", "upsilon", "rollout_rate_hz", "rollout_horizon", "markers",
-             "segmentation",
-             "input", "frames", "output", "diagnostics") + FOREIGN_KEYS
+def _mode_params(tree: _Tree) -> dict:
+    mp = {str(k): v for k, v in tree.mode_params.items()}
+    if tree.mode == "paper" and mp:
+        raise _error("mode_params", f"{sorted(mp)} given, but mode 'paper' takes none (its only parameter is "
+                                    "~upsilon)")
+    if "threshold" in mp:
+        raise _error("mode_params.threshold", "set the threshold with ~upsilon")
+    for key in ("calibration", "onset_prior", "rest_check"):  # model files: relative to the package root
+        if isinstance(mp.get(key), str):
+            mp[key] = str(resolve_path(mp[key]))
+    return mp
+
+
+def _check_consistency(p: RecognizerParams) -> None:
+    """Relations between keys that no single range expresses."""
+    if p.wrist_marker in p.objects.values():
+        raise _error("markers.wrist", f"{p.wrist_marker!r} is also an object marker ({p.objects})")
+    ip, fp, g = p.input, p.frames, p.gates
+    if ip.status_channel and ip.status_channel == ip.channel:
+        raise _error("input.status_channel", f"must differ from ~input/channel ({ip.channel!r})")
+    for obj in p.objects:
+        if fp.object_prefix + obj in (fp.wrist, fp.world):
+            raise _error("frames.object_prefix", f"TF frame {fp.object_prefix + obj!r} of object {obj!r} clashes "
+                                                 "with ~frames/wrist or ~frames/world")
+    if fp.world and fp.world == fp.wrist:
+        raise _error("frames.world", "must differ from ~frames/wrist")
+    if not all(lo < hi for lo, hi in zip(g.workspace_min, g.workspace_max)):
+        raise _error("gates.workspace_max", f"must exceed ~gates/workspace_min on every axis (got "
+                                            f"{list(g.workspace_min)} .. {list(g.workspace_max)})")
 
 
 def load_params(raw: Mapping | None) -> RecognizerParams:
@@ -362,117 +420,31 @@ def load_params(raw: Mapping | None) -> RecognizerParams:
     Raises
     ------
     ParameterError
-        With a message naming the parameter and what is wrong (missing model path, unknown key, wrong type,
-        out of range, inconsistent marker names).
+        One line naming the parameter and what is wrong (missing model path, unknown key, wrong type, out of
+        range, inconsistent marker names).
     """
-    d = _section(raw or {}, "", ROOT_KEYS)
-    model_path = _str(d, "model_path", "", "")
-    if not model_path.strip():
-        raise ParameterError("~model_path is required: the folder of a trained behaviour library (metadata.json + "
-                             "weights.pt), e.g. $(find dmp_recognition)/test/data/model_reaching; train one with "
-                             "'python -m dmp_recognition.cli.train --generate --out <folder>'")
-    p = RecognizerParams(model_path=model_path)
-    p.mode = _str(d, "mode", p.mode, "", nonempty=True).strip()
-    p.upsilon = _num(d, "upsilon", p.upsilon, "", minimum=1.0, allow_inf=True)
-    p.rollout_rate_hz = _num(d, "rollout_rate_hz", p.rollout_rate_hz, "", minimum=0.0, exclusive=True)
-    p.rollout_horizon = _num(d, "rollout_horizon", p.rollout_horizon, "", minimum=0.0, exclusive=True)
-    mp = d.get("mode_params") or {}
-    if not isinstance(mp, Mapping):
-        raise ParameterError(f"~mode_params must be a mapping of the mode's parameters, got {mp!r}")
-    p.mode_params = {str(k): v for k, v in mp.items()}
-    if p.mode == "paper" and p.mode_params:
-        raise ParameterError(f"~mode_params {sorted(p.mode_params)} given, but mode 'paper' takes none "
-                             "(its only parameter is ~upsilon)")
-    if "threshold" in p.mode_params:
-        raise ParameterError("~mode_params/threshold: set the threshold with ~upsilon")
-    for key in ("calibration", "onset_prior", "rest_check"):  # model files: package:// or relative paths
-        if isinstance(p.mode_params.get(key), str):
-            p.mode_params[key] = str(resolve_path(p.mode_params[key]))
-
-    m = _section(d.get("markers"), "markers", ("wrist", "objects"))
-    p.wrist_marker = _name(m.get("wrist", p.wrist_marker), "~markers/wrist")
-    if "objects" in m:
-        p.objects = _objects(m["objects"], "~markers/objects")
-    if p.wrist_marker in p.objects.values():
-        raise ParameterError(f"~markers/wrist {p.wrist_marker!r} is also an object marker ({p.objects})")
-
-    w = "segmentation"
-    s = _section(d.get(w), w, ("speed_threshold", "confirm_frames", "rest_duration", "velocity_window",
-                               "max_episode_duration", "track_loss_reset"))
-    sp = SegmentationParams()
-    sp.speed_threshold = _num(s, "speed_threshold", sp.speed_threshold, w, minimum=0.0, exclusive=True)
-    sp.confirm_frames = _num(s, "confirm_frames", sp.confirm_frames, w, integer=True, minimum=1)
-    sp.rest_duration = _num(s, "rest_duration", sp.rest_duration, w, minimum=0.0)
-    sp.velocity_window = _num(s, "velocity_window", sp.velocity_window, w, integer=True, minimum=2)
-    sp.max_episode_duration = _num(s, "max_episode_duration", sp.max_episode_duration, w, minimum=0.0,
-                                   exclusive=True)
-    sp.track_loss_reset = _num(s, "track_loss_reset", sp.track_loss_reset, w, minimum=0.0, exclusive=True,
-                               allow_none=True)
-    p.segmentation = sp
-
-    w = "input"
-    i = _section(d.get(w), w, ("lcm_url", "channel", "status_channel", "time_source", "time_reset_threshold",
-                               "object_hold", "queue_size", "expected_rate_hz"))
-    ip = InputParams()
-    ip.lcm_url = _str(i, "lcm_url", ip.lcm_url, w).strip()
-    ip.channel = _str(i, "channel", ip.channel, w, nonempty=True).strip()
-    ip.status_channel = _str(i, "status_channel", ip.status_channel, w).strip()
-    if ip.status_channel and ip.status_channel == ip.channel:
-        raise ParameterError(f"~input/status_channel must differ from ~input/channel ({ip.channel!r})")
-    ip.time_source = _str(i, "time_source", ip.time_source, w, choices=TIME_SOURCES)
-    ip.time_reset_threshold = _num(i, "time_reset_threshold", ip.time_reset_threshold, w, minimum=0.0,
-                                   exclusive=True)
-    ip.object_hold = _num(i, "object_hold", ip.object_hold, w, minimum=0.0, allow_inf=True)
-    ip.queue_size = _num(i, "queue_size", ip.queue_size, w, integer=True, minimum=1)
-    ip.expected_rate_hz = _num(i, "expected_rate_hz", ip.expected_rate_hz, w, minimum=0.0, exclusive=True)
-    p.input = ip
-
-    w = "frames"
-    f = _section(d.get(w), w, ("world", "wrist", "object_prefix"))
-    fp = FrameParams()
-    fp.world = _str(f, "world", fp.world, w).strip()
-    fp.wrist = _name(f.get("wrist", fp.wrist), "~frames/wrist")
-    fp.object_prefix = _str(f, "object_prefix", fp.object_prefix, w).strip()
-    for obj in p.objects:
-        if fp.object_prefix + obj in (fp.wrist, fp.world):
-            raise ParameterError(f"TF frame {fp.object_prefix + obj!r} of object {obj!r} clashes with "
-                                 f"~frames/wrist or ~frames/world")
-    if fp.world and fp.world == fp.wrist:
-        raise ParameterError("~frames/world and ~frames/wrist must differ")
-    p.frames = fp
-
-    w = "output"
-    o = _section(d.get(w), w, ("stamp_source", "tf", "marker_frames", "visualization", "visualization_rate_hz",
-                               "path_points", "lookahead", "line_width", "object_scale", "queue_size"))
-    op = OutputParams()
-    op.stamp_source = _str(o, "stamp_source", op.stamp_source, w, choices=STAMP_SOURCES)
-    op.tf = _bool(o, "tf", op.tf, w)
-    op.marker_frames = _bool(o, "marker_frames", op.marker_frames, w)
-    op.visualization = _bool(o, "visualization", op.visualization, w)
-    op.visualization_rate_hz = _num(o, "visualization_rate_hz", op.visualization_rate_hz, w, minimum=0.0,
-                                    exclusive=True)
-    op.path_points = _num(o, "path_points", op.path_points, w, integer=True, minimum=2)
-    op.lookahead = _num(o, "lookahead", op.lookahead, w, minimum=0.0)
-    op.line_width = _num(o, "line_width", op.line_width, w, minimum=0.0, exclusive=True)
-    op.object_scale = _num(o, "object_scale", op.object_scale, w, minimum=0.0, exclusive=True)
-    op.queue_size = _num(o, "queue_size", op.queue_size, w, integer=True, minimum=1)
-    p.output = op
-
-    w = "diagnostics"
-    g = _section(d.get(w), w, ("hardware_id", "window", "rate_tolerance", "stale_timeout", "check_input_latency",
-                               "late_threshold", "latency_warn", "occlusion_warn"))
-    gp = DiagnosticsParams()
-    gp.hardware_id = _str(g, "hardware_id", gp.hardware_id, w, nonempty=True)
-    gp.window = _num(g, "window", gp.window, w, minimum=0.0, exclusive=True)
-    gp.rate_tolerance = _num(g, "rate_tolerance", gp.rate_tolerance, w, minimum=0.0, exclusive=True, maximum=1.0)
-    gp.stale_timeout = _num(g, "stale_timeout", gp.stale_timeout, w, minimum=0.0, exclusive=True)
-    gp.check_input_latency = _bool(g, "check_input_latency", gp.check_input_latency, w)
-    gp.late_threshold = _num(g, "late_threshold", gp.late_threshold, w, minimum=0.0, exclusive=True)
-    gp.latency_warn = _num(g, "latency_warn", gp.latency_warn, w, minimum=0.0, exclusive=True)
-    gp.occlusion_warn = _num(g, "occlusion_warn", gp.occlusion_warn, w, minimum=0.0, maximum=1.0)
-    p.diagnostics = gp
-    if "diagnostic_period" in d:
-        _num(d, "diagnostic_period", 1.0, "", minimum=0.0, exclusive=True)
+    try:
+        tree = schema.validate(_Tree, raw or {})
+    except schema.ConfigError as err:
+        reason = err.reason
+        last = err.key.rsplit(".", 1)[-1]
+        if reason.startswith("missing required key") and last.isdigit():
+            err = schema.ConfigError(err.key.rsplit(".", 1)[0], "needs 3 values (x, y, z), metres")
+            reason = err.reason
+        if reason.startswith("unknown key"):
+            reason = ("unknown parameter (a typo? the keys are documented in config/recognizer.yaml; if an earlier "
+                      f"run left it on the master: rosparam delete <node>/{err.key.replace('.', '/')})")
+        raise _error(err.key, reason) from None
+    if not tree.model_path:
+        raise _error("model_path", "is required: the folder of a trained behaviour library (metadata.json + "
+                                   "weights.pt), e.g. $(find dmp_recognition)/test/data/model_reaching; train one "
+                                   "with 'python -m dmp_recognition.cli.train --generate --out <folder>'")
+    p = RecognizerParams(model_path=tree.model_path, mode=tree.mode, upsilon=float(tree.upsilon),
+                         rollout_rate_hz=float(tree.rollout_rate_hz), rollout_horizon=float(tree.rollout_horizon),
+                         mode_params=_mode_params(tree), wrist_marker=tree.markers.wrist,
+                         objects=_objects(tree.markers.objects), segmentation=tree.segmentation, input=tree.input,
+                         gates=tree.gates, frames=tree.frames, output=tree.output, diagnostics=tree.diagnostics)
+    _check_consistency(p)
     return p
 
 
@@ -480,7 +452,17 @@ def check_model_folder(params: RecognizerParams) -> Path:
     """The resolved model folder; raises :class:`ParameterError` if it is not a folder with ``metadata.json``."""
     folder = params.model_folder
     if not folder.is_dir():
-        raise ParameterError(f"~model_path {params.model_path!r}: no such folder ({folder})")
+        raise _error("model_path", f"{params.model_path!r}: no such folder ({folder})")
     if not (folder / "metadata.json").is_file():
-        raise ParameterError(f"~model_path {params.model_path!r}: {folder} has no metadata.json; not a model folder")
+        raise _error("model_path", f"{params.model_path!r}: {folder} has no metadata.json; not a model folder")
     return folder
+
+
+def default_tree() -> dict:
+    """The default parameter tree (what ``config/recognizer.yaml`` documents), as plain builtins."""
+    return schema.to_dict(_Tree())
+
+
+__all__ = ["DiagnosticsParams", "FrameParams", "GateParams", "InputParams", "MarkerParams", "OutputParams",
+           "ParameterError", "RecognizerParams", "SegmentationParams", "check_model_folder", "default_tree",
+           "load_params", "package_root", "resolve_path", "ros_key"]
