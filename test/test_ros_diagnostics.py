@@ -146,3 +146,23 @@ def test_deltas_over_the_window(setup):
     clock.t += params.diagnostics.window + 1.0
     d = mon.deltas(PipelineCounters(undecodable=8), {"late": 1})
     assert d["undecodable"] == 0
+
+
+def test_gates_and_time_jumps_are_reported(setup):
+    params, clock, mon = setup
+    feed(mon, clock, 150)
+    snap = snapshot(processed=150, outside_workspace=4, implausible_speed=2, time_jumps=1, implausible_interval=7,
+                    episodes_ended_by_time_jump=1, decisions_refused=0)
+    deltas = {"outside_workspace": 4, "implausible_speed": 2, "time_jumps": 1, "implausible_interval": 7,
+              "episodes_ended_by_time_jump": 1}
+    st = diag.fill_markers(DiagnosticStatusWrapper(), snap, mon, deltas)
+    assert st.level == WARN and "4 wrist outside the workspace" in st.message and "2 wrist speed" in st.message
+    assert values(st)["Ignored: wrist outside the workspace"] == "4"
+    st = diag.fill_input(DiagnosticStatusWrapper(), snap, mon, QUEUE, deltas)
+    assert st.level == WARN and "1 time jumps" in st.message and "7 implausible interval" in st.message
+    st = diag.fill_episodes(DiagnosticStatusWrapper(), snap, deltas)
+    assert st.level == WARN and "1 episodes ended by a jump forward in time" in st.message
+    st = diag.fill_episodes(DiagnosticStatusWrapper(), snapshot(decisions_refused=1), {"decisions_refused": 1})
+    assert st.level == ERROR and "refused" in st.message
+    quiet = diag.fill_markers(DiagnosticStatusWrapper(), snapshot(processed=150, outside_workspace=4), mon, {})
+    assert quiet.level == OK  # counted in the totals, no warning once the window has no new ones

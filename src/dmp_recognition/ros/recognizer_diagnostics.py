@@ -5,12 +5,14 @@ wrist visibility, input and processing latency) and the counter history; the ``f
 ``diagnostic_updater.DiagnosticStatusWrapper`` each:
 
 - ``input``: input rate against ``input.expected_rate_hz``, stale stream, undecodable / out-of-order /
-  duplicate frames, frames dropped upstream (driver sequence gaps) and here (queue overflow), time resets;
+  duplicate frames, frames dropped upstream (driver sequence gaps) and here (queue overflow), time resets,
+  jumps forward in time and implausible frame intervals;
 - ``latency``: input latency (node receive - driver ``utime``) and processing latency (receive -> published),
   median / p99 / max in ms, late frames, queue depth;
 - ``markers``: wrist occlusions (fraction of the window), missing wrist / objects, NaN positions, unknown
-  markers;
-- ``episodes``: phase, counts, last decision, threshold, mode, model, episodes that could not start;
+  markers, positions ignored by the plausibility gates (workspace, speed, acceleration);
+- ``episodes``: phase, counts, last decision, threshold, mode, model, episodes that could not start, episodes
+  ended by a time jump, decisions refused (position outside the workspace: an error);
 - ``driver``: the VZ4000 driver's own ``driver_status_t`` when its channel is subscribed.
 """
 
@@ -32,6 +34,11 @@ OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.E
 DRIVER_STATE_NAMES = {0: "disconnected", 1: "connecting", 2: "connected"}
 DRIVER_STATUS_TIMEOUT_FACTOR = 3.0  # driver status older than this many stale timeouts (>= 3 s) -> warning
 MS = 1e3
+#: counters of the plausibility gates (recognizer_pipeline) -> how the diagnostics name them
+GATE_COUNTERS = {"outside_workspace": "wrist outside the workspace",
+                 "object_outside_workspace": "objects outside the workspace",
+                 "implausible_speed": "wrist speed above the gate",
+                 "implausible_acceleration": "wrist acceleration above the gate"}
 
 
 @dataclass
@@ -148,7 +155,8 @@ def fill_input(stat, snap: dict, monitor: Monitor, queue_info: dict, deltas: dic
     if lost:
         levels.append(WARN)
         msgs.append(f"{lost} frames dropped in the last {monitor.window:g} s")
-    bad = {k: deltas.get(k, 0) for k in ("undecodable", "out_of_order", "invalid_time")}
+    bad = {k: deltas.get(k, 0) for k in ("undecodable", "out_of_order", "invalid_time", "time_jumps",
+                                         "implausible_interval")}
     if any(bad.values()):
         levels.append(WARN)
         msgs.append(", ".join(f"{v} {k.replace('_', ' ')}" for k, v in bad.items() if v))
@@ -165,6 +173,8 @@ def fill_input(stat, snap: dict, monitor: Monitor, queue_info: dict, deltas: dic
     stat.add("Duplicate frames", c.duplicates)
     stat.add("Frames without time", c.invalid_time)
     stat.add("Time resets", c.time_resets)
+    stat.add(f"Time jumps (> {p.input.max_frame_gap} s forward)", c.time_jumps)
+    stat.add(f"Implausible frame intervals (< {p.gates.min_frame_interval:g} s, dropped)", c.implausible_interval)
     stat.add("Dropped upstream (sequence gaps)", c.sequence_gaps)
     stat.add("Dropped here (queue overflow)", queue_info.get("overflows", 0))
     stat.add("Driver restarts (sequence)", c.sequence_restarts)
@@ -222,6 +232,11 @@ def fill_markers(stat, snap: dict, monitor: Monitor, deltas: dict):
     if deltas.get("nan_positions", 0):
         levels.append(WARN)
         msgs.append(f"{deltas['nan_positions']} NaN positions")
+    gated = {k: deltas.get(k, 0) for k in GATE_COUNTERS}
+    if any(gated.values()):
+        levels.append(WARN)
+        msgs.append("implausible positions ignored: " + ", ".join(
+            f"{v} {GATE_COUNTERS[k]}" for k, v in gated.items() if v))
     if snap["unknown_markers"]:
         msgs.append(f"unknown markers: {', '.join(snap['unknown_markers'])}")
     stat.summary(_worst(levels), "; ".join(msgs) if msgs else "wrist and objects tracked")
@@ -237,6 +252,10 @@ def fill_markers(stat, snap: dict, monitor: Monitor, deltas: dict):
                  f"{c.object_occluded.get(obj, 0)} / {c.object_missing.get(obj, 0)}")
     stat.add("Objects with a known position", ", ".join(snap["held_objects"]) or "-")
     stat.add("Track-loss resets", c.track_loss_resets)
+    g = p.gates
+    stat.add("Workspace (m)", f"{list(g.workspace_min)} .. {list(g.workspace_max)}")
+    for key, label in GATE_COUNTERS.items():
+        stat.add(f"Ignored: {label}", getattr(c, key))
     return stat
 
 
@@ -250,6 +269,12 @@ def fill_episodes(stat, snap: dict, deltas: dict):
     if deltas.get("internal_errors", 0):
         levels.append(ERROR)
         msgs.append(f"{deltas['internal_errors']} internal errors: {snap['last_error']}")
+    if deltas.get("decisions_refused", 0):
+        levels.append(ERROR)
+        msgs.append(f"{deltas['decisions_refused']} decisions refused (position outside the workspace)")
+    if deltas.get("episodes_ended_by_time_jump", 0):
+        levels.append(WARN)
+        msgs.append(f"{deltas['episodes_ended_by_time_jump']} episodes ended by a jump forward in time")
     if deltas.get("onsets_missing_objects", 0):
         levels.append(WARN)
         msgs.append(f"{deltas['onsets_missing_objects']} episodes started without every object")
@@ -265,6 +290,8 @@ def fill_episodes(stat, snap: dict, deltas: dict):
     stat.add("Episodes that could not start", c.episode_errors)
     stat.add("Episodes started without every object", c.onsets_missing_objects)
     stat.add("Internal errors", c.internal_errors)
+    stat.add("Episodes ended by a time jump", c.episodes_ended_by_time_jump)
+    stat.add("Decisions refused (outside the workspace)", c.decisions_refused)
     stat.add("Last decision", snap["last_decision"] or "-")
     stat.add("Mode", snap["mode"])
     stat.add("Threshold (Upsilon)", f"{snap['threshold']:g}")

@@ -15,13 +15,24 @@ Rules applied to every frame, in order (each counted in :class:`PipelineCounters
    usable time is dropped (``invalid_time``). A frame older than the previous one by more than
    ``input.time_reset_threshold`` is a restarted stream: the episode logic starts afresh (``time_resets``);
    a smaller backward step is an out-of-order frame, dropped (``out_of_order``); a frame with the same time as
-   the previous one is a duplicate, dropped (``duplicates``).
+   the previous one is a duplicate, dropped (``duplicates``). A frame newer than the previous one by more than
+   ``input.max_frame_gap`` is a jump forward in time: an episode in progress ends there, the motion history
+   restarts (``time_jumps``); a frame closer than ``gates.min_frame_interval`` to the previous one is an
+   implausible frame rate, dropped (``implausible_interval``). No frame time ever extends a rollout beyond the
+   episode limit (``segmentation.max_episode_duration``: the episode ends first).
 4. **Markers**: the wrist marker gives the hand position, NaN when it is occluded (``wrist_occluded``), absent
    from the frame (``wrist_missing``) or visible with a non-finite position (``nan_positions``); the EpisodeRunner
    skips such frames. Each object marker updates the object's position when visible; an occluded or absent
    object keeps its last position for ``input.object_hold`` seconds (``object_occluded`` / ``object_missing``
    per object). Markers that are neither (unconfigured ones, other names) are counted
    (``unknown_marker_frames``, names in :attr:`RecognizerPipeline.unknown_markers`).
+   **Plausibility gates** (``gates``): a wrist or object position outside the workspace box is ignored
+   (``outside_workspace`` / ``object_outside_workspace``); a wrist position that implies a speed above
+   ``gates.max_speed`` or an acceleration above ``gates.max_acceleration`` from the last accepted ones is
+   ignored (``implausible_speed`` / ``implausible_acceleration``). An ignored wrist is a frame without a hand
+   position (it never starts, extends or decides an episode); an ignored object keeps its last accepted position.
+   A decision whose object position is outside the workspace is never published (``decisions_refused``; the
+   gates make it impossible, this is the last line of defence).
 5. **Track loss** (``segmentation.track_loss_reset``): while idle, a wrist that reappears after a longer
    invisibility starts a fresh motion history (``track_loss_resets``).
 6. **Episode logic**: ``EpisodeRunner.push(t, wrist, objects)``. Objects without a known position are left out
@@ -49,6 +60,7 @@ from dmp_recognition.mocap.lcm_io import decode_marker_frame
 from dmp_recognition.mocap.processing import STATUS_MISSING, MarkerFrame
 from dmp_recognition.recognition.episodes import IDLE, OBSERVING, EpisodeRunner, MotionSegmenter
 from dmp_recognition.recognition.recognizer import Decision, RecognitionState, RecognizerInputError
+from dmp_recognition.recognition.rollout_policies import RolloutLimitError
 from dmp_recognition.ros.params import RecognizerParams
 
 MAX_UNKNOWN_NAMES = 20  # distinct unknown marker names remembered for the diagnostics
@@ -83,6 +95,14 @@ class PipelineCounters:
     ended_rejected: int = 0  # episodes the recognizer rejected when they ended (rest check)
     resets: int = 0
     internal_errors: int = 0
+    time_jumps: int = 0               # frames that jumped forward by more than input.max_frame_gap
+    episodes_ended_by_time_jump: int = 0
+    implausible_interval: int = 0     # frames closer than gates.min_frame_interval to the previous one (dropped)
+    outside_workspace: int = 0        # wrist positions outside the workspace box (ignored)
+    object_outside_workspace: int = 0  # object positions outside the workspace box (ignored)
+    implausible_speed: int = 0        # wrist positions implying a speed above gates.max_speed (ignored)
+    implausible_acceleration: int = 0  # wrist positions implying an acceleration above gates.max_acceleration
+    decisions_refused: int = 0        # decisions not published: object position outside the workspace
 
     def copy(self) -> PipelineCounters:
         """A snapshot (dicts copied)."""
@@ -190,6 +210,9 @@ class RecognizerPipeline:
         self._lock = threading.RLock()
         self._pending: tuple | None = None
         self.observed_path: deque = deque(maxlen=params.output.path_points)
+        g = params.gates
+        self._ws_min = np.asarray(g.workspace_min, dtype=float)
+        self._ws_max = np.asarray(g.workspace_max, dtype=float)
         self._clear_stream()
 
     # ------------------------------------------------------------------ configuration
@@ -199,6 +222,7 @@ class RecognizerPipeline:
 
     def _clear_stream(self) -> None:
         self._last_t: float | None = None
+        self._wrist_ref: list = []  # (t, position) of the last accepted wrist positions (speed gates)
         self._last_seq: int | None = None
         self._last_visible_t: float | None = None
         self._held: dict = {}
@@ -354,6 +378,13 @@ class RecognizerPipeline:
                 c.duplicates += 1
                 out.drop_reason = "duplicate"
                 return self._idle_output(out)
+            elif self._time_jump(t, out):
+                pass
+            elif t - self._last_t < self.params.gates.min_frame_interval:
+                c.implausible_interval += 1
+                self._last_t = t
+                out.drop_reason = "implausible_interval"
+                return self._idle_output(out)
         self._last_t = t
         # 4. markers
         wrist = self._markers(frame, t, out)
@@ -364,6 +395,7 @@ class RecognizerPipeline:
                     and self.runner.phase == IDLE):
                 self.runner.reset()
                 c.track_loss_resets += 1
+                self._wrist_ref = self._wrist_ref[-1:]
                 out.events.append("track_loss_reset")
             self._last_visible_t = t
         out.wrist = wrist
@@ -373,6 +405,55 @@ class RecognizerPipeline:
         out.processed = True
         self._step(out, t, wrist)
         return out
+
+    def _time_jump(self, t: float, out: FrameOutput) -> bool:
+        """A jump forward by more than ``input.max_frame_gap``: end the episode, restart the motion history."""
+        gap = self.params.input.max_frame_gap
+        if gap is None or t - self._last_t <= gap:
+            return False
+        c = self.counters
+        c.time_jumps += 1
+        out.events.append("time_jump")
+        if self.runner.phase != IDLE:
+            c.episodes_ended_by_time_jump += 1
+            self.last_error = (f"episode {self.runner.episode} ended by a jump of {t - self._last_t:.6g} s "
+                               f"forward in time (more than ~input/max_frame_gap {gap:g} s)")
+            if self.runner.phase == OBSERVING:
+                c.undecided += 1
+                out.ended_undecided, out.final_state = True, self._episode_state
+        self.runner.reset()
+        self._wrist_ref = []
+        self._last_visible_t = None
+        self._apply_pending()
+        return True
+
+    def inside_workspace(self, position: np.ndarray) -> bool:
+        """True when ``position`` (metres, world frame) is finite and inside the configured workspace box."""
+        p = np.asarray(position, dtype=float)
+        return bool(p.shape == (3,) and np.all(np.isfinite(p)) and np.all(p >= self._ws_min)
+                    and np.all(p <= self._ws_max))
+
+    def _gate_wrist(self, t: float, pos: np.ndarray) -> bool:
+        """Plausibility of a visible, finite wrist position at time ``t``; counts and returns False if not."""
+        c, g = self.counters, self.params.gates
+        if not self.inside_workspace(pos):
+            c.outside_workspace += 1
+            return False
+        ref = [r for r in self._wrist_ref if t - r[0] <= g.reference_timeout]
+        if ref:
+            t1, x1 = ref[-1]
+            v = (pos - x1) / (t - t1)
+            if float(np.linalg.norm(v)) > g.max_speed:
+                c.implausible_speed += 1
+                return False
+            if len(ref) >= 2:
+                t0, x0 = ref[-2]
+                a = (v - (x1 - x0) / (t1 - t0)) / (0.5 * (t - t0))
+                if float(np.linalg.norm(a)) > g.max_acceleration:
+                    c.implausible_acceleration += 1
+                    return False
+        self._wrist_ref = ref[-1:] + [(t, pos)]
+        return True
 
     def _markers(self, frame: MarkerFrame, t: float, out: FrameOutput) -> np.ndarray | None:
         c = self.counters
@@ -386,10 +467,10 @@ class RecognizerPipeline:
             c.wrist_occluded += 1
         else:
             pos = np.asarray(frame.position[k], dtype=float)
-            if np.all(np.isfinite(pos)):
-                wrist = pos.copy()
-            else:
+            if not np.all(np.isfinite(pos)):
                 c.nan_positions += 1
+            elif self._gate_wrist(t, pos):
+                wrist = pos.copy()
         for obj, marker in p.objects.items():
             k = index.get(marker)
             if k is None or int(frame.status[k]) == STATUS_MISSING:
@@ -400,6 +481,8 @@ class RecognizerPipeline:
                 c.object_occluded[obj] += 1
             elif not np.all(np.isfinite(pos)):
                 c.nan_positions += 1
+            elif not self.inside_workspace(pos):
+                c.object_outside_workspace += 1
             else:
                 self._held[obj] = (t, pos.copy())
         known = {p.wrist_marker, *p.objects.values()}
@@ -427,9 +510,10 @@ class RecognizerPipeline:
         hand = wrist if wrist is not None else np.full(3, np.nan)
         try:
             upd = self.runner.push(t, hand, out.objects)
-        except RecognizerInputError as exc:
+        except (RecognizerInputError, RolloutLimitError) as exc:
             c.episode_errors += 1
-            self.last_error = f"episode at t={t:.3f} s could not start: {exc}"
+            what = "failed" if isinstance(exc, RolloutLimitError) else "could not start"
+            self.last_error = f"episode at t={t:.3f} s {what}: {exc}"
             self.runner.reset()
             out.events.append("episode_error")
             out.phase, out.episode = IDLE, self.runner.episode
@@ -460,7 +544,11 @@ class RecognizerPipeline:
             c.undecided += 1
             out.ended_undecided, out.final_state = True, self._episode_state
         out.phase, out.state = upd.phase, upd.state
-        if upd.new_decision is not None:
+        if upd.new_decision is not None and not self.inside_workspace(upd.new_decision.object_position):
+            c.decisions_refused += 1
+            self.last_error = (f"episode {upd.episode}: decision on {upd.new_decision.object} refused, its position "
+                               f"{upd.new_decision.object_position} is outside the workspace")
+        elif upd.new_decision is not None:
             c.decisions += 1
             d = upd.new_decision
             out.decision = d
