@@ -12,29 +12,36 @@ A model is a folder with two files, so that loading never executes code:
 - ``weights.pt``: ``{behaviour name: state dict}`` of tensors only, read with
   ``torch.load(..., weights_only=True)``.
 
-Loading checks the format, version, digest, architecture and every tensor's shape and finiteness, and raises
-:class:`ModelFormatError` with a message naming what is wrong.
+Loading checks the format, version, every metadata field's type and range (activation name, finite positive K
+and D, sizes), the digest, the architecture and every tensor's shape, finiteness and magnitude, and raises
+:class:`ModelFormatError` with a message naming what is wrong. Saving is atomic: a crash leaves the old model.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import errno
 import hashlib
 import io
 import json
 import math
 import os
+import shutil
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated, Literal
 
 import numpy as np
 import torch
+from pydantic import ConfigDict, Field
 from tqdm.auto import tqdm
 
 from dmp_recognition import preprocessing as pp
+from dmp_recognition import schema
 from dmp_recognition.dmp.dynamics import DEFAULT_K, forcing_targets
-from dmp_recognition.dmp.network import ForcingNetwork, StackedForcing
+from dmp_recognition.dmp.network import ACTIVATIONS, ForcingNetwork, StackedForcing
 from dmp_recognition.dmp.rollout import rollout
 
 MODEL_FORMAT = "dmp_recognition.behaviour_library"
@@ -434,78 +441,249 @@ class BehaviourLibrary:
                 "training": self.training_report_}
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Write the library to folder ``path`` (metadata.json + weights.pt); returns the folder."""
+        """Write the library to folder ``path`` (metadata.json + weights.pt) atomically; returns the folder.
+
+        Both files are written (and flushed to disk) into a temporary sibling folder, which then takes the place of
+        ``path`` in one atomic rename (an exchange with the old folder when there is one, which is then deleted). A
+        crash or a failure at any point leaves either the old model or the new one at ``path``, never a mix.
+        """
         self._check_fitted()
         folder = Path(path)
-        folder.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
         torch.save({b: self.networks_[b].state_dict() for b in self.behaviours_}, buf)
         data = buf.getvalue()
         meta = self.metadata()
         meta["weights_sha256"] = hashlib.sha256(data).hexdigest()
-        for name, payload in (("weights.pt", data), ("metadata.json", json.dumps(meta, indent=1).encode())):
-            tmp = folder / (name + ".tmp")
-            tmp.write_bytes(payload)
-            os.replace(tmp, folder / name)
+        write_folder_atomically(folder, {"weights.pt": data,
+                                         "metadata.json": json.dumps(meta, indent=1).encode()})
         return folder
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> BehaviourLibrary:
-        """Read a library written by :meth:`save`; raises :class:`ModelFormatError` on any problem."""
+        """Read a library written by :meth:`save`; raises :class:`ModelFormatError` on any problem (missing or
+        corrupt files, metadata out of range, weights that do not match it or are non-finite or implausibly large).
+        """
         folder = Path(path)
-        meta_path, weights_path = folder / "metadata.json", folder / "weights.pt"
         if not folder.is_dir():
             raise ModelFormatError(f"model folder {folder} does not exist")
-        try:
-            meta = json.loads(meta_path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ModelFormatError(f"{meta_path} is missing") from None
-        except (OSError, UnicodeDecodeError, ValueError) as exc:
-            raise ModelFormatError(f"{meta_path} is not valid JSON: {exc}") from None
-        if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
-            raise ModelFormatError(f"{meta_path} is not a {MODEL_FORMAT} model")
-        if meta.get("version") != MODEL_VERSION:
-            raise ModelFormatError(f"{meta_path}: model version {meta.get('version')} is not supported "
-                                   f"(this code reads version {MODEL_VERSION})")
-        try:
-            dim, behaviours = int(meta["dim"]), [str(b) for b in meta["behaviours"]]
-            hidden, activation = tuple(int(h) for h in meta["hidden"]), str(meta["activation"])
-            K, D = float(meta["K"]), float(meta["D"])
-            digest = str(meta["weights_sha256"])
-            hyper = dict(meta.get("hyperparameters", {}))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelFormatError(f"{meta_path}: missing or invalid field ({exc})") from None
-        if dim < 1 or not behaviours or len(set(behaviours)) != len(behaviours):
-            raise ModelFormatError(f"{meta_path}: invalid dim or behaviour list")
-        try:
-            data = weights_path.read_bytes()
-        except OSError as exc:
-            raise ModelFormatError(f"cannot read {weights_path}: {exc}") from None
-        if hashlib.sha256(data).hexdigest() != digest:
-            raise ModelFormatError(f"{weights_path} is corrupt or truncated (SHA-256 does not match metadata)")
-        try:
-            states = torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
-        except Exception as exc:  # torch raises many types for bad pickles; all mean "not a weights file"
-            raise ModelFormatError(f"{weights_path} is not a tensor-only weights file: {exc}") from None
-        if not isinstance(states, dict) or set(states) != set(behaviours):
-            raise ModelFormatError(f"{weights_path}: behaviours do not match metadata {behaviours}")
-        lib = cls(K=K, D=D, hidden=hidden, activation=activation, progress=False,
-                  **{k: v for k, v in hyper.items() if k in ("speed_threshold", "smoothing_window", "max_epochs",
-                                                              "learning_rate", "weight_decay", "patience",
-                                                              "val_fraction", "seed", "rollout_epochs",
-                                                              "rollout_learning_rate", "rollout_patience")})
-        lib.dim_, lib.behaviours_ = dim, behaviours
-        lib.training_report_ = meta.get("training", {})
-        for b in behaviours:
-            net = ForcingNetwork(dim, hidden, activation)
-            expected = {k: tuple(v.shape) for k, v in net.state_dict().items()}
-            got = states[b]
-            if not isinstance(got, dict) or {k: tuple(getattr(v, "shape", ())) for k, v in got.items()} != expected:
-                raise ModelFormatError(f"{weights_path}: tensors of behaviour {b!r} do not match the architecture "
-                                       f"in metadata (dim {dim}, hidden {list(hidden)})")
-            if not all(torch.isfinite(v).all() for v in got.values()):
-                raise ModelFormatError(f"{weights_path}: behaviour {b!r} has non-finite weights")
-            net.load_state_dict(got)
-            net.eval()
-            lib.networks_[b] = net
+        meta_path, weights_path = folder / "metadata.json", folder / "weights.pt"
+        spec = _read_metadata(meta_path)
+        states = _read_weights(weights_path, spec)
+        lib = cls(K=spec.K, D=spec.D, hidden=tuple(spec.hidden), activation=spec.activation, progress=False,
+                  **_hyperparameters(spec.hyperparameters, meta_path))
+        lib.dim_, lib.behaviours_ = spec.dim, list(spec.behaviours)
+        lib.training_report_ = spec.training
+        for b in spec.behaviours:
+            lib.networks_[b] = _network(states[b], spec, b, weights_path)
         return lib
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# model files: atomic writes, checked reads
+# ---------------------------------------------------------------------------------------------------------------
+#: largest hidden layer width / number of hidden layers / dimension / behaviours a model file may declare
+MAX_WIDTH, MAX_LAYERS, MAX_DIM, MAX_BEHAVIOURS = 4096, 16, 64, 1000
+#: largest magnitude of any stored parameter (weights, biases, normalisation statistics); trained networks hold
+#: values of order 1, so anything near this is a corrupt or tampered file
+MAX_PARAMETER = 1e6
+_RENAME_EXCHANGE = 2  # renameat2 flag (Linux)
+
+
+@dataclass
+class _Hyper:
+    """Training hyper-parameters as stored in ``metadata.json`` (every one optional; others are ignored)."""
+
+    __pydantic_config__ = ConfigDict(extra="ignore", allow_inf_nan=False)
+
+    speed_threshold: Annotated[float, Field(gt=0, le=1e6)] | None = None
+    smoothing_window: Annotated[float, Field(gt=0, le=1e3)] | None = None
+    max_epochs: Annotated[int, Field(ge=0, le=10**9)] | None = None
+    learning_rate: Annotated[float, Field(gt=0, le=1e3)] | None = None
+    weight_decay: Annotated[float, Field(ge=0, le=1e3)] | None = None
+    patience: Annotated[int, Field(ge=0, le=10**9)] | None = None
+    val_fraction: Annotated[float, Field(ge=0, lt=1)] | None = None
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] | None = None
+    rollout_epochs: Annotated[int, Field(ge=0, le=10**9)] | None = None
+    rollout_learning_rate: Annotated[float, Field(gt=0, le=1e3)] | None = None
+    rollout_patience: Annotated[int, Field(ge=0, le=10**9)] | None = None
+
+
+@dataclass
+class _ModelSpec:
+    """What ``metadata.json`` must hold (other keys are kept by :meth:`BehaviourLibrary.metadata`'s writers and
+    ignored here)."""
+
+    __pydantic_config__ = ConfigDict(extra="ignore", allow_inf_nan=False)
+
+    format: str
+    version: int
+    dim: Annotated[int, Field(ge=1, le=MAX_DIM)]
+    K: Annotated[float, Field(gt=0, le=1e6)]
+    D: Annotated[float, Field(gt=0, le=1e6)]
+    behaviours: Annotated[list[Annotated[str, Field(min_length=1)]], Field(min_length=1, max_length=MAX_BEHAVIOURS)]
+    hidden: Annotated[list[Annotated[int, Field(ge=1, le=MAX_WIDTH)]], Field(max_length=MAX_LAYERS)]
+    activation: Literal[tuple(ACTIVATIONS)]  # type: ignore[valid-type]
+    weights_sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
+    hyperparameters: dict = field(default_factory=dict)
+    training: dict = field(default_factory=dict)
+
+
+def read_json_checked(path: Path, error=ModelFormatError):
+    """JSON of ``path``; a missing, unreadable or invalid file, or nesting too deep for the parser, is ``error``."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{path} is missing") from None
+    except RecursionError:
+        raise error(f"{path} is not valid JSON: nested too deeply") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise error(f"{path} is not valid JSON: {exc}") from None
+
+
+def _read_metadata(meta_path: Path) -> _ModelSpec:
+    meta = read_json_checked(meta_path)
+    if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
+        raise ModelFormatError(f"{meta_path} is not a {MODEL_FORMAT} model")
+    if meta.get("version") != MODEL_VERSION:
+        raise ModelFormatError(f"{meta_path}: model version {meta.get('version')} is not supported "
+                               f"(this code reads version {MODEL_VERSION})")
+    try:
+        spec = schema.validate(_ModelSpec, meta)
+    except schema.ConfigError as exc:
+        raise ModelFormatError(f"{meta_path}: {exc}") from None
+    except RecursionError:
+        raise ModelFormatError(f"{meta_path}: nested too deeply") from None
+    if len(set(spec.behaviours)) != len(spec.behaviours):
+        raise ModelFormatError(f"{meta_path}: behaviours: a name appears twice ({spec.behaviours})")
+    return spec
+
+
+def _hyperparameters(hyper: dict, meta_path: Path) -> dict:
+    try:
+        h = schema.validate(_Hyper, hyper, where="hyperparameters")
+    except schema.ConfigError as exc:
+        raise ModelFormatError(f"{meta_path}: {exc}") from None
+    out = {}
+    for f in dataclasses.fields(_Hyper):
+        if f.name not in hyper:
+            continue
+        if hyper[f.name] is None and f.name != "speed_threshold":  # None is only "trimming disabled"
+            raise ModelFormatError(f"{meta_path}: hyperparameters.{f.name}: must be a number (got None)")
+        out[f.name] = getattr(h, f.name)
+    return out
+
+
+def _read_weights(weights_path: Path, spec: _ModelSpec) -> dict:
+    try:
+        data = weights_path.read_bytes()
+    except OSError as exc:
+        raise ModelFormatError(f"cannot read {weights_path}: {exc}") from None
+    if hashlib.sha256(data).hexdigest() != spec.weights_sha256:
+        raise ModelFormatError(f"{weights_path} is corrupt or truncated (SHA-256 does not match metadata)")
+    try:
+        states = torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
+    except Exception as exc:  # torch raises many types for bad pickles; all mean "not a weights file"
+        raise ModelFormatError(f"{weights_path} is not a tensor-only weights file: {exc}") from None
+    if not isinstance(states, dict) or set(states) != set(spec.behaviours):
+        raise ModelFormatError(f"{weights_path}: behaviours do not match metadata {spec.behaviours}")
+    return states
+
+
+def _network(state, spec: _ModelSpec, name: str, weights_path: Path) -> ForcingNetwork:
+    """One behaviour's network from its state dict, checked: shapes, finiteness, magnitudes, a finite output."""
+    net = ForcingNetwork(spec.dim, tuple(spec.hidden), spec.activation)
+    expected = {k: tuple(v.shape) for k, v in net.state_dict().items()}
+    if not isinstance(state, dict) or {k: tuple(getattr(v, "shape", ())) for k, v in state.items()} != expected:
+        raise ModelFormatError(f"{weights_path}: tensors of behaviour {name!r} do not match the architecture "
+                               f"in metadata (dim {spec.dim}, hidden {list(spec.hidden)})")
+    if not all(isinstance(v, torch.Tensor) and v.is_floating_point() for v in state.values()):
+        raise ModelFormatError(f"{weights_path}: behaviour {name!r} has tensors that are not floating point")
+    if not all(torch.isfinite(v).all() for v in state.values()):
+        raise ModelFormatError(f"{weights_path}: behaviour {name!r} has non-finite weights")
+    big = max(float(v.abs().max()) if v.numel() else 0.0 for v in state.values())
+    if big > MAX_PARAMETER:
+        raise ModelFormatError(f"{weights_path}: behaviour {name!r} has a parameter of magnitude {big:.3g} "
+                               f"(more than {MAX_PARAMETER:g}: corrupt or not a trained network)")
+    if not all(float(state[k].min()) > 0 for k in ("in_std", "out_std")):
+        raise ModelFormatError(f"{weights_path}: behaviour {name!r} has a zero or negative normalisation scale")
+    net.load_state_dict(state)
+    net.eval()
+    with torch.no_grad():
+        out = net(net.in_mean[None])
+    if not bool(torch.isfinite(out).all()):
+        raise ModelFormatError(f"{weights_path}: behaviour {name!r} gives a non-finite forcing term")
+    return net
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap the paths ``a`` and ``b`` (Linux renameat2 RENAME_EXCHANGE); False when unsupported."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd = -100
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):
+        return False
+    raise OSError(err, os.strerror(err), str(a))
+
+
+def write_folder_atomically(folder: str | os.PathLike, files: dict) -> Path:
+    """Make ``folder`` hold exactly ``files`` (name -> bytes) in one atomic step (see :meth:`BehaviourLibrary.save`).
+
+    The files are written and flushed into a temporary sibling folder ``.<name>.tmp-<pid>``; that folder is renamed
+    to ``folder`` (or, when ``folder`` exists, exchanged with it atomically and the old contents deleted). Where the
+    file system cannot exchange, the old folder is renamed aside first (a crash between the two renames leaves the
+    old model at ``.<name>.old-<pid>``). Leftovers of an interrupted save are removed by the next one.
+    """
+    folder = Path(folder)
+    parent = folder.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    for stale in list(parent.glob(f".{folder.name}.tmp-*")) + list(parent.glob(f".{folder.name}.old-*")):
+        shutil.rmtree(stale, ignore_errors=True)
+    tmp = parent / f".{folder.name}.tmp-{os.getpid()}"
+    tmp.mkdir()
+    try:
+        for name, payload in files.items():
+            with open(tmp / name, "wb") as fh:
+                fh.write(payload)
+                fh.flush()
+                os.fsync(fh.fileno())
+        _fsync_dir(tmp)
+        _swap_into_place(tmp, folder)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)  # the new files' folder on failure, the old model's on success
+    _fsync_dir(parent)
+    return folder
+
+
+def _swap_into_place(tmp: Path, folder: Path) -> None:
+    if not folder.exists():
+        os.rename(tmp, folder)
+        return
+    if not folder.is_dir():
+        raise ModelFormatError(f"{folder} exists and is not a model folder")
+    if _exchange(tmp, folder):
+        return
+    old = folder.parent / f".{folder.name}.old-{os.getpid()}"
+    os.rename(folder, old)
+    os.rename(tmp, folder)
+    shutil.rmtree(old, ignore_errors=True)

@@ -12,12 +12,21 @@ from pathlib import Path
 
 
 def write_json(path: str | os.PathLike, data: dict) -> Path:
-    """Write ``data`` as JSON to ``path`` atomically (temporary file, then rename); returns the path."""
+    """Write ``data`` as JSON to ``path`` atomically (temporary sibling file flushed to disk, then one rename);
+    returns the path. A crash at any point leaves the old file or the new one, never a partial one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1), encoding="utf-8")
-    os.replace(tmp, path)
+    text = json.dumps(data, indent=1)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
     return path
 
 
@@ -28,6 +37,8 @@ def read_json(path: str | os.PathLike, fmt: str, version: int, error=ValueError,
         d = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise error(f"{what} file {path} does not exist") from None
+    except RecursionError:
+        raise error(f"{what} file {path} is not valid JSON: nested too deeply") from None
     except (OSError, ValueError) as exc:
         raise error(f"{what} file {path} is not valid JSON: {exc}") from None
     if not isinstance(d, dict) or d.get("format") != fmt:

@@ -114,9 +114,28 @@ def load_library(path):
         lib = BehaviourLibrary.load(folder)
     except (ModelFormatError, OSError) as exc:
         raise StartupError(f"cannot load the model {folder}: {exc}") from exc
+    except Exception as exc:  # noqa: BLE001 - a model file must never crash the node: report it as unusable
+        raise StartupError(f"cannot load the model {folder}: {type(exc).__name__}: {exc}") from exc
     if lib.dim_ != 3:
         raise StartupError(f"model {folder} is {lib.dim_}-D; the marker frames are 3-D (train on 3-D trials)")
     return lib
+
+
+def load_model_request(pipeline: RecognizerPipeline, model_path: str) -> tuple[bool, bool, str, list]:
+    """What ``~load_model`` does: load and check the model at ``model_path`` and hand it to the pipeline.
+
+    Returns ``(success, applied now, message, behaviours)``. On any failure (missing, corrupt or out-of-range model,
+    wrong dimension, a recognizer that cannot be built on it) the message says why and the pipeline keeps its model.
+    """
+    try:
+        lib = load_library(model_path)
+        applied = pipeline.set_library(lib, str(resolve_path(model_path)))
+    except (StartupError, RecognizerInputError, ParameterError) as exc:
+        return False, False, str(exc), []
+    except Exception as exc:  # noqa: BLE001 - the service answers every request; the node keeps its model
+        return False, False, f"cannot use the model {model_path}: {type(exc).__name__}: {exc}", []
+    when = "now" if applied else "when the current episode ends"
+    return True, applied, f"model {model_path} applies {when}", list(lib.behaviours_)
 
 
 def build_pipeline(params: RecognizerParams) -> RecognizerPipeline:
@@ -278,15 +297,12 @@ class RecognizerNode:
         return SetThresholdResponse(success=True, applied=applied, message=f"Upsilon {req.threshold:g} applies {when}")
 
     def _on_load_model(self, req) -> LoadModelResponse:
-        try:
-            lib = load_library(req.model_path)
-            applied = self.pipeline.set_library(lib, str(resolve_path(req.model_path)))
-        except (StartupError, RecognizerInputError, ParameterError) as exc:
-            return LoadModelResponse(success=False, applied=False, message=str(exc), behaviours=[])
-        when = "now" if applied else "when the current episode ends"
-        rospy.loginfo(f"recognizer: model {req.model_path} ({when})")
-        return LoadModelResponse(success=True, applied=applied, message=f"model {req.model_path} applies {when}",
-                                 behaviours=list(lib.behaviours_))
+        ok, applied, message, behaviours = load_model_request(self.pipeline, req.model_path)
+        if ok:
+            rospy.loginfo(f"recognizer: {message}")
+        else:
+            rospy.logwarn(f"recognizer: load_model refused, keeping {self.pipeline.model_path}: {message}")
+        return LoadModelResponse(success=ok, applied=applied, message=message, behaviours=behaviours)
 
     # ------------------------------------------------------------------ diagnostics
     def _diag_context(self) -> tuple:
