@@ -76,3 +76,65 @@ def test_lasa_loader():
     assert len(ts.train) == 8 and len(ts.test) == 6 and ts.dim == 2
     for tr in ts.trials:
         assert np.linalg.norm(tr.hand[-1]) < 1e-6  # every demo ends at the origin (the goal)
+
+
+def _small_set(tmp_path):
+    from dmp_recognition.datasets.trials import TrialSet, write_trials
+
+    tr = Trial(t=np.arange(5) / 30.0, hand=np.zeros((5, 3)), objects={"LO": np.ones(3)}, behaviour="R", object="LO",
+               trial_id="R_LO_000", split="train")
+    write_trials(tmp_path / "set", TrialSet(trials=[tr], objects=["LO"], behaviours=["R"]))
+    return tmp_path / "set"
+
+
+def _edit_manifest(folder, **changes):
+    m = json.loads((folder / "manifest.json").read_text())
+    m.update(changes)
+    (folder / "manifest.json").write_text(json.dumps(m))
+    return m
+
+
+@pytest.mark.parametrize("changes, match", [
+    ({"trials": 5}, r"manifest.json: trials: Input should be a valid list"),
+    ({"trials": [5]}, r"manifest.json: trials.0: "),
+    ({"trials": [{"id": "a"}]}, r"manifest.json: trials.0.file: missing required key"),
+    ({"dim": "3"}, r"manifest.json: dim: must be a number"),
+    ({"dim": -1}, r"manifest.json: dim: "),
+    ({"objects": "LO"}, r"manifest.json: objects: "),
+    ({"rate_hz": float("inf")}, r"manifest.json: rate_hz: "),
+    ({"rate_hz": 0}, r"manifest.json: rate_hz: "),
+])
+def test_malformed_manifests_are_one_line_errors(tmp_path, changes, match):
+    folder = _small_set(tmp_path)
+    _edit_manifest(folder, **changes)
+    with pytest.raises(TrialFormatError, match=match) as info:
+        read_trials(folder)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("file", ["../../../../etc/passwd", "/etc/passwd", "trials/../../outside.csv",
+                                  "link/secret.csv"])
+def test_trial_files_must_stay_inside_their_folder(tmp_path, file):
+    folder = _small_set(tmp_path)
+    secret = tmp_path / "outside.csv"
+    secret.write_text("t,hand_0\nroot:x:0:0:SECRET\n")
+    (folder / "link").symlink_to(tmp_path)
+    (tmp_path / "secret.csv").write_text("SECRET")
+    m = json.loads((folder / "manifest.json").read_text())
+    m["trials"][0]["file"] = file
+    (folder / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(TrialFormatError, match=r"trials.0.file: (points outside|must be a path relative)") as info:
+        read_trials(folder)
+    assert "SECRET" not in str(info.value) and "root:" not in str(info.value)
+
+
+def test_backup_name_is_utc_and_unique(tmp_path):
+    import datetime
+
+    from dmp_recognition.datasets.trials import backup_name
+
+    now = datetime.datetime(2026, 12, 18, 0, 42, 1, tzinfo=datetime.UTC)
+    first = backup_name(tmp_path / "reaching", now)
+    assert first.name == "reaching.bak-20261218T004201Z"
+    first.mkdir()
+    assert backup_name(tmp_path / "reaching", now).name == "reaching.bak-20261218T004201Z-1"

@@ -11,7 +11,7 @@ from dmp_recognition.preprocessing import PreprocessingError
 from dmp_recognition.recognition.recognizer import RecognizerInputError
 
 USER_ERRORS = (TrialFormatError, ModelFormatError, DemonstrationError, PreprocessingError, RecognizerInputError,
-               FileNotFoundError, PermissionError, KeyError)
+               FileNotFoundError, FileExistsError, PermissionError, KeyError)
 
 
 def run_cli(main: Callable[[list | None], int], argv: list | None = None) -> int:

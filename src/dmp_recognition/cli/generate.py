@@ -4,16 +4,21 @@ Example::
 
     python -m dmp_recognition.cli.generate --out build/data/reaching
     python -m dmp_recognition.cli.generate --out /tmp/fast --speed-scale 0.7 1.4   # stress variant
+
+An existing trial folder (one with a manifest, or anything in it) is never overwritten: ``--force`` moves it aside
+to ``NAME.bak-<UTC time>`` first, so recorded trials are never lost.
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
+from pathlib import Path
 
 from dmp_recognition.cli.common import run_cli
 from dmp_recognition.datasets.reaching import ReachingParameters, generate_reaching
-from dmp_recognition.datasets.trials import write_trials
+from dmp_recognition.datasets.trials import backup_name, write_trials
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -27,7 +32,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise-scale", type=float, default=1.0, help="stress: multiply the marker noise")
     p.add_argument("--dropout-max", type=int, default=None, help="stress: longest occlusion burst, frames")
     p.add_argument("--dropout-prob", type=float, default=None, help="stress: per-frame burst start probability")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing --out folder (it is kept as NAME.bak-<UTC time>)")
     return p
+
+
+def make_room(out: str | Path, force: bool, what: str = "trial folder", dry_run: bool = False) -> Path | None:
+    """Check that ``out`` may be written: a missing or empty folder is fine; an existing one needs ``force`` and
+    is then moved aside to ``NAME.bak-<UTC time>`` (returned; ``dry_run``: only checked). Raises FileExistsError
+    without ``force``."""
+    out = Path(out)
+    if not out.exists() or (out.is_dir() and not any(out.iterdir())):
+        return None
+    if not force:
+        raise FileExistsError(f"--out {out} already exists (a {what}); nothing was written. Choose another --out, "
+                              f"or add --force to replace it (the old one is kept as {out.name}.bak-<UTC time>)")
+    if dry_run:
+        return None
+    backup = backup_name(out)
+    shutil.move(str(out), str(backup))
+    return backup
 
 
 def main(argv: list | None = None) -> int:
@@ -39,7 +63,11 @@ def main(argv: list | None = None) -> int:
         params.dropout_max = a.dropout_max
     if a.dropout_prob is not None:
         params.dropout_prob = a.dropout_prob
+    make_room(a.out, force=a.force, dry_run=True)  # refuse before any work
     ts = generate_reaching(params, seed=a.seed)
+    backup = make_room(a.out, a.force)
+    if backup is not None:
+        print(f"kept the previous {a.out} as {backup}")
     path = write_trials(a.out, ts)
     print(f"wrote {len(ts.trials)} trials ({len(ts.train)} train, {len(ts.test)} test) to {path.parent}")
     return 0

@@ -5,16 +5,22 @@ Examples::
     python -m dmp_recognition.cli.train --data build/data/reaching --out build/models/reaching
     python -m dmp_recognition.cli.train --generate --out build/models/reaching   # generated reaching set
     python -m dmp_recognition.cli.train --lasa --out build/models/lasa
+
+An existing model folder is never replaced without ``--force``, which keeps a copy as ``NAME.bak-<UTC time>``;
+the new model is written atomically (a crash leaves the old one in place).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
+from pathlib import Path
 
 from dmp_recognition.cli.common import run_cli
+from dmp_recognition.datasets.trials import backup_name
 from dmp_recognition.dmp.library import BehaviourLibrary, demonstrations_from_trials
 
 
@@ -36,7 +42,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed-threshold", type=float, default=None,
                    help="trimming threshold, m/s (default: 0.05; LASA default: 5%% of each demo's peak)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing --out model (a copy is kept as NAME.bak-<UTC time>)")
     return p
+
+
+def check_out(out: str | Path, force: bool) -> None:
+    """Refuse an existing, non-empty ``out`` unless ``force`` (checked before training starts)."""
+    out = Path(out)
+    if out.exists() and not (out.is_dir() and not any(out.iterdir())) and not force:
+        raise FileExistsError(f"--out {out} already exists; nothing was trained. Choose another --out, or add "
+                              f"--force to replace it (the old model is kept as {out.name}.bak-<UTC time>)")
+
+
+def keep_backup(out: str | Path) -> Path | None:
+    """Copy an existing, non-empty ``out`` to ``NAME.bak-<UTC time>`` (returned; None when there is nothing)."""
+    out = Path(out)
+    if not out.exists() or (out.is_dir() and not any(out.iterdir())):
+        return None
+    backup = backup_name(out)
+    if out.is_dir():
+        shutil.copytree(out, backup, symlinks=True)
+    else:
+        shutil.copy2(out, backup)
+    return backup
 
 
 def load_training_trials(a) -> list:
@@ -58,6 +87,7 @@ def load_training_trials(a) -> list:
 def main(argv: list | None = None) -> int:
     """Entry point."""
     a = build_parser().parse_args(argv)
+    check_out(a.out, a.force)
     trials = load_training_trials(a)
     if not trials:
         raise FileNotFoundError("no training trials selected")
@@ -72,6 +102,10 @@ def main(argv: list | None = None) -> int:
                            seed=a.train_seed, progress=not a.quiet, **kw)
     t0 = time.perf_counter()
     lib.fit(demonstrations_from_trials(trials))
+    check_out(a.out, a.force)  # nothing appeared there while training
+    backup = keep_backup(a.out)
+    if backup is not None:
+        print(f"kept the previous {a.out} as {backup}")
     folder = lib.save(a.out)
     summary = {b: {k: r[k] for k in ("demonstrations", "epochs", "val_mse_normalised") if k in r}
                for b, r in lib.training_report_["behaviours"].items()}

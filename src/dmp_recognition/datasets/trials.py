@@ -24,14 +24,18 @@ Each CSV has a header row and one row per motion-capture frame. Columns::
 
 from __future__ import annotations
 
+import datetime
 import json
-import math
 import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
+from pydantic import ConfigDict, Field
+
+from dmp_recognition import schema
 
 FORMAT_NAME = "dmp_recognition.trials"
 FORMAT_VERSION = 1
@@ -244,13 +248,58 @@ def _json_default(obj):
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+Label = Annotated[str, Field(min_length=1)]
+
+
+@dataclass
+class _Entry:
+    """One ``trials`` entry of a manifest (keys other readers add are ignored)."""
+
+    __pydantic_config__ = ConfigDict(extra="ignore", allow_inf_nan=False)
+
+    id: Label
+    file: Label
+    behaviour: str | None = None
+    object: str | None = None
+    split: str | None = None
+    meta: dict | None = None
+
+
+@dataclass
+class _Manifest:
+    """What ``manifest.json`` must hold, with types and ranges (keys other readers add are ignored)."""
+
+    __pydantic_config__ = ConfigDict(extra="ignore", allow_inf_nan=False)
+
+    format: str
+    version: int
+    dim: Annotated[int, Field(ge=1, le=64)]
+    objects: list[Label]
+    behaviours: list[Label]
+    trials: list[_Entry]
+    rate_hz: Annotated[float, Field(gt=0, le=1e6)] = 30.0
+    units: str = "m"
+    description: str | None = ""
+    generator: dict | None = field(default_factory=dict)
+
+
 def read_manifest(folder: str | os.PathLike) -> dict:
-    """Read and validate ``folder/manifest.json``."""
-    path = Path(folder) / "manifest.json"
+    """Read and validate ``folder/manifest.json`` (types and ranges of every key, trial files inside ``folder``).
+
+    Raises
+    ------
+    TrialFormatError
+        One line naming the manifest and the key (e.g. ``trials: Input should be a valid list``); a trial file
+        outside the folder (``../``, an absolute path, a symbolic link out) is refused without being read.
+    """
+    folder = Path(folder)
+    path = folder / "manifest.json"
     try:
         manifest = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError as exc:
         raise TrialFormatError(f"no trial manifest at {path}") from exc
+    except RecursionError:
+        raise TrialFormatError(f"cannot parse trial manifest {path}: nested too deeply") from None
     except (OSError, ValueError) as exc:
         raise TrialFormatError(f"cannot parse trial manifest {path}: {exc}") from exc
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_NAME:
@@ -260,26 +309,54 @@ def read_manifest(folder: str | os.PathLike) -> dict:
     for key in ("dim", "objects", "behaviours", "trials"):
         if key not in manifest:
             raise TrialFormatError(f"{path}: missing key {key!r}")
+    try:
+        checked = schema.validate(_Manifest, manifest)
+    except schema.ConfigError as exc:
+        raise TrialFormatError(f"{path}: {exc}") from None
+    except RecursionError:
+        raise TrialFormatError(f"{path}: nested too deeply") from None
+    ids = [e.id for e in checked.trials]
+    if len(set(ids)) != len(ids):
+        raise TrialFormatError(f"{path}: trials: a trial id appears twice")
+    for i, e in enumerate(checked.trials):
+        trial_file(folder, e.file, f"{path}: trials.{i}.file")
     return manifest
+
+
+def trial_file(folder: str | os.PathLike, relative: str, where: str = "trial file") -> Path:
+    """The path of a manifest's trial file, which must lie inside ``folder`` (checked before anything is read)."""
+    base = Path(folder).resolve()
+    rel = Path(relative)
+    if rel.is_absolute():
+        raise TrialFormatError(f"{where}: must be a path relative to the trial folder")
+    target = (base / rel).resolve()
+    if target != base and base not in target.parents:
+        raise TrialFormatError(f"{where}: points outside the trial folder (trial files must stay inside it)")
+    return target
 
 
 def read_trials(folder: str | os.PathLike, split: str | None = None) -> TrialSet:
     """Read a trial folder; with ``split`` keep only the trials of that split."""
     folder = Path(folder)
-    m = read_manifest(folder)
-    dim = int(m["dim"])
+    m = schema.validate(_Manifest, read_manifest(folder))
     trials = []
-    for entry in m["trials"]:
-        if split is not None and entry.get("split") != split:
+    for entry in m.trials:
+        if split is not None and entry.split != split:
             continue
         trials.append(read_trial_csv(
-            folder / entry["file"], dim, m["objects"], behaviour=entry.get("behaviour"),
-            object=entry.get("object"), trial_id=entry["id"], split=entry.get("split"),
-            meta=entry.get("meta") or {},
+            trial_file(folder, entry.file), m.dim, m.objects, behaviour=entry.behaviour, object=entry.object,
+            trial_id=entry.id, split=entry.split, meta=entry.meta or {},
         ))
-    rate = float(m.get("rate_hz", 30.0))
-    if not math.isfinite(rate) or rate <= 0:
-        raise TrialFormatError(f"{folder}: invalid rate_hz {m.get('rate_hz')}")
-    return TrialSet(trials=trials, objects=list(m["objects"]), behaviours=list(m["behaviours"]),
-                    rate_hz=rate, dim=dim, units=m.get("units", "m"),
-                    description=m.get("description", ""), generator=m.get("generator", {}))
+    return TrialSet(trials=trials, objects=list(m.objects), behaviours=list(m.behaviours), rate_hz=float(m.rate_hz),
+                    dim=m.dim, units=m.units, description=m.description or "", generator=m.generator or {})
+
+
+def backup_name(path: str | os.PathLike, now: datetime.datetime | None = None) -> Path:
+    """``NAME.bak-<UTC time>`` next to ``path`` (e.g. ``reaching.bak-20261218T004201Z``), not yet existing."""
+    p = Path(path)
+    now = now or datetime.datetime.now(datetime.UTC)
+    stem = f"{p.name}.bak-{now.strftime('%Y%m%dT%H%M%SZ')}"
+    candidate, k = p.with_name(stem), 1
+    while candidate.exists():
+        candidate, k = p.with_name(f"{stem}-{k}"), k + 1
+    return candidate
