@@ -231,3 +231,25 @@ def test_property_no_input_crashes_or_decides_outside_the_workspace(shared_pipel
         if getattr(pol, "_flat", None) is not None:
             assert pol.trajectories.shape[0] <= bound
     assert pipe.counters.internal_errors == 0
+
+
+COORD = st.floats(allow_nan=True, allow_infinity=True, width=64)
+OUTSIDE = st.tuples(COORD, COORD, COORD).filter(
+    lambda p: not all(math.isfinite(v) for v in p) or not (-1.0 <= p[0] <= 2.0 and -1.5 <= p[1] <= 1.5
+                                                          and 0.0 <= p[2] <= 2.5))
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(path=st.lists(OUTSIDE, min_size=5, max_size=120), dts=st.lists(st.floats(1e-5, 0.5), min_size=1,
+                                                                      max_size=8))
+def test_property_a_wrist_outside_the_workspace_never_starts_an_episode(reaching_model, path, dts):
+    pipe = pipeline(reaching_model)
+    t = 0.0
+    for k, p in enumerate(path):
+        t += dts[k % len(dts)]
+        out = pipe.process(encode(k, t, {"wrist": np.array(p), "LO": LO, "RO": RO}))
+        assert out.wrist is None and out.phase == IDLE and out.decision is None
+    c = pipe.counters
+    assert c.episodes == 0 and c.decisions == 0
+    # every processed frame's wrist was refused: outside the box, or not finite (sent as not visible)
+    assert c.outside_workspace + c.wrist_occluded + c.nan_positions == c.processed

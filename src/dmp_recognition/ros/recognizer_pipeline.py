@@ -430,8 +430,8 @@ class RecognizerPipeline:
     def inside_workspace(self, position: np.ndarray) -> bool:
         """True when ``position`` (metres, world frame) is finite and inside the configured workspace box."""
         p = np.asarray(position, dtype=float)
-        return bool(p.shape == (3,) and np.all(np.isfinite(p)) and np.all(p >= self._ws_min)
-                    and np.all(p <= self._ws_max))
+        # NaN compares False: a non-finite position is outside
+        return p.shape == (3,) and bool(((p >= self._ws_min) & (p <= self._ws_max)).all())
 
     def _gate_wrist(self, t: float, pos: np.ndarray) -> bool:
         """Plausibility of a visible, finite wrist position at time ``t``; counts and returns False if not."""
