@@ -9,6 +9,7 @@ a crash, a call longer than ``--hang-ms`` a hang. Prints inputs, crashes, hangs,
 (after a warm-up) and exits 1 when any crash or hang was seen.
 
 Usage: source tools/env.sh && python bench/fuzz_recognizer.py [--inputs 1000000] [--seconds 600] [--seed 0]
+       python bench/fuzz_recognizer.py --time-jumps    # cost of one frame far in the future during an episode
 """
 
 from __future__ import annotations
@@ -190,6 +191,31 @@ def run(inputs: int, seconds: float | None, seed: int, hang_ms: float = 1000.0, 
     return result
 
 
+def time_jumps(quiet: bool = False) -> list:
+    """Time to process one frame that jumps 1e4, 1e7 and 1e12 s forward in the middle of an episode, with and
+    without ``input.max_frame_gap``; returns ``(jump s, max_frame_gap, ms, events)`` rows."""
+    library = BehaviourLibrary.load(share_path(MODEL))
+    rows = []
+    for jump in (1e4, 1e7, 1e12):
+        for gap in (1.0, None):
+            params = load_params({"model_path": MODEL, "upsilon": math.inf, "input": {"max_frame_gap": gap}})
+            pipe = RecognizerPipeline(params, library, make_recognizer)
+            path, k = reach_path(np.random.default_rng(0)), 0
+            while pipe.phase != "observing" or k < 40:
+                markers = {"wrist": path[k], "LO": LO, "RO": RO}
+                pipe.process(frame_message(k, T0_US + k * 33_333, k / RATE_HZ, markers).encode())
+                k += 1
+            msg = frame_message(k, T0_US + k * 33_333, k / RATE_HZ + jump, {"wrist": path[k], "LO": LO, "RO": RO})
+            t0 = time.perf_counter()
+            out = pipe.process(msg.encode())
+            ms = (time.perf_counter() - t0) * 1e3
+            rows.append((jump, gap, ms, out.events))
+            if not quiet:
+                print(f"jump {jump:g} s forward during an episode, max_frame_gap {gap}: {ms:.2f} ms "
+                      f"(events {out.events}, phase after: {out.phase})")
+    return rows
+
+
 def main(argv: list | None = None) -> int:
     """Command line; returns 1 when a crash or a hang was seen."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -197,7 +223,12 @@ def main(argv: list | None = None) -> int:
     p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds (default: no limit)")
     p.add_argument("--seed", type=int, default=0, help="seed of the input generator (default: 0)")
     p.add_argument("--hang-ms", type=float, default=1000.0, help="a call longer than this is a hang (default: 1000)")
+    p.add_argument("--time-jumps", action="store_true",
+                   help="only measure one frame jumping 1e4 / 1e7 / 1e12 s forward during an episode")
     a = p.parse_args(argv)
+    if a.time_jumps:
+        time_jumps()
+        return 0
     if a.inputs < 1 or (a.seconds is not None and not a.seconds > 0) or not a.hang_ms > 0:
         p.error("--inputs must be >= 1, --seconds and --hang-ms > 0")
     r = run(a.inputs, a.seconds, a.seed, a.hang_ms)
