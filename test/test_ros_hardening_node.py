@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from dmp_recognition.ros.params import load_params
 from dmp_recognition.testing.recognizer_testing import RosMaster, unique_lcm_url
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -71,3 +72,35 @@ def test_a_corrupt_model_at_start_up_exits_2_with_the_reason(master, reaching_mo
     assert proc.returncode == 2, proc.stderr
     assert "cannot load the model" in proc.stderr and "activation" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_the_node_writes_the_parameters_in_force_back_to_the_master(master):
+    import signal
+    import time
+
+    proxy = xmlrpc.client.ServerProxy(master.uri)
+    if proxy.hasParam("/test", "/recognizer")[2]:
+        proxy.deleteParam("/test", "/recognizer")
+    proxy.setParam("/test", "/recognizer", {"model_path": MODEL, "upsilon": 2.5, "diagnostic_period": 2.0,
+                                             "input": {"lcm_url": unique_lcm_url()}})
+    env = {**os.environ, "ROS_MASTER_URI": master.uri, "ROS_HOSTNAME": "127.0.0.1", "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "recognizer_node")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+    try:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while not proxy.hasParam("/test", "/recognizer/gates/workspace_max")[2]:
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "the node never wrote its parameters"
+            time.sleep(0.2)
+        tree = proxy.getParam("/test", "/recognizer")[2]
+        assert tree["upsilon"] == 2.5 and tree["diagnostic_period"] == 2.0      # what the launch set is kept
+        assert tree["input"]["channel"] == "VZ4000_FRAMES"                      # defaults are visible
+        assert tree["gates"]["workspace_min"] == [-1.0, -1.5, 0.0]
+        assert load_params(tree).upsilon == 2.5                                   # and valid as they are
+    finally:
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()

@@ -67,9 +67,9 @@ def test_every_code_default_is_documented_in_the_yaml_with_its_value():
 
 
 def test_missing_model_path_is_a_clear_error():
-    with pytest.raises(ParameterError, match=r"~model_path: is required"):
+    with pytest.raises(ParameterError, match=r"^~model_path is required"):
         load_params({})
-    with pytest.raises(ParameterError, match=r"~model_path: is required"):
+    with pytest.raises(ParameterError, match=r"^~model_path is required"):
         load_params(shipped())
 
 
@@ -86,36 +86,36 @@ def test_model_path_resolution_and_check(tmp_path):
 @pytest.mark.parametrize("raw, match", [
     ({"upsylon": 2.0}, r"^~upsylon: unknown parameter .*rosparam delete <node>/upsylon"),
     ({"input": {"chanel": "X"}}, r"^~input/chanel: unknown parameter"),
-    ({"upsilon": 0.5}, r"^~upsilon: .*greater than or equal to 1"),
+    ({"upsilon": 0.5}, r"^~upsilon: must be >= 1 \(got 0.5\)$"),
     ({"upsilon": "high"}, r"^~upsilon: must be a number"),
     ({"upsilon": float("nan")}, r"^~upsilon: "),
-    ({"rollout_horizon": 1e12}, r"^~rollout_horizon: .*less than or equal to 60"),
-    ({"rollout_rate_hz": 0}, r"^~rollout_rate_hz: .*greater than 0"),
-    ({"diagnostic_period": 0}, r"^~diagnostic_period: .*greater than or equal to 0.01"),
-    ({"output": {"visualization_rate_hz": 1e9}}, r"^~output/visualization_rate_hz: .*less than or equal to 100"),
-    ({"output": {"visualization_rate_hz": 1e-12}}, r"^~output/visualization_rate_hz: .*greater than or equal"),
-    ({"segmentation": {"speed_threshold": 0.0}}, r"^~segmentation/speed_threshold: .*greater than 0"),
+    ({"rollout_horizon": 1e12}, r"^~rollout_horizon: must be <= 60 "),
+    ({"rollout_rate_hz": 0}, r"^~rollout_rate_hz: must be > 0 "),
+    ({"diagnostic_period": 0}, r"^~diagnostic_period: must be >= 0.01 "),
+    ({"output": {"visualization_rate_hz": 1e9}}, r"^~output/visualization_rate_hz: must be <= 100 "),
+    ({"output": {"visualization_rate_hz": 1e-12}}, r"^~output/visualization_rate_hz: must be >= 0.01 "),
+    ({"segmentation": {"speed_threshold": 0.0}}, r"^~segmentation/speed_threshold: must be > 0 "),
     ({"segmentation": {"confirm_frames": 2.5}}, r"^~segmentation/confirm_frames: must be a whole number"),
-    ({"segmentation": {"velocity_window": 1}}, r"^~segmentation/velocity_window: .*greater than or equal to 2"),
+    ({"segmentation": {"velocity_window": 1}}, r"^~segmentation/velocity_window: must be >= 2 "),
     ({"segmentation": {"max_episode_duration": 1e7}}, r"^~segmentation/max_episode_duration: "),
-    ({"input": {"time_source": "wall"}}, r"^~input/time_source: .*'auto', 'device' or 'host'"),
-    ({"input": {"channel": ""}}, r"^~input/channel: .*at least 1 character"),
+    ({"input": {"time_source": "wall"}}, r"^~input/time_source: must be 'auto', 'device' or 'host'"),
+    ({"input": {"channel": ""}}, r"^~input/channel: must not be empty"),
     ({"input": {"status_channel": "VZ4000_FRAMES"}}, r"^~input/status_channel: must differ"),
-    ({"input": {"queue_size": 0}}, r"^~input/queue_size: .*greater than or equal to 1"),
+    ({"input": {"queue_size": 0}}, r"^~input/queue_size: must be >= 1 "),
     ({"input": {"max_frame_gap": -1.0}}, r"^~input/max_frame_gap: "),
     ({"input": "x"}, r"^~input: "),
     ({"output": {"tf": "yes"}}, r"^~output/tf: must be true or false"),
     ({"output": {"tf": "false"}}, r"^~output/tf: must be true or false"),
-    ({"output": {"stamp_source": "device"}}, r"^~output/stamp_source: .*'host' or 'receive'"),
-    ({"diagnostics": {"rate_tolerance": 1.5}}, r"^~diagnostics/rate_tolerance: .*less than or equal to 1"),
-    ({"gates": {"workspace_min": [0, 0]}}, r"^~gates/workspace_min"),
+    ({"output": {"stamp_source": "device"}}, r"^~output/stamp_source: must be 'host' or 'receive'"),
+    ({"diagnostics": {"rate_tolerance": 1.5}}, r"^~diagnostics/rate_tolerance: must be <= 1 "),
+    ({"gates": {"workspace_min": [0, 0]}}, r"^~gates/workspace_min: needs 3 values \(x, y, z\), metres$"),
     ({"gates": {"workspace_min": [0, 0, 3.0]}}, r"^~gates/workspace_max: must exceed"),
-    ({"gates": {"max_speed": float("inf")}}, r"^~gates/max_speed: "),
+    ({"gates": {"max_speed": float("inf")}}, r"^~gates/max_speed: must be finite"),
     ({"markers": {"objects": []}}, r"^~markers/objects: must name at least one object"),
     ({"markers": {"objects": ["LO", "LO"]}}, r"twice"),
     ({"markers": {"objects": {"LO": "m", "RO": "m"}}}, r"same marker"),
     ({"markers": {"wrist": "LO"}}, r"^~markers/wrist: .*also an object marker"),
-    ({"markers": {"wrist": "my wrist"}}, r"^~markers/wrist: "),
+    ({"markers": {"wrist": "my wrist"}}, r"^~markers/wrist: must be a name without spaces"),
     ({"markers": "wrist"}, r"^~markers: "),
     ({"frames": {"world": "wrist"}}, r"^~frames/world: must differ"),
     ({"mode": ""}, r"^~mode: "),

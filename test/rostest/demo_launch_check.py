@@ -189,7 +189,7 @@ class DemoLaunchCheck(unittest.TestCase):
         self.assertIn("'fancy' is not a recognizer mode; available: paper", out)
         rc, out = self.run_bad_node("_model_path:=test/data/model_reaching", "_upsilon:=0.5")
         self.assertEqual(rc, 2, out)
-        self.assertIn("~upsilon must be >= 1", out)
+        self.assertIn("~upsilon: must be >= 1", out)
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ that still holds a mistyped key from an earlier run gets the same one-line error
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -352,6 +353,25 @@ def _error(dotted: str, reason: str) -> ParameterError:
     return ParameterError(ros_key(dotted), reason)
 
 
+_TERSE = ((r"^Input should be greater than or equal to ", "must be >= "),
+          (r"^Input should be greater than ", "must be > "),
+          (r"^Input should be less than or equal to ", "must be <= "),
+          (r"^Input should be less than ", "must be < "),
+          (r"^Input should be a finite number", "must be finite"),
+          (r"^String should have at least 1 character", "must not be empty"),
+          (r"^String should match pattern '\^\\S\+\$'", "must be a name without spaces"),
+          (r"^Input should be ", "must be "))
+
+
+def _terse(reason: str) -> str:
+    """pydantic's wording made short: 'Input should be greater than or equal to 1' -> 'must be >= 1'."""
+    for pattern, repl in _TERSE:
+        out, n = re.subn(pattern, repl, reason, count=1)
+        if n:
+            return out
+    return reason
+
+
 def _objects(v: Any) -> dict:
     """Object name -> marker name, from a list of names (marker = object name) or a mapping."""
     where = "markers.objects"
@@ -431,12 +451,13 @@ def load_params(raw: Mapping | None) -> RecognizerParams:
         if reason.startswith("missing required key") and last.isdigit():
             err = schema.ConfigError(err.key.rsplit(".", 1)[0], "needs 3 values (x, y, z), metres")
             reason = err.reason
+        reason = _terse(reason)
         if reason.startswith("unknown key"):
             reason = ("unknown parameter (a typo? the keys are documented in config/recognizer.yaml; if an earlier "
                       f"run left it on the master: rosparam delete <node>/{err.key.replace('.', '/')})")
         raise _error(err.key, reason) from None
     if not tree.model_path:
-        raise _error("model_path", "is required: the folder of a trained behaviour library (metadata.json + "
+        raise ParameterError("~model_path is required: the folder of a trained behaviour library (metadata.json + "
                                    "weights.pt), e.g. $(find dmp_recognition)/test/data/model_reaching; train one "
                                    "with 'python -m dmp_recognition.cli.train --generate --out <folder>'")
     p = RecognizerParams(model_path=tree.model_path, mode=tree.mode, upsilon=float(tree.upsilon),
@@ -458,6 +479,26 @@ def check_model_folder(params: RecognizerParams) -> Path:
     return folder
 
 
+def effective_tree(p: RecognizerParams) -> dict:
+    """The parameters in force as a parameter tree (what the node writes back to its private namespace, so that
+    tools reading the master see the defaults too); keys whose value is None (a rule switched off) are left out,
+    since the ROS parameter server cannot hold None."""
+
+    def plain(v):
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items() if x is not None}
+        if isinstance(v, tuple | list):
+            return [plain(x) for x in v]
+        return v
+
+    tree = {"model_path": p.model_path, "mode": p.mode, "upsilon": p.upsilon, "rollout_rate_hz": p.rollout_rate_hz,
+            "rollout_horizon": p.rollout_horizon, "mode_params": dict(p.mode_params),
+            "markers": {"wrist": p.wrist_marker, "objects": dict(p.objects)}}
+    for name in ("segmentation", "input", "gates", "frames", "output", "diagnostics"):
+        tree[name] = schema.to_dict(getattr(p, name))
+    return plain(tree)
+
+
 def default_tree() -> dict:
     """The default parameter tree (what ``config/recognizer.yaml`` documents), as plain builtins."""
     return schema.to_dict(_Tree())
@@ -465,4 +506,4 @@ def default_tree() -> dict:
 
 __all__ = ["DiagnosticsParams", "FrameParams", "GateParams", "InputParams", "MarkerParams", "OutputParams",
            "ParameterError", "RecognizerParams", "SegmentationParams", "check_model_folder", "default_tree",
-           "load_params", "package_root", "resolve_path", "ros_key"]
+           "effective_tree", "load_params", "package_root", "resolve_path", "ros_key"]

@@ -26,6 +26,7 @@ from diagnostic_updater import Updater
 from std_srvs.srv import Trigger, TriggerResponse
 from visualization_msgs.msg import MarkerArray
 
+from dmp_recognition import schema
 from dmp_recognition.mocap.errors import LcmOpenError
 from dmp_recognition.msg import Decision as DecisionMsg
 from dmp_recognition.msg import MarkerFrame as MarkerFrameMsg
@@ -34,7 +35,14 @@ from dmp_recognition.recognition import EuclideanError, OnlineRecognizer, OpenLo
 from dmp_recognition.ros import recognizer_diagnostics as diag
 from dmp_recognition.ros import recognizer_messages as rm
 from dmp_recognition.ros.bridge_lcm import FrameQueue, LcmReceiver
-from dmp_recognition.ros.params import ParameterError, RecognizerParams, check_model_folder, load_params, resolve_path
+from dmp_recognition.ros.params import (
+    ParameterError,
+    RecognizerParams,
+    check_model_folder,
+    effective_tree,
+    load_params,
+    resolve_path,
+)
 from dmp_recognition.ros.recognizer_pipeline import FrameOutput, RecognizerPipeline
 from dmp_recognition.srv import LoadModel, LoadModelResponse, SetThreshold, SetThresholdResponse
 
@@ -352,7 +360,10 @@ def main(argv: list | None = None) -> int:
     build_parser().parse_args(rospy.myargv(argv)[1:])
     rospy.init_node(DEFAULT_NODE_NAME, argv=argv)
     try:
-        params = load_params(rospy.get_param("~", {}))
+        raw = rospy.get_param("~", {})
+        params = load_params(raw)
+        # the parameters in force, defaults included, for the tools that read them from the master
+        rospy.set_param("~", schema.merge(raw or {}, effective_tree(params)))
         pipeline = build_pipeline(params)
         node = RecognizerNode(params, pipeline)
     except (ParameterError, StartupError, RecognizerInputError, LcmOpenError) as exc:
