@@ -75,3 +75,20 @@ def test_runner_decides_once_per_episode_and_resets(reaching_model, reaching_set
     for t, x in zip(tr.t + 10, tr.hand):
         u = run.push(t, x, objects)
     assert u.episode == 2
+
+
+def test_a_frame_beyond_the_episode_limit_ends_it_without_reaching_the_recognizer(reaching_model, reaching_set):
+    tr = next(t for t in reaching_set.test if np.isfinite(t.hand).all())
+    rec = OnlineRecognizer(reaching_model, threshold=float("inf"))
+    run = EpisodeRunner(rec, max_episode_duration=5.0)
+    objects = {k: tr.object_position(k) for k in tr.objects}
+    k = 0
+    while run.phase == IDLE:
+        run.push(tr.t[k], tr.hand[k], objects)
+        k += 1
+    frames = rec._frames
+    samples = rec.rollout_policy.trajectories.shape[0]
+    u = run.push(tr.t[k] + 1e7, tr.hand[k], objects)     # a corrupt time stamp far in the future
+    assert u.phase == IDLE and [ev.reason for ev in u.events if ev.kind == "end"] == ["max_duration"]
+    assert rec._frames == frames and rec.rollout_policy.trajectories.shape[0] == samples
+    assert u.final_state is not None and u.final_state.decision is None
