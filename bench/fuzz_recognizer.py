@@ -3,10 +3,11 @@
 
 Inputs are a plausible stream (reaches from rest to either object and back, 30 Hz) of which most frames are
 mutated: NaN / inf / huge / tiny positions of the wrist or the objects, time jumps forward (up to 1e308 s) and
-back, duplicates, kHz bursts, NaN times, unknown or unnamed markers, wrong statuses, sequence jumps, and encoded
-messages with flipped, truncated or appended bytes. Each input is one ``process`` call; an exception escaping it is
-a crash, a call longer than ``--hang-ms`` a hang. Prints inputs, crashes, hangs, slowest call and RSS growth
-(after a warm-up) and exits 1 when any crash or hang was seen.
+back, duplicates, kHz bursts, NaN times, unknown or unnamed markers, wrong statuses, sequence jumps, impossible
+driver times, and encoded messages with flipped, truncated or appended bytes. Each input is one ``process`` call
+followed by the ROS messages the node would publish for it (built and serialised); an exception escaping either
+is a crash, a call longer than ``--hang-ms`` a hang. Prints inputs, crashes, hangs, the slowest call and the RSS
+growth (after a warm-up), and exits 1 when any crash or hang was seen.
 
 Usage: source tools/env.sh && python bench/fuzz_recognizer.py [--inputs 1000000] [--seconds 600] [--seed 0]
        python bench/fuzz_recognizer.py --time-jumps    # cost of one frame far in the future during an episode
@@ -35,7 +36,7 @@ MODEL = "test/data/model_reaching"
 RATE_HZ = 30.0
 LO, RO = np.array([0.45, 0.17, 1.15]), np.array([0.45, -0.17, 1.15])
 REST = np.array([0.1, -0.25, 0.95])
-WARMUP_INPUTS = 20_000
+WARMUP_INPUTS = 1_000  # RSS growth is measured from here (model, rollouts and numpy buffers allocated)
 T0_US = 1_700_000_000_000_000
 BAD_NUMBERS = (math.nan, math.inf, -math.inf, 1e308, -1e308, 1e9, -1e9, 1e6, 50.0, -50.0, 1e-300, 0.0)
 TIME_JUMPS = (1e-4, 2e-4, 0.5, 2.0, 1e4, 1e7, 1e12, 1e308, -0.01, -5.0, -1e7)
@@ -147,8 +148,27 @@ def build_pipeline() -> RecognizerPipeline:
     return RecognizerPipeline(params, library, make_recognizer)
 
 
-def run(inputs: int, seconds: float | None, seed: int, hang_ms: float = 1000.0, quiet: bool = False) -> dict:
-    """Feed up to ``inputs`` inputs for at most ``seconds`` (None: no limit); returns the counts."""
+def publishable(out) -> None:
+    """Build and serialise the ROS messages the node would publish for ``out`` (raises what publishing would)."""
+    import io
+
+    from dmp_recognition.ros import recognizer_messages as rm
+
+    if out.frame is None:
+        return
+    msgs = [rm.marker_frame_msg(out)]
+    if out.processed:
+        msgs.append(rm.signals_msg(out, "paper"))
+    if out.decision is not None:
+        msgs.append(rm.decision_msg(out, "paper"))
+    for m in msgs:
+        m.serialize(io.BytesIO())
+
+
+def run(inputs: int, seconds: float | None, seed: int, hang_ms: float = 1000.0, quiet: bool = False,
+        messages: bool = True) -> dict:
+    """Feed up to ``inputs`` inputs for at most ``seconds`` (None: no limit); returns the counts. With
+    ``messages`` every output is also turned into the node's ROS messages and serialised."""
     pipe = build_pipeline()
     gen = Inputs(seed)
     crashes, hangs, slowest, examples = 0, 0, 0.0, []
@@ -159,7 +179,9 @@ def run(inputs: int, seconds: float | None, seed: int, hang_ms: float = 1000.0, 
         data = gen.next()
         t0 = time.perf_counter()
         try:
-            pipe.process(data, receive_time=1.7e9 + n / RATE_HZ)
+            out = pipe.process(data, receive_time=1.7e9 + n / RATE_HZ)
+            if messages:
+                publishable(out)
         except Exception:  # noqa: BLE001 - every escaping exception is what the fuzzer looks for
             crashes += 1
             if len(examples) < 5:
@@ -225,13 +247,15 @@ def main(argv: list | None = None) -> int:
     p.add_argument("--hang-ms", type=float, default=1000.0, help="a call longer than this is a hang (default: 1000)")
     p.add_argument("--time-jumps", action="store_true",
                    help="only measure one frame jumping 1e4 / 1e7 / 1e12 s forward during an episode")
+    p.add_argument("--no-messages", action="store_true",
+                   help="do not build and serialise the ROS messages of each output (pipeline only)")
     a = p.parse_args(argv)
     if a.time_jumps:
         time_jumps()
         return 0
     if a.inputs < 1 or (a.seconds is not None and not a.seconds > 0) or not a.hang_ms > 0:
         p.error("--inputs must be >= 1, --seconds and --hang-ms > 0")
-    r = run(a.inputs, a.seconds, a.seed, a.hang_ms)
+    r = run(a.inputs, a.seconds, a.seed, a.hang_ms, messages=not a.no_messages)
     return 1 if r["crashes"] or r["hangs"] else 0
 
 

@@ -11,10 +11,10 @@ from dmp_recognition.msg import Decision, MarkerFrame, RecognitionSignals
 
 from dmp_recognition.recognition.episodes import IDLE
 from dmp_recognition.ros import recognizer_messages as rm
-from dmp_recognition.testing import recognizer_testing as rt
 from dmp_recognition.ros.params import load_params
 from dmp_recognition.ros.recognizer_node import make_recognizer
 from dmp_recognition.ros.recognizer_pipeline import RecognizerPipeline
+from dmp_recognition.testing import recognizer_testing as rt
 
 T0_US = 1_700_000_000_123_456
 
@@ -153,3 +153,28 @@ def test_rest_check_rejection_is_published_on_the_frame_that_ends_the_episode(re
                 assert len(m.signals) == 0
         if expect:
             assert "ended rejected" in pipe.last_error and all(o.final_state.reject_reason == "rest" for o in ended)
+
+
+def test_implausible_driver_times_never_make_a_message_unserialisable(reaching_model, reaching_set):
+    params = load_params({"model_path": "test/data/model_reaching"})
+    pipe = RecognizerPipeline(params, reaching_model, make_recognizer)
+    f = rt.stream_frames(reaching_set.test[:1])[0]
+    for k, utime in enumerate([2**63 - 1, -(2**63), 2**32 * 1_000_000, 1]):
+        out = pipe.process(rt.frame_message(k, utime, k / 30.0, f.markers).encode(), receive_time=1.7e9 + k)
+        for msg in (rm.signals_msg(out, "paper"), rm.marker_frame_msg(out)):
+            back = roundtrip(msg)
+            assert 0 <= back.header.stamp.secs < 2**32
+        if utime != 1:
+            assert out.stamp_us == int((1.7e9 + k) * 1e6)   # the receive time, not the impossible capture time
+    assert rm.stamp(-5).to_nsec() == 0 and rm.stamp(2**80).secs == 2**32 - 1
+
+
+def test_marker_ids_the_message_cannot_hold_are_sent_as_zero(reaching_model, reaching_set):
+    params = load_params({"model_path": "test/data/model_reaching"})
+    pipe = RecognizerPipeline(params, reaching_model, make_recognizer)
+    f = rt.stream_frames(reaching_set.test[:1])[0]
+    msg = rt.frame_message(0, T0_US, 0.0, f.markers)
+    msg.tcm_id = [70_000, -1, 1]
+    msg.led_id = [2, 2**31 - 1, 3]
+    back = roundtrip(rm.marker_frame_msg(pipe.process(msg.encode())))
+    assert list(back.tcm_ids) == [0, 0, 1] and list(back.led_ids) == [2, 0, 3]

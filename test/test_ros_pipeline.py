@@ -10,10 +10,10 @@ import pytest
 
 from dmp_recognition.recognition import RecognizerInputError
 from dmp_recognition.recognition.episodes import DECIDED, IDLE, OBSERVING, EpisodeRunner, MotionSegmenter
-from dmp_recognition.testing import recognizer_testing as rt
 from dmp_recognition.ros.params import load_params
 from dmp_recognition.ros.recognizer_node import UnknownModeError, make_recognizer
 from dmp_recognition.ros.recognizer_pipeline import RecognizerPipeline
+from dmp_recognition.testing import recognizer_testing as rt
 
 MODEL = "test/data/model_reaching"
 T0_US = 1_700_000_000_000_000

@@ -31,6 +31,8 @@ from dmp_recognition.ros.recognizer_pipeline import FrameOutput
 PHASE_CODES = {IDLE: RecognitionSignals.IDLE, OBSERVING: RecognitionSignals.OBSERVING,
                DECIDED: RecognitionSignals.DECIDED}
 US_PER_S = 1_000_000
+MAX_STAMP_US = (2**32 - 1) * US_PER_S
+MAX_ID = 2**16 - 1  # MarkerFrame tcm_ids / led_ids are uint16
 OBSERVED_COLOUR = (1.0, 1.0, 1.0, 0.9)
 OBJECT_COLOUR = (0.6, 0.6, 0.6, 0.8)
 DECIDED_OBJECT_COLOUR = (0.1, 0.9, 0.2, 0.9)
@@ -41,8 +43,9 @@ LABEL_SIZE_FACTOR = 0.5       # hypothesis label height relative to an object la
 
 
 def stamp(us: int) -> rospy.Time:
-    """rospy.Time of a time in microseconds since the epoch (exact, no float rounding)."""
-    us = int(us)
+    """rospy.Time of a time in microseconds since the epoch (exact, no float rounding), clamped to what a ROS time
+    can hold (0 to 2^32 - 1 s), so that no stamp makes a message unserialisable."""
+    us = min(max(int(us), 0), MAX_STAMP_US)
     return rospy.Time(us // US_PER_S, (us % US_PER_S) * 1000)
 
 
@@ -88,16 +91,22 @@ def decision_msg(out: FrameOutput, mode: str) -> DecisionMsg:
     return m
 
 
+def _id16(v) -> int:
+    """A TCM / LED id as the message's uint16; an id it cannot hold (a corrupt frame) is sent as 0 (no such id)."""
+    v = int(v)
+    return v if 0 <= v <= MAX_ID else 0
+
+
 def marker_frame_msg(out: FrameOutput) -> MarkerFrameMsg:
-    """The bridged marker frame (positions NaN where not visible)."""
+    """The bridged marker frame (positions NaN where not visible; ids outside 0-65535 sent as 0)."""
     f = out.frame
     m = MarkerFrameMsg()
     m.header.stamp = stamp(out.stamp_us)
     m.header.frame_id = out.world_frame
     m.sequence = max(0, int(f.sequence))
     m.device_time = float(f.device_time)
-    m.tcm_ids = [int(v) for v in f.tcm_id]
-    m.led_ids = [int(v) for v in f.led_id]
+    m.tcm_ids = [_id16(v) for v in f.tcm_id]
+    m.led_ids = [_id16(v) for v in f.led_id]
     m.names = list(f.names)
     m.positions = [Point(float(p[0]), float(p[1]), float(p[2])) for p in f.position]
     m.visible = [bool(v) for v in f.visible]

@@ -64,6 +64,7 @@ from dmp_recognition.recognition.rollout_policies import RolloutLimitError
 from dmp_recognition.ros.params import RecognizerParams
 
 MAX_UNKNOWN_NAMES = 20  # distinct unknown marker names remembered for the diagnostics
+MAX_STAMP_US = (2**32 - 1) * 1_000_000  # a ROS time holds unsigned 32-bit seconds
 
 
 @dataclass
@@ -338,7 +339,9 @@ class RecognizerPipeline:
             return self._process_frame(frame, rt)
 
     def _stamp_us(self, frame: MarkerFrame, rt: float) -> int:
-        if self.params.output.stamp_source == "host" and frame.utime > 0:
+        """Header stamp, microseconds: the driver's utime when asked for and representable as a ROS time (before
+        2106), else the receive time."""
+        if self.params.output.stamp_source == "host" and 0 < frame.utime < MAX_STAMP_US:
             return int(frame.utime)
         return int(rt * 1e6)
 
@@ -350,42 +353,14 @@ class RecognizerPipeline:
         out.episode = self.runner.episode
         # 2. sequence
         seq = int(frame.sequence)
-        if self._last_seq is not None:
-            if seq > self._last_seq + 1:
-                c.sequence_gaps += seq - self._last_seq - 1
-            elif seq <= self._last_seq:
-                c.sequence_restarts += 1
-        self._last_seq = seq
+        self._sequence(seq)
         # 3. time
         t = self.frame_time(frame)
         out.t = t
-        if not math.isfinite(t):
-            c.invalid_time += 1
-            out.drop_reason = "invalid_time"
+        reason = self._time_rules(t, seq, out)
+        if reason:
+            out.drop_reason = reason
             return self._idle_output(out)
-        if self._last_t is not None:
-            if t < self._last_t - self.params.input.time_reset_threshold:
-                c.time_resets += 1
-                self.runner.reset()
-                self._clear_stream()
-                self._last_seq = seq
-                out.events.append("time_reset")
-            elif t < self._last_t:
-                c.out_of_order += 1
-                out.drop_reason = "out_of_order"
-                return self._idle_output(out)
-            elif t == self._last_t:
-                c.duplicates += 1
-                out.drop_reason = "duplicate"
-                return self._idle_output(out)
-            elif self._time_jump(t, out):
-                pass
-            elif t - self._last_t < self.params.gates.min_frame_interval:
-                c.implausible_interval += 1
-                self._last_t = t
-                out.drop_reason = "implausible_interval"
-                return self._idle_output(out)
-        self._last_t = t
         # 4. markers
         wrist = self._markers(frame, t, out)
         # 5. track loss
@@ -405,6 +380,43 @@ class RecognizerPipeline:
         out.processed = True
         self._step(out, t, wrist)
         return out
+
+    def _sequence(self, seq: int) -> None:
+        c = self.counters
+        if self._last_seq is not None:
+            if seq > self._last_seq + 1:
+                c.sequence_gaps += seq - self._last_seq - 1
+            elif seq <= self._last_seq:
+                c.sequence_restarts += 1
+        self._last_seq = seq
+
+    def _time_rules(self, t: float, seq: int, out: FrameOutput) -> str:
+        """Rule 3 of the module docstring; returns the reason to drop the frame ("" = keep it). Updates the time
+        of the last frame for every frame kept or dropped as too close to the previous one."""
+        c = self.counters
+        if not math.isfinite(t):
+            c.invalid_time += 1
+            return "invalid_time"
+        last = self._last_t
+        if last is not None:
+            if t < last - self.params.input.time_reset_threshold:
+                c.time_resets += 1
+                self.runner.reset()
+                self._clear_stream()
+                self._last_seq = seq
+                out.events.append("time_reset")
+            elif t < last:
+                c.out_of_order += 1
+                return "out_of_order"
+            elif t == last:
+                c.duplicates += 1
+                return "duplicate"
+            elif not self._time_jump(t, out) and t - last < self.params.gates.min_frame_interval:
+                c.implausible_interval += 1
+                self._last_t = t
+                return "implausible_interval"
+        self._last_t = t
+        return ""
 
     def _time_jump(self, t: float, out: FrameOutput) -> bool:
         """A jump forward by more than ``input.max_frame_gap``: end the episode, restart the motion history."""
