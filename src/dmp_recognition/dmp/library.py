@@ -510,8 +510,7 @@ class _Hyper:
 
 @dataclass
 class _ModelSpec:
-    """What ``metadata.json`` must hold (other keys are kept by :meth:`BehaviourLibrary.metadata`'s writers and
-    ignored here)."""
+    """What ``metadata.json`` must hold, with types and ranges (keys this reader does not use are ignored)."""
 
     __pydantic_config__ = ConfigDict(extra="ignore", allow_inf_nan=False)
 
