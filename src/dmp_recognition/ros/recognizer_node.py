@@ -26,6 +26,7 @@ from diagnostic_updater import Updater
 from std_srvs.srv import Trigger, TriggerResponse
 from visualization_msgs.msg import MarkerArray
 
+from dmp_recognition import schema
 from dmp_recognition.mocap.errors import LcmOpenError
 from dmp_recognition.msg import Decision as DecisionMsg
 from dmp_recognition.msg import MarkerFrame as MarkerFrameMsg
@@ -34,7 +35,14 @@ from dmp_recognition.recognition import EuclideanError, OnlineRecognizer, OpenLo
 from dmp_recognition.ros import recognizer_diagnostics as diag
 from dmp_recognition.ros import recognizer_messages as rm
 from dmp_recognition.ros.bridge_lcm import FrameQueue, LcmReceiver
-from dmp_recognition.ros.params import ParameterError, RecognizerParams, check_model_folder, load_params, resolve_path
+from dmp_recognition.ros.params import (
+    ParameterError,
+    RecognizerParams,
+    check_model_folder,
+    effective_tree,
+    load_params,
+    resolve_path,
+)
 from dmp_recognition.ros.recognizer_pipeline import FrameOutput, RecognizerPipeline
 from dmp_recognition.srv import LoadModel, LoadModelResponse, SetThreshold, SetThresholdResponse
 
@@ -114,9 +122,28 @@ def load_library(path):
         lib = BehaviourLibrary.load(folder)
     except (ModelFormatError, OSError) as exc:
         raise StartupError(f"cannot load the model {folder}: {exc}") from exc
+    except Exception as exc:  # noqa: BLE001 - a model file must never crash the node: report it as unusable
+        raise StartupError(f"cannot load the model {folder}: {type(exc).__name__}: {exc}") from exc
     if lib.dim_ != 3:
         raise StartupError(f"model {folder} is {lib.dim_}-D; the marker frames are 3-D (train on 3-D trials)")
     return lib
+
+
+def load_model_request(pipeline: RecognizerPipeline, model_path: str) -> tuple[bool, bool, str, list]:
+    """What ``~load_model`` does: load and check the model at ``model_path`` and hand it to the pipeline.
+
+    Returns ``(success, applied now, message, behaviours)``. On any failure (missing, corrupt or out-of-range model,
+    wrong dimension, a recognizer that cannot be built on it) the message says why and the pipeline keeps its model.
+    """
+    try:
+        lib = load_library(model_path)
+        applied = pipeline.set_library(lib, str(resolve_path(model_path)))
+    except (StartupError, RecognizerInputError, ParameterError) as exc:
+        return False, False, str(exc), []
+    except Exception as exc:  # noqa: BLE001 - the service answers every request; the node keeps its model
+        return False, False, f"cannot use the model {model_path}: {type(exc).__name__}: {exc}", []
+    when = "now" if applied else "when the current episode ends"
+    return True, applied, f"model {model_path} applies {when}", list(lib.behaviours_)
 
 
 def build_pipeline(params: RecognizerParams) -> RecognizerPipeline:
@@ -278,15 +305,12 @@ class RecognizerNode:
         return SetThresholdResponse(success=True, applied=applied, message=f"Upsilon {req.threshold:g} applies {when}")
 
     def _on_load_model(self, req) -> LoadModelResponse:
-        try:
-            lib = load_library(req.model_path)
-            applied = self.pipeline.set_library(lib, str(resolve_path(req.model_path)))
-        except (StartupError, RecognizerInputError, ParameterError) as exc:
-            return LoadModelResponse(success=False, applied=False, message=str(exc), behaviours=[])
-        when = "now" if applied else "when the current episode ends"
-        rospy.loginfo(f"recognizer: model {req.model_path} ({when})")
-        return LoadModelResponse(success=True, applied=applied, message=f"model {req.model_path} applies {when}",
-                                 behaviours=list(lib.behaviours_))
+        ok, applied, message, behaviours = load_model_request(self.pipeline, req.model_path)
+        if ok:
+            rospy.loginfo(f"recognizer: {message}")
+        else:
+            rospy.logwarn(f"recognizer: load_model refused, keeping {self.pipeline.model_path}: {message}")
+        return LoadModelResponse(success=ok, applied=applied, message=message, behaviours=behaviours)
 
     # ------------------------------------------------------------------ diagnostics
     def _diag_context(self) -> tuple:
@@ -336,7 +360,10 @@ def main(argv: list | None = None) -> int:
     build_parser().parse_args(rospy.myargv(argv)[1:])
     rospy.init_node(DEFAULT_NODE_NAME, argv=argv)
     try:
-        params = load_params(rospy.get_param("~", {}))
+        raw = rospy.get_param("~", {})
+        params = load_params(raw)
+        # the parameters in force, defaults included, for the tools that read them from the master
+        rospy.set_param("~", schema.merge(raw or {}, effective_tree(params)))
         pipeline = build_pipeline(params)
         node = RecognizerNode(params, pipeline)
     except (ParameterError, StartupError, RecognizerInputError, LcmOpenError) as exc:
