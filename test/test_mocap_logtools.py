@@ -328,3 +328,27 @@ def test_split_is_stratified_seeded_printed_and_keeps_earlier_assignments(tmp_pa
     assert len(got.split("train")) == 6 and len(got.split("test")) == 6
     res = run_cli(LOG, tmp_path / "fixed", "--labels-from-sim", "--split", "test")
     assert res.returncode == 0 and {tr.split for tr in read_trials(tmp_path / "fixed").trials} == {"test"}
+
+
+def test_visible_returns_between_reaches_are_skipped_before_labelling():
+    from dmp_recognition.mocap.logtools import MarkerLog
+    from dmp_recognition.mocap.synthetic import DEFAULT_OBJECTS, DEFAULT_START, straight_reach
+
+    start, goal = np.asarray(DEFAULT_START), np.asarray(DEFAULT_OBJECTS["LO"]) + [-0.01, -0.07, 0.0]
+    parts = []
+    for _ in range(3):  # reach, rest, go back, rest: the way an actor repeats a behaviour
+        parts.append(straight_reach(start, goal, 0.9, 0.6, 0.0, 30.0)[1])
+        parts.append(straight_reach(goal, start, 0.9, 0.6, 0.0, 30.0)[1])
+    parts.append(np.repeat(start[None], 20, axis=0))
+    hand = np.concatenate(parts) + np.random.default_rng(0).normal(0, 0.0002, (sum(map(len, parts)), 3))
+    n = hand.shape[0]
+    t = np.arange(n) / 30.0
+    log = MarkerLog(utime=(1e15 + t * 1e6).astype(np.int64), device_time=t, sequence=np.arange(n),
+                    names=["wrist", "LO", "RO"], positions={"wrist": hand, **{o: np.repeat(
+                        np.asarray(p, dtype=float)[None], n, axis=0) for o, p in DEFAULT_OBJECTS.items()}})
+    ts, segments, skipped = log_to_trials(log, labels=[("R", "LO"), ("D", "LO"), ("L", "LO")], skip_returns=True)
+    assert [tr.label for tr in ts.trials] == [("R", "LO"), ("D", "LO"), ("L", "LO")]
+    assert [s.reason for s in skipped] == ["return"] * 3
+    assert all(s.motion_start < r.motion_start for s, r in zip(segments, skipped))  # each reach before its return
+    with pytest.raises(LogToolError, match="3 labels for 6 motions"):
+        log_to_trials(log, labels=[("R", "LO"), ("D", "LO"), ("L", "LO")])  # the returns counted as motions

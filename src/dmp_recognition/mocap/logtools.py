@@ -113,6 +113,7 @@ class Segment:
     meta: dict = field(default_factory=dict)
     truncated: str = ""  # "", "start", "end" or "start and end" (see mark_truncated)
     edge_speed: float = math.nan  # m/s at the truncated edge (first frame, or last for "end")
+    reason: str = ""  # why a skipped segment was skipped: "occluded" (mostly unobserved) or "return"
 
 
 def read_marker_log(path: str | os.PathLike, channel: str = DEFAULT_FRAMES_CHANNEL) -> MarkerLog:
@@ -266,7 +267,7 @@ def segment_log(log: MarkerLog, wrist: str = "wrist", speed_threshold: float = D
                                 visible_fraction=frac))
     skipped_segs = [Segment(start=a, stop=b, motion_start=a, motion_stop=b, t_start=float(tg[a]),
                             t_stop=float(tg[b - 1]), utime_start=int(ut[a]), utime_stop=int(ut[b - 1]),
-                            visible_fraction=frac) for a, b, frac in skipped]
+                            visible_fraction=frac, reason="occluded") for a, b, frac in skipped]
     grid = {"t": tg, "hand": hand, "utime": ut, "frame": frame, "rate_hz": rate, "speed": wrist_speed,
             "observed": observed}
     mark_truncated(segments, grid, speed_threshold)
@@ -419,9 +420,50 @@ def labels_from_sim_events(segments: list, events: list) -> list:
     return labels
 
 
+def _object_positions(log: MarkerLog, objects: list, frame: np.ndarray, s: Segment) -> dict:
+    """Mean position (m) of each object marker over the segment's frames (over the whole log if hidden there)."""
+    rows = frame[s.start:s.stop]
+    out = {}
+    for name in objects:
+        vals = log.positions[name][rows[rows >= 0]]
+        vals = vals[np.isfinite(vals).all(axis=1)]
+        if vals.shape[0] == 0:
+            vals = log.positions[name][np.isfinite(log.positions[name]).all(axis=1)]
+        if vals.shape[0] == 0:
+            raise LogToolError(f"object marker {name!r} is never visible in the log")
+        out[name] = vals.mean(axis=0)
+    return out
+
+
+def is_return(hand: np.ndarray, objects: dict) -> bool:
+    """True when a motion's wrist path ``hand`` (N, 3, m) ends farther from every object (positions, m) than it
+    starts: the hand going back to its start between reaches, not a reach (every behaviour ends at its object)."""
+    m = hand[np.isfinite(hand).all(axis=1)]
+    if m.shape[0] < 2 or not objects:
+        return False
+    k = max(1, m.shape[0] // 10)
+    a, b = m[:k].mean(axis=0), m[-k:].mean(axis=0)
+    near_start = min(float(np.linalg.norm(a - p)) for p in objects.values())
+    near_end = min(float(np.linalg.norm(b - p)) for p in objects.values())
+    return near_end >= near_start
+
+
+def _split_returns(log: MarkerLog, objects: list, grid: dict, segments: list) -> tuple:
+    keep, returns = [], []
+    for s in segments:
+        obj_pos = _object_positions(log, objects, grid["frame"], s)
+        if is_return(grid["hand"][s.motion_start:s.motion_stop], obj_pos):
+            s.reason = "return"
+            returns.append(s)
+        else:
+            keep.append(s)
+    return keep, returns
+
+
 def log_to_trials(log: MarkerLog, wrist: str = "wrist", objects: list | None = None, labels: list | None = None,
                   behaviour: str | None = None, obj: str | None = None, split: str | None = None,
-                  id_prefix: str = "log", sim_events: list | None = None, **segment_kw) -> tuple:
+                  id_prefix: str = "log", sim_events: list | None = None, skip_returns: bool = False,
+                  **segment_kw) -> tuple:
     """Trials of the on-disk format from a marker log.
 
     Parameters
@@ -439,6 +481,9 @@ def log_to_trials(log: MarkerLog, wrist: str = "wrist", objects: list | None = N
         Split assigned to every trial.
     sim_events : list of dict, optional
         Simulator trial events (:func:`read_sim_events`) to label motions by time overlap.
+    skip_returns : bool, optional (default: False)
+        Move motions that end farther from every object than they start (:func:`is_return`: the hand going
+        back between reaches) to ``skipped`` (``reason`` "return") before labels are matched to motions.
     **segment_kw
         Passed to :func:`segment_log` (speed_threshold, min_rest_s, min_motion_s, pad_s, rate_hz, time_source,
         min_visible_fraction).
@@ -456,6 +501,12 @@ def log_to_trials(log: MarkerLog, wrist: str = "wrist", objects: list | None = N
     for name in objects:
         if name not in log.positions:
             raise LogToolError(f"no marker named {name!r} in the log (names: {log.names})")
+    if skip_returns:
+        segments, returns = _split_returns(log, objects, grid, segments)
+        skipped = sorted(skipped + returns, key=lambda seg: seg.start)
+        if not segments:
+            raise LogToolError(f"every motion of {wrist!r} in the log ends farther from the objects than it starts "
+                               "(only returns?): check the object markers, or use --keep-returns")
     if labels is None and sim_events is not None:
         labels = labels_from_sim_events(segments, sim_events)
     if labels is None:
@@ -468,16 +519,7 @@ def log_to_trials(log: MarkerLog, wrist: str = "wrist", objects: list | None = N
     for k, (s, (b, o)) in enumerate(zip(segments, labels)):
         if o is not None and o not in objects:
             raise LogToolError(f"label object {o!r} of motion {k} is not among the object markers {objects}")
-        rows = frame[s.start:s.stop]
-        obj_pos = {}
-        for name in objects:
-            vals = log.positions[name][rows[rows >= 0]]
-            vals = vals[np.isfinite(vals).all(axis=1)]
-            if vals.shape[0] == 0:
-                vals = log.positions[name][np.isfinite(log.positions[name]).all(axis=1)]
-            if vals.shape[0] == 0:
-                raise LogToolError(f"object marker {name!r} is never visible in the log")
-            obj_pos[name] = vals.mean(axis=0)
+        obj_pos = _object_positions(log, objects, frame, s)
         t = grid["t"][s.start:s.stop]
         tid = f"{id_prefix}_{k:03d}" + (f"_{b}_{o}" if b and o else "")
         meta = {"source_log": os.path.basename(log.path), "channel": log.channel, "log_time_start": float(t[0]),
@@ -713,7 +755,8 @@ def build_parser() -> argparse.ArgumentParser:
     lab.add_argument("--behaviour", default=None, help="behaviour label of every motion (e.g. R)")
     lab.add_argument("--object", dest="obj", default=None, help="object label of every motion (e.g. LO)")
     lab.add_argument("--labels", default=None,
-                     help="labels file: JSON list / sidecar, or 'behaviour,object' lines, one per motion")
+                     help="labels file: JSON list / sidecar, or 'behaviour,object' lines, one per reach "
+                          "(returns of the hand are skipped first)")
     lab.add_argument("--labels-from-sim", nargs="?", const=DEFAULT_SIM_EVENTS_CHANNEL, default=None,
                      metavar="CHANNEL",
                      help="label from the simulator's trial events recorded in the log (the simulator publishes "
@@ -725,6 +768,9 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("--allow-new-labels", action="store_true", help="accept behaviours the model does not know")
     chk.add_argument("--keep-truncated", action="store_true",
                      help="keep motions that begin or end mid-motion (dropped by default)")
+    chk.add_argument("--keep-returns", action="store_true",
+                     help="keep motions that end farther from the objects than they start (the hand going "
+                          "back to its start between reaches; skipped by default)")
     chk.add_argument("--keep-duplicates", action="store_true",
                      help="keep trials that repeat an earlier one (dropped by default)")
     chk.add_argument("--duplicate-tol-mm", type=float, default=1000 * DEFAULT_DUPLICATE_TOL_M,
@@ -842,7 +888,8 @@ def _convert(args, existing: TrialSet | None) -> tuple:
         log, wrist=args.wrist, objects=args.objects, labels=labels, behaviour=args.behaviour, obj=args.obj,
         split=None, id_prefix=args.prefix or Path(args.log).stem, sim_events=events,
         speed_threshold=args.speed_threshold, min_rest_s=args.min_rest, min_motion_s=args.min_motion,
-        pad_s=args.pad, min_visible_fraction=args.min_visible, rate_hz=args.rate, time_source=args.time)
+        pad_s=args.pad, min_visible_fraction=args.min_visible, rate_hz=args.rate, time_source=args.time,
+        skip_returns=not args.keep_returns)
     known, source = _known_behaviours(args, existing)
     check_labels([tr.label for tr in ts.trials], known, source)
     return ts, segments, skipped
@@ -880,7 +927,7 @@ def main(argv: list | None = None) -> int:
         _check_log(args)
         existing = _read_existing(args)
         ts, segments, skipped = _convert(args, existing)
-        t0 = segments[0].t_start if segments else 0.0
+        t0 = min(s.t_start for s in segments + skipped)
         ts, segments = _drop_truncated(args, ts, segments, t0)
         ts, segments = _drop_duplicates(args, ts, segments, existing)
         table = _split(args, ts, existing)
@@ -893,8 +940,9 @@ def main(argv: list | None = None) -> int:
         print(f"{tr.trial_id}: {s.t_start - t0:7.2f} .. {s.t_stop - t0:7.2f} s  label {tr.behaviour} {tr.object}  "
               f"{tr.split}")
     for s in skipped:
-        print(f"skipped motion at {s.t_start - t0:7.2f} s: only {100 * s.visible_fraction:.0f} % of the wrist "
-              f"frames observed")
+        why = ("it ends farther from the objects than it starts (the hand going back)" if s.reason == "return"
+               else f"only {100 * s.visible_fraction:.0f} % of the wrist frames observed")
+        print(f"skipped motion at {s.t_start - t0:7.2f} s: {why}")
     _print_splits(table, args)
     print(f"wrote {len(ts.trials)} trials ({ts.rate_hz:.4g} Hz) to {args.out}")
     return 0
