@@ -285,3 +285,27 @@ def test_cli_live_stream(tmp_path):
     assert rot_err_deg(cal.rotation) < 0.05
     res = run("check", points_yaml(tmp_path / "p.yaml", WORLD), "--live", 0.5, "--lcm-url", unique_lcm_url())
     assert res.returncode == 2 and "no marker frames" in res.stderr and "is the driver running" in res.stderr
+
+
+def test_the_offline_calibration_commands_of_the_lab_guide_run_as_written(tmp_path):
+    import re
+
+    blocks = re.findall(r"```bash\n(.*?)```", (ROOT / "docs" / "lab_setup.md").read_text(), re.S)
+    typed = [b for b in blocks if "_typed.yaml" in b and not b.startswith("# needs hardware")]
+    assert len(typed) == 2
+    for name in ("config", "scripts"):
+        (tmp_path / name).symlink_to(ROOT / name)
+    (tmp_path / "build" / "lab").mkdir(parents=True)
+    (tmp_path / "build" / "lab" / "my_vz4000.yaml").write_text((ROOT / "config" / "vz4000.yaml").read_text())
+    for block in typed:
+        res = subprocess.run(["bash", "-e", "-c", block], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0 and "wrote the" in res.stdout, res.stdout + res.stderr
+    # the typed readings are those of the shipped calibration and robot pose, with sub-millimetre noise
+    cal = load_config(tmp_path / "build" / "lab" / "my_vz4000.yaml").calibration
+    ref = load_config().calibration
+    assert np.linalg.norm(cal.translation - ref.translation) < 0.002
+    assert np.degrees(Rotation.from_matrix(cal.rotation @ ref.rotation.T).magnitude()) < 0.2
+    root = yaml.safe_load((tmp_path / "build" / "lab" / "my_icub.yaml").read_text())["root_in_world"]
+    shipped = yaml.safe_load((ROOT / "config" / "icub.yaml").read_text())["root_in_world"]
+    np.testing.assert_allclose(root["position"], shipped["position"], atol=0.002)
+    np.testing.assert_allclose(root["rpy_deg"], shipped["rpy_deg"], atol=0.2)
