@@ -9,7 +9,7 @@
   <arg name="loop" default="true"/>
   <arg name="speed" default="1.0"/>         <!-- playback speed; device time (the recognizer's time base) is unchanged -->
   <arg name="rest" default="1.0"/>          <!-- rest between trials, s (make demo uses 4 s: each reaction completes) -->
-  <arg name="model" default="$(find dmp_recognition)/test/data/model_reaching"/>
+  <arg name="model" default="$(find dmp_recognition)/models/reaching_paper"/>
   <arg name="mode" default="paper"/>
   <arg name="upsilon" default="1.9"/>
   <arg name="mode_params" default="{}"/>      <!-- YAML mapping of the mode's parameters, e.g. "{horizon: 3}" -->
@@ -26,12 +26,13 @@
   <arg name="wait_flags" value="$(eval ('--wait-for /recognizer/reset' + (' --wait-for /icub_controller/arm' if arg('robot') else '')) if arg('wait') else '')"/>
 
   <node name="vz4000_sim" pkg="dmp_recognition" type="bridge_run.py" output="screen" required="$(arg sim_required)"
-        args="dmp_recognition.ros.bridge_demo --trials '$(arg trials)' --mode pty --link $(arg pty)
+        args="dmp_recognition.ros.bridge_demo --trials '$(arg trials)' --config '$(find dmp_recognition)/config/vz4000.yaml' --mode pty --link $(arg pty)
               --limit $(arg limit) --speed $(arg speed) --rest $(arg rest) $(arg wait_flags) --events-lcm-url '$(arg lcm_url)'
               $(arg loop_flag)"/>
 
   <node name="vz4000_driver" pkg="dmp_recognition" type="bridge_run.py" output="screen" required="true"
-        args="dmp_recognition.mocap.driver --source 'serial://$(arg pty)' --framing ascii
+        args="dmp_recognition.mocap.driver --config '$(find dmp_recognition)/config/vz4000.yaml'
+              --source 'serial://$(arg pty)' --framing ascii
               --lcm-url '$(arg lcm_url)' --status-interval 0"/>
 
   <node name="recognizer" pkg="dmp_recognition" type="recognizer_node" output="screen" required="true">

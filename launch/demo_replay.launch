@@ -3,7 +3,7 @@
        recognizer, the simulator's trial events included for the ground truth) plus the mock iCub. -->
   <arg name="log"/>
   <arg name="speed" default="1.0"/>
-  <arg name="model" default="$(find dmp_recognition)/test/data/model_reaching"/>
+  <arg name="model" default="$(find dmp_recognition)/models/reaching_paper"/>
   <arg name="mode" default="paper"/>
   <arg name="mode_params" default="{}"/>
   <arg name="upsilon" default="1.9"/>

@@ -12,7 +12,7 @@
   <arg name="framing" default="astrobee"/>           <!-- astrobee (UDP float64 datagrams) | ascii (KU lines, serial) -->
   <arg name="driver_config" default="$(find dmp_recognition)/config/vz4000.yaml"/>
   <!-- recognizer -->
-  <arg name="model" default="$(find dmp_recognition)/test/data/model_reaching"/>  <!-- use a model trained on your set-up -->
+  <arg name="model" default="$(find dmp_recognition)/models/reaching_paper"/>  <!-- use a model trained on your set-up -->
   <arg name="mode" default="paper"/>
   <arg name="upsilon" default="1.9"/>
   <arg name="mode_params" default="{}"/>      <!-- YAML mapping of the mode's parameters, e.g. "{horizon: 3}" -->

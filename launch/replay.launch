@@ -7,7 +7,7 @@
   <arg name="speed" default="1.0"/>
   <arg name="rate_hz" default="30.0"/>       <!-- frame rate of the recording -->
   <arg name="channels" default="^VZ4000_(FRAMES|STATUS)$"/>
-  <arg name="model" default="$(find dmp_recognition)/test/data/model_reaching"/>
+  <arg name="model" default="$(find dmp_recognition)/models/reaching_paper"/>
   <arg name="mode" default="paper"/>
   <arg name="upsilon" default="1.9"/>
   <arg name="mode_params" default="{}"/>      <!-- YAML mapping of the mode's parameters, e.g. "{horizon: 3}" -->

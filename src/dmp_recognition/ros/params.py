@@ -27,8 +27,10 @@ class ParameterError(ValueError):
 
 
 def package_root() -> Path:
-    """The package root (folder of package.xml) in the source tree."""
-    return Path(__file__).resolve().parents[3]
+    """The package's share folder (package.xml, config/, models/): source tree, devel or install space."""
+    from dmp_recognition.paths import package_root as root
+
+    return root()
 
 
 @dataclass
