@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # One-shot, idempotent set-up of everything dmp_recognition needs on Debian bookworm (as root):
 #   1. ROS 1 + LCM system packages (Debian's own ROS, or an existing ROS under /opt/ros),
-#   2. .venv from /usr/bin/python3 with system site packages, pinned requirements.txt,
+#   2. .venv from /usr/bin/python3 with system site packages, pinned requirements.txt (runtime) and
+#      requirements-dev.txt (tests, lint),
 #   3. a catkin workspace in build/ws (src/dmp_recognition: links to this repository), built with catkin_make.
 # A second run does no network work: each step is skipped when its stamp is up to date.
 set -euo pipefail
@@ -24,9 +25,11 @@ ROS_PACKAGES=(
   python3-diagnostic-updater libvisualization-msgs-dev python3-visualization-msgs
   python3-tf2-ros python3-tf2-msgs libtf2-msgs-dev
   ros-geometry-msgs ros-sensor-msgs ros-std-srvs ros-trajectory-msgs ros-diagnostic-msgs ros-visualization-msgs
-  librostest-dev
+  librostest-dev python3-rospkg python3-dynamic-reconfigure libdynamic-reconfigure-config-init-mutex-dev
 )
-BASE_PACKAGES=(python3-venv python3-dev libglib2.0-0 cmake g++ make tmux)
+# catkin build (catkin_tools); iproute2 for the two-machine test (network namespaces)
+BASE_PACKAGES_ROS=(catkin-tools)
+BASE_PACKAGES=(python3-venv python3-dev libglib2.0-0 cmake g++ make tmux iproute2)
 
 apt_ensure() {  # install the named Debian packages that are missing (no network when none is)
   local missing=() p
@@ -55,7 +58,7 @@ if [ -n "$ros_existing" ]; then
   set +u; source "$ros_existing"; set -u
   apt_ensure "${BASE_PACKAGES[@]}"
 else
-  apt_ensure "${ROS_PACKAGES[@]}" "${BASE_PACKAGES[@]}"
+  apt_ensure "${ROS_PACKAGES[@]}" "${BASE_PACKAGES_ROS[@]}" "${BASE_PACKAGES[@]}"
 fi
 
 # ---------------------------------------------------------------- 2. venv + pinned requirements
@@ -64,10 +67,10 @@ if [ ! -x "$venv/bin/python" ]; then
   /usr/bin/python3 -m venv --system-site-packages "$venv"
 fi
 req_stamp="$venv/.requirements.sha256"
-req_hash="$(sha256sum requirements.txt | cut -d' ' -f1)"
+req_hash="$(cat requirements.txt requirements-dev.txt | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$req_stamp" ] || [ "$(cat "$req_stamp")" != "$req_hash" ]; then
-  log "installing pinned requirements into $venv"
-  "$venv/bin/python" -m pip install -q --disable-pip-version-check -r requirements.txt
+  log "installing pinned requirements (runtime + development) into $venv"
+  "$venv/bin/python" -m pip install -q --disable-pip-version-check -r requirements.txt -r requirements-dev.txt
   echo "$req_hash" > "$req_stamp"
 fi
 
@@ -85,7 +88,7 @@ for entry in "$here"/* "$here"/.[!.]*; do
   [ -e "$entry" ] && ln -sfn "$entry" "$pkg/$name"
 done
 for link in "$pkg"/* ; do [ -L "$link" ] && [ ! -e "$link" ] && rm -f "$link"; done
-inputs_hash="$( { cat CMakeLists.txt package.xml setup.py; { find msg srv -name '*.msg' -o -name '*.srv' 2>/dev/null || true; } | sort | xargs -r cat; } | sha256sum | cut -d' ' -f1)"
+inputs_hash="$( { cat CMakeLists.txt package.xml setup.py; { find msg srv cfg -name '*.msg' -o -name '*.srv' -o -name '*.cfg' 2>/dev/null || true; } | sort | xargs -r cat; } | sha256sum | cut -d' ' -f1)"
 cat_stamp="$ws/.catkin.sha256"
 if [ ! -f "$cat_stamp" ] || [ "$(cat "$cat_stamp")" != "$inputs_hash" ] || [ ! -f "$ws/devel/setup.bash" ]; then
   log "building catkin workspace in $ws"
