@@ -24,6 +24,8 @@ segmentation:                # episode logic (dmp_recognition.recognition.episod
                              # (null: off)
 
 input:
+  source: lcm                # lcm (the driver's channel) | ros (dmp_recognition/MarkerFrame on topic, e.g. rosbag play)
+  topic: marker_frames       # ROS input topic (source ros), relative: <remap from="marker_frames" to="..."/>
   lcm_url: ""                # "" = LCM default ($LCM_DEFAULT_URL or udpm://239.255.76.67:7667)
   channel: VZ4000_FRAMES     # dmp_recognition_lcm.marker_frame_t from the driver
   status_channel: VZ4000_STATUS   # dmp_recognition_lcm.driver_status_t, shown in diagnostics ("" = ignore)

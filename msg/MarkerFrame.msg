@@ -7,3 +7,5 @@ uint16[] led_ids                  # per marker: LED id
 string[] names                    # per marker: configured name ("" when not configured)
 geometry_msgs/Point[] positions   # per marker: metres
 bool[] visible                    # per marker: false when occluded / rejected by the driver
+int8[] status                     # per marker: dmp_recognition_lcm/marker_frame_t STATUS_* code (0 visible,
+                                  # 1 occluded, 2 missing, 3 jump-rejected); empty in recordings made before it

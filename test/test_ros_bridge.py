@@ -145,3 +145,113 @@ def test_load_library_refuses_a_2d_model(tmp_path):
     lib.fit([Demonstration(t, x, x[-1], "A")]).save(tmp_path / "flat")
     with pytest.raises(StartupError, match="2-D; the marker frames are 3-D"):
         load_library(tmp_path / "flat")
+
+
+# ---------------------------------------------------------------- ROS input (marker_input) and the bag tools
+def _log_frames(n: int = 200) -> list:
+    import lcm
+
+    from dmp_recognition.mocap.lcm_io import decode_marker_frame
+
+    out = []
+    log = lcm.EventLog(str(LOG), "r")
+    for ev in log:
+        if ev.channel == "VZ4000_FRAMES":
+            out.append((ev.data, decode_marker_frame(ev.data)))
+            if len(out) >= n:
+                break
+    log.close()
+    return out
+
+
+def test_marker_frame_message_round_trip_restores_the_lcm_bytes():
+    """Frame -> MarkerFrame message -> frame gives back the driver's bytes, occluded markers included."""
+    pytest.importorskip("dmp_recognition.msg")
+    from dmp_recognition.ros.marker_input import encode_frame, frame_to_msg, msg_to_frame
+
+    frames = _log_frames()
+    assert any(not f.visible.all() for _, f in frames), "the log should contain occluded markers"
+    for data, f in frames:
+        msg = frame_to_msg(f)
+        assert msg.header.frame_id == f.frame_id and msg.header.stamp.to_nsec() == f.utime * 1000
+        back = msg_to_frame(msg)
+        assert encode_frame(back) == data
+    # a recording made before MarkerFrame had a status field: status from visibility
+    data, f = next((d, f) for d, f in frames if not f.visible.all())
+    msg = frame_to_msg(f)
+    msg.status = []
+    back = msg_to_frame(msg)
+    assert back.visible.tolist() == f.visible.tolist() and set(back.status[~back.visible].tolist()) == {1}
+
+
+def test_ros_input_queues_frames_and_drops_malformed_messages():
+    pytest.importorskip("dmp_recognition.msg")
+    from dmp_recognition.ros.marker_input import MarkerMessageError, RosMarkerInput, frame_to_msg, msg_to_frame
+
+    (data, f), = _log_frames(1)
+    q = FrameQueue(10)
+    inp = RosMarkerInput("marker_frames", "VZ4000_FRAMES", q)
+    inp._on_msg(frame_to_msg(f))
+    item = q.get(0.1)
+    assert item.channel == "VZ4000_FRAMES" and item.data == data and inp.received["VZ4000_FRAMES"] == 1
+    bad = frame_to_msg(f)
+    bad.visible = bad.visible[:-1]
+    with pytest.raises(MarkerMessageError, match="visible"):
+        msg_to_frame(bad)
+    inp._on_msg(bad)
+    assert inp.invalid == 1 and "visible" in inp.last_invalid and len(q) == 0
+
+
+def test_open_input_follows_input_source():
+    from dmp_recognition.ros.marker_input import RosMarkerInput, open_input
+    from dmp_recognition.ros.params import ParameterError
+
+    p = load_params({"model_path": "models/reaching_paper", "input": {"source": "ros", "topic": "frames_in"}})
+    inp = open_input(p, ["VZ4000_FRAMES"], FrameQueue(10))
+    assert isinstance(inp, RosMarkerInput) and inp.topic == "frames_in"
+    p = load_params({"model_path": "models/reaching_paper", "input": {"lcm_url": rt.unique_lcm_url()}})
+    inp = open_input(p, ["VZ4000_FRAMES"], FrameQueue(10))
+    try:
+        assert isinstance(inp, LcmReceiver)
+    finally:
+        inp.stop()
+    with pytest.raises(ParameterError, match="source"):
+        load_params({"model_path": "models/reaching_paper", "input": {"source": "rosbag"}})
+
+
+def test_shipped_bag_holds_the_shipped_log(tmp_path):
+    """test/data/vz4000_reaching.bag is tools/lcm_log_to_bag.py of the shipped log (regenerated bag: same
+    messages), and the tool refuses a missing log with one line."""
+    rosbag = pytest.importorskip("rosbag")
+    import subprocess
+    import sys
+
+    out = tmp_path / "x.bag"
+    r = subprocess.run([sys.executable, str(ROOT / "tools" / "lcm_log_to_bag.py"), str(LOG), str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+
+    def messages(path):
+        with rosbag.Bag(str(path)) as b:
+            return [(t, m.header.stamp, m.sequence, m.device_time, tuple(m.names), tuple(m.visible))
+                    for t, m, _ in b.read_messages()]
+
+    assert messages(out) == messages(ROOT / "test" / "data" / "vz4000_reaching.bag")
+    r = subprocess.run([sys.executable, str(ROOT / "tools" / "lcm_log_to_bag.py"), str(tmp_path / "none.lcmlog"),
+                        str(tmp_path / "y.bag")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "no such LCM log" in r.stderr
+
+
+def test_bag_player_command_and_errors(tmp_path, capsys):
+    from dmp_recognition.ros import bridge_bagplay
+
+    assert bridge_bagplay.play_command("a.bag", 3.0, ["/x=/y"]) == ["rosbag", "play", "--rate", "3", "--quiet",
+                                                                     "a.bag", "/x:=/y"]
+    with pytest.raises(ValueError, match="FROM=TO"):
+        bridge_bagplay.play_command("a.bag", 1.0, ["/x"])
+    assert bridge_bagplay.main([str(tmp_path / "none.bag")]) == 2
+    assert "no such bag" in capsys.readouterr().err
+    bag = tmp_path / "b.bag"
+    bag.write_bytes(b"")
+    assert bridge_bagplay.main([str(bag), "--speed", "0"]) == 2
+    assert bridge_bagplay.main([str(bag), "--remap", "nope"]) == 2

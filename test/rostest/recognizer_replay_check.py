@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """rostest node (recognizer_replay.test): the recorded LCM log (test/data/vz4000_reaching.lcmlog) is replayed by
-launch/replay.launch (lcm-logplayer, driver-less) into the recognizer node. Checks:
+launch/replay.launch (lcm-logplayer, driver-less) into the recognizer node; recognizer_bag.test plays the rosbag
+made from that log (test/data/vz4000_reaching.bag) through launch/replay_bag.launch instead. Checks:
 
 - every frame of the log gets exactly one ~signals message (stamped with the frame's driver time), at the
   replay's input rate;
@@ -42,8 +43,27 @@ RATE_TOLERANCE = 0.15        # relative, measured signal rate vs the replay's in
 QUIET_S = 3.0                # no new signal for this long after the expected count: the replay is over
 
 
+def read_bag(path):
+    """Marker frames of a rosbag of dmp_recognition/MarkerFrame (recognizer_bag.test), as :func:`read_log`."""
+    import rosbag
+
+    from dmp_recognition.ros.marker_input import msg_to_frame
+
+    out = []
+    with rosbag.Bag(path) as bag:
+        for _topic, msg, _t in bag.read_messages():
+            f = msg_to_frame(msg)
+            markers = {n: (np.asarray(p, dtype=float) if v else np.full(3, np.nan))
+                       for n, p, v in zip(f.names, f.position, f.visible) if n}
+            out.append((int(f.utime), float(f.device_time), markers))
+    return out
+
+
 def read_log(path, channel):
-    """Decoded marker frames of ``channel``: list of (utime, device_time, {name: (3,) or NaN})."""
+    """Decoded marker frames of ``channel``: list of (utime, device_time, {name: (3,) or NaN}); a ``.bag`` path
+    is read with :func:`read_bag`."""
+    if str(path).endswith(".bag"):
+        return read_bag(path)
     out = []
     log = lcm.EventLog(path, "r")
     try:

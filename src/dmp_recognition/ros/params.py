@@ -71,6 +71,11 @@ class InputParams:
     ----------
     lcm_url : str (default: "")
         LCM URL; "" = LCM's default (``$LCM_DEFAULT_URL`` or udpm://239.255.76.67:7667).
+    source : {"lcm", "ros"} (default: "lcm")
+        Where the marker frames come from: the driver's LCM channel, or ``dmp_recognition/MarkerFrame`` on the
+        ROS topic ``topic`` (``rosbag play`` of a recorded ``~marker_frames``; :mod:`.marker_input`).
+    topic : str (default: "marker_frames")
+        ROS input topic, relative to the node's namespace (set it with ``<remap from="marker_frames" .../>``).
     channel : str (default: "VZ4000_FRAMES")
         Channel of the driver's ``marker_frame_t``.
     status_channel : str (default: "VZ4000_STATUS")
@@ -90,6 +95,8 @@ class InputParams:
     """
 
     lcm_url: str = ""
+    source: str = "lcm"
+    topic: str = "marker_frames"
     channel: str = DEFAULT_FRAMES_CHANNEL
     status_channel: str = DEFAULT_STATUS_CHANNEL
     time_source: str = "auto"
@@ -413,10 +420,12 @@ def load_params(raw: Mapping | None) -> RecognizerParams:
     p.segmentation = sp
 
     w = "input"
-    i = _section(d.get(w), w, ("lcm_url", "channel", "status_channel", "time_source", "time_reset_threshold",
-                               "object_hold", "queue_size", "expected_rate_hz"))
+    i = _section(d.get(w), w, ("lcm_url", "source", "topic", "channel", "status_channel", "time_source",
+                               "time_reset_threshold", "object_hold", "queue_size", "expected_rate_hz"))
     ip = InputParams()
     ip.lcm_url = _str(i, "lcm_url", ip.lcm_url, w).strip()
+    ip.source = _str(i, "source", ip.source, w, choices=("lcm", "ros"))
+    ip.topic = _str(i, "topic", ip.topic, w, nonempty=True).strip()
     ip.channel = _str(i, "channel", ip.channel, w, nonempty=True).strip()
     ip.status_channel = _str(i, "status_channel", ip.status_channel, w).strip()
     if ip.status_channel and ip.status_channel == ip.channel:

@@ -101,6 +101,7 @@ def marker_frame_msg(out: FrameOutput) -> MarkerFrameMsg:
     m.names = list(f.names)
     m.positions = [Point(float(p[0]), float(p[1]), float(p[2])) for p in f.position]
     m.visible = [bool(v) for v in f.visible]
+    m.status = [int(v) for v in f.status]
     return m
 
 

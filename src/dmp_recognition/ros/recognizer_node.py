@@ -33,7 +33,8 @@ from dmp_recognition.msg import RecognitionSignals
 from dmp_recognition.recognition import EuclideanError, OnlineRecognizer, OpenLoopFromOnset, RecognizerInputError
 from dmp_recognition.ros import recognizer_diagnostics as diag
 from dmp_recognition.ros import recognizer_messages as rm
-from dmp_recognition.ros.bridge_lcm import FrameQueue, LcmReceiver
+from dmp_recognition.ros.bridge_lcm import FrameQueue
+from dmp_recognition.ros.marker_input import open_input
 from dmp_recognition.ros.params import ParameterError, RecognizerParams, check_model_folder, load_params, resolve_path
 from dmp_recognition.ros.recognizer_pipeline import FrameOutput, RecognizerPipeline
 from dmp_recognition.srv import LoadModel, LoadModelResponse, SetThreshold, SetThresholdResponse
@@ -157,7 +158,7 @@ class RecognizerNode:
         self._stop = threading.Event()
         channels = [params.input.channel] + ([params.input.status_channel] if params.input.status_channel else [])
         self.queue = FrameQueue(params.input.queue_size)
-        self.receiver = LcmReceiver(params.input.lcm_url, channels, self.queue)
+        self.receiver = open_input(params, channels, self.queue)
         self.services = [rospy.Service("~reset", Trigger, self._on_reset),
                          rospy.Service("~set_threshold", SetThreshold, self._on_set_threshold),
                          rospy.Service("~load_model", LoadModel, self._on_load_model)]
