@@ -19,7 +19,7 @@ STAMP_SOURCES = ("host", "receive")
 DEFAULT_FRAMES_CHANNEL = "VZ4000_FRAMES"   # config/vz4000.yaml lcm.frames_channel
 DEFAULT_STATUS_CHANNEL = "VZ4000_STATUS"   # config/vz4000.yaml lcm.status_channel
 # keys of the private namespace that belong to libraries the node uses, not to this schema
-FOREIGN_KEYS = ("diagnostic_period",)
+FOREIGN_KEYS = ("diagnostic_period", "reconfigure")  # updater period; dynamic_reconfigure's ~reconfigure/
 
 
 class ParameterError(ValueError):

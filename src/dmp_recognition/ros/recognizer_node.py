@@ -35,6 +35,7 @@ from dmp_recognition.ros import recognizer_diagnostics as diag
 from dmp_recognition.ros import recognizer_messages as rm
 from dmp_recognition.ros.bridge_lcm import FrameQueue
 from dmp_recognition.ros.marker_input import open_input
+from dmp_recognition.ros.recognizer_reconfigure import attach as attach_reconfigure
 from dmp_recognition.ros.params import ParameterError, RecognizerParams, check_model_folder, load_params, resolve_path
 from dmp_recognition.ros.recognizer_pipeline import FrameOutput, RecognizerPipeline
 from dmp_recognition.srv import LoadModel, LoadModelResponse, SetThreshold, SetThresholdResponse
@@ -162,6 +163,7 @@ class RecognizerNode:
         self.services = [rospy.Service("~reset", Trigger, self._on_reset),
                          rospy.Service("~set_threshold", SetThreshold, self._on_set_threshold),
                          rospy.Service("~load_model", LoadModel, self._on_load_model)]
+        self.reconfigure = attach_reconfigure(pipeline)
         self.updater = Updater()
         self.updater.setHardwareID(params.diagnostics.hardware_id)
         self._diag_cache: tuple | None = None
@@ -207,6 +209,7 @@ class RecognizerNode:
                 continue
             try:
                 out = self.pipeline.process(item.data, item.wall)
+                self.reconfigure.apply_pending()
                 self._publish(out)
             except Exception as exc:  # noqa: BLE001 - the node keeps running; the error is logged and counted
                 self.pipeline.note_error(f"frame failed: {type(exc).__name__}: {exc}")
