@@ -35,9 +35,9 @@ from dmp_recognition.ros import recognizer_diagnostics as diag
 from dmp_recognition.ros import recognizer_messages as rm
 from dmp_recognition.ros.bridge_lcm import FrameQueue
 from dmp_recognition.ros.marker_input import open_input
-from dmp_recognition.ros.recognizer_reconfigure import attach as attach_reconfigure
 from dmp_recognition.ros.params import ParameterError, RecognizerParams, check_model_folder, load_params, resolve_path
 from dmp_recognition.ros.recognizer_pipeline import FrameOutput, RecognizerPipeline
+from dmp_recognition.ros.recognizer_reconfigure import attach as attach_reconfigure
 from dmp_recognition.srv import LoadModel, LoadModelResponse, SetThreshold, SetThresholdResponse
 
 DEFAULT_NODE_NAME = "recognizer"
