@@ -16,8 +16,16 @@
   <arg name="wait_for" default="/recognizer/reset" doc="ROS service(s) to wait for before playing, comma-separated"/>
   <arg name="play" default="true" doc="start rosbag play (false: play the bag yourself into /recorded/marker_frames)"/>
   <arg name="player_required" default="false" doc="true: end the launch when the bag is played"/>
-  <arg name="wait_flags" value="$(eval ' '.join('--wait-for ' + s for s in str(arg('wait_for')).split(',') if s))"/>
-  <arg name="expected_rate" value="$(eval float(arg('rate_hz')) * float(arg('speed')))"/>
+  <arg name="rviz" default="false" doc="open rviz with config/recognition.rviz"/>
+  <arg name="aggregator" default="false" doc="diagnostic_aggregator with config/analyzers.yaml (package not in Debian)"/>
+  <arg name="signal_topics" default="true" doc="per-hypothesis signal topics /recognizer/signal/B_O for rqt_plot"/>
+  <arg name="inspection" default="true" doc="start the robot root TF and the inspection tools (launch/inspection.launch)"/>
+  <arg name="wait_flags" value="$(eval ' '.join('--wait-for ' + s for s in str(arg('wait_for')).split(',') if s))"
+       doc="(computed) --wait-for options of the player"/>
+  <arg name="expected_rate" value="$(eval float(arg('rate_hz')) * float(arg('speed')))" doc="(computed) input rate, Hz"/>
+
+  <node name="$(anon launch_args_check)" pkg="dmp_recognition" type="bridge_run.py"
+        args="dmp_recognition.ros.bridge_launch_args --launch-file $(find dmp_recognition)/launch/replay_bag.launch"/>
 
   <node name="recognizer" pkg="dmp_recognition" type="recognizer_node" output="screen" required="true">
     <rosparam command="load" file="$(find dmp_recognition)/config/recognizer.yaml"/>
@@ -37,4 +45,9 @@
         required="$(arg player_required)"
         args="dmp_recognition.ros.bridge_bagplay '$(arg bag)' --speed $(arg speed) $(arg wait_flags)
               --remap $(arg bag_topic)=/recorded/marker_frames"/>
+  <include if="$(arg inspection)" file="$(find dmp_recognition)/launch/inspection.launch">
+    <arg name="rviz" value="$(arg rviz)"/>
+    <arg name="aggregator" value="$(arg aggregator)"/>
+    <arg name="signal_topics" value="$(arg signal_topics)"/>
+  </include>
 </launch>

@@ -25,6 +25,7 @@ BUILD_TIMEOUT_S = 600
 RUN_TIMEOUT_S = 120
 LAUNCH_FILES = {"demo.launch": (), "demo_replay.launch": ("log:=/nonexistent.lcmlog",),
                 "recognition.launch": (), "replay.launch": ("log:=/nonexistent.lcmlog",),
+                "replay_bag.launch": ("bag:=/nonexistent.bag",), "inspection.launch": ("aggregator:=false",),
                 "icub_controller.launch": ()}
 
 pytestmark = pytest.mark.skipif(shutil.which("catkin_make") is None, reason="catkin_make not installed (catkin)")

@@ -67,8 +67,10 @@ def test_recognition_launch_machines_and_commands():
     assert cfg.params["/icub_controller/backend"].value == "yarp"
     assert cfg.params["/icub_controller/overlay_file"].value.endswith("config/icub_yarp.yaml")
     assert cfg.params["/icub_controller/decision_topic"].value == "/recognizer/decision"
-    solo = load("recognition.launch", "driver:=false", "controller:=false")
-    assert [n.name for n in solo.nodes] == ["recognizer"]
+    solo = load("recognition.launch", "driver:=false", "controller:=false", "signal_topics:=false")
+    assert [n.name for n in solo.nodes if not n.name.startswith("launch_args_check")] == ["recognizer",
+                                                                                           "robot_root_tf"]
+    assert node(solo, "robot_root_tf").machine_name == "operator"
 
 
 def test_demo_launch_uses_a_private_url_and_a_pty():
@@ -97,3 +99,147 @@ def test_replay_launch_player():
     rec = private(cfg, "recognizer")
     assert rec["output"]["stamp_source"] == "receive" and rec["diagnostics"]["check_input_latency"] is False
     assert rec["input"]["expected_rate_hz"] == 120.0
+
+
+# ---------------------------------------------------------------- inspection, documentation, typos, ROS input
+OWN_LAUNCH_FILES = ("demo.launch", "demo_replay.launch", "recognition.launch", "replay.launch", "replay_bag.launch",
+                    "inspection.launch")
+
+
+@pytest.mark.parametrize("name", OWN_LAUNCH_FILES)
+def test_every_launch_argument_is_documented(name):
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(LAUNCH / name).getroot()
+    undocumented = [a.get("name") for a in root.findall("arg") if not (a.get("doc") or "").strip()]
+    assert not undocumented
+
+
+def test_launch_argument_typos_are_found_on_the_roslaunch_command_line():
+    from dmp_recognition.ros.bridge_launch_args import command_args, unknown_args
+
+    demo = str(LAUNCH / "demo.launch")
+    cmd = ["/usr/bin/python3", "/usr/bin/roslaunch", "dmp_recognition", "demo.launch", "upsilom:=2.5", "speed:=2"]
+    assert unknown_args(cmd, demo) == [("upsilom", ["upsilon"])]
+    assert unknown_args(cmd[:4] + ["upsilon:=2.5"], demo) == []
+    # other launch files, rostest, or not roslaunch at all: not this file's command line
+    assert command_args(["/usr/bin/python3", "/usr/bin/roslaunch", "dmp_recognition", "replay.launch", "x:=1"],
+                        demo) is None
+    assert command_args(["/usr/bin/python3", "/usr/bin/rostest", "t.test", "x:=1"], demo) is None
+    assert command_args(["bash"], demo) is None
+
+
+def test_a_launch_argument_typo_stops_roslaunch(tmp_path):
+    """roslaunch itself ignores an undeclared argument; the package's launch files stop with one line."""
+    import os
+    import shutil
+    import subprocess
+
+    if shutil.which("roslaunch") is None:
+        pytest.skip("roslaunch not installed")
+    from dmp_recognition.ros.recognizer_testing import free_port
+
+    port = free_port(kind=__import__("socket").SOCK_STREAM)
+    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_HOME=str(tmp_path))
+    r = subprocess.run(["roslaunch", "-p", str(port), str(LAUNCH / "replay_bag.launch"), "bag:=/none.bag",
+                        "play:=false", "inspection:=false", "upsilom:=2.5"], env=env, capture_output=True, text=True,
+                       timeout=120)
+    out = r.stdout + r.stderr
+    assert "replay_bag.launch: error: unknown launch argument(s): upsilom (did you mean upsilon?)" in out
+    assert "shutting down" in out.lower() or "shutdown" in out.lower()
+
+
+def test_inspection_nodes_rviz_and_aggregator():
+    cfg = load("demo.launch", "rviz:=true", "aggregator:=true")
+    rviz = node(cfg, "rviz")
+    assert rviz.package == "rviz" and rviz.args.split()[-1].endswith("config/recognition.rviz")
+    agg = node(cfg, "diagnostic_aggregator")
+    assert agg.package == "diagnostic_aggregator"
+    assert cfg.params["/diagnostic_aggregator/analyzers/recognition/path"].value == "Recognition"
+    tf = shlex.split(node(cfg, "robot_root_tf").args)
+    assert tf[0] == "dmp_recognition.ros.bridge_static_tf" and tf[tf.index("--config") + 1].endswith("icub.yaml")
+    plain = load("demo.launch")
+    assert {n.name for n in plain.nodes} >= {"robot_root_tf", "signal_topics"}
+    assert not {"rviz", "diagnostic_aggregator"} & {n.name for n in plain.nodes}
+
+
+def test_rviz_layout_shows_the_recognizer_markers_and_tf():
+    import yaml
+
+    layout = yaml.safe_load((ROOT / "config" / "recognition.rviz").read_text())
+    vm = layout["Visualization Manager"]
+    displays = {d["Class"]: d for d in vm["Displays"]}
+    assert vm["Global Options"]["Fixed Frame"] == "world"
+    assert displays["rviz/MarkerArray"]["Marker Topic"] == "/recognizer/visualization"
+    assert set(displays["rviz/MarkerArray"]["Namespaces"]) == {"observed", "hypotheses", "hypothesis_labels",
+                                                               "objects", "object_labels"}
+    assert "rviz/TF" in displays
+
+
+def test_analyzers_cover_every_status_of_the_stack():
+    import yaml
+
+    cfg = yaml.safe_load((ROOT / "config" / "analyzers.yaml").read_text())
+    prefixes = []
+
+    def walk(d):
+        for a in d.get("analyzers", {}).values():
+            prefixes.extend(a.get("startswith", []))
+            walk(a)
+
+    walk(cfg)
+    for status in ("recognizer: input", "recognizer: latency", "recognizer: markers", "recognizer: episodes",
+                   "recognizer: driver", "icub_controller: safety"):
+        assert sum(status.startswith(p) for p in prefixes) == 1, status
+
+
+def test_robot_root_static_transform_from_the_icub_config(tmp_path):
+    pytest.importorskip("geometry_msgs")
+    from dmp_recognition.ros.bridge_static_tf import root_transform
+
+    t = root_transform(str(ROOT / "config" / "icub.yaml"))
+    assert (t.header.frame_id, t.child_frame_id) == ("world", "robot_root")
+    tr, q = t.transform.translation, t.transform.rotation
+    assert (tr.x, tr.y, tr.z) == (0.95, 0.0, 0.85) and (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 1.0)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("root_in_world: {position: [1, 2]}\n")
+    with pytest.raises(ValueError, match="3 numbers"):
+        root_transform(str(bad))
+    yawed = tmp_path / "yaw.yaml"
+    yawed.write_text("root_in_world: {position: [0, 0, 0], rpy_deg: [0, 0, 180]}\n")
+    q = root_transform(str(yawed)).transform.rotation
+    assert abs(abs(q.z) - 1.0) < 1e-12
+
+
+def test_signal_topics_are_named_after_the_hypotheses():
+    from types import SimpleNamespace
+
+    from dmp_recognition.ros.bridge_signals import SignalSplitter, topic_name
+
+    sent: dict = {}
+
+    class Pub:
+        def __init__(self, topic):
+            self.topic = topic
+
+        def publish(self, v):
+            sent.setdefault(self.topic, []).append(v)
+
+    sp = SignalSplitter("/recognizer/signal/", Pub)
+    msg = SimpleNamespace(behaviours=["R", "L"], objects=["LO", "RO"], signals=[0.7, 0.3])
+    assert sp.on_signals(msg) == 2 and sp.on_signals(SimpleNamespace(behaviours=[], objects=[], signals=[])) == 0
+    assert sent == {"/recognizer/signal/R_LO": [0.7], "/recognizer/signal/L_RO": [0.3]}
+    assert topic_name("/s", "reach-1", "obj 2") == "/s/reach_1_obj_2" and topic_name("/s", "1", "x") == "/s/h_1_x"
+
+
+def test_ros_input_is_a_relative_remappable_topic():
+    cfg = load("recognition.launch", "input_source:=ros", "input_topic:=/other/marker_frames")
+    rec = private(cfg, "recognizer")
+    assert rec["input"]["source"] == "ros" and load_params(rec).input.topic == "marker_frames"
+    assert ["marker_frames", "/other/marker_frames"] in [list(r) for r in node(cfg, "recognizer").remap_args]
+    bag = load("replay_bag.launch", "bag:=/data/s.bag", "speed:=2")
+    assert private(bag, "recognizer")["input"]["source"] == "ros"
+    assert ["marker_frames", "/recorded/marker_frames"] in [list(r) for r in node(bag, "recognizer").remap_args]
+    args = shlex.split(node(bag, "bag_replay").args)
+    assert args[:2] == ["dmp_recognition.ros.bridge_bagplay", "/data/s.bag"]
+    assert args[args.index("--remap") + 1] == "/recognizer/marker_frames=/recorded/marker_frames"
