@@ -1,4 +1,4 @@
-cmake_minimum_required(VERSION 3.10)
+cmake_minimum_required(VERSION 3.12)
 project(dmp_recognition)
 
 find_package(catkin REQUIRED COMPONENTS
@@ -12,8 +12,8 @@ find_package(catkin REQUIRED COMPONENTS
 
 catkin_python_setup()
 
-file(GLOB _msg_files RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}/msg ${CMAKE_CURRENT_SOURCE_DIR}/msg/*.msg)
-file(GLOB _srv_files RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}/srv ${CMAKE_CURRENT_SOURCE_DIR}/srv/*.srv)
+file(GLOB _msg_files CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}/msg ${CMAKE_CURRENT_SOURCE_DIR}/msg/*.msg)
+file(GLOB _srv_files CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}/srv ${CMAKE_CURRENT_SOURCE_DIR}/srv/*.srv)
 if(_msg_files)
   add_message_files(FILES ${_msg_files})
 endif()
@@ -23,7 +23,7 @@ endif()
 generate_messages(DEPENDENCIES std_msgs geometry_msgs sensor_msgs)
 
 # dynamic_reconfigure: cfg/*.cfg -> dmp_recognition.cfg.<Name>Config (Python) in devel and install space
-file(GLOB _cfg_files RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/cfg/*.cfg)
+file(GLOB _cfg_files CONFIGURE_DEPENDS RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/cfg/*.cfg)
 if(_cfg_files)
   generate_dynamic_reconfigure_options(${_cfg_files})
 endif()
@@ -31,7 +31,7 @@ endif()
 catkin_package(CATKIN_DEPENDS message_runtime std_msgs geometry_msgs sensor_msgs std_srvs dynamic_reconfigure)
 
 # Every file in scripts/ is a node or command line (shebang rewritten to the build's Python at install).
-file(GLOB _scripts LIST_DIRECTORIES false ${CMAKE_CURRENT_SOURCE_DIR}/scripts/*)
+file(GLOB _scripts LIST_DIRECTORIES false CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/scripts/*)
 # roslaunch node types that live in the Python package: the command-line runner and the remote env-loader.
 set(_node_modules
   ${CMAKE_CURRENT_SOURCE_DIR}/src/dmp_recognition/ros/bridge_run.py
