@@ -126,19 +126,30 @@ def test_package_root_and_default_model_resolve_in_the_install_space(install_spa
     assert r.stdout.split() == [share, share]
 
 
+RESOLVE_NODES = """
+import sys, roslaunch.config, roslaunch.node_args, roslaunch.xmlloader, rospkg
+launch = rospkg.RosPack().get_path("dmp_recognition") + "/launch/" + sys.argv[1]
+cfg = roslaunch.config.ROSLaunchConfig()
+roslaunch.xmlloader.XmlLoader().load(launch, cfg, argv=["roslaunch", *sys.argv[2:]], verbose=False)
+cfg.assign_machines()
+for n in cfg.nodes:
+    print(n.name, roslaunch.node_args.create_local_process_args(n, n.machine)[0])
+"""
+
+
 @pytest.mark.parametrize("name", sorted(LAUNCH_FILES))
 def test_every_node_of_every_launch_file_is_found_in_the_install_space(install_space, tmp_path, name):
-    """``roslaunch --args`` resolves each node's executable (fails with "Cannot locate node" otherwise)."""
-    setup = install_space / "setup.bash"
+    """roslaunch resolves each node's executable in the install space (else "Cannot locate node")."""
+    script = tmp_path / "resolve.py"
+    script.write_text(RESOLVE_NODES)
     args = " ".join(LAUNCH_FILES[name])
-    r = in_space(setup, f"roslaunch --nodes dmp_recognition {name} {args}", clean_env(), cwd=tmp_path, timeout=60)
-    assert r.returncode == 0, r.stderr
-    nodes = r.stdout.split()
-    assert nodes, f"{name} declares no node"
-    for n in nodes:
-        r = in_space(setup, f"roslaunch --args {n} dmp_recognition {name} {args}", clean_env(), cwd=tmp_path,
-                     timeout=60)
-        assert r.returncode == 0 and str(install_space) in r.stdout, f"{name} {n}: {r.stdout}{r.stderr}"
+    r = in_space(install_space / "setup.bash", f"{sys.executable} {script} {name} {args}", clean_env(),
+                 cwd=tmp_path, timeout=120)
+    assert r.returncode == 0, r.stderr[-3000:]
+    resolved = dict(line.split(" ", 1) for line in r.stdout.splitlines() if line.strip())
+    assert resolved, f"{name} declares no node"
+    for node_name, exe in resolved.items():
+        assert exe.startswith(str(install_space)), f"{name} {node_name}: {exe}"
 
 
 def test_demo_launch_from_the_install_space_publishes_decisions(install_space, tmp_path):
