@@ -116,3 +116,17 @@ def test_mode_params_are_checked_by_building_the_recognizer(reaching_model, stre
     request(rec, mode_params="{horizon: 4}")
     assert pipe.params.mode_params == {"horizon": 4} and rec.current()["mode_params"] == "{horizon: 4}"
     assert np.isfinite(pipe.threshold)
+
+
+def test_a_threshold_set_through_the_service_survives_other_changes(reaching_model):
+    """~set_threshold (the alias) changes Upsilon behind the server's back; a later request that leaves the
+    server's upsilon as it was must not put the old value back."""
+    pipe, rec, _ = make(reaching_model)
+    shown = dict(rec.shown)
+    pipe.set_threshold(3.0)                      # the service
+    shown["speed_threshold"] = 0.07              # e.g. rqt_reconfigure: another slider
+    rec.handle(shown)
+    assert pipe.threshold == 3.0 and pipe.runner.segmenter.speed_threshold == 0.07
+    shown = dict(rec.shown, upsilon=2.0)         # the slider of upsilon itself: applied
+    rec.handle(shown)
+    assert pipe.threshold == 2.0

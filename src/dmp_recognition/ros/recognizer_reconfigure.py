@@ -68,6 +68,7 @@ class Reconfigurer:
         self._pending: dict = {}
         self._lock = threading.Lock()
         self._mode_params_text = ""
+        self.shown = self.current()  # the configuration the server shows (what the last request was answered with)
 
     # ------------------------------------------------------------------ current values
     def current(self) -> dict:
@@ -94,9 +95,12 @@ class Reconfigurer:
         values replaced by the ones in force."""
         cur = self.current()
         out = dict(config)
-        # threshold: the pipeline defers it to the end of a running episode itself
+        # threshold: only when the request changes it (a value set meanwhile through ~set_threshold stays);
+        # the pipeline defers it to the end of a running episode itself
         thr = math.inf if config.get("never_decide") else float(config.get("upsilon", cur["upsilon"]))
-        if thr != self._target_threshold():
+        asked = (config.get("upsilon"), bool(config.get("never_decide")))
+        if asked != (self.shown.get("upsilon"), bool(self.shown.get("never_decide"))) and \
+                thr != self._target_threshold():
             try:
                 applied = self.pipeline.set_threshold(thr)
                 self.log(f"reconfigure: Upsilon {thr:g} ({'now' if applied else 'when the episode ends'})")
@@ -123,6 +127,7 @@ class Reconfigurer:
                 self._pending.update(changes)
             if not self.apply_pending():
                 self.log(f"reconfigure: {', '.join(sorted(changes))} apply when the episode ends")
+        self.shown = dict(out)
         return out
 
     def _check_mode_params(self, mode_params: dict) -> None:
@@ -193,6 +198,7 @@ def attach(pipeline, log=None):
     def callback(config, level):
         if not started:  # the server's first call echoes the seeded values
             started.append(True)
+            rec.shown = {k: config[k] for k in rec.current() if k in config}
             return config
         shown = rec.handle(dict(config), level)
         for k, v in shown.items():
