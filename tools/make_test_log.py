@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Regenerate the shipped LCM log test/data/vz4000_reaching.lcmlog and its JSON sidecar.
+"""Regenerate the shipped LCM log test/data/vz4000_reaching.lcmlog, its JSON sidecar and its rosbag.
 
 Pipeline (real time, about a minute): a dozen test-split trials of the generated reaching experiment
 (dmp_recognition.datasets.reaching.generate_reaching, two per class, classes interleaved) ->
@@ -157,6 +157,13 @@ def main(argv=None) -> int:
     }
     (out / f"{NAME}.json").write_text(json.dumps(sidecar, indent=1) + "\n", encoding="utf-8")
     print(f"wrote {final} ({size} bytes, {len(log)} frames) and {out / (NAME + '.json')}")
+    try:  # the same frames as a rosbag of dmp_recognition/MarkerFrame (recognizer_bag.test)
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from lcm_log_to_bag import convert
+
+        print(f"wrote {out / (NAME + '.bag')} ({convert(final, out / (NAME + '.bag'))} frames)")
+    except ImportError as exc:  # no ROS (rosbag, messages) on this machine
+        print(f"rosbag not written ({exc}); run tools/lcm_log_to_bag.py where ROS is installed")
     for t in trials:
         print(f"  {t['index']:2d} {t['trial_id']:10s} {t['behaviour']} {t['object']}  seq {t['first_sequence']}"
               f"..{t['last_sequence']}  ({t['num_frames_logged']}/{t['num_frames_sent']} frames)")
