@@ -41,6 +41,8 @@ NonEmpty = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)
 Seconds = Annotated[float, Field(gt=0, le=HOUR_S)]
 Fraction = Annotated[float, Field(ge=0, le=1)]
 Point3 = tuple[float, float, float]
+#: keys of the private namespace that belong to libraries the node uses, not to this schema
+FOREIGN_KEYS = ("reconfigure",)  # dynamic_reconfigure's ~reconfigure/ (the server's own parameters)
 
 
 class ParameterError(schema.ConfigError):
@@ -100,6 +102,11 @@ class InputParams:
     ----------
     lcm_url : str (default: "")
         LCM URL; "" = LCM's default (``$LCM_DEFAULT_URL`` or udpm://239.255.76.67:7667).
+    source : {"lcm", "ros"} (default: "lcm")
+        Where the marker frames come from: the driver's LCM channel, or ``dmp_recognition/MarkerFrame`` on the
+        ROS topic ``topic`` (``rosbag play`` of a recorded ``~marker_frames``; :mod:`.marker_input`).
+    topic : str (default: "marker_frames")
+        ROS input topic, relative to the node's namespace (set it with ``<remap from="marker_frames" .../>``).
     channel : str (default: "VZ4000_FRAMES")
         Channel of the driver's ``marker_frame_t``.
     status_channel : str (default: "VZ4000_STATUS")
@@ -123,6 +130,8 @@ class InputParams:
     """
 
     lcm_url: Text = ""
+    source: Literal["lcm", "ros"] = "lcm"
+    topic: Name = "marker_frames"
     channel: NonEmpty = DEFAULT_FRAMES_CHANNEL
     status_channel: Text = DEFAULT_STATUS_CHANNEL
     time_source: Literal["auto", "device", "host"] = "auto"
@@ -444,7 +453,7 @@ def load_params(raw: Mapping | None) -> RecognizerParams:
         range, inconsistent marker names).
     """
     try:
-        tree = schema.validate(_Tree, raw or {})
+        tree = schema.validate(_Tree, {k: v for k, v in (raw or {}).items() if k not in FOREIGN_KEYS})
     except schema.ConfigError as err:
         reason = err.reason
         last = err.key.rsplit(".", 1)[-1]
