@@ -76,7 +76,7 @@ def test_robot_config_errors_are_one_line_naming_the_key(override, key, reason):
 
 @pytest.mark.parametrize("change,key", [
     (lambda r: r.update(preemtion="ignore"), "reactions.preemtion"),
-    (lambda r: r.update(gaze={"workspace": {"min": [0, 0, 0], "max": [1, 1]}}), "reactions.gaze.workspace.max.2"),
+    (lambda r: r.update(gaze={"workspace": {"min": [0, 0, 0], "max": [1, 1]}}), "reactions.gaze.workspace.max"),
     (lambda r: r.update(gaze={"workspace": {"min": [0.0, 0.0, 0.0], "max": [-1.0, 1.0, 1.0]}}),
      "reactions.gaze.workspace.min"),
     (lambda r: r.update(blink={"closed": "X99"}), "reactions.blink.closed"),

@@ -203,7 +203,7 @@ def test_robot_root_static_transform_from_the_icub_config(tmp_path):
     assert (tr.x, tr.y, tr.z) == (0.95, 0.0, 0.85) and (q.x, q.y, q.z, q.w) == (0.0, 0.0, 0.0, 1.0)
     bad = tmp_path / "bad.yaml"
     bad.write_text("root_in_world: {position: [1, 2]}\n")
-    with pytest.raises(ValueError, match="3 numbers"):
+    with pytest.raises(ValueError, match="needs 3 values"):
         root_transform(str(bad))
     yawed = tmp_path / "yaw.yaml"
     yawed.write_text("root_in_world: {position: [0, 0, 0], rpy_deg: [0, 0, 180]}\n")

@@ -105,9 +105,9 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
     if origin is tuple and isinstance(value, list):
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_convert(args[0], v, f"{path}.{i}") for i, v in enumerate(value))
-        return tuple(_convert(a, v, f"{path}.{i}") for i, (a, v) in enumerate(zip(args, value))) + tuple(
-            value[len(args) :]
-        )
+        if len(value) != len(args):
+            raise ConfigError(path, f"needs {len(args)} values (got {len(value)}: {value!r})")
+        return tuple(_convert(a, v, f"{path}.{i}") for i, (a, v) in enumerate(zip(args, value)))
     if origin is list and isinstance(value, list) and args:
         return [_convert(args[0], v, f"{path}.{i}") for i, v in enumerate(value)]
     if origin is dict and isinstance(value, Mapping) and len(args) == 2:

@@ -17,23 +17,17 @@ def root_transform(config_path: str, parent: str = "world", child: str = "robot_
 
     Raises ValueError (one line) for an unreadable file or a bad ``root_in_world``.
     """
-    import yaml
     from geometry_msgs.msg import TransformStamped
     from scipy.spatial.transform import Rotation
 
+    from dmp_recognition import schema
+    from dmp_recognition.robot.config import robot_config
+
     try:
-        with open(config_path, encoding="utf-8") as fh:
-            cfg = yaml.safe_load(fh) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"{config_path}: {str(exc).splitlines()[0]}") from None
-    root = cfg.get("root_in_world") or {}
-    try:
-        pos = [float(v) for v in root.get("position", (0.0, 0.0, 0.0))]
-        rpy = [float(v) for v in root.get("rpy_deg", (0.0, 0.0, 0.0))]
-        if len(pos) != 3 or len(rpy) != 3:
-            raise ValueError("position and rpy_deg need 3 numbers each")
-    except (TypeError, ValueError, AttributeError) as exc:
-        raise ValueError(f"{config_path}: root_in_world: {exc}") from None
+        root = robot_config(schema.load_yaml(config_path)).root_in_world  # defaults of the schema where not set
+    except schema.ConfigError as exc:
+        raise ValueError(str(exc)) from None
+    pos, rpy = list(root.position), list(root.rpy_deg)
     q = Rotation.from_euler("xyz", rpy, degrees=True).as_quat()  # x, y, z, w
     t = TransformStamped()
     t.header.frame_id, t.child_frame_id = parent, child

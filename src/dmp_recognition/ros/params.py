@@ -457,8 +457,9 @@ def load_params(raw: Mapping | None) -> RecognizerParams:
     except schema.ConfigError as err:
         reason = err.reason
         last = err.key.rsplit(".", 1)[-1]
-        if reason.startswith("missing required key") and last.isdigit():
-            err = schema.ConfigError(err.key.rsplit(".", 1)[0], "needs 3 values (x, y, z), metres")
+        if (reason.startswith("missing required key") and last.isdigit()) or reason.startswith("needs 3 values"):
+            key = err.key.rsplit(".", 1)[0] if last.isdigit() else err.key
+            err = schema.ConfigError(key, "needs 3 values (x, y, z), metres")
             reason = err.reason
         reason = _terse(reason)
         if reason.startswith("unknown key"):
