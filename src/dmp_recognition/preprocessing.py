@@ -20,6 +20,8 @@ from scipy.signal import savgol_filter
 
 DEFAULT_SPEED_THRESHOLD = 0.05  # m/s, the paper's trimming threshold
 DEFAULT_SMOOTHING_WINDOW = 0.2  # s
+VELOCITY_WINDOW_FRAMES = 5  # frames of the causal velocity fit at a model's own rate (0.17 s at 30 Hz)
+RATE_TOLERANCE = 0.05  # relative difference of two frame rates taken as the same rate
 
 
 class PreprocessingError(ValueError):
@@ -81,6 +83,25 @@ def uniform_dt(t: np.ndarray, rtol: float = 0.05) -> float:
     if dt <= 0 or np.max(np.abs(dts - dt)) > rtol * dt:
         raise PreprocessingError(f"sampling is not uniform (dt from {dts.min():.4g} to {dts.max():.4g} s)")
     return dt
+
+
+def measured_rate(t: np.ndarray) -> float:
+    """Frame rate (Hz) of uniformly sampled times ``t`` (s): 1 / the median period; raises
+    :class:`PreprocessingError` when the sampling is not uniform."""
+    return 1.0 / uniform_dt(t)
+
+
+def stream_rate(trials, declared: float | None = None) -> float:
+    """Frame rate (Hz) of a set of trials: measured from their timestamps (median over the trials) and, when
+    ``declared`` (a manifest's ``rate_hz``) is given, checked against it within :data:`RATE_TOLERANCE`."""
+    rates = [measured_rate(tr.t) for tr in trials if len(tr.t) > 1]
+    if not rates:
+        raise PreprocessingError("no trial with two frames: the frame rate cannot be measured")
+    rate = float(np.median(rates))
+    if declared is not None and abs(rate - float(declared)) > RATE_TOLERANCE * float(declared):
+        raise PreprocessingError(f"the manifest says rate_hz {float(declared):g} but the timestamps are sampled at "
+                                 f"{rate:.4g} Hz: fix rate_hz")
+    return float(declared) if declared is not None else rate
 
 
 def differentiate(t: np.ndarray, x: np.ndarray, window_s: float = DEFAULT_SMOOTHING_WINDOW,
@@ -202,7 +223,7 @@ class CausalVelocityEstimator:
         rest but lags during acceleration (used for onset detection).
     """
 
-    window: int = 5
+    window: int = VELOCITY_WINDOW_FRAMES
     degree: int = 2
 
     def __post_init__(self) -> None:

@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 
+from dmp_recognition import preprocessing as pp
 from dmp_recognition.recognition.error_models import ErrorModel
 from dmp_recognition.recognition.likelihood import normalise_prediction
 from dmp_recognition.recognition.onset_prior import as_onset_prior
@@ -54,13 +55,13 @@ DEFAULT_REJECT_MIN_PREDICTIONS = 20  # scored predictions of the best hypothesis
 DEFAULT_REJECT_WINDOW = 10.0  # frames: time constant of the fit statistic's moving average
 
 
-class CausalVelocity:
-    """:class:`~dmp_recognition.preprocessing.CausalVelocityEstimator` (window 5, degree 2) in closed form.
+class CausalVelocity(pp.CausalVelocityEstimator):
+    """:class:`~dmp_recognition.preprocessing.CausalVelocityEstimator` (degree 2) in closed form.
 
-    Same frames, same least-squares polynomial and same degree fallback (a straight line below 4 frames);
-    the linear coefficient is computed from the normal equations in scaled time (tau = t / |t_oldest|, so
-    tau is in [-1, 0]) instead of an SVD per frame: equal to ``numpy.linalg.lstsq`` to ~1e-12 relative
-    (test/test_modes_fastpath.py), ~5 us instead of ~21 us per frame.
+    Same frames (the same ring buffer: it is inherited), same least-squares polynomial and same degree fallback
+    (a straight line below 4 frames); the linear coefficient is computed from the normal equations in scaled
+    time (tau = t / |t_oldest|, so tau is in [-1, 0]) instead of an SVD per frame: equal to
+    ``numpy.linalg.lstsq`` to ~1e-12 relative (test/test_modes_fastpath.py), ~5 us instead of ~21 us per frame.
 
     Parameters
     ----------
@@ -68,20 +69,8 @@ class CausalVelocity:
         Most recent valid frames used.
     """
 
-    def __init__(self, window: int = 5) -> None:
-        self.window = int(window)
-        self._t: list = []
-        self._x: list = []
-
-    def push(self, t: float, x: np.ndarray) -> None:
-        """Add a frame (time s, position m); non-finite positions are ignored."""
-        if not np.all(np.isfinite(x)):
-            return
-        self._t.append(float(t))
-        self._x.append(np.array(x, dtype=float))
-        if len(self._t) > self.window:
-            del self._t[0]
-            del self._x[0]
+    def __init__(self, window: int = pp.VELOCITY_WINDOW_FRAMES) -> None:
+        super().__init__(window=int(window), degree=2)
 
     def velocity(self) -> np.ndarray | None:
         """Velocity (m/s) at the newest frame, or None with fewer than two frames."""
@@ -157,13 +146,14 @@ class ExtendedRecognizer(OnlineRecognizer):
                  reject_min_predictions: int = DEFAULT_REJECT_MIN_PREDICTIONS,
                  reject_window: float = DEFAULT_REJECT_WINDOW, score_horizon: int | None = None,
                  fit_min_lead: int = 1, retract: bool = False, onset_prior=None,
-                 onset_prior_weight: float = 1.0, rest_check=None, tempo_pooling: str = "hypothesis") -> None:
+                 onset_prior_weight: float = 1.0, rest_check=None, tempo_pooling: str = "hypothesis",
+                 score_scale: float = 1.0, velocity_window: int = pp.VELOCITY_WINDOW_FRAMES) -> None:
         if rollout_policy is None:
             from dmp_recognition.recognition.reanchored import ReanchoredRollout
 
             rollout_policy = ReanchoredRollout(dt=1.0 / rate_hz)
         super().__init__(library, threshold=threshold, rollout_policy=rollout_policy, error_model=error_model,
-                         rate_hz=rate_hz)
+                         rate_hz=rate_hz, score_scale=score_scale, velocity_window=velocity_window)
         if not reject_threshold > 0:
             raise RecognizerInputError(f"reject_threshold must be > 0 (chi^2 per dof), got {reject_threshold}")
         if math.isfinite(reject_threshold) and not hasattr(self.error_model, "cost_grid"):
@@ -260,7 +250,7 @@ class ExtendedRecognizer(OnlineRecognizer):
             cost = self._cost(pred, x, lead)
             if self.score_horizon is not None:
                 cost = cost[np.asarray(lead) <= self.score_horizon]
-            self._comp += cost.sum(axis=0)
+            self._comp += self.score_scale * cost.sum(axis=0)
             z2 = getattr(self.error_model, "last_z2", None)
             if z2 is not None and self.fit_min_lead > 1:
                 z2 = z2[np.asarray(lead) >= self.fit_min_lead]

@@ -1,4 +1,5 @@
-"""Recognizer modes: named configurations of the online recognizer, built by :func:`make_recognizer`.
+"""Recognizer modes: named configurations of the online recognizer, built by
+:func:`~dmp_recognition.recognition.factory.make_recognizer` (re-exported here as :func:`make_recognizer`).
 
 The ROS recognizer node selects one with its ``mode`` rosparam; ``python -m dmp_recognition.cli.compare``
 measures them side by side. Every mode runs frame by frame at the mocap rate on the batched rollout.
@@ -41,6 +42,9 @@ factor of a generative score (:mod:`~dmp_recognition.recognition.onset_prior`); 
 motion ends, "no known action" if the hand rests where no known behaviour ends
 (:mod:`~dmp_recognition.recognition.rest_check`).
 
+Every mode also takes the stream's frame rate ``rate_hz`` and ``rollout_horizon`` (s): how they are applied is
+in :mod:`~dmp_recognition.recognition.factory` (``horizon`` counts frames at the model's own rate).
+
 Unknown modes and parameters raise :class:`ModeError` naming the valid ones.
 
 Recommended (docs/comparison/report.md; the best mode by validation HM averaged over the clean and stressed
@@ -56,11 +60,9 @@ weight 0.1): 96.2 % at 19.6 % of the motion at the accuracy-first operating poin
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from pathlib import Path
 
-from dmp_recognition.recognition.recognizer import OnlineRecognizer, RecognizerInputError
+from dmp_recognition.recognition.recognizer import RecognizerInputError
 
 PAPER_THRESHOLD = 1.9
 CALIBRATED_THRESHOLD = 19.0  # posterior odds 95 : 5
@@ -83,22 +85,22 @@ class ModeInfo:
 
 MODES = {
     "paper": ModeInfo("paper", "Akgun et al. 2010: open-loop from onset, summed Euclidean error, Upsilon rule",
-                      {"threshold": PAPER_THRESHOLD, "rate_hz": 30.0}),
+                      {"threshold": PAPER_THRESHOLD}),
     "reanchored": ModeInfo("reanchored", "predict `horizon` frames ahead from every observed state, Euclidean error",
                            {"threshold": PAPER_THRESHOLD, "horizon": 10, "leads": "all", "integrator": "rk4",
-                            "tempos": (1.0,), "rate_hz": 30.0, **COMMON_PARAMETERS}),
+                            "tempos": (1.0,), **COMMON_PARAMETERS}),
     "calibrated": ModeInfo("calibrated", "re-anchored prediction, NLL under a fitted residual noise model; odds rule",
                            {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
-                            "integrator": "rk4", "rate_hz": 30.0, **COMMON_PARAMETERS}),
+                            "integrator": "rk4", **COMMON_PARAMETERS}),
     "tempo": ModeInfo("tempo", "calibrated + a grid of time-scales per hypothesis",
                       {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
-                       "integrator": "rk4", "tempos": (0.7, 0.85, 1.0, 1.2, 1.4), "rate_hz": 30.0,
+                       "integrator": "rk4", "tempos": (0.7, 0.85, 1.0, 1.2, 1.4),
                        **COMMON_PARAMETERS}),
     "reject": ModeInfo("reject", "calibrated (or tempo) + 'no known action' when the best fit is too poor",
                        {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
                         "integrator": "rk4", "tempos": (1.0,), "reject_threshold": None,
                         "reject_min_predictions": 20, "reject_window": 10.0, "score": "nll",
-                        "score_horizon": None, "fit_min_lead": 1, "retract": False, "rate_hz": 30.0,
+                        "score_horizon": None, "fit_min_lead": 1, "retract": False,
                         **COMMON_PARAMETERS}),
 }
 
@@ -114,94 +116,11 @@ def describe_modes() -> str:
                      + ", ".join(f"{k}={v!r}" for k, v in m.parameters.items()) for m in MODES.values())
 
 
-def _calibration(value):
-    from dmp_recognition.recognition.likelihood import ResidualNoiseModel
+def make_recognizer(library, mode: str = "paper", **params):
+    """The recognizer of ``mode``: :func:`dmp_recognition.recognition.factory.make_recognizer` (the one
+    factory; ``rate_hz`` in Hz, ``rollout_horizon`` in s, and the mode's parameters)."""
+    from dmp_recognition.recognition.factory import make_recognizer as build
 
-    if value is None:
-        raise ModeError("this mode needs `calibration`: a ResidualNoiseModel or the path of its JSON file "
-                        "(written by python -m dmp_recognition.cli.compare)")
-    if isinstance(value, ResidualNoiseModel):
-        return value
-    if isinstance(value, (str, Path)):
-        return ResidualNoiseModel.load(value)
-    raise ModeError(f"calibration must be a ResidualNoiseModel or a path, got {type(value).__name__}")
+    return build(library, mode, **params)
 
-
-def make_recognizer(library, mode: str = "paper", **params) -> OnlineRecognizer:
-    """Build the online recognizer of ``mode`` (see the module docstring for names and parameters).
-
-    Parameters
-    ----------
-    library : BehaviourLibrary
-        Learned behaviours.
-    mode : str, optional (default: "paper")
-        One of :func:`mode_names`.
-    **params
-        Parameters of the mode; ``None`` values take the default.
-
-    Returns
-    -------
-    OnlineRecognizer
-        ``paper`` gives exactly the paper-mode :class:`OnlineRecognizer`; the others an
-        :class:`~dmp_recognition.recognition.extended.ExtendedRecognizer`.
-    """
-    if mode not in MODES:
-        raise ModeError(f"unknown recognizer mode {mode!r}; choose from {mode_names()}")
-    info = MODES[mode]
-    unknown = sorted(set(params) - set(info.parameters))
-    if unknown:
-        raise ModeError(f"mode {mode!r} has no parameter(s) {unknown}; it accepts {sorted(info.parameters)}")
-    p = dict(info.parameters)
-    p.update({k: v for k, v in params.items() if v is not None})
-    rate = float(p["rate_hz"])
-    if "onset_prior_weight" in p:
-        try:
-            weight = float(p["onset_prior_weight"])
-        except (TypeError, ValueError):
-            weight = math.nan
-        if not (math.isfinite(weight) and weight >= 0):
-            raise ModeError(f"mode {mode!r}: onset_prior_weight must be a number >= 0, got {p['onset_prior_weight']!r}")
-    if mode == "paper":
-        return OnlineRecognizer(library, threshold=float(p["threshold"]), rate_hz=rate)
-
-    from dmp_recognition.recognition.error_models import EuclideanError
-    from dmp_recognition.recognition.extended import ExtendedRecognizer
-    from dmp_recognition.recognition.reanchored import ReanchoredError, ReanchoredRollout
-    from dmp_recognition.recognition.tempo import TempoError
-
-    try:
-        if mode == "reanchored":
-            policy = ReanchoredRollout(horizon=int(p["horizon"]), leads=p["leads"], dt=1.0 / rate,
-                                       integrator=p["integrator"], tempos=p["tempos"])
-            return ExtendedRecognizer(library, threshold=float(p["threshold"]), rollout_policy=policy,
-                                      error_model=EuclideanError(), rate_hz=rate, onset_prior=p["onset_prior"],
-                                      onset_prior_weight=float(p["onset_prior_weight"]), rest_check=p["rest_check"],
-                                      tempo_pooling=p["tempo_pooling"])
-        from dmp_recognition.recognition.likelihood import CalibratedError
-
-        if p.get("score", "nll") not in CalibratedError.SCORES:
-            raise ModeError(f"mode {mode!r}: score must be one of {CalibratedError.SCORES}, got {p['score']!r}")
-
-        noise = _calibration(p["calibration"])
-        horizon = int(p["horizon"] or noise.policy.get("horizon") or noise.max_lead)
-        leads = p["leads"] or noise.policy.get("leads", "all")
-        tempos = p.get("tempos", (1.0,))
-        policy = ReanchoredRollout(horizon=horizon, leads=leads, dt=1.0 / rate, tempos=tempos,
-                                   integrator=p["integrator"])
-        reject = math.inf
-        if mode == "reject":
-            reject = p["reject_threshold"] or noise.report.get("reject_threshold")
-            if reject is None:
-                raise ModeError("mode 'reject' needs `reject_threshold` (chi^2 per dof) or a calibration file "
-                                "that stores one")
-        return ExtendedRecognizer(library, threshold=float(p["threshold"]), rollout_policy=policy,
-                                  error_model=CalibratedError(noise, score=p.get("score", "nll")), rate_hz=rate,
-                                  reject_threshold=float(reject),
-                                  reject_min_predictions=int(p.get("reject_min_predictions", 20)),
-                                  reject_window=float(p.get("reject_window", 10.0)),
-                                  score_horizon=p.get("score_horizon"), fit_min_lead=int(p.get("fit_min_lead", 1)),
-                                  retract=bool(p.get("retract", False)), onset_prior=p["onset_prior"],
-                                  onset_prior_weight=float(p["onset_prior_weight"]), rest_check=p["rest_check"],
-                                  tempo_pooling=p["tempo_pooling"])
-    except (ReanchoredError, TempoError, TypeError) as exc:
-        raise ModeError(f"mode {mode!r}: {exc}") from None
+__all__ = ["MODES", "ModeError", "ModeInfo", "describe_modes", "make_recognizer", "mode_names"]

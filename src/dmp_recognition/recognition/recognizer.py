@@ -116,16 +116,30 @@ class OnlineRecognizer:
         Default :class:`EuclideanError` (paper equation 6).
     rate_hz : float, optional (default: 30)
         Mocap rate the default rollout samples at, Hz.
+    score_scale : float, optional (default: 1)
+        Factor on every frame's cost: the factory sets it so that scores are sums per frame of the model's own
+        rate (thresholds do not depend on the stream's rate; :mod:`~dmp_recognition.recognition.factory`).
+    velocity_window : int, optional (default: 5)
+        Frames of the causal velocity fit (5 frames = 0.17 s at 30 Hz; the factory keeps that duration).
     """
 
     def __init__(self, library, threshold: float = 1.9, rollout_policy: RolloutPolicy | None = None,
-                 error_model: ErrorModel | None = None, rate_hz: float = 30.0) -> None:
+                 error_model: ErrorModel | None = None, rate_hz: float = 30.0, score_scale: float = 1.0,
+                 velocity_window: int = pp.VELOCITY_WINDOW_FRAMES) -> None:
         if threshold is None or not threshold >= 1.0:
             raise RecognizerInputError(f"threshold (Upsilon) must be >= 1, got {threshold}")
         library._check_fitted()
         self.library = library
         self.threshold = float(threshold)
         self.rate_hz = float(rate_hz)
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise RecognizerInputError(f"rate_hz must be a positive frame rate, got {rate_hz!r}")
+        self.score_scale = float(score_scale)
+        if not (math.isfinite(self.score_scale) and self.score_scale > 0):
+            raise RecognizerInputError(f"score_scale must be a positive number, got {score_scale!r}")
+        if int(velocity_window) < 2:
+            raise RecognizerInputError(f"velocity_window must be >= 2 frames, got {velocity_window!r}")
+        self.velocity_window = int(velocity_window)
         self.rollout_policy = rollout_policy or OpenLoopFromOnset(dt=1.0 / self.rate_hz)
         self.error_model = error_model or EuclideanError()
         self._log_threshold = math.log(self.threshold) if math.isfinite(self.threshold) else math.inf
@@ -189,7 +203,7 @@ class OnlineRecognizer:
         self._frames = 1
         self._skipped = 0
         self._decision: Decision | None = None
-        self._velocity = pp.CausalVelocityEstimator()
+        self._velocity = pp.CausalVelocityEstimator(window=self.velocity_window)
         self._velocity.push(t0, x0)
         self._active = True
         return self._state(t0)
@@ -234,7 +248,7 @@ class OnlineRecognizer:
         out = self.rollout_policy.predict(t, x, velocity)
         if out is not None:
             predicted, lead = out
-            self._errors += self.error_model.cost(predicted, x, lead)
+            self._errors += self.score_scale * self.error_model.cost(predicted, x, lead)
         self._frames += 1
         top = top_two(self._errors)
         if self._decision is None and math.isfinite(self._log_threshold):
@@ -358,7 +372,7 @@ def recognize_trial(recognizer: OnlineRecognizer, trial, speed_threshold: float 
     """
     t, x = trial.t, trial.hand
     onset, stop = episode_bounds(trial, speed_threshold, onset_delay)
-    x0, v0 = onset_state(t, x, onset)
+    x0, v0 = onset_state(t, x, onset, window=getattr(recognizer, "velocity_window", pp.VELOCITY_WINDOW_FRAMES))
     objects = {name: trial.object_position(name, onset) for name in trial.objects}
     state = recognizer.start(t[onset], x0, objects, v0)
     F = stop - onset

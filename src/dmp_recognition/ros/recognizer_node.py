@@ -30,7 +30,7 @@ from dmp_recognition.mocap.errors import LcmOpenError
 from dmp_recognition.msg import Decision as DecisionMsg
 from dmp_recognition.msg import MarkerFrame as MarkerFrameMsg
 from dmp_recognition.msg import RecognitionSignals
-from dmp_recognition.recognition import EuclideanError, OnlineRecognizer, OpenLoopFromOnset, RecognizerInputError
+from dmp_recognition.recognition import OnlineRecognizer, RecognizerInputError
 from dmp_recognition.ros import recognizer_diagnostics as diag
 from dmp_recognition.ros import recognizer_messages as rm
 from dmp_recognition.ros.bridge_lcm import FrameQueue, LcmReceiver
@@ -60,43 +60,45 @@ class StartupError(RuntimeError):
 
 def make_recognizer(mode: str, library, *, threshold: float = 1.9, rate_hz: float = 30.0,
                     rollout_horizon: float = 1.0, mode_params: dict | None = None) -> OnlineRecognizer:
-    """The recognizer of ``mode``: the one place where recognizer modes are built.
+    """The recognizer of ``mode`` from the node's parameters, built by the one factory
+    (:func:`dmp_recognition.recognition.factory.make_recognizer`).
 
     Parameters
     ----------
     mode : str
-        ``"paper"``: open-loop rollouts of every behaviour on every object from the onset state, Euclidean
-        error (paper eq. 6), signals (eq. 7) and the Upsilon ratio rule.
+        ``~mode``: ``"paper"`` or another mode of :mod:`dmp_recognition.recognition.modes`.
     library : BehaviourLibrary
         Fitted behaviour library.
     threshold : float, optional (default: 1.9)
-        Upsilon (>= 1; inf never decides).
+        ``~upsilon`` (>= 1; inf never decides).
     rate_hz : float, optional (default: 30)
-        Rollout sampling rate, Hz.
+        ``~rollout_rate_hz``: the rate of the marker stream, Hz; every mode runs at it.
     rollout_horizon : float, optional (default: 1.0)
-        Seconds simulated at onset (extended on demand; the results do not depend on it).
+        ``~rollout_horizon``, s. Paper mode: seconds simulated at onset. The other modes: the prediction horizon
+        in seconds when it is not the default 1.0 (then ``~mode_params`` must not also give ``horizon``);
+        at the default the mode's own ``horizon`` (frames) applies.
     mode_params : dict, optional
-        Parameters of the other modes (``~mode_params``), passed to
-        :func:`dmp_recognition.recognition.modes.make_recognizer`.
+        ``~mode_params``: parameters of the mode.
 
     Raises
     ------
     UnknownModeError
-        For a mode that :mod:`dmp_recognition.recognition.modes` does not know, or parameters it rejects.
+        For a mode the factory does not know, or parameters it rejects (the message names them).
     """
-    if mode == "paper":
-        return OnlineRecognizer(library, threshold=threshold,
-                                rollout_policy=OpenLoopFromOnset(dt=1.0 / rate_hz, horizon=rollout_horizon),
-                                error_model=EuclideanError(), rate_hz=rate_hz)
     from dmp_recognition.recognition import modes
 
+    params = dict(mode_params or {})
+    default_horizon = RecognizerParams.__dataclass_fields__["rollout_horizon"].default
+    # the default ~rollout_horizon leaves a re-anchored mode's own horizon (frames) in place
+    horizon = None if mode != "paper" and rollout_horizon == default_horizon else rollout_horizon
     if mode not in modes.MODES:
-        names = ", ".join(modes.mode_names())
-        raise UnknownModeError(f"~mode {mode!r} is not a recognizer mode; available: {names}")
+        raise UnknownModeError(f"~mode {mode!r} is not a recognizer mode; available: {', '.join(modes.mode_names())}")
     try:
-        return modes.make_recognizer(library, mode, threshold=threshold, **dict(mode_params or {}))
+        return modes.make_recognizer(library, mode, threshold=threshold, rate_hz=rate_hz, rollout_horizon=horizon,
+                                     **params)
     except (modes.ModeError, OSError, ValueError) as exc:
-        raise UnknownModeError(f"~mode {mode!r} with ~mode_params {dict(mode_params or {})}: {exc}") from exc
+        raise UnknownModeError(f"~mode {mode!r} with ~mode_params {params}, ~rollout_rate_hz {rate_hz}, "
+                               f"~rollout_horizon {rollout_horizon}: {exc}") from exc
 
 
 def load_library(path):
