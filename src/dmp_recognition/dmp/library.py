@@ -39,6 +39,7 @@ from dmp_recognition.dmp.rollout import rollout
 
 MODEL_FORMAT = "dmp_recognition.behaviour_library"
 MODEL_VERSION = 1
+MODEL_UNITS = ("m",)  # position units the recognizer works in (speeds m/s, errors m)
 
 
 class ModelFormatError(ValueError):
@@ -63,12 +64,15 @@ class Demonstration:
         Position of the object acted upon (m); the demonstration is learned relative to it.
     behaviour : str
         Behaviour label.
+    trial_id : str, optional
+        Id of the trial it comes from (stored in the model's validation split).
     """
 
     t: np.ndarray
     x: np.ndarray
     goal: np.ndarray
     behaviour: str
+    trial_id: str | None = None
 
 
 def demonstrations_from_trials(trials: Sequence) -> list[Demonstration]:
@@ -77,7 +81,7 @@ def demonstrations_from_trials(trials: Sequence) -> list[Demonstration]:
     for tr in trials:
         if tr.behaviour is None or tr.object is None:
             raise DemonstrationError(f"trial {tr.trial_id} has no behaviour/object label")
-        demos.append(Demonstration(tr.t, tr.hand, tr.object_position(tr.object), tr.behaviour))
+        demos.append(Demonstration(tr.t, tr.hand, tr.object_position(tr.object), tr.behaviour, tr.trial_id))
     return demos
 
 
@@ -120,6 +124,12 @@ class BehaviourLibrary:
     rollout_patience : int, optional (default: 40)
     progress : bool, optional (default: True)
         Show a progress bar.
+    units : str, optional (default: "m")
+        Position units of the demonstrations (stored in the model, checked on load: metres only).
+
+    Attributes set by :meth:`fit` (and stored): ``rate_hz_`` (the demonstrations' frame rate, Hz; None for a
+    model written before rates were stored) and the validation split by trial id
+    (:meth:`validation_ids`).
     """
 
     def __init__(self, K: float = DEFAULT_K, D: float | None = None, hidden: tuple = (32, 32),
@@ -127,7 +137,8 @@ class BehaviourLibrary:
                  smoothing_window: float = pp.DEFAULT_SMOOTHING_WINDOW, max_epochs: int = 3000,
                  learning_rate: float = 3e-3, weight_decay: float = 1e-4, patience: int = 300,
                  val_fraction: float = 0.2, seed: int = 0, rollout_epochs: int = 0,
-                 rollout_learning_rate: float = 1e-3, rollout_patience: int = 40, progress: bool = True) -> None:
+                 rollout_learning_rate: float = 1e-3, rollout_patience: int = 40, progress: bool = True,
+                 units: str = "m") -> None:
         self.K = float(K)
         self.D = float(2.0 * math.sqrt(K) if D is None else D)
         self.hidden = tuple(int(h) for h in hidden)
@@ -144,6 +155,10 @@ class BehaviourLibrary:
         self.rollout_learning_rate = float(rollout_learning_rate)
         self.rollout_patience = int(rollout_patience)
         self.progress = progress
+        if units not in MODEL_UNITS:
+            raise DemonstrationError(f"units {units!r} are not supported: positions must be in metres ('m')")
+        self.units = units
+        self.rate_hz_: float | None = None
         self.behaviours_: list[str] = []
         self.networks_: dict[str, ForcingNetwork] = {}
         self.dim_: int | None = None
@@ -200,6 +215,7 @@ class BehaviourLibrary:
             by_behaviour.setdefault(str(d.behaviour), []).append(d)
         self.behaviours_ = sorted(by_behaviour, key=lambda b: [d.behaviour for d in demos].index(b))
         self.dim_ = dim
+        self.rate_hz_ = float(np.median([1.0 / pp.uniform_dt(d.t) for d in demos]))
         self.networks_ = {}
         self.training_report_ = {"behaviours": {}}
         t_start = time.perf_counter()
@@ -261,7 +277,9 @@ class BehaviourLibrary:
         else:
             bar.update(0)
         net.eval()
-        return net, {**rollout_report, "demonstrations": len(samples), "train_demos": int(len(train_idx)),
+        ids = [demos[i].trial_id for i in val_idx]
+        return net, {**rollout_report, "validation_ids": [str(i) for i in ids] if None not in ids else None,
+                     "demonstrations": len(samples), "train_demos": int(len(train_idx)),
                      "val_demos": int(n_val), "train_samples": int(zt.shape[0]), "epochs": epoch,
                      "best_epoch": best_epoch, "val_mse_normalised": best, "train_mse_normalised": float(loss.detach())}
 
@@ -423,6 +441,7 @@ class BehaviourLibrary:
         """JSON-serialisable description of the library (everything but the weights)."""
         self._check_fitted()
         return {"format": MODEL_FORMAT, "version": MODEL_VERSION, "dim": self.dim_, "K": self.K, "D": self.D,
+                "units": self.units, "rate_hz": self.rate_hz_,
                 "behaviours": list(self.behaviours_), "hidden": list(self.hidden), "activation": self.activation,
                 "hyperparameters": {"speed_threshold": self.speed_threshold,
                                     "smoothing_window": self.smoothing_window, "max_epochs": self.max_epochs,
@@ -432,6 +451,14 @@ class BehaviourLibrary:
                                     "rollout_learning_rate": self.rollout_learning_rate,
                                     "rollout_patience": self.rollout_patience},
                 "training": self.training_report_}
+
+    def validation_ids(self) -> set | None:
+        """Ids of the demonstrations held out from gradient training (the validation split), or None when the
+        model does not store them (trained before ids were stored, or on demonstrations without ids)."""
+        per = [r.get("validation_ids") for r in self.training_report_.get("behaviours", {}).values()]
+        if not per or any(v is None for v in per):
+            return None
+        return {str(i) for v in per for i in v}
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the library to folder ``path`` (metadata.json + weights.pt); returns the folder."""
@@ -473,10 +500,16 @@ class BehaviourLibrary:
             K, D = float(meta["K"]), float(meta["D"])
             digest = str(meta["weights_sha256"])
             hyper = dict(meta.get("hyperparameters", {}))
+            units = str(meta.get("units", "m"))
+            rate = None if meta.get("rate_hz") is None else float(meta["rate_hz"])
         except (KeyError, TypeError, ValueError) as exc:
             raise ModelFormatError(f"{meta_path}: missing or invalid field ({exc})") from None
         if dim < 1 or not behaviours or len(set(behaviours)) != len(behaviours):
             raise ModelFormatError(f"{meta_path}: invalid dim or behaviour list")
+        if units not in MODEL_UNITS:
+            raise ModelFormatError(f"{meta_path}: units {units!r} are not supported (positions must be in metres)")
+        if rate is not None and not (math.isfinite(rate) and rate > 0):
+            raise ModelFormatError(f"{meta_path}: rate_hz must be a positive frame rate, got {meta['rate_hz']!r}")
         try:
             data = weights_path.read_bytes()
         except OSError as exc:
@@ -495,6 +528,7 @@ class BehaviourLibrary:
                                                               "val_fraction", "seed", "rollout_epochs",
                                                               "rollout_learning_rate", "rollout_patience")})
         lib.dim_, lib.behaviours_ = dim, behaviours
+        lib.units, lib.rate_hz_ = units, rate
         lib.training_report_ = meta.get("training", {})
         for b in behaviours:
             net = ForcingNetwork(dim, hidden, activation)

@@ -68,6 +68,23 @@ def _resample(t_src: np.ndarray, values: np.ndarray, t_query: np.ndarray) -> np.
     return values[idx] * (1.0 - w) + values[idx + 1] * w  # NaN propagates from either neighbour
 
 
+def resample_rate(trial, rate_hz: float):
+    """The same trial sampled at ``rate_hz`` (Hz) by linear interpolation over its time span (occluded where a
+    neighbouring source frame is); same id, labels, split; time-varying objects resampled too."""
+    rate = float(rate_hz)
+    if not (math.isfinite(rate) and rate > 0):
+        raise StressError(f"rate must be finite and > 0 Hz, got {rate_hz}")
+    t = trial.t
+    if t.size < 2:
+        raise StressError(f"trial {trial.trial_id}: needs at least two frames to resample")
+    n = int(math.floor((t[-1] - t[0]) * rate + 1e-9)) + 1
+    tn = t[0] + np.arange(n) / rate
+    objects = {k: (_resample(t, v, tn) if np.ndim(v) == 2 else np.array(v)) for k, v in trial.objects.items()}
+    return type(trial)(t=tn, hand=_resample(t, trial.hand, tn), objects=objects, behaviour=trial.behaviour,
+                       object=trial.object, trial_id=trial.trial_id, split=trial.split,
+                       meta=dict(trial.meta or {}, resampled_hz=rate))
+
+
 def time_warp(trial, factor: float):
     """The trial with its motion ``factor`` times faster (duration / factor), rests kept (see module doc).
 
