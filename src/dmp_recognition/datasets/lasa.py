@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from dmp_recognition import preprocessing as pp
 from dmp_recognition.datasets.trials import Trial, TrialSet
 
 LASA_SCALE = 0.01  # metres per LASA unit (read as centimetres)
-LASA_SPEED_THRESHOLD = 0.05  # m/s after scaling: the paper's threshold applies
+LASA_SPEED_THRESHOLD = pp.DEFAULT_SPEED_THRESHOLD  # m/s after scaling: the paper's threshold applies
 TRAIN_DEMOS = (0, 1, 2, 3)
 TEST_DEMOS = (4, 5, 6)
 OBJECT = "origin"

@@ -1,4 +1,4 @@
-"""Side-by-side comparison of recognizer modes and baselines (issue 7), written to docs/comparison/.
+"""Side-by-side comparison of recognizer modes and baselines, written to docs/comparison/.
 
 Protocol (identical for every method):
 
@@ -6,10 +6,9 @@ Protocol (identical for every method):
   seed 2010, 60/40; LASA: demos 0-3 / 4-6);
 - the operating point (threshold, and the mode's own parameters such as the horizon) is chosen on a
   *validation* split of the training trials only: the demonstrations the behaviour library held out from
-  gradient training (its early-stopping split, recovered exactly from the library's seed and
-  ``val_fraction``). The noise model and its temperature are fitted on the same held-out demonstrations.
-  Baselines are fitted on the remaining training trials to choose their threshold on that validation split,
-  then refitted on all training trials for the test;
+  gradient training (its early-stopping split, stored in the model by trial id). The noise model and its
+  temperature are fitted on the same held-out demonstrations. Baselines are fitted on the remaining training
+  trials to choose their threshold on that validation split, then refitted on all training trials for the test;
 - the chosen point is applied unchanged to the test trials and to the stress variants (several independent draws
   of each random variant, :func:`paired_change_draws`). Test-set optima ("oracle") are reported for reference
   only, never used for a choice;
@@ -22,8 +21,7 @@ from __future__ import annotations
 
 import copy
 import math
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +31,6 @@ from dmp_recognition.evaluation.metrics import (
     TrialRecord,
     best_operating_point,
     forced_accuracy,
-    harmonic_mean,
     summarise,
     sweep,
 )
@@ -68,6 +65,14 @@ class ModeRecord(TrialRecord):
         return int(bad[0]) if bad.size else None
 
     def decision(self, threshold: float):
+        """(label, frame) of the decision that stands at the end of the motion: a decision the rest check
+        retracts (the motion ended rejected) counts as none."""
+        if self.ended_rejected():
+            return None, None
+        return self.raw_decision(threshold)
+
+    def raw_decision(self, threshold: float):
+        """(label, frame) of the first decision at ``threshold`` (reject option applied, rest check not)."""
         if not math.isfinite(self.reject_threshold) or self.fit is None:
             return super().decision(threshold)
         ok = self.observed & np.isfinite(self.fit) & (self.fit <= self.reject_threshold)
@@ -83,6 +88,8 @@ class _Recorder:
 
     def __init__(self, rec) -> None:
         self.rec, self.fits = rec, []
+        self.speed_threshold = rec.speed_threshold
+        self.velocity_window = rec.velocity_window
 
     def start(self, *a):
         s = self.rec.start(*a)
@@ -103,15 +110,19 @@ class _Recorder:
 
 def mode_records(recognizer, trials: Sequence, onset_delay: int = 0, desc: str = "", progress: bool = False
                  ) -> list[ModeRecord]:
-    """Score histories of ``trials`` with ``recognizer`` (threshold inf), via ``recognize_trial``."""
+    """Score histories of ``trials`` with ``recognizer`` (threshold inf), via ``recognize_trial``; with a rest
+    check its threshold is applied (retracted decisions count as none)."""
     out = []
     proxy = _Recorder(recognizer)
+    rest = getattr(recognizer, "rest_check", None)
+    rest_threshold = math.inf if rest is None else float(rest.threshold)
     for tr in tqdm(trials, desc=desc, disable=not progress, leave=False):
         res = recognize_trial(proxy, tr, onset_delay=onset_delay)
         out.append(ModeRecord(trial_id=tr.trial_id, true_label=tuple(res.true_label),
                               labels=[tuple(x) for x in res.labels], t=res.t - res.t[0], errors=res.errors,
                               observed=res.observed, motion_frames=res.motion_frames,
-                              fit=np.asarray(proxy.fits, dtype=float), rest_misfit=res.rest_misfit))
+                              fit=np.asarray(proxy.fits, dtype=float), rest_misfit=res.rest_misfit,
+                              rest_threshold=rest_threshold))
     return out
 
 
@@ -162,18 +173,25 @@ def with_onset_prior(records: Sequence[ModeRecord], trials: Sequence, prior, wei
 
 
 # ---------------------------------------------------------------------------------------------- splits
+class SplitError(ValueError):
+    """The model stores no validation split, or it does not match the training trials given."""
+
+
 def validation_split(library, train_trials: Sequence) -> tuple[list, list]:
     """(fit, validation) trials: the validation demonstrations the library held out from gradient training.
 
-    Recovers :meth:`BehaviourLibrary._fit_one`'s split exactly (per behaviour, in training order, seed
-    ``library.seed + 1000 * behaviour index``, ``round(val_fraction * n)`` demonstrations when n >= 3).
+    The split is the one stored in the model by trial id (:meth:`BehaviourLibrary.validation_ids`), never
+    rebuilt from the order of ``train_trials``; raises :class:`SplitError` when the model stores none or when
+    a stored id is not among ``train_trials``.
     """
-    val_ids = set()
-    for bi, b in enumerate(library.behaviours_):
-        demos = [t for t in train_trials if t.behaviour == b]
-        n_val = int(round(library.val_fraction * len(demos))) if len(demos) >= 3 else 0
-        order = np.random.default_rng(library.seed + 1000 * bi).permutation(len(demos))
-        val_ids.update(demos[i].trial_id for i in order[:n_val])
+    val_ids = library.validation_ids()
+    if val_ids is None:
+        raise SplitError("the model stores no validation split by trial id (trained before the split was stored, "
+                         "or on demonstrations without ids): retrain it")
+    missing = sorted(val_ids - {t.trial_id for t in train_trials})
+    if missing:
+        raise SplitError(f"{len(missing)} validation trial(s) of the model are not among the training trials given "
+                         f"(e.g. {missing[0]!r}): evaluate on the data the model was trained on")
     fit = [t for t in train_trials if t.trial_id not in val_ids]
     val = [t for t in train_trials if t.trial_id in val_ids]
     return fit, val
@@ -194,7 +212,7 @@ def choose_threshold(val_records: Sequence[TrialRecord], thresholds: Sequence[fl
     return best_operating_point(sweep(val_records, thresholds))
 
 
-EARLINESS_BUDGET = 0.30  # issue 7's LASA target: decisions at <= 30 % of the motion on average
+EARLINESS_BUDGET = 0.30  # the LASA target: decisions at <= 30 % of the motion on average
 
 
 def choose_threshold_within(val_records: Sequence[TrialRecord], max_earliness: float = EARLINESS_BUDGET,
@@ -272,15 +290,15 @@ def reject_outcome(records: Sequence[ModeRecord], threshold: float, early: float
 
     ``flagged``: share whose fit exceeds the reject threshold at any frame, before or after a decision;
     ``ended_rejected``: share the rest check rejects at the end of the motion; ``safe``: share that is rejected
-    before a decision, ends rejected, is decided late (after ``early``) or never decided: issue 7's criterion for
-    the trials of a behaviour left out of the library."""
+    before a decision, ends rejected, is decided late (after ``early``) or never decided: the criterion for the
+    trials of a behaviour left out of the library."""
     n = len(records)
     rej = dec = late = safe = 0
     fr = []
     flagged = sum(r.rejection_frame() is not None for r in records) / n
     ended = sum(r.ended_rejected() for r in records) / n
     for r in records:
-        label, f = r.decision(threshold)
+        label, f = r.raw_decision(threshold)
         if label is None:
             rej += r.rejection_frame() is not None
             safe += 1
@@ -293,18 +311,6 @@ def reject_outcome(records: Sequence[ModeRecord], threshold: float, early: float
     return {"trials": n, "rejected": rej / n, "decided": dec / n, "decided_early": (dec - late) / n, "flagged": flagged,
             "ended_rejected": ended, "safe": safe / n, "undecided": (n - rej - dec) / n,
             "mean_decision_fraction": float(np.mean(fr)) if fr else math.nan}
-
-
-def timed(fn: Callable, *a, **k):
-    """(result, seconds) of ``fn(*a, **k)``."""
-    t = time.perf_counter()
-    out = fn(*a, **k)
-    return out, time.perf_counter() - t
-
-
-def hm_of(summary: dict) -> float:
-    """HM of a summary (recomputed from A and E over all decisions)."""
-    return harmonic_mean(summary["accuracy"], summary["earliness_all"])
 
 
 def paired_change(clean: Sequence[TrialRecord], stressed: Sequence[TrialRecord], threshold: float) -> dict:

@@ -47,11 +47,18 @@ def load_or_train(model_dir: str | Path, train_trials: Sequence, retrain: bool =
 
 def evaluate_trials(library: BehaviourLibrary, trials: Sequence,
                     make_recognizer: Callable[[BehaviourLibrary], OnlineRecognizer] | None = None,
-                    onset_delay: int = 0, speed_threshold: float = 0.05, progress: bool = True,
+                    onset_delay: int = 0, speed_threshold: float | None = None, progress: bool = True,
                     desc: str = "recognizing") -> list[TrialRecord]:
-    """Error histories of ``trials`` (recognizer with Upsilon = inf, so any threshold can be applied later)."""
-    make = make_recognizer or (lambda lib: OnlineRecognizer(lib, threshold=math.inf))
-    rec = make(library)
+    """Error histories of ``trials`` (recognizer with Upsilon = inf, so any threshold can be applied later);
+    episodes are trimmed with ``speed_threshold`` (m/s; default: the one the library was trained with)."""
+    if make_recognizer is None:
+        from dmp_recognition import preprocessing as pp
+        from dmp_recognition.recognition.factory import make_recognizer as factory
+
+        rate = pp.stream_rate(trials)
+        rec = factory(library, "paper", threshold=math.inf, rate_hz=rate)
+    else:
+        rec = make_recognizer(library)
     out = []
     for tr in tqdm(trials, desc=desc, disable=not progress, leave=False):
         res = recognize_trial(rec, tr, speed_threshold=speed_threshold, onset_delay=onset_delay)
@@ -60,7 +67,7 @@ def evaluate_trials(library: BehaviourLibrary, trials: Sequence,
 
 
 def evaluate_streaming(library: BehaviourLibrary, trials: Sequence, threshold: float = PAPER_THRESHOLD,
-                       speed_threshold: float = 0.05) -> dict:
+                       speed_threshold: float | None = None) -> dict:
     """Paper mode as the ROS node runs it: every frame of each whole trial (rests included) goes through
     :class:`~dmp_recognition.recognition.episodes.EpisodeRunner` (causal onset and rest detection).
 
@@ -71,10 +78,15 @@ def evaluate_streaming(library: BehaviourLibrary, trials: Sequence, threshold: f
     from dmp_recognition import preprocessing as pp
     from dmp_recognition.evaluation.metrics import harmonic_mean
     from dmp_recognition.recognition.episodes import EpisodeRunner, MotionSegmenter
+    from dmp_recognition.recognition.factory import make_recognizer
+    from dmp_recognition.recognition.recognizer import model_speed_threshold
 
+    if speed_threshold is None:
+        speed_threshold = model_speed_threshold(library)
     correct, fr_all, fr_ok, onset_lag = 0, [], [], []
     for tr in trials:
-        run = EpisodeRunner(OnlineRecognizer(library, threshold=threshold), MotionSegmenter(speed_threshold))
+        run = EpisodeRunner(make_recognizer(library, "paper", threshold=threshold, rate_hz=pp.measured_rate(tr.t)),
+                            MotionSegmenter(speed_threshold))
         objects = {k: tr.object_position(k) for k in tr.objects}
         start, stop = pp.trim_by_speed(tr.t, tr.hand, speed_threshold)
         first = None
@@ -86,14 +98,15 @@ def evaluate_streaming(library: BehaviourLibrary, trials: Sequence, threshold: f
             continue
         k, d, t0 = first
         frac = max(0, k - start + 1) / (stop - start)
-        onset_lag.append((t0 - tr.t[start]) * 30.0)
+        onset_lag.append((t0 - tr.t[start]) * pp.measured_rate(tr.t))
         fr_all.append(frac)
         if (d.behaviour, d.object) == tr.label:
             correct += 1
             fr_ok.append(frac)
     A = correct / len(trials)
     E_all = float(np.mean(fr_all)) if fr_all else math.nan
-    return {"threshold": threshold, "trials": len(trials), "decided": len(fr_all), "accuracy": A,
+    return {"threshold": threshold, "speed_threshold": speed_threshold, "trials": len(trials),
+            "decided": len(fr_all), "accuracy": A,
             "earliness_correct": float(np.mean(fr_ok)) if fr_ok else math.nan, "earliness_all": E_all,
             "hm": harmonic_mean(A, E_all),
             "median_onset_lag_frames": float(np.median(onset_lag)) if onset_lag else math.nan}
@@ -213,8 +226,9 @@ def markdown_report(report: dict) -> str:
         st = r["streaming"]
         lines += ["### Paper mode as the ROS node runs it (causal onset detection on the whole stream)", "",
                   "The offline evaluation above starts each episode at the first frame of the motion trimmed "
-                  "offline at 0.05 m/s (as the paper does). The node detects the onset causally (line-fit speed "
-                  f"over 5 frames above 0.05 m/s for 3 frames); that onset comes a median "
+                  f"offline at {st.get('speed_threshold', 0.05):g} m/s (as the paper does). The node detects the "
+                  f"onset causally (line-fit speed over 5 frames above {st.get('speed_threshold', 0.05):g} m/s for 3 "
+                  "frames); that onset comes a median "
                   f"{st['median_onset_lag_frames']:.1f} frames later, from a state whose velocity is larger and "
                   "less noisy.", "",
                   f"At Upsilon = {st['threshold']}: A = {_fmt(st['accuracy'])}, E (correct) = "

@@ -140,6 +140,7 @@ class OnlineRecognizer:
         if int(velocity_window) < 2:
             raise RecognizerInputError(f"velocity_window must be >= 2 frames, got {velocity_window!r}")
         self.velocity_window = int(velocity_window)
+        self.speed_threshold = model_speed_threshold(library)
         self.rollout_policy = rollout_policy or OpenLoopFromOnset(dt=1.0 / self.rate_hz)
         self.error_model = error_model or EuclideanError()
         self._log_threshold = math.log(self.threshold) if math.isfinite(self.threshold) else math.inf
@@ -335,6 +336,13 @@ class RecognitionResult:
         return self.decision is not None and (self.decision.behaviour, self.decision.object) == self.true_label
 
 
+def model_speed_threshold(library) -> float:
+    """The speed threshold (m/s) a library was trained with (its trimming threshold; the default 0.05 m/s when
+    it was trained untrimmed): episodes are trimmed with it wherever the library is applied."""
+    value = getattr(library, "speed_threshold", None)
+    return pp.DEFAULT_SPEED_THRESHOLD if value is None else float(value)
+
+
 def signal_ratio(gap: float) -> float:
     """rs_1 / rs_2 of two hypotheses whose scores differ by ``gap`` (eq. 7: exp(gap); inf beyond float range)."""
     return math.exp(gap) if gap < 700 else math.inf
@@ -361,16 +369,19 @@ def onset_state(t: np.ndarray, x: np.ndarray, onset: int, window: int = 5) -> tu
     return np.asarray(x[onset], dtype=float), (np.zeros(x.shape[1]) if v is None else v)
 
 
-def recognize_trial(recognizer: OnlineRecognizer, trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD,
+def recognize_trial(recognizer: OnlineRecognizer, trial, speed_threshold: float | None = None,
                     onset_delay: int = 0) -> RecognitionResult:
     """Run the streaming recognizer over one trial's trimmed motion (batch API).
 
-    The motion is trimmed with ``speed_threshold`` (m/s) as in the paper; the episode starts at the first
+    The motion is trimmed with ``speed_threshold`` (m/s; default: the recognizer's, i.e. the one its library
+    was trained with) as in the paper; the episode starts at the first
     trimmed frame that is observed (plus ``onset_delay`` frames, a stress test of late onset detection),
     with the velocity estimated from past frames only, and ends at the trimmed end, where
     :meth:`OnlineRecognizer.finish` gets the last observed frame as the rest position.
     """
     t, x = trial.t, trial.hand
+    if speed_threshold is None:
+        speed_threshold = getattr(recognizer, "speed_threshold", pp.DEFAULT_SPEED_THRESHOLD)
     onset, stop = episode_bounds(trial, speed_threshold, onset_delay)
     x0, v0 = onset_state(t, x, onset, window=getattr(recognizer, "velocity_window", pp.VELOCITY_WINDOW_FRAMES))
     objects = {name: trial.object_position(name, onset) for name in trial.objects}

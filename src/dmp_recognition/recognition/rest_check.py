@@ -16,9 +16,10 @@ abort its reaction). The threshold is set on known held-out demonstrations (:met
 largest statistic plus a margin), so known motions pass.
 
 Why demonstrated rest points and not the DMP's own attractor: the networks are trained on the trimmed motion
-(speed >= 0.05 m/s), so the forcing term near rest is extrapolated and the learned DMPs come to rest 5-17 cm from
-where the demonstrations do (measured on the reaching set); known motions would then look unknown. The check is
-blind to an unknown action that ends where a known one ends (docs/comparison/report.md).
+(speed >= the trimming threshold, 0.05 m/s by default), so the forcing term near rest is extrapolated and the
+learned DMPs come to rest 5-17 cm from where the demonstrations do (measured on the reaching set); known motions
+would then look unknown. The check is blind to an unknown action that ends where a known one ends
+(docs/comparison/report.md).
 """
 
 from __future__ import annotations
@@ -66,6 +67,8 @@ class RestCheck:
         Mean rest position of each behaviour relative to its object, m.
     threshold : float
         Largest acceptable smallest rest misfit, m (inf until :meth:`calibrate`).
+    speed_threshold : float
+        Trimming threshold (m/s) the rest points were found with (the library's); trials are trimmed with it.
     """
 
     behaviours: list
@@ -73,6 +76,7 @@ class RestCheck:
     threshold: float = math.inf
     counts: list = field(default_factory=list)
     report: dict = field(default_factory=dict)
+    speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD
 
     @property
     def dim(self) -> int:
@@ -88,7 +92,7 @@ class RestCheck:
         rel = object_centred_positions(trials, names, lambda tr: trial_rest(tr, speed_threshold), RestCheckError)
         spread = np.concatenate([rel[b] - rel[b].mean(axis=0) for b in names])
         return cls(behaviours=names, rest=np.array([rel[b].mean(axis=0) for b in names]),
-                   counts=[len(rel[b]) for b in names],
+                   counts=[len(rel[b]) for b in names], speed_threshold=float(speed_threshold),
                    report={"fitted_on": f"{len(spread)} trials", "speed_threshold_m_s": float(speed_threshold),
                            "rest_sd_m": np.sqrt(np.mean(spread ** 2, axis=0)).tolist()})
 
@@ -105,7 +109,7 @@ class RestCheck:
 
     def statistic(self, trial, behaviours: Sequence[str] | None = None) -> float:
         """Smallest rest misfit (m) of a recorded trial over ``behaviours`` (default all) x its objects."""
-        x_rest, k = trial_rest(trial)
+        x_rest, k = trial_rest(trial, self.speed_threshold)
         names = list(trial.objects)
         goals = np.array([trial.object_position(o, k) for o in names])
         bs = list(behaviours or self.behaviours)
@@ -129,7 +133,7 @@ class RestCheck:
         """JSON-serialisable form."""
         return {"format": REST_CHECK_FORMAT, "version": REST_CHECK_VERSION, "behaviours": list(self.behaviours),
                 "rest_m": self.rest.tolist(), "threshold_m": self.threshold if math.isfinite(self.threshold) else None,
-                "counts": list(self.counts), "report": self.report}
+                "counts": list(self.counts), "report": self.report, "speed_threshold_m_s": self.speed_threshold}
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the check as JSON to ``path``; returns the path."""
@@ -143,14 +147,19 @@ class RestCheck:
             behaviours = [str(b) for b in d["behaviours"]]
             rest = np.asarray(d["rest_m"], dtype=float)
             threshold = math.inf if d.get("threshold_m") is None else float(d["threshold_m"])
+            speed = float(d.get("speed_threshold_m_s", d.get("report", {}).get("speed_threshold_m_s",
+                                                                               pp.DEFAULT_SPEED_THRESHOLD)))
         except (KeyError, TypeError, ValueError) as exc:
             raise RestCheckError(f"{path}: missing or invalid field ({exc})") from None
         if rest.ndim != 2 or rest.shape[0] != len(behaviours) or not np.all(np.isfinite(rest)):
             raise RestCheckError(f"{path}: rest_m must be a finite (behaviours, dim) array")
         if not threshold > 0:
             raise RestCheckError(f"{path}: threshold_m must be a positive distance in metres")
+        if not (math.isfinite(speed) and speed > 0):
+            raise RestCheckError(f"{path}: speed_threshold_m_s must be a positive speed in m/s")
         return cls(behaviours=behaviours, rest=rest, threshold=threshold,
-                   counts=[int(c) for c in d.get("counts", [])], report=dict(d.get("report", {})))
+                   counts=[int(c) for c in d.get("counts", [])], report=dict(d.get("report", {})),
+                   speed_threshold=speed)
 
 
 def as_rest_check(value) -> RestCheck | None:
