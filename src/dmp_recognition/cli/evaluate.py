@@ -1,35 +1,38 @@
-"""Evaluate a trained behaviour library on test trials: figures 5-7, table 1, A/E/HM, the Upsilon sweep and
-accuracy forced at 10 %..100 % of the motion, written as report.md + report.json.
+"""Evaluate a trained behaviour library on test trials in any recognizer mode: figures 5-7, table 1, A/E/HM, the
+threshold sweep and accuracy forced at 10 %..100 % of the motion, written as report.md + report.json.
 
 Examples::
 
+    python -m dmp_recognition.cli.evaluate --model my_model --data my_trials --mode recommended --out /tmp/eval
     python -m dmp_recognition.cli.evaluate --model build/models/reaching_paper --generate --out /tmp/eval
-    python -m dmp_recognition.cli.evaluate --model my_model --data my_trials --split test --out /tmp/eval
+    python -m dmp_recognition.cli.evaluate --model my_model --data my_trials --mode reanchored \\
+        --mode-params '{horizon: 3, integrator: midpoint}' --threshold 1.05 --out /tmp/eval
     python -m dmp_recognition.cli.evaluate --model build/models/lasa_paper --lasa --out /tmp/lasa
+
+The stream's rate is the manifest's ``rate_hz`` (checked against the timestamps); the episodes are trimmed with
+the speed threshold the model was trained with; the report names the data set from its manifest.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
+from pathlib import Path
 
-from dmp_recognition.cli.common import run_cli
+from dmp_recognition.cli import common
 from dmp_recognition.dmp.library import BehaviourLibrary
 from dmp_recognition.evaluation import reproduction as rp
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the evaluation CLI."""
-    p = argparse.ArgumentParser(prog="evaluate", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="evaluate", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--model", required=True, help="model folder (metadata.json + weights.pt)")
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--data", help="trial folder (manifest.json)")
-    src.add_argument("--generate", action="store_true", help="the generated reaching set (seed --seed)")
-    src.add_argument("--lasa", action="store_true", help="LASA handwriting (test demos 4-6)")
-    p.add_argument("--split", default="test", help="split of --data to evaluate (default: test)")
-    p.add_argument("--seed", type=int, default=2010, help="data seed for --generate (default: 2010)")
-    p.add_argument("--threshold", type=float, default=rp.PAPER_THRESHOLD, help="Upsilon (default: 1.9)")
+    common.add_data_arguments(p)
+    common.add_mode_arguments(p)
     p.add_argument("--out", required=True, help="report folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -37,43 +40,34 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list | None = None) -> int:
     """Entry point."""
+    from dmp_recognition.recognition.factory import make_recognizer
+    from dmp_recognition.recognition.modes import MODES
+
     a = build_parser().parse_args(argv)
     lib = BehaviourLibrary.load(a.model)
-    if a.data:
-        from dmp_recognition.datasets.trials import read_trials
-
-        ts = read_trials(a.data)
-        trials = ts.split(a.split)
-    elif a.generate:
-        from dmp_recognition.datasets.reaching import generate_reaching
-
-        ts = generate_reaching(seed=a.seed)
-        trials = ts.test
-    else:
-        from dmp_recognition.datasets.lasa import load_lasa
-
-        ts = load_lasa()
-        trials = ts.test
-    if not trials:
-        raise FileNotFoundError(f"no trials in split {a.split!r}")
-    missing = {tr.behaviour for tr in trials} - set(lib.behaviours_)
-    if missing:
-        raise KeyError(f"the model does not know the behaviours {sorted(missing)} of the test trials")
+    ts, trials, name = common.data_from_arguments(a)
+    rate = common.check_model_for_data(lib, ts, trials)
+    mode, params = common.mode_from_arguments(a, a.model)
+    threshold = float(params.pop("threshold", MODES[mode].parameters["threshold"]))
+    make_recognizer(lib, mode, rate_hz=rate, threshold=threshold, **params)  # parameter errors before the run
     t0 = time.perf_counter()
-    records = rp.evaluate_trials(lib, trials, progress=not a.quiet)
+    records = rp.evaluate_trials(lib, trials, progress=not a.quiet, make_recognizer=lambda lb: make_recognizer(
+        lb, mode, rate_hz=rate, threshold=math.inf, **params))
     report = {"command": "python -m dmp_recognition.cli.evaluate " + " ".join(argv or sys.argv[1:]),
-              "date": rp.now(), "data": a.data or ("generated reaching set" if a.generate else "LASA"),
-              "model": str(a.model)}
+              "date": rp.now(), "data": f"{name}, {len(trials)} trials at {rate:g} Hz", "model": str(a.model),
+              "title": f"Evaluation of mode {mode} on {name}", "mode": mode,
+              "mode_params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in params.items()},
+              "rate_hz": rate, "speed_threshold": lib.speed_threshold}
     classes = [(b, o) for b in lib.behaviours_ for o in ts.objects]
-    report["reaching"] = rp.reaching_section(records, classes, __import__("pathlib").Path(a.out),
-                                             threshold=a.threshold)
+    report["reaching"] = rp.reaching_section(records, classes, Path(a.out), threshold=threshold)
     report["seconds"] = time.perf_counter() - t0
     _, md = rp.write_report(report, a.out)
     s = report["reaching"]["summary"]
-    print(f"{len(trials)} trials, Upsilon = {a.threshold}: accuracy {100 * s['accuracy']:.1f} %, "
-          f"earliness (correct) {100 * s['earliness_correct']:.1f} %, HM {s['hm']:.3f} -> {md}")
+    print(f"{name}: {len(trials)} trials at {rate:g} Hz, mode {mode}, threshold {threshold:g}: accuracy "
+          f"{100 * s['accuracy']:.1f} %, earliness (correct) {100 * s['earliness_correct']:.1f} %, HM {s['hm']:.3f}, "
+          f"forced at 100 %: {100 * report['reaching']['forced_accuracy'][1.0]:.1f} % -> {md}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(run_cli(main))
+    sys.exit(common.run_cli(main))

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from tqdm.auto import tqdm
 
+from dmp_recognition.dmp.library import ModelFormatError
 from dmp_recognition.evaluation.metrics import (
     TrialRecord,
     best_operating_point,
@@ -173,7 +174,7 @@ def with_onset_prior(records: Sequence[ModeRecord], trials: Sequence, prior, wei
 
 
 # ---------------------------------------------------------------------------------------------- splits
-class SplitError(ValueError):
+class SplitError(ModelFormatError):
     """The model stores no validation split, or it does not match the training trials given."""
 
 

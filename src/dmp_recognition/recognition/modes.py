@@ -105,6 +105,23 @@ MODES = {
 }
 
 
+RECOMMENDED_MODE = "reanchored"
+RECOMMENDED_PARAMETERS = {"threshold": 1.035, "horizon": 3, "leads": "all", "integrator": "midpoint",
+                          "tempos": (0.75, 1.0, 1.33), "tempo_pooling": "shared"}
+REST_CHECK_FILE = "rest_check.json"  # a model folder's rest check, used by the recommended configuration if present
+
+
+def recommended(model_folder=None) -> tuple[str, dict]:
+    """(mode, parameters) of the recommended configuration (see above); with the rest check of
+    ``model_folder/rest_check.json`` when that file exists."""
+    from pathlib import Path
+
+    params = dict(RECOMMENDED_PARAMETERS)
+    if model_folder is not None and (Path(model_folder) / REST_CHECK_FILE).is_file():
+        params["rest_check"] = str(Path(model_folder) / REST_CHECK_FILE)
+    return RECOMMENDED_MODE, params
+
+
 def mode_names() -> list:
     """Names of the registered modes."""
     return list(MODES)
