@@ -139,3 +139,42 @@ def _save(fig, path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def horizon_figure(rows: dict, path: Path, name: str) -> Path:
+    """Test A, E (all decisions) and HM against the horizon H at the validation-chosen threshold."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    styles = ("--", "-", ":", "-.")
+    for k, (kind, kind_rows) in enumerate(rows.items()):
+        style = styles[k % len(styles)]
+        H = [r["horizon"] for r in kind_rows]
+        ax.plot(H, [100 * r["test"]["accuracy"] for r in kind_rows], "o" + style, color="C0", label=f"{kind} A")
+        ax.plot(H, [100 * r["test"]["earliness_all"] for r in kind_rows], "s" + style, color="C3",
+                label=f"{kind} E")
+        ax.plot(H, [100 * r["test"]["hm"] for r in kind_rows], "^" + style, color="C2", label=f"{kind} HM x100")
+    ax.set_xlabel("horizon H (frames predicted ahead)")
+    ax.set_ylabel("%")
+    ax.set_ylim(0, 105)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"{name}: horizon trade-off (test, threshold chosen on validation)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def reliability_figure(rel: dict, path: Path, name: str) -> Path:
+    """Reliability diagram: accuracy of the top hypothesis against its signal, every observed test frame."""
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    ax.plot([0, 1], [0, 1], "k:", lw=0.8)
+    for label, r in rel.items():
+        ax.plot([b["confidence"] for b in r["bins"]], [b["accuracy"] for b in r["bins"]], "o-",
+                label=f"{label} (ECE {r['ece']:.3f})")
+    ax.set_xlabel("top signal (posterior of the best hypothesis)")
+    ax.set_ylabel("fraction of frames where it is the true one")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{name}: reliability of the signals (test)")
+    fig.tight_layout()
+    return _save(fig, path)

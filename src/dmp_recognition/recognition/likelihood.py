@@ -271,7 +271,7 @@ def normalise_prediction(out) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def collect_residuals(library, episodes: Sequence[dict], policy_factory: Callable[[], object],
-                      rate_hz: float = 30.0) -> dict:
+                      velocity_window: int = pp.VELOCITY_WINDOW_FRAMES) -> dict:
     """Residuals of the true hypothesis' predictions on labelled episodes.
 
     Parameters
@@ -283,6 +283,8 @@ def collect_residuals(library, episodes: Sequence[dict], policy_factory: Callabl
         :func:`episode_from_trial`.
     policy_factory : callable
         Returns a fresh rollout policy (e.g. ``lambda: ReanchoredRollout(horizon=10)``).
+    velocity_window : int, optional (default: 5)
+        Frames of the causal velocity fit (the recognizer's, :attr:`OnlineRecognizer.velocity_window`).
 
     Returns
     -------
@@ -301,7 +303,7 @@ def collect_residuals(library, episodes: Sequence[dict], policy_factory: Callabl
         s_idx = int(np.argmin(np.abs(np.log(tempos))))
         g = goals[int(ep["object_index"])]
         d0 = max(float(np.linalg.norm(np.asarray(ep["x0"], float) - g)), 1e-6)
-        est = pp.CausalVelocityEstimator()
+        est = pp.CausalVelocityEstimator(window=velocity_window)
         est.push(ep["t"][0], ep["x0"])
         leads, progs, r2s = out.setdefault(ep["behaviour"], ([], [], []))
         for k in range(1, len(ep["t"])):
@@ -320,9 +322,10 @@ def collect_residuals(library, episodes: Sequence[dict], policy_factory: Callabl
     return {b: tuple(np.concatenate(a) if a else np.zeros(0) for a in v) for b, v in out.items()}
 
 
-def episode_from_trial(trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD, onset_delay: int = 0) -> dict:
+def episode_from_trial(trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD, onset_delay: int = 0,
+                       velocity_window: int = pp.VELOCITY_WINDOW_FRAMES) -> dict:
     """The episode :func:`~dmp_recognition.recognition.recognizer.recognize_trial` would run on ``trial``
-    (same trimming and onset state), as the dict :func:`collect_residuals` takes."""
+    (same trimming (m/s) and onset state), as the dict :func:`collect_residuals` takes."""
     from dmp_recognition.recognition.recognizer import onset_state
 
     t, x = trial.t, trial.hand
@@ -330,7 +333,7 @@ def episode_from_trial(trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOL
     onset = min(onset + int(onset_delay), stop - 1)
     while onset < stop - 1 and not np.all(np.isfinite(x[onset])):
         onset += 1
-    x0, v0 = onset_state(t, x, onset)
+    x0, v0 = onset_state(t, x, onset, window=velocity_window)
     names = list(trial.objects)
     goals = np.array([trial.object_position(n, onset) for n in names])
     return {"t": t[onset:stop], "x": x[onset:stop], "x0": x0, "v0": v0, "goals": goals,
