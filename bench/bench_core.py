@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Core benchmarks (issue 2): per-frame update latency (6 and ~1,000 hypotheses), batched rollout of ~1,000
+"""Core benchmarks: per-frame update latency (6 and ~1,000 hypotheses), batched rollout of ~1,000
 hypotheses over 3 s, training time for 180 demonstrations, and the whole reproduction.
 
 Run: ``source tools/env.sh && python bench/bench_core.py [--skip-reproduction]``. Prints one line per figure.

@@ -3,6 +3,10 @@ same library on 334 objects). Prints microseconds per update (median of ``--repe
 
     python bench/bench_modes_update.py                 # single-threaded BLAS (the default here, see below)
     python bench/bench_modes_update.py --blas-threads 0  # BLAS's own default thread count
+    python bench/bench_modes_update.py --horizons 3 --rates 30 120 --only "tempo-shared midpoint" --clock cpu
+
+``--rates``: the stream's frame rate; every mode is built for it by the factory (a horizon of H frames at the
+model's 30 Hz becomes H x rate / 30 frames), so the per-frame cost grows with the rate.
 
 The network products are small (at most ~1,000 x 32 x 32 per behaviour): multi-threaded OpenBLAS only adds
 synchronisation, and on a loaded 2-core machine its spinning threads make the batched products 10-30x slower.
@@ -23,6 +27,8 @@ def _args():
     p.add_argument("--blas-threads", type=int, default=1, help="BLAS threads (0 = library default; default 1)")
     p.add_argument("--repeats", type=int, default=5, help="runs per figure; the median is printed (default 5)")
     p.add_argument("--horizons", type=int, nargs="+", default=[3, 5, 10], help="horizons H (default 3 5 10)")
+    p.add_argument("--rates", type=float, nargs="+", default=[30.0], help="stream rates, Hz (default 30)")
+    p.add_argument("--only", default="", help="run only the configurations whose name contains this text")
     p.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                    help="wall: perf_counter; cpu: process CPU time (robust on a machine shared with other jobs)")
     return p.parse_args()
@@ -46,20 +52,23 @@ CLOCK = time.perf_counter
 
 
 def per_update(rec, objects, frames=60) -> float:
-    """Mean time (``CLOCK``) of one ``update`` over ``frames`` frames after 5 warm-up frames, microseconds."""
+    """Mean time (``CLOCK``) of one ``update`` over ``frames`` frames after 5 warm-up frames, microseconds
+    (frames at the recognizer's rate)."""
     x0, v0 = np.array([0.10, -0.25, 0.95]), np.array([0.35, 0.05, 0.12])
+    dt = 1.0 / rec.rate_hz
     rec.start(0.0, x0, objects, v0)
     for k in range(1, 6):
-        rec.update(k / 30, x0 + v0 * k / 30)
+        rec.update(k * dt, x0 + v0 * k * dt)
     t = CLOCK()
     for k in range(6, 6 + frames):
-        rec.update(k / 30, x0 + v0 * k / 30)
+        rec.update(k * dt, x0 + v0 * k * dt)
     return (CLOCK() - t) / frames * 1e6
 
 
 def main() -> None:
     global CLOCK
-    args = ARGS or argparse.Namespace(blas_threads=1, repeats=5, horizons=[3, 5, 10], clock="wall")
+    args = ARGS or argparse.Namespace(blas_threads=1, repeats=5, horizons=[3, 5, 10], clock="wall", rates=[30.0],
+                                      only="")
     CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     lib = BehaviourLibrary.load(MODEL)
     rng = np.random.default_rng(0)
@@ -67,10 +76,10 @@ def main() -> None:
     big = {f"o{k}": np.array([0.45, 0.0, 1.15]) + rng.normal(0, 0.1, 3) for k in range(334)}
     print(f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS', 'library default')}; median of {args.repeats} "
           f"runs; {args.clock} clock; python {sys.version.split()[0]}, numpy {np.__version__}")
-    for H in args.horizons:
+    for rate, H in ((r, h) for r in args.rates for h in args.horizons):
         var = np.full((3, H, 1), 0.01 ** 2)
         nm = ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3,
-                                policy={"horizon": H})
+                                policy={"horizon": H, "rate_hz": rate})
         configs = [("paper", {}), ("reanchored", {"horizon": H}),
                    ("reanchored tempo-shared", {"horizon": H, "tempos": (0.75, 1.0, 1.33),
                                                 "tempo_pooling": "shared"}),
@@ -82,13 +91,15 @@ def main() -> None:
                    ("reject euclidean", {"calibration": nm, "reject_threshold": 50.0, "score": "euclidean"}),
                    ("tempo", {"calibration": nm})]
         for name, kw in configs:
+            if args.only not in name:
+                continue
             mode = name.split()[0]
-            r6 = np.median([per_update(make_recognizer(lib, mode, threshold=math.inf, **kw), small)
+            r6 = np.median([per_update(make_recognizer(lib, mode, threshold=math.inf, rate_hz=rate, **kw), small)
                             for _ in range(args.repeats)])
-            r1k = np.median([per_update(make_recognizer(lib, mode, threshold=math.inf, **kw), big, frames=10)
-                             for _ in range(args.repeats)])
-            print(f"H={H:2d} {name:32s} 6 hyp: {r6:8.0f} us/update   1002 hyp: {r1k / 1000:7.2f} ms/update",
-                  flush=True)
+            r1k = np.median([per_update(make_recognizer(lib, mode, threshold=math.inf, rate_hz=rate, **kw), big,
+                                        frames=10) for _ in range(args.repeats)])
+            print(f"{rate:5.0f} Hz H={H:2d} {name:32s} 6 hyp: {r6:8.0f} us/update   1002 hyp: {r1k / 1000:7.2f} "
+                  "ms/update", flush=True)
         print()
     boundary_costs(lib, small, big, args.repeats)
 

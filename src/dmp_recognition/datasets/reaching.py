@@ -1,10 +1,11 @@
 """Generator of the paper's experiment (section 4): the actor's right wrist reaching two hanging objects.
 
-The paper's recordings are not public, so this module generates a stand-in with the realism listed in
-``shared/notes/method.md``. Every parameter, its unit and its default is in :class:`ReachingParameters`;
-``seed`` fixes the whole set. The parameters were set once from human reaching literature (bell-shaped
-minimum-jerk speed profiles, Flash & Hogan 1985; movement times of ~1 s for 40-50 cm reaches; physiological
-tremor ~1 mm) and from the geometry of the paper's figure 3, and are not tuned against the recognizer.
+The paper's recordings are not public, so this module generates a stand-in with the realism listed below
+(occlusions, marker noise, tremor, tempo and start spread, weak curvature). Every parameter, its unit and its
+default is in :class:`ReachingParameters`; ``seed`` fixes the whole set. The parameters were set once from human
+reaching literature (bell-shaped minimum-jerk speed profiles, Flash & Hogan 1985; movement times of ~1 s for
+40-50 cm reaches; physiological tremor ~1 mm) and from the geometry of the paper's figure 3, and are not tuned
+against the recognizer.
 
 World frame (metres): origin on the floor below the actor, x forward (towards the robot), y to the
 actor's left, z up. Two objects hang at mid-distance, LO on the actor's left (+y), RO on the right (-y).

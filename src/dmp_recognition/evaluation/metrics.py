@@ -1,4 +1,4 @@
-"""Metrics of early classification (``shared/notes/method.md``), computed from error histories.
+"""Metrics of early classification (Akgun, Tunaoglu & Sahin 2010, section 4), computed from error histories.
 
 A :class:`TrialRecord` keeps one test trial's cumulative errors after every frame (recognizer run with
 Upsilon = inf), so that the decision at any Upsilon is found offline by :func:`first_decision_frame`

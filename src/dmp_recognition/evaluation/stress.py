@@ -1,4 +1,4 @@
-"""Stress variants of a test set as transformations of the SAME trials (issue 7).
+"""Stress variants of a test set as transformations of the SAME trials; the same trials at another frame rate.
 
 Every variant keeps the trial ids, labels, objects and split of the clean trials, so a variant's accuracy
 differs from the clean accuracy only through the perturbation (no other random trials):
