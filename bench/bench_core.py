@@ -3,6 +3,8 @@
 hypotheses over 3 s, training time for 180 demonstrations, and the whole reproduction.
 
 Run: ``source tools/env.sh && python bench/bench_core.py [--skip-reproduction]``. Prints one line per figure.
+``--rates-only`` prints only the accuracy of paper mode and the recommended mode on the same test trials
+resampled to 30, 60, 100 and 120 Hz (every second test trial of the generated set, shipped models; ~30 s).
 """
 
 from __future__ import annotations
@@ -53,10 +55,38 @@ def rollout_time(lib, n_objects: int, horizon_s: float = 3.0, reps: int = 10) ->
     return 1e3 * float(np.median(out)), len(lib.behaviours_) * n_objects
 
 
+def rate_accuracy(rates=(30.0, 60.0, 100.0, 120.0)) -> None:
+    """A, E (all) at the mode's threshold and accuracy forced at 100 % of the same trials at every rate."""
+    from dmp_recognition.datasets.reaching import generate_reaching
+    from dmp_recognition.dmp.library import BehaviourLibrary
+    from dmp_recognition.evaluation.comparison import mode_records
+    from dmp_recognition.evaluation.metrics import forced_accuracy, summarise
+    from dmp_recognition.evaluation.stress import resample_rate
+    from dmp_recognition.recognition.modes import make_recognizer, recommended
+
+    trials = generate_reaching(seed=2010).test[::2]
+    mode, params = recommended()
+    th = params.pop("threshold")
+    for label, model, m, kw, threshold in (("paper", "model_reaching", "paper", {}, 1.9),
+                                           ("recommended", "model_reaching_ft", mode, params, th)):
+        lib = BehaviourLibrary.load(ROOT / "test" / "data" / model)
+        for rate in rates:
+            at = trials if rate == 30.0 else [resample_rate(t, rate) for t in trials]
+            recs = mode_records(make_recognizer(lib, m, rate_hz=rate, threshold=math.inf, **kw), at)
+            s = summarise(recs, threshold)
+            print(f"{label:11s} {rate:5.0f} Hz, {len(at)} trials, threshold {threshold}: "
+                  f"A {100 * s['accuracy']:.1f} %, E (all) {100 * s['earliness_all']:.1f} %, "
+                  f"forced at 100 % {100 * forced_accuracy(recs)[1.0]:.1f} %")
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--skip-reproduction", action="store_true", help="skip timing the whole reproduction")
+    p.add_argument("--rates-only", action="store_true", help="only the accuracy at 30, 60, 100 and 120 Hz")
     a = p.parse_args()
+    if a.rates_only:
+        rate_accuracy()
+        return 0
     import torch
 
     from dmp_recognition.datasets.reaching import generate_reaching
