@@ -89,3 +89,12 @@ def test_calibration_at_another_rate_is_an_error(lib):
         make_recognizer(lib, "reanchored", rate_hz=0.0)
     with pytest.raises(ModeError, match="rate_hz must be a positive"):
         make_recognizer(lib, "paper", rate_hz=float("nan"))
+
+
+
+def test_rate_in_mode_params_is_an_error(lib):
+    from dmp_recognition.ros.recognizer_node import UnknownModeError
+    from dmp_recognition.ros.recognizer_node import make_recognizer as node_factory
+
+    with pytest.raises(UnknownModeError, match="~rollout_rate_hz"):
+        node_factory("reanchored", lib, rate_hz=60.0, mode_params={"horizon": 3, "rate_hz": 30.0})

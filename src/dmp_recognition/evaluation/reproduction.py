@@ -23,6 +23,7 @@ from dmp_recognition.evaluation.metrics import (
     summarise,
     sweep,
 )
+from dmp_recognition.preprocessing import DEFAULT_SPEED_THRESHOLD
 from dmp_recognition.recognition.recognizer import OnlineRecognizer, recognize_trial
 
 PAPER_THRESHOLD = 1.9
@@ -225,10 +226,11 @@ def markdown_report(report: dict) -> str:
               "| accuracy | " + " | ".join(_fmt(v) for v in r["forced_accuracy"].values()) + " |", ""]
     if "streaming" in r:
         st = r["streaming"]
+        speed = st.get("speed_threshold", DEFAULT_SPEED_THRESHOLD)
         lines += ["### Paper mode as the ROS node runs it (causal onset detection on the whole stream)", "",
                   "The offline evaluation above starts each episode at the first frame of the motion trimmed "
-                  f"offline at {st.get('speed_threshold', 0.05):g} m/s (as the paper does). The node detects the "
-                  f"onset causally (line-fit speed over 5 frames above {st.get('speed_threshold', 0.05):g} m/s for 3 "
+                  f"offline at {speed:g} m/s (as the paper does). The node detects the "
+                  f"onset causally (line-fit speed over 5 frames above {speed:g} m/s for 3 "
                   "frames); that onset comes a median "
                   f"{st['median_onset_lag_frames']:.1f} frames later, from a state whose velocity is larger and "
                   "less noisy.", "",

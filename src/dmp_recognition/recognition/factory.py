@@ -227,8 +227,7 @@ def make_recognizer(library, mode: str = "paper", *, rate_hz: float | None = Non
         Unknown mode or parameter, a value the mode cannot use, or a calibration fitted at another rate.
     """
     params = dict(params)
-    given_rate = params.pop("rate_hz", None)
-    rate = rate_hz if rate_hz is not None else given_rate
+    rate = rate_hz
     frames = params.get("horizon")  # as given (None: the mode's or the calibration's default)
     p = _parameters(mode, params)
     timing = _Timing(library, model_rate(library) if rate is None else rate, mode)

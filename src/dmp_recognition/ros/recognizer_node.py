@@ -88,6 +88,9 @@ def make_recognizer(mode: str, library, *, threshold: float = 1.9, rate_hz: floa
     from dmp_recognition.recognition import modes
 
     params = dict(mode_params or {})
+    if "rate_hz" in params:
+        raise UnknownModeError(f"~mode_params has rate_hz {params['rate_hz']!r}: the stream's rate is "
+                               "~rollout_rate_hz")
     default_horizon = RecognizerParams.__dataclass_fields__["rollout_horizon"].default
     # the default ~rollout_horizon leaves a re-anchored mode's own horizon (frames) in place
     horizon = None if mode != "paper" and rollout_horizon == default_horizon else rollout_horizon
