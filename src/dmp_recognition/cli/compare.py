@@ -92,10 +92,11 @@ def generated_and_lasa(a) -> dict:
 
     out, models, datasets = Path(a.out), Path(a.models), {}
     ts = generate_reaching(seed=a.seed)
-    libs = {"": rp.load_or_train(models / "reaching_paper", ts.train, progress=not a.quiet)[0]}
+    libs = {"": rp.load_or_train(models / "reaching_paper", ts.train, progress=not a.quiet,
+                                      require_split=True)[0]}
     if not a.no_finetuned:
         libs[" +ft"] = rp.load_or_train(models / f"reaching_rollout{FINETUNE_EPOCHS}", ts.train,
-                                        progress=not a.quiet, rollout_epochs=FINETUNE_EPOCHS)[0]
+                                        progress=not a.quiet, require_split=True, rollout_epochs=FINETUNE_EPOCHS)[0]
     stress = None
     if not a.no_stress:
         from dmp_recognition.evaluation.stress import stress_draws
@@ -109,10 +110,12 @@ def generated_and_lasa(a) -> dict:
         from dmp_recognition.datasets.lasa import load_lasa
 
         la = load_lasa()
-        llibs = {"": rp.load_or_train(models / "lasa_paper", la.train, progress=not a.quiet)[0]}
+        llibs = {"": rp.load_or_train(models / "lasa_paper", la.train, progress=not a.quiet,
+                                       require_split=True)[0]}
         if not a.no_finetuned:
             llibs[" +ft"] = rp.load_or_train(models / f"lasa_rollout{FINETUNE_EPOCHS}", la.train,
-                                             progress=not a.quiet, rollout_epochs=FINETUNE_EPOCHS)[0]
+                                             progress=not a.quiet, require_split=True,
+                                             rollout_epochs=FINETUNE_EPOCHS)[0]
         lsec = DatasetComparison("lasa", llibs, la.train, la.test, out, la.rate_hz).run(None, leave_out=False)
         save_model_files(lsec, out, "lasa")
         datasets["lasa"] = lsec

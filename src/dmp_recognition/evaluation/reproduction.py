@@ -30,15 +30,19 @@ PAPER_THRESHOLD = 1.9
 
 
 def load_or_train(model_dir: str | Path, train_trials: Sequence, retrain: bool = False, progress: bool = True,
-                  **library_kwargs) -> tuple[BehaviourLibrary, bool]:
+                  require_split: bool = False, **library_kwargs) -> tuple[BehaviourLibrary, bool]:
     """Load the library at ``model_dir``, or train it on ``train_trials`` and save it there.
 
+    With ``require_split`` a saved model that stores no validation split by trial id is trained again.
     Returns the library and whether it was trained now.
     """
     model_dir = Path(model_dir)
     if not retrain and (model_dir / "metadata.json").exists():
         try:
-            return BehaviourLibrary.load(model_dir), False
+            lib = BehaviourLibrary.load(model_dir)
+            if not require_split or lib.validation_ids() is not None:
+                return lib, False
+            print(f"note: retraining {model_dir}: it stores no validation split by trial id")
         except ModelFormatError as exc:
             print(f"note: retraining, the saved model is unusable: {exc}")
     lib = BehaviourLibrary(progress=progress, **library_kwargs).fit(demonstrations_from_trials(train_trials))
