@@ -215,7 +215,6 @@ class BehaviourLibrary:
             by_behaviour.setdefault(str(d.behaviour), []).append(d)
         self.behaviours_ = sorted(by_behaviour, key=lambda b: [d.behaviour for d in demos].index(b))
         self.dim_ = dim
-        self.rate_hz_ = float(np.median([1.0 / pp.uniform_dt(d.t) for d in demos]))
         self.networks_ = {}
         self.training_report_ = {"behaviours": {}}
         t_start = time.perf_counter()
@@ -227,6 +226,7 @@ class BehaviourLibrary:
             self.networks_[name] = net
             self.training_report_["behaviours"][name] = report
         bar.close()
+        self.rate_hz_ = float(np.median([1.0 / pp.uniform_dt(d.t) for d in demos]))  # checked by training_samples
         self.training_report_["seconds"] = time.perf_counter() - t_start
         self._stacked = None
         return self
