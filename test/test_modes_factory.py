@@ -98,3 +98,9 @@ def test_rate_in_mode_params_is_an_error(lib):
 
     with pytest.raises(UnknownModeError, match="~rollout_rate_hz"):
         node_factory("reanchored", lib, rate_hz=60.0, mode_params={"horizon": 3, "rate_hz": 30.0})
+
+
+def test_calibration_horizon_is_in_stream_frames(lib):
+    """A calibration fitted at the stream's rate keeps its own horizon (its leads are stream frames)."""
+    rec = make_recognizer(lib, "calibrated", calibration=noise_model(lib, H=6, rate_hz=60.0), rate_hz=60.0)
+    assert rec.rollout_policy.horizon == 6 and rec.rollout_policy.dt == pytest.approx(1 / 60)

@@ -176,9 +176,10 @@ def _calibrated(library, mode: str, p: dict, timing: _Timing, frames, rollout_ho
         raise ModeError(f"mode {mode!r}: score must be one of {CalibratedError.SCORES}, got {p['score']!r}")
     noise = _calibration(p["calibration"])
     timing.check_calibration(noise)
-    if frames is None and rollout_horizon is None:
-        frames = noise.policy.get("horizon") or noise.max_lead
-    H, _ = timing.horizon(frames, rollout_horizon)
+    if frames is None and rollout_horizon is None:  # the calibration's horizon: frames at the stream's rate
+        H = int(noise.policy.get("horizon") or noise.max_lead)
+    else:
+        H, _ = timing.horizon(frames, rollout_horizon)
     policy = ReanchoredRollout(horizon=H, leads=p["leads"] or noise.policy.get("leads", "all"),
                                dt=1.0 / timing.rate, tempos=p.get("tempos", (1.0,)), integrator=p["integrator"])
     reject = math.inf
