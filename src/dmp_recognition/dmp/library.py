@@ -46,6 +46,7 @@ from dmp_recognition.dmp.rollout import rollout
 
 MODEL_FORMAT = "dmp_recognition.behaviour_library"
 MODEL_VERSION = 1
+MODEL_UNITS = ("m",)  # position units the recognizer works in (speeds m/s, errors m)
 
 
 class ModelFormatError(ValueError):
@@ -70,12 +71,15 @@ class Demonstration:
         Position of the object acted upon (m); the demonstration is learned relative to it.
     behaviour : str
         Behaviour label.
+    trial_id : str, optional
+        Id of the trial it comes from (stored in the model's validation split).
     """
 
     t: np.ndarray
     x: np.ndarray
     goal: np.ndarray
     behaviour: str
+    trial_id: str | None = None
 
 
 def demonstrations_from_trials(trials: Sequence) -> list[Demonstration]:
@@ -84,7 +88,7 @@ def demonstrations_from_trials(trials: Sequence) -> list[Demonstration]:
     for tr in trials:
         if tr.behaviour is None or tr.object is None:
             raise DemonstrationError(f"trial {tr.trial_id} has no behaviour/object label")
-        demos.append(Demonstration(tr.t, tr.hand, tr.object_position(tr.object), tr.behaviour))
+        demos.append(Demonstration(tr.t, tr.hand, tr.object_position(tr.object), tr.behaviour, tr.trial_id))
     return demos
 
 
@@ -127,6 +131,12 @@ class BehaviourLibrary:
     rollout_patience : int, optional (default: 40)
     progress : bool, optional (default: True)
         Show a progress bar.
+    units : str, optional (default: "m")
+        Position units of the demonstrations (stored in the model, checked on load: metres only).
+
+    Attributes set by :meth:`fit` (and stored): ``rate_hz_`` (the demonstrations' frame rate, Hz; None for a
+    model written before rates were stored) and the validation split by trial id
+    (:meth:`validation_ids`).
     """
 
     def __init__(self, K: float = DEFAULT_K, D: float | None = None, hidden: tuple = (32, 32),
@@ -134,7 +144,8 @@ class BehaviourLibrary:
                  smoothing_window: float = pp.DEFAULT_SMOOTHING_WINDOW, max_epochs: int = 3000,
                  learning_rate: float = 3e-3, weight_decay: float = 1e-4, patience: int = 300,
                  val_fraction: float = 0.2, seed: int = 0, rollout_epochs: int = 0,
-                 rollout_learning_rate: float = 1e-3, rollout_patience: int = 40, progress: bool = True) -> None:
+                 rollout_learning_rate: float = 1e-3, rollout_patience: int = 40, progress: bool = True,
+                 units: str = "m") -> None:
         self.K = float(K)
         self.D = float(2.0 * math.sqrt(K) if D is None else D)
         self.hidden = tuple(int(h) for h in hidden)
@@ -151,6 +162,10 @@ class BehaviourLibrary:
         self.rollout_learning_rate = float(rollout_learning_rate)
         self.rollout_patience = int(rollout_patience)
         self.progress = progress
+        if units not in MODEL_UNITS:
+            raise DemonstrationError(f"units {units!r} are not supported: positions must be in metres ('m')")
+        self.units = units
+        self.rate_hz_: float | None = None
         self.behaviours_: list[str] = []
         self.networks_: dict[str, ForcingNetwork] = {}
         self.dim_: int | None = None
@@ -218,6 +233,7 @@ class BehaviourLibrary:
             self.networks_[name] = net
             self.training_report_["behaviours"][name] = report
         bar.close()
+        self.rate_hz_ = float(np.median([1.0 / pp.uniform_dt(d.t) for d in demos]))  # checked by training_samples
         self.training_report_["seconds"] = time.perf_counter() - t_start
         self._stacked = None
         return self
@@ -268,7 +284,9 @@ class BehaviourLibrary:
         else:
             bar.update(0)
         net.eval()
-        return net, {**rollout_report, "demonstrations": len(samples), "train_demos": int(len(train_idx)),
+        ids = [demos[i].trial_id for i in val_idx]
+        return net, {**rollout_report, "validation_ids": [str(i) for i in ids] if None not in ids else None,
+                     "demonstrations": len(samples), "train_demos": int(len(train_idx)),
                      "val_demos": int(n_val), "train_samples": int(zt.shape[0]), "epochs": epoch,
                      "best_epoch": best_epoch, "val_mse_normalised": best, "train_mse_normalised": float(loss.detach())}
 
@@ -430,6 +448,7 @@ class BehaviourLibrary:
         """JSON-serialisable description of the library (everything but the weights)."""
         self._check_fitted()
         return {"format": MODEL_FORMAT, "version": MODEL_VERSION, "dim": self.dim_, "K": self.K, "D": self.D,
+                "units": self.units, "rate_hz": self.rate_hz_,
                 "behaviours": list(self.behaviours_), "hidden": list(self.hidden), "activation": self.activation,
                 "hyperparameters": {"speed_threshold": self.speed_threshold,
                                     "smoothing_window": self.smoothing_window, "max_epochs": self.max_epochs,
@@ -439,6 +458,14 @@ class BehaviourLibrary:
                                     "rollout_learning_rate": self.rollout_learning_rate,
                                     "rollout_patience": self.rollout_patience},
                 "training": self.training_report_}
+
+    def validation_ids(self) -> set | None:
+        """Ids of the demonstrations held out from gradient training (the validation split), or None when the
+        model does not store them (trained before ids were stored, or on demonstrations without ids)."""
+        per = [r.get("validation_ids") for r in self.training_report_.get("behaviours", {}).values()]
+        if not per or any(v is None for v in per):
+            return None
+        return {str(i) for v in per for i in v}
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the library to folder ``path`` (metadata.json + weights.pt) atomically; returns the folder.
@@ -472,6 +499,7 @@ class BehaviourLibrary:
         lib = cls(K=spec.K, D=spec.D, hidden=tuple(spec.hidden), activation=spec.activation, progress=False,
                   **_hyperparameters(spec.hyperparameters, meta_path))
         lib.dim_, lib.behaviours_ = spec.dim, list(spec.behaviours)
+        lib.units, lib.rate_hz_ = spec.units, spec.rate_hz
         lib.training_report_ = spec.training
         for b in spec.behaviours:
             lib.networks_[b] = _network(states[b], spec, b, weights_path)
@@ -525,6 +553,8 @@ class _ModelSpec:
     weights_sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
     hyperparameters: dict = field(default_factory=dict)
     training: dict = field(default_factory=dict)
+    units: str = "m"
+    rate_hz: Annotated[float, Field(gt=0, le=1e5)] | None = None
 
 
 def read_json_checked(path: Path, error=ModelFormatError):
@@ -554,6 +584,8 @@ def _read_metadata(meta_path: Path) -> _ModelSpec:
         raise ModelFormatError(f"{meta_path}: nested too deeply") from None
     if len(set(spec.behaviours)) != len(spec.behaviours):
         raise ModelFormatError(f"{meta_path}: behaviours: a name appears twice ({spec.behaviours})")
+    if spec.units not in MODEL_UNITS:
+        raise ModelFormatError(f"{meta_path}: units {spec.units!r} are not supported (positions must be in metres)")
     return spec
 
 

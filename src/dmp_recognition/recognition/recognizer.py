@@ -116,16 +116,31 @@ class OnlineRecognizer:
         Default :class:`EuclideanError` (paper equation 6).
     rate_hz : float, optional (default: 30)
         Mocap rate the default rollout samples at, Hz.
+    score_scale : float, optional (default: 1)
+        Factor on every frame's cost: the factory sets it so that scores are sums per frame of the model's own
+        rate (thresholds do not depend on the stream's rate; :mod:`~dmp_recognition.recognition.factory`).
+    velocity_window : int, optional (default: 5)
+        Frames of the causal velocity fit (5 frames = 0.17 s at 30 Hz; the factory keeps that duration).
     """
 
     def __init__(self, library, threshold: float = 1.9, rollout_policy: RolloutPolicy | None = None,
-                 error_model: ErrorModel | None = None, rate_hz: float = 30.0) -> None:
+                 error_model: ErrorModel | None = None, rate_hz: float = 30.0, score_scale: float = 1.0,
+                 velocity_window: int = pp.VELOCITY_WINDOW_FRAMES) -> None:
         if threshold is None or not threshold >= 1.0:
             raise RecognizerInputError(f"threshold (Upsilon) must be >= 1, got {threshold}")
         library._check_fitted()
         self.library = library
         self.threshold = float(threshold)
         self.rate_hz = float(rate_hz)
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise RecognizerInputError(f"rate_hz must be a positive frame rate, got {rate_hz!r}")
+        self.score_scale = float(score_scale)
+        if not (math.isfinite(self.score_scale) and self.score_scale > 0):
+            raise RecognizerInputError(f"score_scale must be a positive number, got {score_scale!r}")
+        if int(velocity_window) < 2:
+            raise RecognizerInputError(f"velocity_window must be >= 2 frames, got {velocity_window!r}")
+        self.velocity_window = int(velocity_window)
+        self.speed_threshold = model_speed_threshold(library)
         self.rollout_policy = rollout_policy or OpenLoopFromOnset(dt=1.0 / self.rate_hz)
         self.error_model = error_model or EuclideanError()
         self._log_threshold = math.log(self.threshold) if math.isfinite(self.threshold) else math.inf
@@ -189,7 +204,7 @@ class OnlineRecognizer:
         self._frames = 1
         self._skipped = 0
         self._decision: Decision | None = None
-        self._velocity = pp.CausalVelocityEstimator()
+        self._velocity = pp.CausalVelocityEstimator(window=self.velocity_window)
         self._velocity.push(t0, x0)
         self._active = True
         return self._state(t0)
@@ -234,7 +249,7 @@ class OnlineRecognizer:
         out = self.rollout_policy.predict(t, x, velocity)
         if out is not None:
             predicted, lead = out
-            self._errors += self.error_model.cost(predicted, x, lead)
+            self._errors += self.score_scale * self.error_model.cost(predicted, x, lead)
         self._frames += 1
         top = top_two(self._errors)
         if self._decision is None and math.isfinite(self._log_threshold):
@@ -321,6 +336,13 @@ class RecognitionResult:
         return self.decision is not None and (self.decision.behaviour, self.decision.object) == self.true_label
 
 
+def model_speed_threshold(library) -> float:
+    """The speed threshold (m/s) a library was trained with (its trimming threshold; the default 0.05 m/s when
+    it was trained untrimmed): episodes are trimmed with it wherever the library is applied."""
+    value = getattr(library, "speed_threshold", None)
+    return pp.DEFAULT_SPEED_THRESHOLD if value is None else float(value)
+
+
 def signal_ratio(gap: float) -> float:
     """rs_1 / rs_2 of two hypotheses whose scores differ by ``gap`` (eq. 7: exp(gap); inf beyond float range)."""
     return math.exp(gap) if gap < 700 else math.inf
@@ -347,18 +369,21 @@ def onset_state(t: np.ndarray, x: np.ndarray, onset: int, window: int = 5) -> tu
     return np.asarray(x[onset], dtype=float), (np.zeros(x.shape[1]) if v is None else v)
 
 
-def recognize_trial(recognizer: OnlineRecognizer, trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD,
+def recognize_trial(recognizer: OnlineRecognizer, trial, speed_threshold: float | None = None,
                     onset_delay: int = 0) -> RecognitionResult:
     """Run the streaming recognizer over one trial's trimmed motion (batch API).
 
-    The motion is trimmed with ``speed_threshold`` (m/s) as in the paper; the episode starts at the first
+    The motion is trimmed with ``speed_threshold`` (m/s; default: the recognizer's, i.e. the one its library
+    was trained with) as in the paper; the episode starts at the first
     trimmed frame that is observed (plus ``onset_delay`` frames, a stress test of late onset detection),
     with the velocity estimated from past frames only, and ends at the trimmed end, where
     :meth:`OnlineRecognizer.finish` gets the last observed frame as the rest position.
     """
     t, x = trial.t, trial.hand
+    if speed_threshold is None:
+        speed_threshold = getattr(recognizer, "speed_threshold", pp.DEFAULT_SPEED_THRESHOLD)
     onset, stop = episode_bounds(trial, speed_threshold, onset_delay)
-    x0, v0 = onset_state(t, x, onset)
+    x0, v0 = onset_state(t, x, onset, window=getattr(recognizer, "velocity_window", pp.VELOCITY_WINDOW_FRAMES))
     objects = {name: trial.object_position(name, onset) for name in trial.objects}
     state = recognizer.start(t[onset], x0, objects, v0)
     F = stop - onset
