@@ -4,6 +4,7 @@ Example::
 
     python -m dmp_recognition.cli.generate --out build/data/reaching
     python -m dmp_recognition.cli.generate --out /tmp/fast --speed-scale 0.7 1.4   # stress variant
+    python -m dmp_recognition.cli.generate --generator reaching_alt --out build/data/reaching_alt  # second generator
 
 An existing trial folder (one with a manifest, or anything in it) is never overwritten: ``--force`` moves it aside
 to ``NAME.bak-<UTC time>`` first, so recorded trials are never lost.
@@ -18,6 +19,7 @@ from pathlib import Path
 
 from dmp_recognition.cli.common import run_cli
 from dmp_recognition.datasets.reaching import ReachingParameters, generate_reaching
+from dmp_recognition.datasets.reaching_alt import GENERATORS, generate
 from dmp_recognition.datasets.trials import backup_name, write_trials
 
 
@@ -27,6 +29,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output trial folder (manifest.json + trials/*.csv)")
     p.add_argument("--seed", type=int, default=2010, help="seed of the whole set (default: 2010)")
     p.add_argument("--repetitions", type=int, default=50, help="trials per class (default: 50)")
+    p.add_argument("--generator", choices=sorted(GENERATORS), default="reaching",
+                   help="reaching: the paper-like generator; reaching_alt: the second, independently designed one "
+                        "(other paths, tempo and start spread; every behaviour ends at the object); default reaching")
     p.add_argument("--speed-scale", type=float, nargs=2, metavar=("LO", "HI"), default=None,
                    help="stress: scale each trial's speed by a factor in [LO, HI]")
     p.add_argument("--noise-scale", type=float, default=1.0, help="stress: multiply the marker noise")
@@ -56,7 +61,14 @@ def make_room(out: str | Path, force: bool, what: str = "trial folder", dry_run:
 
 def main(argv: list | None = None) -> int:
     """Entry point."""
-    a = build_parser().parse_args(argv)
+    p = build_parser()
+    a = p.parse_args(argv)
+    stress = a.speed_scale or a.noise_scale != 1.0 or a.dropout_max is not None or a.dropout_prob is not None
+    if a.generator != "reaching":
+        if stress:
+            p.error("the stress options (--speed-scale, --noise-scale, --dropout-*) apply to --generator reaching")
+        make_room(a.out, force=a.force, dry_run=True)
+        return _write(a, generate(a.generator, seed=a.seed, repetitions=a.repetitions))
     params = ReachingParameters(repetitions=a.repetitions, noise_scale=a.noise_scale,
                                 speed_scale=tuple(a.speed_scale) if a.speed_scale else None)
     if a.dropout_max is not None:
@@ -64,7 +76,10 @@ def main(argv: list | None = None) -> int:
     if a.dropout_prob is not None:
         params.dropout_prob = a.dropout_prob
     make_room(a.out, force=a.force, dry_run=True)  # refuse before any work
-    ts = generate_reaching(params, seed=a.seed)
+    return _write(a, generate_reaching(params, seed=a.seed))
+
+
+def _write(a: argparse.Namespace, ts) -> int:
     backup = make_room(a.out, a.force)
     if backup is not None:
         print(f"kept the previous {a.out} as {backup}")
