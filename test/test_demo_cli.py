@@ -46,6 +46,100 @@ def test_recommended_and_unknown_options_choose_the_shipped_models(monkeypatch):
     assert demo.main(["--recommended", "--unknown", "L"]) == 0
     assert seen["model"].endswith("model_reaching_ft_RD") and "rest_check_reaching_RD.json" in seen["mode_params"]
     assert demo.main(["--mode", "reanchored", "--mode-params", "{horizon: 5}"]) == 0
-    assert seen["mode_params"] == "{horizon: 5}" and seen["model"] is None
+    assert seen["mode_params"] == "{horizon: 5}" and seen["model"].endswith("test/data/model_reaching")
     with pytest.raises(SystemExit):
         demo.main(["--unknown", "L"])
+
+
+def _demo(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "dmp_recognition.cli.demo", *args], capture_output=True, text=True,
+                          cwd=ROOT, timeout=timeout)
+
+
+def test_a_missing_model_is_an_error_naming_the_path_and_the_training_command(tmp_path):
+    typo = tmp_path / "typo"
+    out = _demo("--model", str(typo), "--timeout", "5")
+    assert out.returncode == 2, out.stdout + out.stderr
+    err = out.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("demo: error: no behaviour library at " + str(typo)), out.stderr
+    assert f"python -m dmp_recognition.cli.train --generate --out {typo}" in err[0]
+    assert not typo.exists() and "starting: roslaunch" not in out.stdout  # nothing trained, no stack started
+
+
+def test_train_model_refuses_to_overwrite_and_needs_a_folder(tmp_path):
+    out = _demo("--model", str(ROOT / "test" / "data" / "model_reaching"), "--train-model")
+    assert out.returncode == 2 and "never overwrites" in out.stderr, out.stderr
+    out = _demo("--train-model")
+    assert out.returncode == 2 and "--train-model needs --model" in out.stderr, out.stderr
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "metadata.json").write_text("{")
+    out = _demo("--model", str(bad))
+    assert out.returncode == 2 and "not valid JSON" in out.stderr and "Traceback" not in out.stderr, out.stderr
+
+
+def test_train_model_keeps_to_the_timeout_and_leaves_nothing_behind(tmp_path):
+    target = tmp_path / "new_model"
+    out = _demo("--model", str(target), "--train-model", "--timeout", "3")
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert "training did not finish within --timeout 3 s" in out.stderr and not target.exists()
+
+
+def _signals(episode, state, elapsed):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(episode=episode, state=state, elapsed=elapsed)
+
+
+def test_live_input_prints_one_line_per_episode_on_the_episode_scale(monkeypatch):
+    from types import SimpleNamespace
+
+    from dmp_recognition.ros import demo as ros_demo
+
+    monkeypatch.setattr(ros_demo, "REPORT_DELAY_S", 60.0)  # lines come from the next episode's start / flush
+    lines = []
+    m = ros_demo.DemoMonitor({}, printer=lines.append, live=True, rest_duration=0.3)
+    idle, observing, decided, rejected = 0, 1, 2, 3
+    m.on_signals(_signals(1, idle, 0.0))
+    for k in range(1, 10):
+        m.on_signals(_signals(1, observing if k < 5 else decided, k * 0.1))
+        if k == 5:
+            stamp = SimpleNamespace(to_sec=lambda: 100.0)
+            m.on_decision(SimpleNamespace(episode=1, behaviour="R", object="LO", latency=0.3,
+                                          header=SimpleNamespace(stamp=stamp)))
+    m.on_reaction(SimpleNamespace(kind=0, step="", reason="", episode=1))
+    m.on_reaction(SimpleNamespace(kind=2, step="", reason="", episode=1))
+    m.on_signals(_signals(1, idle, 0.0))  # episode 1 ended at rest after 0.9 s: 0.6 s of motion
+    assert lines == []
+    m.on_signals(_signals(2, observing, 0.1))  # the next motion prints the previous one
+    assert len(lines) == 1 and lines[0].startswith("[ 1] episode 1  -> decided R(LO)")
+    assert "after 0.30 s from onset, at  50.0 % of the motion; robot: started, done" in lines[0]
+    m.on_signals(_signals(2, rejected, 0.8))
+    m.on_signals(_signals(2, idle, 0.0))
+    m.on_signals(_signals(3, observing, 0.1))  # still running when the user stops the demo
+    m.flush()
+    assert lines[1].startswith("[ 2] episode 2  -> REJECTED: no known action")
+    assert lines[2].startswith("[ 3] episode 3  -> no decision") and len(lines) == 3
+    s = m.summary()
+    assert (s["trials"], s["decided"], s["rejected"], s["reactions_done"]) == (3, 1, 1, 1)
+    assert abs(s["earliness_all"] - 0.5) < 1e-9
+    assert m.summary_line().startswith("summary: 3 episodes, 1 decided, 1 rejected")
+
+
+def test_stop_stack_also_stops_what_a_child_started_in_a_session_of_its_own():
+    from dmp_recognition.ros import demo as ros_demo
+
+    # like roslaunch: the parent starts a node with setsid and, on SIGINT, exits without stopping it
+    code = ("import signal, subprocess, sys, time\n"
+            "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(120)'], start_new_session=True)\n"
+            "signal.signal(signal.SIGINT, lambda *a: sys.exit(0))\n"
+            "print('up', flush=True)\n"
+            "time.sleep(120)\n")
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                              start_new_session=True)
+    assert parent.stdout.readline().strip() == "up"
+    tree = ros_demo.process_tree(parent.pid)
+    assert len(tree) == 1
+    left = ros_demo.stop_stack([parent], grace=10.0)
+    assert left == {} and parent.poll() is not None
+    assert ros_demo.alive(tree) == {}  # the orphaned grandchild is gone too

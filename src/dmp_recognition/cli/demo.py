@@ -1,7 +1,11 @@
 """The demo on simulated hardware (what ``make demo`` runs): the device simulator streams held-out test trials
 one after another, the VZ4000 driver publishes them on LCM, the recognizer node decides, the mock iCub reacts;
 each trial's true and decided action, decision time, % of the motion and the robot's reaction are printed,
-then the summary.
+then the summary. Ctrl-C, SIGTERM or SIGHUP stop the whole stack.
+
+The behaviour library must exist: by default the shipped ``test/data/model_reaching``; a ``--model`` folder
+without a model is an error that says how to train one, and ``--train-model`` trains the generated-data library
+there (never over an existing model, within ``--timeout``).
 
 Examples::
 
@@ -12,15 +16,22 @@ Examples::
     python -m dmp_recognition.cli.demo --recommended      # the recommended mode of docs/comparison/report.md
     python -m dmp_recognition.cli.demo --recommended --unknown L   # library without L: L trials end REJECTED
     python -m dmp_recognition.cli.demo --source udp://0.0.0.0:9090 --framing astrobee  # real VZ4000 relay
+    python -m dmp_recognition.cli.demo --model build/models/mine --train-model   # train a library there first
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
+import subprocess
 import sys
+import time
 from pathlib import Path
 
-DATA = Path(__file__).resolve().parents[3] / "test" / "data"  # the package's shipped models and rest checks
+from dmp_recognition import paths
+
+DATA = "test/data"  # the package's shipped models and rest checks (relative to the package root)
+DEFAULT_MODEL = f"{DATA}/model_reaching"
 RECOMMENDED_UPSILON = 1.035
 RECOMMENDED_PARAMS = "horizon: 3, leads: all, integrator: midpoint, tempos: [0.75, 1.0, 1.33], tempo_pooling: shared"
 
@@ -31,7 +42,11 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--trials", type=int, default=12, help="test trials to stream (default: 12, all six classes)")
     p.add_argument("--all", action="store_true", help="stream every held-out test trial (120)")
-    p.add_argument("--model", help="behaviour library (default: build/models/reaching_paper, trained if missing)")
+    p.add_argument("--model", help=f"behaviour library folder (default: the shipped {DEFAULT_MODEL}); it must "
+                                   "exist unless --train-model is given")
+    p.add_argument("--train-model", action="store_true",
+                   help="train the generated reaching set's library (paper training) into --model first; refused "
+                        "when --model already holds a model; counts against --timeout")
     p.add_argument("--mode", default="paper", help="recognizer mode (default: paper)")
     p.add_argument("--upsilon", type=float, default=1.9, help="decision threshold (default: 1.9)")
     p.add_argument("--mode-params", help='YAML mapping of the mode\'s parameters, e.g. "{horizon: 3}"')
@@ -50,28 +65,90 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--source", help="real hardware: VZ4000 relay address (udp://, tcp://, serial device)")
     p.add_argument("--framing", default="astrobee", help="real hardware framing: astrobee | ascii")
     p.add_argument("--robot-backend", default="mock", help="real hardware robot backend: mock | yarp | ros")
-    p.add_argument("--timeout", type=float, help="give up after this many seconds")
+    p.add_argument("--timeout", type=float,
+                   help="give up after this many seconds, s (training included); with --source: stop then")
     return p
+
+
+def train_command(model: str) -> list:
+    """The command that trains the generated-data behaviour library into ``model``."""
+    return ["python", "-m", "dmp_recognition.cli.train", "--generate", "--out", str(model)]
+
+
+def check_model(model: str) -> Path:
+    """The behaviour library folder ``model`` resolved against the package root; ``FileNotFoundError`` (naming
+    the path and the command that trains one) when it holds no model."""
+    path = paths.share_path(model)
+    if not (path / "metadata.json").is_file():
+        cmd = " ".join(train_command(model))
+        raise FileNotFoundError(f"no behaviour library at {path} (no metadata.json); train one there with: {cmd} "
+                                f"(or add --train-model), or leave out --model for the shipped {DEFAULT_MODEL}")
+    from dmp_recognition.dmp.library import BehaviourLibrary
+
+    BehaviourLibrary.load(path)  # ModelFormatError (one line, with the reason) when it is unusable
+    return path
+
+
+def train_model(model: str, timeout: float | None) -> float:
+    """Train the generated-data library into ``model`` (must not hold one) within ``timeout`` seconds.
+
+    Returns the seconds spent. On a timeout or a failure nothing is left at ``model``.
+    """
+    path = paths.share_path(model)
+    if (path / "metadata.json").exists():
+        raise FileExistsError(f"{path} already holds a behaviour library; --train-model never overwrites one: "
+                              "drop --train-model to use it, or remove the folder first")
+    if path.exists() and any(path.iterdir()):
+        raise FileExistsError(f"{path} exists and is not empty; --train-model writes only into a new folder")
+    cmd = [sys.executable, *train_command(str(path))[1:]]
+    print(f"training the generated reaching set's library into {path}: {' '.join(train_command(str(path)))}",
+          flush=True)
+    t0 = time.monotonic()
+    try:
+        subprocess.run(cmd, check=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        shutil.rmtree(path, ignore_errors=True)
+        raise TimeoutError(f"training did not finish within --timeout {timeout:g} s; nothing was written to "
+                           f"{path}") from None
+    except subprocess.CalledProcessError as exc:
+        shutil.rmtree(path, ignore_errors=True)
+        raise RuntimeError(f"training failed (exit code {exc.returncode}); nothing was written to {path}") from None
+    return time.monotonic() - t0
 
 
 def main(argv: list | None = None) -> int:
     """Entry point."""
     p = build_parser()
     a = p.parse_args(argv)
+    from dmp_recognition.dmp.library import ModelFormatError
     from dmp_recognition.ros.demo import run_demo
 
     mode, upsilon, model, mode_params = a.mode, a.upsilon, a.model, a.mode_params
     if a.unknown and not a.recommended:
         p.error("--unknown needs --recommended")
+    if a.train_model and not a.model:
+        p.error(f"--train-model needs --model FOLDER (the default, the shipped {DEFAULT_MODEL}, exists)")
     if a.recommended:
         suffix = "_RD" if a.unknown else ""
         mode, upsilon = "reanchored", RECOMMENDED_UPSILON
-        model = model or str(DATA / f"model_reaching_ft{suffix}")
+        model = model or f"{DATA}/model_reaching_ft{suffix}"
         mode_params = mode_params or (f"{{{RECOMMENDED_PARAMS}, rest_check: "
-                                      f"{DATA / f'rest_check_reaching{suffix}.json'}}}")
+                                      f"{paths.share_path(f'{DATA}/rest_check_reaching{suffix}.json')}}}")
+    model = model or DEFAULT_MODEL
+    timeout = a.timeout
+    try:
+        if a.train_model:
+            spent = train_model(model, timeout)
+            timeout = None if timeout is None else timeout - spent
+            if timeout is not None and timeout <= 0:
+                raise TimeoutError(f"--timeout {a.timeout:g} s used up by training; the model is at "
+                                   f"{paths.share_path(model)}")
+        model_path = check_model(model)
+    except (FileNotFoundError, FileExistsError, TimeoutError, RuntimeError, ModelFormatError) as exc:
+        p.exit(2, f"{p.prog}: error: {exc}\n")
     hardware = ({"source": a.source, "framing": a.framing, "robot_backend": a.robot_backend} if a.source else None)
-    return run_demo(trials=a.trials, all_trials=a.all, model=model, mode=mode, upsilon=upsilon,
-                    speed=a.speed, console=a.console, log=a.log, hardware=hardware, timeout=a.timeout,
+    return run_demo(trials=a.trials, all_trials=a.all, model=str(model_path), mode=mode, upsilon=upsilon,
+                    speed=a.speed, console=a.console, log=a.log, hardware=hardware, timeout=timeout,
                     rest=a.rest, mode_params=mode_params)
 
 
