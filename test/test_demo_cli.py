@@ -143,3 +143,108 @@ def test_stop_stack_also_stops_what_a_child_started_in_a_session_of_its_own():
     left = ros_demo.stop_stack([parent], grace=10.0)
     assert left == {} and parent.poll() is not None
     assert ros_demo.alive(tree) == {}  # the orphaned grandchild is gone too
+
+
+def _start_demo(*args):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env.pop("ROS_MASTER_URI", None)
+    return subprocess.Popen([sys.executable, "-m", "dmp_recognition.cli.demo",
+                             "--model", str(ROOT / "test" / "data" / "model_reaching"), *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=env)
+
+
+def _read_until(proc, predicate, timeout_s, seen):
+    """Lines of ``proc`` until one satisfies ``predicate`` (reader thread: no blocking past the timeout)."""
+    import queue
+    import threading
+
+    q = getattr(proc, "_lines", None)
+    if q is None:
+        q = proc._lines = queue.Queue()
+        threading.Thread(target=lambda: [q.put(ln) for ln in proc.stdout] and q.put(None), daemon=True).start()
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            ln = q.get(timeout=1.0)
+        except queue.Empty:
+            continue
+        if ln is None:
+            return None
+        seen.append(ln.rstrip("\n"))
+        if predicate(seen[-1]):
+            return seen[-1]
+    return None
+
+
+def _assert_stack_gone(proc, tree, seen, port):
+    from dmp_recognition.ros import demo as ros_demo
+
+    _read_until(proc, lambda ln: False, 90, seen)  # the rest of the output, until the demo's stdout closes
+    proc.wait(60)
+    out = "\n".join(seen)
+    assert "demo stopped: roslaunch and roscore shut down" in out, out[-3000:]
+    assert ros_demo.alive(tree) == {}, (ros_demo.alive(tree), out[-3000:])  # no node, master or roslaunch left
+    with socket.socket() as s:
+        s.settimeout(2.0)
+        assert s.connect_ex(("127.0.0.1", port)) != 0  # the master's port is free
+    return out
+
+
+def test_sighup_stops_the_whole_simulated_stack():
+    import signal
+
+    from dmp_recognition.ros import demo as ros_demo
+
+    proc = _start_demo("--trials", "24", "--rest", "2")
+    seen: list = []
+    try:
+        first = _read_until(proc, lambda ln: ln.startswith("[ 1/24]"), 240, seen)
+        assert first is not None, "\n".join(seen)[-3000:]
+        port = int("\n".join(seen).split("ROS master: http://127.0.0.1:")[1].split()[0])
+        tree = ros_demo.process_tree(proc.pid)
+        names = {open(f"/proc/{p}/cmdline").read().replace("\0", " ") for p in tree}
+        assert any("roslaunch" in n for n in names) and any("recognizer_node" in n for n in names), names
+        proc.send_signal(signal.SIGHUP)
+        out = _assert_stack_gone(proc, tree, seen, port)
+        assert proc.returncode == 128 + signal.SIGHUP and "stopping (SIGHUP)" in out
+        assert any(ln.startswith("summary: ") for ln in seen)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_hardware_path_prints_live_episodes_and_sigterm_stops_everything(tmp_path):
+    import signal
+
+    from dmp_recognition.ros import demo as ros_demo
+    from dmp_recognition.ros.bridge_demo import reaching_test_folder
+
+    folder = reaching_test_folder(2010, tmp_path)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        udp_port = s.getsockname()[1]
+    proc = _start_demo("--source", f"udp://127.0.0.1:{udp_port}", "--framing", "astrobee", "--robot-backend", "mock")
+    relay = None
+    seen: list = []
+    try:
+        assert _read_until(proc, lambda ln: ln.startswith("following the recognizer's episodes"), 240, seen), \
+            "\n".join(seen)[-3000:]
+        # the relay: the package's VZ4000 device simulator sending Astrobee datagrams, no trial events
+        relay = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "vz4000_sim"), str(folder), "--mode",
+                                  "udp", "--port", str(udp_port), "--limit", "3", "--rest", "3", "--loop"],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+        assert _read_until(proc, lambda ln: ln.startswith("[ 2] episode"), 240, seen), "\n".join(seen)[-3000:]
+        port = int("\n".join(seen).split("ROS master: http://127.0.0.1:")[1].split()[0])
+        tree = ros_demo.process_tree(proc.pid)
+        proc.send_signal(signal.SIGTERM)
+        out = _assert_stack_gone(proc, tree, seen, port)
+        assert proc.returncode == 0, out[-3000:]  # live input ends when the user stops it
+        episodes = [ln for ln in seen if ln.startswith("[")]
+        assert episodes[0].startswith("[ 1] episode") and "decided" in episodes[0] and "% of the motion" in episodes[0]
+        assert any(ln.startswith("summary: ") and "episodes" in ln and "decided" in ln for ln in seen), out
+    finally:
+        for p in (relay, proc):
+            if p is not None and p.poll() is None:
+                p.kill()
