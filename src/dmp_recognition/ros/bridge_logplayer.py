@@ -3,7 +3,7 @@
 Waits until the given ROS services exist (by default the recognizer's ``/recognizer/reset``: the recognizer has
 subscribed to LCM), then runs the real ``lcm-logplayer`` binary (``lcm.LCM_BIN_DIR``; the venv's
 ``lcm-logplayer`` is a Python wrapper that would survive a kill) in its own process group, and stops it on
-SIGINT / SIGTERM. Refuses LCM's default URL: a replay must not reach other programs on the default group.
+SIGINT / SIGTERM / SIGHUP. Refuses LCM's default URL: a replay must not reach other programs on the default group.
 """
 
 from __future__ import annotations
@@ -106,8 +106,8 @@ def main(argv: list | None = None) -> int:
         if proc and proc[0].poll() is None:
             os.killpg(proc[0].pid, signal.SIGTERM)
 
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _on_signal)
     try:
         cmd = player_command(os.path.abspath(args.log), args.lcm_url, args.speed, args.channels)
         wait_for_services(services, args.wait_timeout)
