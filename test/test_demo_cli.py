@@ -96,7 +96,7 @@ def test_live_input_prints_one_line_per_episode_on_the_episode_scale(monkeypatch
 
     from dmp_recognition.ros import demo as ros_demo
 
-    monkeypatch.setattr(ros_demo, "REPORT_DELAY_S", 60.0)  # lines come from the next episode's start / flush
+    monkeypatch.setattr(ros_demo, "REACTION_WAIT_S", 60.0)
     lines = []
     m = ros_demo.DemoMonitor({}, printer=lines.append, live=True, rest_duration=0.3)
     idle, observing, decided, rejected = 0, 1, 2, 3
@@ -108,10 +108,9 @@ def test_live_input_prints_one_line_per_episode_on_the_episode_scale(monkeypatch
             m.on_decision(SimpleNamespace(episode=1, behaviour="R", object="LO", latency=0.3,
                                           header=SimpleNamespace(stamp=stamp)))
     m.on_reaction(SimpleNamespace(kind=0, step="", reason="", episode=1))
-    m.on_reaction(SimpleNamespace(kind=2, step="", reason="", episode=1))
     m.on_signals(_signals(1, idle, 0.0))  # episode 1 ended at rest after 0.9 s: 0.6 s of motion
-    assert lines == []
-    m.on_signals(_signals(2, observing, 0.1))  # the next motion prints the previous one
+    assert lines == []  # its reaction still runs
+    m.on_reaction(SimpleNamespace(kind=2, step="", reason="", episode=1))
     assert len(lines) == 1 and lines[0].startswith("[ 1] episode 1  -> decided R(LO)")
     assert "after 0.30 s from onset, at  50.0 % of the motion; robot: started, done" in lines[0]
     m.on_signals(_signals(2, rejected, 0.8))
@@ -124,6 +123,37 @@ def test_live_input_prints_one_line_per_episode_on_the_episode_scale(monkeypatch
     assert (s["trials"], s["decided"], s["rejected"], s["reactions_done"]) == (3, 1, 1, 1)
     assert abs(s["earliness_all"] - 0.5) < 1e-9
     assert m.summary_line().startswith("summary: 3 episodes, 1 decided, 1 rejected")
+
+
+def test_a_trial_line_waits_for_the_end_of_its_reaction(monkeypatch):
+    from types import SimpleNamespace
+
+    from dmp_recognition.ros import demo as ros_demo
+
+    monkeypatch.setattr(ros_demo, "REACTION_WAIT_S", 60.0)
+    lines = []
+    m = ros_demo.DemoMonitor({}, printer=lines.append)
+
+    def sim(event, index, trial_id="", label=("", "")):
+        m.on_sim_event(SimpleNamespace(event=event, num_trials=3, trial_index=index, trial_id=trial_id,
+                                       behaviour=label[0], object=label[1], utime=0, device_time=0.0))
+
+    def reaction(kind, episode):
+        m.on_reaction(SimpleNamespace(kind=kind, step="", reason="", episode=episode))
+
+    stamp = SimpleNamespace(to_sec=lambda: 0.0)
+    for i, label in enumerate((("L", "LO"), ("R", "RO"), ("D", "LO"))):
+        sim("start", i, f"T{i}", label)
+        m.on_decision(SimpleNamespace(episode=i + 1, behaviour=label[0], object=label[1], latency=0.9,
+                                      header=SimpleNamespace(stamp=stamp)))
+        reaction(0, i + 1)
+        if i == 1:  # trial 1's reaction ends while trial 2 runs: its line comes then, with "done"
+            assert lines == []
+            reaction(2, 1)
+            assert len(lines) == 1 and "true L(LO)" in lines[0] and "robot: started, done" in lines[0]
+    # trial 2's reaction never ends: its line is printed when a later one is, marked as still running
+    m._report(m.outcomes[2])
+    assert len(lines) == 3 and "robot: started (still running)" in lines[1] and "true D(LO)" in lines[2]
 
 
 def test_stop_stack_also_stops_what_a_child_started_in_a_session_of_its_own():

@@ -36,7 +36,9 @@ from pathlib import Path
 from dmp_recognition import paths
 
 SIM_CHANNEL = "VZ4000_SIM_TRIALS"
-REPORT_DELAY_S = 3.0  # after the last trial (or a live episode's end), wait this long for its reaction events
+REPORT_DELAY_S = 3.0  # after the last trial, wait this long for its reaction events
+REACTION_WAIT_S = 15.0  # a trial's line waits at most this long for the end of its reaction
+REACTION_ENDS = ("done", "refused", "preempted", "aborted")
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 DEFAULT_MODEL = "test/data/model_reaching"  # the shipped library (generated reaching set, paper training)
 SIGNALS_IDLE, SIGNALS_REJECTED = 0, 3  # dmp_recognition/RecognitionSignals states
@@ -183,6 +185,7 @@ class TrialOutcome:
     reported: bool = False
     rejected: bool = False  # the recognizer said "no known action" (during the motion or at its end)
     elapsed: float = math.nan  # live input: s from onset to the episode's last signals
+    waiting: bool = False  # its line waits for the end of its reaction
 
     @property
     def correct(self) -> bool:
@@ -239,16 +242,34 @@ class DemoMonitor:
             elif ev.event == "end" and previous is not None:
                 previous.ended = True
         if ev.event == "start" and previous is not None:
-            self._report(previous)
+            self._report_when_settled(previous)
         elif ev.event == "done":
             last = self.outcomes[-1] if self.outcomes else None
 
             def finish() -> None:
+                deadline = time.monotonic() + REACTION_WAIT_S
+                while last is not None and not self._settled(last) and time.monotonic() < deadline:
+                    time.sleep(0.1)
                 if last is not None:
                     self._report(last)
                 self.done.set()
 
             threading.Timer(REPORT_DELAY_S, finish).start()
+
+    def _settled(self, o: TrialOutcome) -> bool:
+        """True when ``o`` has no decision or its reaction has ended (done, refused, preempted, aborted)."""
+        with self.lock:
+            return o.decision is None or any(r.split(" ", 1)[0] in REACTION_ENDS for r in o.reaction)
+
+    def _report_when_settled(self, o: TrialOutcome) -> None:
+        """Print ``o`` now if its reaction has ended, else when it ends (:meth:`on_reaction`), at the latest when
+        a later trial is printed or after ``REACTION_WAIT_S``."""
+        if self._settled(o):
+            self._report(o)
+            return
+        with self.lock:
+            o.waiting = True
+        threading.Timer(REACTION_WAIT_S, self._report, args=(o,)).start()
 
     def on_frame(self, msg) -> None:
         """``/recognizer/marker_frames``: remember each frame's device time by its stamp."""
@@ -321,10 +342,10 @@ class DemoMonitor:
             for o in ended:
                 o.ended = True
             waiting = [o for o in self.outcomes if o.ended and not o.reported] if started else []
-        for o in waiting:  # a new motion started: the previous one's reaction had the rest to complete
-            self._report(o)
-        for o in ended:
-            threading.Timer(REPORT_DELAY_S, self._report, args=(o,)).start()
+        for o in waiting:  # a new motion started: print the previous ones
+            self._report_when_settled(o)
+        for o in ended:  # printed once its reaction has ended
+            self._report_when_settled(o)
 
     def on_reaction(self, msg) -> None:
         """``/icub_controller/events``: reaction started / steps / done / refused."""
@@ -339,6 +360,9 @@ class DemoMonitor:
                 owner = self.outcomes[-1]
             if owner is not None:
                 owner.reaction.append(text)
+            report = owner is not None and owner.waiting and msg.kind in (2, 3, 4, 5)
+        if report:
+            self._report(owner)
 
     def _fill_fraction(self, o: TrialOutcome) -> None:
         """% of the motion at the decision.
@@ -366,6 +390,15 @@ class DemoMonitor:
         o.fraction = max(0.0, (t_in_trial - motion[0]) / motion[1])
 
     def _report(self, o: TrialOutcome) -> None:
+        """Print ``o``'s line (once), after the lines of every earlier outcome not printed yet."""
+        with self.lock:
+            if o.reported:
+                return
+            earlier = [e for e in self.outcomes[:self.outcomes.index(o)] if not e.reported] if o in self.outcomes \
+                else []
+        for e in earlier:
+            self._report(e)
+        settled = self._settled(o)
         with self.lock:
             if o.reported:
                 return
@@ -391,6 +424,8 @@ class DemoMonitor:
         robot = ", ".join(others[:3]) if others else "no reaction event"
         if steps:
             robot += " [" + " > ".join(dict.fromkeys(steps)) + "]"
+        if not settled and others:
+            robot += " (still running)"
         self.print(line + f"; robot: {robot}")
 
     def flush(self) -> None:
