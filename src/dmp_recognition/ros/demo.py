@@ -590,6 +590,9 @@ def _follow(monitor: DemoMonitor, proc: subprocess.Popen, live: bool, limit: int
         monitor.max_episode_duration = float(rospy.get_param("/recognizer/segmentation/max_episode_duration", 5.0))
         budget = timeout if timeout else math.inf
         _say(f"following the recognizer's episodes on {hardware['source']}; stop with Ctrl-C\n")
+    elif log:
+        budget = timeout or (60.0 + limit * (3.0 + rest) * 1.5 / max(speed, 1e-3))
+        _say(f"replaying {log} at speed {speed:g}: its recorded trials, with the rests they were recorded with\n")
     else:
         budget = timeout or (60.0 + limit * (3.0 + rest) * 1.5 / max(speed, 1e-3))
         _say(f"streaming {limit} held-out test trials with {rest:g} s rests "
