@@ -9,7 +9,7 @@ import time
 import pytest
 
 from dmp_recognition.console.config import config_from_dict
-from dmp_recognition.console.fake import FakeStackClient, marker_frame_message, signals_message
+from dmp_recognition.testing.console_fake import FakeStackClient, marker_frame_message, signals_message
 from dmp_recognition.console.main import build_app, main, status_report
 from dmp_recognition.console.recording import RecorderSettings
 

@@ -287,3 +287,40 @@ def test_bar_text_lengths():
     assert render.bar_text(0.55, 10).startswith("█" * 5 + "▌")
     assert render.bar_text(math.nan, 4) == " " * 4
     assert len(render.bar_text(2.0, 7)) == 7
+
+
+def test_traffic_at_rest_marks_no_panel_changed_but_motion_does():
+    """What keeps the console idle: noise-level changes wait for the app's periodic redraw."""
+    st, clock = make_state(recognizer_node="/recognizer", controller_node="/icub_controller")
+    joints = JointState(name=["neck_pitch", "neck_yaw"], position=[0.10, -0.20], velocity=[0.0, 0.0])
+    arr = DiagnosticArray(status=[diag("recognizer: input", DiagnosticStatus.OK, "receiving at 30.0 Hz")])
+    st.on_marker_frame(marker_frame(0))
+    st.on_signals(signals(1, RecognitionSignals.IDLE))
+    st.on_joint_states(joints)
+    st.on_diagnostics(arr)
+    before = st.versions
+    for seq in range(1, 60):                  # two seconds at rest: 1 mm noise, IDLE signals, still joints
+        clock.t += 1 / 30
+        frame = marker_frame(seq)
+        frame.positions[0].x += 0.001 * (-1) ** seq
+        st.on_marker_frame(frame)
+        st.on_signals(signals(1, RecognitionSignals.IDLE))
+        if seq % 3 == 0:
+            joints.position = [0.10 + 0.001 * (-1) ** seq, -0.20]
+            st.on_joint_states(joints)
+        if seq % 30 == 0:
+            st.on_diagnostics(arr)
+    after = st.versions
+    assert {k: after[k] - before[k] for k in ("mocap", "recognition", "robot")} == \
+        {"mocap": 0, "recognition": 0, "robot": 0}
+    assert st.snapshot().mocap.frames == 60   # the data itself is current (shown at the periodic redraw)
+    frame = marker_frame(60)
+    frame.positions[0].x += 0.02              # the wrist moves 2 cm
+    st.on_marker_frame(frame)
+    st.on_signals(signals(2, RecognitionSignals.OBSERVING, [0.4, 0.2, 0.2, 0.2], elapsed=0.03, frames=1))
+    joints.position = [0.10, -0.15]
+    st.on_joint_states(joints)
+    arr.status[0] = diag("recognizer: input", DiagnosticStatus.WARN, "rate low")
+    st.on_diagnostics(arr)
+    moved = st.versions
+    assert all(moved[k] > after[k] for k in ("mocap", "recognition", "robot"))

@@ -22,7 +22,7 @@ from textual.widgets import Footer, Input, RichLog, Static
 from dmp_recognition.console import render
 from dmp_recognition.console.commands import Dispatcher
 
-AGE_REFRESH_S = 0.5      # every panel is redrawn at least this often (ages, stale notes)
+AGE_REFRESH_S = 1.0      # every panel is redrawn at least this often (ages, stale notes), s
 BAR_MARGIN = 22          # columns of the recognition panel not used by the bars (label, value, border)
 MIN_BAR_WIDTH = 10
 TWO_JOINT_COLUMNS_WIDTH = 60   # robot panel width from which joints are listed in two columns

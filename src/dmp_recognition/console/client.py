@@ -1,7 +1,7 @@
 """The console's view of the running stack: commands that never block the caller, with timeouts.
 
 :class:`StackClient` is what the dispatcher and the app use. :class:`~dmp_recognition.console.ros_client.RosClient`
-implements it over rospy; :class:`~dmp_recognition.console.fake.FakeStackClient` in memory (tests, ``--fake``).
+implements it over rospy; :class:`~dmp_recognition.testing.console_fake.FakeStackClient` in memory (tests, ``--fake``).
 Every command returns a :class:`concurrent.futures.Future` of :class:`CallResult` at once; the call runs in its
 own daemon thread (a stuck service never delays another command, e.g. an e-stop), and the future resolves
 with a failure when the service does not answer within the timeout.

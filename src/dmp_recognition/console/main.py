@@ -121,7 +121,7 @@ def main(argv: list | None = None) -> int:
         os.environ["ROS_MASTER_URI"] = args.master_uri
     client = None
     if args.fake:
-        from dmp_recognition.console.fake import FakeStackClient
+        from dmp_recognition.testing.console_fake import FakeStackClient
 
         client = FakeStackClient(simulate=True)
     if args.status is not None:

@@ -245,6 +245,23 @@ class Snapshot:
     versions: dict
 
 
+# At rest the stream keeps changing in its last digits (marker noise, joint jitter): a panel is marked changed
+# only when what it shows moves by more than this, or its markers' / joints' set changes; the app's periodic
+# redraw (every AGE_REFRESH_S) shows the small changes. This is what keeps the console cheap while nothing happens.
+MOCAP_REDRAW_M = 0.005        # a marker moved by more than 5 mm since the mocap panel was last marked changed
+JOINT_REDRAW_RAD = 0.0087     # a joint moved by more than 0.5 degree since the robot panel was last marked changed
+
+
+def _moved(new: list, old: list | None, tol: float) -> bool:
+    """True when ``new`` differs from ``old`` in length, in a NaN, or by more than ``tol`` in a value."""
+    if old is None or len(new) != len(old):
+        return True
+    for a, b in zip(new, old):
+        if (a != a) != (b != b) or abs(a - b) > tol:
+            return True
+    return False
+
+
 class _RateMeter:
     """Arrival rate over a sliding window (monotonic seconds)."""
 
@@ -339,11 +356,14 @@ class ConsoleState:
         self._last_signal_mono: float | None = None
         self._last_joint_mono: float | None = None
         self._last_seq: int | None = None
+        self._drawn_markers: list | None = None   # marker key / coordinates when mocap was last marked changed
+        self._drawn_joints: list | None = None    # joint positions when robot was last marked changed
         self._active_episode: int | None = None
         self._last_elapsed = 0.0
         self._reset_requested = False
         self._joined_decided = False
         self._diag_levels: dict = {}
+        self._diag_seen: dict = {}    # status name -> (level, message, values) last applied
         self._model_behaviours: list = []
         self._extra_behaviours: list = []
         self.recognizer_source: dict = {}   # LCM URL / channel / markers the recognizer listens to (its params)
@@ -480,7 +500,11 @@ class ConsoleState:
             m.markers = markers
             m.total = len(markers)
             m.visible = sum(mk.visible for mk in markers)
-            self._touch("mocap")
+            key = [hash((mk.name, mk.visible)) for mk in markers] + [c for mk in markers if mk.visible
+                                                                     for c in mk.position]
+            if _moved(key, self._drawn_markers, MOCAP_REDRAW_M):
+                self._drawn_markers = key
+                self._touch("mocap")
 
     # ------------------------------------------------------------------ recognition
     def on_signals(self, msg) -> None:
@@ -493,6 +517,7 @@ class ConsoleState:
             r.messages += 1
             state = SIGNAL_STATES.get(int(msg.state), f"state {msg.state}")
             episode = int(msg.episode)
+            was_live = r.bars_live
             r.mode = msg.mode or r.mode
             if state in ACTIVE_STATES:
                 if self._active_episode is not None and episode != self._active_episode:
@@ -519,8 +544,10 @@ class ConsoleState:
                                       zip(msg.behaviours, msg.objects, msg.signals)]
                     self._end_episode("rejected" if state == "REJECTED" else "rest")
                 r.bars_live = False
+            shown = (episode, state, r.bars_live)
+            if state in ACTIVE_STATES or shown != (r.episode, r.state, was_live):
+                self._touch("recognition")  # an idle frame that changes nothing shown waits for the periodic redraw
             r.episode, r.state = episode, state
-            self._touch("recognition")
 
     def _end_episode(self, how: str) -> None:
         r = self.recognition
@@ -630,6 +657,10 @@ class ConsoleState:
                 elif old is None and level not in ("OK",):
                     self.log("warn" if level == "WARN" else "error", role, f"{st.name}: {level} {st.message}")
                 vals = _values(st)
+                seen = (level, st.message, tuple(sorted((str(k), str(v)) for k, v in vals.items())))
+                if self._diag_seen.get(st.name) == seen:
+                    continue  # the same status again (published at 1 Hz): nothing shown changes
+                self._diag_seen[st.name] = seen
                 if role == "recognizer":
                     self._recognizer_diag(task, level, st.message, vals)
                 else:
@@ -705,7 +736,10 @@ class ConsoleState:
                                  for k, (n, p) in enumerate(zip(msg.name, msg.position))]
             self._joint_rate.add(now)
             self._last_joint_mono = now
-            self._touch("robot")
+            key = [hash(tuple(msg.name))] + [j.position for j in self.robot.joints]
+            if _moved(key, self._drawn_joints, JOINT_REDRAW_RAD):
+                self._drawn_joints = key
+                self._touch("robot")
 
     def on_face_state(self, msg) -> None:
         """``dmp_recognition/FaceState``."""

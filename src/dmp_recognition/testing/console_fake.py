@@ -105,12 +105,15 @@ class FakeStackClient(StackClient):
         Command -> ``(ok, message, data)`` (default: success).
     hang : iterable of str, optional
         Commands that never answer (their futures resolve by timeout).
+    idle : bool, optional (default: False)
+        With ``simulate``: the actor stands still (rest frames, IDLE signals, joint states; no episode).
     """
 
     def __init__(self, stack_up: bool = True, simulate: bool = False, timeout_s: float = 1.0,
-                 responses: dict | None = None, hang=()) -> None:
+                 responses: dict | None = None, hang=(), idle: bool = False) -> None:
         self.stack_up = stack_up
         self.simulate = simulate
+        self.idle = bool(idle)
         self.timeout_s = float(timeout_s)
         self.responses = dict(responses or {})
         self.hang = set(hang)
@@ -137,7 +140,7 @@ class FakeStackClient(StackClient):
             state.set_node("recognizer", "up", "fake")
             state.set_node("controller", "up", "fake")
         if self.simulate:
-            self.sim = SimulatedStack(state)
+            self.sim = SimulatedStack(state, idle=self.idle)
             self.sim.start()
 
     def stop(self) -> None:
@@ -205,11 +208,13 @@ class SimulatedStack:
     """Repeated reaching episodes at :data:`SIM_RATE_HZ`: marker frames, signals (eq. 7-like softmax of a
     distance to each hypothesis), a decision by the ratio rule, reaction events, joint states, diagnostics.
 
-    Not a model of the recognizer: just plausible traffic for the panels.
+    Not a model of the recognizer: just plausible traffic for the panels. ``idle``: the wrist rests at the start
+    point (marker noise only), the recognizer stays IDLE, the robot's joints hold still.
     """
 
-    def __init__(self, state, seed: int = 0, rate_hz: float = SIM_RATE_HZ) -> None:
+    def __init__(self, state, seed: int = 0, rate_hz: float = SIM_RATE_HZ, idle: bool = False) -> None:
         self.state = state
+        self.idle = bool(idle)
         self.rate_hz = float(rate_hz)
         self.rng = np.random.default_rng(seed)
         self.threshold = 1.9
@@ -274,11 +279,11 @@ class SimulatedStack:
         next_tick = time.monotonic()
         t_diag = 0.0
         while not self._stop.is_set():
-            self.episode += 1
+            self.episode += 0 if self.idle else 1
             target_k = int(self.rng.integers(len(labels)))
             b, o = labels[target_k]
             offset = {"R": (-0.01, -0.07, 0.0), "D": (-0.07, 0.0, 0.0), "L": (-0.01, 0.07, 0.0)}[b]
-            goal = np.asarray(SIM_OBJECTS[o]) + np.asarray(offset)
+            goal = start if self.idle else np.asarray(SIM_OBJECTS[o]) + np.asarray(offset)
             n_rest, n_move = int(SIM_REST_S * self.rate_hz), int(SIM_MOTION_S * self.rate_hz)
             decided = False
             self._reset.clear()
@@ -291,7 +296,8 @@ class SimulatedStack:
                 hand = start + (goal - start) * u + self.rng.normal(0, 0.0003, 3)
                 seq += 1
                 self.state.on_marker_frame(marker_frame_message(seq, self._markers(hand), seq * dt))
-                in_episode = n_rest <= k < n_rest + n_move + int(0.3 * self.rate_hz) and not self._reset.is_set()
+                in_episode = (not self.idle and n_rest <= k < n_rest + n_move + int(0.3 * self.rate_hz)
+                              and not self._reset.is_set())
                 if in_episode:
                     elapsed = (k - n_rest) * dt
                     dist = np.array([1.0 if j == target_k else 2.0 + j % 3 for j in range(len(labels))])
@@ -309,9 +315,10 @@ class SimulatedStack:
                                                           [lo for _, lo in labels], sig, elapsed, k - n_rest + 1))
                 else:
                     self.state.on_signals(signals_message(self.episode, 0))
-                if not moving and k % 3 == 0:
+                if (self.idle or not moving) and k % 3 == 0:
                     self.state.on_joint_states(joint_state_message(
-                        SIM_JOINTS, [0.1 * math.sin(0.3 * seq * dt + j) for j in range(len(SIM_JOINTS))],
+                        SIM_JOINTS, [0.1 * math.sin((0.0 if self.idle else 0.3 * seq * dt) + j)
+                                     for j in range(len(SIM_JOINTS))],
                         [0.0] * len(SIM_JOINTS)))
                 if seq * dt - t_diag >= 1.0:
                     t_diag = seq * dt
