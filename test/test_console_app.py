@@ -9,9 +9,9 @@ import time
 import pytest
 
 from dmp_recognition.console.config import config_from_dict
-from dmp_recognition.testing.console_fake import FakeStackClient, marker_frame_message, signals_message
 from dmp_recognition.console.main import build_app, main, status_report
 from dmp_recognition.console.recording import RecorderSettings
+from dmp_recognition.testing.console_fake import FakeStackClient, marker_frame_message, signals_message
 
 SIZE = (160, 48)
 LABELS = [("R", "LO"), ("R", "RO"), ("D", "LO"), ("D", "RO")]

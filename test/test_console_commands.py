@@ -18,10 +18,10 @@ from dmp_recognition.console.config import (
     load_config,
     recording_source,
 )
-from dmp_recognition.testing.console_fake import FakeStackClient
 from dmp_recognition.console.health import GraphProbe, HealthMonitor
 from dmp_recognition.console.recording import RecorderSettings
 from dmp_recognition.console.state import ConsoleState
+from dmp_recognition.testing.console_fake import FakeStackClient
 
 MODEL = "test/data/model_reaching"
 
