@@ -368,3 +368,53 @@ def test_configuration_file_errors(tmp_path):
     bad.write_text("ros: {nope: 1}\n")
     with pytest.raises(ConsoleConfigError, match=str(bad)):
         load_config(bad)
+
+
+def test_record_refuses_unknown_labels_warns_on_duplicates_and_undo_deletes(tmp_path):
+    import numpy as np
+
+    from dmp_recognition.console.recording import append_trial
+    from dmp_recognition.console.render import render_plain
+    from dmp_recognition.datasets.trials import Trial, read_trials
+
+    folder = tmp_path / "trials"
+
+    def recorder(settings, folder_, behaviour, obj, _state, on_done):
+        job = FakeJob(settings, folder_, behaviour, obj, _state, on_done)
+        t = np.arange(20) / 30.0
+        hand = np.zeros((20, 3)) + t[:, None] + (0.1 if behaviour == "X" else 0.0)
+        trial = Trial(t=t, hand=hand, objects={o: np.ones(3) for o in ("LO", "RO")},
+                      behaviour=behaviour, object=obj, split="train")
+        job.trial_id, _ = append_trial(folder_, trial, 30.0, ["LO", "RO"])   # the same motion per label
+        jobs.append(job)
+        return job
+
+    jobs = []
+    client, state = FakeStackClient(), ConsoleState()
+    client.start(state)
+    state.set_model_shown("m", ["R", "D", "L"])
+    cfg = config_from_dict({"recording": {"folder": str(folder), "min_per_class": 4}})
+    d = Dispatcher(client, state, cfg, recorder_factory=recorder,
+                   recorder_settings=RecorderSettings(objects=["LO", "RO"]))
+    assert not d.execute("record X LO") and not jobs          # not in the model: refused, with the way out
+    assert any("not in the loaded model (R, D, L)" in t and "record X LO --new" in t for t in texts(state, "error"))
+    assert not d.execute("record R TABLE") and not jobs        # no marker for that object
+    assert any("object 'TABLE' has no marker" in t for t in texts(state, "error"))
+    assert d.execute("record X LO --new") and len(jobs) == 1
+    jobs[0].finish()
+    assert d.execute("record R LO")
+    jobs[1].finish()
+    assert not any("duplicate" in t for t in texts(state, "warn"))
+    assert d.execute("record R LO")
+    jobs[2].finish()                                           # byte for byte the previous R(LO): warned
+    assert any(f"trial {jobs[2].trial_id} is a duplicate of {jobs[1].trial_id}" in t for t in texts(state, "warn"))
+    snap = state.snapshot()
+    assert snap.recording.counts == {("X", "LO"): 1, ("R", "LO"): 2} and snap.recording.min_per_class == 4
+    panel = render_plain(snap)
+    assert "R/LO 2" in panel and "X/LO 1" in panel and "recommended >= 4 each" in panel
+    assert d.execute("undo") and d.execute("delete-last")      # the duplicate, then the R(LO) before it
+    assert [t.trial_id for t in read_trials(folder).trials] == [jobs[0].trial_id]
+    assert state.snapshot().recording.counts == {("X", "LO"): 1}
+    assert any(f"deleted trial {jobs[1].trial_id}" in t for t in texts(state, "ok"))
+    assert d.execute("undo") and not d.execute("undo")
+    assert any("no recording of this session to delete" in t for t in texts(state, "error"))

@@ -227,3 +227,28 @@ def test_time_base_without_device_time():
     cap = MotionCapture(RecorderSettings(), "R", "LO")
     assert feed(cap, msgs)[-1] == "complete"
     assert cap.result().trial.label == ("R", "LO")
+
+
+def test_trial_folder_counts_duplicates_and_removal(tmp_path):
+    from dmp_recognition.console.trial_folder import class_counts, find_duplicate, remove_trial
+
+    folder = tmp_path / "trials"
+    assert class_counts(folder) == {} and find_duplicate(folder, "x") is None
+    first, _ = append_trial(folder, small_trial(), RATE, ["LO", "RO"], raw_log=True)
+    (folder / "raw").mkdir(exist_ok=True)
+    (folder / "raw" / f"{first}.lcmlog").write_bytes(b"log")
+    other = small_trial()
+    other.hand = other.hand + 0.01                              # 1 cm away: another demonstration
+    second, _ = append_trial(folder, other, RATE, ["LO", "RO"])
+    same = small_trial()
+    same.hand = same.hand + 5e-5                                # within 0.1 mm of the first: the same recording
+    third, _ = append_trial(folder, same, RATE, ["LO", "RO"])
+    append_trial(folder, small_trial(("D", "RO")), RATE, ["LO", "RO"])
+    assert class_counts(folder) == {("R", "LO"): 3, ("D", "RO"): 1}
+    assert find_duplicate(folder, second) is None and find_duplicate(folder, third) == first
+    assert remove_trial(folder, first) == 3
+    assert not (folder / "raw" / f"{first}.lcmlog").exists()
+    assert [t.trial_id for t in read_trials(folder).trials] == [second, third, "rec_D_RO_001"]
+    assert find_duplicate(folder, third) is None
+    with pytest.raises(Exception, match="no trial"):
+        remove_trial(folder, first)

@@ -85,7 +85,7 @@ class ConsoleApp(App):
     #mocap { width: 1fr; }
     #recognition { width: 2fr; }
     #robot { width: 1fr; }
-    #workflow { height: 4; }
+    #workflow { height: 5; }
     #log { height: 1fr; min-height: 5; border: round $secondary; }
     #command { height: 3; }
     """

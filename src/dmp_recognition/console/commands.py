@@ -1,6 +1,6 @@
 """Commands of the operator console: parsing the command line and dispatching to the stack client, the
 recorder and the training job. No textual and no rospy here; keys of the app map to these commands
-(:data:`COMMANDS` is also the help text and the README table).
+(:data:`COMMANDS` is also the help text and the table of docs/reference/console.md).
 
 Every command returns at once; results arrive in the event log of the
 :class:`~dmp_recognition.console.state.ConsoleState` when the service answers (or times out).
@@ -47,8 +47,10 @@ COMMANDS = (
     CommandSpec("load", "load MODEL_FOLDER", "switch the recognizer to another behaviour library (recognizer "
                                              "~load_model)", "l (types 'load ')", ("model",)),
     CommandSpec("select", "select BEHAVIOUR OBJECT", "label of the next recording", "b / o cycle behaviour / object"),
-    CommandSpec("record", "record [BEHAVIOUR OBJECT]", "record the next motion (LCM, speed threshold) as a trial "
-                                                       "into the trial folder", "n"),
+    CommandSpec("record", "record [BEHAVIOUR OBJECT] [--new]", "record the next motion (LCM, speed threshold) as "
+                "a trial into the trial folder; a behaviour the loaded model does not know needs --new", "n"),
+    CommandSpec("undo", "undo", "delete the last recording of this session from the trial folder (again: the one "
+                                "before)", "", ("delete-last",)),
     CommandSpec("folder", "folder [DIR]", "show or set the trial folder used by record and train"),
     CommandSpec("train", "train [--epochs N] [--split train|test|all] [--no-switch]",
                 "retrain the behaviour library from the trial folder, then load it into the recognizer",
@@ -148,6 +150,7 @@ class Dispatcher:
         self.models_folder = resolve_path(config.training.models_folder)
         self.recorder = None
         self.trainer = None
+        self.recorded: list = []         # (folder, trial id) of this session's recordings, oldest first
         self._refresh_folder()
         try:
             objects = self._settings().objects
@@ -194,7 +197,25 @@ class Dispatcher:
             raise CommandError(f"{name} takes no arguments (usage: {_BY_NAME[name].usage})")
 
     def _refresh_folder(self) -> None:
-        self.state.update_recording(folder=str(self.folder), trials=count_trials(self.folder))
+        from dmp_recognition.console.trial_folder import class_counts
+
+        self.state.update_recording(folder=str(self.folder), trials=count_trials(self.folder),
+                                    counts=class_counts(self.folder),
+                                    min_per_class=self.config.recording.min_per_class)
+
+    def _recorded(self, recorder) -> None:
+        """A recording ended: counts refreshed; a saved trial is remembered (``undo``) and checked for duplicates."""
+        from dmp_recognition.console.trial_folder import find_duplicate
+
+        self._refresh_folder()
+        trial_id = getattr(recorder, "trial_id", None)
+        if getattr(recorder, "outcome", None) != "done" or not trial_id:
+            return
+        self.recorded.append((self.folder, trial_id))
+        twin = find_duplicate(self.folder, trial_id)
+        if twin is not None:
+            self.state.log("warn", "record", f"trial {trial_id} is a duplicate of {twin} (the same hand trajectory "
+                                             f"within 0.1 mm): the stream repeats itself? delete it with undo")
 
     # ------------------------------------------------------------------ robot
     def _cmd_arm(self, args: list) -> None:
@@ -290,6 +311,8 @@ class Dispatcher:
         return s
 
     def _cmd_record(self, args: list) -> None:
+        new = "--new" in args
+        args = [a for a in args if a != "--new"]
         if len(args) not in (0, 2):
             raise CommandError(f"usage: {_BY_NAME['record'].usage}")
         if self.recorder is not None and self.recorder.running:
@@ -297,19 +320,45 @@ class Dispatcher:
         settings = self._settings()
         if args:
             self.state.select(args[0], args[1])
-        sel = self.state.snapshot().selection
+        snap = self.state.snapshot()
+        sel = snap.selection
         if not sel.behaviour or not sel.object:
             raise CommandError("choose a label first: record BEHAVIOUR OBJECT (or b / o)")
+        known = snap.recognition.behaviours
+        if known and sel.behaviour not in known and not new:
+            raise CommandError(f"behaviour {sel.behaviour!r} is not in the loaded model ({', '.join(known)}); to "
+                               f"record a new behaviour: record {sel.behaviour} {sel.object} --new")
+        if settings.objects and sel.object not in settings.objects:
+            raise CommandError(f"object {sel.object!r} has no marker in the recording source (objects: "
+                               f"{', '.join(settings.objects)})")
         from dmp_recognition.console.recording import RecordingError
 
         try:
             rec = self.recorder_factory(settings, self.folder, sel.behaviour, sel.object, self.state,
-                                        lambda _r: self._refresh_folder())
+                                        self._recorded)
             rec.start()
         except RecordingError as exc:
             self.state.update_recording(phase="failed", message=str(exc))
             raise CommandError(f"cannot record: {exc}") from exc
         self.recorder = rec
+
+    def _cmd_undo(self, args: list) -> None:
+        from dmp_recognition.console.trial_folder import remove_trial
+        from dmp_recognition.datasets.trials import TrialFormatError
+
+        self._no_args("undo", args)
+        if self.recorder is not None and self.recorder.running:
+            raise CommandError("a recording is running; cancel it (c) first")
+        if not self.recorded:
+            raise CommandError("no recording of this session to delete")
+        folder, trial_id = self.recorded[-1]
+        try:
+            left = remove_trial(folder, trial_id)
+        except (TrialFormatError, OSError) as exc:
+            raise CommandError(f"cannot delete {trial_id}: {exc}") from exc
+        self.recorded.pop()
+        self._refresh_folder()
+        self.state.log("ok", "record", f"deleted trial {trial_id} from {folder} ({left} trials left)")
 
     # ------------------------------------------------------------------ training
     def _cmd_train(self, args: list) -> None:

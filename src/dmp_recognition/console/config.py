@@ -111,6 +111,7 @@ class RecordingSection(RecordingParameters):
     wrist: str | None = None
     objects: list | None = None
     behaviours: list = field(default_factory=lambda: ["R", "D", "L"])
+    min_per_class: int = 30
 
 
 @dataclass
@@ -144,7 +145,7 @@ _SECTIONS = {"ros": RosSection, "display": DisplaySection, "episodes": EpisodeSe
 _POSITIVE = {"service_timeout", "load_model_timeout", "health_period", "health_timeout", "refresh_rate", "panel_rate",
              "rate_window", "stale_after", "log_lines", "expected_rate", "max_joints", "rest_duration",
              "max_episode_duration", "speed_threshold", "confirm_frames", "wait_timeout", "max_motion",
-             "no_frames_timeout", "max_epochs"}
+             "no_frames_timeout", "max_epochs", "min_per_class"}
 _NONNEG = {"pre_roll", "post_roll", "pad", "min_motion", "rollout_epochs"}
 _SPLITS = ("train", "test")
 

@@ -286,6 +286,7 @@ def render_workflow(snap, width: int = BAR_WIDTH) -> Group:
         a.append(f"  {rec.frames} frames, speed {rec.speed:.3f} m/s")
     if rec.message and rec.phase != "idle":
         a.append(f"  {rec.message}", style=style if rec.phase in ("failed", "done") else "")
+    c = render_counts(rec.counts, sel.behaviours, sel.objects, rec.min_per_class)
     b = Text()
     b.append("Train  ", style="bold")
     if tr.phase == "idle":
@@ -299,7 +300,28 @@ def render_workflow(snap, width: int = BAR_WIDTH) -> Group:
             b.append(f" {100 * tr.progress:5.1f} %  {tr.done}/{tr.total} epochs  {tr.elapsed:.0f} s")
         if tr.message:
             b.append(f"  {tr.message}", style=st if tr.phase != "running" else "")
-    return Group(a, b)
+    return Group(a, c, b)
+
+
+def render_counts(counts: dict, behaviours: list, objects: list, minimum: int) -> Text:
+    """Demonstrations per behaviour and object in the trial folder, those below ``minimum`` in yellow."""
+    from dmp_recognition.console.trial_folder import MIN_PER_CLASS_REASON
+
+    t = Text(no_wrap=True, overflow="ellipsis")
+    t.append("Demos  ", style="bold")
+    keys = [(b, o) for b in behaviours for o in objects]
+    keys += sorted(k for k in counts if k not in keys)
+    if not keys:
+        t.append("no labels yet", style="dim")
+        return t
+    for b, o in keys:
+        n = counts.get((b, o), 0)
+        t.append(f"{b}/{o} ")
+        t.append(f"{n}", style="green" if minimum and n >= minimum else ("yellow" if minimum else ""))
+        t.append("  ")
+    if minimum:
+        t.append(f"(recommended >= {minimum} each: {MIN_PER_CLASS_REASON})", style="dim")
+    return t
 
 
 def render_log_entry(e) -> Text:

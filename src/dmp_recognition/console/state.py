@@ -206,6 +206,8 @@ class RecordingView:
     message: str = ""
     trials: int = 0
     last_trial: str = ""
+    counts: dict = field(default_factory=dict)  # (behaviour, object) -> trials in the folder
+    min_per_class: int = 0                      # recommended minimum per class (0: none shown)
 
 
 @dataclass
