@@ -7,15 +7,17 @@ joint angles in degrees (the ROS topics carry radians).
 
 from __future__ import annotations
 
+import io
 import math
 import time
 
-from rich.console import Group
+from rich.bar import Bar
+from rich.console import Console, Group
 from rich.table import Table
 from rich.text import Text
 
 BAR_WIDTH = 28
-_EIGHTHS = " ▏▎▍▌▋▊▉"
+_BAR_CONSOLE = Console(width=1000, color_system=None, file=io.StringIO())  # renders rich bars to plain cells
 LEVEL_STYLE = {"OK": "green", "WARN": "yellow", "ERROR": "bold red", "STALE": "red", "": "dim"}
 LOG_STYLE = {"info": "", "ok": "green", "warn": "yellow", "error": "bold red"}
 STATE_STYLE = {"IDLE": "dim", "OBSERVING": "bold cyan", "DECIDED": "bold green", "REJECTED": "yellow"}
@@ -24,14 +26,12 @@ RATE_TOLERANCE = 0.2     # relative deviation from the expected mocap rate shown
 
 
 def bar_text(value: float, width: int = BAR_WIDTH) -> str:
-    """A horizontal bar of ``width`` cells for ``value`` in [0, 1] (eighth-cell resolution; NaN: empty)."""
-    if not math.isfinite(value):
-        value = 0.0
-    v = min(max(float(value), 0.0), 1.0)
-    eighths = int(round(v * width * 8))
-    full, part = divmod(eighths, 8)
-    s = "█" * full + (_EIGHTHS[part] if part and full < width else "")
-    return s.ljust(width)
+    """A horizontal bar of ``width`` cells for ``value`` in [0, 1], drawn by :class:`rich.bar.Bar` (eighth-cell
+    resolution; NaN: empty). Plain cells, so that the bar lines stay one cheap ``Text`` redrawn at the input rate."""
+    v = min(max(float(value), 0.0), 1.0) if math.isfinite(value) else 0.0
+    segments = _BAR_CONSOLE.render(Bar(size=1.0, begin=0.0, end=v, width=width),
+                                   _BAR_CONSOLE.options.update(width=width))
+    return "".join(seg.text for seg in segments if seg.text != "\n")
 
 
 def _age(age: float | None) -> str:
