@@ -59,7 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "and its rest check, so its trials are an unknown action")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (default: 1.0)")
     p.add_argument("--rest", type=float, default=4.0,
-                   help="rest between trials, s (default: 4, so that each robot reaction completes)")
+                   help="rest between trials, s (default: 4; a reaction to a late decision may still run when the "
+                        "next trial starts: its line waits for the reaction's end)")
     p.add_argument("--console", action="store_true", help="open the operator console instead of printing")
     p.add_argument("--log", help="replay this recorded LCM log instead of the simulator")
     p.add_argument("--source", help="real hardware: VZ4000 relay address (udp://, tcp://, serial device)")
