@@ -1,15 +1,17 @@
 """The textual app of the operator console: panels, event log, command line and key bindings.
 
-The app only renders and routes: it reads :meth:`ConsoleState.snapshot` at ``display.refresh_rate`` and redraws
-the panels whose data changed (the recognition bars and the event log at that rate, the other panels at most at
-``display.panel_rate``; every panel at least every :data:`AGE_REFRESH_S` so that ages and "stale" notes move),
-appends new event log entries, and hands keys and command lines to the
-:class:`~dmp_recognition.console.commands.Dispatcher`, which returns at once. It works in any terminal
-(SSH, tmux, no display).
+The app only renders and routes. The state tells it when a panel changed (:meth:`ConsoleState.add_listener`: a
+:class:`StateChanged` message, at most one pending, posted from whichever thread changed the state); the app then
+reads :meth:`ConsoleState.snapshot` and redraws the panels whose data changed — the recognition bars and the event
+log at most at ``display.refresh_rate``, the other panels at most at ``display.panel_rate`` —, and every panel
+every :data:`AGE_REFRESH_S` so that ages and "stale" notes move. Nothing polls while nothing changes. Keys and
+command lines go to the :class:`~dmp_recognition.console.commands.Dispatcher`, which returns at once. It works in
+any terminal (SSH, tmux, no display).
 """
 
 from __future__ import annotations
 
+import threading
 import time
 
 from rich.console import Console
@@ -17,6 +19,7 @@ from textual.app import App, ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.css.query import NoMatches
+from textual.message import Message
 from textual.widgets import Footer, Input, RichLog, Static
 
 from dmp_recognition.console import render
@@ -34,6 +37,10 @@ def _plain(renderable) -> str:
     if items is None:
         return getattr(renderable, "plain", str(renderable))
     return "\n".join(_plain(r) for r in items)
+
+
+class StateChanged(Message):
+    """A panel of the console state changed (posted from any thread)."""
 
 
 class Panel(Static):
@@ -122,10 +129,13 @@ class ConsoleApp(App):
         self.max_joints = int(max_joints)
         self._shown: dict = {}
         self._last_full = 0.0
+        self._last_redraw = 0.0
         self._log_seq = 0
         self.shown_bars: list = []       # (label, signal) of the last drawn bars (tests read it)
         self._part_cache: dict = {}      # per part: its height (lines) or its last text
         self.redraws = 0
+        self._notified = threading.Event()   # a StateChanged message is pending
+        self._timer = None                   # a deferred redraw is scheduled
 
     def compose(self) -> ComposeResult:
         """Status line, three panels, workflow panel, event log, command line, key footer."""
@@ -147,7 +157,29 @@ class ConsoleApp(App):
         """Connect the client (non-blocking) and start the refresh timer."""
         self.client.start(self.state)
         self.state.log("info", "console", f"operator console started: {self.client.describe()}; press ? for help")
-        self.set_interval(self.refresh_period, self.refresh_panels)
+        self.state.add_listener(self._state_touched)
+        self.set_interval(AGE_REFRESH_S, self.refresh_panels)
+        self.refresh_panels()
+
+    def _state_touched(self) -> None:
+        """State listener (any thread): post one :class:`StateChanged` at a time."""
+        if not self._notified.is_set():
+            self._notified.set()
+            self.post_message(StateChanged())
+
+    def on_state_changed(self, _message: StateChanged) -> None:
+        """Redraw now, or when the refresh rate allows it."""
+        self._notified.clear()
+        self._redraw_soon(self._last_redraw + self.refresh_period - time.monotonic())
+
+    def _redraw_soon(self, delay: float) -> None:
+        if delay <= 0:
+            self.refresh_panels()
+        elif self._timer is None:
+            self._timer = self.set_timer(delay, self._deferred)
+
+    def _deferred(self) -> None:
+        self._timer = None
         self.refresh_panels()
 
     def on_unmount(self) -> None:
@@ -169,7 +201,7 @@ class ConsoleApp(App):
 
     def _refresh_panels(self) -> None:
         now = time.monotonic()
-        full = now - self._last_full >= AGE_REFRESH_S
+        full = now - self._last_full >= AGE_REFRESH_S - 0.05   # the age timer may fire a little early
         versions = self.state.versions
         if not full and all(self._shown.get(k) == v for k, v in versions.items()):
             return
@@ -217,6 +249,9 @@ class ConsoleApp(App):
                 self._log_seq = e.seq
         self._shown = {k: (self._shown.get(k) if k in keep else val) for k, val in v.items()}
         self.redraws += 1
+        self._last_redraw = now
+        if keep:  # slow panels that changed too soon: drawn when the panel rate allows
+            self._redraw_soon(self._last_slow + self.panel_period - now)
 
     def _put(self, selector: str, renderable, lines: int | None = None) -> None:
         """Update a part of a PanelBox. With ``lines`` (unwrapped content of that many lines) the part gets that

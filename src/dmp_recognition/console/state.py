@@ -109,6 +109,7 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
         self._joined_decided = False
         self._diag_levels: dict = {}
         self._diag_seen: dict = {}    # status name -> (level, message, values) last applied
+        self._listeners: list = []    # called (no arguments, under the state lock) whenever a panel changes
         self._model_behaviours: list = []
         self._extra_behaviours: list = []
         self.recognizer_source: dict = {}   # LCM URL / channel / markers the recognizer listens to (its params)
@@ -117,6 +118,14 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
     def _touch(self, *panels: str) -> None:
         for p in panels:
             self._versions[p] += 1
+        for fn in self._listeners:
+            fn()
+
+    def add_listener(self, fn: Callable[[], None]) -> None:
+        """Call ``fn()`` whenever a panel changes (from the thread that changed it, holding the state lock: it must
+        return at once and not call back into the state; the app posts itself a message)."""
+        with self._lock:
+            self._listeners.append(fn)
 
     def log(self, level: str, source: str, text: str) -> LogEntry:
         """Append an event log entry (``level``: info, ok, warn or error) and return it."""
