@@ -248,3 +248,22 @@ def test_train_from_the_ui_shows_progress_and_switches_the_recognizer(tmp_path):
     job = run(scenario())
     assert job.model_path.startswith(str(tmp_path / "models"))
     assert (tmp_path / "models").is_dir() and job.log_path.endswith(".log")
+
+
+def test_a_stack_at_rest_costs_about_one_redraw_a_second(tmp_path):
+    """Frames, IDLE signals, joint states and diagnostics keep coming at rest; nothing shown changes beyond noise,
+    so the panels are only redrawn by the 1 s age timer (a load on the machine can only lower the count)."""
+    async def scenario():
+        app, client = make_app(tmp_path, simulate=True, idle=True)
+        async with app.run_test(size=SIZE) as pilot:
+            assert await settle(pilot, lambda: app.state.snapshot().mocap.frames > 30)
+            r0, t0 = app.redraws, time.monotonic()
+            await pilot.pause(3.0)
+            per_s = (app.redraws - r0) / (time.monotonic() - t0)
+            assert per_s <= 2.5, per_s
+            frames = app.state.snapshot().mocap.frames
+
+            def shown() -> int:
+                return int(app.panel_text("mocap").split("Frames")[1].split()[0])
+            assert await settle(pilot, lambda: shown() >= frames, 3.0)   # the periodic redraw shows current data
+    run(scenario())
