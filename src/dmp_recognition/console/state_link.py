@@ -5,11 +5,12 @@ from __future__ import annotations
 
 from dmp_recognition.console.views import (
     ROLES,
+    PanelState,
     _float,
 )
 
 
-class LinkPanel:
+class LinkPanel(PanelState):
     """Status line: ROS master, nodes, recognizer parameters (part of :class:`ConsoleState`: its lock, clocks,
     counters and views are set up there)."""
 

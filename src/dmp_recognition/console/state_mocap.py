@@ -6,11 +6,12 @@ from __future__ import annotations
 from dmp_recognition.console.views import (
     MOCAP_REDRAW_M,
     MarkerView,
+    PanelState,
     _moved,
 )
 
 
-class MocapPanel:
+class MocapPanel(PanelState):
     """Mocap input panel: marker frames (part of :class:`ConsoleState`: its lock, clocks,
     counters and views are set up there)."""
 

@@ -25,10 +25,11 @@ from dmp_recognition.console.views import (
     SIGNAL_STATES,
     BarView,
     DecisionView,
+    PanelState,
 )
 
 
-class RecognitionPanel:
+class RecognitionPanel(PanelState):
     """Recognition panel: signals, episodes, decisions (part of :class:`ConsoleState`: its lock, clocks,
     counters and views are set up there)."""
 

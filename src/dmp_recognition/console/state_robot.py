@@ -9,11 +9,12 @@ from dmp_recognition.console.views import (
     EVENT_KINDS,
     JOINT_REDRAW_RAD,
     JointView,
+    PanelState,
     _moved,
 )
 
 
-class RobotPanel:
+class RobotPanel(PanelState):
     """Robot panel: safety, joints, face, reactions (part of :class:`ConsoleState`: its lock, clocks,
     counters and views are set up there)."""
 

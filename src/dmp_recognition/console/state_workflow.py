@@ -3,8 +3,10 @@
 
 from __future__ import annotations
 
+from dmp_recognition.console.views import PanelState
 
-class WorkflowPanel:
+
+class WorkflowPanel(PanelState):
     """Recording / training panel and the label selection (part of :class:`ConsoleState`: its lock, clocks,
     counters and views are set up there)."""
 

@@ -4,7 +4,9 @@ codes, and the small helpers the panel state modules share."""
 from __future__ import annotations
 
 import math
+import threading
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 # RecognitionSignals.state codes (msg/RecognitionSignals.msg)
@@ -276,3 +278,48 @@ def _float(text, default=None):
     except (TypeError, ValueError):
         return default
     return v
+
+
+class PanelState:
+    """What the panel modules share, set up by :class:`~dmp_recognition.console.state.ConsoleState` (declared
+    here for the reader and the type checker; no values)."""
+
+    _lock: threading.RLock
+    clock: Callable[[], float]
+    wall: Callable[[], float]
+    rest_duration: float
+    max_episode_duration: float
+    link: LinkView
+    mocap: MocapView
+    recognition: RecognitionView
+    robot: RobotView
+    recording: RecordingView
+    training: TrainingView
+    selection: SelectionView
+    recognizer_source: dict
+    _frame_rate: _RateMeter
+    _signal_rate: _RateMeter
+    _joint_rate: _RateMeter
+    _drop_times: deque
+    _last_frame_mono: float | None
+    _last_signal_mono: float | None
+    _last_joint_mono: float | None
+    _last_seq: int | None
+    _drawn_markers: list | None
+    _drawn_joints: list | None
+    _active_episode: int | None
+    _last_elapsed: float
+    _reset_requested: bool
+    _joined_decided: bool
+    _model_behaviours: list
+    _extra_behaviours: list
+
+    def _touch(self, *panels: str) -> None:
+        raise NotImplementedError
+
+    def log(self, level: str, source: str, text: str) -> LogEntry:
+        """Append an event log entry (ConsoleState)."""
+        raise NotImplementedError
+
+    def _refresh_choices(self) -> None:
+        raise NotImplementedError
