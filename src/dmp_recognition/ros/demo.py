@@ -361,7 +361,7 @@ class DemoMonitor:
             if owner is not None:
                 owner.reaction.append(text)
             report = owner is not None and owner.waiting and msg.kind in (2, 3, 4, 5)
-        if report:
+        if report and owner is not None:
             self._report(owner)
 
     def _fill_fraction(self, o: TrialOutcome) -> None:
@@ -374,9 +374,9 @@ class DemoMonitor:
         if o.decision is None:
             return
         if self.live:
-            motion = o.elapsed - self.rest_duration
-            if o.ended and motion > 0 and o.elapsed < self.max_episode_duration - 0.1:
-                o.fraction = min(1.0, o.latency / motion)
+            length = o.elapsed - self.rest_duration
+            if o.ended and length > 0 and o.elapsed < self.max_episode_duration - 0.1:
+                o.fraction = min(1.0, o.latency / length)
             return
         motion = self._motion(o.trial_id)
         if motion is None or motion[1] <= 0:
@@ -527,7 +527,7 @@ def _run(procs: list, trials: int, all_trials: bool, model: str | None, mode: st
         common.append(f"mode_params:={mode_params}")
     if log:
         launch = ["demo_replay.launch", f"log:={Path(log).resolve()}", f"speed:={speed}"]
-    elif live:
+    elif live and hardware is not None:
         launch = ["recognition.launch", f"source:={hardware['source']}", f"framing:={hardware['framing']}",
                   f"robot_backend:={hardware.get('robot_backend', 'mock')}"]
     else:
@@ -589,7 +589,7 @@ def _follow(monitor: DemoMonitor, proc: subprocess.Popen, live: bool, limit: int
         monitor.rest_duration = float(rospy.get_param("/recognizer/segmentation/rest_duration", 0.3))
         monitor.max_episode_duration = float(rospy.get_param("/recognizer/segmentation/max_episode_duration", 5.0))
         budget = timeout if timeout else math.inf
-        _say(f"following the recognizer's episodes on {hardware['source']}; stop with Ctrl-C\n")
+        _say(f"following the recognizer's episodes on {(hardware or {}).get('source')}; stop with Ctrl-C\n")
     elif log:
         budget = timeout or (60.0 + limit * (3.0 + rest) * 1.5 / max(speed, 1e-3))
         _say(f"replaying {log} at speed {speed:g}: its recorded trials, with the rests they were recorded with\n")
