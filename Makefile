@@ -7,7 +7,7 @@ SHELL := /bin/bash
 ENV := source tools/env.sh
 DEMO_ARGS ?=
 
-.PHONY: setup demo test lint pytest rostest reproduce compare bench fuzz soak clean
+.PHONY: setup demo test lint pytest rostest reproduce compare bench fuzz soak install lcm-spy clean
 
 setup:
 	bash tools/bootstrap.sh
@@ -46,9 +46,21 @@ bench: setup
 	$(ENV)
 	for b in bench/bench_*.py; do echo "== $$b"; python "$$b"; done
 
+# make fuzz: 1,000,000 inputs per target, each target bounded to FUZZ_SECONDS of wall time
+FUZZ_SECONDS ?= 1800
 fuzz: setup
 	$(ENV)
-	for f in bench/fuzz_*.py; do echo "== $$f"; python "$$f"; done
+	for f in bench/fuzz_*.py; do echo "== $$f"; python "$$f" --inputs 1000000 --seconds $(FUZZ_SECONDS); done
+
+# make install: the catkin install space in build/ws/install (what a released package gives)
+install: setup
+	$(ENV)
+	cd build/ws && catkin_make install -DPYTHON_EXECUTABLE=$(CURDIR)/.venv/bin/python
+
+# make lcm-spy: lcm-spy with the package's LCM types (needs a Java runtime and a display)
+lcm-spy: setup
+	$(ENV)
+	bash tools/lcm_spy.sh $(SPY_ARGS)
 
 soak: setup
 	$(ENV)
