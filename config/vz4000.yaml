@@ -71,6 +71,10 @@ hygiene:
     max_speed_m_s: 5.0
     margin_m: 0.02
     max_consecutive_rejects: 5   # then accept the new position (the marker really moved)
+  time_gate:                 # drop frames whose device time is implausible (counted in time_rejections)
+    enabled: true
+    max_jump_s: 5.0          # device clock ahead of the host clock, or back, by more than this between frames
+    confirm_frames: 3        # consecutive consistent frames that re-anchor on a new time base (tracker restart)
 
 lcm:
   url: null                  # null: LCM default ($LCM_DEFAULT_URL or udpm://239.255.76.67:7667)

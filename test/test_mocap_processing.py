@@ -187,3 +187,34 @@ def test_parsed_frames_flow_through(cfg):
     for r in (ra, rs):
         f = FrameProcessor(cfg).process(r, 0.0)
         np.testing.assert_allclose(f.position, world, atol=1e-6)
+
+
+@pytest.mark.parametrize("bad", [1e308, -1e308, 1e300, 1e18, 1e4, -1e4, 5e11])
+def test_implausible_device_time_is_dropped_counted_and_leaves_no_trace(cfg, bad):
+    cfg.framing.time_wrap_period = 1000.0  # a bad frame must not fake a wrap-around either
+    p = FrameProcessor(cfg)
+    for k in range(3):
+        assert p.process(raw(100 + k / 30, jitter(k, BASE)), k / 30) is not None
+    assert p.process(raw(bad, jitter(3, BASE)), 3 / 30) is None
+    f = p.process(raw(100 + 4 / 30, jitter(4, BASE)), 4 / 30)
+    assert f is not None and f.device_time == pytest.approx(100 + 4 / 30)
+    assert p.stats.time_rejections == 1 and p.stats.time_wraps == 0 and p.stats.time_resets == 0
+    assert p.stats.dropped == 1  # the slot of the bad frame
+    assert f.visible.all()  # the jump gate did not take the bad time
+
+
+def test_device_time_may_jump_ahead_as_far_as_the_host_clock_did(cfg):
+    p = FrameProcessor(cfg)
+    assert p.process(raw(10.0, jitter(0, BASE)), 1000.0) is not None
+    assert p.process(raw(70.0, jitter(1, BASE)), 1060.0) is not None  # a 60 s pause of the tracker
+    assert p.stats.time_rejections == 0
+
+
+def test_a_new_time_base_is_taken_after_confirm_frames(cfg):
+    p = FrameProcessor(cfg)
+    for k in range(3):
+        p.process(raw(500 + k / 30, jitter(k, BASE)), k / 30)
+    out = [p.process(raw(k / 30, jitter(10 + k, BASE)), 0.1 + k / 30) for k in range(4)]  # tracker restarted
+    assert [f is None for f in out] == [True, True, False, False]
+    assert p.stats.time_rejections == 2 and p.stats.time_resets == 1 and p.stats.dropped == 0
+    assert out[2].device_time == pytest.approx(2 / 30)

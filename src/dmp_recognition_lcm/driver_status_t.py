@@ -13,22 +13,28 @@ class driver_status_t(object):
     started; rates are measured over the last status period.
     """
 
-    __slots__ = ["utime", "source", "connection_state", "last_error", "expected_rate_hz", "input_rate_hz", "publish_rate_hz", "seconds_since_last_frame", "frames_parsed", "frames_published", "frames_repeated", "frames_half_updated", "frames_dropped", "parse_errors", "bytes_discarded", "jump_rejections", "time_wraps", "reconnects"]
+    __slots__ = ["utime", "source", "connection_state", "last_error", "expected_rate_hz", "input_rate_hz", "publish_rate_hz", "seconds_since_last_frame", "frames_parsed", "frames_published", "frames_repeated", "frames_half_updated", "frames_dropped", "parse_errors", "bytes_discarded", "jump_rejections", "time_wraps", "reconnects", "time_rejections", "time_resets", "internal_errors", "bytes_overflowed", "level", "diagnosis"]
 
-    __typenames__ = ["int64_t", "string", "int8_t", "string", "double", "double", "double", "double", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t"]
+    __typenames__ = ["int64_t", "string", "int8_t", "string", "double", "double", "double", "double", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int64_t", "int8_t", "string"]
 
-    __dimensions__ = [None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None]
+    __dimensions__ = [None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None]
 
     STATE_DISCONNECTED = 0
     STATE_CONNECTING = 1
     """ transport closed, waiting for the next reconnection attempt """
     STATE_CONNECTED = 2
     """ opening the transport """
+    LEVEL_OK = 0
+    """ transport open (UDP: socket bound) """
+    LEVEL_WARN = 1
+    """ frames arrive and are published """
+    LEVEL_ERROR = 2
+    """ degraded: see diagnosis """
 
     def __init__(self):
         self.utime = 0
         """
-        transport open (UDP: socket bound)
+        no frames published: see diagnosis
         LCM Type: int64_t
         """
 
@@ -134,6 +140,42 @@ class driver_status_t(object):
         LCM Type: int64_t
         """
 
+        self.time_rejections = 0
+        """
+        successful re-openings of the transport after a loss
+        LCM Type: int64_t
+        """
+
+        self.time_resets = 0
+        """
+        frames dropped for an implausible device time (out of range or a jump)
+        LCM Type: int64_t
+        """
+
+        self.internal_errors = 0
+        """
+        device clock re-anchored on a new time base (tracker restart)
+        LCM Type: int64_t
+        """
+
+        self.bytes_overflowed = 0
+        """
+        frames the driver failed to process (reported, never fatal)
+        LCM Type: int64_t
+        """
+
+        self.level = 0
+        """
+        received bytes the driver dropped because processing fell behind
+        LCM Type: int8_t
+        """
+
+        self.diagnosis = ""
+        """
+        LEVEL_* of the diagnosis
+        LCM Type: string
+        """
+
 
     def encode(self):
         buf = BytesIO()
@@ -152,7 +194,11 @@ class driver_status_t(object):
         buf.write(struct.pack('>I', len(__last_error_encoded)+1))
         buf.write(__last_error_encoded)
         buf.write(b"\0")
-        buf.write(struct.pack(">ddddqqqqqqqqqq", self.expected_rate_hz, self.input_rate_hz, self.publish_rate_hz, self.seconds_since_last_frame, self.frames_parsed, self.frames_published, self.frames_repeated, self.frames_half_updated, self.frames_dropped, self.parse_errors, self.bytes_discarded, self.jump_rejections, self.time_wraps, self.reconnects))
+        buf.write(struct.pack(">ddddqqqqqqqqqqqqqqb", self.expected_rate_hz, self.input_rate_hz, self.publish_rate_hz, self.seconds_since_last_frame, self.frames_parsed, self.frames_published, self.frames_repeated, self.frames_half_updated, self.frames_dropped, self.parse_errors, self.bytes_discarded, self.jump_rejections, self.time_wraps, self.reconnects, self.time_rejections, self.time_resets, self.internal_errors, self.bytes_overflowed, self.level))
+        __diagnosis_encoded = self.diagnosis.encode('utf-8')
+        buf.write(struct.pack('>I', len(__diagnosis_encoded)+1))
+        buf.write(__diagnosis_encoded)
+        buf.write(b"\0")
 
     @staticmethod
     def decode(data: bytes):
@@ -173,13 +219,15 @@ class driver_status_t(object):
         self.connection_state = struct.unpack(">b", buf.read(1))[0]
         __last_error_len = struct.unpack('>I', buf.read(4))[0]
         self.last_error = buf.read(__last_error_len)[:-1].decode('utf-8', 'replace')
-        self.expected_rate_hz, self.input_rate_hz, self.publish_rate_hz, self.seconds_since_last_frame, self.frames_parsed, self.frames_published, self.frames_repeated, self.frames_half_updated, self.frames_dropped, self.parse_errors, self.bytes_discarded, self.jump_rejections, self.time_wraps, self.reconnects = struct.unpack(">ddddqqqqqqqqqq", buf.read(112))
+        self.expected_rate_hz, self.input_rate_hz, self.publish_rate_hz, self.seconds_since_last_frame, self.frames_parsed, self.frames_published, self.frames_repeated, self.frames_half_updated, self.frames_dropped, self.parse_errors, self.bytes_discarded, self.jump_rejections, self.time_wraps, self.reconnects, self.time_rejections, self.time_resets, self.internal_errors, self.bytes_overflowed, self.level = struct.unpack(">ddddqqqqqqqqqqqqqqb", buf.read(145))
+        __diagnosis_len = struct.unpack('>I', buf.read(4))[0]
+        self.diagnosis = buf.read(__diagnosis_len)[:-1].decode('utf-8', 'replace')
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if driver_status_t in parents: return 0
-        tmphash = (0xbbf31285b09ba8b5) & 0xffffffffffffffff
+        tmphash = (0x139cb81b425b46d7) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

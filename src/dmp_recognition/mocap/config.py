@@ -184,6 +184,9 @@ class HygieneConfig:
     max_speed_m_s: float = 5.0
     jump_margin_m: float = 0.02
     max_consecutive_rejects: int = 5
+    time_gate: bool = True
+    time_max_jump_s: float = 5.0
+    time_confirm_frames: int = 3
 
 
 @dataclass
@@ -451,7 +454,8 @@ def config_from_dict(d: dict | None, source_path: str | None = None) -> DriverCo
     cfg.markers = parse_markers(d.get("markers"))
     cfg.publish_unconfigured = _bool(d, "publish_unconfigured", cfg.publish_unconfigured, "config")
     cfg.calibration = parse_calibration(d.get("calibration"))
-    h = _section(d.get("hygiene"), "hygiene", ("drop_repeats", "half_updated", "zero_is_invisible", "jump_gate"))
+    h = _section(d.get("hygiene"), "hygiene", ("drop_repeats", "half_updated", "zero_is_invisible", "jump_gate",
+                                               "time_gate"))
     hc = HygieneConfig()
     hc.drop_repeats = _bool(h, "drop_repeats", hc.drop_repeats, "hygiene")
     hc.half_updated = _str(h, "half_updated", hc.half_updated, "hygiene", ("drop", "off"))
@@ -463,6 +467,11 @@ def config_from_dict(d: dict | None, source_path: str | None = None) -> DriverCo
     hc.jump_margin_m = _num(j, "margin_m", hc.jump_margin_m, "hygiene.jump_gate", nonneg=True)
     hc.max_consecutive_rejects = _num(j, "max_consecutive_rejects", hc.max_consecutive_rejects,
                                       "hygiene.jump_gate", nonneg=True, integer=True)
+    tg = _section(h.get("time_gate"), "hygiene.time_gate", ("enabled", "max_jump_s", "confirm_frames"))
+    hc.time_gate = _bool(tg, "enabled", hc.time_gate, "hygiene.time_gate")
+    hc.time_max_jump_s = _num(tg, "max_jump_s", hc.time_max_jump_s, "hygiene.time_gate", positive=True)
+    hc.time_confirm_frames = _num(tg, "confirm_frames", hc.time_confirm_frames, "hygiene.time_gate",
+                                  positive=True, integer=True)
     cfg.hygiene = hc
     lc = _section(d.get("lcm"), "lcm", ("url", "frames_channel", "status_channel", "sim_events_channel",
                                         "status_rate_hz"))

@@ -29,6 +29,12 @@ STATE_NAMES = {driver_status_t.STATE_DISCONNECTED: "disconnected", driver_status
 WAIT_SLICE_S = 0.05  # longest sleep while waiting to reconnect, so status keeps its rate
 EXIT_CONFIG = 2
 EXIT_LCM = 3
+INT64_MAX = (1 << 63) - 1
+
+
+def _int64(value) -> int:
+    """``value`` as an int clamped to the int64 range of the LCM counters (a counter never ends the driver)."""
+    return max(-INT64_MAX - 1, min(INT64_MAX, int(value)))
 
 
 class _RateWindow:
@@ -85,6 +91,8 @@ class Vz4000Driver:
         self.on_frame = on_frame
         self.state = driver_status_t.STATE_DISCONNECTED
         self.reconnects = 0
+        self.internal_errors = 0
+        self.bytes_overflowed = 0
         self.last_error = ""
         self._opened_once = False
         self._open = False
@@ -108,7 +116,9 @@ class Vz4000Driver:
         return {"frames_parsed": fs.frames, "frames_published": ps.published, "frames_repeated": ps.repeated,
                 "frames_half_updated": ps.half_updated, "frames_dropped": ps.dropped, "parse_errors": fs.errors,
                 "bytes_discarded": fs.bytes_discarded, "jump_rejections": ps.jump_rejections,
-                "time_wraps": ps.time_wraps, "reconnects": self.reconnects}
+                "time_wraps": ps.time_wraps, "reconnects": self.reconnects, "time_rejections": ps.time_rejections,
+                "time_resets": ps.time_resets, "internal_errors": self.internal_errors,
+                "bytes_overflowed": self.bytes_overflowed}
 
     def status_message(self, window: _RateWindow | None = None) -> driver_status_t:
         """Current ``driver_status_t`` (rates over the window since its last use)."""
@@ -125,7 +135,7 @@ class Vz4000Driver:
         msg.seconds_since_last_frame = (-1.0 if self._last_frame_time is None
                                         else float(time.monotonic() - self._last_frame_time))
         for k, v in c.items():
-            setattr(msg, k, int(v))
+            setattr(msg, k, _int64(v))
         return msg
 
     def status_line(self) -> str:
@@ -155,10 +165,14 @@ class Vz4000Driver:
         raws = self.framing.feed_datagram(data) if self.transport.datagram else self.framing.feed(data)
         n = 0
         for raw in raws:
-            frame = self.processor.process(raw, t)
-            if frame is not None:
-                self._publish(frame)
-                n += 1
+            try:
+                frame = self.processor.process(raw, t)
+                if frame is not None:
+                    self._publish(frame)
+                    n += 1
+            except Exception as exc:  # noqa: BLE001 - one bad frame must never end the driver; counted, reported
+                self.internal_errors += 1
+                self.last_error = f"internal error on a frame: {type(exc).__name__}: {exc}"
         return n
 
     def _periodic(self, now: float) -> None:

@@ -3,14 +3,20 @@
 
 Steps of :meth:`FrameProcessor.process`, in order:
 
-1. **Device time**: raw time * ``scale_s``; with ``wrap_period`` set, a backwards step of more than half a
-   period is a wrap-around and is unwrapped (counted in ``time_wraps``).
-2. **Repeats**: the relays poll faster than the tracker updates, so the same frame arrives several times. A
+1. **Repeats**: the relays poll faster than the tracker updates, so the same frame arrives several times. A
    frame bit-identical (ids and coordinates) to the last received one is a repeat and is not published. When
    the framing carries the tracker's time (ASCII time token) the time must be equal too, so a new tracker
    frame that happens to repeat every coordinate (e.g. all markers occluded) is still published; the Astrobee
    relay stamps its own poll time, so there only coordinates count (real markers jitter at the
    sub-millimetre level, so a new tracker sample practically never repeats exactly).
+2. **Device time**: raw time * ``scale_s``; with ``wrap_period`` set, a backwards step of more than half a
+   period is a wrap-around and is unwrapped (counted in ``time_wraps``). The time gate (:class:`TimeGate`)
+   then drops, counted in ``time_rejections``, a frame whose device time is beyond ``MAX_ABS_DEVICE_TIME_S``
+   or jumps implausibly: ahead of the host clock by more than ``max_jump_s`` since the last accepted frame,
+   or back by more than ``max_jump_s``. ``confirm_frames`` consecutive frames consistent with each other
+   re-anchor the gate on the new time base (a tracker restart; counted in ``time_resets``). The device time of
+   a published frame is therefore always within bounds, and the arithmetic on it (drop counts, jump gate)
+   never overflows.
 3. **Half-updated frames**: a read during a tracker buffer update gives some markers new and some old. As in
    PTI's ``bufferUpdateCheck``, a marker whose coordinates equal those of the last published frame although it
    was updating (it changed in each of the last ``UPDATING_RUN`` published frames, as a jittering real marker
@@ -43,8 +49,7 @@ STATUS_OCCLUDED = 1
 STATUS_MISSING = 2
 STATUS_JUMP_REJECTED = 3
 UPDATING_RUN = 2  # consecutive changes after which a marker counts as updating every frame
-STATUS_NAMES = {STATUS_VISIBLE: "visible", STATUS_OCCLUDED: "occluded", STATUS_MISSING: "missing",
-                STATUS_JUMP_REJECTED: "jump_rejected"}
+MAX_ABS_DEVICE_TIME_S = 1e11  # about 3000 years: a larger device time (s) is corrupt data, not a clock
 
 
 @dataclass
@@ -111,6 +116,7 @@ class ProcessingStats:
     jump_rejections: int = 0
     time_wraps: int = 0
     time_resets: int = 0
+    time_rejections: int = 0
 
 
 class DeviceClock:
@@ -131,24 +137,85 @@ class DeviceClock:
         self.resets = 0
         self._last: float | None = None
 
-    def update(self, raw: float) -> float:
-        """Unwrapped device time (s) of ``raw``; NaN stays NaN."""
+    def _unwrap(self, raw: float) -> tuple:
+        offset = 0
+        wraps = self.wraps
+        if self._last is not None and self.wrap_period is not None:
+            half = 0.5 * self.wrap_period
+            if raw < self._last - half:
+                wraps += 1
+            elif raw > self._last + half:  # a late frame from before the last wrap
+                offset = -1
+        period = self.wrap_period or 0.0
+        return (raw + (wraps + offset) * period) * self.scale_s, wraps, offset
+
+    def peek(self, raw: float) -> float:
+        """Unwrapped device time (s) of ``raw`` without remembering it; NaN for a non-finite ``raw``."""
         if not math.isfinite(raw):
             return math.nan
-        offset = 0
-        if self._last is not None:
-            if self.wrap_period is not None:
-                half = 0.5 * self.wrap_period
-                if raw < self._last - half:
-                    self.wraps += 1
-                elif raw > self._last + half:  # a late frame from before the last wrap
-                    offset = -1
-            elif raw < self._last:
-                self.resets += 1
+        return self._unwrap(raw)[0]
+
+    def commit(self, raw: float) -> None:
+        """Remember ``raw`` as the latest raw time (counts a wrap-around or a reset it implies)."""
+        if not math.isfinite(raw):
+            return
+        _, wraps, offset = self._unwrap(raw)
+        if self._last is not None and self.wrap_period is None and raw < self._last:
+            self.resets += 1
+        self.wraps = wraps
         if offset == 0:
             self._last = raw
-        period = self.wrap_period or 0.0
-        return (raw + (self.wraps + offset) * period) * self.scale_s
+
+    def update(self, raw: float) -> float:
+        """Unwrapped device time (s) of ``raw``, remembered; NaN stays NaN."""
+        t = self.peek(raw)
+        self.commit(raw)
+        return t
+
+
+class TimeGate:
+    """Plausibility of device times (s) against the host clock (s); see step 2 of the module docstring.
+
+    Parameters
+    ----------
+    max_jump_s : float, optional (default: 5)
+        Largest lead of the device clock over the host clock, and largest backward step, between two
+        accepted frames, seconds.
+    confirm_frames : int, optional (default: 3)
+        Consecutive mutually consistent rejected frames that re-anchor the gate on a new time base.
+    enabled : bool, optional (default: True)
+        False: only the absolute bound ``MAX_ABS_DEVICE_TIME_S`` applies.
+    """
+
+    ACCEPT, REJECT, RESET = "accept", "reject", "reset"
+
+    def __init__(self, max_jump_s: float = 5.0, confirm_frames: int = 3, enabled: bool = True) -> None:
+        self.max_jump_s = float(max_jump_s)
+        self.confirm_frames = int(confirm_frames)
+        self.enabled = bool(enabled)
+        self._last: tuple | None = None   # (device s, host s) of the last accepted frame
+        self._candidates: list = []       # consecutive rejected frames consistent with each other
+
+    def _plausible(self, prev: tuple, device_s: float, host_s: float) -> bool:
+        d_dev = device_s - prev[0]
+        return -self.max_jump_s <= d_dev <= max(host_s - prev[1], 0.0) + self.max_jump_s
+
+    def check(self, device_s: float, host_s: float) -> str:
+        """``ACCEPT``, ``REJECT`` or ``RESET`` (accepted on a new time base) for a frame at ``device_s``."""
+        if not abs(device_s) <= MAX_ABS_DEVICE_TIME_S or not math.isfinite(host_s):
+            return self.REJECT
+        verdict = self.ACCEPT
+        if self.enabled and self._last is not None and not self._plausible(self._last, device_s, host_s):
+            if self._candidates and self._plausible(self._candidates[-1], device_s, host_s):
+                self._candidates.append((device_s, host_s))
+            else:
+                self._candidates = [(device_s, host_s)]
+            if len(self._candidates) < self.confirm_frames:
+                return self.REJECT
+            verdict = self.RESET
+        self._candidates = []
+        self._last = (device_s, host_s)
+        return verdict
 
 
 class _Gate:
@@ -210,6 +277,8 @@ class FrameProcessor:
         self.hygiene = config.hygiene
         self.stats = ProcessingStats()
         self.clock = DeviceClock(config.framing.time_scale_s, config.framing.time_wrap_period)
+        h = config.hygiene
+        self.time_gate = TimeGate(h.time_max_jump_s, h.time_confirm_frames, h.time_gate)
         self._configured = list(config.markers)
         self._configured_index = {m.key: i for i, m in enumerate(self._configured)}
         self._R_T = config.calibration.rotation.T.copy() * float(config.scale_to_m)
@@ -286,6 +355,25 @@ class FrameProcessor:
         self._last_received = None
         self._pending_stale = set()
 
+    def _device_time(self, raw_time: float, host_time_s: float) -> float | None:
+        """Unwrapped device time (s; NaN when the framing carries none), or None when the time gate rejects it."""
+        device_time = self.clock.peek(raw_time)
+        if math.isnan(device_time) and not math.isfinite(raw_time):
+            return device_time
+        verdict = self.time_gate.check(device_time, host_time_s)
+        if verdict == TimeGate.REJECT:
+            return None
+        resets = self.clock.resets
+        self.clock.commit(raw_time)
+        if verdict == TimeGate.RESET:
+            self._last_pub_time = None  # a new time base: the jump is no gap of lost frames
+            self._gate.known[:] = False  # jump-gate times are on the old base
+            self.stats.time_resets += 1
+        else:
+            self.stats.time_resets += self.clock.resets - resets
+        self.stats.time_wraps = self.clock.wraps
+        return device_time
+
     # -- main -----------------------------------------------------------------------------------------------
     def process(self, raw: RawFrame, host_time_s: float) -> MarkerFrame | None:
         """Process one device frame received at ``host_time_s`` (Unix seconds); None if not to be published."""
@@ -296,8 +384,10 @@ class FrameProcessor:
             st.repeated += 1
             return None
         self._last_received = raw
-        device_time = self.clock.update(raw.device_time)
-        st.time_wraps, st.time_resets = self.clock.wraps, self.clock.resets
+        device_time = self._device_time(raw.device_time, host_time_s)
+        if device_time is None:
+            st.time_rejections += 1
+            return None
         visible = raw.visible if h.zero_is_invisible else np.ones(raw.n_markers, dtype=bool)
 
         # half-updated frames (against the last published frame)
