@@ -18,8 +18,11 @@ transport:
     port: /dev/ttyUSB0       # or a pyserial URL: socket://host:port, loop://, rfc2217://host:port
     baudrate: 115200
     poll_interval_s: 0.001   # only for URL handlers without a file descriptor (socket://, loop://)
+    reader: process          # process: a reader process copies the device into a 1 MiB pipe | inline
+    reader_nice: -10         # nice increment of that reader process where permitted (root / CAP_SYS_NICE)
   read_timeout_s: 0.05       # longest blocking read; bounds the status latency
   max_read_bytes: 65536
+  buffer_bytes: 4194304      # received bytes waiting for processing; beyond, input is dropped (bytes_overflowed)
   reconnect:                 # capped exponential back-off between attempts: initial_s * factor^k <= max_s
     initial_s: 0.05
     max_s: 0.5

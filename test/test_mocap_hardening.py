@@ -45,6 +45,8 @@ class Peer:
         if self.kind == "tcp":
             self.server.settimeout(5)
             self.conn, _ = self.server.accept()
+        elif self.kind == "serial":
+            os.write(self.master, b"\n")  # the driver skips to the first line end of a serial line it opens
 
     def send(self, device_time, mm):
         data = self.framing.encode(device_time, [1, 1, 1], [1, 2, 3], mm)
@@ -160,3 +162,64 @@ def test_ascii_lines_with_extreme_numbers_never_end_the_driver(kind):
     assert c["internal_errors"] == 0
     # every line is accounted for: published, or rejected by the framing or the time gate
     assert c["frames_published"] + c["parse_errors"] + c["time_rejections"] + c["frames_repeated"] >= len(lines)
+
+
+def test_input_queue_counts_overflow_and_marks_the_gap():
+    from dmp_recognition.mocap.driver import InputQueue
+
+    q = InputQueue(max_bytes=10)
+    assert q.put(InputQueue.DATA, b"12345", 1.0) and q.put(InputQueue.DATA, b"6789", 2.0)
+    assert not q.put(InputQueue.DATA, b"abc", 3.0)  # 12 > 10 bytes waiting
+    assert q.overflowed_bytes == 3 and q.waiting_bytes == 9
+    assert [k for k, _, _ in q.get(0.0)] == [InputQueue.DATA, InputQueue.DATA]
+    assert q.put(InputQueue.DATA, b"xyz\n", 4.0)
+    assert [(k, d) for k, d, _ in q.get(0.0)] == [(InputQueue.GAP, b""), (InputQueue.DATA, b"xyz\n")]
+    assert q.get(0.01) == []
+
+
+def test_a_gap_in_the_stream_never_joins_two_line_fragments():
+    f = AsciiLineFraming()
+    line = b"1.0 Channel1 250 -350 1500 Channel2 -170 -150 1150\n"
+    assert f.feed(line[:30]) == []
+    f.resync()  # bytes were lost here
+    assert f.feed(line[30:] + line) and f.stats.frames == 1  # the tail is discarded, the next line parsed
+    assert f.stats.bytes_discarded == 30 + len(line) - 30
+
+
+def test_lines_the_full_pty_refused_are_all_counted_by_the_driver(tmp_path):
+    """The driver's serial reader is stopped while a 1 kHz relay writes: every frame the full pty refuses
+    shows in the driver's frames_dropped, none is published broken."""
+    import signal
+
+    from dmp_recognition.mocap.simulator import SimOptions, Vz4000Simulator
+    from dmp_recognition.mocap.synthetic import synthetic_trials
+
+    url = unique_lcm_url()
+    link = str(tmp_path / "vz4000")
+    cfg = config(url, "serial")
+    cfg.transport.serial_port = link
+    cfg.expected_rate_hz = 1000.0
+    ts = synthetic_trials(1, rate_hz=30.0)
+    ts.trials = ts.trials[:1]
+    sim = Vz4000Simulator(ts, cfg, mode="pty", link=link,
+                          options=SimOptions(rate_hz=1000.0, loop=True, noise_mm=0.05, transition_s=0.0))
+    col = LcmCollector(url, {FRAMES: decode_marker_frame}).start()
+    with sim:
+        drv = Vz4000Driver(cfg, print_fn=None).start()
+        try:
+            assert col.wait_for(FRAMES, 200, timeout_s=10)
+            pump = drv.transport._proc
+            assert pump is not None, "device paths are read by the reader process"
+            os.kill(pump.pid, signal.SIGSTOP)
+            assert wait_until(lambda: sim.frames_refused > 50, timeout_s=10), "the pty never filled"
+            os.kill(pump.pid, signal.SIGCONT)
+            n = len(col.get(FRAMES))
+            assert col.wait_for(FRAMES, n + 300, timeout_s=10)
+            sim.stop()
+            time.sleep(0.5)
+        finally:
+            drv.stop()
+    col.stop()
+    c = drv.counters()
+    assert c["parse_errors"] == 0 and c["bytes_overflowed"] == 0 and c["internal_errors"] == 0, drv.framing.stats
+    assert c["frames_dropped"] == sim.frames_refused

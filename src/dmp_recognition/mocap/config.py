@@ -79,8 +79,11 @@ class TransportConfig:
     serial_port: str = "/dev/ttyUSB0"
     baudrate: int = 115200
     poll_interval_s: float = 0.001
+    serial_reader: str = "process"
+    serial_reader_nice: int = -10
     read_timeout_s: float = 0.05
     max_read_bytes: int = 65536
+    buffer_bytes: int = 4 << 20
     reconnect: ReconnectConfig = field(default_factory=ReconnectConfig)
 
     def describe(self) -> str:
@@ -397,11 +400,12 @@ def config_from_dict(d: dict | None, source_path: str | None = None) -> DriverCo
                                       "publish_unconfigured", "calibration", "hygiene", "lcm", "status"))
     # transport
     t = _section(d.get("transport"), "transport", ("kind", "udp", "tcp", "serial", "read_timeout_s", "reconnect",
-                                                    "max_read_bytes"))
+                                                    "max_read_bytes", "buffer_bytes"))
     tc = TransportConfig()
     tc.kind = _str(t, "kind", tc.kind, "transport", TRANSPORT_KINDS)
     tc.read_timeout_s = _num(t, "read_timeout_s", tc.read_timeout_s, "transport", positive=True)
     tc.max_read_bytes = _num(t, "max_read_bytes", tc.max_read_bytes, "transport", positive=True, integer=True)
+    tc.buffer_bytes = _num(t, "buffer_bytes", tc.buffer_bytes, "transport", positive=True, integer=True)
     u = _section(t.get("udp"), "transport.udp", ("host", "port", "recv_buffer_bytes"))
     tc.udp_host = _str(u, "host", tc.udp_host, "transport.udp")
     tc.udp_port = _num(u, "port", tc.udp_port, "transport.udp", nonneg=True, integer=True)
@@ -413,7 +417,10 @@ def config_from_dict(d: dict | None, source_path: str | None = None) -> DriverCo
     tc.connect_timeout_s = _num(c, "connect_timeout_s", tc.connect_timeout_s, "transport.tcp", positive=True)
     tc.idle_reconnect_s = _num(c, "idle_reconnect_s", tc.idle_reconnect_s, "transport.tcp", positive=True,
                                allow_none=True)
-    s = _section(t.get("serial"), "transport.serial", ("port", "baudrate", "poll_interval_s"))
+    s = _section(t.get("serial"), "transport.serial", ("port", "baudrate", "poll_interval_s", "reader",
+                                                                 "reader_nice"))
+    tc.serial_reader = _str(s, "reader", tc.serial_reader, "transport.serial", ("process", "inline"))
+    tc.serial_reader_nice = _num(s, "reader_nice", tc.serial_reader_nice, "transport.serial", integer=True)
     tc.serial_port = _str(s, "port", tc.serial_port, "transport.serial")
     tc.baudrate = _num(s, "baudrate", tc.baudrate, "transport.serial", positive=True, integer=True)
     tc.poll_interval_s = _num(s, "poll_interval_s", tc.poll_interval_s, "transport.serial", positive=True)
@@ -540,7 +547,7 @@ def parse_source_url(url: str) -> dict:
     """
     if not isinstance(url, str) or not url:
         raise ConfigError(f"source must be a URL string, got {url!r}")
-    if url.startswith("/dev/") or url.startswith("COM"):
+    if url.startswith("/") or url.startswith("COM"):
         return {"transport": {"kind": "serial", "serial": {"port": url}}}
     parts = urlsplit(url)
     scheme = parts.scheme.lower()

@@ -15,6 +15,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 
 from dmp_recognition.mocap.config import DriverConfig, load_config, parse_source_url
@@ -26,7 +27,7 @@ from dmp_recognition_lcm import driver_status_t
 
 STATE_NAMES = {driver_status_t.STATE_DISCONNECTED: "disconnected", driver_status_t.STATE_CONNECTING: "connecting",
                driver_status_t.STATE_CONNECTED: "connected"}
-WAIT_SLICE_S = 0.05  # longest sleep while waiting to reconnect, so status keeps its rate
+WAIT_SLICE_S = 0.05  # longest wait for input, so status keeps its rate
 EXIT_CONFIG = 2
 EXIT_LCM = 3
 INT64_MAX = (1 << 63) - 1
@@ -51,6 +52,63 @@ class _RateWindow:
         r = ((parsed - self._parsed) / dt, (published - self._published) / dt)
         self._t, self._parsed, self._published = now, parsed, published
         return r
+
+
+class InputQueue:
+    """Bounded hand-off of received bytes from the reader thread to the processing thread.
+
+    Items are ``(kind, data, host_time_s)``: ``DATA`` (bytes as read, one datagram for UDP), ``CONNECTED`` (a
+    new stream starts) and ``GAP`` (bytes were dropped just before). When more than ``max_bytes`` bytes wait,
+    new data are dropped and counted in :attr:`overflowed_bytes`; a ``GAP`` item then marks the place.
+
+    Parameters
+    ----------
+    max_bytes : int
+        Largest number of bytes waiting (bytes).
+    """
+
+    DATA, CONNECTED, GAP = "data", "connected", "gap"
+
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = int(max_bytes)
+        self.overflowed_bytes = 0
+        self._items: deque = deque()
+        self._bytes = 0
+        self._gap = False
+        self._cond = threading.Condition()
+
+    def put(self, kind: str, data: bytes = b"", host_time_s: float = 0.0) -> bool:
+        """Queue one item; False (and counted) when data did not fit."""
+        with self._cond:
+            if kind == self.DATA:
+                if self._bytes + len(data) > self.max_bytes:
+                    self.overflowed_bytes += len(data)
+                    self._gap = True
+                    return False
+                if self._gap:
+                    self._items.append((self.GAP, b"", host_time_s))
+                    self._gap = False
+            else:
+                self._gap = False
+            self._items.append((kind, data, host_time_s))
+            self._bytes += len(data)
+            self._cond.notify()
+            return True
+
+    def get(self, timeout_s: float) -> list:
+        """Every waiting item (oldest first), waiting up to ``timeout_s`` seconds for one."""
+        with self._cond:
+            if not self._items and timeout_s > 0:
+                self._cond.wait(timeout_s)
+            items = list(self._items)
+            self._items.clear()
+            self._bytes = 0
+            return items
+
+    @property
+    def waiting_bytes(self) -> int:
+        """Bytes queued and not yet processed."""
+        return self._bytes
 
 
 def print_stdout(text: str) -> None:
@@ -92,7 +150,6 @@ class Vz4000Driver:
         self.state = driver_status_t.STATE_DISCONNECTED
         self.reconnects = 0
         self.internal_errors = 0
-        self.bytes_overflowed = 0
         self.last_error = ""
         self._opened_once = False
         self._open = False
@@ -101,7 +158,7 @@ class Vz4000Driver:
         self._thread: threading.Thread | None = None
         self._lcm_window = _RateWindow()
         self._stdout_window = _RateWindow()
-        self._lock = threading.Lock()
+        self._input = InputQueue(config.transport.buffer_bytes)
         self._reported_error = ""
 
     # -- status ---------------------------------------------------------------------------------------------
@@ -118,7 +175,7 @@ class Vz4000Driver:
                 "bytes_discarded": fs.bytes_discarded, "jump_rejections": ps.jump_rejections,
                 "time_wraps": ps.time_wraps, "reconnects": self.reconnects, "time_rejections": ps.time_rejections,
                 "time_resets": ps.time_resets, "internal_errors": self.internal_errors,
-                "bytes_overflowed": self.bytes_overflowed}
+                "bytes_overflowed": self._input.overflowed_bytes}
 
     def status_message(self, window: _RateWindow | None = None) -> driver_status_t:
         """Current ``driver_status_t`` (rates over the window since its last use)."""
@@ -185,15 +242,6 @@ class Vz4000Driver:
             self._say(self.status_line())
             self._next_print = max(self._next_print + iv, now + 0.5 * iv)
 
-    def _wait(self, stop: threading.Event, delay: float) -> None:
-        end = time.monotonic() + delay
-        while not stop.is_set():
-            left = end - time.monotonic()
-            if left <= 0:
-                break
-            stop.wait(min(left, WAIT_SLICE_S))
-            self._periodic(time.monotonic())
-
     def _lost(self, exc: Exception) -> None:
         self.last_error = str(exc)
         self.transport.close()
@@ -203,51 +251,89 @@ class Vz4000Driver:
             self._say(f"[vz4000] {exc}; reconnecting")
             self._reported_error = str(exc)
 
-    def run(self, stop_event: threading.Event | None = None, duration_s: float | None = None) -> None:
-        """Run until ``stop_event`` is set (or ``duration_s`` seconds have passed)."""
-        stop = stop_event or self._stop
+    def _connect(self) -> bool:
+        """Open the transport once (reader thread); True when open."""
+        self.state = driver_status_t.STATE_CONNECTING
+        try:
+            self.transport.open()
+        except TransportError as exc:
+            self._lost(exc)
+            return False
+        self._open = True
+        self.state = driver_status_t.STATE_CONNECTED
+        self._input.put(InputQueue.CONNECTED)
+        if self._opened_once:
+            self.reconnects += 1
+        self._opened_once = True
+        self._reported_error = ""
+        self._say(f"[vz4000] connected: {self.source}")
+        return True
+
+    def _read_loop(self, stop: threading.Event) -> None:
+        """Reader thread: owns the transport (open, read, reconnect with back-off) and only hands bytes over.
+
+        It does nothing else, so it is back in ``select`` at once: the kernel's small serial / pty buffer
+        (4 to 16 kB, 0.05 to 0.2 s at 1 kHz) never fills while the processing thread is busy or descheduled.
+        """
         tc = self.config.transport
         backoff = Backoff.from_config(tc.reconnect)
+        try:
+            while not stop.is_set():
+                if not self._open and not self._connect():
+                    stop.wait(backoff.next_delay())
+                    continue
+                try:
+                    data = self.transport.read(tc.read_timeout_s)
+                except TransportError as exc:
+                    self._lost(exc)
+                    stop.wait(backoff.next_delay())
+                    continue
+                if data:
+                    backoff.reset()
+                    self._input.put(InputQueue.DATA, data, time.time())
+        finally:
+            self.transport.close()
+            self._open = False
+            self.state = driver_status_t.STATE_DISCONNECTED
+
+    def _consume(self, items: list) -> None:
+        for kind, data, t in items:
+            if kind == InputQueue.DATA:
+                self.handle_bytes(data, t)
+            elif kind == InputQueue.CONNECTED:  # a new stream: forget partial lines and repeat references
+                self.framing.reset()
+                if getattr(self.transport, "joins_mid_stream", False):
+                    self.framing.resync()  # a serial line opened while the relay sends starts mid-line
+                self.processor.reset_stream()
+            else:  # GAP: the queue dropped bytes; the partial line before it must not join the bytes after it
+                self.framing.resync()
+                self.processor.reset_stream()
+
+    def run(self, stop_event: threading.Event | None = None, duration_s: float | None = None) -> None:
+        """Run until ``stop_event`` is set (or ``duration_s`` seconds have passed).
+
+        The calling thread parses, processes and publishes; a reader thread owns the transport.
+        """
+        stop = stop_event or self._stop
+        reader_stop = threading.Event()
+        reader = threading.Thread(target=self._read_loop, args=(reader_stop,), name="vz4000-reader", daemon=True)
         now = time.monotonic()
         self._next_status = now + 1.0 / self.config.lcm.status_rate_hz
         iv = self.config.stdout_interval_s
         self._next_print = now + iv if iv > 0 else float("inf")
         end = None if duration_s is None else now + duration_s
+        reader.start()
         try:
             while not stop.is_set():
-                if end is not None and time.monotonic() >= end:
+                now = time.monotonic()
+                if end is not None and now >= end:
                     break
-                if not self._open:
-                    self.state = driver_status_t.STATE_CONNECTING
-                    try:
-                        self.transport.open()
-                    except TransportError as exc:
-                        self._lost(exc)
-                        self._wait(stop, backoff.next_delay())
-                        continue
-                    self._open = True
-                    self.state = driver_status_t.STATE_CONNECTED
-                    self.framing.reset()
-                    self.processor.reset_stream()
-                    if self._opened_once:
-                        self.reconnects += 1
-                    self._opened_once = True
-                    self._reported_error = ""
-                    self._say(f"[vz4000] connected: {self.source}")
-                try:
-                    data = self.transport.read(tc.read_timeout_s)
-                except TransportError as exc:
-                    self._lost(exc)
-                    self._wait(stop, backoff.next_delay())
-                    continue
-                if data:
-                    backoff.reset()
-                    self.handle_bytes(data)
+                wait = min(WAIT_SLICE_S, max(self._next_status - now, 0.0))
+                self._consume(self._input.get(wait))
                 self._periodic(time.monotonic())
         finally:
-            self.transport.close()
-            self._open = False
-            self.state = driver_status_t.STATE_DISCONNECTED
+            reader_stop.set()
+            reader.join(timeout=max(2.0, 4 * self.config.transport.read_timeout_s))
 
     def start(self) -> Vz4000Driver:
         """Run in a background thread; returns self."""

@@ -250,6 +250,9 @@ class AstrobeeFraming:
     def reset(self) -> None:
         """Nothing to forget between datagrams (kept for the common parser interface)."""
 
+    def resync(self) -> None:
+        """Nothing to resynchronise: every datagram stands alone (kept for the common parser interface)."""
+
     def encode(self, device_time: float, tcm_id, led_id, xyz_mm) -> bytes:
         """One datagram: ``device_time`` (s), ids shape (N,), ``xyz_mm`` shape (N, 3) in mm."""
         tcm = np.asarray(tcm_id, dtype=np.float64).reshape(-1, 1)
@@ -415,6 +418,12 @@ class AsciiLineFraming:
             self.stats.bytes_discarded += len(self._buf)
         self._buf.clear()
         self._discarding = False
+
+    def resync(self) -> None:
+        """Bytes were lost before the next input: drop the partial line and the next input up to its newline
+        (counted in ``bytes_discarded``), so that two line fragments never join into one wrong frame."""
+        self.reset()
+        self._discarding = True
 
     @property
     def buffered_bytes(self) -> int:

@@ -286,6 +286,7 @@ class Vz4000Simulator:
         self.frames_sent = 0
         self.frames_lost = 0
         self.frames_corrupted = 0
+        self.frames_refused = 0  # pty: frames the line did not take whole (its buffer was full)
         self.repeats_sent = 0
         self.halves_sent = 0
         self.half_log: list = []  # (device_time, previous frame delivered intact) per half-updated frame sent
@@ -309,6 +310,7 @@ class Vz4000Simulator:
         self._clients: list = []
         self._pty_master: int | None = None
         self._pty_slave: int | None = None
+        self._pty_pending = b""
         self._down = False
         self._prev_mm: np.ndarray | None = None
         self._error: BaseException | None = None
@@ -423,6 +425,7 @@ class Vz4000Simulator:
                 except OSError:
                     pass
         self._pty_master = self._pty_slave = None
+        self._pty_pending = b""
 
     def _accept(self) -> None:
         while self._server is not None:
@@ -456,10 +459,31 @@ class Vz4000Simulator:
                     c.close()
             self._clients = alive
         else:
-            try:
-                os.write(self._pty_master, data)
-            except (BlockingIOError, OSError):
-                pass
+            self._write_pty(data)
+
+    def _write_pty(self, data: bytes) -> None:
+        """Write one line to the pty without ever splitting it: the rest of a partly taken line is written
+        first next time, and a line the full pty cannot take at all is refused whole (counted in
+        :attr:`frames_refused`), as a relay with a small output FIFO drops frames."""
+        try:
+            if self._pty_pending:
+                self._pty_pending = self._pty_pending[os.write(self._pty_master, self._pty_pending):]
+        except (BlockingIOError, InterruptedError):
+            pass
+        except OSError:
+            return
+        if self._pty_pending:
+            self.frames_refused += 1
+            return
+        try:
+            n = os.write(self._pty_master, data)
+        except (BlockingIOError, InterruptedError):
+            n = 0
+        except OSError:
+            return
+        if n == 0:
+            self.frames_refused += 1
+        self._pty_pending = data[n:]
 
     @property
     def clients(self) -> int:

@@ -9,10 +9,15 @@ transport and reopens it after :class:`Backoff` delays. Reads are bounded (``max
 
 from __future__ import annotations
 
+import os
 import select
 import socket
+import subprocess
+import sys
 import time
+from pathlib import Path
 
+from dmp_recognition.mocap import serial_pump
 from dmp_recognition.mocap.config import ReconnectConfig, TransportConfig
 from dmp_recognition.mocap.errors import TransportError
 
@@ -160,29 +165,53 @@ class TcpClient:
 class SerialPort:
     """A serial line through pyserial: a device path (``/dev/ttyUSB0``, a pseudo-terminal) or a pyserial URL.
 
-    Device paths are read with ``select`` on the file descriptor (no polling); URL handlers without a file
-    descriptor (``socket://``, ``loop://``) are read non-blocking every ``poll_interval_s`` seconds.
+    Device paths are read by a reader process (:mod:`dmp_recognition.mocap.serial_pump`, ``reader="process"``,
+    the default) that copies the bytes into a 1 MiB pipe at nice ``reader_nice`` where permitted (default -10),
+    so a loaded machine cannot overflow the kernel's
+    small tty buffer while the driver's thread waits for the interpreter lock; ``reader="inline"`` reads the
+    device in this process with ``select``. URL handlers without a file descriptor (``socket://``, ``loop://``)
+    are read in this process, non-blocking, every ``poll_interval_s`` seconds.
     """
 
     datagram = False
+    joins_mid_stream = True  # opening the line while the relay sends: the first bytes are the end of a line
+    READERS = ("process", "inline")
 
     def __init__(self, port: str = "/dev/ttyUSB0", baudrate: int = 115200, poll_interval_s: float = 0.001,
-                 max_read_bytes: int = 65536) -> None:
+                 max_read_bytes: int = 65536, reader: str = "process", open_timeout_s: float = 5.0,
+                 reader_nice: int = -10) -> None:
+        if reader not in self.READERS:
+            raise ValueError(f"reader must be one of {self.READERS}, got {reader!r}")
         self.port, self.baudrate = port, int(baudrate)
         self.poll_interval_s = float(poll_interval_s)
         self.max_read_bytes = int(max_read_bytes)
+        self.reader = reader
+        self.open_timeout_s = float(open_timeout_s)
+        self.reader_nice = int(reader_nice)
         self._ser = None
         self._fd: int | None = None
+        self._proc: subprocess.Popen | None = None
 
     def describe(self) -> str:
         """Port and baud rate."""
         return f"serial:{self.port}@{self.baudrate}"
 
+    @property
+    def is_url(self) -> bool:
+        """True for a pyserial URL (``socket://``, ``loop://``, ...), False for a device path."""
+        return "://" in self.port
+
     def open(self) -> None:
         """Open the port; raises :class:`TransportError` (absent device, permission, bad URL)."""
+        self.close()
+        if self.reader == "process" and not self.is_url:
+            self._open_process()
+        else:
+            self._open_inline()
+
+    def _open_inline(self) -> None:
         import serial
 
-        self.close()
         try:
             ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0, do_not_open=True)
             ser.open()
@@ -196,8 +225,46 @@ class SerialPort:
             except (AttributeError, OSError, serial.SerialException):
                 self._fd = None
 
+    def _open_process(self) -> None:
+        cmd = [sys.executable, "-m", "dmp_recognition.mocap.serial_pump", self.port, str(self.baudrate),
+               str(self.reader_nice)]
+        env = dict(os.environ)
+        src = str(Path(__file__).resolve().parents[2])  # the package must import in the child as it does here
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (src, env.get("PYTHONPATH", "")) if p)
+        try:
+            proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    env=env)
+        except OSError as exc:
+            raise TransportError(f"cannot start the serial reader for {self.port}: {exc}") from exc
+        self._proc = proc
+        fd = proc.stdout.fileno()
+        r, _, _ = select.select([fd], [], [], self.open_timeout_s)
+        first = os.read(fd, 1) if r else b""
+        if first != serial_pump.READY:
+            raise TransportError(self._reader_failure("cannot open serial port"))
+        os.set_blocking(fd, False)
+        self._fd = fd
+
+    def _reader_failure(self, what: str) -> str:
+        """Message of a reader process that stopped (its stderr line), after closing it."""
+        proc, self._proc, self._fd = self._proc, None, None
+        detail = ""
+        if proc is not None:
+            try:
+                proc.kill()
+                _, err = proc.communicate(timeout=2.0)
+                lines = [x for x in err.decode("utf-8", "replace").strip().splitlines() if not x.startswith("note:")]
+                detail = lines[-1] if lines else f"reader exited with code {proc.returncode}"
+            except (OSError, subprocess.TimeoutExpired) as exc:
+                detail = str(exc)
+        if detail.startswith(("cannot open serial port", "serial port")):
+            return detail
+        return f"{what} {self.port}: {detail or 'reader process ended'}"
+
     def read(self, timeout_s: float) -> bytes | None:
         """Bytes available (at most ``max_read_bytes``), or None after ``timeout_s`` seconds."""
+        if self._proc is not None:
+            return self._read_process(timeout_s)
         import serial
 
         if self._ser is None:
@@ -223,14 +290,35 @@ class SerialPort:
         except (serial.SerialException, OSError) as exc:
             raise TransportError(f"serial port {self.port} lost: {exc}") from exc
 
+    def _read_process(self, timeout_s: float) -> bytes | None:
+        try:
+            r, _, _ = select.select([self._fd], [], [], timeout_s)
+            if not r:
+                return None
+            data = os.read(self._fd, self.max_read_bytes)
+        except BlockingIOError:
+            return None
+        except OSError as exc:
+            raise TransportError(self._reader_failure(f"serial port lost ({exc}):")) from exc
+        if not data:
+            raise TransportError(self._reader_failure("serial port lost:"))
+        return data
+
     def write(self, data: bytes) -> None:
         """Write bytes (used by tests on ``loop://``)."""
         if self._ser is None:
-            raise TransportError("serial port is not open")
+            raise TransportError("serial port is not open (or is read by the reader process)")
         self._ser.write(data)
 
     def close(self) -> None:
-        """Close the port (idempotent)."""
+        """Close the port / stop the reader process (idempotent)."""
+        if self._proc is not None:
+            proc, self._proc, self._fd = self._proc, None, None
+            try:
+                proc.kill()
+                proc.communicate(timeout=2.0)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
         if self._ser is not None:
             try:
                 self._ser.close()
@@ -247,5 +335,6 @@ def make_transport(tc: TransportConfig):
     if tc.kind == "tcp":
         return TcpClient(tc.tcp_host, tc.tcp_port, tc.connect_timeout_s, tc.idle_reconnect_s, tc.max_read_bytes)
     if tc.kind == "serial":
-        return SerialPort(tc.serial_port, tc.baudrate, tc.poll_interval_s, tc.max_read_bytes)
+        return SerialPort(tc.serial_port, tc.baudrate, tc.poll_interval_s, tc.max_read_bytes, tc.serial_reader,
+                          reader_nice=tc.serial_reader_nice)
     raise TransportError(f"unknown transport kind {tc.kind!r}")
