@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+"""Fault injection: the VZ4000 relay goes away for ``--down`` s of every ``--period`` s (default 1 of every 3)
+for ``--duration`` s (default 120) over TCP (server closed), UDP (relay silent) and a pseudo-terminal (device
+removed and re-created), on 127.0.0.1, with the driver and an LCM subscriber running in this process.
+
+Printed per transport: the outages, the driver's reconnects, the frames the relay sent between the first and the
+last frame the subscriber received, the frames received, the frames lost, the frames the driver counted as
+lost (``frames_dropped``: gaps in device time), and the loss the driver did not count (goal 0). Exit code 1 when
+any loss is uncounted.
+
+Usage: source tools/env.sh && python bench/fault_mocap.py [--duration 120] [--period 3] [--down 1] [--rate 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from dmp_recognition.mocap.config import load_config
+from dmp_recognition.mocap.driver import Vz4000Driver
+from dmp_recognition.mocap.lcm_io import LcmCollector, decode_marker_frame
+from dmp_recognition.mocap.simulator import SimOptions, Vz4000Simulator
+from dmp_recognition.mocap.synthetic import synthetic_trials
+from dmp_recognition.mocap.testing import free_udp_port, unique_lcm_url
+
+TRANSPORTS = ("tcp", "udp", "pty")
+FRAMES = "VZ4000_FRAMES"
+
+
+def run_case(transport: str, duration: float, period: float, down: float, rate: float) -> dict:
+    """One transport; returns the counts printed by :func:`main`."""
+    url = unique_lcm_url()
+    kind = {"tcp": "tcp", "udp": "udp", "pty": "serial"}[transport]
+    over = {"lcm": {"url": url}, "status": {"stdout_interval_s": 0}, "expected_rate_hz": rate,
+            "transport": {"kind": kind}, "framing": {"kind": "astrobee" if kind == "udp" else "ascii"}}
+    if kind == "udp":
+        over["transport"]["udp"] = {"host": "127.0.0.1", "port": free_udp_port()}
+    link = str(Path(tempfile.mkdtemp(prefix="vz4000_fault_")) / "vz4000")
+    if kind == "serial":
+        over["transport"]["serial"] = {"port": link}
+    cfg = load_config(overrides=over)
+    opts = SimOptions(rate_hz=rate, loop=True, noise_mm=0.05, transition_s=0.0, astrobee_time="device",
+                      disconnect_every_s=period - down, disconnect_for_s=down, record_send_times=True)
+    ts = synthetic_trials(1, rate_hz=30.0)
+    mode = {"tcp": "tcp", "udp": "udp", "pty": "pty"}[transport]
+    sim = Vz4000Simulator(ts, cfg, mode=mode, host="127.0.0.1",
+                          port=cfg.transport.udp_port if mode == "udp" else 0, link=link, options=opts)
+    col = LcmCollector(url, {FRAMES: decode_marker_frame}, maxlen=10_000_000).start()
+    sim.start()  # binds the TCP port / creates the pty first
+    if mode == "tcp":
+        cfg.transport.tcp_port = sim.port
+    drv = Vz4000Driver(cfg, print_fn=None).start()
+    try:
+        time.sleep(duration)
+        # the relay stays up at the end, so the last outage shows as a gap before the last frame received
+        while sim._down:
+            time.sleep(0.05)
+        time.sleep(min(1.0, period - down) * 0.5)
+    finally:
+        sim.stop()
+        time.sleep(0.5)
+        drv.stop()
+        col.stop()
+    got = sorted({round(f.device_time * rate) for f in col.get(FRAMES)})
+    if not got:
+        raise SystemExit(f"{transport}: no frame received")
+    first, last = got[0], got[-1]
+    emitted = last - first + 1  # the relay emits one frame per device period (sent, or lost while it is down)
+    lost = emitted - len(got)
+    c = drv.counters()
+    outages = sum(1 for e in sim.events if e.kind == "down")
+    return {"transport": transport, "outages": outages, "reconnects": c["reconnects"], "emitted": emitted,
+            "received": len(got), "lost": lost, "counted": c["frames_dropped"], "uncounted": lost - c["frames_dropped"],
+            "parse_errors": c["parse_errors"], "internal_errors": c["internal_errors"]}
+
+
+def main(argv: list | None = None) -> int:
+    """Entry point; returns 1 when the driver left a loss uncounted."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--duration", type=float, default=120.0, help="seconds per transport (default 120)")
+    p.add_argument("--period", type=float, default=3.0, help="seconds of one up + down cycle (default 3)")
+    p.add_argument("--down", type=float, default=1.0, help="seconds the relay is gone per cycle (default 1)")
+    p.add_argument("--rate", type=float, default=100.0, help="frame rate, Hz (default 100)")
+    p.add_argument("--transports", nargs="+", choices=TRANSPORTS, default=list(TRANSPORTS))
+    args = p.parse_args(argv)
+    if not 0 < args.down < args.period:
+        p.error("need 0 < --down < --period")
+    print(f"| transport | outages | reconnects | frames sent | received | lost | counted by the driver | uncounted |"
+          f"   ({args.down:g} s of every {args.period:g} s, {args.duration:g} s, {args.rate:g} Hz)")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    bad = False
+    for tr in args.transports:
+        r = run_case(tr, args.duration, args.period, args.down, args.rate)
+        bad |= r["uncounted"] != 0
+        print(f"| {r['transport']} | {r['outages']} | {r['reconnects']} | {r['emitted']} | {r['received']} | "
+              f"{r['lost']} | {r['counted']} | {r['uncounted']} |", flush=True)
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
