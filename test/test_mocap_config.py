@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from dmp_recognition import schema
 from dmp_recognition.mocap.config import (
     config_from_dict,
     default_config_path,
@@ -51,8 +52,9 @@ def test_calibration_forms_agree_and_invert():
     ({"matrix": np.eye(4).tolist(), "translation_m": [0, 0, 0]}, "remove translation_m"),
     ({"rotation_rpy_deg": [0, 0, 0], "quaternion_xyzw": [0, 0, 0, 1]}, "only one"),
     ({"quaternion_xyzw": [0, 0, 0, 2]}, "unit norm"),
-    ({"translation_m": [0, 0]}, "3 finite numbers"),
-    ({"scale": 2}, "unknown key"),
+    ({"translation_m": [0, 0]}, r"calibration\.translation_m\.2: missing"),
+    ({"translation_m": [0, 0, float("nan")]}, r"calibration\.translation_m\.2: .*finite"),
+    ({"scale": 2}, r"calibration\.scale: unknown key"),
 ])
 def test_bad_calibration_is_a_clear_error(cal, msg):
     with pytest.raises(ConfigError, match=msg):
@@ -60,34 +62,42 @@ def test_bad_calibration_is_a_clear_error(cal, msg):
 
 
 @pytest.mark.parametrize("d,msg", [
-    ({"transprot": {}}, "unknown key"),
-    ({"transport": {"kind": "usb"}}, "must be one of"),
-    ({"transport": {"kind": "tcp"}, "framing": {"kind": "astrobee"}}, "needs datagrams"),
-    ({"transport": {"udp": {"port": "x"}}}, "must be a number"),
-    ({"transport": {"reconnect": {"initial_s": 1, "max_s": 0.5}}}, "max_s >= initial_s"),
-    ({"markers": [{"name": "a", "tcm": 1, "led": 1}, {"name": "a", "tcm": 1, "led": 2}]}, "duplicate names"),
-    ({"markers": [{"name": "a", "tcm": 1, "led": 1}, {"name": "b", "tcm": 1, "led": 1}]}, "duplicate"),
-    ({"markers": [{"name": "a", "tcm": 1}]}, "missing 'led'"),
-    ({"markers": [{"name": "a", "tcm": 1, "led": 1, "role": "hand"}]}, "must be one of"),
-    ({"hygiene": {"half_updated": "maybe"}}, "must be one of"),
-    ({"hygiene": {"drop_repeats": "yes"}}, "true or false"),
-    ({"expected_rate_hz": 0}, "> 0"),
-    ({"framing": {"ascii": {"extra_token": "first"}}}, "must be one of"),
+    ({"transprot": {}}, "^transprot: unknown key"),
+    ({"transport": {"kind": "usb"}}, r"^transport\.kind: Input should be 'udp', 'tcp' or 'serial'"),
+    ({"transport": {"kind": "tcp"}, "framing": {"kind": "astrobee"}}, r"^framing\.kind: astrobee needs datagrams"),
+    ({"transport": {"udp": {"port": "x"}}}, r"^transport\.udp\.port: must be a number"),
+    ({"transport": {"udp": {"port": 99999}}}, r"^transport\.udp\.port: .*less than or equal to 65535"),
+    ({"transport": {"reconnect": {"initial_s": 1, "max_s": 0.5}}},
+     r"^transport\.reconnect\.max_s: must be >= initial_s"),
+    ({"markers": [{"name": "a", "tcm": 1, "led": 1}, {"name": "a", "tcm": 1, "led": 2}]}, "^markers: duplicate names"),
+    ({"markers": [{"name": "a", "tcm": 1, "led": 1}, {"name": "b", "tcm": 1, "led": 1}]}, "^markers: duplicate"),
+    ({"markers": [{"name": "a", "tcm": 1}]}, r"^markers\.0\.led: missing"),
+    ({"markers": [{"name": "a b", "tcm": 1, "led": 1}]}, r"^markers\.0\.name: "),
+    ({"markers": [{"name": "a", "tcm": 1, "led": 1, "role": "hand"}]}, r"^markers\.0\.role: Input should be"),
+    ({"hygiene": {"half_updated": "maybe"}}, r"^hygiene\.half_updated: Input should be 'drop' or 'off'"),
+    ({"hygiene": {"drop_repeats": "yes"}}, r"^hygiene\.drop_repeats: must be true or false"),
+    ({"hygiene": {"time_gate": {"confirm_frames": 0}}}, r"^hygiene\.time_gate\.confirm_frames: "),
+    ({"expected_rate_hz": 0}, "^expected_rate_hz: Input should be greater than 0"),
+    ({"expected_rate_hz": float("inf")}, "^expected_rate_hz: .*finite"),
+    ({"lcm": {"status_rate_hz": 0}}, r"^lcm\.status_rate_hz: Input should be greater than 0"),
+    ({"framing": {"ascii": {"extra_token": "first"}}}, r"^framing\.ascii\.extra_token: Input should be"),
 ])
 def test_bad_config_is_a_clear_error(d, msg):
-    with pytest.raises(ConfigError, match=msg):
+    with pytest.raises(ConfigError, match=msg) as info:
         config_from_dict(d)
+    assert "\n" not in str(info.value)
+    assert isinstance(info.value, schema.ConfigError)  # CLIs turn it into "prog: error: ..." and exit 2
 
 
 def test_load_config_errors_name_the_file(tmp_path):
     p = tmp_path / "bad.yaml"
     p.write_text("transport: [1, 2\n")
-    with pytest.raises(ConfigError, match="bad.yaml.*invalid YAML"):
+    with pytest.raises(ConfigError, match="bad.yaml: not valid YAML at line 2"):
         load_config(p)
     p.write_text("lcm: {urll: x}\n")
-    with pytest.raises(ConfigError, match="bad.yaml.*unknown key"):
+    with pytest.raises(ConfigError, match=r"bad.yaml: lcm\.urll: unknown key"):
         load_config(p)
-    with pytest.raises(ConfigError, match="cannot read"):
+    with pytest.raises(ConfigError, match="missing.yaml: no such file"):
         load_config(tmp_path / "missing.yaml")
 
 
@@ -102,6 +112,46 @@ def test_overrides_and_source_urls():
         "port": "/dev/ttyS0", "baudrate": 9600}
     assert parse_source_url("socket://localhost:7777")["transport"]["serial"]["port"] == "socket://localhost:7777"
     assert parse_source_url("loop://")["transport"]["kind"] == "serial"
-    for bad in ("http://x", "tcp://hostonly", ""):
-        with pytest.raises(ConfigError):
+    for bad in ("http://x", "tcp://hostonly", "", "udp://127.0.0.1:99999", "udp://127.0.0.1:0", "udp://:9090",
+                "tcp://127.0.0.1:port"):
+        with pytest.raises(ConfigError, match="^--source: "):
             parse_source_url(bad)
+
+
+def test_defaults_live_in_the_schema_and_the_shipped_file_only_overrides():
+    from dmp_recognition.mocap.config import Vz4000File
+
+    data = schema.load_yaml(default_config_path())
+    assert set(data) == {"markers", "calibration"}
+    cfg = load_config()
+    assert schema.to_dict(cfg.file)["transport"] == schema.to_dict(Vz4000File())["transport"]
+    assert cfg.transport.read_timeout_s == Vz4000File().transport.read_timeout_s
+
+
+@pytest.mark.parametrize("argv, key", [
+    (["--source", "udp://127.0.0.1:99999"], "--source"),
+    (["--source", "bogus://x"], "--source"),
+    (["--rate", "nan"], "expected_rate_hz"),
+    (["--rate", "-5"], "expected_rate_hz"),
+    (["--status-interval", "-1"], "status.stdout_interval_s"),
+    (["--framing", "astrobee", "--source", "tcp://127.0.0.1:5"], "framing.kind"),
+])
+def test_driver_cli_config_errors_are_one_line_and_exit_2(argv, key, capsys):
+    from dmp_recognition.mocap.driver import main
+
+    with pytest.raises(SystemExit) as info:
+        main([*argv, "--duration", "0.1", "--lcm-url", "memq://"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("vz4000_driver: error: ") and key in err and "\n" not in err and "Traceback" not in err
+
+
+def test_driver_print_config_shows_the_effective_values(capsys):
+    import yaml
+
+    from dmp_recognition.mocap.driver import main
+
+    assert main(["--print-config", "--rate", "120"]) == 0
+    printed = yaml.safe_load(capsys.readouterr().out)
+    assert printed["expected_rate_hz"] == 120.0 and [m["name"] for m in printed["markers"]] == ["wrist", "LO", "RO"]
+    assert config_from_dict(printed).transport.udp_port == 9090  # what it prints is a valid configuration

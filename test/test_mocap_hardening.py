@@ -210,11 +210,15 @@ def test_lines_the_full_pty_refused_are_all_counted_by_the_driver(tmp_path):
             assert col.wait_for(FRAMES, 200, timeout_s=10)
             pump = drv.transport._proc
             assert pump is not None, "device paths are read by the reader process"
+            refused_before = sim.frames_refused  # the pty may fill before the driver first reads: not a gap
             os.kill(pump.pid, signal.SIGSTOP)
             assert wait_until(lambda: sim.frames_refused > 50, timeout_s=10), "the pty never filled"
             os.kill(pump.pid, signal.SIGCONT)
             n = len(col.get(FRAMES))
             assert col.wait_for(FRAMES, n + 300, timeout_s=10)
+            refused = sim.frames_refused - refused_before  # each of these lies before a frame published after it
+            n = len(col.get(FRAMES))
+            assert col.wait_for(FRAMES, n + 100, timeout_s=10)
             sim.stop()
             time.sleep(0.5)
         finally:
@@ -222,4 +226,6 @@ def test_lines_the_full_pty_refused_are_all_counted_by_the_driver(tmp_path):
     col.stop()
     c = drv.counters()
     assert c["parse_errors"] == 0 and c["bytes_overflowed"] == 0 and c["internal_errors"] == 0, drv.framing.stats
-    assert c["frames_dropped"] == sim.frames_refused
+    # counted: all the refused frames followed by a published one; never more than were refused (a refusal in
+    # the last moments before the stop has no later frame to reveal it)
+    assert refused > 50 and refused <= c["frames_dropped"] <= sim.frames_refused

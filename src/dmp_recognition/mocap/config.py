@@ -1,7 +1,10 @@
 """Configuration of the VZ4000 driver and simulator: YAML file (``config/vz4000.yaml``) -> :class:`DriverConfig`.
 
-Every section and key is documented in ``config/vz4000.yaml``; unknown keys are errors (typos must not be
-silently ignored). Distances are metres unless the key says otherwise (``*_mm``), times seconds, rates Hz.
+The file's form is the schema below (:mod:`dmp_recognition.schema` sections: types, ranges and defaults in one
+place); the YAML file carries only the lab's overrides (markers, calibration) and comments. Unknown keys, wrong
+types (``'no'`` is not a bool), NaN/inf and values out of range are errors, one line naming the key;
+``vz4000_driver --print-config`` prints the effective configuration. Distances are metres unless the key says
+otherwise (``*_mm``), times seconds, rates Hz.
 
 The calibration is the rigid transform from the tracker's frame (after the unit conversion to metres) to the
 world frame, ``p_world = R p_device + t``, given as one of ``matrix`` (4x4), ``rotation_matrix`` (3x3),
@@ -12,25 +15,26 @@ Rx(roll)``), plus ``translation_m``.
 from __future__ import annotations
 
 import copy
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated, Literal
 from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
-import yaml
+from pydantic import Field
 
+from dmp_recognition import schema
 from dmp_recognition.mocap.errors import ConfigError
 from dmp_recognition.mocap.framing import (
     ASTROBEE_MAX_MARKERS,
     DEFAULT_MAX_ABS_MM,
     DEFAULT_MAX_LINE_BYTES,
-    EXTRA_TOKEN_MODES,
     MAX_ID,
     AsciiLineFraming,
     AstrobeeFraming,
 )
+from dmp_recognition.paths import config_dir
 
 DEFAULT_FRAMES_CHANNEL = "VZ4000_FRAMES"
 DEFAULT_STATUS_CHANNEL = "VZ4000_STATUS"
@@ -38,52 +42,257 @@ DEFAULT_SIM_EVENTS_CHANNEL = "VZ4000_SIM_TRIALS"
 TRANSPORT_KINDS = ("udp", "tcp", "serial")
 FRAMING_KINDS = ("astrobee", "ascii")
 MARKER_ROLES = ("wrist", "object", "marker")
+SERIAL_READERS = ("process", "inline")
 PYSERIAL_URL_SCHEMES = ("socket", "loop", "rfc2217", "spy", "hwgrep", "alt", "cp2110")
 ROTATION_TOLERANCE = 1e-6
 
+Port = Annotated[int, Field(ge=0, le=65535)]
+Seconds = Annotated[float, Field(gt=0, le=3600)]
+Id = Annotated[int, Field(ge=0, le=MAX_ID)]
+Channel = Annotated[str, Field(min_length=1, max_length=255, pattern=r"^\S+$")]
+
 
 def default_config_path() -> Path:
-    """``config/vz4000.yaml`` of the package (source tree or catkin devel space)."""
-    return Path(__file__).resolve().parents[3] / "config" / "vz4000.yaml"
+    """``config/vz4000.yaml`` of the package (source tree, devel or install space)."""
+    return config_dir() / "vz4000.yaml"
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# sections
+# the file's schema (defaults here, once)
 # ---------------------------------------------------------------------------------------------------------------
+@schema.section
+@dataclass
+class UdpSection:
+    """``transport.udp``: listen on ``host:port`` (the Astrobee relay sends to port 9090)."""
+
+    host: Annotated[str, Field(min_length=1)] = "0.0.0.0"
+    port: Port = 9090
+    recv_buffer_bytes: Annotated[int, Field(ge=4096, le=1 << 30)] = 1 << 20
+
+
+@schema.section
+@dataclass
+class TcpSection:
+    """``transport.tcp``: connect to the KU relay's server; a connection silent ``idle_reconnect_s`` is reopened."""
+
+    host: Annotated[str, Field(min_length=1)] = "127.0.0.1"
+    port: Annotated[int, Field(ge=1, le=65535)] = 12345
+    connect_timeout_s: Annotated[float, Field(gt=0, le=60)] = 1.0
+    idle_reconnect_s: Seconds | None = 5.0
+
+
+@schema.section
+@dataclass
+class SerialSection:
+    """``transport.serial``: a device path or a pyserial URL (``socket://``, ``loop://``), baud rate in bit/s.
+
+    ``reader``: ``process`` (a reader process copies the device into a 1 MiB pipe at nice ``reader_nice`` where
+    permitted) or ``inline`` (read in the driver process); ``poll_interval_s`` is for URL handlers without a
+    file descriptor.
+    """
+
+    port: Annotated[str, Field(min_length=1)] = "/dev/ttyUSB0"
+    baudrate: Annotated[int, Field(ge=50, le=20_000_000)] = 115200
+    poll_interval_s: Annotated[float, Field(gt=0, le=1)] = 0.001
+    reader: Literal["process", "inline"] = "process"
+    reader_nice: Annotated[int, Field(ge=-20, le=19)] = -10
+
+
+@schema.section
 @dataclass
 class ReconnectConfig:
     """Capped exponential back-off between reconnection attempts (s): initial_s * factor^k, at most max_s."""
 
-    initial_s: float = 0.05
-    max_s: float = 0.5
-    factor: float = 2.0
+    initial_s: Annotated[float, Field(gt=0, le=60)] = 0.05
+    max_s: Annotated[float, Field(gt=0, le=600)] = 0.5
+    factor: Annotated[float, Field(ge=1, le=10)] = 2.0
+
+
+@schema.section
+@dataclass
+class TransportSection:
+    """``transport``: where the frames come from (``kind``) and how they are read."""
+
+    kind: Literal["udp", "tcp", "serial"] = "udp"
+    udp: UdpSection = field(default_factory=UdpSection)
+    tcp: TcpSection = field(default_factory=TcpSection)
+    serial: SerialSection = field(default_factory=SerialSection)
+    read_timeout_s: Annotated[float, Field(gt=0, le=5)] = 0.05
+    max_read_bytes: Annotated[int, Field(ge=1024, le=16 << 20)] = 65536
+    buffer_bytes: Annotated[int, Field(ge=65536, le=1 << 30)] = 4 << 20
+    reconnect: ReconnectConfig = field(default_factory=ReconnectConfig)
+
+
+@schema.section
+@dataclass
+class AstrobeeSection:
+    """``framing.astrobee``: the relay's byte order (native: little-endian on x86) and marker limit."""
+
+    byte_order: Literal["little", "big"] = "little"
+    max_markers: Annotated[int, Field(ge=1, le=ASTROBEE_MAX_MARKERS)] = ASTROBEE_MAX_MARKERS
+
+
+@schema.section
+@dataclass
+class AsciiSection:
+    """``framing.ascii``: meaning of the extra token, TCM id of ``Channel<N>`` ids, longest line kept (bytes)."""
+
+    extra_token: Literal["time_leading", "time_trailing", "ignore_leading", "ignore_trailing"] = "time_leading"
+    channel_tcm: Id = 1
+    max_line_bytes: Annotated[int, Field(ge=16, le=16 << 20)] = DEFAULT_MAX_LINE_BYTES
+
+
+@schema.section
+@dataclass
+class DeviceTimeSection:
+    """``framing.device_time``: seconds per raw unit, and the raw period of a wrapping counter (None: no wrap)."""
+
+    scale_s: Annotated[float, Field(gt=0, le=1e6)] = 1.0
+    wrap_period: Annotated[float, Field(gt=0, le=1e15)] | None = None
+
+
+@schema.section
+@dataclass
+class FramingSection:
+    """``framing``: what the source speaks; coordinates beyond ``max_abs_mm`` (mm) are corrupt data."""
+
+    kind: Literal["astrobee", "ascii"] = "astrobee"
+    max_abs_mm: Annotated[float, Field(gt=0, le=1e7)] = DEFAULT_MAX_ABS_MM
+    astrobee: AstrobeeSection = field(default_factory=AstrobeeSection)
+    ascii: AsciiSection = field(default_factory=AsciiSection)
+    device_time: DeviceTimeSection = field(default_factory=DeviceTimeSection)
+
+
+@schema.section
+@dataclass
+class UnitsSection:
+    """``units``: metres per device unit (VZ4000: mm)."""
+
+    scale_to_m: Annotated[float, Field(gt=0, le=1000)] = 0.001
+
+
+@schema.section
+@dataclass
+class MarkerSection:
+    """One entry of ``markers``: name (no spaces), (TCM, LED) identity and role."""
+
+    name: Annotated[str, Field(min_length=1, max_length=64, pattern=r"^\S+$")]
+    tcm: Id
+    led: Id
+    role: Literal["wrist", "object", "marker"] = "marker"
+
+
+@schema.section
+@dataclass
+class CalibrationSection:
+    """``calibration``: world <- tracker; one rotation form (or none: identity) plus ``translation_m``."""
+
+    frame_id: Annotated[str, Field(min_length=1)] = "world"
+    matrix: list[list[float]] | None = None
+    rotation_matrix: list[list[float]] | None = None
+    quaternion_xyzw: tuple[float, float, float, float] | None = None
+    rotation_rpy_deg: tuple[float, float, float] | None = None
+    translation_m: tuple[float, float, float] | None = None
+
+
+@schema.section
+@dataclass
+class JumpGateSection:
+    """``hygiene.jump_gate``: a position farther than ``max_speed_m_s * dt + margin_m`` (m) is a reflection."""
+
+    enabled: bool = True
+    max_speed_m_s: Annotated[float, Field(gt=0, le=1000)] = 5.0
+    margin_m: Annotated[float, Field(ge=0, le=10)] = 0.02
+    max_consecutive_rejects: Annotated[int, Field(ge=0, le=10_000)] = 5
+
+
+@schema.section
+@dataclass
+class TimeGateSection:
+    """``hygiene.time_gate``: device clock ahead of the host's, or back, by more than ``max_jump_s`` is dropped."""
+
+    enabled: bool = True
+    max_jump_s: Annotated[float, Field(gt=0, le=1e6)] = 5.0
+    confirm_frames: Annotated[int, Field(ge=1, le=1000)] = 3
+
+
+@schema.section
+@dataclass
+class HygieneSection:
+    """``hygiene``: repeats, half-updated frames, occlusion by zeros, the jump gate and the time gate."""
+
+    drop_repeats: bool = True
+    half_updated: Literal["drop", "off"] = "drop"
+    zero_is_invisible: bool = True
+    jump_gate: JumpGateSection = field(default_factory=JumpGateSection)
+    time_gate: TimeGateSection = field(default_factory=TimeGateSection)
+
+
+@schema.section
+@dataclass
+class LcmSection:
+    """``lcm``: URL (None: LCM's default, ``$LCM_DEFAULT_URL``), channels, status rate (Hz)."""
+
+    url: Annotated[str, Field(min_length=1)] | None = None
+    frames_channel: Channel = DEFAULT_FRAMES_CHANNEL
+    status_channel: Channel = DEFAULT_STATUS_CHANNEL
+    sim_events_channel: Channel = DEFAULT_SIM_EVENTS_CHANNEL
+    status_rate_hz: Annotated[float, Field(gt=0, le=100)] = 1.0
+
+
+@schema.section
+@dataclass
+class StatusSection:
+    """``status``: seconds between stdout status lines (0: none)."""
+
+    stdout_interval_s: Annotated[float, Field(ge=0, le=86400)] = 5.0
+
+
+@schema.section
+@dataclass
+class Vz4000File:
+    """The whole ``vz4000.yaml``."""
+
+    transport: TransportSection = field(default_factory=TransportSection)
+    framing: FramingSection = field(default_factory=FramingSection)
+    expected_rate_hz: Annotated[float, Field(gt=0, le=100_000)] = 30.0
+    units: UnitsSection = field(default_factory=UnitsSection)
+    markers: list[MarkerSection] = field(default_factory=list)
+    publish_unconfigured: bool = False
+    calibration: CalibrationSection = field(default_factory=CalibrationSection)
+    hygiene: HygieneSection = field(default_factory=HygieneSection)
+    lcm: LcmSection = field(default_factory=LcmSection)
+    status: StatusSection = field(default_factory=StatusSection)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the driver's runtime view (flat attributes; every default comes from the sections above)
+# ---------------------------------------------------------------------------------------------------------------
+_T, _U, _C, _S = TransportSection(), UdpSection(), TcpSection(), SerialSection()
+_F, _A, _X, _D = FramingSection(), AstrobeeSection(), AsciiSection(), DeviceTimeSection()
+_H, _J, _G, _L = HygieneSection(), JumpGateSection(), TimeGateSection(), LcmSection()
 
 
 @dataclass
 class TransportConfig:
-    """Where the frames come from.
+    """Where the frames come from (see :class:`TransportSection`); ``kind`` udp / tcp / serial."""
 
-    ``kind`` is ``"udp"`` (listen on ``udp_host:udp_port``), ``"tcp"`` (connect to ``tcp_host:tcp_port``) or
-    ``"serial"`` (``serial_port`` is a device path or a pyserial URL such as ``socket://host:port`` or
-    ``loop://``; ``baudrate`` in bit/s).
-    """
-
-    kind: str = "udp"
-    udp_host: str = "0.0.0.0"
-    udp_port: int = 9090
-    recv_buffer_bytes: int = 1 << 20
-    tcp_host: str = "127.0.0.1"
-    tcp_port: int = 12345
-    connect_timeout_s: float = 1.0
-    idle_reconnect_s: float | None = 5.0
-    serial_port: str = "/dev/ttyUSB0"
-    baudrate: int = 115200
-    poll_interval_s: float = 0.001
-    serial_reader: str = "process"
-    serial_reader_nice: int = -10
-    read_timeout_s: float = 0.05
-    max_read_bytes: int = 65536
-    buffer_bytes: int = 4 << 20
+    kind: str = _T.kind
+    udp_host: str = _U.host
+    udp_port: int = _U.port
+    recv_buffer_bytes: int = _U.recv_buffer_bytes
+    tcp_host: str = _C.host
+    tcp_port: int = _C.port
+    connect_timeout_s: float = _C.connect_timeout_s
+    idle_reconnect_s: float | None = _C.idle_reconnect_s
+    serial_port: str = _S.port
+    baudrate: int = _S.baudrate
+    poll_interval_s: float = _S.poll_interval_s
+    serial_reader: str = _S.reader
+    serial_reader_nice: int = _S.reader_nice
+    read_timeout_s: float = _T.read_timeout_s
+    max_read_bytes: int = _T.max_read_bytes
+    buffer_bytes: int = _T.buffer_bytes
     reconnect: ReconnectConfig = field(default_factory=ReconnectConfig)
 
     def describe(self) -> str:
@@ -99,15 +308,15 @@ class TransportConfig:
 class FramingConfig:
     """Which framing the source speaks and its options (see :mod:`dmp_recognition.mocap.framing`)."""
 
-    kind: str = "astrobee"
-    max_abs_mm: float = DEFAULT_MAX_ABS_MM
-    byte_order: str = "little"
-    max_markers: int = ASTROBEE_MAX_MARKERS
-    extra_token: str = "time_leading"
-    channel_tcm: int = 1
-    max_line_bytes: int = DEFAULT_MAX_LINE_BYTES
-    time_scale_s: float = 1.0
-    time_wrap_period: float | None = None
+    kind: str = _F.kind
+    max_abs_mm: float = _F.max_abs_mm
+    byte_order: str = _A.byte_order
+    max_markers: int = _A.max_markers
+    extra_token: str = _X.extra_token
+    channel_tcm: int = _X.channel_tcm
+    max_line_bytes: int = _X.max_line_bytes
+    time_scale_s: float = _D.scale_s
+    time_wrap_period: float | None = _D.wrap_period
 
     @property
     def carries_tracker_time(self) -> bool:
@@ -148,7 +357,7 @@ class Calibration:
     """Rigid transform world <- device (metres), ``matrix`` of shape (4, 4); ``frame_id`` names the world frame."""
 
     matrix: np.ndarray = field(default_factory=lambda: np.eye(4))
-    frame_id: str = "world"
+    frame_id: str = CalibrationSection.frame_id
 
     @property
     def rotation(self) -> np.ndarray:
@@ -171,53 +380,47 @@ class Calibration:
 
 @dataclass
 class HygieneConfig:
-    """Frame hygiene (see :mod:`dmp_recognition.mocap.processing`).
+    """Frame hygiene (see :class:`HygieneSection` and :mod:`dmp_recognition.mocap.processing`)."""
 
-    ``drop_repeats``: do not republish a device frame identical to the last published one.
-    ``half_updated``: ``"drop"`` half-updated frames or ``"off"`` (publish them).
-    ``zero_is_invisible``: a coordinate exactly 0 means not visible.
-    ``jump_gate``: reject a marker position farther than ``max_speed_m_s * dt + jump_margin_m`` from its last
-    accepted position; after ``max_consecutive_rejects`` rejections in a row the new position is accepted.
-    """
-
-    drop_repeats: bool = True
-    half_updated: str = "drop"
-    zero_is_invisible: bool = True
-    jump_gate: bool = True
-    max_speed_m_s: float = 5.0
-    jump_margin_m: float = 0.02
-    max_consecutive_rejects: int = 5
-    time_gate: bool = True
-    time_max_jump_s: float = 5.0
-    time_confirm_frames: int = 3
+    drop_repeats: bool = _H.drop_repeats
+    half_updated: str = _H.half_updated
+    zero_is_invisible: bool = _H.zero_is_invisible
+    jump_gate: bool = _J.enabled
+    max_speed_m_s: float = _J.max_speed_m_s
+    jump_margin_m: float = _J.margin_m
+    max_consecutive_rejects: int = _J.max_consecutive_rejects
+    time_gate: bool = _G.enabled
+    time_max_jump_s: float = _G.max_jump_s
+    time_confirm_frames: int = _G.confirm_frames
 
 
 @dataclass
 class LcmConfig:
     """LCM URL (None: LCM's default, i.e. ``$LCM_DEFAULT_URL`` or its built-in multicast group) and channels."""
 
-    url: str | None = None
-    frames_channel: str = DEFAULT_FRAMES_CHANNEL
-    status_channel: str = DEFAULT_STATUS_CHANNEL
-    sim_events_channel: str = DEFAULT_SIM_EVENTS_CHANNEL
-    status_rate_hz: float = 1.0
+    url: str | None = _L.url
+    frames_channel: str = _L.frames_channel
+    status_channel: str = _L.status_channel
+    sim_events_channel: str = _L.sim_events_channel
+    status_rate_hz: float = _L.status_rate_hz
 
 
 @dataclass
 class DriverConfig:
-    """Complete driver configuration."""
+    """Complete driver configuration (the runtime view of a validated :class:`Vz4000File`)."""
 
     transport: TransportConfig = field(default_factory=TransportConfig)
     framing: FramingConfig = field(default_factory=FramingConfig)
-    expected_rate_hz: float = 30.0
-    scale_to_m: float = 0.001
+    expected_rate_hz: float = Vz4000File.expected_rate_hz
+    scale_to_m: float = UnitsSection.scale_to_m
     markers: list = field(default_factory=list)
-    publish_unconfigured: bool = False
+    publish_unconfigured: bool = Vz4000File.publish_unconfigured
     calibration: Calibration = field(default_factory=Calibration)
     hygiene: HygieneConfig = field(default_factory=HygieneConfig)
     lcm: LcmConfig = field(default_factory=LcmConfig)
-    stdout_interval_s: float = 5.0
+    stdout_interval_s: float = StatusSection.stdout_interval_s
     source_path: str | None = None
+    file: Vz4000File = field(default_factory=Vz4000File)
 
     def marker(self, role: str) -> list:
         """Configured markers with ``role``."""
@@ -228,14 +431,14 @@ class DriverConfig:
         for m in self.markers:
             if m.name == name:
                 return m
-        raise ConfigError(f"no marker named {name!r} in the configuration (have {[m.name for m in self.markers]})")
+        raise ConfigError("markers", f"no marker named {name!r} (have {[m.name for m in self.markers]})")
 
     @property
     def wrist(self) -> MarkerSpec:
         """The marker with role ``wrist``; raises :class:`ConfigError` if none is configured."""
         wrists = self.marker("wrist")
         if not wrists:
-            raise ConfigError("no marker with role 'wrist' in the configuration")
+            raise ConfigError("markers", "no marker with role 'wrist'")
         return wrists[0]
 
     def copy(self) -> DriverConfig:
@@ -244,281 +447,134 @@ class DriverConfig:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# parsing helpers
+# validation
 # ---------------------------------------------------------------------------------------------------------------
-def _section(d, where: str, allowed: tuple) -> dict:
-    if d is None:
-        return {}
-    if not isinstance(d, dict):
-        raise ConfigError(f"{where}: expected a mapping, got {type(d).__name__}")
-    unknown = sorted(set(d) - set(allowed))
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
-    return d
-
-
-def _num(d: dict, key: str, default, where: str, *, positive=False, nonneg=False, allow_none=False,
-         integer=False):
-    v = d.get(key, default)
-    if v is None:
-        if allow_none:
-            return None
-        raise ConfigError(f"{where}.{key} must be a number, got null")
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{where}.{key} must be a number, got {v!r}")
-    if integer and int(v) != v:
-        raise ConfigError(f"{where}.{key} must be an integer, got {v!r}")
-    if not math.isfinite(v):
-        raise ConfigError(f"{where}.{key} must be finite, got {v!r}")
-    if positive and v <= 0:
-        raise ConfigError(f"{where}.{key} must be > 0, got {v!r}")
-    if nonneg and v < 0:
-        raise ConfigError(f"{where}.{key} must be >= 0, got {v!r}")
-    return int(v) if integer else float(v)
-
-
-def _str(d: dict, key: str, default, where: str, choices=None, allow_none=False):
-    v = d.get(key, default)
-    if v is None and allow_none:
-        return None
-    if not isinstance(v, str):
-        raise ConfigError(f"{where}.{key} must be a string, got {v!r}")
-    if choices is not None and v not in choices:
-        raise ConfigError(f"{where}.{key} must be one of {list(choices)}, got {v!r}")
-    return v
-
-
-def _bool(d: dict, key: str, default, where: str) -> bool:
-    v = d.get(key, default)
-    if not isinstance(v, bool):
-        raise ConfigError(f"{where}.{key} must be true or false, got {v!r}")
-    return v
-
-
-def _vector(v, n: int, where: str) -> np.ndarray:
-    try:
-        a = np.asarray(v, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where} must be a list of {n} numbers, got {v!r}") from None
-    if a.shape != (n,) or not np.isfinite(a).all():
-        raise ConfigError(f"{where} must be a list of {n} finite numbers, got {v!r}")
+def _finite_array(v, shape: tuple, key: str) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    if a.shape != shape:
+        raise ConfigError(key, f"must be a {'x'.join(map(str, shape))} list of numbers (got shape {a.shape})")
     return a
 
 
-def _matrix(v, shape: tuple, where: str) -> np.ndarray:
-    try:
-        a = np.asarray(v, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{where} must be a {shape[0]}x{shape[1]} list of lists, got {v!r}") from None
-    if a.shape != shape or not np.isfinite(a).all():
-        raise ConfigError(f"{where} must be a {shape[0]}x{shape[1]} matrix of finite numbers, got shape {a.shape}")
-    return a
-
-
-def _check_rotation(R: np.ndarray, where: str) -> np.ndarray:
+def _check_rotation(R: np.ndarray, key: str) -> np.ndarray:
     if np.abs(R @ R.T - np.eye(3)).max() > ROTATION_TOLERANCE or abs(np.linalg.det(R) - 1.0) > ROTATION_TOLERANCE:
-        raise ConfigError(f"{where} is not a rotation (orthonormal with determinant +1 within {ROTATION_TOLERANCE})")
+        raise ConfigError(key, f"is not a rotation (orthonormal with determinant +1 within {ROTATION_TOLERANCE})")
     return R
 
 
-def parse_calibration(d) -> Calibration:
-    """:class:`Calibration` from the ``calibration`` section (see the module docstring for the forms)."""
-    where = "calibration"
-    d = _section(d, where, ("frame_id", "matrix", "rotation_matrix", "quaternion_xyzw", "rotation_rpy_deg",
-                            "translation_m"))
-    frame_id = _str(d, "frame_id", "world", where)
-    forms = [k for k in ("matrix", "rotation_matrix", "quaternion_xyzw", "rotation_rpy_deg") if k in d]
+def _rotation(c: CalibrationSection, form: str, where: str) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    if form == "rotation_matrix":
+        key = f"{where}.rotation_matrix"
+        return _check_rotation(_finite_array(c.rotation_matrix, (3, 3), key), key)
+    if form == "quaternion_xyzw":
+        q = np.asarray(c.quaternion_xyzw, dtype=float)
+        norm = float(np.linalg.norm(q))
+        if abs(norm - 1.0) > 1e-3:
+            raise ConfigError(f"{where}.quaternion_xyzw", f"must have unit norm (got norm {norm:.6g})")
+        return Rotation.from_quat(q / norm).as_matrix()
+    if form == "rotation_rpy_deg":
+        return Rotation.from_euler("xyz", np.asarray(c.rotation_rpy_deg, dtype=float), degrees=True).as_matrix()
+    return np.eye(3)
+
+
+def calibration_from_section(c: CalibrationSection, where: str = "calibration") -> Calibration:
+    """:class:`Calibration` of a validated section (one rotation form; see the module docstring)."""
+    forms = [k for k in ("matrix", "rotation_matrix", "quaternion_xyzw", "rotation_rpy_deg")
+             if getattr(c, k) is not None]
     if len(forms) > 1:
-        raise ConfigError(f"{where}: give only one of matrix / rotation_matrix / quaternion_xyzw / "
-                          f"rotation_rpy_deg (got {forms})")
+        raise ConfigError(where, f"give only one of matrix / rotation_matrix / quaternion_xyzw / rotation_rpy_deg "
+                                 f"(got {forms})")
     M = np.eye(4)
     if forms == ["matrix"]:
-        if "translation_m" in d:
-            raise ConfigError(f"{where}: matrix already holds the translation; remove translation_m")
-        M = _matrix(d["matrix"], (4, 4), f"{where}.matrix")
+        if c.translation_m is not None:
+            raise ConfigError(f"{where}.translation_m", "the matrix already holds the translation; remove "
+                                                        "translation_m")
+        M = _finite_array(c.matrix, (4, 4), f"{where}.matrix")
         if np.abs(M[3] - [0, 0, 0, 1]).max() > ROTATION_TOLERANCE:
-            raise ConfigError(f"{where}.matrix: last row must be [0, 0, 0, 1]")
-        _check_rotation(M[:3, :3], f"{where}.matrix[:3, :3]")
+            raise ConfigError(f"{where}.matrix", "last row must be [0, 0, 0, 1]")
+        _check_rotation(M[:3, :3], f"{where}.matrix")
         M[3] = [0, 0, 0, 1]
     else:
-        from scipy.spatial.transform import Rotation
-
-        if forms == ["rotation_matrix"]:
-            R = _check_rotation(_matrix(d["rotation_matrix"], (3, 3), f"{where}.rotation_matrix"),
-                                f"{where}.rotation_matrix")
-        elif forms == ["quaternion_xyzw"]:
-            q = _vector(d["quaternion_xyzw"], 4, f"{where}.quaternion_xyzw")
-            if abs(np.linalg.norm(q) - 1.0) > 1e-3:
-                raise ConfigError(f"{where}.quaternion_xyzw must have unit norm, got norm {np.linalg.norm(q):.6g}")
-            R = Rotation.from_quat(q / np.linalg.norm(q)).as_matrix()
-        elif forms == ["rotation_rpy_deg"]:
-            R = Rotation.from_euler("xyz", _vector(d["rotation_rpy_deg"], 3, f"{where}.rotation_rpy_deg"),
-                                    degrees=True).as_matrix()
-        else:
-            R = np.eye(3)
-        M[:3, :3] = R
-        if "translation_m" in d:
-            M[:3, 3] = _vector(d["translation_m"], 3, f"{where}.translation_m")
-    return Calibration(matrix=M, frame_id=frame_id)
+        M[:3, :3] = _rotation(c, forms[0] if forms else "", where)
+        if c.translation_m is not None:
+            M[:3, 3] = c.translation_m
+    return Calibration(matrix=M, frame_id=c.frame_id)
 
 
-def parse_markers(items) -> list:
-    """List of :class:`MarkerSpec` from the ``markers`` section; names and (tcm, led) pairs must be unique."""
-    if items is None:
-        return []
-    if not isinstance(items, list):
-        raise ConfigError("markers: expected a list of {name, tcm, led, role}")
-    out = []
-    for k, item in enumerate(items):
-        where = f"markers[{k}]"
-        item = _section(item, where, ("name", "tcm", "led", "role"))
-        for key in ("name", "tcm", "led"):
-            if key not in item:
-                raise ConfigError(f"{where}: missing {key!r}")
-        name = _str(item, "name", None, where)
-        if not name or any(c.isspace() for c in name):
-            raise ConfigError(f"{where}.name must be a non-empty name without spaces, got {name!r}")
-        tcm = _num(item, "tcm", None, where, integer=True, nonneg=True)
-        led = _num(item, "led", None, where, integer=True, nonneg=True)
-        if tcm > MAX_ID or led > MAX_ID:
-            raise ConfigError(f"{where}: tcm and led must be <= {MAX_ID}")
-        out.append(MarkerSpec(name=name, tcm=tcm, led=led, role=_str(item, "role", "marker", where, MARKER_ROLES)))
+def parse_calibration(d) -> Calibration:
+    """:class:`Calibration` from the ``calibration`` mapping (validated; see the module docstring)."""
+    return calibration_from_section(_validate(CalibrationSection, d, "calibration"))
+
+
+def markers_from_sections(items: list) -> list:
+    """List of :class:`MarkerSpec`; names and (tcm, led) pairs must be unique, at most one wrist."""
+    out = [MarkerSpec(name=m.name, tcm=m.tcm, led=m.led, role=m.role) for m in items]
     names = [m.name for m in out]
     keys = [m.key for m in out]
     if len(set(names)) != len(names):
-        raise ConfigError(f"markers: duplicate names in {names}")
+        raise ConfigError("markers", f"duplicate names in {names}")
     if len(set(keys)) != len(keys):
-        raise ConfigError(f"markers: duplicate (tcm, led) pairs in {keys}")
+        raise ConfigError("markers", f"duplicate (tcm, led) pairs in {keys}")
     if len([m for m in out if m.role == "wrist"]) > 1:
-        raise ConfigError("markers: more than one marker has role 'wrist'")
+        raise ConfigError("markers", "more than one marker has role 'wrist'")
     return out
+
+
+def _validate(cls, data, where: str):
+    try:
+        return schema.validate(cls, data, where=where)
+    except schema.ConfigError as exc:
+        raise ConfigError(exc.key, exc.reason) from None
+
+
+def _transport(t: TransportSection) -> TransportConfig:
+    r = t.reconnect
+    if r.max_s < r.initial_s:
+        raise ConfigError("transport.reconnect.max_s", f"must be >= initial_s ({r.initial_s:g}), got {r.max_s:g}")
+    return TransportConfig(
+        kind=t.kind, udp_host=t.udp.host, udp_port=t.udp.port, recv_buffer_bytes=t.udp.recv_buffer_bytes,
+        tcp_host=t.tcp.host, tcp_port=t.tcp.port, connect_timeout_s=t.tcp.connect_timeout_s,
+        idle_reconnect_s=t.tcp.idle_reconnect_s, serial_port=t.serial.port, baudrate=t.serial.baudrate,
+        poll_interval_s=t.serial.poll_interval_s, serial_reader=t.serial.reader,
+        serial_reader_nice=t.serial.reader_nice, read_timeout_s=t.read_timeout_s, max_read_bytes=t.max_read_bytes,
+        buffer_bytes=t.buffer_bytes, reconnect=copy.copy(r))
+
+
+def _framing(f: FramingSection, transport_kind: str) -> FramingConfig:
+    if f.kind == "astrobee" and transport_kind != "udp":
+        raise ConfigError("framing.kind", f"astrobee needs datagrams: use transport kind 'udp' (got "
+                                          f"{transport_kind!r}), or framing ascii")
+    return FramingConfig(kind=f.kind, max_abs_mm=f.max_abs_mm, byte_order=f.astrobee.byte_order,
+                         max_markers=f.astrobee.max_markers, extra_token=f.ascii.extra_token,
+                         channel_tcm=f.ascii.channel_tcm, max_line_bytes=f.ascii.max_line_bytes,
+                         time_scale_s=f.device_time.scale_s, time_wrap_period=f.device_time.wrap_period)
 
 
 def config_from_dict(d: dict | None, source_path: str | None = None) -> DriverConfig:
-    """Validate a configuration mapping (the parsed YAML) and build :class:`DriverConfig`."""
-    d = _section(d or {}, "config", ("transport", "framing", "expected_rate_hz", "units", "markers",
-                                      "publish_unconfigured", "calibration", "hygiene", "lcm", "status"))
-    # transport
-    t = _section(d.get("transport"), "transport", ("kind", "udp", "tcp", "serial", "read_timeout_s", "reconnect",
-                                                    "max_read_bytes", "buffer_bytes"))
-    tc = TransportConfig()
-    tc.kind = _str(t, "kind", tc.kind, "transport", TRANSPORT_KINDS)
-    tc.read_timeout_s = _num(t, "read_timeout_s", tc.read_timeout_s, "transport", positive=True)
-    tc.max_read_bytes = _num(t, "max_read_bytes", tc.max_read_bytes, "transport", positive=True, integer=True)
-    tc.buffer_bytes = _num(t, "buffer_bytes", tc.buffer_bytes, "transport", positive=True, integer=True)
-    u = _section(t.get("udp"), "transport.udp", ("host", "port", "recv_buffer_bytes"))
-    tc.udp_host = _str(u, "host", tc.udp_host, "transport.udp")
-    tc.udp_port = _num(u, "port", tc.udp_port, "transport.udp", nonneg=True, integer=True)
-    tc.recv_buffer_bytes = _num(u, "recv_buffer_bytes", tc.recv_buffer_bytes, "transport.udp", positive=True,
-                                integer=True)
-    c = _section(t.get("tcp"), "transport.tcp", ("host", "port", "connect_timeout_s", "idle_reconnect_s"))
-    tc.tcp_host = _str(c, "host", tc.tcp_host, "transport.tcp")
-    tc.tcp_port = _num(c, "port", tc.tcp_port, "transport.tcp", positive=True, integer=True)
-    tc.connect_timeout_s = _num(c, "connect_timeout_s", tc.connect_timeout_s, "transport.tcp", positive=True)
-    tc.idle_reconnect_s = _num(c, "idle_reconnect_s", tc.idle_reconnect_s, "transport.tcp", positive=True,
-                               allow_none=True)
-    s = _section(t.get("serial"), "transport.serial", ("port", "baudrate", "poll_interval_s", "reader",
-                                                                 "reader_nice"))
-    tc.serial_reader = _str(s, "reader", tc.serial_reader, "transport.serial", ("process", "inline"))
-    tc.serial_reader_nice = _num(s, "reader_nice", tc.serial_reader_nice, "transport.serial", integer=True)
-    tc.serial_port = _str(s, "port", tc.serial_port, "transport.serial")
-    tc.baudrate = _num(s, "baudrate", tc.baudrate, "transport.serial", positive=True, integer=True)
-    tc.poll_interval_s = _num(s, "poll_interval_s", tc.poll_interval_s, "transport.serial", positive=True)
-    r = _section(t.get("reconnect"), "transport.reconnect", ("initial_s", "max_s", "factor"))
-    rc = ReconnectConfig()
-    rc.initial_s = _num(r, "initial_s", rc.initial_s, "transport.reconnect", positive=True)
-    rc.max_s = _num(r, "max_s", rc.max_s, "transport.reconnect", positive=True)
-    rc.factor = _num(r, "factor", rc.factor, "transport.reconnect", positive=True)
-    if rc.max_s < rc.initial_s or rc.factor < 1.0:
-        raise ConfigError("transport.reconnect: need max_s >= initial_s and factor >= 1")
-    tc.reconnect = rc
-    # framing
-    f = _section(d.get("framing"), "framing", ("kind", "max_abs_mm", "astrobee", "ascii", "device_time"))
-    fc = FramingConfig()
-    fc.kind = _str(f, "kind", fc.kind, "framing", FRAMING_KINDS)
-    fc.max_abs_mm = _num(f, "max_abs_mm", fc.max_abs_mm, "framing", positive=True)
-    a = _section(f.get("astrobee"), "framing.astrobee", ("byte_order", "max_markers"))
-    fc.byte_order = _str(a, "byte_order", fc.byte_order, "framing.astrobee", ("little", "big"))
-    fc.max_markers = _num(a, "max_markers", fc.max_markers, "framing.astrobee", positive=True, integer=True)
-    if fc.max_markers > ASTROBEE_MAX_MARKERS:
-        raise ConfigError(f"framing.astrobee.max_markers must be <= {ASTROBEE_MAX_MARKERS}")
-    s = _section(f.get("ascii"), "framing.ascii", ("extra_token", "channel_tcm", "max_line_bytes"))
-    fc.extra_token = _str(s, "extra_token", fc.extra_token, "framing.ascii", EXTRA_TOKEN_MODES)
-    fc.channel_tcm = _num(s, "channel_tcm", fc.channel_tcm, "framing.ascii", nonneg=True, integer=True)
-    fc.max_line_bytes = _num(s, "max_line_bytes", fc.max_line_bytes, "framing.ascii", positive=True, integer=True)
-    if fc.max_line_bytes < 16:
-        raise ConfigError("framing.ascii.max_line_bytes must be at least 16")
-    dt = _section(f.get("device_time"), "framing.device_time", ("scale_s", "wrap_period"))
-    fc.time_scale_s = _num(dt, "scale_s", fc.time_scale_s, "framing.device_time", positive=True)
-    fc.time_wrap_period = _num(dt, "wrap_period", fc.time_wrap_period, "framing.device_time", positive=True,
-                               allow_none=True)
-    if fc.kind == "astrobee" and tc.kind != "udp":
-        raise ConfigError(f"framing astrobee needs datagrams: use transport kind 'udp' (got {tc.kind!r})")
-    cfg = DriverConfig(transport=tc, framing=fc, source_path=source_path)
-    cfg.expected_rate_hz = _num(d, "expected_rate_hz", cfg.expected_rate_hz, "config", positive=True)
-    units = _section(d.get("units"), "units", ("scale_to_m",))
-    cfg.scale_to_m = _num(units, "scale_to_m", cfg.scale_to_m, "units", positive=True)
-    cfg.markers = parse_markers(d.get("markers"))
-    cfg.publish_unconfigured = _bool(d, "publish_unconfigured", cfg.publish_unconfigured, "config")
-    cfg.calibration = parse_calibration(d.get("calibration"))
-    h = _section(d.get("hygiene"), "hygiene", ("drop_repeats", "half_updated", "zero_is_invisible", "jump_gate",
-                                               "time_gate"))
-    hc = HygieneConfig()
-    hc.drop_repeats = _bool(h, "drop_repeats", hc.drop_repeats, "hygiene")
-    hc.half_updated = _str(h, "half_updated", hc.half_updated, "hygiene", ("drop", "off"))
-    hc.zero_is_invisible = _bool(h, "zero_is_invisible", hc.zero_is_invisible, "hygiene")
-    j = _section(h.get("jump_gate"), "hygiene.jump_gate", ("enabled", "max_speed_m_s", "margin_m",
-                                                            "max_consecutive_rejects"))
-    hc.jump_gate = _bool(j, "enabled", hc.jump_gate, "hygiene.jump_gate")
-    hc.max_speed_m_s = _num(j, "max_speed_m_s", hc.max_speed_m_s, "hygiene.jump_gate", positive=True)
-    hc.jump_margin_m = _num(j, "margin_m", hc.jump_margin_m, "hygiene.jump_gate", nonneg=True)
-    hc.max_consecutive_rejects = _num(j, "max_consecutive_rejects", hc.max_consecutive_rejects,
-                                      "hygiene.jump_gate", nonneg=True, integer=True)
-    tg = _section(h.get("time_gate"), "hygiene.time_gate", ("enabled", "max_jump_s", "confirm_frames"))
-    hc.time_gate = _bool(tg, "enabled", hc.time_gate, "hygiene.time_gate")
-    hc.time_max_jump_s = _num(tg, "max_jump_s", hc.time_max_jump_s, "hygiene.time_gate", positive=True)
-    hc.time_confirm_frames = _num(tg, "confirm_frames", hc.time_confirm_frames, "hygiene.time_gate",
-                                  positive=True, integer=True)
-    cfg.hygiene = hc
-    lc = _section(d.get("lcm"), "lcm", ("url", "frames_channel", "status_channel", "sim_events_channel",
-                                        "status_rate_hz"))
-    cfg.lcm = LcmConfig(
-        url=_str(lc, "url", None, "lcm", allow_none=True),
-        frames_channel=_str(lc, "frames_channel", DEFAULT_FRAMES_CHANNEL, "lcm"),
-        status_channel=_str(lc, "status_channel", DEFAULT_STATUS_CHANNEL, "lcm"),
-        sim_events_channel=_str(lc, "sim_events_channel", DEFAULT_SIM_EVENTS_CHANNEL, "lcm"),
-        status_rate_hz=_num(lc, "status_rate_hz", 1.0, "lcm", positive=True),
-    )
-    st = _section(d.get("status"), "status", ("stdout_interval_s",))
-    cfg.stdout_interval_s = _num(st, "stdout_interval_s", cfg.stdout_interval_s, "status", nonneg=True)
-    return cfg
+    """Validate a configuration mapping (the parsed YAML) and build :class:`DriverConfig`.
 
-
-def load_yaml(path: str | os.PathLike) -> dict:
-    """Parsed YAML mapping of ``path``; raises :class:`ConfigError` with the file name on any problem."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read configuration {path}: {exc}") from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: invalid YAML: {exc}") from exc
-    if data is not None and not isinstance(data, dict):
-        raise ConfigError(f"{path}: top level must be a mapping")
-    return data or {}
-
-
-def merge(base: dict, overrides: dict) -> dict:
-    """Recursive dict merge (``overrides`` wins); returns a new dict."""
-    out = copy.deepcopy(base)
-    for k, v in (overrides or {}).items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = merge(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
+    Raises
+    ------
+    ConfigError
+        One line naming the key (unknown key, wrong type, out of range, inconsistent values).
+    """
+    f = _validate(Vz4000File, d, "")
+    h, j, g, lc = f.hygiene, f.hygiene.jump_gate, f.hygiene.time_gate, f.lcm
+    tc = _transport(f.transport)
+    return DriverConfig(
+        transport=tc, framing=_framing(f.framing, tc.kind), expected_rate_hz=f.expected_rate_hz,
+        scale_to_m=f.units.scale_to_m, markers=markers_from_sections(f.markers),
+        publish_unconfigured=f.publish_unconfigured, calibration=calibration_from_section(f.calibration),
+        hygiene=HygieneConfig(drop_repeats=h.drop_repeats, half_updated=h.half_updated,
+                              zero_is_invisible=h.zero_is_invisible, jump_gate=j.enabled,
+                              max_speed_m_s=j.max_speed_m_s, jump_margin_m=j.margin_m,
+                              max_consecutive_rejects=j.max_consecutive_rejects, time_gate=g.enabled,
+                              time_max_jump_s=g.max_jump_s, time_confirm_frames=g.confirm_frames),
+        lcm=LcmConfig(url=lc.url, frames_channel=lc.frames_channel, status_channel=lc.status_channel,
+                      sim_events_channel=lc.sim_events_channel, status_rate_hz=lc.status_rate_hz),
+        stdout_interval_s=f.status.stdout_interval_s, source_path=source_path, file=f)
 
 
 def load_config(path: str | os.PathLike | None = None, overrides: dict | None = None) -> DriverConfig:
@@ -527,46 +583,64 @@ def load_config(path: str | os.PathLike | None = None, overrides: dict | None = 
     Raises
     ------
     ConfigError
-        File unreadable, invalid YAML, unknown key, bad value.
+        One line: the file and the key (file unreadable, invalid YAML, unknown key, bad value).
     """
     path = Path(path) if path is not None else default_config_path()
     try:
-        return config_from_dict(merge(load_yaml(path), overrides or {}), source_path=str(path))
+        data = schema.load_yaml(path)
+    except schema.ConfigError as exc:
+        raise ConfigError(exc.key, exc.reason) from None
+    try:
+        return config_from_dict(schema.merge(data, overrides or {}), source_path=str(path))
     except ConfigError as exc:
-        if str(path) in str(exc):
-            raise
-        raise ConfigError(f"{path}: {exc}") from exc
+        raise ConfigError(f"{path}: {exc.key}" if exc.key else str(path), exc.reason) from None
+
+
+def _host_port(url: str, parts, scheme: str) -> tuple:
+    try:
+        port = parts.port
+    except ValueError:  # urlsplit: "Port out of range 0-65535" or not a number
+        port = -1
+    host = parts.hostname
+    if not host or port is None:
+        raise ConfigError("--source", f"{url!r}: expected {scheme}://HOST:PORT")
+    if not 1 <= port <= 65535:
+        raise ConfigError("--source", f"{url!r}: port must be a number in 1..65535")
+    if any(c.isspace() for c in host) or host.startswith("-"):
+        raise ConfigError("--source", f"{url!r}: bad host {host!r}")
+    return host, port
 
 
 def parse_source_url(url: str) -> dict:
     """Transport overrides from a source URL.
 
     ``udp://HOST:PORT`` (listen), ``tcp://HOST:PORT`` (connect), ``serial:///dev/ttyUSB0?baudrate=115200``
-    or a bare ``/dev/...`` path, and pyserial URLs (``socket://HOST:PORT``, ``loop://``, ``rfc2217://...``)
-    which are opened with ``serial.serial_for_url``. Returns a mapping for :func:`load_config` ``overrides``.
+    or a bare absolute device path, and pyserial URLs (``socket://HOST:PORT``, ``loop://``,
+    ``rfc2217://...``) which are opened with ``serial.serial_for_url``. Returns a mapping for
+    :func:`load_config` ``overrides``; a bad URL is a :class:`ConfigError` on key ``--source``.
     """
-    if not isinstance(url, str) or not url:
-        raise ConfigError(f"source must be a URL string, got {url!r}")
+    if not isinstance(url, str) or not url.strip():
+        raise ConfigError("--source", f"must be a URL, got {url!r}")
     if url.startswith("/") or url.startswith("COM"):
         return {"transport": {"kind": "serial", "serial": {"port": url}}}
     parts = urlsplit(url)
     scheme = parts.scheme.lower()
     if scheme in ("udp", "tcp"):
-        if parts.hostname is None or parts.port is None:
-            raise ConfigError(f"source {url!r}: expected {scheme}://HOST:PORT")
-        return {"transport": {"kind": scheme, scheme: {"host": parts.hostname, "port": parts.port}}}
+        host, port = _host_port(url, parts, scheme)
+        return {"transport": {"kind": scheme, scheme: {"host": host, "port": port}}}
     if scheme == "serial":
         port = parts.path or parts.netloc
         if not port:
-            raise ConfigError(f"source {url!r}: expected serial:///dev/ttyXXX[?baudrate=N]")
+            raise ConfigError("--source", f"{url!r}: expected serial:///dev/ttyXXX[?baudrate=N]")
         serial = {"port": port}
         q = parse_qs(parts.query)
         if "baudrate" in q:
             try:
                 serial["baudrate"] = int(q["baudrate"][0])
             except ValueError:
-                raise ConfigError(f"source {url!r}: baudrate must be an integer") from None
+                raise ConfigError("--source", f"{url!r}: baudrate must be an integer") from None
         return {"transport": {"kind": "serial", "serial": serial}}
     if scheme in PYSERIAL_URL_SCHEMES:
         return {"transport": {"kind": "serial", "serial": {"port": url}}}
-    raise ConfigError(f"source {url!r}: unknown scheme; use udp://, tcp://, serial://, /dev/..., socket:// or loop://")
+    raise ConfigError("--source", f"{url!r}: unknown scheme; use udp://, tcp://, serial://, a device path, "
+                                  f"socket:// or loop://")

@@ -18,6 +18,9 @@ import time
 from collections import deque
 from collections.abc import Callable
 
+import yaml
+
+from dmp_recognition import schema
 from dmp_recognition.mocap.config import DriverConfig, load_config, parse_source_url
 from dmp_recognition.mocap.errors import ConfigError, LcmOpenError, TransportError
 from dmp_recognition.mocap.lcm_io import open_lcm, to_lcm
@@ -141,7 +144,7 @@ class Vz4000Driver:
         self.config = config
         self.framing = config.framing.make()
         if self.framing.datagram_only and config.transport.kind != "udp":
-            raise ConfigError(f"framing {self.framing.name} needs the udp transport")
+            raise ConfigError("framing.kind", f"{self.framing.name} needs the udp transport")
         self.processor = FrameProcessor(config)
         self.transport = make_transport(config.transport)
         self.lc = lcm_instance if lcm_instance is not None else open_lcm(config.lcm.url)
@@ -388,6 +391,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=None, help="expected device frame rate (Hz)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--quiet", action="store_true", help="no stdout output except errors")
+    p.add_argument("--print-config", action="store_true",
+                   help="print the effective configuration (file, defaults and options) as YAML and exit")
     return p
 
 
@@ -417,24 +422,25 @@ def config_from_args(args: argparse.Namespace) -> DriverConfig:
 
 
 def main(argv: list | None = None) -> int:
-    """Entry point of ``scripts/vz4000_driver``; returns the exit code."""
+    """Entry point of ``scripts/vz4000_driver``; returns the exit code (2: configuration, 3: LCM)."""
     args = build_parser().parse_args(argv)
-    try:
+    with schema.exit_on_config_error("vz4000_driver"):
         cfg = config_from_args(args)
-        driver = Vz4000Driver(cfg, print_fn=None if args.quiet else print_stdout)
-    except ConfigError as exc:
-        print(f"vz4000_driver: configuration error: {exc}", file=sys.stderr)
-        return EXIT_CONFIG
-    except LcmOpenError as exc:
-        print(f"vz4000_driver: {exc}", file=sys.stderr)
-        return EXIT_LCM
+        if args.print_config:
+            print(yaml.safe_dump(schema.to_dict(cfg.file), sort_keys=False), end="")
+            return 0
+        try:
+            driver = Vz4000Driver(cfg, print_fn=None if args.quiet else print_stdout)
+        except LcmOpenError as exc:
+            print(f"vz4000_driver: error: {exc}", file=sys.stderr)
+            return EXIT_LCM
     stop = threading.Event()
 
     def _on_signal(signum, _frame):
         stop.set()
 
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _on_signal)
     if not args.quiet:
         print(f"[vz4000] driver: {driver.source} -> LCM {cfg.lcm.url or '(default URL)'} "
               f"{cfg.lcm.frames_channel} / {cfg.lcm.status_channel}", flush=True)

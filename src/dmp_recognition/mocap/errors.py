@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dmp_recognition import schema
+
 MULTICAST_ROUTE_FIX = "sudo ip route add 224.0.0.0/4 dev lo"
 
 
@@ -9,8 +11,19 @@ class MocapError(Exception):
     """Base class of all errors raised by :mod:`dmp_recognition.mocap`."""
 
 
-class ConfigError(MocapError, ValueError):
-    """The driver / simulator configuration (YAML or command line) is invalid."""
+class ConfigError(MocapError, schema.ConfigError):
+    """The driver / simulator configuration (YAML or command line) is invalid: one line naming the key.
+
+    ``ConfigError(key, reason)`` reads ``key: reason``; ``ConfigError(message)`` has no key. It is a
+    :class:`dmp_recognition.schema.ConfigError`, so :func:`~dmp_recognition.schema.exit_on_config_error`
+    turns it into ``prog: error: key: reason`` and exit code 2.
+    """
+
+    def __init__(self, key_or_message: str, reason: str | None = None) -> None:
+        if reason is None:
+            super().__init__("", key_or_message)
+        else:
+            super().__init__(key_or_message, reason)
 
 
 class FramingError(MocapError, ValueError):

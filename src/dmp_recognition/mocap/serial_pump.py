@@ -11,8 +11,9 @@ raised priority where it is permitted (``transport.serial.reader_nice``).
 Protocol on stdout: one byte ``READY`` once the port is open, then the device's bytes unchanged. On any error
 one line goes to stderr and the process exits with code 1; it also exits when its parent is gone.
 
-Usage (started by :class:`dmp_recognition.mocap.transports.SerialPort`):
-``python -m dmp_recognition.mocap.serial_pump PORT BAUDRATE [NICE]``
+Usage (started by :class:`dmp_recognition.mocap.transports.SerialPort` as ``python -I serial_pump.py``, so
+that it imports nothing but pyserial): ``python -I serial_pump.py PORT BAUDRATE [NICE]``. Standard library and
+pyserial only: keep it so.
 """
 
 from __future__ import annotations
@@ -95,7 +96,7 @@ def main(argv: list | None = None) -> int:
         if len(args) > 3:
             raise ValueError
     except (IndexError, ValueError):
-        print("usage: python -m dmp_recognition.mocap.serial_pump PORT BAUDRATE [NICE]", file=sys.stderr)
+        print("usage: serial_pump.py PORT BAUDRATE [NICE]", file=sys.stderr)
         return 2
     return pump(port, baud, nice=nice)
 

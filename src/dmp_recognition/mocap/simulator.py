@@ -123,6 +123,9 @@ class SimOptions:
 
     def validate(self) -> None:
         """Raise :class:`SimulatorError` for an invalid option."""
+        for name, v in asdict(self).items():
+            if isinstance(v, float) and not math.isfinite(v):
+                raise SimulatorError(f"{name} must be a finite number, got {v}")
         for name in ("drop_prob", "repeat_prob", "half_prob", "corrupt_prob"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
@@ -482,8 +485,9 @@ class Vz4000Simulator:
         except OSError:
             return
         if n == 0:
-            self.frames_refused += 1
-        self._pty_pending = data[n:]
+            self.frames_refused += 1  # refused whole: nothing of it is pending
+        else:
+            self._pty_pending = data[n:]
 
     @property
     def clients(self) -> int:
@@ -728,6 +732,17 @@ class Vz4000Simulator:
 # -------------------------------------------------------------------------------------------------------------
 # command line
 # -------------------------------------------------------------------------------------------------------------
+def _port(text: str) -> int:
+    """argparse type: a port number 0..65535."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"port must be in 0..65535, got {v}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of ``scripts/vz4000_sim``."""
     p = argparse.ArgumentParser(
@@ -745,7 +760,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--framing", choices=("astrobee", "ascii"), default=None,
                    help="default: astrobee for udp, ascii otherwise")
     p.add_argument("--host", default=None, help="UDP target / TCP bind host (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=None, help="UDP target port (9090) / TCP port (12345; 0 = free)")
+    p.add_argument("--port", type=_port, default=None, help="UDP target port (9090) / TCP port (12345; 0 = free)")
     p.add_argument("--link", default=None, help="pty mode: keep this symlink pointing at the slave device")
     p.add_argument("--rate", type=float, default=None, help="frame rate, Hz (default: the trial set's)")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed factor")
@@ -815,7 +830,7 @@ def main(argv: list | None = None) -> int:
                               framing=args.framing, link=args.link, options=opts, on_event=on_event,
                               events_lcm=args.events_lcm_url, events_channel=args.events_channel)
     except (ConfigError, SimulatorError, TrialFormatError, LcmOpenError) as exc:
-        print(f"vz4000_sim: {exc}", file=sys.stderr)
+        print(f"vz4000_sim: error: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
 
@@ -823,8 +838,8 @@ def main(argv: list | None = None) -> int:
         stop.set()
         sim.stop(timeout_s=0.5)
 
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _on_signal)
     if args.mode == "udp" and out is not sys.stdout:
         print(f"[vz4000_sim] sending {sim.framing_name} datagrams to udp://{sim.host}:{sim.port}", flush=True)
     try:
@@ -833,7 +848,7 @@ def main(argv: list | None = None) -> int:
             if stop.is_set():
                 break
     except SimulatorError as exc:
-        print(f"vz4000_sim: {exc}", file=sys.stderr)
+        print(f"vz4000_sim: error: {exc}", file=sys.stderr)
         return 2
     finally:
         sim.stop(timeout_s=1.0)

@@ -15,7 +15,6 @@ import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 from dmp_recognition.mocap import serial_pump
 from dmp_recognition.mocap.config import ReconnectConfig, TransportConfig
@@ -226,14 +225,10 @@ class SerialPort:
                 self._fd = None
 
     def _open_process(self) -> None:
-        cmd = [sys.executable, "-m", "dmp_recognition.mocap.serial_pump", self.port, str(self.baudrate),
-               str(self.reader_nice)]
-        env = dict(os.environ)
-        src = str(Path(__file__).resolve().parents[2])  # the package must import in the child as it does here
-        env["PYTHONPATH"] = os.pathsep.join(p for p in (src, env.get("PYTHONPATH", "")) if p)
+        # run the file itself in isolated mode: the child imports only pyserial, so it starts in tens of ms
+        cmd = [sys.executable, "-I", serial_pump.__file__, self.port, str(self.baudrate), str(self.reader_nice)]
         try:
-            proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                    env=env)
+            proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         except OSError as exc:
             raise TransportError(f"cannot start the serial reader for {self.port}: {exc}") from exc
         self._proc = proc
