@@ -53,3 +53,20 @@ def test_wrong_type_is_rejected():
 def test_lcm_gen_is_the_wheels():
     out = subprocess.run([str(LCM_GEN), "--version"], capture_output=True, text=True, env=dict(os.environ))
     assert "1.5.3" in (out.stdout + out.stderr)
+
+
+@pytest.mark.parametrize("first, second", [("dmp_recognition_lcm", "dmp_recognition.msg"),
+                                           ("dmp_recognition.msg", "dmp_recognition_lcm"),
+                                           ("dmp_recognition_lcm", "dmp_recognition.srv")])
+def test_lcm_types_and_ros_messages_import_in_either_order(first, second):
+    """catkin's shim of dmp_recognition_lcm puts the source folder first on sys.path; the ROS messages (devel
+    space) must still import after it (fresh interpreter: import order matters only there)."""
+    import sys
+
+    probe = subprocess.run([sys.executable, "-c", "import dmp_recognition.msg, dmp_recognition.srv"],
+                           capture_output=True, text=True, timeout=60)
+    if probe.returncode != 0:
+        pytest.skip("ROS messages are not built (no catkin devel space on PYTHONPATH)")
+    out = subprocess.run([sys.executable, "-c", f"import {first}; import {second}; import dmp_recognition.mocap"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr

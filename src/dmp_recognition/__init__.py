@@ -5,4 +5,11 @@ imports only numpy, scipy and torch. The adapters live in ``mocap`` (VZ4000 driv
 (rospy nodes), ``robot`` (iCub backends) and ``console`` (operator UI); none of them is imported here.
 """
 
+from pkgutil import extend_path
+
+# The generated ROS messages (dmp_recognition.msg / .srv) live in the catkin devel or install space, the code
+# here. Whichever copy of this package Python finds first, its path also covers every other one on sys.path
+# (catkin's shim of dmp_recognition_lcm puts the source folder first on sys.path when imported before us).
+__path__ = extend_path(__path__, __name__)
+
 __version__ = "0.1.0"
