@@ -21,9 +21,10 @@ from collections.abc import Callable
 import yaml
 
 from dmp_recognition import schema
+from dmp_recognition.mocap import diagnosis
 from dmp_recognition.mocap.config import DriverConfig, load_config, parse_source_url
 from dmp_recognition.mocap.errors import ConfigError, LcmOpenError, TransportError
-from dmp_recognition.mocap.lcm_io import open_lcm, to_lcm
+from dmp_recognition.mocap.lcm_io import lcm_publish_error, open_lcm, to_lcm
 from dmp_recognition.mocap.processing import FrameProcessor, MarkerFrame
 from dmp_recognition.mocap.transports import Backoff, make_transport
 from dmp_recognition_lcm import driver_status_t
@@ -163,6 +164,10 @@ class Vz4000Driver:
         self._stdout_window = _RateWindow()
         self._input = InputQueue(config.transport.buffer_bytes)
         self._reported_error = ""
+        self._rejected_sample = b""
+        self._started = time.monotonic()
+        self._diag_before: diagnosis.Snapshot | None = None
+        self.level, self.diagnosis = diagnosis.LEVEL_WARN, "starting"
 
     # -- status ---------------------------------------------------------------------------------------------
     @property
@@ -196,7 +201,30 @@ class Vz4000Driver:
                                         else float(time.monotonic() - self._last_frame_time))
         for k, v in c.items():
             setattr(msg, k, _int64(v))
+        msg.level, msg.diagnosis = int(self.level), self.diagnosis
         return msg
+
+    def snapshot(self) -> diagnosis.Snapshot:
+        """The driver's state for :func:`dmp_recognition.mocap.diagnosis.diagnose`."""
+        p = self.processor
+        markers = [(m.name, m.tcm, m.led, int(p.marker_present[i]), int(p.marker_visible[i]))
+                   for i, m in enumerate(self.config.markers)]
+        return diagnosis.Snapshot(
+            time_s=time.monotonic(), connected=self.state == driver_status_t.STATE_CONNECTED, source=self.source,
+            transport_kind=self.config.transport.kind, framing=self.framing.name, counters=self.counters(),
+            last_error=self.last_error or self.framing.stats.last_error,
+            seconds_since_last_frame=(-1.0 if self._last_frame_time is None
+                                      else time.monotonic() - self._last_frame_time),
+            expected_rate_hz=float(self.config.expected_rate_hz), device_rate_hz=p.device_rate_hz,
+            markers=markers, unconfigured_ids=list(p.unconfigured_ids), rejected_sample=self._rejected_sample,
+            error_kinds=dict(self.framing.stats.error_kinds))
+
+    def update_diagnosis(self) -> tuple[int, str]:
+        """Re-assess :attr:`level` / :attr:`diagnosis` (rates over the time since the last call); returns them."""
+        snap = self.snapshot()
+        self.level, self.diagnosis = diagnosis.diagnose(snap, self._diag_before, self._started)
+        self._diag_before = snap
+        return self.level, self.diagnosis
 
     def status_line(self) -> str:
         """One-line status for stdout."""
@@ -206,7 +234,8 @@ class Vz4000Driver:
                 f"out {m.publish_rate_hz:.1f} Hz (expected {m.expected_rate_hz:g}) | published {m.frames_published}"
                 f" repeats {m.frames_repeated} half-updated {m.frames_half_updated} dropped {m.frames_dropped} | "
                 f"parse errors {m.parse_errors} ({m.bytes_discarded} B discarded) | jumps {m.jump_rejections} "
-                f"wraps {m.time_wraps} reconnects {m.reconnects} | last frame {ago}")
+                f"wraps {m.time_wraps} reconnects {m.reconnects} | last frame {ago}"
+                + (f" | {diagnosis.LEVEL_NAMES[m.level]}: {m.diagnosis}" if m.level else ""))
 
     def _say(self, text: str) -> None:
         if self._print is not None:
@@ -222,7 +251,10 @@ class Vz4000Driver:
     def handle_bytes(self, data: bytes, host_time_s: float | None = None) -> int:
         """Feed received bytes (one datagram for UDP) through framing and processing; returns frames published."""
         t = time.time() if host_time_s is None else host_time_s
+        errors = self.framing.stats.errors
         raws = self.framing.feed_datagram(data) if self.transport.datagram else self.framing.feed(data)
+        if self.framing.stats.errors != errors:
+            self._rejected_sample = bytes(data[:512])
         n = 0
         for raw in raws:
             try:
@@ -237,7 +269,12 @@ class Vz4000Driver:
 
     def _periodic(self, now: float) -> None:
         if now >= self._next_status:
-            self.lc.publish(self.config.lcm.status_channel, self.status_message().encode())
+            self.update_diagnosis()
+            try:
+                self.lc.publish(self.config.lcm.status_channel, self.status_message().encode())
+            except (OSError, RuntimeError, ValueError) as exc:  # e.g. the multicast route went away
+                self.internal_errors += 1
+                self.last_error = lcm_publish_error(self.config.lcm.url, exc)
             period = 1.0 / self.config.lcm.status_rate_hz
             self._next_status = max(self._next_status + period, now + 0.5 * period)
         iv = self.config.stdout_interval_s

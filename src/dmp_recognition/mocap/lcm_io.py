@@ -49,6 +49,14 @@ def open_lcm(url: str | None = None):
         raise LcmOpenError(msg) from exc
 
 
+def lcm_publish_error(url: str | None, exc: Exception) -> str:
+    """One-line message for a failed ``publish`` on ``url`` (names the multicast route fix for udpm://)."""
+    msg = f"LCM publish failed ({exc})"
+    if not url or url.startswith("udpm"):
+        msg += f"; if the multicast route is gone, add it again: '{MULTICAST_ROUTE_FIX}'"
+    return msg
+
+
 def to_lcm(frame: MarkerFrame) -> marker_frame_t:
     """``marker_frame_t`` message of a processed frame."""
     msg = marker_frame_t()

@@ -37,6 +37,7 @@ Steps of :meth:`FrameProcessor.process`, in order:
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -261,6 +262,8 @@ class _Reference:
 
 
 _LAYOUT_CACHE_LIMIT = 64
+_RATE_STEPS = 64
+_UNCONFIGURED_IDS_KEPT = 64
 
 
 class FrameProcessor:
@@ -294,6 +297,18 @@ class FrameProcessor:
         self._layouts: dict = {}
         self._last_pub_time: float | None = None
         self._time_in_repeats = config.framing.carries_tracker_time
+        self._steps: deque = deque(maxlen=_RATE_STEPS)
+        self.marker_present = np.zeros(len(self._configured), dtype=np.int64)  # frames listing each marker
+        self.marker_visible = np.zeros(len(self._configured), dtype=np.int64)  # frames where it was visible
+        self.unconfigured_ids: dict = {}  # (tcm, led) -> None, insertion-ordered, bounded
+
+    @property
+    def device_rate_hz(self) -> float:
+        """The device's frame rate (Hz) from the median device-time step between published frames; NaN if
+        unknown (no device time, or fewer than 8 steps)."""
+        if len(self._steps) < 8:
+            return math.nan
+        return 1.0 / float(np.median(self._steps))
 
     # -- helpers --------------------------------------------------------------------------------------------
     def _identical(self, a: RawFrame, b: RawFrame) -> bool:
@@ -331,8 +346,11 @@ class FrameProcessor:
             j = self._configured_index.get(k)
             if j is not None:
                 order[j] = i
-            elif self.config.publish_unconfigured:
-                extra.append(i)
+            else:
+                if len(self.unconfigured_ids) < _UNCONFIGURED_IDS_KEPT:
+                    self.unconfigured_ids.setdefault(k, None)
+                if self.config.publish_unconfigured:
+                    extra.append(i)
         src = np.concatenate([order, np.asarray(extra, dtype=np.int64)])
         tcm = np.array([m.tcm for m in self._configured] + [int(raw.tcm_id[i]) for i in extra], dtype=np.int32)
         led = np.array([m.led for m in self._configured] + [int(raw.led_id[i]) for i in extra], dtype=np.int32)
@@ -428,11 +446,18 @@ class FrameProcessor:
             self._jump_gate(lay.slots, pos, status, t_gate)
         rate = self.config.expected_rate_hz
         if math.isfinite(device_time):
-            if self._last_pub_time is not None and rate > 0:
-                gap = int(round((device_time - self._last_pub_time) * rate)) - 1
+            if self._last_pub_time is not None:
+                step = device_time - self._last_pub_time
+                if step > 0:
+                    self._steps.append(step)
+                gap = int(round(step * rate)) - 1
                 if gap > 0:
                     st.dropped += gap
             self._last_pub_time = device_time
+        n_conf = self.marker_present.shape[0]
+        if n_conf:
+            self.marker_present += lay.present[:n_conf]
+            self.marker_visible += status[:n_conf] == STATUS_VISIBLE
         frame = MarkerFrame(utime=int(round(host_time_s * 1e6)), device_time=device_time, sequence=self._sequence,
                             frame_id=self._frame_id, tcm_id=lay.tcm, led_id=lay.led, names=lay.names, position=pos,
                             visible=status == STATUS_VISIBLE, status=status)
