@@ -23,8 +23,8 @@ from dmp_recognition.mocap.config import load_config
 from dmp_recognition.mocap.driver import Vz4000Driver
 from dmp_recognition.mocap.lcm_io import LcmCollector, decode_marker_frame
 from dmp_recognition.mocap.simulator import SimOptions, Vz4000Simulator
-from dmp_recognition.mocap.synthetic import synthetic_trials
-from dmp_recognition.mocap.testing import free_udp_port, unique_lcm_url
+from dmp_recognition.testing.mocap import free_udp_port, unique_lcm_url
+from dmp_recognition.testing.synthetic import synthetic_trials
 
 TRANSPORTS = ("tcp", "udp", "pty")
 FRAMES = "VZ4000_FRAMES"

@@ -207,7 +207,7 @@ def test_train_from_the_ui_shows_progress_and_switches_the_recognizer(tmp_path):
     stderr, the library's progress reaches the workflow panel, the model loads, ~load_model gets its path."""
     from dmp_recognition.datasets.trials import write_trials
     from dmp_recognition.dmp.library import BehaviourLibrary
-    from dmp_recognition.mocap.synthetic import synthetic_trials
+    from dmp_recognition.testing.synthetic import synthetic_trials
 
     epochs = 40
     folder = tmp_path / "trials"

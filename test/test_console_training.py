@@ -15,7 +15,7 @@ from dmp_recognition.console.training import (
     select_trials,
 )
 from dmp_recognition.datasets.trials import write_trials
-from dmp_recognition.mocap.synthetic import synthetic_trials
+from dmp_recognition.testing.synthetic import synthetic_trials
 
 EPOCHS = 40
 

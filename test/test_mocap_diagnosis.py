@@ -12,7 +12,7 @@ from dmp_recognition.mocap.config import load_config
 from dmp_recognition.mocap.driver import Vz4000Driver
 from dmp_recognition.mocap.framing import AsciiLineFraming, AstrobeeFraming
 from dmp_recognition.mocap.lcm_io import LcmCollector, lcm_publish_error
-from dmp_recognition.mocap.testing import free_udp_port, unique_lcm_url
+from dmp_recognition.testing.mocap import free_udp_port, unique_lcm_url
 from dmp_recognition_lcm import driver_status_t
 
 STATUS = "VZ4000_STATUS"

@@ -16,8 +16,8 @@ from dmp_recognition.mocap.errors import LcmOpenError, TransportError
 from dmp_recognition.mocap.framing import AstrobeeFraming
 from dmp_recognition.mocap.lcm_io import LcmCollector, decode_marker_frame
 from dmp_recognition.mocap.simulator import SimOptions, Vz4000Simulator
-from dmp_recognition.mocap.synthetic import synthetic_trials
-from dmp_recognition.mocap.testing import free_tcp_port, free_udp_port, unique_lcm_url
+from dmp_recognition.testing.mocap import free_tcp_port, free_udp_port, unique_lcm_url
+from dmp_recognition.testing.synthetic import synthetic_trials
 from dmp_recognition_lcm import driver_status_t
 
 ROOT = Path(__file__).resolve().parents[1]

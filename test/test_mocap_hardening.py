@@ -11,7 +11,7 @@ from dmp_recognition.mocap.config import load_config
 from dmp_recognition.mocap.driver import Vz4000Driver
 from dmp_recognition.mocap.framing import AsciiLineFraming, AstrobeeFraming
 from dmp_recognition.mocap.lcm_io import LcmCollector, decode_marker_frame
-from dmp_recognition.mocap.testing import free_udp_port, unique_lcm_url
+from dmp_recognition.testing.mocap import free_udp_port, unique_lcm_url
 from dmp_recognition_lcm import driver_status_t
 
 FRAMES, STATUS = "VZ4000_FRAMES", "VZ4000_STATUS"
@@ -192,7 +192,7 @@ def test_lines_the_full_pty_refused_are_all_counted_by_the_driver(tmp_path):
     import signal
 
     from dmp_recognition.mocap.simulator import SimOptions, Vz4000Simulator
-    from dmp_recognition.mocap.synthetic import synthetic_trials
+    from dmp_recognition.testing.synthetic import synthetic_trials
 
     url = unique_lcm_url()
     link = str(tmp_path / "vz4000")

@@ -21,7 +21,7 @@ from dmp_recognition.mocap.logtools import (
     read_marker_log,
     read_sim_events,
 )
-from dmp_recognition.mocap.testing import unique_lcm_url
+from dmp_recognition.testing.mocap import unique_lcm_url
 
 ROOT = Path(__file__).resolve().parents[1]
 LOG = ROOT / "test" / "data" / "vz4000_reaching.lcmlog"

@@ -19,8 +19,8 @@ from dmp_recognition.mocap.framing import AsciiLineFraming, AstrobeeFraming
 from dmp_recognition.mocap.lcm_io import LcmCollector
 from dmp_recognition.mocap.processing import FrameProcessor
 from dmp_recognition.mocap.simulator import SimOptions, Vz4000Simulator, resample_trial
-from dmp_recognition.mocap.synthetic import synthetic_trials
-from dmp_recognition.mocap.testing import free_udp_port, unique_lcm_url
+from dmp_recognition.testing.mocap import free_udp_port, unique_lcm_url
+from dmp_recognition.testing.synthetic import synthetic_trials
 from dmp_recognition_lcm import sim_trial_event_t
 
 ROOT = Path(__file__).resolve().parents[1]

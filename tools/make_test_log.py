@@ -41,10 +41,10 @@ def pick_trials(per_class: int, seed: int):
                   "split": "test", "generator_metadata": full.generator}
         pool = full.test
     else:  # fallback: the mocap package's own straight reaches
-        from dmp_recognition.mocap.synthetic import synthetic_trials
+        from dmp_recognition.testing.synthetic import synthetic_trials
 
         full = synthetic_trials(n_per_class=per_class, seed=seed)
-        source = {"generator": "dmp_recognition.mocap.synthetic.synthetic_trials", "seed": seed, "split": "test"}
+        source = {"generator": "dmp_recognition.testing.synthetic.synthetic_trials", "seed": seed, "split": "test"}
         pool = full.trials
     by_class: dict = {}
     for tr in pool:
@@ -104,7 +104,7 @@ def main(argv=None) -> int:
     from dmp_recognition.mocap.lcm_io import open_lcm
     from dmp_recognition.mocap.logtools import LcmLoggerProcess, read_sim_events
     from dmp_recognition.mocap.simulator import SimOptions, Vz4000Simulator
-    from dmp_recognition.mocap.testing import unique_lcm_url
+    from dmp_recognition.testing.mocap import unique_lcm_url
 
     ts, source = pick_trials(args.per_class, args.seed)
     url = unique_lcm_url()

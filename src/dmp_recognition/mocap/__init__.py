@@ -8,7 +8,9 @@ Data flows one way::
 
 Modules: :mod:`.framing` (pure, bytes only), :mod:`.config` (YAML), :mod:`.processing`, :mod:`.transports`,
 :mod:`.lcm_io` (the only place besides the driver/simulator/log tools that imports ``lcm``), :mod:`.driver`,
-:mod:`.simulator`, :mod:`.logtools`, :mod:`.synthetic` (fallback trials for benchmarks).
+:mod:`.diagnosis` (what is wrong and what to do), :mod:`.serial_pump` (the serial reader process),
+:mod:`.simulator`, :mod:`.logtools`. Test helpers and synthetic trials: :mod:`dmp_recognition.testing.mocap`,
+:mod:`dmp_recognition.testing.synthetic`.
 Nothing here is imported by the core library.
 """
 

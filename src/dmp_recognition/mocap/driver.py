@@ -27,6 +27,7 @@ from dmp_recognition.mocap.errors import ConfigError, LcmOpenError, TransportErr
 from dmp_recognition.mocap.lcm_io import lcm_publish_error, open_lcm, to_lcm
 from dmp_recognition.mocap.processing import FrameProcessor, MarkerFrame
 from dmp_recognition.mocap.transports import Backoff, make_transport
+from dmp_recognition.rate_meter import RateMeter
 from dmp_recognition_lcm import driver_status_t
 
 STATE_NAMES = {driver_status_t.STATE_DISCONNECTED: "disconnected", driver_status_t.STATE_CONNECTING: "connecting",
@@ -42,20 +43,9 @@ def _int64(value) -> int:
     return max(-INT64_MAX - 1, min(INT64_MAX, int(value)))
 
 
-class _RateWindow:
-    """Rates of counters between two calls of :meth:`rates`."""
-
-    def __init__(self) -> None:
-        self._t = time.monotonic()
-        self._parsed = 0
-        self._published = 0
-
-    def rates(self, parsed: int, published: int) -> tuple:
-        now = time.monotonic()
-        dt = max(now - self._t, 1e-9)
-        r = ((parsed - self._parsed) / dt, (published - self._published) / dt)
-        self._t, self._parsed, self._published = now, parsed, published
-        return r
+def _or_minus_one(seconds: float | None) -> float:
+    """``seconds`` as a float, -1 for None (the status convention for "never")."""
+    return -1.0 if seconds is None else float(seconds)
 
 
 class InputQueue:
@@ -157,11 +147,11 @@ class Vz4000Driver:
         self.last_error = ""
         self._opened_once = False
         self._open = False
-        self._last_frame_time: float | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._lcm_window = _RateWindow()
-        self._stdout_window = _RateWindow()
+        window = max(1.0, 1.0 / config.lcm.status_rate_hz)
+        self._parsed_rate = RateMeter(window)      # device frames decoded
+        self._published_rate = RateMeter(window)   # frames published
         self._input = InputQueue(config.transport.buffer_bytes)
         self._reported_error = ""
         self._rejected_sample = b""
@@ -185,20 +175,19 @@ class Vz4000Driver:
                 "time_resets": ps.time_resets, "internal_errors": self.internal_errors,
                 "bytes_overflowed": self._input.overflowed_bytes}
 
-    def status_message(self, window: _RateWindow | None = None) -> driver_status_t:
-        """Current ``driver_status_t`` (rates over the window since its last use)."""
+    def status_message(self) -> driver_status_t:
+        """Current ``driver_status_t`` (rates over the last max(1 s, status period))."""
         c = self.counters()
-        in_rate, out_rate = (window or self._lcm_window).rates(c["frames_parsed"], c["frames_published"])
+        since = self._published_rate.seconds_since_last()  # -1 before the first frame
         msg = driver_status_t()
         msg.utime = int(time.time() * 1e6)
         msg.source = self.source
         msg.connection_state = self.state
         msg.last_error = self.last_error or self.framing.stats.last_error
         msg.expected_rate_hz = float(self.config.expected_rate_hz)
-        msg.input_rate_hz = float(in_rate)
-        msg.publish_rate_hz = float(out_rate)
-        msg.seconds_since_last_frame = (-1.0 if self._last_frame_time is None
-                                        else float(time.monotonic() - self._last_frame_time))
+        msg.input_rate_hz = float(self._parsed_rate.rate())
+        msg.publish_rate_hz = float(self._published_rate.rate())
+        msg.seconds_since_last_frame = _or_minus_one(since)
         for k, v in c.items():
             setattr(msg, k, _int64(v))
         msg.level, msg.diagnosis = int(self.level), self.diagnosis
@@ -213,8 +202,7 @@ class Vz4000Driver:
             time_s=time.monotonic(), connected=self.state == driver_status_t.STATE_CONNECTED, source=self.source,
             transport_kind=self.config.transport.kind, framing=self.framing.name, counters=self.counters(),
             last_error=self.last_error or self.framing.stats.last_error,
-            seconds_since_last_frame=(-1.0 if self._last_frame_time is None
-                                      else time.monotonic() - self._last_frame_time),
+            seconds_since_last_frame=_or_minus_one(self._published_rate.seconds_since_last()),
             expected_rate_hz=float(self.config.expected_rate_hz), device_rate_hz=p.device_rate_hz,
             markers=markers, unconfigured_ids=list(p.unconfigured_ids), rejected_sample=self._rejected_sample,
             error_kinds=dict(self.framing.stats.error_kinds))
@@ -228,7 +216,7 @@ class Vz4000Driver:
 
     def status_line(self) -> str:
         """One-line status for stdout."""
-        m = self.status_message(self._stdout_window)
+        m = self.status_message()
         ago = "never" if m.seconds_since_last_frame < 0 else f"{m.seconds_since_last_frame:.2f} s ago"
         return (f"[vz4000] {m.source} {STATE_NAMES[m.connection_state]} | in {m.input_rate_hz:.1f} Hz "
                 f"out {m.publish_rate_hz:.1f} Hz (expected {m.expected_rate_hz:g}) | published {m.frames_published}"
@@ -244,7 +232,7 @@ class Vz4000Driver:
     # -- loop -----------------------------------------------------------------------------------------------
     def _publish(self, frame: MarkerFrame) -> None:
         self.lc.publish(self.config.lcm.frames_channel, to_lcm(frame).encode())
-        self._last_frame_time = time.monotonic()
+        self._published_rate.tick()
         if self.on_frame is not None:
             self.on_frame(frame)
 
@@ -255,6 +243,7 @@ class Vz4000Driver:
         raws = self.framing.feed_datagram(data) if self.transport.datagram else self.framing.feed(data)
         if self.framing.stats.errors != errors:
             self._rejected_sample = bytes(data[:512])
+        self._parsed_rate.tick(len(raws))
         n = 0
         for raw in raws:
             try:

@@ -27,7 +27,14 @@ class ConfigError(MocapError, schema.ConfigError):
 
 
 class FramingError(MocapError, ValueError):
-    """A line or datagram does not follow its framing (the parser counts it and resynchronises)."""
+    """A line or datagram does not follow its framing (the parser counts it and resynchronises).
+
+    ``kind`` names the problem for the per-kind counters (``wrong_size``, ``non_finite``, ``bad_id``, ...).
+    """
+
+    def __init__(self, message: str, kind: str = "malformed") -> None:
+        super().__init__(message)
+        self.kind = kind
 
 
 class TransportError(MocapError, OSError):

@@ -1,6 +1,6 @@
 """VZ4000 relay framings: bytes in, :class:`RawFrame` out. No transport, no LCM, no configuration files.
 
-Two public relays of the VZ4000 / VZSoft ``VzGetDat`` data exist (see ``shared/notes/vz4000.md``):
+Two public relays of the VZ4000 / VZSoft ``VzGetDat`` data exist (see ``docs/vz4000.md``):
 
 ``astrobee``  (NASA Astrobee ``tools/visualeyez``)
     One UDP datagram per poll: float64 values in the sender's byte order (little-endian on x86),
@@ -108,14 +108,11 @@ class FramingStats:
         self.errors += 1
         self.bytes_discarded += n_bytes
         self.last_error = str(exc)
-        kind = getattr(exc, "kind", "malformed")
-        self.error_kinds[kind] = self.error_kinds.get(kind, 0) + 1
+        self.error_kinds[exc.kind] = self.error_kinds.get(exc.kind, 0) + 1
 
 
 def _error(kind: str, message: str) -> FramingError:
-    exc = FramingError(message)
-    exc.kind = kind
-    return exc
+    return FramingError(message, kind)
 
 
 _SMALL = 32  # frames up to this many markers are validated in plain Python (numpy overhead dominates)

@@ -5,7 +5,6 @@ and a small threaded subscriber used by tests, benchmarks and the demo.
 
 from __future__ import annotations
 
-import math
 import select
 import threading
 import time
@@ -16,10 +15,7 @@ import numpy as np
 
 from dmp_recognition.mocap.errors import MULTICAST_ROUTE_FIX, LcmOpenError
 from dmp_recognition.mocap.processing import MarkerFrame
-from dmp_recognition_lcm import driver_status_t, marker_frame_t, sim_trial_event_t
-
-LCM_TYPES = {"marker_frame_t": marker_frame_t, "driver_status_t": driver_status_t,
-             "sim_trial_event_t": sim_trial_event_t}
+from dmp_recognition_lcm import marker_frame_t
 
 
 def open_lcm(url: str | None = None):
@@ -82,11 +78,6 @@ def decode_marker_frame(data: bytes) -> MarkerFrame:
                        tcm_id=np.asarray(msg.tcm_id, dtype=np.int32), led_id=np.asarray(msg.led_id, dtype=np.int32),
                        names=list(msg.name), position=np.asarray(msg.position, dtype=float).reshape(n, 3),
                        visible=np.asarray(msg.visible, dtype=bool), status=np.asarray(msg.status, dtype=np.int8))
-
-
-def now_utime() -> int:
-    """Host time, microseconds since the Unix epoch."""
-    return int(time.time() * 1e6)
 
 
 class LcmCollector:
@@ -175,7 +166,3 @@ class LcmCollector:
         with self._cond:
             return list(self.messages[channel])
 
-
-def finite_or(value: float, default: float) -> float:
-    """``value`` if finite else ``default``."""
-    return value if math.isfinite(value) else default

@@ -268,7 +268,6 @@ class Vz4000Simulator:
         self.rate_hz = float(rate)
         self._marker_specs = self._markers_for(self.trials)
         self.marker_names = [m.name for m in self._marker_specs]
-        self._object_names = self.marker_names[1:]
         self._tcm = np.array([m.tcm for m in self._marker_specs])
         self._led = np.array([m.led for m in self._marker_specs])
         fc = self.config.framing
@@ -752,7 +751,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("trials", nargs="?", default=None,
                    help="trial folder (manifest.json + trials/); omit with --synthetic")
     p.add_argument("--synthetic", type=int, default=None, metavar="N",
-                   help="stream N generated trials per class (dmp_recognition.mocap.synthetic) instead")
+                   help="stream N generated trials per class (dmp_recognition.testing.synthetic) instead")
     p.add_argument("--split", default=None, help="only trials of this split (train / test)")
     p.add_argument("--limit", type=int, default=None, help="only the first N trials")
     p.add_argument("--config", default=None, help="driver YAML (markers, calibration; default config/vz4000.yaml)")
@@ -793,7 +792,7 @@ def main(argv: list | None = None) -> int:
     try:
         cfg = load_config(args.config)
         if args.synthetic is not None:
-            from dmp_recognition.mocap.synthetic import synthetic_trials
+            from dmp_recognition.testing.synthetic import synthetic_trials
 
             ts = synthetic_trials(n_per_class=args.synthetic, rate_hz=args.rate or 30.0, seed=args.seed)
         elif args.trials is None:

@@ -57,5 +57,5 @@ def synthetic_trials(n_per_class: int = 1, rate_hz: float = 30.0, seed: int = 0,
                                     behaviour=b, object=o, trial_id=f"{b}_{o}_{k:03d}", split=split,
                                     meta={"motion_start_time": rest_s, "motion_end_time": rest_s + duration_s}))
     return TrialSet(trials=trials, objects=list(DEFAULT_OBJECTS), behaviours=list(BEHAVIOUR_OFFSETS),
-                    rate_hz=rate_hz, dim=3, description="dmp_recognition.mocap.synthetic straight reaches",
-                    generator={"name": "dmp_recognition.mocap.synthetic", "seed": seed, "noise_m": noise_m})
+                    rate_hz=rate_hz, dim=3, description="dmp_recognition.testing.synthetic straight reaches",
+                    generator={"name": "dmp_recognition.testing.synthetic", "seed": seed, "noise_m": noise_m})
