@@ -56,7 +56,7 @@ def run_case(transport: str, duration: float, period: float, down: float, rate: 
     try:
         time.sleep(duration)
         # the relay stays up at the end, so the last outage shows as a gap before the last frame received
-        while sim._down:
+        while sim.down:
             time.sleep(0.05)
         time.sleep(min(1.0, period - down) * 0.5)
     finally:

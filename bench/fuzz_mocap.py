@@ -343,6 +343,36 @@ class _Relay:
             os.close(self.slave)
 
 
+def _finish(rep: Report, drv, alive: bool, t_start: float, warm_rss: int | None) -> None:
+    """Fill the report's crash count, time, RSS growth and counters once the driver stopped."""
+    if not alive and not rep.crashes:
+        rep.fail("crashes", f"driver thread ended; last error: {drv.last_error}")
+    c = drv.counters()
+    if c["internal_errors"]:
+        rep.crashes += c["internal_errors"]
+        rep.first_failure = rep.first_failure or f"crashes: {drv.last_error}"
+    rep.seconds = time.monotonic() - t_start
+    rep.rss_growth_kb = rss_kb() - (warm_rss if warm_rss is not None else rss_kb())
+    rep.notes = {k: c[k] for k in ("parse_errors", "time_rejections", "frames_published", "reconnects",
+                                   "bytes_overflowed")}
+
+
+def _wait_below(sent: int, key: str, window: int, drv, done: dict, hang_s: float) -> str:
+    """Wait until ``sent - done[key]`` <= ``window``: ``"ok"``, ``"dead"`` (driver thread ended), ``"lost"`` (UDP:
+    no progress, a datagram was lost) or ``"hang"`` (stream: no progress for ``hang_s`` seconds)."""
+    last_progress, last_done = time.monotonic(), (done["bytes"], done["items"])
+    while sent - done[key] > window:
+        if not drv._thread.is_alive():
+            return "dead"
+        now = time.monotonic()
+        if (done["bytes"], done["items"]) != last_done:
+            last_done, last_progress = (done["bytes"], done["items"]), now
+        elif now - last_progress > hang_s:
+            return "lost" if drv.transport.datagram else "hang"
+        time.sleep(0.0005)
+    return "ok"
+
+
 def fuzz_driver(target: str, n_inputs: int, seconds: float, seed: int, hang_s: float) -> Report:
     """Send mutated frames to a running :class:`Vz4000Driver` over a real transport on 127.0.0.1."""
     kind = target.split("-", 1)[1]
@@ -385,7 +415,6 @@ def fuzz_driver(target: str, n_inputs: int, seconds: float, seed: int, hang_s: f
         while drv.state != 2 and time.monotonic() < end:
             time.sleep(0.01)
         relay.connect()
-        last_progress, last_done = time.monotonic(), (0, 0)
         for i in range(n_inputs):
             if i == min(1000, n_inputs // 10):
                 warm_rss = rss_kb()
@@ -395,19 +424,13 @@ def fuzz_driver(target: str, n_inputs: int, seconds: float, seed: int, hang_s: f
             if kind == "serial":
                 data = data[:4000]  # the pty holds 16 kB: keep every write well inside it
             # flow control: never more than `window` datagrams / bytes in flight (no loss, no unbounded backlog)
-            while (sent_items - done["items"] if kind == "udp" else sent_bytes - done["bytes"]) > window:
-                if not drv._thread.is_alive():
-                    break
-                now = time.monotonic()
-                if (done["bytes"], done["items"]) != last_done:
-                    last_done, last_progress = (done["bytes"], done["items"]), now
-                elif now - last_progress > hang_s:
-                    if kind == "udp":  # a datagram lost by the socket (not the driver's fault): move on
-                        sent_items = done["items"]
-                        break
-                    rep.fail("hangs", f"driver made no progress for {hang_s:g} s")
-                    raise StopIteration
-                time.sleep(0.0005)
+            sent, key = (sent_items, "items") if kind == "udp" else (sent_bytes, "bytes")
+            waited = _wait_below(sent, key, window, drv, done, hang_s)
+            if waited == "lost":  # a datagram lost by the socket (not the driver's fault): move on
+                sent_items = done["items"]
+            elif waited == "hang":
+                rep.fail("hangs", f"driver made no progress for {hang_s:g} s")
+                break
             if not drv._thread.is_alive():
                 rep.fail("crashes", f"driver thread ended; last error: {drv.last_error}")
                 break
@@ -420,23 +443,12 @@ def fuzz_driver(target: str, n_inputs: int, seconds: float, seed: int, hang_s: f
                     drv.status_message().encode()
                 except Exception as exc:  # noqa: BLE001
                     rep.fail("crashes", f"status does not encode: {type(exc).__name__}: {exc}")
-    except StopIteration:
-        pass
     finally:
         time.sleep(0.3)
         alive = drv._thread is not None and drv._thread.is_alive()
         drv.stop()
         relay.close()
-    if not alive and not rep.crashes:
-        rep.fail("crashes", f"driver thread ended; last error: {drv.last_error}")
-    c = drv.counters()
-    if c["internal_errors"]:
-        rep.crashes += c["internal_errors"]
-        rep.first_failure = rep.first_failure or f"crashes: {drv.last_error}"
-    rep.seconds = time.monotonic() - t_start
-    rep.rss_growth_kb = rss_kb() - (warm_rss if warm_rss is not None else rss_kb())
-    rep.notes = {k: c[k] for k in ("parse_errors", "time_rejections", "frames_published", "reconnects",
-                                   "bytes_overflowed")}
+    _finish(rep, drv, alive, t_start, warm_rss)
     return rep
 
 

@@ -14,6 +14,9 @@ marker of the same name (``config/vz4000.yaml``: wrist (1,1), LO (1,2), RO (1,3)
 turned into device coordinates with the inverse of the driver's calibration and metres -> device units, so the
 driver recovers world metres. NaN (occluded) hand samples are sent as zeros (not visible).
 
+Modules: :mod:`.sim_timeline` (what is streamed), :mod:`.sim_faults` (noise and faults),
+:mod:`.sim_servers` (UDP sender, TCP server, pty); this module ties them to the clock and the events.
+
 Timeline: a rest of ``rest_s / 2`` holding the first pose, then the trials one after another; between two
 trials the last pose is held, the wrist is hidden for ``transition_s`` (it "leaves the volume" while the actor
 returns to the start) and the next start pose is held, ``rest_s`` in all; a final rest of ``rest_s / 2``.
@@ -37,27 +40,33 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import signal
-import socket
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from dmp_recognition.datasets.trials import Trial, TrialFormatError, TrialSet, read_trials
+from dmp_recognition.datasets.trials import TrialFormatError, read_trials
 from dmp_recognition.mocap.config import DriverConfig, load_config
 from dmp_recognition.mocap.errors import ConfigError, LcmOpenError, SimulatorError
 from dmp_recognition.mocap.framing import ID_STYLES, AsciiLineFraming, AstrobeeFraming
+from dmp_recognition.mocap.sim_faults import FaultInjector, Outages
+from dmp_recognition.mocap.sim_servers import PtyOutput, TcpServerOutput, UdpOutput
+from dmp_recognition.mocap.sim_timeline import (
+    Timeline,
+    TimelineFrame,
+    checked_trials,
+    markers_for,
+    resample_trial,
+    stream_rate,
+)
 
 MODES = ("udp", "tcp", "pty")
 DEFAULT_UDP_TARGET = ("127.0.0.1", 9090)
 DEFAULT_TCP_BIND = ("127.0.0.1", 12345)
-CLIENT_SEND_TIMEOUT_S = 0.2
-_GARBAGE = bytes(range(0x80, 0x100)) + b"#$%&*?@[]^{|}~QXZ"  # never valid inside a number or an id
 
 
 @dataclass
@@ -173,41 +182,6 @@ class SimEvent:
         return json.dumps(d)
 
 
-@dataclass
-class _Frame:
-    world: np.ndarray          # (M, 3) m, NaN rows invisible
-    trial_index: int | None
-    first: bool = False
-    last: bool = False
-    num_frames: int = 0
-
-
-def resample_trial(trial: Trial, rate_hz: float, marker_order: Sequence[str]) -> np.ndarray:
-    """World positions (m) of the trial sampled at ``rate_hz`` from its first time: shape (n, M, 3).
-
-    ``marker_order[0]`` is the hand, the others object names. A sample whose neighbouring trial samples are
-    not both visible is NaN.
-    """
-    t = trial.t
-    n = int(math.floor((t[-1] - t[0]) * rate_hz + 1e-9)) + 1
-    tt = t[0] + np.arange(n) / rate_hz
-    series = [trial.hand] + [np.broadcast_to(trial.objects[name], trial.hand.shape) for name in marker_order[1:]]
-    out = np.empty((n, len(series), 3))
-    exact = n == t.shape[0] and np.allclose(tt, t, atol=1e-9)
-    for j, x in enumerate(series):
-        if exact:
-            out[:, j] = x
-            continue
-        for d in range(3):
-            out[:, j, d] = np.interp(tt, t, x[:, d])
-        if np.isnan(x).any():
-            bad = np.isnan(x).any(axis=1)
-            hi = np.clip(np.searchsorted(t, tt, side="left"), 0, t.shape[0] - 1)
-            lo = np.clip(np.searchsorted(t, tt, side="right") - 1, 0, t.shape[0] - 1)
-            out[bad[hi] | bad[lo], j] = np.nan
-    return out
-
-
 class Vz4000Simulator:
     """Stream trials as a VZ4000 relay (see the module docstring).
 
@@ -241,106 +215,73 @@ class Vz4000Simulator:
         self.config = config if config is not None else load_config()
         self.options = options or SimOptions()
         self.options.validate()
-        if isinstance(trials, TrialSet):
-            set_rate = trials.rate_hz
-            trials = trials.trials
-        else:
-            trials = list(trials)
-            set_rate = None
-        if not trials:
-            raise SimulatorError("no trials to stream")
-        for tr in trials:
-            if tr.dim != 3:
-                raise SimulatorError(f"trial {tr.trial_id} is {tr.dim}-D; the VZ4000 simulator needs 3-D trials")
-            if tr.t.shape[0] < 1:
-                raise SimulatorError(f"trial {tr.trial_id} is empty")
-        self.trials = list(trials)
+        self.trials, set_rate = checked_trials(trials)
         self.mode = mode
-        self.framing_name = framing or ("astrobee" if mode == "udp" else "ascii")
-        if self.framing_name not in ("astrobee", "ascii"):
-            raise SimulatorError(f"unknown framing {self.framing_name!r}")
-        if self.framing_name == "astrobee" and mode != "udp":
-            raise SimulatorError("the astrobee framing is UDP datagrams: use mode 'udp'")
-        rate = self.options.rate_hz or set_rate
-        if rate is None:
-            dts = np.diff(self.trials[0].t)
-            rate = 1.0 / float(np.median(dts)) if dts.size else 30.0
-        self.rate_hz = float(rate)
-        self._marker_specs = self._markers_for(self.trials)
-        self.marker_names = [m.name for m in self._marker_specs]
-        self._tcm = np.array([m.tcm for m in self._marker_specs])
-        self._led = np.array([m.led for m in self._marker_specs])
-        fc = self.config.framing
-        self._ascii = AsciiLineFraming(extra_token=fc.extra_token, channel_tcm=fc.channel_tcm)
-        self._astrobee = AstrobeeFraming(byte_order=fc.byte_order)
-        if self.framing_name == "ascii" and self.options.ascii_id_style == "channel" and (
-                self._tcm != fc.channel_tcm).any():
-            raise SimulatorError(f"ascii_id_style 'channel' needs every marker on TCM {fc.channel_tcm}; "
-                                 f"use ascii_id_style='pair'")
-        self.host = host or (DEFAULT_UDP_TARGET[0] if mode == "udp" else DEFAULT_TCP_BIND[0])
-        self.port = int(port) if port is not None else (DEFAULT_UDP_TARGET[1] if mode == "udp"
-                                                        else DEFAULT_TCP_BIND[1])
+        self.framing_name = self._framing_for(framing)
+        self.rate_hz = stream_rate(self.trials, self.options.rate_hz, set_rate)
+        specs = markers_for(self.config, self.trials)
+        self.marker_names = [m.name for m in specs]
+        self._tcm = np.array([m.tcm for m in specs])
+        self._led = np.array([m.led for m in specs])
+        self._encoder = self._make_encoder()
+        default = DEFAULT_UDP_TARGET if mode == "udp" else DEFAULT_TCP_BIND
+        self.host = host or default[0]
+        self._output = self._make_output(self.host, default[1] if port is None else int(port), link)
         self.link = link
-        self.pty_path: str | None = None
         self.on_event = on_event
         self.events: list = []
         self.send_log: list = []
-        self.frames_sent = 0
-        self.frames_lost = 0
-        self.frames_corrupted = 0
+        self.frames_sent = self.frames_lost = self.frames_corrupted = 0
         self.frames_refused = 0  # pty: frames the line did not take whole (its buffer was full)
-        self.repeats_sent = 0
-        self.halves_sent = 0
+        self.repeats_sent = self.halves_sent = 0
         self.half_log: list = []  # (device_time, previous frame delivered intact) per half-updated frame sent
         self._last_intact = False
         self.current_trial: int | None = None
         self._events_channel = events_channel or self.config.lcm.sim_events_channel
-        self._events_lc = None
-        if events_lcm is not None:
-            if isinstance(events_lcm, str):
-                from dmp_recognition.mocap.lcm_io import open_lcm
-
-                self._events_lc = open_lcm(events_lcm)
-            else:
-                self._events_lc = events_lcm
-        self._rng = np.random.default_rng(self.options.seed)
+        self._events_lc = self._events_lcm(events_lcm)
+        self._faults = FaultInjector(self.options)
         self._stop = threading.Event()
         self._done = threading.Event()
         self._thread: threading.Thread | None = None
-        self._udp: socket.socket | None = None
-        self._server: socket.socket | None = None
-        self._clients: list = []
-        self._pty_master: int | None = None
-        self._pty_slave: int | None = None
-        self._pty_pending = b""
-        self._down = False
+        self._outages: Outages | None = None
         self._prev_mm: np.ndarray | None = None
         self._error: BaseException | None = None
+        o = self.options
+        self._timeline = Timeline(self.trials, self.marker_names, self.rate_hz, o.rest_s, o.transition_s, o.loop,
+                                  o.device_time_start, o.device_time_wrap, stopped=self._stop.is_set)
 
     # -- set-up ---------------------------------------------------------------------------------------------
-    def _markers_for(self, trials: Sequence[Trial]) -> list:
-        try:
-            wrist = self.config.wrist
-        except ConfigError as exc:
-            raise SimulatorError(str(exc)) from exc
-        names: list = []
-        for tr in trials:
-            for name in tr.objects:
-                if name not in names:
-                    names.append(name)
-        specs = [wrist]
-        for name in names:
-            try:
-                spec = self.config.marker_by_name(name)
-            except ConfigError:
-                raise SimulatorError(f"trial object {name!r} has no configured marker; configured: "
-                                     f"{[m.name for m in self.config.markers]}") from None
-            specs.append(spec)
-        for tr in trials:
-            missing = [n for n in names if n not in tr.objects]
-            if missing:
-                raise SimulatorError(f"trial {tr.trial_id} lacks objects {missing} that other trials have")
-        return specs
+    def _framing_for(self, framing: str | None) -> str:
+        name = framing or ("astrobee" if self.mode == "udp" else "ascii")
+        if name not in ("astrobee", "ascii"):
+            raise SimulatorError(f"unknown framing {name!r}")
+        if name == "astrobee" and self.mode != "udp":
+            raise SimulatorError("the astrobee framing is UDP datagrams: use mode 'udp'")
+        return name
+
+    def _make_encoder(self):
+        fc = self.config.framing
+        if self.framing_name == "astrobee":
+            return AstrobeeFraming(byte_order=fc.byte_order)
+        if self.options.ascii_id_style == "channel" and (self._tcm != fc.channel_tcm).any():
+            raise SimulatorError(f"ascii_id_style 'channel' needs every marker on TCM {fc.channel_tcm}; "
+                                 f"use ascii_id_style='pair'")
+        return AsciiLineFraming(extra_token=fc.extra_token, channel_tcm=fc.channel_tcm)
+
+    def _make_output(self, host: str, port: int, link: str | None):
+        if self.mode == "udp":
+            return UdpOutput(host, port)
+        if self.mode == "tcp":
+            return TcpServerOutput(host, port)
+        return PtyOutput(link)
+
+    @staticmethod
+    def _events_lcm(events_lcm):
+        if isinstance(events_lcm, str):
+            from dmp_recognition.mocap.lcm_io import open_lcm
+
+            return open_lcm(events_lcm)
+        return events_lcm
 
     @classmethod
     def from_folder(cls, folder, split: str | None = None, limit: int | None = None, **kwargs) -> Vz4000Simulator:
@@ -352,6 +293,27 @@ class Vz4000Simulator:
         if limit is not None:
             ts.trials = ts.trials[:limit]
         return cls(ts, **kwargs)
+
+    # -- state ----------------------------------------------------------------------------------------------
+    @property
+    def port(self) -> int:
+        """UDP target port, or the TCP server's port (the bound one after :meth:`start`); 0 for a pty."""
+        return getattr(self._output, "port", 0)
+
+    @property
+    def pty_path(self) -> str | None:
+        """pty mode: the current slave device (None before :meth:`start`)."""
+        return getattr(self._output, "path", None)
+
+    @property
+    def clients(self) -> int:
+        """Connected TCP clients."""
+        return len(getattr(self._output, "clients", []))
+
+    @property
+    def down(self) -> bool:
+        """True during a simulated outage."""
+        return self._outages is not None and self._outages.down
 
     # -- events ---------------------------------------------------------------------------------------------
     def _event(self, kind: str, trial_index: int = -1, device_time: float = math.nan, num_frames: int = 0,
@@ -376,200 +338,33 @@ class Vz4000Simulator:
 
     # -- outputs --------------------------------------------------------------------------------------------
     def _open_output(self) -> None:
-        if self.mode == "udp":
-            self._udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        elif self.mode == "tcp":
-            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            try:
-                s.bind((self.host, self.port))
-            except OSError as exc:
-                s.close()
-                raise SimulatorError(f"cannot listen on tcp://{self.host}:{self.port}: {exc}") from exc
-            s.listen(8)
-            s.setblocking(False)
-            self._server = s
-            self.port = s.getsockname()[1]
-            self._event("listening", url=f"tcp://{self.host}:{self.port}", port=self.port)
-        else:
-            import tty
-
-            master, slave = os.openpty()
-            tty.setraw(slave)
-            os.set_blocking(master, False)
-            self._pty_master, self._pty_slave = master, slave
-            self.pty_path = os.ttyname(slave)
-            if self.link:
-                tmp = f"{self.link}.tmp{os.getpid()}"
-                if os.path.lexists(tmp):
-                    os.unlink(tmp)
-                os.symlink(self.pty_path, tmp)
-                os.replace(tmp, self.link)
-            self._event("listening", path=self.pty_path, link=self.link or "")
+        detail = self._output.open()
+        if detail is not None:
+            self._event("listening", **detail)
 
     def _close_output(self) -> None:
-        for c in self._clients:
-            try:
-                c.close()
-            except OSError:
-                pass
-        self._clients = []
-        if self._server is not None:
-            self._server.close()
-            self._server = None
-        if self._udp is not None:
-            self._udp.close()
-            self._udp = None
-        for fd in (self._pty_master, self._pty_slave):
-            if fd is not None:
-                try:
-                    os.close(fd)
-                except OSError:
-                    pass
-        self._pty_master = self._pty_slave = None
-        self._pty_pending = b""
-
-    def _accept(self) -> None:
-        while self._server is not None:
-            try:
-                c, _ = self._server.accept()
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError:
-                return
-            c.setblocking(True)
-            c.settimeout(CLIENT_SEND_TIMEOUT_S)
-            c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self._clients.append(c)
+        self._output.close()
 
     def _send(self, data: bytes) -> None:
-        if self._down:
+        if self.down:
             return
-        if self.mode == "udp":
-            try:
-                self._udp.sendto(data, (self.host, self.port))
-            except OSError:
-                pass
-        elif self.mode == "tcp":
-            self._accept()
-            alive = []
-            for c in self._clients:
-                try:
-                    c.sendall(data)
-                    alive.append(c)
-                except OSError:
-                    c.close()
-            self._clients = alive
-        else:
-            self._write_pty(data)
-
-    def _write_pty(self, data: bytes) -> None:
-        """Write one line to the pty without ever splitting it: the rest of a partly taken line is written
-        first next time, and a line the full pty cannot take at all is refused whole (counted in
-        :attr:`frames_refused`), as a relay with a small output FIFO drops frames."""
-        try:
-            if self._pty_pending:
-                self._pty_pending = self._pty_pending[os.write(self._pty_master, self._pty_pending):]
-        except (BlockingIOError, InterruptedError):
-            pass
-        except OSError:
-            return
-        if self._pty_pending:
+        if not self._output.send(data) and self.mode == "pty":
             self.frames_refused += 1
-            return
-        try:
-            n = os.write(self._pty_master, data)
-        except (BlockingIOError, InterruptedError):
-            n = 0
-        except OSError:
-            return
-        if n == 0:
-            self.frames_refused += 1  # refused whole: nothing of it is pending
-        else:
-            self._pty_pending = data[n:]
-
-    @property
-    def clients(self) -> int:
-        """Connected TCP clients."""
-        return len(self._clients)
 
     # -- frames ---------------------------------------------------------------------------------------------
-    def _timeline(self, one_pass: bool = False):
-        o = self.options
-        rate = self.rate_hz
-        hold = int(round(0.5 * (o.rest_s - o.transition_s) * rate))
-        hide = int(round(o.transition_s * rate))
-        lead = int(round(0.5 * o.rest_s * rate))
-        prev_last = None
-        while True:
-            for i, tr in enumerate(self.trials):
-                frames = resample_trial(tr, rate, self.marker_names)
-                if prev_last is None:
-                    for _ in range(lead):
-                        yield _Frame(frames[0], None)
-                else:
-                    for _ in range(hold):
-                        yield _Frame(prev_last, None)
-                    hidden = frames[0].copy()
-                    hidden[0] = np.nan
-                    for _ in range(hide):
-                        yield _Frame(hidden, None)
-                    for _ in range(hold):
-                        yield _Frame(frames[0], None)
-                n = frames.shape[0]
-                for k in range(n):
-                    yield _Frame(frames[k], i, first=k == 0, last=k == n - 1, num_frames=n)
-                prev_last = frames[-1]
-            if one_pass or not o.loop or self._stop.is_set():
-                break
-        for _ in range(lead):
-            yield _Frame(prev_last, None)
-
     def _device_mm(self, world: np.ndarray, in_trial: bool = True) -> np.ndarray:
         mm = self.config.calibration.to_device(world) / self.config.scale_to_m
-        if self.options.noise_mm > 0:
-            mm = mm + self._rng.normal(0.0, self.options.noise_mm, mm.shape)
-        if not in_trial and self.options.rest_noise_mm > 0:
-            mm[0] += self._rng.normal(0.0, self.options.rest_noise_mm, 3)
-        mm[~np.isfinite(mm).all(axis=1)] = 0.0
-        return mm
+        return self._faults.noisy(mm, in_trial)
 
     def _device_time(self, k: int) -> float:
-        t = self.options.device_time_start + k / self.rate_hz
-        if self.options.device_time_wrap:
-            t = math.fmod(t, self.options.device_time_wrap)
-        return t
+        return self._timeline.device_time(k)
 
     def _encode(self, device_time: float, mm: np.ndarray) -> bytes:
         if self.framing_name == "astrobee":
             t = time.time() if self.options.astrobee_time == "host" else device_time
-            return self._astrobee.encode(t, self._tcm, self._led, mm)
-        return self._ascii.encode(device_time, self._tcm, self._led, mm, id_style=self.options.ascii_id_style,
-                                  decimals=self.options.ascii_decimals)
-
-    def _corrupt(self, data: bytes) -> bytes:
-        rng = self._rng
-        if self.framing_name == "astrobee":
-            if rng.random() < 0.5 or len(data) < 16:
-                return data[: max(1, len(data) - int(rng.integers(1, 8)))]  # truncated: wrong size
-            b = bytearray(data)
-            slot = 8 * int(rng.integers(1, len(data) // 8))
-            b[slot:slot + 8] = b"\xff" * 8  # NaN
-            return bytes(b)
-        n = int(rng.integers(3, 12))
-        garbage = bytes(rng.choice(np.frombuffer(_GARBAGE, dtype=np.uint8), n).tolist())
-        pos = int(rng.integers(0, max(1, len(data) - 1)))
-        return data[:pos] + garbage + data[pos:]
-
-    def _half(self, mm: np.ndarray) -> np.ndarray | None:
-        if self._prev_mm is None or mm.shape[0] < 2 or self._prev_mm.shape != mm.shape:
-            return None
-        m = mm.shape[0]
-        k = int(self._rng.integers(1, m))  # markers still old: 1 .. m-1
-        old = self._rng.choice(m, size=k, replace=False)
-        out = mm.copy()
-        out[old] = self._prev_mm[old]
-        return out
+            return self._encoder.encode(t, self._tcm, self._led, mm)
+        return self._encoder.encode(device_time, self._tcm, self._led, mm, id_style=self.options.ascii_id_style,
+                                    decimals=self.options.ascii_decimals)
 
     # -- run ------------------------------------------------------------------------------------------------
     def _sleep_until(self, target: float) -> bool:
@@ -582,25 +377,16 @@ class Vz4000Simulator:
             time.sleep(min(left, 0.05))
 
     def _disconnects(self, now: float) -> None:
-        o = self.options
-        if o.disconnect_every_s is None:
+        change = self._outages.update(now)
+        if change is None:
             return
-        if not self._down and now >= self._next_down:
-            self._down = True
-            self._up_at = now + o.disconnect_for_s
-            if self.mode != "udp":
-                self._close_output()
-            self._event("down")
-        elif self._down and now >= self._up_at:
-            if self.mode != "udp":
-                self._open_output()
-            self._down = False
-            self._next_down = now + o.disconnect_every_s
-            self._event("up")
+        if self.mode != "udp":
+            self._close_output() if change == "down" else self._open_output()
+        self._event(change)
 
     def _wait_for_client(self) -> None:
-        while self.mode == "tcp" and not self._clients and not self._stop.is_set():
-            self._accept()
+        while self.mode == "tcp" and not self.clients and not self._stop.is_set():
+            self._output.accept()
             time.sleep(0.005)
 
     def _run(self) -> None:
@@ -609,23 +395,14 @@ class Vz4000Simulator:
         if o.wait_for_client:
             self._wait_for_client()
         t0 = time.perf_counter()
-        self._next_down = t0 + (o.disconnect_every_s or 0.0)
+        self._outages = Outages(o.disconnect_every_s, o.disconnect_for_s, t0)
         try:
-            for k, fr in enumerate(self._timeline()):
+            for k, fr in enumerate(self._timeline.frames()):
                 target = t0 + k * period
                 if not self._sleep_until(target):
                     break
                 self._disconnects(time.perf_counter())
-                dev_t = self._device_time(k)
-                if fr.first:
-                    self.current_trial = fr.trial_index
-                    self._event("start", fr.trial_index, dev_t, fr.num_frames)
-                mm = self._device_mm(fr.world, in_trial=fr.trial_index is not None)
-                self._emit(mm, dev_t, target, period)
-                self._prev_mm = mm
-                if fr.last:
-                    self._event("end", fr.trial_index, dev_t, fr.num_frames)
-                    self.current_trial = None
+                self._step(k, fr, target, period)
             if not self._stop.is_set():
                 self._event("done")
         except BaseException as exc:  # noqa: BLE001 - reported to the owner through .error
@@ -634,26 +411,34 @@ class Vz4000Simulator:
         finally:
             self._done.set()
 
+    def _step(self, k: int, fr: TimelineFrame, target: float, period: float) -> None:
+        dev_t = self._device_time(k)
+        if fr.first:
+            self.current_trial = fr.trial_index
+            self._event("start", fr.trial_index, dev_t, fr.num_frames)
+        mm = self._device_mm(fr.world, in_trial=fr.trial_index is not None)
+        self._emit(mm, dev_t, target, period)
+        self._prev_mm = mm
+        if fr.last:
+            self._event("end", fr.trial_index, dev_t, fr.num_frames)
+            self.current_trial = None
+
     def _emit(self, mm: np.ndarray, dev_t: float, target: float, period: float) -> None:
-        o = self.options
-        rng = self._rng
+        o, faults = self.options, self._faults
         prev_intact, self._last_intact = self._last_intact, False
-        if self._down:
+        if self.down or faults.happens(o.drop_prob):
             self.frames_lost += 1
             return
-        if o.drop_prob and rng.random() < o.drop_prob:
-            self.frames_lost += 1
-            return
-        if o.half_prob and rng.random() < o.half_prob:
-            half = self._half(mm)
+        if faults.happens(o.half_prob):
+            half = faults.half(mm, self._prev_mm)
             if half is not None:
                 self._send(self._encode(dev_t, half))
                 self.halves_sent += 1
                 self.half_log.append((dev_t, prev_intact))
                 self._sleep_until(target + 0.25 * period)
         data = self._encode(dev_t, mm)
-        if o.corrupt_prob and rng.random() < o.corrupt_prob:
-            self._send(self._corrupt(data))
+        if faults.happens(o.corrupt_prob):
+            self._send(faults.corrupt(data, self.framing_name))
             self.frames_lost += 1
             self.frames_corrupted += 1
             return
@@ -662,7 +447,7 @@ class Vz4000Simulator:
             self.send_log.append((dev_t, time.time(), mm))
         self._send(data)
         self.frames_sent += 1
-        if o.repeat_prob and rng.random() < o.repeat_prob:
+        if faults.happens(o.repeat_prob):
             self._sleep_until(target + 0.5 * period)
             self._send(data)
             self.repeats_sent += 1
@@ -690,12 +475,8 @@ class Vz4000Simulator:
         if self._thread is not None:
             self._thread.join(timeout=timeout_s)
         self._close_output()
-        if self.link and os.path.islink(self.link):
-            try:
-                if self.pty_path is None or os.readlink(self.link) == self.pty_path:
-                    os.unlink(self.link)
-            except OSError:
-                pass
+        if isinstance(self._output, PtyOutput):
+            self._output.remove_link()
 
     def wait_done(self, timeout_s: float | None = None) -> bool:
         """Wait until every trial was streamed (or the simulator stopped); True if so."""
@@ -714,8 +495,8 @@ class Vz4000Simulator:
     def planned_frames(self) -> list:
         """The timeline without faults or noise: ``(k, device_time, world (M, 3) m, trial_index or None)`` per
         frame k (one pass over the trials; rest frames without their rest noise)."""
-        frames = self._timeline(one_pass=True)
-        return [(k, self._device_time(k), fr.world, fr.trial_index) for k, fr in enumerate(frames)]
+        return [(k, self._device_time(k), fr.world, fr.trial_index)
+                for k, fr in enumerate(self._timeline.frames(one_pass=True))]
 
     def expected_world(self) -> list:
         """Per trial, the world positions (m) it streams: arrays of shape (n, M, 3), markers :attr:`marker_names`."""
@@ -786,49 +567,64 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _trial_set(args: argparse.Namespace):
+    """The trials the command line asks for (folder or --synthetic, --split, --limit)."""
+    if args.synthetic is not None:
+        from dmp_recognition.testing.synthetic import synthetic_trials
+
+        ts = synthetic_trials(n_per_class=args.synthetic, rate_hz=args.rate or 30.0, seed=args.seed)
+    elif args.trials is None:
+        raise SimulatorError("give a trial folder or --synthetic N")
+    else:
+        ts = read_trials(args.trials, split=args.split)
+    if args.limit is not None:
+        ts.trials = ts.trials[: args.limit]
+    return ts
+
+
+def _options(args: argparse.Namespace) -> SimOptions:
+    """:class:`SimOptions` of the command line."""
+    return SimOptions(rate_hz=args.rate, speed=args.speed, noise_mm=args.noise_mm, rest_noise_mm=args.rest_noise_mm,
+                      drop_prob=args.drop_prob, repeat_prob=args.repeat_prob, half_prob=args.half_prob,
+                      corrupt_prob=args.corrupt_prob, disconnect_every_s=args.disconnect_every,
+                      disconnect_for_s=args.disconnect_for, rest_s=args.rest, transition_s=args.transition,
+                      loop=args.loop, seed=args.seed, device_time_wrap=args.device_time_wrap,
+                      ascii_id_style=args.ascii_ids, wait_for_client=args.wait_for_client)
+
+
+def _event_printer(out) -> Callable:
+    """``on_event`` of the command line: JSON lines to ``out`` (if any), progress lines to stdout otherwise."""
+    def on_event(ev: SimEvent) -> None:
+        if out is not None:
+            out.write(ev.to_json() + "\n")
+            out.flush()
+        if out is sys.stdout:
+            return
+        if ev.kind == "listening":
+            print(f"[vz4000_sim] listening on {ev.detail.get('url') or ev.detail.get('path')}", flush=True)
+        elif ev.kind in ("start", "done", "down", "up"):
+            what = f"trial {ev.trial_index + 1}/{ev.num_trials} {ev.trial_id}" if ev.kind == "start" else ""
+            print(f"[vz4000_sim] {ev.kind} {what}".rstrip(), flush=True)
+
+    return on_event
+
+
 def main(argv: list | None = None) -> int:
-    """Entry point of ``scripts/vz4000_sim``; returns the exit code."""
+    """Entry point of ``scripts/vz4000_sim``; returns the exit code (2: bad options, trials or configuration)."""
     args = build_parser().parse_args(argv)
+    out = None
     try:
         cfg = load_config(args.config)
-        if args.synthetic is not None:
-            from dmp_recognition.testing.synthetic import synthetic_trials
-
-            ts = synthetic_trials(n_per_class=args.synthetic, rate_hz=args.rate or 30.0, seed=args.seed)
-        elif args.trials is None:
-            raise SimulatorError("give a trial folder or --synthetic N")
-        else:
-            ts = read_trials(args.trials, split=args.split)
-        if args.limit is not None:
-            ts.trials = ts.trials[: args.limit]
-        opts = SimOptions(rate_hz=args.rate, speed=args.speed, noise_mm=args.noise_mm,
-                          rest_noise_mm=args.rest_noise_mm, drop_prob=args.drop_prob,
-                          repeat_prob=args.repeat_prob, half_prob=args.half_prob, corrupt_prob=args.corrupt_prob,
-                          disconnect_every_s=args.disconnect_every, disconnect_for_s=args.disconnect_for,
-                          rest_s=args.rest, transition_s=args.transition, loop=args.loop, seed=args.seed,
-                          device_time_wrap=args.device_time_wrap, ascii_id_style=args.ascii_ids,
-                          wait_for_client=args.wait_for_client)
-        out = None
+        ts = _trial_set(args)
+        opts = _options(args)
         if args.events_jsonl == "-":
             out = sys.stdout
         elif args.events_jsonl:
             out = open(args.events_jsonl, "w", encoding="utf-8")  # noqa: SIM115 - closed below
-
-        def on_event(ev: SimEvent) -> None:
-            if out is not None:
-                out.write(ev.to_json() + "\n")
-                out.flush()
-            if out is not sys.stdout:
-                if ev.kind == "listening":
-                    print(f"[vz4000_sim] listening on {ev.detail.get('url') or ev.detail.get('path')}", flush=True)
-                elif ev.kind in ("start", "done", "down", "up"):
-                    what = f"trial {ev.trial_index + 1}/{ev.num_trials} {ev.trial_id}" if ev.kind == "start" else ""
-                    print(f"[vz4000_sim] {ev.kind} {what}".rstrip(), flush=True)
-
         sim = Vz4000Simulator(ts, config=cfg, mode=args.mode, host=args.host, port=args.port,
-                              framing=args.framing, link=args.link, options=opts, on_event=on_event,
+                              framing=args.framing, link=args.link, options=opts, on_event=_event_printer(out),
                               events_lcm=args.events_lcm_url, events_channel=args.events_channel)
-    except (ConfigError, SimulatorError, TrialFormatError, LcmOpenError) as exc:
+    except (ConfigError, SimulatorError, TrialFormatError, LcmOpenError, OSError) as exc:
         print(f"vz4000_sim: error: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
@@ -843,9 +639,8 @@ def main(argv: list | None = None) -> int:
         print(f"[vz4000_sim] sending {sim.framing_name} datagrams to udp://{sim.host}:{sim.port}", flush=True)
     try:
         sim.start()
-        while not sim.wait_done(0.2):
-            if stop.is_set():
-                break
+        while not sim.wait_done(0.2) and not stop.is_set():
+            pass
     except SimulatorError as exc:
         print(f"vz4000_sim: error: {exc}", file=sys.stderr)
         return 2
