@@ -15,6 +15,7 @@ Rx(roll)``), plus ``translation_m``.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -644,3 +645,59 @@ def parse_source_url(url: str) -> dict:
         return {"transport": {"kind": "serial", "serial": {"port": url}}}
     raise ConfigError("--source", f"{url!r}: unknown scheme; use udp://, tcp://, serial://, a device path, "
                                   f"socket:// or loop://")
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# reference (docs/vz4000.md holds this table; a test keeps the two equal)
+# ---------------------------------------------------------------------------------------------------------------
+_BOUNDS = (("ge", ">="), ("gt", ">"), ("le", "<="), ("lt", "<"), ("min_length", "length >="))
+
+
+def _allowed(tp) -> str:
+    import typing
+
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is typing.Union or str(origin) == "<class 'types.UnionType'>":
+        inner = [a for a in args if a is not type(None)]
+        return (_allowed(inner[0]) if len(inner) == 1 else " or ".join(map(_allowed, inner))) + " or null"
+    if origin is Literal:
+        return " \\| ".join(str(a) for a in args)
+    if origin is tuple:
+        return f"list of {len(args)} numbers"
+    if origin is list:
+        return "list of lists of numbers" if typing.get_origin(args[0]) is list else "list"
+    if origin is typing.Annotated:
+        base, meta = args[0], args[1:]
+        parts = [f"{sym} {getattr(m, name):g}" if isinstance(getattr(m, name), float) else
+                 f"{sym} {getattr(m, name)}" for info in meta for m in getattr(info, "metadata", [])
+                 for name, sym in _BOUNDS if hasattr(m, name)]
+        return f"{base.__name__}" + (f" ({', '.join(parts)})" if parts else "")
+    return getattr(tp, "__name__", str(tp)).replace("list[", "list of ")
+
+
+def config_reference() -> str:
+    """Markdown table of every key of ``vz4000.yaml``: key, default, allowed values (from the schema)."""
+    import typing
+
+    rows = ["| key | default | allowed |", "|---|---|---|"]
+
+    def walk(cls, prefix: str) -> None:
+        hints = typing.get_type_hints(cls, include_extras=True)
+        for f in dataclasses.fields(cls):
+            tp, key = hints[f.name], prefix + f.name
+            if dataclasses.is_dataclass(tp):
+                walk(tp, key + ".")
+                continue
+            if f.default is not dataclasses.MISSING:
+                default = f.default
+            elif f.default_factory is not dataclasses.MISSING:
+                default = f.default_factory()
+            else:
+                default = "(required)"
+            shown = "null" if default is None else ("[]" if default == [] else str(default).lower()
+                                                    if isinstance(default, bool) else default)
+            rows.append(f"| `{key}` | {shown} | {_allowed(tp)} |")
+
+    walk(Vz4000File, "")
+    walk(MarkerSection, "markers[].")
+    return "\n".join(rows) + "\n"
