@@ -33,6 +33,7 @@ from dmp_recognition.mocap.config import load_config
 from dmp_recognition.mocap.driver import Vz4000Driver
 from dmp_recognition.mocap.framing import AsciiLineFraming, AstrobeeFraming, RawFrame
 from dmp_recognition.mocap.processing import MAX_ABS_DEVICE_TIME_S, FrameProcessor
+from dmp_recognition.testing.mocap import unique_lcm_url
 
 PARSER_TARGETS = ("astrobee", "ascii", "ascii-datagram", "processing")
 DRIVER_TARGETS = ("driver-udp", "driver-tcp", "driver-serial")
@@ -379,13 +380,13 @@ def fuzz_driver(target: str, n_inputs: int, seconds: float, seed: int, hang_s: f
     rep = Report(target)
     mut = Mutator(seed)
     framing = "astrobee" if kind == "udp" else "ascii"
+    # a private multicast URL nobody subscribes to (memq:// would queue every message until handled)
+    url = unique_lcm_url()
     cfg = load_config(overrides={"transport": {"kind": kind}, "framing": {"kind": framing},
-                                 "lcm": {"url": "memq://", "status_rate_hz": 20.0}, "status": {"stdout_interval_s": 0},
+                                 "lcm": {"url": url, "status_rate_hz": 20.0}, "status": {"stdout_interval_s": 0},
                                  "expected_rate_hz": 30.0})
     relay = _Relay(kind, cfg)
-    import lcm
-
-    drv = Vz4000Driver(cfg, lcm_instance=lcm.LCM("memq://"), print_fn=None)
+    drv = Vz4000Driver(cfg, print_fn=None)
     done = {"bytes": 0, "items": 0}
     handle = drv.handle_bytes
 

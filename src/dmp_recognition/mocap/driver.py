@@ -317,7 +317,7 @@ class Vz4000Driver:
                     self._lost(exc)
                     stop.wait(backoff.next_delay())
                     continue
-                if data:
+                if data or (data is not None and self.transport.datagram):  # an empty datagram is malformed input
                     backoff.reset()
                     self._input.put(InputQueue.DATA, data, time.time())
         finally:

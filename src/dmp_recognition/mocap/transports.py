@@ -64,6 +64,7 @@ class UdpListener:
         self.host, self.requested_port, self.recv_buffer_bytes = host, int(port), int(recv_buffer_bytes)
         self.port: int | None = None
         self._sock: socket.socket | None = None
+        self._buf = bytearray(UDP_MAX_DATAGRAM)
 
     def describe(self) -> str:
         """URL of the socket."""
@@ -90,7 +91,10 @@ class UdpListener:
             r, _, _ = select.select([self._sock], [], [], timeout_s)
             if not r:
                 return None
-            return self._sock.recv(UDP_MAX_DATAGRAM)
+            # into one reused buffer, then copy the datagram's size: no 64 kB allocation per datagram (those,
+            # made here and freed by the processing thread, fragment the heap and grow the RSS)
+            n = self._sock.recv_into(self._buf)
+            return bytes(self._buf[:n])
         except OSError as exc:
             raise TransportError(f"UDP receive failed: {exc}") from exc
 
@@ -117,6 +121,7 @@ class TcpClient:
         self.idle_reconnect_s = idle_reconnect_s
         self.max_read_bytes = int(max_read_bytes)
         self._sock: socket.socket | None = None
+        self._buf = bytearray(self.max_read_bytes)
         self._last_data = 0.0
 
     def describe(self) -> str:
@@ -144,9 +149,10 @@ class TcpClient:
                 if self.idle_reconnect_s is not None and time.monotonic() - self._last_data > self.idle_reconnect_s:
                     raise TransportError(f"no data from tcp://{self.host}:{self.port} for {self.idle_reconnect_s} s")
                 return None
-            data = self._sock.recv(self.max_read_bytes)
+            n = self._sock.recv_into(self._buf)  # one reused buffer (see UdpListener.read)
         except OSError as exc:
             raise TransportError(f"TCP receive failed: {exc}") from exc
+        data = bytes(self._buf[:n])
         if not data:
             raise TransportError(f"tcp://{self.host}:{self.port} closed the connection")
         self._last_data = time.monotonic()
@@ -187,6 +193,7 @@ class SerialPort:
         self.reader = reader
         self.open_timeout_s = float(open_timeout_s)
         self.reader_nice = int(reader_nice)
+        self._buf = bytearray(self.max_read_bytes)
         self._ser = None
         self._fd: int | None = None
         self._proc: subprocess.Popen | None = None
@@ -290,7 +297,8 @@ class SerialPort:
             r, _, _ = select.select([self._fd], [], [], timeout_s)
             if not r:
                 return None
-            data = os.read(self._fd, self.max_read_bytes)
+            n = os.readv(self._fd, [self._buf])  # one reused buffer (see UdpListener.read)
+            data = bytes(self._buf[:n])
         except BlockingIOError:
             return None
         except OSError as exc:
