@@ -195,3 +195,21 @@ def test_sim_script_streams_udp_and_reports_events(tmp_path):
     bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "vz4000_sim"), str(tmp_path)],
                          capture_output=True, text=True, env=env)
     assert bad.returncode == 2 and "manifest" in bad.stderr and "Traceback" not in bad.stderr
+
+
+@pytest.mark.parametrize("argv, text", [
+    (["--port", "99999"], "port must be in 0..65535"),
+    (["--speed", "inf"], "speed must be a finite number"),
+    (["--noise-mm", "nan"], "noise_mm must be a finite number"),
+    (["--drop-prob", "2"], "drop_prob must be in [0, 1]"),
+    (["--config", "/nonexistent/vz4000.yaml"], "no such file"),
+])
+def test_sim_cli_bad_options_are_one_line_errors_with_exit_2(argv, text, capsys):
+    from dmp_recognition.mocap.simulator import main
+
+    try:
+        code = main(["--synthetic", "1", "--mode", "udp", *argv])
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and text in err[-1] and err[-1].startswith("vz4000_sim: error: ")
