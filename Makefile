@@ -7,7 +7,7 @@ SHELL := /bin/bash
 ENV := source tools/env.sh
 DEMO_ARGS ?=
 
-.PHONY: setup demo test lint pytest rostest reproduce compare bench fuzz soak install lcm-spy clean
+.PHONY: setup demo test lint pytest rostest reproduce compare bench fuzz fault soak install lcm-spy clean
 
 setup:
 	bash tools/bootstrap.sh
@@ -61,6 +61,11 @@ install: setup
 lcm-spy: setup
 	$(ENV)
 	bash tools/lcm_spy.sh $(SPY_ARGS)
+
+# make fault: the relay gone 1 s of every 3 s for 2 minutes on TCP, UDP and a pty; every loss counted
+fault: setup
+	$(ENV)
+	python bench/fault_mocap.py
 
 soak: setup
 	$(ENV)
