@@ -332,7 +332,7 @@ def test_split_is_stratified_seeded_printed_and_keeps_earlier_assignments(tmp_pa
 
 def test_visible_returns_between_reaches_are_skipped_before_labelling():
     from dmp_recognition.mocap.logtools import MarkerLog
-    from dmp_recognition.mocap.synthetic import DEFAULT_OBJECTS, DEFAULT_START, straight_reach
+    from dmp_recognition.testing.synthetic import DEFAULT_OBJECTS, DEFAULT_START, straight_reach
 
     start, goal = np.asarray(DEFAULT_START), np.asarray(DEFAULT_OBJECTS["LO"]) + [-0.01, -0.07, 0.0]
     parts = []
