@@ -187,7 +187,7 @@ def test_replace_block_keeps_the_rest_of_the_file():
     assert got["calibration"] == {"frame_id": "lab", "translation_m": [1.0, 2.0, 3.0]}
     assert {k: v for k, v in got.items() if k != "calibration"} == {k: v for k, v in old.items()
                                                                      if k != "calibration"}
-    assert "# Rigid transform world <- tracker" in new and "drop_repeats: true         # a frame" in new
+    assert "# Rigid transform world <- tracker" in new and "# Markers by (TCM id, LED id)." in new
     appended = replace_block("a: 1\n", "root_in_world", "root_in_world:\n  position: [0, 0, 0]\n")
     assert yaml.safe_load(appended) == {"a": 1, "root_in_world": {"position": [0, 0, 0]}}
 
@@ -251,7 +251,11 @@ def test_cli_robot_block_loads_as_root_in_world_and_check_robot(tmp_path):
     got = RootTransform.from_config(data["root_in_world"])
     np.testing.assert_allclose(got.position, truth.position, atol=1e-5)
     np.testing.assert_allclose(got.rotation, truth.rotation, atol=1e-5)
-    assert data["controller"] == yaml.safe_load((ROOT / "config" / "icub.yaml").read_text())["controller"]
+    shipped_text = (ROOT / "config" / "icub.yaml").read_text()
+    shipped = yaml.safe_load(shipped_text) or {}
+    assert {k: v for k, v in data.items() if k != "root_in_world"} == {k: v for k, v in shipped.items()
+                                                                       if k != "root_in_world"}
+    assert shipped_text.splitlines()[0] in icub.read_text()  # the file's comments are kept
     res = run("check-robot", pts, "--log", log, "--robot-config", icub)
     assert res.returncode == 0 and "check OK" in res.stdout
     res = run("robot", pts, "--log", log)  # no --out: the block to paste is printed
@@ -306,6 +310,8 @@ def test_the_offline_calibration_commands_of_the_lab_guide_run_as_written(tmp_pa
     assert np.linalg.norm(cal.translation - ref.translation) < 0.002
     assert np.degrees(Rotation.from_matrix(cal.rotation @ ref.rotation.T).magnitude()) < 0.2
     root = yaml.safe_load((tmp_path / "build" / "lab" / "my_icub.yaml").read_text())["root_in_world"]
-    shipped = yaml.safe_load((ROOT / "config" / "icub.yaml").read_text())["root_in_world"]
-    np.testing.assert_allclose(root["position"], shipped["position"], atol=0.002)
-    np.testing.assert_allclose(root["rpy_deg"], shipped["rpy_deg"], atol=0.2)
+    from dmp_recognition.robot.config import robot_config
+
+    shipped = robot_config(yaml.safe_load((ROOT / "config" / "icub.yaml").read_text()) or {}).root_in_world
+    np.testing.assert_allclose(root["position"], shipped.position, atol=0.002)
+    np.testing.assert_allclose(root["rpy_deg"], shipped.rpy_deg, atol=0.2)

@@ -679,8 +679,11 @@ def _run_check(args, cfg, pf: PointsFile, readings: dict | None) -> int:
         from dmp_recognition.paths import config_dir
         from dmp_recognition.robot.transform import RootTransform
 
+        from dmp_recognition.robot.config import robot_config
+
         robot_cfg = schema.load_yaml(args.robot_config or config_dir() / "icub.yaml")
-        root = RootTransform.from_config(robot_cfg.get(ROBOT_KEY))
+        root_block = schema.to_dict(robot_config(robot_cfg).root_in_world)  # the controller's defaults included
+        root = RootTransform.from_config(root_block)
         in_root = np.asarray([root.world_to_root(m) for m in measured]).reshape(-1, 3)
         res, frame = check_points(names, in_root, known, pf.limits), "robot root"
     _print_check(res, frame)
