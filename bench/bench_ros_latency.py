@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dmp_recognition.ros import recognizer_testing as rt
+from dmp_recognition.testing import recognizer_testing as rt
 
 ROOT = Path(__file__).resolve().parents[1]
 

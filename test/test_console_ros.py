@@ -261,7 +261,7 @@ class Child:
 
 
 def test_console_over_real_ros(tmp_path):
-    from dmp_recognition.ros.recognizer_testing import RosMaster
+    from dmp_recognition.testing.recognizer_testing import RosMaster
 
     master = RosMaster()          # port chosen now, started after the console
     env = dict(os.environ, ROS_HOME=str(tmp_path / "ros_home"), PYTHONUNBUFFERED="1", ROS_MASTER_URI=master.uri)

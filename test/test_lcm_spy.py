@@ -37,7 +37,7 @@ def test_type_jar_decodes_python_encoded_frames(tmp_path):
     assert r.returncode == 0, r.stderr
     jar = Path(r.stdout.strip().splitlines()[-1])
     assert jar.is_file()
-    from dmp_recognition.ros.recognizer_testing import frame_message
+    from dmp_recognition.testing.recognizer_testing import frame_message
 
     data = frame_message(42, 1_700_000_000_000_000, 1.5, {"wrist": (0.1, 0.2, 0.3), "LO": (float("nan"),) * 3},
                          frame_id="world").encode()

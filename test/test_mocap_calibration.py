@@ -29,8 +29,8 @@ from dmp_recognition.mocap.calibration import (
 from dmp_recognition.mocap.config import Calibration, load_config, parse_calibration
 from dmp_recognition.mocap.lcm_io import open_lcm, to_lcm
 from dmp_recognition.mocap.processing import MarkerFrame
-from dmp_recognition.testing.mocap import unique_lcm_url
 from dmp_recognition.robot.transform import RootTransform
+from dmp_recognition.testing.mocap import unique_lcm_url
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "calibrate_vz4000"

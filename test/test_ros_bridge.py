@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 
 from dmp_recognition.ros import bridge_demo, bridge_logplayer, bridge_run
-from dmp_recognition.ros import recognizer_testing as rt
 from dmp_recognition.ros.bridge_lcm import FrameQueue, LcmReceiver
 from dmp_recognition.ros.params import load_params
 from dmp_recognition.ros.recognizer_node import StartupError, UnknownModeError, build_pipeline, load_library
+from dmp_recognition.testing import recognizer_testing as rt
 
 ROOT = Path(__file__).resolve().parents[1]
 LOG = ROOT / "test" / "data" / "vz4000_reaching.lcmlog"

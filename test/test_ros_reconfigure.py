@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from dmp_recognition.recognition.episodes import IDLE
-from dmp_recognition.ros import recognizer_testing as rt
 from dmp_recognition.ros.params import load_params
 from dmp_recognition.ros.recognizer_node import make_recognizer
 from dmp_recognition.ros.recognizer_pipeline import RecognizerPipeline
 from dmp_recognition.ros.recognizer_reconfigure import ReconfigureError, Reconfigurer, parse_mode_params
+from dmp_recognition.testing import recognizer_testing as rt
 
 T0_US = 1_700_000_000_000_000
 

@@ -21,7 +21,7 @@ from dmp_recognition.srv import LoadModel, SetThreshold
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from dmp_recognition.ros.recognizer_testing import frame_message
+from dmp_recognition.testing.recognizer_testing import frame_message
 
 NODE = "/recognizer"
 OBJECTS = {"LO": (0.45, 0.17, 1.15), "RO": (0.45, -0.17, 1.15)}  # generated reaching set

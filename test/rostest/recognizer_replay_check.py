@@ -34,7 +34,7 @@ from std_srvs.srv import Trigger, TriggerResponse
 from dmp_recognition.dmp.library import BehaviourLibrary
 from dmp_recognition.ros.params import load_params
 from dmp_recognition.ros.recognizer_node import make_recognizer
-from dmp_recognition.ros.recognizer_testing import offline_episodes
+from dmp_recognition.testing.recognizer_testing import offline_episodes
 from dmp_recognition_lcm import marker_frame_t
 
 NODE = "/recognizer"

@@ -677,9 +677,8 @@ def _run_check(args, cfg, pf: PointsFile, readings: dict | None) -> int:
         res, frame = check_points(names, measured, known, pf.limits), "world"
     else:
         from dmp_recognition.paths import config_dir
-        from dmp_recognition.robot.transform import RootTransform
-
         from dmp_recognition.robot.config import robot_config
+        from dmp_recognition.robot.transform import RootTransform
 
         robot_cfg = schema.load_yaml(args.robot_config or config_dir() / "icub.yaml")
         root_block = schema.to_dict(robot_config(robot_cfg).root_in_world)  # the controller's defaults included
