@@ -166,3 +166,18 @@ def test_gates_and_time_jumps_are_reported(setup):
     assert st.level == ERROR and "refused" in st.message
     quiet = diag.fill_markers(DiagnosticStatusWrapper(), snapshot(processed=150, outside_workspace=4), mon, {})
     assert quiet.level == OK  # counted in the totals, no warning once the window has no new ones
+
+
+def test_driver_diagnosis_is_shown_with_its_level(setup):
+    params, clock, mon = setup
+    s = driver_status_t()
+    s.source, s.connection_state = "udp://0.0.0.0:9090 astrobee", 2
+    s.level, s.diagnosis = driver_status_t.LEVEL_ERROR, "no frame parsed: the bytes look like ascii; check framing"
+    s.parse_errors = 120
+    mon.record_driver_status(s, clock.t)
+    st = diag.fill_driver(DiagnosticStatusWrapper(), mon)
+    assert st.level == ERROR and "check framing" in st.message
+    assert {v.key: v.value for v in st.values}["Parse errors"] == "120"
+    s.level, s.diagnosis = driver_status_t.LEVEL_WARN, "markers never seen: 1:3"
+    st = diag.fill_driver(DiagnosticStatusWrapper(), mon)
+    assert st.level == WARN and "1:3" in st.message

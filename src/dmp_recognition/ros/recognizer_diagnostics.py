@@ -318,13 +318,21 @@ def fill_driver(stat, monitor: Monitor):
     if state != "connected":
         levels.append(WARN)
         msgs.append(f"driver {state}: {s.last_error}")
+    level = int(getattr(s, "level", 0))  # the driver's own diagnosis (driver_status_t.LEVEL_*)
+    diagnosis = str(getattr(s, "diagnosis", "") or "")
+    if level > 0 or diagnosis:
+        levels.append(ERROR if level >= 2 else WARN if level == 1 else OK)
+        if diagnosis:
+            msgs.append(f"driver: {diagnosis}")
     stat.summary(_worst(levels), "; ".join(msgs) if msgs else f"driver connected ({s.source})")
     stat.add("Source", s.source)
     stat.add("Connection", state)
     stat.add("Device input rate (Hz)", f"{s.input_rate_hz:.2f}")
     stat.add("Publish rate (Hz)", f"{s.publish_rate_hz:.2f}")
+    stat.add("Driver diagnosis", diagnosis or "-")
     for key in ("frames_parsed", "frames_published", "frames_repeated", "frames_half_updated", "frames_dropped",
-                "parse_errors", "jump_rejections", "reconnects"):
+                "parse_errors", "jump_rejections", "reconnects", "time_rejections", "time_resets",
+                "internal_errors", "bytes_overflowed"):
         stat.add(key.replace("_", " ").capitalize(), int(getattr(s, key)))
     stat.add("Last error", s.last_error or "-")
     stat.add("Undecodable status messages", monitor.status_errors)
