@@ -21,8 +21,10 @@ class ConsoleConfigError(ValueError):
 
 
 def package_root() -> Path:
-    """The package root (folder of package.xml) in the source tree."""
-    return Path(__file__).resolve().parents[3]
+    """The package's share folder (package.xml, config/): source tree, devel or install space."""
+    from dmp_recognition.paths import package_root as root
+
+    return root()
 
 
 def default_config_path() -> Path:
