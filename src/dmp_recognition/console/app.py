@@ -20,6 +20,7 @@ from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.css.query import NoMatches
 from textual.message import Message
+from textual.timer import Timer
 from textual.widgets import Footer, Input, RichLog, Static
 
 from dmp_recognition.console import render
@@ -135,7 +136,7 @@ class ConsoleApp(App):
         self._part_cache: dict = {}      # per part: its height (lines) or its last text
         self.redraws = 0
         self._notified = threading.Event()   # a StateChanged message is pending
-        self._timer = None                   # a deferred redraw is scheduled
+        self._timer: Timer | None = None     # a deferred redraw is scheduled
 
     def compose(self) -> ComposeResult:
         """Status line, three panels, workflow panel, event log, command line, key footer."""
@@ -272,7 +273,10 @@ class ConsoleApp(App):
     def panel_text(self, panel_id: str, width: int | None = None) -> str:
         """Plain text of a panel as drawn now (tests, debugging)."""
         w = self.query_one(f"#{panel_id}")
-        parts = [c for c in w.children if isinstance(c, Static)] if isinstance(w, PanelBox) else [w]
+        if isinstance(w, PanelBox):
+            parts = [c for c in w.children if isinstance(c, Static)]
+        else:
+            parts = [self.query_one(f"#{panel_id}", Static)]
         console = Console(width=width or max(w.size.width, 40), color_system=None, force_terminal=False)
         with console.capture() as cap:
             for part in parts:

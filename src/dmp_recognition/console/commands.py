@@ -409,7 +409,7 @@ class Dispatcher:
 
     def _cmd_cancel(self, args: list) -> None:
         self._no_args("cancel", args)
-        cancelled = []
+        cancelled: list[str] = []
         if self.recorder is not None and self.recorder.running:
             self.recorder.cancel()
             cancelled.append("recording")
@@ -427,7 +427,7 @@ class Dispatcher:
             self.on_clear()
 
     def _cmd_help(self, args: list) -> None:
-        specs = COMMANDS
+        specs: tuple[CommandSpec, ...] = COMMANDS
         if args:
             name = _ALIASES.get(args[0].lower())
             if name is None:

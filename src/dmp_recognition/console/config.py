@@ -308,4 +308,5 @@ def recording_source(rec: RecordingSection, discovered: dict | None = None) -> R
     if not objects:
         raise ConsoleConfigError("recording: no object markers (set recording.objects or give markers with role "
                                  "object in the VZ4000 configuration)")
+    assert channel is not None and wrist is not None  # need_driver filled both in
     return RecordingSource(lcm_url=url or None, channel=channel, wrist=wrist, objects=list(objects))

@@ -14,6 +14,7 @@ import socket
 import threading
 import xmlrpc.client
 from collections.abc import Callable
+from typing import Any
 
 
 class ProbeError(RuntimeError):
@@ -33,6 +34,12 @@ class _TimeoutTransport(xmlrpc.client.Transport):
 
 def _proxy(uri: str, timeout_s: float) -> xmlrpc.client.ServerProxy:
     return xmlrpc.client.ServerProxy(uri, transport=_TimeoutTransport(timeout_s), allow_none=True)
+
+
+def _call(uri: str, timeout_s: float, method: str, *args) -> tuple[Any, Any, Any]:
+    """One call of the ROS master/slave XML-RPC API (timeout in seconds): ``(code, status message, value)``."""
+    code, msg, value = getattr(_proxy(uri, timeout_s), method)(*args)
+    return code, msg, value
 
 
 def _describe(exc: Exception) -> str:
@@ -64,9 +71,9 @@ class GraphProbe:
         self.caller_id = caller_id
         self.timeout_s = float(timeout_s)
 
-    def _master(self, method: str, *args):
+    def _master(self, method: str, *args) -> tuple[Any, Any, Any]:
         try:
-            code, msg, value = getattr(_proxy(self.master_uri, self.timeout_s), method)(self.caller_id, *args)
+            code, msg, value = _call(self.master_uri, self.timeout_s, method, self.caller_id, *args)
         except _ERRORS as exc:
             raise ProbeError(f"master {self.master_uri}: {_describe(exc)}") from exc
         return code, msg, value
@@ -88,7 +95,7 @@ class GraphProbe:
         if code != 1:
             return "missing", "not registered with the master"
         try:
-            ncode, nmsg, pid = _proxy(uri, self.timeout_s).getPid(self.caller_id)
+            ncode, nmsg, pid = _call(uri, self.timeout_s, "getPid", self.caller_id)
         except _ERRORS as exc:
             return "dead", f"registered at {uri} but {_describe(exc)}"
         if ncode != 1:

@@ -165,6 +165,7 @@ class MotionCapture:
                 self.onset_utime = next((r.utime for r in reversed(self.rows) if r.t == ev.t), int(utime))
                 events.append("onset")
             elif ev.kind == "end" and self.phase == "moving":
+                assert self.onset_t is not None  # set with phase "moving"
                 if ev.t - s.rest_duration - self.onset_t < s.min_motion:
                     self.phase, self.onset_t = "waiting", None      # a twitch: keep waiting
                     events.append("too_short")
@@ -174,11 +175,11 @@ class MotionCapture:
         if self.phase in ("settling", "waiting"):
             while self.rows and self.rows[0].t < t - s.pre_roll:
                 self.rows.popleft()
-        elif self.phase == "moving" and t - self.onset_t > s.max_motion:
+        elif self.phase == "moving" and t - _set(self.onset_t) > s.max_motion:
             self.fail(f"the motion lasted more than {s.max_motion:g} s without a rest of {s.rest_duration:g} s "
                       f"below {s.speed_threshold:g} m/s")
             events.append("failed")
-        if self.phase == "after" and t >= self.end_t + s.post_roll:
+        if self.phase == "after" and t >= _set(self.end_t) + s.post_roll:
             self.phase = "complete"
             events.append("complete")
         return events
@@ -276,6 +277,12 @@ class MotionCapture:
                              rows=list(self.rows))
 
 
+def _set(value: float | None) -> float:
+    """``value``, which the current phase guarantees is set (seconds)."""
+    assert value is not None
+    return value
+
+
 def unique_trial_id(existing: set, behaviour: str, obj: str, prefix: str = "rec") -> str:
     """``<prefix>_<behaviour>_<object>_<NNN>``, the first NNN not in ``existing``."""
     k = 1 + sum(1 for i in existing if i.startswith(f"{prefix}_{behaviour}_{obj}_"))
@@ -304,6 +311,8 @@ def append_trial(folder: str | os.PathLike, trial: Trial, rate_hz: float, object
         The folder is not a trial folder, or does not match the recording.
     """
     folder = Path(folder)
+    if trial.behaviour is None or trial.object is None:
+        raise RecordingError(f"trial {trial.trial_id} has no behaviour/object label: cannot name it in {folder}")
     if (folder / "manifest.json").exists():
         try:
             ts = read_trials(folder)

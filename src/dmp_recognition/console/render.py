@@ -12,7 +12,7 @@ import math
 import time
 
 from rich.bar import Bar
-from rich.console import Console, Group
+from rich.console import Console, Group, RenderableType
 from rich.table import Table
 from rich.text import Text
 
@@ -83,7 +83,7 @@ def _down_note(link, role: str) -> Text | None:
 def render_mocap(snap) -> Group:
     """Mocap input panel: rate, markers visible, drops, the recognizer's input and driver diagnostics."""
     m = snap.mocap
-    parts = []
+    parts: list[RenderableType] = []
     note = _down_note(snap.link, "recognizer")
     if note is not None:
         parts.append(note)
@@ -221,7 +221,7 @@ def render_recognition(snap, width: int = BAR_WIDTH) -> Group:
 def render_robot(snap, max_joints: int = 24, columns: int = 2) -> Group:
     """Robot panel: backend, armed, e-stop, reaction step, face, joint states (degrees, in ``columns``)."""
     rb = snap.robot
-    parts = []
+    parts: list[RenderableType] = []
     note = _down_note(snap.link, "controller")
     if note is not None:
         parts.append(note)

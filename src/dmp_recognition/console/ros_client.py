@@ -21,10 +21,14 @@ import os
 import tempfile
 import threading
 from concurrent.futures import Future
+from typing import TYPE_CHECKING
 
 from dmp_recognition.console.client import CallFailed, StackClient, call_in_thread
 from dmp_recognition.console.config import RosSection
 from dmp_recognition.console.health import GraphProbe, HealthMonitor, ProbeError
+
+if TYPE_CHECKING:
+    from dmp_recognition.console.state import ConsoleState
 
 DEFAULT_MASTER_URI = "http://localhost:11311/"
 SUBSCRIBER_QUEUE = 100
@@ -85,7 +89,7 @@ class RosClient(StackClient):
         self.ros = ros
         self.init_node = init_node
         self.master_uri = master_uri()
-        self.state = None
+        self.state: ConsoleState | None = None
         self.ready = threading.Event()
         self.log_path = ""
         self._subs: list = []
@@ -101,14 +105,20 @@ class RosClient(StackClient):
                        "joint_states": ros.joint_states_topic, "face_state": ros.controller("face_state"),
                        "events": ros.controller("events"), "armed": ros.controller("armed"),
                        "estopped": ros.controller("estopped")}
-        self.health = None
+        self.health: HealthMonitor | None = None
 
     def describe(self) -> str:
         """The master URI."""
         return self.master_uri
 
+    @property
+    def _state(self) -> ConsoleState:
+        if self.state is None:
+            raise RuntimeError("RosClient.start(state) has not been called")
+        return self.state
+
     # ------------------------------------------------------------------ life cycle
-    def start(self, state) -> None:
+    def start(self, state: ConsoleState) -> None:
         """Start rospy (background thread) and the health checks; returns at once."""
         self.state = state
         state.link.master_uri = self.master_uri
@@ -126,7 +136,7 @@ class RosClient(StackClient):
         try:
             if self.init_node:
                 self.log_path, conf = quiet_ros_logging(self.ros.node_name)
-                self.state.set_ros_ready(False, f"waiting for the ROS master at {self.master_uri}")
+                self._state.set_ros_ready(False, f"waiting for the ROS master at {self.master_uri}")
                 # init_node blocks until the master answers, and rospy deadlocks when shut down meanwhile: start it
                 # only once the master answers a ping (the console can then always exit)
                 while not self._stopped and not self._master_answers():
@@ -143,12 +153,12 @@ class RosClient(StackClient):
                 return
             self._subscribe()
         except Exception as exc:  # noqa: BLE001 - shown in the UI instead of a traceback in a thread
-            self.state.set_ros_ready(False, f"rospy start-up failed: {type(exc).__name__}: {exc}")
-            self.state.log("error", "ros", f"rospy start-up failed: {type(exc).__name__}: {exc}")
+            self._state.set_ros_ready(False, f"rospy start-up failed: {type(exc).__name__}: {exc}")
+            self._state.log("error", "ros", f"rospy start-up failed: {type(exc).__name__}: {exc}")
             return
         self.ready.set()
         detail = rospy.get_name() + (f", rospy log {self.log_path}" if self.log_path else "")
-        self.state.set_ros_ready(True, detail)
+        self._state.set_ros_ready(True, detail)
         if self.health is not None and self.health._node_states.get("recognizer") == "up":
             self._on_node_up("recognizer", self.ros.recognizer_node)
 
@@ -168,7 +178,7 @@ class RosClient(StackClient):
 
         from dmp_recognition.msg import Decision, FaceState, MarkerFrame, ReactionEvent, RecognitionSignals
 
-        st, t = self.state, self.topics
+        st, t = self._state, self.topics
         spec = [(t["signals"], RecognitionSignals, st.on_signals), (t["decision"], Decision, st.on_decision),
                 (t["marker_frames"], MarkerFrame, st.on_marker_frame),
                 (t["diagnostics"], DiagnosticArray, st.on_diagnostics),
@@ -186,7 +196,7 @@ class RosClient(StackClient):
             try:
                 callback(msg)
             except Exception as exc:  # noqa: BLE001 - a malformed message must not kill the subscriber thread
-                self.state.log("error", "console", f"cannot show a message of {topic}: {type(exc).__name__}: {exc}")
+                self._state.log("error", "console", f"cannot show a message of {topic}: {type(exc).__name__}: {exc}")
         return run
 
     def _resubscribe(self) -> None:
@@ -199,9 +209,9 @@ class RosClient(StackClient):
         try:
             params = {k: self.health.probe.get_param(f"{name.rstrip('/')}/{k}") for k in RECOGNIZER_PARAMS}
         except Exception as exc:  # noqa: BLE001 - parameters are optional (fallbacks from config/console.yaml)
-            self.state.log("warn", "recognizer", f"cannot read the recognizer's parameters: {exc}")
+            self._state.log("warn", "recognizer", f"cannot read the recognizer's parameters: {exc}")
             return
-        self.state.set_recognizer_params({k: v for k, v in params.items() if v is not None})
+        self._state.set_recognizer_params({k: v for k, v in params.items() if v is not None})
 
     def stop(self) -> None:
         """Stop the health checks and rospy (when this client initialised it; also ends an ``init_node`` still

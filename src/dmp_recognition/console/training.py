@@ -20,7 +20,12 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from multiprocessing.process import BaseProcess
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from multiprocessing.queues import Queue as MPQueue
 
 PROGRESS_PERIOD_S = 0.2        # shortest interval between progress messages from the worker
 POLL_S = 0.1                   # queue poll of the parent's reader thread
@@ -175,8 +180,8 @@ class TrainingJob:
         self.folder, self.out, self.settings = Path(folder), Path(out), settings
         self.state, self.on_done = state, on_done
         self._ctx = multiprocessing.get_context("spawn")
-        self._queue = None
-        self.process = None
+        self._queue: MPQueue[Any] | None = None
+        self.process: BaseProcess | None = None
         self.log_path = str(self.out) + ".log"
         self.outcome = ""
         self.error = ""
@@ -239,17 +244,19 @@ class TrainingJob:
 
     def _read(self) -> None:
         try:
+            jobs, process = self._queue, self.process
+            assert jobs is not None and process is not None  # start() sets both before it starts this reader
             while True:
                 if self._cancel.is_set():
                     self.outcome = "cancelled"
                     break
                 try:
-                    msg = self._queue.get(timeout=POLL_S)
+                    msg = jobs.get(timeout=POLL_S)
                 except queue_mod.Empty:
                     if self._cancel.is_set():
                         continue
-                    if not self.process.is_alive():
-                        code = self.process.exitcode
+                    if not process.is_alive():
+                        code = process.exitcode
                         self.outcome, self.error = "failed", (f"training process exited (code {code}) without a "
                                                               f"result; see {self.log_path}")
                         break
