@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dmp_recognition import preprocessing as pp
-from dmp_recognition.recognition.recognizer import FrameOrderError, OnlineRecognizer, RecognitionState
+from dmp_recognition.recognition.recognizer import Decision, FrameOrderError, OnlineRecognizer, RecognitionState
 
 IDLE, OBSERVING, DECIDED = "idle", "observing", "decided"
 
@@ -127,7 +127,7 @@ class EpisodeUpdate:
     state: RecognitionState | None
     phase: str
     events: list
-    new_decision: object = None
+    new_decision: Decision | None = None
     episode: int = 0
     final_state: RecognitionState | None = None  # set on the frame that ended an episode (after its end checks)
 
@@ -174,6 +174,7 @@ class EpisodeRunner:
         new_decision = None
         for ev in events:
             if ev.kind == "onset":
+                assert ev.position is not None and ev.velocity is not None  # an onset event carries both
                 self.episode += 1
                 self._state = self.recognizer.start(ev.t, ev.position, objects, ev.velocity)
                 self._t0 = float(ev.t)

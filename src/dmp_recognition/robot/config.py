@@ -89,7 +89,7 @@ def part_specs(cfg) -> dict:
                 raise RobotConfigError(f"parts.{part}.joint_max_speed.{j}", f"{part} has no joint {j!r}")
         speeds = [float(pc.joint_max_speed.get(j, pc.max_speed)) for j in joints]
         try:
-            specs[part] = PartSpec(part, joints, lim[:, 0], lim[:, 1], speeds)
+            specs[part] = PartSpec(part, joints, lim[:, 0], lim[:, 1], np.asarray(speeds, dtype=float))
         except ValueError as e:
             raise RobotConfigError(f"parts.{part}", str(e)) from None
     if not specs:

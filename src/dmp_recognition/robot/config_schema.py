@@ -11,7 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import AfterValidator, Field
+from pydantic_core import PydanticCustomError
 
 from dmp_recognition import schema
 from dmp_recognition.robot.yarp_backend import YarpSection
@@ -23,6 +24,16 @@ DegPerS = Annotated[float, Field(gt=0, le=1000)]
 Metres = Annotated[float, Field(ge=-100, le=100)]
 Point = tuple[Metres, Metres, Metres]
 Range = tuple[Degrees, Degrees]
+
+
+def _sign(value: float) -> float:
+    """``value`` when it is 1.0 or -1.0 (an axis direction), else a validation error."""
+    if value not in (1.0, -1.0):
+        raise PydanticCustomError("sign", "Input should be 1.0 or -1.0")
+    return float(value)
+
+
+Sign = Annotated[float, AfterValidator(_sign)]
 
 
 def _check(cond: bool, key: str, reason: str) -> None:
@@ -217,8 +228,8 @@ class GazeSection:
     duration: Annotated[float, Field(gt=0, le=30)] = 0.5
     settle_time: Annotated[float, Field(gt=0, le=30)] = 0.8
     neck_origin: Point = (-0.03, 0.0, 0.25)
-    yaw_sign: Literal[1.0, -1.0] = 1.0
-    pitch_sign: Literal[1.0, -1.0] = 1.0
+    yaw_sign: Sign = 1.0
+    pitch_sign: Sign = 1.0
     fixed: dict[str, Degrees] = field(default_factory=lambda: {
         "neck_roll": 0.0, "eyes_tilt": 0.0, "eyes_version": 0.0, "eyes_vergence": 10.0})
     fallback_targets: dict[str, Point] = field(default_factory=lambda: {

@@ -658,7 +658,9 @@ class RobotController:
                 fn(out_face)
 
     def _read_state(self, now: float):
-        names, pos, vel = [], [], []
+        names: list[str] = []
+        pos: list[float] = []
+        vel: list[float] = []
         try:
             for part in self.backend.parts():
                 p = self.backend.positions(part)

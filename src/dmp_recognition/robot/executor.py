@@ -59,7 +59,7 @@ def actuators_of(plan: ReactionPlan) -> set:
 class ReactionExecutor:
     """Runs at most one reaction at a time on a :class:`~dmp_recognition.robot.controller.RobotController`."""
 
-    def __init__(self, ctl):
+    def __init__(self, ctl) -> None:
         self.ctl = ctl
         self.run: _Run | None = None
         self._next_id = 1

@@ -156,7 +156,7 @@ class ReactionLibrary:
 
     def _load_counter_action(self, c) -> None:
         self.side_of_behaviour = dict(c.side)
-        self.gestures = {}
+        self.gestures: dict[str, dict[str, list[str]]] = {}
         for obj, sides in c.gestures.items():
             self.gestures[obj] = {}
             for side, names in sides.items():

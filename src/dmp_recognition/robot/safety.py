@@ -122,7 +122,7 @@ class SafetyLimits:
 class EStop:
     """Latched emergency stop: once triggered it stays active until :meth:`reset`."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._lock = threading.Lock()
         self.active = False
         self.reason = ""
@@ -186,7 +186,7 @@ class ActuatorOwnership:
     A *pausable* owner (a blinker) is paused when another owner claims its actuator and resumed on release.
     """
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._lock = threading.RLock()
         self._owner: dict = {}
         self._pausable: dict = {}   # actuator -> (owner, pause_fn, resume_fn)

@@ -20,6 +20,7 @@ reconnects both, and reports failure when ``set stos`` could not be delivered.
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 from dataclasses import dataclass, field
@@ -274,8 +275,9 @@ class YarpBackend(RobotBackend):
                 raise RobotConfigError(f"yarp.ports.{part}: no controlboard port configured")
         self.client_name = client_name
         self.instance = instance_name(client_name)
-        self._port_args = dict(resolver=resolver, timeout=timeout, connect_timeout=connect_timeout,
-                               attempts=reconnect_attempts, backoff=reconnect_backoff, log=self.command_log)
+        self._new_port = functools.partial(YarpPort, resolver=resolver, timeout=timeout,
+                                           connect_timeout=connect_timeout, attempts=reconnect_attempts,
+                                           backoff=reconnect_backoff, log=self.command_log)
         self.emotions_reply = emotions_reply
         self.emotions_detect_timeout = float(emotions_detect_timeout)
         self._face_replies: bool | None = None if emotions_reply == "auto" else bool(emotions_reply)
@@ -288,16 +290,15 @@ class YarpBackend(RobotBackend):
         self.boards: dict = {}
         for part in specs:
             name = self.port_names[part]
-            cmd = YarpPort(name, client_name=connection_name(self.instance, part, "cmd"), **self._port_args)
-            stop = YarpPort(name, client_name=connection_name(self.instance, part, "stop"),
-                            **self._port_args) if stop_connection else None
+            cmd = self._new_port(name, client_name=connection_name(self.instance, part, "cmd"))
+            stop = (self._new_port(name, client_name=connection_name(self.instance, part, "stop"))
+                    if stop_connection else None)
             self.boards[part] = ControlBoardClient(cmd, stop, vocab_style)
         self._ports: dict = {}
         for key in ("emotions", "face_raw", "gaze", "blinker"):
             if self.port_names.get(key):
-                self._ports[key] = YarpPort(self.port_names[key], client_name=connection_name(self.instance, key,
-                                                                                              "cmd"),
-                                            **self._port_args)
+                self._ports[key] = self._new_port(self.port_names[key],
+                                                  client_name=connection_name(self.instance, key, "cmd"))
         gaze = self.port_names.get("gaze", "")
         self.has_gaze_controller = bool(gaze)
         self.gaze_stream = gaze.endswith(":i") or gaze.endswith("xd")

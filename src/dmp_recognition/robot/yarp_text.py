@@ -431,7 +431,7 @@ class YarpPort:
     def _ensure(self) -> TextConnection:
         if self._conn is not None and self._conn.is_open:
             return self._conn
-        last: Exception | None = None
+        last: BackendUnavailable | None = None
         for k in range(self.attempts):
             if k:
                 time.sleep(self.backoff)
@@ -443,6 +443,7 @@ class YarpPort:
                 return self._conn
             except BackendUnavailable as e:  # incl. not registered (yet again, after a name-server restart)
                 last = e
+        assert last is not None  # attempts >= 1, and every failed attempt sets it
         if isinstance(last, YarpPortNotFound):
             raise YarpPortNotFound(f"{last} (after {self.attempts} attempt(s))")
         raise type(last)(f"{self.name}: {last} (after {self.attempts} attempt(s))")

@@ -35,6 +35,7 @@ import argparse
 import socket
 import threading
 import time
+from typing import Any
 
 import numpy as np
 
@@ -627,10 +628,11 @@ class FakeICub:
 
     def yarp_config(self, **overrides) -> dict:
         """``yarp:`` section of config/icub.yaml pointing at this fake robot (overrides merged on top)."""
-        cfg = {"robot": self.robot, "name_server": {"host": self.name_server.host, "port": self.name_server.port},
-               "timeout": 1.0, "connect_timeout": 1.0, "reconnect_attempts": 1, "reconnect_backoff": 0.05,
-               "ports": {"head": "{robot}/head/rpc:i", "right_arm": "{robot}/right_arm/rpc:i",
-                         "emotions": "{robot}/face/emotions/in", "face_raw": "", "gaze": "", "blinker": ""}}
+        cfg: dict[str, Any] = {
+            "robot": self.robot, "name_server": {"host": self.name_server.host, "port": self.name_server.port},
+            "timeout": 1.0, "connect_timeout": 1.0, "reconnect_attempts": 1, "reconnect_backoff": 0.05,
+            "ports": {"head": "{robot}/head/rpc:i", "right_arm": "{robot}/right_arm/rpc:i",
+                      "emotions": "{robot}/face/emotions/in", "face_raw": "", "gaze": "", "blinker": ""}}
         for k, v in overrides.items():
             if isinstance(v, dict) and isinstance(cfg.get(k), dict):
                 cfg[k] = {**cfg[k], **v}
