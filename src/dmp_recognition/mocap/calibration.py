@@ -233,7 +233,7 @@ def fit_rigid(source, target, names: list | None = None, min_spread_m: float = 0
     R = rot.as_matrix()
     t = tc - R @ sc
     res = np.linalg.norm(src @ R.T + t - tgt, axis=1)
-    ratio = float(np.linalg.norm(tgt - tc) / max(np.linalg.norm(src - sc), 1e-300))
+    ratio = float(np.linalg.norm(tgt - tc)) / max(float(np.linalg.norm(src - sc)), 1e-300)
     return RigidFit(names=names, source=src, target=tgt, rotation=R, translation=t, residuals_m=res,
                     scale_ratio=ratio)
 

@@ -633,7 +633,7 @@ def parse_source_url(url: str) -> dict:
         port = parts.path or parts.netloc
         if not port:
             raise ConfigError("--source", f"{url!r}: expected serial:///dev/ttyXXX[?baudrate=N]")
-        serial = {"port": port}
+        serial: dict[str, str | int] = {"port": port}
         q = parse_qs(parts.query)
         if "baudrate" in q:
             try:

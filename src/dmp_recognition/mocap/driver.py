@@ -157,6 +157,8 @@ class Vz4000Driver:
         self._rejected_sample = b""
         self._started = time.monotonic()
         self._diag_before: diagnosis.Snapshot | None = None
+        self._next_status = float("inf")   # monotonic time (s) of the next status message and stdout line (set by run)
+        self._next_print = float("inf")
         self.level, self.diagnosis = diagnosis.LEVEL_WARN, "starting"
 
     # -- status ---------------------------------------------------------------------------------------------

@@ -219,7 +219,8 @@ class AstrobeeFraming:
         t = values[0]
         if not math.isfinite(t):
             raise _error("non_finite", "non-finite timestamp")
-        keys, coords = [], []
+        keys: list[tuple[int, int]] = []
+        coords: list[float] = []
         for i in range(1, 1 + 5 * n, 5):
             a, b = values[i], values[i + 1]
             if not (a.is_integer() and b.is_integer() and 0 <= a <= MAX_ID and 0 <= b <= MAX_ID):

@@ -10,6 +10,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -85,8 +86,8 @@ class LcmCollector:
 
     Parameters
     ----------
-    url : str
-        LCM URL (tests: ``udpm://239.255.76.67:<unique port>?ttl=0``).
+    url : str or None
+        LCM URL (tests: ``udpm://239.255.76.67:<unique port>?ttl=0``; None: LCM's default).
     channels : dict of str to callable
         Channel -> decoder (e.g. ``decode_marker_frame``, ``driver_status_t.decode``).
     maxlen : int, optional (default: 100000)
@@ -98,11 +99,11 @@ class LcmCollector:
         as soon as this thread is held up for 30 ms).
     """
 
-    def __init__(self, url: str, channels: dict, maxlen: int = 100_000,
+    def __init__(self, url: str | None, channels: dict, maxlen: int = 100_000,
                  on_message: Callable | None = None, queue_capacity: int = 10_000) -> None:
         self.lc = open_lcm(url)
-        self.messages = {ch: deque(maxlen=maxlen) for ch in channels}
-        self.receive_times = {ch: deque(maxlen=maxlen) for ch in channels}
+        self.messages: dict[str, deque[Any]] = {ch: deque(maxlen=maxlen) for ch in channels}
+        self.receive_times: dict[str, deque[float]] = {ch: deque(maxlen=maxlen) for ch in channels}
         self._decoders = dict(channels)
         self._on_message = on_message
         self._cond = threading.Condition()

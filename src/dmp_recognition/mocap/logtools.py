@@ -30,6 +30,7 @@ import struct
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -252,7 +253,8 @@ def segment_log(log: MarkerLog, wrist: str = "wrist", speed_threshold: float = D
         wrist_speed = speed(tg, hand)
     except PreprocessingError as exc:
         raise LogToolError(f"cannot segment the wrist motion: {exc}") from exc
-    kept, skipped = [], []
+    kept: list[tuple[int, int, float]] = []
+    skipped: list[tuple[int, int, float]] = []
     for a, b in runs:
         frac = float(observed[a:b].mean())
         (kept if frac >= min_visible_fraction else skipped).append((a, b, frac))
@@ -570,7 +572,7 @@ def trajectory_distance(a: np.ndarray, b: np.ndarray, max_lag: int = 3, min_over
     return best
 
 
-def find_duplicates(trials: list, existing: list = (), tol_m: float = DEFAULT_DUPLICATE_TOL_M) -> list:
+def find_duplicates(trials: list, existing: Sequence = (), tol_m: float = DEFAULT_DUPLICATE_TOL_M) -> list:
     """Trials of ``trials`` that repeat an earlier trial (of ``existing`` or earlier in ``trials``).
 
     Two motions are duplicates when their wrist paths agree within ``tol_m`` metres at every co-observed frame
@@ -623,7 +625,7 @@ def split_quota(n: int, fractions: dict) -> dict:
     return quota
 
 
-def assign_splits(new: list, existing: list = (), fractions=DEFAULT_FRACTIONS, seed: int = 0) -> dict:
+def assign_splits(new: list, existing: Sequence = (), fractions=DEFAULT_FRACTIONS, seed: int = 0) -> dict:
     """Assign ``split`` in place to the trials of ``new``, stratified by (behaviour, object) class.
 
     Per class the split counts of ``existing`` + ``new`` approach ``fractions`` (train, validation, test)

@@ -318,9 +318,9 @@ class FrameProcessor:
             return False
         return a.ids == b.ids and np.array_equal(a.xyz_mm, b.xyz_mm)
 
-    def _aligned_reference(self, raw: RawFrame):
-        """Reference coordinates, visibility and change runs aligned with ``raw``'s markers."""
-        ref = self._ref
+    @staticmethod
+    def _aligned_reference(ref: _Reference, raw: RawFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reference coordinates (mm), visibility and change runs aligned with ``raw``'s markers."""
         if ref.ids == raw.ids:
             return ref.xyz, ref.visible, ref.change_run
         n = raw.n_markers
@@ -411,7 +411,7 @@ class FrameProcessor:
         # half-updated frames (against the last published frame)
         ref = self._ref
         if ref is not None:
-            ref_xyz, ref_vis, ref_run = self._aligned_reference(raw)
+            ref_xyz, ref_vis, ref_run = self._aligned_reference(ref, raw)
             same = visible & ref_vis & (raw.xyz_mm == ref_xyz).all(axis=1)
             if h.half_updated == "drop":
                 stale = same & (ref_run >= UPDATING_RUN)

@@ -27,9 +27,12 @@ class UdpOutput:
 
     def send(self, data: bytes) -> bool:
         """Send one datagram (errors such as no listener are ignored, as UDP does)."""
+        sock = self._sock
+        if sock is None:  # closed meanwhile
+            return True
         try:
-            self._sock.sendto(data, (self.host, self.port))
-        except (OSError, AttributeError):
+            sock.sendto(data, (self.host, self.port))
+        except OSError:
             pass
         return True
 
@@ -135,11 +138,14 @@ class PtyOutput:
         return {"path": self.path, "link": self.link or ""}
 
     def _write(self, data: bytes) -> int | None:
+        fd = self._master
+        if fd is None:  # closed meanwhile
+            return None
         try:
-            return os.write(self._master, data)
+            return os.write(fd, data)
         except (BlockingIOError, InterruptedError):
             return 0
-        except (OSError, TypeError):  # closed meanwhile
+        except OSError:  # closed meanwhile
             return None
 
     def send(self, data: bytes) -> bool:

@@ -133,6 +133,8 @@ class Timeline:
     def __init__(self, trials: list, marker_names: list, rate_hz: float, rest_s: float, transition_s: float,
                  loop: bool, device_time_start: float = 0.0, device_time_wrap: float | None = None,
                  stopped: Callable[[], bool] = lambda: False) -> None:
+        if not trials:
+            raise SimulatorError("no trials to stream")
         self.trials, self.marker_names, self.rate_hz = trials, marker_names, float(rate_hz)
         self.rest_s, self.transition_s, self.loop = float(rest_s), float(transition_s), bool(loop)
         self.device_time_start, self.device_time_wrap = float(device_time_start), device_time_wrap
@@ -163,7 +165,7 @@ class Timeline:
 
     def frames(self, one_pass: bool = False) -> Iterator[TimelineFrame]:
         """The frames in order (one pass over the trials when ``one_pass`` or not looping)."""
-        prev_last = None
+        prev_last: np.ndarray | None = None
         while True:
             for i, tr in enumerate(self.trials):
                 frames = resample_trial(tr, self.rate_hz, self.marker_names)
@@ -174,5 +176,6 @@ class Timeline:
                 prev_last = frames[-1]
             if one_pass or not self.loop or self._stopped():
                 break
+        assert prev_last is not None  # the constructor refuses an empty timeline
         for _ in range(int(round(0.5 * self.rest_s * self.rate_hz))):
             yield TimelineFrame(prev_last, None)

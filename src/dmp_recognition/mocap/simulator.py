@@ -376,8 +376,8 @@ class Vz4000Simulator:
                 return False
             time.sleep(min(left, 0.05))
 
-    def _disconnects(self, now: float) -> None:
-        change = self._outages.update(now)
+    def _disconnects(self, outages: Outages, now: float) -> None:
+        change = outages.update(now)
         if change is None:
             return
         if self.mode != "udp":
@@ -395,13 +395,13 @@ class Vz4000Simulator:
         if o.wait_for_client:
             self._wait_for_client()
         t0 = time.perf_counter()
-        self._outages = Outages(o.disconnect_every_s, o.disconnect_for_s, t0)
+        self._outages = outages = Outages(o.disconnect_every_s, o.disconnect_for_s, t0)
         try:
             for k, fr in enumerate(self._timeline.frames()):
                 target = t0 + k * period
                 if not self._sleep_until(target):
                     break
-                self._disconnects(time.perf_counter())
+                self._disconnects(outages, time.perf_counter())
                 self._step(k, fr, target, period)
             if not self._stop.is_set():
                 self._event("done")
@@ -413,14 +413,15 @@ class Vz4000Simulator:
 
     def _step(self, k: int, fr: TimelineFrame, target: float, period: float) -> None:
         dev_t = self._device_time(k)
+        trial = -1 if fr.trial_index is None else fr.trial_index   # first and last frames belong to a trial
         if fr.first:
             self.current_trial = fr.trial_index
-            self._event("start", fr.trial_index, dev_t, fr.num_frames)
+            self._event("start", trial, dev_t, fr.num_frames)
         mm = self._device_mm(fr.world, in_trial=fr.trial_index is not None)
         self._emit(mm, dev_t, target, period)
         self._prev_mm = mm
         if fr.last:
-            self._event("end", fr.trial_index, dev_t, fr.num_frames)
+            self._event("end", trial, dev_t, fr.num_frames)
             self.current_trial = None
 
     def _emit(self, mm: np.ndarray, dev_t: float, target: float, period: float) -> None:

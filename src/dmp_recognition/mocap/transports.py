@@ -239,6 +239,7 @@ class SerialPort:
         except OSError as exc:
             raise TransportError(f"cannot start the serial reader for {self.port}: {exc}") from exc
         self._proc = proc
+        assert proc.stdout is not None  # stdout=PIPE
         fd = proc.stdout.fileno()
         r, _, _ = select.select([fd], [], [], self.open_timeout_s)
         first = os.read(fd, 1) if r else b""
@@ -293,11 +294,14 @@ class SerialPort:
             raise TransportError(f"serial port {self.port} lost: {exc}") from exc
 
     def _read_process(self, timeout_s: float) -> bytes | None:
+        fd = self._fd
+        if fd is None:
+            raise TransportError("serial port is not open")
         try:
-            r, _, _ = select.select([self._fd], [], [], timeout_s)
+            r, _, _ = select.select([fd], [], [], timeout_s)
             if not r:
                 return None
-            n = os.readv(self._fd, [self._buf])  # one reused buffer (see UdpListener.read)
+            n = os.readv(fd, [self._buf])  # one reused buffer (see UdpListener.read)
             data = bytes(self._buf[:n])
         except BlockingIOError:
             return None
