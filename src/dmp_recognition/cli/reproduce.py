@@ -13,6 +13,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from dmp_recognition.cli.common import run_cli
 from dmp_recognition.evaluation import reproduction as rp
@@ -43,9 +44,10 @@ def main(argv: list | None = None) -> int:
     print(f"reaching: {len(ts.train)} training / {len(ts.test)} test trials; model "
           f"{'trained' if trained else 'loaded'} ({models / 'reaching_paper'})")
     records = rp.evaluate_trials(lib, ts.test, progress=not a.quiet)
-    report = {"command": "python -m dmp_recognition.cli.reproduce" + (" " + " ".join(argv) if argv else ""),
-              "date": rp.now(), "data": f"generated reaching set, seed {a.seed}, 300 trials, 60/40 split",
-              "model": "paper training (eq. 5 regression), K = 10, D = 2 sqrt(10)"}
+    report: dict[str, Any] = {
+        "command": "python -m dmp_recognition.cli.reproduce" + (" " + " ".join(argv) if argv else ""),
+        "date": rp.now(), "data": f"generated reaching set, seed {a.seed}, 300 trials, 60/40 split",
+        "model": "paper training (eq. 5 regression), K = 10, D = 2 sqrt(10)"}
     report["reaching"] = rp.reaching_section(records, ts.classes, out, threshold=a.threshold)
     report["reaching"]["streaming"] = rp.evaluate_streaming(lib, ts.test, threshold=a.threshold)
     if not a.no_lasa:

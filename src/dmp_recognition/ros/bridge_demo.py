@@ -15,6 +15,7 @@ import shutil
 import sys
 import tempfile
 from pathlib import Path
+from typing import cast
 
 EXIT_USAGE = 2
 
@@ -76,7 +77,7 @@ def wait_for_services_xmlrpc(names: list, timeout_s: float, poll_s: float = 0.1)
     for name in names:
         while True:
             try:
-                code, _, _ = master.lookupService("/vz4000_sim_wait", name)
+                code, _, _ = cast(tuple, master.lookupService("/vz4000_sim_wait", name))  # (code, msg, uri)
             except OSError:
                 code = 0
             if code == 1:

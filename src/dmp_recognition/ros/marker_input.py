@@ -147,9 +147,10 @@ class RosMarkerInput:
 
         from dmp_recognition.msg import MarkerFrame as MarkerFrameMsg
 
-        self._sub = rospy.Subscriber(self.topic, MarkerFrameMsg, self._on_msg, queue_size=self.queue_size,
-                                     tcp_nodelay=True)
-        self.topic = self._sub.resolved_name
+        sub = rospy.Subscriber(self.topic, MarkerFrameMsg, self._on_msg, queue_size=self.queue_size,
+                               tcp_nodelay=True)
+        self._sub = sub
+        self.topic = sub.resolved_name
         return self
 
     @property

@@ -76,6 +76,8 @@ def signals_msg(out: FrameOutput, mode: str) -> RecognitionSignals:
 def decision_msg(out: FrameOutput, mode: str) -> DecisionMsg:
     """Decision of the frame that made it (``out.decision`` must be set)."""
     d = out.decision
+    if d is None:
+        raise ValueError("decision_msg: the frame output carries no decision")
     m = DecisionMsg()
     m.header.stamp = stamp(out.decision_stamp_us or out.stamp_us)
     m.header.frame_id = out.world_frame
@@ -100,6 +102,8 @@ def _id16(v) -> int:
 def marker_frame_msg(out: FrameOutput) -> MarkerFrameMsg:
     """The bridged marker frame (positions NaN where not visible; ids outside 0-65535 sent as 0)."""
     f = out.frame
+    if f is None:
+        raise ValueError("marker_frame_msg: the frame output carries no marker frame")
     m = MarkerFrameMsg()
     m.header.stamp = stamp(out.stamp_us)
     m.header.frame_id = out.world_frame

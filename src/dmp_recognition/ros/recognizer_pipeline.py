@@ -411,24 +411,25 @@ class RecognizerPipeline:
             elif t == last:
                 c.duplicates += 1
                 return "duplicate"
-            elif not self._time_jump(t, out) and t - last < self.params.gates.min_frame_interval:
+            elif not self._time_jump(t, last, out) and t - last < self.params.gates.min_frame_interval:
                 c.implausible_interval += 1
                 self._last_t = t
                 return "implausible_interval"
         self._last_t = t
         return ""
 
-    def _time_jump(self, t: float, out: FrameOutput) -> bool:
-        """A jump forward by more than ``input.max_frame_gap``: end the episode, restart the motion history."""
+    def _time_jump(self, t: float, last: float, out: FrameOutput) -> bool:
+        """A jump forward from ``last`` to ``t`` (s) by more than ``input.max_frame_gap``: end the episode,
+        restart the motion history."""
         gap = self.params.input.max_frame_gap
-        if gap is None or t - self._last_t <= gap:
+        if gap is None or t - last <= gap:
             return False
         c = self.counters
         c.time_jumps += 1
         out.events.append("time_jump")
         if self.runner.phase != IDLE:
             c.episodes_ended_by_time_jump += 1
-            self.last_error = (f"episode {self.runner.episode} ended by a jump of {t - self._last_t:.6g} s "
+            self.last_error = (f"episode {self.runner.episode} ended by a jump of {t - last:.6g} s "
                                f"forward in time (more than ~input/max_frame_gap {gap:g} s)")
             if self.runner.phase == OBSERVING:
                 c.undecided += 1
