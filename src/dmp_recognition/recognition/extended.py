@@ -195,12 +195,12 @@ class ExtendedRecognizer(OnlineRecognizer):
         super().start(t0, hand_position, objects, hand_velocity)
         H = len(self.labels)
         S = int(np.size(getattr(self.rollout_policy, "tempos", 1)))
-        self._comp = np.zeros((H, S))
+        self._comp = comp = np.zeros((H, S))
         if self.onset_prior is not None and self.onset_prior_weight > 0:
             n = len(self.object_names)
             prior = self.onset_prior.cost(np.asarray(hand_position, float), self.goals,
-                                          [b for b, _ in self.labels], np.arange(H) % n)
-            self._comp += self.onset_prior_weight * prior[:, None]
+                                          [b for b, _ in self.labels], (np.arange(H) % n).tolist())
+            comp += self.onset_prior_weight * prior[:, None]
             self._errors = self._pool()
         self._z2ew = np.zeros((H, S))
         self._z2n = np.zeros((H, S))
@@ -250,7 +250,8 @@ class ExtendedRecognizer(OnlineRecognizer):
             cost = self._cost(pred, x, lead)
             if self.score_horizon is not None:
                 cost = cost[np.asarray(lead) <= self.score_horizon]
-            self._comp += self.score_scale * cost.sum(axis=0)
+            comp = self._grid
+            comp += self.score_scale * cost.sum(axis=0)
             z2 = getattr(self.error_model, "last_z2", None)
             if z2 is not None and self.fit_min_lead > 1:
                 z2 = z2[np.asarray(lead) >= self.fit_min_lead]
@@ -262,7 +263,7 @@ class ExtendedRecognizer(OnlineRecognizer):
         self._frames += 1
         top = best, e1, e2 = top_two(self._errors)
         if hasattr(self.error_model, "cost_grid"):
-            s = int(np.argmin(self._comp[best]))
+            s = int(np.argmin(self._grid[best]))
             n = self._z2n[best, s]
             self._fit = float(self._z2ew[best, s]) if n >= self.reject_min_predictions else math.nan
         reject_on = math.isfinite(self.reject_threshold)
@@ -290,24 +291,33 @@ class ExtendedRecognizer(OnlineRecognizer):
             if not np.all(np.isfinite(x)):
                 x = self._x_last
             n = len(self.object_names)
-            miss = self.rest_check.misfit(x, self.goals, [b for b, _ in self.labels], np.arange(len(self.labels)) % n)
+            miss = self.rest_check.misfit(x, self.goals, [b for b, _ in self.labels],
+                                          (np.arange(len(self.labels)) % n).tolist())
             self._rest_misfit = float(miss.min())
             if self._rest_misfit > self.rest_check.threshold and not self._rejected:
                 self._rejected, self._reason = True, "rest"
         return self._state(max(float(t), self._t_last) if math.isfinite(float(t)) else self._t_last)
 
+    @property
+    def _grid(self) -> np.ndarray:
+        """Accumulated (hypothesis, tempo) scores of the episode, shape (H, S) (set by :meth:`start`)."""
+        if self._comp is None:
+            raise RuntimeError("call start() before update()")
+        return self._comp
+
     def _pool(self) -> np.ndarray:
         """Scores of the hypotheses from their (hypothesis, tempo) scores: each hypothesis at its own best tempo
         (``tempo_pooling="hypothesis"``) or every hypothesis at the tempo of the best pair (``"shared"``: one
         tempo for the observed person, so the hypotheses are compared at the same speed)."""
-        if self.tempo_pooling == "shared" and self._comp.shape[1] > 1:
-            s = int(np.unravel_index(np.argmin(self._comp), self._comp.shape)[1])
-            return self._comp[:, s].copy()
-        return self._comp.min(axis=1)
+        comp = self._grid
+        if self.tempo_pooling == "shared" and comp.shape[1] > 1:
+            s = int(np.unravel_index(np.argmin(comp), comp.shape)[1])
+            return comp[:, s].copy()
+        return comp.min(axis=1)
 
     def tempo_estimates(self) -> np.ndarray:
         """Estimated time-scale of every hypothesis (shape (H,); 1 without a tempo grid)."""
         tempos = getattr(self.rollout_policy, "tempos", None)
         if tempos is None or np.size(tempos) < 2:
             return np.ones(len(self.labels))
-        return estimate_tempo(tempos, self._comp)
+        return estimate_tempo(tempos, self._grid)

@@ -25,10 +25,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from dmp_recognition import preprocessing as pp
 from dmp_recognition.recognition.error_models import ErrorModel
 from dmp_recognition.recognition.model_files import read_json, write_json
+from dmp_recognition.recognition.rollout_policies import RolloutPolicy
 
 CALIBRATION_FORMAT = "dmp_recognition.residual_noise_model"
 CALIBRATION_VERSION = 1
@@ -40,7 +42,7 @@ class CalibrationError(ValueError):
     """A noise model is missing, malformed, or does not match the library / rollout it is used with."""
 
 
-def progress_bin(progress: np.ndarray, bins: int) -> np.ndarray:
+def progress_bin(progress: npt.ArrayLike, bins: int) -> np.ndarray:
     """Index of the progress bin (``bins`` equal bins of [0, 1]) of progress values (clipped to [0, 1])."""
     p = np.clip(np.nan_to_num(np.asarray(progress, dtype=float), nan=0.0), 0.0, 1.0 - 1e-9)
     return (p * bins).astype(int)
@@ -270,7 +272,7 @@ def normalise_prediction(out) -> tuple[np.ndarray, np.ndarray] | None:
     return pred, np.asarray(lead, dtype=int)
 
 
-def collect_residuals(library, episodes: Sequence[dict], policy_factory: Callable[[], object],
+def collect_residuals(library, episodes: Sequence[dict], policy_factory: Callable[[], RolloutPolicy],
                       velocity_window: int = pp.VELOCITY_WINDOW_FRAMES) -> dict:
     """Residuals of the true hypothesis' predictions on labelled episodes.
 
