@@ -217,6 +217,7 @@ class BehaviourLibrary:
         if len(dims) != 1 or None in dims:
             raise DemonstrationError(f"all demonstrations must be (T, D) arrays of one dimension D, got {dims}")
         dim = dims.pop()
+        assert dim is not None  # None was refused above
         by_behaviour: dict[str, list[Demonstration]] = {}
         for d in demos:
             by_behaviour.setdefault(str(d.behaviour), []).append(d)
@@ -376,9 +377,11 @@ class BehaviourLibrary:
                 "rollout_val_rms_m_before": math.sqrt(first * scale), "rollout_val_rms_m": rms}
 
     # ------------------------------------------------------------------ use
-    def _check_fitted(self) -> None:
-        if not self.networks_:
+    def _check_fitted(self) -> int:
+        """The spatial dimension D of the fitted library; RuntimeError when it is not fitted."""
+        if not self.networks_ or self.dim_ is None:
             raise RuntimeError("the behaviour library is not fitted (call fit or load)")
+        return self.dim_
 
     @property
     def stacked(self) -> StackedForcing:
@@ -398,10 +401,11 @@ class BehaviourLibrary:
 
     def forcing(self, behaviour: str, z: np.ndarray) -> np.ndarray:
         """f(z) (m) of one behaviour for states z of shape (N, 2D)."""
+        dim = self._check_fitted()
         i = self.behaviour_index(behaviour)
         z = np.asarray(z, dtype=float)
-        if z.ndim != 2 or z.shape[1] != 2 * self.dim_:
-            raise ValueError(f"z must have shape (N, {2 * self.dim_}), got {z.shape}")
+        if z.ndim != 2 or z.shape[1] != 2 * dim:
+            raise ValueError(f"z must have shape (N, {2 * dim}), got {z.shape}")
         full = np.zeros((len(self.behaviours_),) + z.shape)
         full[i] = z
         return self.stacked(full)[i]

@@ -29,6 +29,12 @@ class ForcingNetwork(nn.Module):
         "tanh" or "relu".
     """
 
+    # standardisation buffers (registered in __init__, saved in the state dict)
+    in_mean: torch.Tensor
+    in_std: torch.Tensor
+    out_mean: torch.Tensor
+    out_std: torch.Tensor
+
     def __init__(self, dim: int, hidden: tuple = (32, 32), activation: str = "tanh") -> None:
         super().__init__()
         if activation not in ACTIVATIONS:
