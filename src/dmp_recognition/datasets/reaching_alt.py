@@ -107,26 +107,26 @@ class AltReachingParameters:
     block_size: int = 25
     objects: dict = field(default_factory=lambda: {"LO": (0.50, 0.20, 1.10), "RO": (0.50, -0.20, 1.10)})
     object_block_sd: float = 0.02
-    start: tuple = (0.05, -0.30, 0.90)
+    start: tuple[float, float, float] = (0.05, -0.30, 0.90)
     start_block_sd: float = 0.03
     start_sd: float = 0.02
     end_offset: dict = field(default_factory=lambda: {b: (0.0, 0.0, 0.0) for b in BEHAVIOURS})
     end_sd: float = 0.008
-    control_fractions: tuple = ((0.2, 0.45), (0.55, 0.85))
+    control_fractions: tuple[tuple[float, float], tuple[float, float]] = ((0.2, 0.45), (0.55, 0.85))
     lateral_median: float = 0.10
     lateral_log_sd: float = 0.35
     straight_sd: float = 0.015
     absent_curvature_prob: float = 0.1
     weak_curvature_prob: float = 0.2
     roll_sd: float = 0.35
-    second_control_share: tuple = (0.3, 1.0)
+    second_control_share: tuple[float, float] = (0.3, 1.0)
     duration_median: float = 1.0
     duration_log_sd: float = 0.3
-    lognormal_sigma: tuple = (0.2, 0.45)
-    rest_before: tuple = (0.3, 1.0)
-    rest_after: tuple = (0.3, 1.0)
-    tremor_amplitude: tuple = (0.0002, 0.0008)
-    tremor_hz: tuple = (8.0, 12.0)
+    lognormal_sigma: tuple[float, float] = (0.2, 0.45)
+    rest_before: tuple[float, float] = (0.3, 1.0)
+    rest_after: tuple[float, float] = (0.3, 1.0)
+    tremor_amplitude: tuple[float, float] = (0.0002, 0.0008)
+    tremor_hz: tuple[float, float] = (8.0, 12.0)
     marker_noise_sd: float = 0.0004
     gaps_per_trial: float = 0.5
     gap_max: int = 8

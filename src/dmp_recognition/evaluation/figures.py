@@ -71,7 +71,7 @@ def figure7_histogram(summary: dict, path: str | Path, title: str = "") -> Path:
     fr = [100 * row["fraction"] for row in summary["per_trial"] if row["fraction"] is not None]
     ok = [100 * row["fraction"] for row in summary["per_trial"] if row["fraction"] is not None and row["correct"]]
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    bins = np.linspace(0, 100, 21)
+    bins = np.linspace(0, 100, 21).tolist()
     ax.hist(fr, bins=bins, color="C7", label="all decisions")
     ax.hist(ok, bins=bins, color="C0", alpha=0.8, label="correct decisions")
     ax.set_xlabel("decision time (% of the motion completed)")
