@@ -151,34 +151,52 @@ _SPLITS = ("train", "test")
 
 
 def _check_value(section: str, key: str, value, default):
+    """``value`` of ``section.key`` checked against the type of its ``default`` and the key's range."""
     where = f"{section}.{key}"
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ConsoleConfigError(f"{where} must be true or false, got {value!r}")
         return value
-    if isinstance(default, int) and not isinstance(default, bool):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConsoleConfigError(f"{where} must be an integer, got {value!r}")
-    elif isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ConsoleConfigError(f"{where} must be a finite number, got {value!r}")
-        value = float(value)
+    if isinstance(default, (int, float)):
+        value = _check_number(where, value, default)
     elif isinstance(default, list) or key == "objects":
-        if value is None and key == "objects":
-            return None
-        if not isinstance(value, list):
-            raise ConsoleConfigError(f"{where} must be a list, got {value!r}")
-        if key == "hidden":
-            if not value or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value):
-                raise ConsoleConfigError(f"{where} must be a non-empty list of positive integers, got {value!r}")
-        elif not all(isinstance(v, str) and v for v in value):
-            raise ConsoleConfigError(f"{where} must be a list of non-empty names, got {value!r}")
-        return list(value)
+        return _check_list(where, key, value)
     else:  # str or optional str
         if value is None and (default is None or (section, key) == ("recording", "split")):
             return None
         if not isinstance(value, str) or not value:
             raise ConsoleConfigError(f"{where} must be a non-empty string, got {value!r}")
+    _check_range(where, section, key, value)
+    return value
+
+
+def _check_number(where: str, value, default: int | float) -> int | float:
+    """An integer where ``default`` is one, else a finite number (as float); booleans are neither."""
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConsoleConfigError(f"{where} must be an integer, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConsoleConfigError(f"{where} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _check_list(where: str, key: str, value) -> list | None:
+    """A list of positive integers (``hidden``) or of non-empty names; ``objects`` may be None."""
+    if value is None and key == "objects":
+        return None
+    if not isinstance(value, list):
+        raise ConsoleConfigError(f"{where} must be a list, got {value!r}")
+    if key == "hidden":
+        if not value or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value):
+            raise ConsoleConfigError(f"{where} must be a non-empty list of positive integers, got {value!r}")
+    elif not all(isinstance(v, str) and v for v in value):
+        raise ConsoleConfigError(f"{where} must be a list of non-empty names, got {value!r}")
+    return list(value)
+
+
+def _check_range(where: str, section: str, key: str, value) -> None:
+    """Ranges of the numbers, global ROS names and split names (``value`` already has the right type)."""
     if key in _POSITIVE and value <= 0:
         raise ConsoleConfigError(f"{where} must be > 0, got {value!r}")
     if key in _NONNEG and value < 0:
@@ -192,7 +210,6 @@ def _check_value(section: str, key: str, value, default):
         raise ConsoleConfigError(f"{where} must be train, test or null, got {value!r}")
     if section == "training" and key == "split" and value not in (*_SPLITS, "all"):
         raise ConsoleConfigError(f"{where} must be train, test or all, got {value!r}")
-    return value
 
 
 def config_from_dict(data: dict | None, source_path: str | None = None) -> ConsoleConfig:

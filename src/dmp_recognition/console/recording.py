@@ -33,7 +33,7 @@ import numpy as np
 
 from dmp_recognition.console.config import RecordingParameters, RecordingSection, RecordingSource
 from dmp_recognition.datasets.trials import Trial, TrialFormatError, TrialSet, read_trials, write_trials
-from dmp_recognition.recognition.episodes import MotionSegmenter
+from dmp_recognition.recognition.episodes import MotionSegmenter, SegmentEvent
 from dmp_recognition.recognition.recognizer import FrameOrderError
 
 LCM_POLL_S = 0.05               # longest select() wait of the receive loop (bounds the cancel latency)
@@ -160,18 +160,7 @@ class MotionCapture:
             self._settle(t, hand, seg_events, events)
             seg_events = []
         for ev in seg_events:
-            if ev.kind == "onset" and self.phase == "waiting":
-                self.phase, self.onset_t = "moving", ev.t
-                self.onset_utime = next((r.utime for r in reversed(self.rows) if r.t == ev.t), int(utime))
-                events.append("onset")
-            elif ev.kind == "end" and self.phase == "moving":
-                assert self.onset_t is not None  # set with phase "moving"
-                if ev.t - s.rest_duration - self.onset_t < s.min_motion:
-                    self.phase, self.onset_t = "waiting", None      # a twitch: keep waiting
-                    events.append("too_short")
-                else:
-                    self.phase, self.end_t, self.end_utime = "after", ev.t, int(utime)
-                    events.append("end")
+            self._segment_event(ev, int(utime), events)
         if self.phase in ("settling", "waiting"):
             while self.rows and self.rows[0].t < t - s.pre_roll:
                 self.rows.popleft()
@@ -183,6 +172,22 @@ class MotionCapture:
             self.phase = "complete"
             events.append("complete")
         return events
+
+    def _segment_event(self, ev: SegmentEvent, utime: int, events: list) -> None:
+        """A segmenter event: an onset while waiting starts the motion, an end while moving ends it (a motion
+        shorter than ``min_motion`` seconds is a twitch: keep waiting)."""
+        s = self.settings
+        if ev.kind == "onset" and self.phase == "waiting":
+            self.phase, self.onset_t = "moving", ev.t
+            self.onset_utime = next((r.utime for r in reversed(self.rows) if r.t == ev.t), utime)
+            events.append("onset")
+        elif ev.kind == "end" and self.phase == "moving":
+            if ev.t - s.rest_duration - _set(self.onset_t) < s.min_motion:
+                self.phase, self.onset_t = "waiting", None      # a twitch: keep waiting
+                events.append("too_short")
+            else:
+                self.phase, self.end_t, self.end_utime = "after", ev.t, utime
+                events.append("end")
 
     def _settle(self, t: float, hand, seg_events: list, events: list) -> None:
         """Settling: wait for ``rest_duration`` of rest (a motion in progress must end first)."""
@@ -487,23 +492,9 @@ class DemonstrationRecorder:
                 if r:
                     self._lc.handle()
                 now = self.clock()
-                silent = now - (self._last_frame if self._last_frame is not None else started)
-                if silent > s.no_frames_timeout and not warned_no_frames:
-                    warned_no_frames = True
-                    msg = (f"no marker frames on {s.channel} ({s.lcm_url or 'LCM default URL'}) for "
-                           f"{silent:.1f} s: is the VZ4000 driver running?")
-                    self._log("warn", msg)
-                    self._update(message=msg)
-                elif silent <= s.no_frames_timeout and warned_no_frames:
-                    warned_no_frames = False
-                    self._log("ok", "marker frames arriving")
+                warned_no_frames = self._check_frames_arrive(now, started, warned_no_frames)
                 if c.phase in ("settling", "waiting") and now - started > s.wait_timeout:
-                    if c.wrist_seen == 0:
-                        c.fail(f"no frame with the wrist marker {s.wrist!r} within {s.wait_timeout:g} s")
-                    elif c.phase == "settling":
-                        c.fail(f"the hand did not rest for {s.rest_duration:g} s within {s.wait_timeout:g} s")
-                    else:
-                        c.fail(f"no motion within {s.wait_timeout:g} s")
+                    self._fail_wait_timeout()
                 if now - last_status >= STATUS_PERIOD_S:
                     last_status = now
                     self._update(frames=c.frames_seen, speed=c.speed)
@@ -532,6 +523,32 @@ class DemonstrationRecorder:
             self.finished.set()
             if self.on_done is not None:
                 self.on_done(self)
+
+    def _check_frames_arrive(self, now: float, started: float, warned: bool) -> bool:
+        """Warn once when no frame came for ``no_frames_timeout`` seconds (and once when they come back);
+        returns whether the warning is in force."""
+        s = self.settings
+        silent = now - (self._last_frame if self._last_frame is not None else started)
+        if silent > s.no_frames_timeout and not warned:
+            msg = (f"no marker frames on {s.channel} ({s.lcm_url or 'LCM default URL'}) for "
+                   f"{silent:.1f} s: is the VZ4000 driver running?")
+            self._log("warn", msg)
+            self._update(message=msg)
+            return True
+        if silent <= s.no_frames_timeout and warned:
+            self._log("ok", "marker frames arriving")
+            return False
+        return warned
+
+    def _fail_wait_timeout(self) -> None:
+        """The capture waited ``wait_timeout`` seconds for a rest or a motion: fail it, saying what was missing."""
+        s, c = self.settings, self.capture
+        if c.wrist_seen == 0:
+            c.fail(f"no frame with the wrist marker {s.wrist!r} within {s.wait_timeout:g} s")
+        elif c.phase == "settling":
+            c.fail(f"the hand did not rest for {s.rest_duration:g} s within {s.wait_timeout:g} s")
+        else:
+            c.fail(f"no motion within {s.wait_timeout:g} s")
 
     def _save(self) -> None:
         s, c = self.settings, self.capture
