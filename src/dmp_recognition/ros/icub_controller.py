@@ -31,6 +31,7 @@ from dmp_recognition.msg import Decision, FaceState, ReactionEvent, RecognitionS
 from dmp_recognition.robot.config import build_controller, load_config, load_yaml, merge, robot_config
 from dmp_recognition.robot.errors import CommandRefused, RobotError
 from dmp_recognition.robot.model import DecisionInput
+from dmp_recognition.robot.ros_backend import RosTrajectoryBackend
 
 _NODE_KEYS = ("config_file", "reactions_file", "overlay_file")
 
@@ -160,8 +161,7 @@ class IcubControllerNode:
         self.pub_estop = rospy.Publisher("~estopped", Bool, queue_size=1, latch=True)
         self.ctl.start()
         if rc.backend == "ros" and rc.ros.feedback_topic:
-            rospy.Subscriber(rc.ros.feedback_topic, JointState,
-                             lambda m: self.ctl.backend.update_feedback(m.name, m.position), queue_size=10)
+            rospy.Subscriber(rc.ros.feedback_topic, JointState, self._on_feedback, queue_size=10)
         self._last_flags = None
         self._publish_flags()
         rospy.Subscriber(rc.decision_topic, Decision, self._on_decision,
@@ -184,6 +184,12 @@ class IcubControllerNode:
                       "armed" if self.ctl.armed else "disarmed", rc.decision_topic)
 
     # ------------------------------------------------------------------ callbacks
+    def _on_feedback(self, m: JointState) -> None:
+        """Measured joint positions (radians) for the ROS backend, which has no readback of its own."""
+        backend = self.ctl.backend
+        if isinstance(backend, RosTrajectoryBackend):
+            backend.update_feedback(m.name, m.position)
+
     def _on_decision(self, m: Decision) -> None:
         p = m.object_position
         self.ctl.on_decision(DecisionInput(m.behaviour, m.object, (p.x, p.y, p.z), m.header.frame_id, m.episode,

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import replace
+from typing import Any
 
 NAMESPACE = "reconfigure"
 UPSILON_MAX = 1000.0      # cfg range of upsilon; larger values are shown as never_decide
@@ -68,6 +69,7 @@ class Reconfigurer:
         self._pending: dict = {}
         self._lock = threading.Lock()
         self._mode_params_text = ""
+        self.server: Any = None  # the dynamic_reconfigure Server (untyped library), set by attach()
         self.shown = self.current()  # the configuration the server shows (what the last request was answered with)
 
     # ------------------------------------------------------------------ current values
@@ -193,7 +195,7 @@ def attach(pipeline, log=None):
     ns = rospy.resolve_name("~" + NAMESPACE)
     for key, value in rec.current().items():  # seed: the server starts from the node's values
         rospy.set_param(f"{ns}/{key}", value)
-    started = []
+    started: list[bool] = []
 
     def callback(config, level):
         if not started:  # the server's first call echoes the seeded values
