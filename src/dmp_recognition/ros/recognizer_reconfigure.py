@@ -178,7 +178,7 @@ class Reconfigurer:
             return True
 
 
-def attach(pipeline, log=None):
+def attach(pipeline, log=None) -> Reconfigurer:
     """The :class:`Reconfigurer` of ``pipeline`` with a dynamic_reconfigure server in ``~reconfigure``
     (rospy initialised); without dynamic_reconfigure or the generated config the server is left out (warning)."""
     import rospy
