@@ -7,7 +7,7 @@ SHELL := /bin/bash
 ENV := source tools/env.sh
 DEMO_ARGS ?=
 
-.PHONY: setup demo test lint pytest rostest reproduce compare bench fuzz fault soak install lcm-spy clean
+.PHONY: setup demo test lint typecheck pytest rostest reproduce compare bench fuzz fault soak install lcm-spy clean
 
 setup:
 	bash tools/bootstrap.sh
@@ -27,6 +27,10 @@ compare: setup
 lint: setup
 	$(ENV)
 	ruff check .
+
+typecheck: setup
+	$(ENV)
+	mypy
 
 pytest: setup
 	$(ENV)
