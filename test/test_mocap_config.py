@@ -52,7 +52,7 @@ def test_calibration_forms_agree_and_invert():
     ({"matrix": np.eye(4).tolist(), "translation_m": [0, 0, 0]}, "remove translation_m"),
     ({"rotation_rpy_deg": [0, 0, 0], "quaternion_xyzw": [0, 0, 0, 1]}, "only one"),
     ({"quaternion_xyzw": [0, 0, 0, 2]}, "unit norm"),
-    ({"translation_m": [0, 0]}, r"calibration\.translation_m\.2: missing"),
+    ({"translation_m": [0, 0]}, r"calibration\.translation_m: needs 3 values"),
     ({"translation_m": [0, 0, float("nan")]}, r"calibration\.translation_m\.2: .*finite"),
     ({"scale": 2}, r"calibration\.scale: unknown key"),
 ])
