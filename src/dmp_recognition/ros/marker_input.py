@@ -65,24 +65,10 @@ def msg_to_frame(msg) -> MarkerFrame:
 def frame_to_msg(frame: MarkerFrame, stamp_us: int | None = None, frame_id: str | None = None):
     """``dmp_recognition/MarkerFrame`` of a frame: stamp ``stamp_us`` (default the driver host time ``utime``,
     microseconds), ``frame_id`` (default the frame's), positions in metres."""
-    import rospy
-    from geometry_msgs.msg import Point
-
-    from dmp_recognition.msg import MarkerFrame as MarkerFrameMsg
+    from dmp_recognition.ros.recognizer_messages import frame_msg
 
     us = int(frame.utime if stamp_us is None else stamp_us)
-    m = MarkerFrameMsg()
-    m.header.stamp = rospy.Time(us // 1_000_000, (us % 1_000_000) * 1000)
-    m.header.frame_id = frame.frame_id if frame_id is None else frame_id
-    m.sequence = max(0, int(frame.sequence))
-    m.device_time = float(frame.device_time)
-    m.tcm_ids = [int(v) for v in frame.tcm_id]
-    m.led_ids = [int(v) for v in frame.led_id]
-    m.names = list(frame.names)
-    m.positions = [Point(float(p[0]), float(p[1]), float(p[2])) for p in frame.position]
-    m.visible = [bool(v) for v in frame.visible]
-    m.status = [int(v) for v in frame.status]
-    return m
+    return frame_msg(frame, us, frame.frame_id if frame_id is None else frame_id)
 
 
 def encode_frame(frame: MarkerFrame) -> bytes:

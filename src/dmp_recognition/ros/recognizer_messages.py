@@ -100,13 +100,19 @@ def _id16(v) -> int:
 
 
 def marker_frame_msg(out: FrameOutput) -> MarkerFrameMsg:
-    """The bridged marker frame (positions NaN where not visible; ids outside 0-65535 sent as 0)."""
-    f = out.frame
-    if f is None:
+    """The bridged marker frame of a processed frame (stamped with its output time, in the world frame)."""
+    if out.frame is None:
         raise ValueError("marker_frame_msg: the frame output carries no marker frame")
+    return frame_msg(out.frame, out.stamp_us, out.world_frame)
+
+
+def frame_msg(f, stamp_us: int, frame_id: str) -> MarkerFrameMsg:
+    """``dmp_recognition/MarkerFrame`` of a :class:`~dmp_recognition.mocap.processing.MarkerFrame`: stamp
+    ``stamp_us`` (microseconds since the epoch, clamped to a ROS time), positions in metres (NaN where not visible),
+    ids outside 0-65535 sent as 0."""
     m = MarkerFrameMsg()
-    m.header.stamp = stamp(out.stamp_us)
-    m.header.frame_id = out.world_frame
+    m.header.stamp = stamp(stamp_us)
+    m.header.frame_id = frame_id
     m.sequence = max(0, int(f.sequence))
     m.device_time = float(f.device_time)
     m.tcm_ids = [_id16(v) for v in f.tcm_id]
