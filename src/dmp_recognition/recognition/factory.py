@@ -197,6 +197,12 @@ def _calibrated(library, mode: str, p: dict, timing: _Timing, frames, rollout_ho
                               retract=bool(p.get("retract", False)), **_common(p, timing))
 
 
+def _fusion_errors():
+    from dmp_recognition.recognition.fusion import PrefixTemplatesError
+
+    return PrefixTemplatesError
+
+
 def make_recognizer(library, mode: str = "paper", *, rate_hz: float | None = None,
                     rollout_horizon: float | None = None, **params) -> OnlineRecognizer:
     """Build the online recognizer of ``mode`` for a stream at ``rate_hz``.
@@ -240,6 +246,10 @@ def make_recognizer(library, mode: str = "paper", *, rate_hz: float | None = Non
             return _paper(library, p, timing, rollout_horizon)
         if mode == "reanchored":
             return _reanchored(library, p, timing, frames, rollout_horizon)
+        if mode == "fused":
+            from dmp_recognition.recognition.fusion import build_fused
+
+            return build_fused(library, p, timing, frames, rollout_horizon)
         return _calibrated(library, mode, p, timing, frames, rollout_horizon)
-    except (ReanchoredError, TempoError, TypeError) as exc:
+    except (ReanchoredError, TempoError, TypeError, _fusion_errors()) as exc:
         raise ModeError(f"mode {mode!r}: {exc}") from None

@@ -102,6 +102,11 @@ MODES = {
                         "reject_min_predictions": 20, "reject_window": 10.0, "score": "nll",
                         "score_horizon": None, "fit_min_lead": 1, "retract": False,
                         **COMMON_PARAMETERS}),
+    "fused": ModeInfo("fused", "re-anchored (recommended dynamics) + prefix_weight x nearest-demonstration prefix "
+                      "score (recognition/fusion.py)",
+                      {"templates": None, "prefix_weight": 0.0, "prefix_tempos": (0.75, 1.0, 1.33),
+                       "threshold": PAPER_THRESHOLD, "horizon": 3, "leads": "all", "integrator": "midpoint",
+                       "tempos": (0.75, 1.0, 1.33), **COMMON_PARAMETERS, "tempo_pooling": "shared"}),
 }
 
 
