@@ -282,7 +282,6 @@ def _forced_at(forced: dict, fraction: float) -> float:
 def build_fused(library, p: dict, timing, frames, rollout_horizon) -> FusedRecognizer:
     """The factory's builder of mode ``fused``: the re-anchored generative scores (Euclidean) of ``p`` plus the
     prefix score; ``timing`` converts frames between the model's rate and the stream's (see the factory)."""
-    from dmp_recognition.recognition.error_models import EuclideanError
     from dmp_recognition.recognition.reanchored import ReanchoredRollout
 
     if p["templates"] is None:
@@ -292,6 +291,17 @@ def build_fused(library, p: dict, timing, frames, rollout_horizon) -> FusedRecog
     H, H_model = timing.horizon(frames, rollout_horizon)
     policy = ReanchoredRollout(horizon=H, leads=p["leads"], dt=1.0 / timing.rate, integrator=p["integrator"],
                                tempos=p["tempos"])
+    try:
+        return _fused(library, p, timing, policy, H, H_model)
+    except RecognizerInputError as exc:
+        from dmp_recognition.recognition.modes import ModeError
+
+        raise ModeError(f"mode 'fused': {exc}") from None
+
+
+def _fused(library, p: dict, timing, policy, H: int, H_model: float) -> FusedRecognizer:
+    from dmp_recognition.recognition.error_models import EuclideanError
+
     return FusedRecognizer(library, templates=p["templates"], prefix_weight=p["prefix_weight"],
                            prefix_tempos=p["prefix_tempos"], threshold=float(p["threshold"]), rollout_policy=policy,
                            error_model=EuclideanError(), score_scale=timing.score_scale(p["leads"], H, H_model),

@@ -1,0 +1,93 @@
+"""Mode ``fused``: the generative scores plus a weighted nearest-demonstration prefix score. At weight 0 it is the
+re-anchored mode exactly; it is linear in the weight (the offline weight choice is the online result); a
+demonstration scores zero against itself; the weight is chosen on validation; bad templates are one-line errors."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dmp_recognition.evaluation import comparison as cmp
+from dmp_recognition.recognition import fusion as fu
+from dmp_recognition.recognition.modes import ModeError, make_recognizer
+from dmp_recognition.recognition.recognizer import recognize_trial
+
+DYNAMICS = {"horizon": 3, "integrator": "midpoint", "tempos": (0.75, 1.0, 1.33), "tempo_pooling": "shared"}
+
+
+@pytest.fixture(scope="module")
+def templates(reaching_model, reaching_set):
+    fit, _ = cmp.validation_split(reaching_model, reaching_set.train)
+    return fu.PrefixTemplates.fit(fit, reaching_model.behaviours_, rate_hz=reaching_set.rate_hz)
+
+
+def test_weight_zero_is_the_reanchored_mode(reaching_model, reaching_set, templates):
+    trial = reaching_set.test[0]
+    ref = recognize_trial(make_recognizer(reaching_model, "reanchored", threshold=np.inf, **DYNAMICS), trial)
+    got = recognize_trial(make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=0.0,
+                                          threshold=np.inf), trial)
+    assert np.array_equal(ref.errors, got.errors)
+
+
+def test_linear_in_the_weight(reaching_model, reaching_set, templates):
+    trials = reaching_set.test[:4]
+
+    def recs(w):
+        return cmp.mode_records(make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=w,
+                                                threshold=np.inf), trials)
+
+    r0, r1, r5 = recs(0.0), recs(1.0), recs(5.0)
+    comps = fu.prefix_components(r0, r1)
+    assert all(np.all(c >= -1e-12) for c in comps) and any(c[-1].max() > 0 for c in comps)
+    for a, b in zip(fu.with_prefix_weight(r0, comps, 5.0), r5):
+        assert np.allclose(a.errors, b.errors, rtol=1e-9, atol=1e-12)
+
+
+def test_a_demonstration_matches_itself(reaching_model, reaching_set):
+    trial = next(t for t in reaching_set.train if t.behaviour == "L")
+    others = [t for b in ("R", "D") for t in [t for t in reaching_set.train if t.behaviour == b][:5]]
+    tpl = fu.PrefixTemplates.fit([trial] + others,
+                                 reaching_model.behaviours_, rate_hz=reaching_set.rate_hz)
+    rec = make_recognizer(reaching_model, "fused", templates=tpl, prefix_weight=1.0, threshold=np.inf)
+    recognize_trial(rec, trial)
+    scores = rec.prefix_scores()
+    own = rec.labels.index(tuple(trial.label))
+    assert scores[own] < 1e-9
+    assert np.delete(scores, own).min() > 1e-3  # m^2: every other hypothesis is far from its templates
+
+
+def test_weight_chosen_on_validation(reaching_model, reaching_set, templates):
+    _, val = cmp.validation_split(reaching_model, reaching_set.train)
+    val = val[::3]
+
+    def recs(w):
+        return cmp.mode_records(make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=w,
+                                                threshold=np.inf), val)
+
+    w, rows = fu.choose_prefix_weight(recs(0.0), recs(1.0), weights=(0.0, 1.0, 10.0))
+    assert [r["weight"] for r in rows] == [0.0, 1.0, 10.0]
+    assert w == max(rows, key=lambda r: (r["validation_hm"], r["validation_forced_100"]))["weight"]
+
+
+def test_templates_round_trip_and_bad_files(tmp_path, templates, reaching_model):
+    path = templates.save(tmp_path / "templates.json")
+    back = fu.PrefixTemplates.load(path)
+    assert back.behaviours == templates.behaviours and back.rate_hz == templates.rate_hz
+    assert np.allclose(back.motions["R"][0], templates.motions["R"][0], atol=1e-5)
+    d = json.loads(path.read_text())
+    d["motions_m"]["R"][0][3][1] = float("nan")
+    (tmp_path / "nan.json").write_text(json.dumps(d))
+    with pytest.raises(fu.PrefixTemplatesError, match="finite"):
+        fu.PrefixTemplates.load(tmp_path / "nan.json")
+    d = json.loads(path.read_text())
+    del d["motions_m"]["L"]
+    (tmp_path / "missing.json").write_text(json.dumps(d))
+    with pytest.raises(fu.PrefixTemplatesError, match="missing or invalid field"):
+        fu.PrefixTemplates.load(tmp_path / "missing.json")
+    with pytest.raises(ModeError, match="needs `templates`"):
+        make_recognizer(reaching_model, "fused")
+    with pytest.raises(ModeError, match="prefix_weight"):
+        make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=-1.0)
+    partial = fu.PrefixTemplates(behaviours=["R"], motions={"R": templates.motions["R"]})
+    with pytest.raises(ModeError, match="no behaviour"):
+        make_recognizer(reaching_model, "fused", templates=partial)
