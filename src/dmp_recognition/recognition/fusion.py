@@ -274,6 +274,28 @@ def choose_prefix_weight(val_w0, val_w1, weights: Sequence[float] = PREFIX_WEIGH
     return best["weight"], rows
 
 
+def likelihood_weight(val_w0, val_w1, leads_per_frame: int, dim: int) -> dict:
+    """The prefix weight (1/m) that puts both scores on one log-likelihood scale, estimated on validation records
+    of the fused mode at weights 0 and 1 (no search, so nothing is selected on a few dozen trials).
+
+    The generative score adds ``leads_per_frame`` Euclidean prediction errors per frame (m): under a Laplace-like
+    residual of mean ``b`` its negative log-likelihood is score / b. The prefix score adds ``dim`` squared
+    per-axis distances per frame (m^2): under a Gaussian of per-axis variance ``s2`` its negative log-likelihood
+    is P / (2 s2). Dividing the sum by 1/b gives ``weight = b / (2 s2)``. ``b`` and ``s2`` are the mean per-frame
+    increments of the true hypothesis over the validation trials."""
+    comps = prefix_components(val_w0, val_w1)
+    gen, pre = [], []
+    for r, c in zip(val_w0, comps):
+        h = r.labels.index(tuple(r.true_label))
+        gen.append(r.errors[-1, h] / r.motion_frames)
+        pre.append(c[-1, h] / r.motion_frames)
+    b = float(np.mean(gen)) / int(leads_per_frame)
+    s2 = float(np.mean(pre)) / int(dim)
+    if not (b > 0 and s2 > 0):
+        raise PrefixTemplatesError("likelihood_weight: the validation records carry no generative or prefix score")
+    return {"weight": b / (2.0 * s2), "residual_mean_m": b, "prefix_variance_m2": s2, "trials": len(gen)}
+
+
 def _forced_at(forced: dict, fraction: float) -> float:
     """Accuracy at ``fraction`` of the motion from :func:`~dmp_recognition.evaluation.metrics.forced_accuracy`."""
     return float(forced[min(forced, key=lambda k: abs(float(k) - fraction))])
