@@ -250,6 +250,10 @@ def make_recognizer(library, mode: str = "paper", *, rate_hz: float | None = Non
             from dmp_recognition.recognition.fusion import build_fused
 
             return build_fused(library, p, timing, frames, rollout_horizon)
+        if mode == "fused_reject":
+            from dmp_recognition.recognition.cumulative_reject import build_fused_reject
+
+            return build_fused_reject(library, p, timing, frames, rollout_horizon)
         return _calibrated(library, mode, p, timing, frames, rollout_horizon)
     except (ReanchoredError, TempoError, TypeError, _fusion_errors()) as exc:
         raise ModeError(f"mode {mode!r}: {exc}") from None

@@ -107,6 +107,12 @@ MODES = {
                       {"templates": None, "prefix_weight": 0.0, "prefix_tempos": (0.75, 1.0, 1.33),
                        "threshold": PAPER_THRESHOLD, "horizon": 3, "leads": "all", "integrator": "midpoint",
                        "tempos": (0.75, 1.0, 1.33), **COMMON_PARAMETERS, "tempo_pooling": "shared"}),
+    "fused_reject": ModeInfo("fused_reject", "fused + 'no known action' during the motion when the best hypothesis' "
+                             "per-frame NLL exceeds its validation curve (recognition/cumulative_reject.py)",
+                             {"templates": None, "prefix_weight": 0.0, "prefix_tempos": (0.75, 1.0, 1.33),
+                              "reject_curve": None, "reject_threshold": None, "reject_min_frames": 5,
+                              "threshold": PAPER_THRESHOLD, "horizon": 3, "leads": "all", "integrator": "midpoint",
+                              "tempos": (0.75, 1.0, 1.33), **COMMON_PARAMETERS, "tempo_pooling": "shared"}),
 }
 
 

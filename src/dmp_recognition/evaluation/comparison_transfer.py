@@ -1,0 +1,209 @@
+"""Transfer comparison: the recommended mode, the fused mode, paper mode and the baselines on trial folders and
+LASA, with leave-one-behaviour-out runs of the reject statistic of mode ``fused_reject`` (docs/comparison/transfer.md).
+
+Protocol (that of :mod:`dmp_recognition.evaluation.comparison`): every operating point, the fused mode's prefix
+weight and the reject curve and threshold come from the model's stored validation split (the demonstrations held
+out from gradient training); prefix templates and baselines are fitted on the remaining training trials for
+validation and on every training trial for the test; the test split is reported. With one behaviour left out,
+the library, the templates, the validation trials and every threshold know only the others.
+
+Run::
+
+    python -m dmp_recognition.evaluation.comparison_transfer --data DIR --model MODEL --name NAME --out FOLDER
+    python -m dmp_recognition.evaluation.comparison_transfer --lasa --model MODEL --name lasa --out FOLDER
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dmp_recognition.evaluation import comparison as cmp
+from dmp_recognition.recognition import cumulative_reject as cr
+from dmp_recognition.recognition import fusion as fu
+from dmp_recognition.recognition.factory import make_recognizer, model_rate
+from dmp_recognition.recognition.modes import RECOMMENDED_PARAMETERS
+from dmp_recognition.recognition.recognizer import model_speed_threshold
+
+INF = math.inf
+DYNAMICS = {k: v for k, v in RECOMMENDED_PARAMETERS.items() if k != "threshold"}
+
+
+def _fused_records(lib, templates, trials, rate: float, weight: float):
+    rec = make_recognizer(lib, "fused", rate_hz=rate, templates=templates, prefix_weight=weight, threshold=INF,
+                          **DYNAMICS)
+    return cmp.mode_records(rec, trials)
+
+
+class FusedRun:
+    """Records of the fused mode at weights 0 and 1 on validation and test (every weight follows linearly).
+
+    Parameters
+    ----------
+    lib : BehaviourLibrary
+    fit_trials, val, train, test : lists of Trial
+    rate : float
+        Stream rate, Hz.
+    """
+
+    def __init__(self, lib, fit_trials, val, train, test, rate: float) -> None:
+        speed = model_speed_threshold(lib)
+        self.lib, self.rate = lib, float(rate)
+        self.tv = fu.PrefixTemplates.fit(fit_trials, lib.behaviours_, rate, speed)
+        self.tt = fu.PrefixTemplates.fit(train, lib.behaviours_, rate, speed)
+        self.v0, self.v1 = (_fused_records(lib, self.tv, val, rate, w) for w in (0.0, 1.0))
+        self.e0, self.e1 = (_fused_records(lib, self.tt, test, rate, w) for w in (0.0, 1.0))
+        self.cv, self.ct = fu.prefix_components(self.v0, self.v1), fu.prefix_components(self.e0, self.e1)
+        leads = int(DYNAMICS["horizon"]) if DYNAMICS["leads"] == "all" else 1
+        self.likelihood = fu.likelihood_weight(self.v0, self.v1, leads, lib.dim_)
+
+    def at(self, weight: float) -> tuple[list, list]:
+        """(validation, test) records at ``weight`` (1/m)."""
+        return fu.with_prefix_weight(self.v0, self.cv, weight), fu.with_prefix_weight(self.e0, self.ct, weight)
+
+
+def methods(lib, train, test, rate: float) -> tuple[dict, FusedRun]:
+    """Every method on one data set: ``{name: method_result}`` and the fused run."""
+    from dmp_recognition.baselines import DTWNearestNeighbour, EuclideanKNN, GaussianPrefix
+
+    speed = model_speed_threshold(lib)
+    fit_trials, val = cmp.validation_split(lib, train)
+    run = FusedRun(lib, fit_trials, val, train, test, rate)
+    out = {"recommended": cmp.method_result("recommended", run.v0, run.e0, params=dict(DYNAMICS))}
+    w_l = run.likelihood["weight"]
+    rv, rt = run.at(w_l)
+    out["fused (likelihood weight)"] = cmp.method_result("fused (likelihood weight)", rv, rt,
+                                                         params={"prefix_weight": w_l, **run.likelihood})
+    w_hm, rows = fu.choose_prefix_weight(run.v0, run.v1)
+    rv, rt = run.at(w_hm)
+    out["fused (weight by validation HM)"] = cmp.method_result("fused (weight by validation HM)", rv, rt,
+                                                               params={"prefix_weight": w_hm, "weights": rows})
+    pr = make_recognizer(lib, "paper", rate_hz=rate, threshold=INF)
+    pv, pt = cmp.mode_records(pr, val), cmp.mode_records(pr, test)
+    out["paper (Upsilon 1.9)"] = cmp.method_result("paper (Upsilon 1.9)", pv, pt, threshold=1.9)
+    out["paper"] = cmp.method_result("paper", pv, pt)
+    for cls in (DTWNearestNeighbour, EuclideanKNN, GaussianPrefix):
+        bv = cls(speed_threshold=speed).fit(fit_trials).records(val)
+        bt = cls(speed_threshold=speed).fit(train).records(test)
+        out[cls.name] = cmp.method_result(cls.name, bv, bt)
+    return out, run
+
+
+def leave_one_out(lib, train, test, rate: float, behaviour: str) -> dict:
+    """``behaviour`` left out of the library, templates and validation: the fused mode with the reject statistic
+    of ``fused_reject`` (curve and threshold from the known validation trials), its test outcome on the unknown
+    and on the known trials."""
+    known_b = [b for b in lib.behaviours_ if b != behaviour]
+    sub = cmp.library_subset(lib, known_b)
+    fit_trials, val = cmp.validation_split(lib, train)
+    known = lambda ts: [t for t in ts if t.behaviour != behaviour]  # noqa: E731
+    run = FusedRun(sub, known(fit_trials), known(val), known(train), test, rate)
+    w = run.likelihood["weight"]
+    rv, rt = run.at(w)
+    th = cmp.choose_threshold(rv)["threshold"]
+    curve = cr.fit_curve(rv, run.likelihood["residual_mean_m"], model_rate(lib))
+    c = cmp.reject_threshold_from(cr.with_ratio(rv, curve))
+    rt_rej = cr.with_ratio(rt, curve, reject_threshold=c)
+    unknown = [r for r in rt_rej if r.true_label[0] == behaviour]
+    known_r = [r for r in rt_rej if r.true_label[0] != behaviour]
+    known_plain = [r for r in rt if r.true_label[0] != behaviour]
+    unknown_plain = cr.with_ratio([r for r in rt if r.true_label[0] == behaviour], curve)
+    k_out = cmp.reject_outcome(known_r, th)
+    return {"left_out": behaviour, "prefix_weight": w, "threshold": th, "reject_threshold": c,
+            "unknown": cmp.reject_outcome(unknown, th), "unknown_without_reject": cmp.reject_outcome(unknown_plain, th),
+            "known_rejected_before_decision": k_out["rejected"], "known_flagged": k_out["flagged"],
+            "known_with_reject": cmp._slim(cmp.summarise(known_r, th)),
+            "known_without_reject": cmp._slim(cmp.summarise(known_plain, th))}
+
+
+def transfer_dataset(name: str, lib, train, test, rate: float, leave_out=None) -> dict:
+    """Every method (:func:`methods`) and the leave-one-behaviour-out runs (``leave_out``: behaviours, default
+    all) on one data set; returns the JSON-able section (records dropped)."""
+    t0 = time.perf_counter()
+    res, _ = methods(lib, train, test, rate)
+    slim = {m: {k: v for k, v in r.items() if k != "test_sweep"} for m, r in res.items()}
+    behaviours = list(lib.behaviours_ if leave_out is None else leave_out)
+    lobo = [leave_one_out(lib, train, test, rate, b) for b in behaviours]
+    return {"name": name, "rate_hz": rate, "train": len(train), "test": len(test), "methods": slim,
+            "leave_one_out": lobo, "seconds": time.perf_counter() - t0}
+
+
+HEADLINE = ("recommended", "fused (likelihood weight)", "fused (weight by validation HM)", "paper",
+            "paper (Upsilon 1.9)", "1-NN DTW", "k-NN Euclidean", "Gaussian prefix")
+
+
+def markdown_table(sections: list) -> str:
+    """Method table of one data set over its seeds: A / E (all) / HM / forced at 100 % per seed, mean."""
+    head = "| method | " + " | ".join(f"{s['name']}: A / E / HM / forced 100 %" for s in sections) + " | mean HM | mean forced 100 % |"
+    lines = [head, "|---|" + "---|" * (len(sections) + 2)]
+    for m in HEADLINE:
+        cells, hms, fs = [], [], []
+        for s in sections:
+            r = s["methods"][m]
+            t, f = r["test"], r["forced"][1.0] if 1.0 in r["forced"] else r["forced"]["1.0"]
+            cells.append(f"{100 * t['accuracy']:.1f} / {100 * t['earliness_all']:.1f} / {t['hm']:.3f} / "
+                         f"{100 * f:.1f}")
+            hms.append(t["hm"])
+            fs.append(f)
+        spread = (max(hms) - min(hms)) / 2
+        lines.append(f"| {m} | " + " | ".join(cells) + f" | {np.mean(hms):.3f} ± {spread:.3f} | "
+                     f"{100 * np.mean(fs):.1f} ± {100 * (max(fs) - min(fs)) / 2:.1f} |")
+    return "\n".join(lines)
+
+
+def markdown_lobo(sections: list) -> str:
+    """Leave-one-behaviour-out table: unknown trials rejected before a decision / decided; known trials wrongly
+    rejected before a decision; known accuracy with and without the reject statistic."""
+    lines = ["| data | left out | unknown rejected before decision | unknown decided (without reject) | "
+             "known rejected before decision | known A with / without reject |", "|---|---|---|---|---|---|"]
+    for s in sections:
+        for r in s["leave_one_out"]:
+            lines.append(f"| {s['name']} | {r['left_out']} | {100 * r['unknown']['rejected']:.1f} % | "
+                         f"{100 * r['unknown']['decided']:.1f} % ({100 * r['unknown_without_reject']['decided']:.1f} %)"
+                         f" | {100 * r['known_rejected_before_decision']:.1f} % | "
+                         f"{100 * r['known_with_reject']['accuracy']:.1f} / "
+                         f"{100 * r['known_without_reject']['accuracy']:.1f} % |")
+    return "\n".join(lines)
+
+
+def main(argv: list | None = None) -> int:
+    """Entry point: one data set (trial folder or LASA) into ``--out/<name>.json``."""
+    from dmp_recognition.dmp.library import BehaviourLibrary
+
+    p = argparse.ArgumentParser(prog="comparison_transfer", description=__doc__.split("\n\n")[0])
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--data", help="trial folder (manifest.json) with train and test splits")
+    src.add_argument("--lasa", action="store_true", help="LASA handwriting (demos 0-3 train, 4-6 test)")
+    p.add_argument("--model", required=True, help="model folder trained on the train split")
+    p.add_argument("--name", required=True, help="data set name (file name of the section)")
+    p.add_argument("--out", required=True, help="folder of the JSON sections")
+    p.add_argument("--leave-out", nargs="*", default=None, help="behaviours to leave out (default: all)")
+    a = p.parse_args(argv)
+    lib = BehaviourLibrary.load(a.model)
+    if a.lasa:
+        from dmp_recognition.datasets.lasa import load_lasa
+
+        ts = load_lasa()
+    else:
+        from dmp_recognition.datasets.trials import read_trials
+
+        ts = read_trials(a.data)
+    sec = transfer_dataset(a.name, lib, ts.split("train"), ts.split("test"), ts.rate_hz, a.leave_out)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    sec["command"] = "python -m dmp_recognition.evaluation.comparison_transfer " + " ".join(argv or sys.argv[1:])
+    (out / f"{a.name}.json").write_text(json.dumps(sec, indent=1, default=float), encoding="utf-8")
+    print(markdown_table([sec]))
+    print(markdown_lobo([sec]))
+    print(f"{a.name}: {sec['seconds']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

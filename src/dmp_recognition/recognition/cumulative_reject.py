@@ -1,0 +1,254 @@
+"""Reject during the motion from the calibrated residuals: mode ``fused_reject``.
+
+The fused mode (:mod:`~dmp_recognition.recognition.fusion`) at its likelihood weight scores every hypothesis on
+one log-likelihood scale: ``score / b`` is the negative log-likelihood (nats) of the motion so far under that
+hypothesis, with ``b`` the mean generative residual on validation (m). Its per-frame mean for the best
+hypothesis::
+
+    m(t) = min_h score_h(t) / (b * (1 + (t - t0) * model rate))                   (nats per model frame)
+
+stays near its known level (about ``leads + dim / 2``) while a known behaviour is under way and grows when the
+motion is none of them (no behaviour's predictions nor demonstrations follow it). The statistic is calibrated as
+a curve over time since onset: ``c(k)`` is the median of ``m`` over known validation trials after ``k`` model
+frames (a trial that has ended holds its last value). Online the ratio ``m(t) / c(k)`` is the fit statistic
+(``state.fit``); once ``k >= reject_min_frames`` and before a decision, a ratio above ``reject_threshold``
+rejects the episode ("no known action": ``state.rejected``, ``reject_reason`` "fit") and no decision follows;
+until the ratio is known no decision is taken (as with the reject option of the calibrated modes). The threshold
+comes from known validation trials (:func:`~dmp_recognition.evaluation.comparison.reject_threshold_from`: 1.25
+x the 95 % quantile of their largest ratio), never from unknown ones.
+
+The curve is stored as JSON (:class:`RejectCurve`), checked on load.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dmp_recognition.recognition.fusion import FusedRecognizer
+from dmp_recognition.recognition.model_files import read_json, write_json
+from dmp_recognition.recognition.recognizer import RecognizerInputError
+
+CURVE_FORMAT = "dmp_recognition.reject_curve"
+CURVE_VERSION = 1
+DEFAULT_MIN_FRAMES = 5  # model frames before the statistic is judged
+
+
+class RejectCurveError(ValueError):
+    """A reject curve is missing, malformed, or unusable."""
+
+
+@dataclass
+class RejectCurve:
+    """Median per-frame NLL of the best hypothesis on known validation trials, per model frame since onset.
+
+    Attributes
+    ----------
+    values : array (K,)
+        c(k), nats per model frame (held at the last value beyond K).
+    rate_hz : float
+        The model's frame rate (k counts its frames), Hz.
+    residual_mean_m : float
+        ``b``: mean generative residual on validation, m (the NLL unit of the fused score).
+    reject_threshold : float or None
+        Largest acceptable ratio m / c (None until calibrated).
+    """
+
+    values: np.ndarray
+    rate_hz: float
+    residual_mean_m: float
+    reject_threshold: float | None = None
+    report: dict = field(default_factory=dict)
+
+    def at(self, k) -> np.ndarray:
+        """c(k) for model frame indices ``k`` (held at both ends)."""
+        return self.values[np.clip(np.asarray(k, dtype=int), 0, len(self.values) - 1)]
+
+    def to_dict(self) -> dict:
+        """JSON-serialisable form."""
+        return {"format": CURVE_FORMAT, "version": CURVE_VERSION, "values_nats": self.values.tolist(),
+                "rate_hz": self.rate_hz, "residual_mean_m": self.residual_mean_m,
+                "reject_threshold": self.reject_threshold, "report": self.report}
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the curve as JSON to ``path``; returns the path."""
+        return write_json(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> RejectCurve:
+        """Read a curve written by :meth:`save`; raises :class:`RejectCurveError` naming the problem."""
+        d = read_json(path, CURVE_FORMAT, CURVE_VERSION, RejectCurveError, "reject curve")
+        try:
+            values = np.asarray(d["values_nats"], dtype=float)
+            rate, b = float(d["rate_hz"]), float(d["residual_mean_m"])
+            th = d.get("reject_threshold")
+            th = None if th is None else float(th)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise RejectCurveError(f"{path}: missing or invalid field ({exc})") from None
+        curve = cls(values=values, rate_hz=rate, residual_mean_m=b, reject_threshold=th, report=dict(d.get("report", {})))
+        try:
+            curve.check()
+        except RejectCurveError as exc:
+            raise RejectCurveError(f"{path}: {exc}") from None
+        return curve
+
+    def check(self) -> None:
+        """Raise :class:`RejectCurveError` unless every field is usable."""
+        v = self.values
+        if v.ndim != 1 or not v.size or not np.all(np.isfinite(v) & (v > 0)):
+            raise RejectCurveError("values_nats must be positive finite numbers")
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise RejectCurveError("rate_hz must be a positive number of Hz")
+        if not (math.isfinite(self.residual_mean_m) and self.residual_mean_m > 0):
+            raise RejectCurveError("residual_mean_m must be a positive distance in metres")
+        if self.reject_threshold is not None and not self.reject_threshold > 0:
+            raise RejectCurveError("reject_threshold must be > 0")
+
+
+def as_curve(value) -> RejectCurve:
+    """:class:`RejectCurve` from an instance or the path of its JSON file."""
+    if isinstance(value, RejectCurve):
+        value.check()
+        return value
+    if isinstance(value, (str, os.PathLike)):
+        return RejectCurve.load(value)
+    raise RejectCurveError("mode 'fused_reject' needs `reject_curve`: a RejectCurve or the path of its JSON file, "
+                           f"got {type(value).__name__}")
+
+
+def per_frame_nll(errors: np.ndarray, t: np.ndarray, residual_mean_m: float, rate_hz: float) -> np.ndarray:
+    """m(t) of a record: best score / (b * (1 + t * model rate)); ``errors`` (F, H) fused scores (m), ``t`` (F,)
+    seconds since onset."""
+    return errors.min(axis=1) / (float(residual_mean_m) * (1.0 + np.asarray(t) * float(rate_hz)))
+
+
+def fit_curve(records: Sequence, residual_mean_m: float, rate_hz: float) -> RejectCurve:
+    """The median curve c(k) from known validation records of the fused mode (``errors``, ``t``)."""
+    if not records:
+        raise RejectCurveError("fit_curve needs known validation records")
+    series = []
+    for r in records:
+        m = per_frame_nll(r.errors, r.t, residual_mean_m, rate_hz)
+        k = np.rint(np.asarray(r.t) * rate_hz).astype(int)
+        full = np.empty(k.max() + 1)
+        full[:] = np.nan
+        full[k] = m
+        for i in range(1, len(full)):  # frames without a record (occluded) hold the previous value
+            if not np.isfinite(full[i]):
+                full[i] = full[i - 1]
+        series.append(full)
+    K = max(len(s) for s in series)
+    grid = np.array([np.concatenate([s, np.full(K - len(s), s[-1])]) for s in series])
+    values = np.maximum(np.median(grid, axis=0), 1e-9)
+    return RejectCurve(values=values, rate_hz=float(rate_hz), residual_mean_m=float(residual_mean_m),
+                       report={"fitted_on": f"{len(records)} known validation trials", "statistic": "median"})
+
+
+def fit_ratio(records: Sequence, curve: RejectCurve, min_frames: int = DEFAULT_MIN_FRAMES) -> list:
+    """Per-record ratio m / c(k) (NaN before ``min_frames`` model frames): exactly ``state.fit`` of the mode."""
+    out = []
+    for r in records:
+        k = np.rint(np.asarray(r.t) * curve.rate_hz).astype(int)
+        ratio = per_frame_nll(r.errors, r.t, curve.residual_mean_m, curve.rate_hz) / curve.at(k)
+        out.append(np.where(k >= int(min_frames), ratio, np.nan))
+    return out
+
+
+def with_ratio(records: Sequence, curve: RejectCurve, min_frames: int = DEFAULT_MIN_FRAMES,
+               reject_threshold: float = math.inf) -> list:
+    """Copies of :class:`~dmp_recognition.evaluation.comparison.ModeRecord` s of the fused mode with the ratio as
+    their fit statistic and the reject option at ``reject_threshold`` (what mode ``fused_reject`` does online)."""
+    import copy
+
+    out = []
+    for r, f in zip(records, fit_ratio(records, curve, min_frames)):
+        c = copy.copy(r)
+        c.fit, c.reject_threshold = f, float(reject_threshold)
+        out.append(c)
+    return out
+
+
+class FusedRejectRecognizer(FusedRecognizer):
+    """:class:`FusedRecognizer` with the reject statistic of the module docstring.
+
+    Parameters
+    ----------
+    reject_curve : RejectCurve or path
+    reject_threshold : float, optional (default: the curve's)
+        Largest acceptable ratio m / c.
+    reject_min_frames : int, optional (default: 5)
+        Model frames since onset before the ratio is judged (and a decision may be taken).
+    **kwargs
+        Those of :class:`FusedRecognizer`.
+    """
+
+    def __init__(self, library, reject_curve, reject_threshold: float | None = None,
+                 reject_min_frames: int = DEFAULT_MIN_FRAMES, **kwargs) -> None:
+        super().__init__(library, **kwargs)
+        self.curve = as_curve(reject_curve)
+        th = self.curve.reject_threshold if reject_threshold is None else reject_threshold
+        if th is None:
+            raise RecognizerInputError("mode 'fused_reject' needs `reject_threshold` or a calibrated reject curve")
+        th = float(th)
+        if not th > 0:
+            raise RecognizerInputError(f"reject_threshold must be > 0, got {reject_threshold!r}")
+        if int(reject_min_frames) != reject_min_frames or reject_min_frames < 0:
+            raise RecognizerInputError(f"reject_min_frames must be a whole number >= 0, got {reject_min_frames!r}")
+        self.cum_reject_threshold, self.reject_min_frames = th, int(reject_min_frames)
+
+    def _ratio(self, t: float) -> float:
+        k = int(round((t - self.t0) * self.curve.rate_hz))
+        if k < self.reject_min_frames:
+            return math.nan
+        m = float(np.min(self._errors)) / (self.curve.residual_mean_m * (1.0 + (t - self.t0) * self.curve.rate_hz))
+        return m / float(self.curve.at(k))
+
+    def start(self, t0, hand_position, objects, hand_velocity):
+        state = super().start(t0, hand_position, objects, hand_velocity)
+        self._fit = self._ratio(float(t0))
+        return self._state(float(t0))
+
+    def update(self, t, hand_position):
+        """Add one observed frame (time s, hand position m; NaN = occluded) and return the new state."""
+        undecided = self._decision is None and not self._rejected
+        state = super().update(t, hand_position)
+        if state.t != float(t) or not undecided:  # skipped frame, or already decided / rejected
+            self._fit = self._ratio(self._t_last) if self._active else math.nan
+            return self._state(self._t_last)
+        self._fit = self._ratio(float(t))
+        if self._fit > self.cum_reject_threshold:
+            self._decision, self._rejected, self._reason = None, True, "fit"
+        elif not math.isfinite(self._fit):
+            self._decision = None  # no decision before the statistic is known
+        return self._state(float(t))
+
+
+def build_fused_reject(library, p: dict, timing, frames, rollout_horizon) -> FusedRejectRecognizer:
+    """The factory's builder of mode ``fused_reject`` (the fused mode's parameters plus the reject curve)."""
+    from dmp_recognition.recognition.error_models import EuclideanError
+    from dmp_recognition.recognition.fusion import PrefixTemplatesError
+    from dmp_recognition.recognition.modes import ModeError
+    from dmp_recognition.recognition.reanchored import ReanchoredRollout
+
+    if p["templates"] is None:
+        raise PrefixTemplatesError("mode 'fused_reject' needs `templates`: PrefixTemplates or their JSON file")
+    if frames is None and rollout_horizon is None:
+        frames = p["horizon"]
+    H, H_model = timing.horizon(frames, rollout_horizon)
+    policy = ReanchoredRollout(horizon=H, leads=p["leads"], dt=1.0 / timing.rate, integrator=p["integrator"],
+                               tempos=p["tempos"])
+    try:
+        return FusedRejectRecognizer(
+            library, reject_curve=p["reject_curve"], reject_threshold=p["reject_threshold"],
+            reject_min_frames=p["reject_min_frames"], templates=p["templates"], prefix_weight=p["prefix_weight"],
+            prefix_tempos=p["prefix_tempos"], threshold=float(p["threshold"]), rollout_policy=policy,
+            error_model=EuclideanError(), score_scale=timing.score_scale(p["leads"], H, H_model), rate_hz=timing.rate,
+            onset_prior=p["onset_prior"], onset_prior_weight=float(p["onset_prior_weight"]),
+            rest_check=p["rest_check"], tempo_pooling=p["tempo_pooling"], velocity_window=timing.velocity_window())
+    except (RecognizerInputError, RejectCurveError) as exc:
+        raise ModeError(f"mode 'fused_reject': {exc}") from None
