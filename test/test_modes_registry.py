@@ -28,7 +28,7 @@ def noise_model(lib, H=5, sigma=0.01):
 
 
 def test_names():
-    assert mode_names() == ["paper", "reanchored", "calibrated", "tempo", "reject"]
+    assert mode_names() == ["paper", "reanchored", "calibrated", "tempo", "reject", "fused", "fused_reject"]
 
 
 def test_paper_mode_is_plain_online_recognizer(lib):

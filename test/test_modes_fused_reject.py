@@ -1,0 +1,94 @@
+"""Mode ``fused_reject``: the online fit statistic is the offline ratio m / c(k); with one behaviour left out its
+trials score higher than the known ones and a threshold from known validation trials rejects some of them before
+any decision, while the online decisions equal the offline ones; curve files are checked."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from dmp_recognition.evaluation import comparison as cmp
+from dmp_recognition.recognition import cumulative_reject as cr
+from dmp_recognition.recognition import fusion as fu
+from dmp_recognition.recognition.modes import ModeError, make_recognizer
+
+LEFT_OUT = "L"
+
+
+@pytest.fixture(scope="module")
+def setup(reaching_model, reaching_set):
+    fit, val = cmp.validation_split(reaching_model, reaching_set.train)
+    known_b = [b for b in reaching_model.behaviours_ if b != LEFT_OUT]
+    sub = cmp.library_subset(reaching_model, known_b)
+    tpl = fu.PrefixTemplates.fit([t for t in fit if t.behaviour != LEFT_OUT], known_b)
+    kval = [t for t in val if t.behaviour != LEFT_OUT]
+
+    def recs(w, trials):
+        return cmp.mode_records(make_recognizer(sub, "fused", templates=tpl, prefix_weight=w, threshold=np.inf),
+                                trials)
+
+    v0, v1 = recs(0.0, kval), recs(1.0, kval)
+    lw = fu.likelihood_weight(v0, v1, 3, sub.dim_)
+    rv = fu.with_prefix_weight(v0, fu.prefix_components(v0, v1), lw["weight"])
+    curve = cr.fit_curve(rv, lw["residual_mean_m"], 30.0)
+    curve.reject_threshold = cmp.reject_threshold_from(cr.with_ratio(rv, curve))
+    test = [t for t in reaching_set.test if t.behaviour == LEFT_OUT][:8] + \
+        [t for t in reaching_set.test if t.behaviour != LEFT_OUT][:8]
+    return sub, tpl, lw, curve, test, rv
+
+
+def test_curve_is_near_the_known_level(setup):
+    _, _, _, curve, _, rv = setup
+    assert np.all(curve.values > 0)
+    # known motions: about leads (3) + dim / 2 (1.5) nats per frame once the motion is under way
+    assert 1.0 < np.median(curve.values[5:30]) < 15.0
+    assert 1.0 < curve.reject_threshold < 10.0
+
+
+def test_online_equals_offline_and_unknown_scores_higher(setup):
+    sub, tpl, lw, curve, test, _ = setup
+    rec = make_recognizer(sub, "fused_reject", templates=tpl, prefix_weight=lw["weight"], reject_curve=curve,
+                          threshold=1.05)
+    online = cmp.mode_records(rec, test)
+    plain = cmp.mode_records(make_recognizer(sub, "fused", templates=tpl, prefix_weight=lw["weight"],
+                                             threshold=np.inf), test)
+    offline = cr.with_ratio(plain, curve, reject_threshold=curve.reject_threshold)
+    for on, off in zip(online, offline):
+        ok = on.observed & np.isfinite(off.fit)
+        assert np.allclose(on.fit[ok], off.fit[ok], rtol=1e-9)
+        assert np.all(np.isnan(on.fit[np.isnan(off.fit) & on.observed]))
+    # the online recognizer stops deciding once rejected: compare its decisions with the offline rule
+    for r_on, r_off, tr in zip(online, offline, test):
+        res_rec = make_recognizer(sub, "fused_reject", templates=tpl, prefix_weight=lw["weight"], reject_curve=curve,
+                                  threshold=1.05)
+        from dmp_recognition.recognition.recognizer import recognize_trial
+
+        res = recognize_trial(res_rec, tr)
+        label, frame = r_off.raw_decision(1.05)
+        if label is None:
+            assert res.decision is None
+        else:
+            assert res.decision is not None and (res.decision.behaviour, res.decision.object) == tuple(label)
+        assert res.rejected == (r_off.rejection_frame() is not None and (frame is None))
+    unknown = [np.nanmax(r.fit) for r, t in zip(offline, test) if t.behaviour == LEFT_OUT]
+    known = [np.nanmax(r.fit) for r, t in zip(offline, test) if t.behaviour != LEFT_OUT]
+    assert np.median(unknown) > np.median(known)
+
+
+def test_curve_files_and_errors(tmp_path, setup):
+    sub, tpl, lw, curve, _, _ = setup
+    path = curve.save(tmp_path / "curve.json")
+    back = cr.RejectCurve.load(path)
+    assert np.allclose(back.values, curve.values) and back.reject_threshold == curve.reject_threshold
+    d = json.loads(path.read_text())
+    d["values_nats"][2] = -1.0
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    with pytest.raises(cr.RejectCurveError, match="positive finite"):
+        cr.RejectCurve.load(tmp_path / "bad.json")
+    uncalibrated = cr.RejectCurve(values=curve.values, rate_hz=30.0, residual_mean_m=lw["residual_mean_m"])
+    with pytest.raises(ModeError, match="reject_threshold"):
+        make_recognizer(sub, "fused_reject", templates=tpl, reject_curve=uncalibrated)
+    with pytest.raises(ModeError, match="reject_curve"):
+        make_recognizer(sub, "fused_reject", templates=tpl)
+    assert math.isfinite(cr.as_curve(str(path)).reject_threshold)
