@@ -42,6 +42,8 @@ if ARGS is not None and ARGS.blas_threads > 0:
 import numpy as np  # noqa: E402  (after the thread settings)
 
 from dmp_recognition.dmp.library import BehaviourLibrary  # noqa: E402
+from dmp_recognition.recognition.cumulative_reject import RejectCurve  # noqa: E402
+from dmp_recognition.recognition.fusion import PrefixTemplates  # noqa: E402
 from dmp_recognition.recognition.likelihood import ResidualNoiseModel  # noqa: E402
 from dmp_recognition.recognition.modes import make_recognizer  # noqa: E402
 
@@ -76,6 +78,8 @@ def main() -> None:
     big = {f"o{k}": np.array([0.45, 0.0, 1.15]) + rng.normal(0, 0.1, 3) for k in range(334)}
     print(f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS', 'library default')}; median of {args.repeats} "
           f"runs; {args.clock} clock; python {sys.version.split()[0]}, numpy {np.__version__}")
+    templates = synthetic_templates(lib, rng)
+    curve = RejectCurve(values=np.full(60, 4.5), rate_hz=30.0, residual_mean_m=0.004, reject_threshold=2.0)
     for rate, H in ((r, h) for r in args.rates for h in args.horizons):
         var = np.full((3, H, 1), 0.01 ** 2)
         nm = ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3,
@@ -89,7 +93,10 @@ def main() -> None:
                    ("calibrated", {"calibration": nm}),
                    ("calibrated midpoint", {"calibration": nm, "integrator": "midpoint"}),
                    ("reject euclidean", {"calibration": nm, "reject_threshold": 50.0, "score": "euclidean"}),
-                   ("tempo", {"calibration": nm})]
+                   ("tempo", {"calibration": nm}),
+                   ("fused", {"horizon": H, "templates": templates, "prefix_weight": 4.0}),
+                   ("fused_reject", {"horizon": H, "templates": templates, "prefix_weight": 4.0,
+                                     "reject_curve": curve})]
         for name, kw in configs:
             if args.only not in name:
                 continue
@@ -102,6 +109,15 @@ def main() -> None:
                   "ms/update", flush=True)
         print()
     boundary_costs(lib, small, big, args.repeats)
+
+
+def synthetic_templates(lib, rng, per_behaviour: int = 60, frames: int = 60):
+    """Prefix templates of the size the fused mode meets on the reaching sets: 60 demonstrations of 60 frames
+    (2 s at 30 Hz) per behaviour, object-centred straight approaches with noise, m."""
+    s = np.linspace(1.0, 0.0, frames)[:, None]
+    motions = {b: [s * np.array([-0.35, 0.4, -0.2]) + rng.normal(0, 0.01, (frames, 3)) for _ in range(per_behaviour)]
+               for b in lib.behaviours_}
+    return PrefixTemplates(behaviours=list(lib.behaviours_), motions=motions, rate_hz=30.0)
 
 
 def boundary_costs(lib, small, big, repeats) -> None:

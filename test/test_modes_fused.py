@@ -91,3 +91,21 @@ def test_templates_round_trip_and_bad_files(tmp_path, templates, reaching_model)
     partial = fu.PrefixTemplates(behaviours=["R"], motions={"R": templates.motions["R"]})
     with pytest.raises(ModeError, match="no behaviour"):
         make_recognizer(reaching_model, "fused", templates=partial)
+
+
+def test_many_hypotheses_path_equals_the_few_hypotheses_path(reaching_model, templates, monkeypatch):
+    rng = np.random.default_rng(3)
+    objects = {f"o{k}": np.array([0.45, 0.0, 1.15]) + rng.normal(0, 0.1, 3) for k in range(30)}  # 90 hypotheses
+    x0, v0 = np.array([0.10, -0.25, 0.95]), np.array([0.35, 0.05, 0.12])
+
+    def scores():
+        rec = make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=1.0, threshold=np.inf)
+        rec.start(0.0, x0, objects, v0)
+        for k in range(1, 40):
+            rec.update(k / 30.0, x0 + v0 * k / 30.0)
+        return rec.prefix_scores()
+
+    many = scores()
+    monkeypatch.setattr(fu, "SMALL_HYPOTHESES", 1000)
+    few = scores()
+    assert many.shape == (90,) and np.allclose(many, few, rtol=1e-9, atol=1e-12)

@@ -42,6 +42,7 @@ from dmp_recognition.recognition.recognizer import RecognizerInputError
 TEMPLATES_FORMAT = "dmp_recognition.prefix_templates"
 TEMPLATES_VERSION = 1
 DEFAULT_PREFIX_TEMPOS = (0.75, 1.0, 1.33)  # time-scales of the observed motion against a demonstration
+SMALL_HYPOTHESES = 64  # up to this many hypotheses the prefix sums are updated in one gather
 PREFIX_WEIGHTS = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)  # 1/m, tried on validation
 
 
@@ -207,17 +208,26 @@ class FusedRecognizer(ExtendedRecognizer):
         B, N, L, D = self._tpl.shape
         self._prefix = np.zeros((len(self.labels), N, self.prefix_tempos.size))
         self._mask = np.where(self._valid[self._beh], 0.0, np.inf)[:, :, None]  # (H, N, 1)
+        self._groups = [(b, np.flatnonzero(self._beh == b)) for b in np.unique(self._beh)]
         self._add_prefix(float(t0), np.asarray(hand_position, dtype=float))
         self._errors = self._pool()
         return self._state(float(t0))
 
     def _add_prefix(self, t: float, x: np.ndarray) -> None:
         """Add one observed frame (time s, position m) to every hypothesis' prefix sums."""
-        L = self._tpl.shape[2]
+        B, N, L, D = self._tpl.shape
         k = np.minimum(np.rint(self.prefix_tempos * (t - self.t0) * self.templates.rate_hz).astype(int), L - 1)
-        tpl = self._tpl[self._beh][:, :, k]  # (H, N, S, D)
-        rel = (x[None, :] - self._goal)[:, None, None, :]
-        self._prefix += self._frame_scale * ((tpl - rel) ** 2).sum(-1)
+        tk = self._tpl[:, :, k].reshape(B, -1, D)  # (B, N * S, D): every template at every tempo's time
+        rel = x[None, :] - self._goal  # (H, D)
+        if len(rel) <= SMALL_HYPOTHESES:  # a few hypotheses: one gather, one product, fewer numpy calls
+            T = tk[self._beh]  # (H, N * S, D)
+            d = T - rel[:, None, :]
+            self._prefix += self._frame_scale * np.einsum("hnd,hnd->hn", d, d).reshape(self._prefix.shape)
+            return
+        for b, idx in self._groups:  # |m - r|^2 = |m|^2 - 2 m.r + |r|^2, one matrix product per behaviour
+            T, r = tk[b], rel[idx]
+            d2 = (T * T).sum(1)[None, :] - 2.0 * (r @ T.T) + (r * r).sum(1)[:, None]
+            self._prefix[idx] += self._frame_scale * np.maximum(d2, 0.0).reshape(len(idx), N, -1)
 
     def prefix_scores(self) -> np.ndarray:
         """Nearest-demonstration prefix score of every hypothesis, m^2 (shape (H,))."""
