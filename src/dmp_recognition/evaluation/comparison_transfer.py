@@ -11,6 +11,7 @@ Run::
 
     python -m dmp_recognition.evaluation.comparison_transfer --data DIR --model MODEL --name NAME --out FOLDER
     python -m dmp_recognition.evaluation.comparison_transfer --lasa --model MODEL --name lasa --out FOLDER
+    python -m dmp_recognition.evaluation.comparison_transfer --tables FOLDER     # markdown of every section
 """
 
 from __future__ import annotations
@@ -161,21 +162,42 @@ def markdown_lobo(sections: list) -> str:
     """Leave-one-behaviour-out table: unknown trials rejected before a decision / decided; known trials wrongly
     rejected before a decision; known accuracy with and without the reject statistic."""
     lines = ["| data | left out | unknown rejected before decision | unknown decided (without reject) | "
-             "known rejected before decision | known A with / without reject |", "|---|---|---|---|---|---|"]
+             "unknown flagged at any frame | known rejected before decision | known flagged at any frame | "
+             "known A with / without reject |", "|---|---|---|---|---|---|---|---|"]
     for s in sections:
         for r in s["leave_one_out"]:
             lines.append(f"| {s['name']} | {r['left_out']} | {100 * r['unknown']['rejected']:.1f} % | "
                          f"{100 * r['unknown']['decided']:.1f} % ({100 * r['unknown_without_reject']['decided']:.1f} %)"
-                         f" | {100 * r['known_rejected_before_decision']:.1f} % | "
+                         f" | {100 * r['unknown']['flagged']:.1f} % | {100 * r['known_rejected_before_decision']:.1f} % | "
+                         f"{100 * r['known_flagged']:.1f} % | "
                          f"{100 * r['known_with_reject']['accuracy']:.1f} / "
                          f"{100 * r['known_without_reject']['accuracy']:.1f} % |")
     return "\n".join(lines)
 
 
+def tables(folder) -> str:
+    """Markdown tables of every section in ``folder`` (``<name>.json``), one per data set family (the name
+    without its trailing ``_<seed>``): methods over the seeds, then the leave-one-behaviour-out runs."""
+    secs = [json.loads(f.read_text(encoding="utf-8")) for f in sorted(Path(folder).glob("*.json"))]
+    families: dict = {}
+    for s in secs:
+        head, _, tail = s["name"].rpartition("_")
+        families.setdefault(head if tail.isdigit() else s["name"], []).append(s)
+    out = []
+    for fam, group in families.items():
+        out += [f"### {fam}", "", markdown_table(group), "", markdown_lobo(group), ""]
+    return "\n".join(out)
+
+
 def main(argv: list | None = None) -> int:
-    """Entry point: one data set (trial folder or LASA) into ``--out/<name>.json``."""
+    """Entry point: one data set (trial folder or LASA) into ``--out/<name>.json``, or ``--tables FOLDER``."""
     from dmp_recognition.dmp.library import BehaviourLibrary
 
+    if argv is None:
+        argv = sys.argv[1:]
+    if argv[:1] == ["--tables"] and len(argv) == 2:
+        print(tables(argv[1]))
+        return 0
     p = argparse.ArgumentParser(prog="comparison_transfer", description=__doc__.split("\n\n")[0])
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--data", help="trial folder (manifest.json) with train and test splits")
@@ -197,7 +219,7 @@ def main(argv: list | None = None) -> int:
     sec = transfer_dataset(a.name, lib, ts.split("train"), ts.split("test"), ts.rate_hz, a.leave_out)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    sec["command"] = "python -m dmp_recognition.evaluation.comparison_transfer " + " ".join(argv or sys.argv[1:])
+    sec["command"] = "python -m dmp_recognition.evaluation.comparison_transfer " + " ".join(argv)
     (out / f"{a.name}.json").write_text(json.dumps(sec, indent=1, default=float), encoding="utf-8")
     print(markdown_table([sec]))
     print(markdown_lobo([sec]))
