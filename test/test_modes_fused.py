@@ -109,3 +109,22 @@ def test_many_hypotheses_path_equals_the_few_hypotheses_path(reaching_model, tem
     monkeypatch.setattr(fu, "SMALL_HYPOTHESES", 1000)
     few = scores()
     assert many.shape == (90,) and np.allclose(many, few, rtol=1e-9, atol=1e-12)
+
+
+def test_prefix_score_is_the_same_at_other_rates(reaching_model, reaching_set, templates):
+    """The same trial resampled to 60 and 120 Hz: the prefix score of every hypothesis (templates at 30 Hz) stays
+    the sum it is at 30 Hz within 5 % or 0.01 m^2 (frames scaled by template rate / stream rate, templates indexed
+    by time), and the nearest hypothesis is the same."""
+    from dmp_recognition.evaluation.stress import resample_rate
+
+    trial = reaching_set.test[2]
+    scores = {}
+    for rate in (30, 60, 120):
+        at_rate = trial if rate == 30 else resample_rate(trial, rate)
+        rec = make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=1.0, threshold=np.inf,
+                              rate_hz=rate)
+        recognize_trial(rec, at_rate)
+        scores[rate] = rec.prefix_scores()
+    for rate in (60, 120):
+        assert np.allclose(scores[rate], scores[30], rtol=0.05, atol=0.01), (rate, scores[rate], scores[30])
+        assert np.argmin(scores[rate]) == np.argmin(scores[30])
