@@ -128,3 +128,13 @@ def test_prefix_score_is_the_same_at_other_rates(reaching_model, reaching_set, t
     for rate in (60, 120):
         assert np.allclose(scores[rate], scores[30], rtol=0.05, atol=0.01), (rate, scores[rate], scores[30])
         assert np.argmin(scores[rate]) == np.argmin(scores[30])
+
+
+def test_calibrate_fused_uses_the_validation_split_only(reaching_model, reaching_set):
+    train = reaching_set.train
+    out = fu.calibrate_fused(reaching_model, train, reaching_set.rate_hz)
+    assert out["prefix_weight"] > 0 and out["threshold"] > 1
+    assert out["report"]["validation_trials"] == len(cmp.validation_split(reaching_model, train)[1])
+    assert sum(len(v) for v in out["templates"].motions.values()) == len(train)  # deployed: every training trial
+    rec = make_recognizer(reaching_model, "fused", **out["parameters"])
+    assert rec.prefix_weight == out["prefix_weight"]

@@ -340,3 +340,38 @@ def _fused(library, p: dict, timing, policy, H: int, H_model: float) -> FusedRec
                            rate_hz=timing.rate, onset_prior=p["onset_prior"],
                            onset_prior_weight=float(p["onset_prior_weight"]), rest_check=p["rest_check"],
                            tempo_pooling=p["tempo_pooling"], velocity_window=timing.velocity_window())
+
+
+def calibrate_fused(library, train_trials: Sequence, rate_hz: float, dynamics: dict | None = None) -> dict:
+    """Everything mode ``fused`` needs, chosen on the library's stored validation split only.
+
+    Templates from the gradient-training demonstrations score the validation demonstrations at weights 0 and 1;
+    :func:`likelihood_weight` gives the prefix weight and the validation HM the threshold; the deployed templates
+    are then fitted on every training trial. ``dynamics``: the re-anchored parameters (default: the recommended
+    ones). Returns ``{"templates", "prefix_weight", "threshold", "parameters", "report"}``; ``parameters`` are the
+    factory's for ``make_recognizer(library, "fused", rate_hz=rate_hz, **parameters)``.
+    """
+    from dmp_recognition.evaluation import comparison as cmp
+    from dmp_recognition.recognition.factory import make_recognizer
+    from dmp_recognition.recognition.modes import RECOMMENDED_PARAMETERS
+    from dmp_recognition.recognition.recognizer import model_speed_threshold
+
+    dyn = dict(dynamics or {k: v for k, v in RECOMMENDED_PARAMETERS.items() if k != "threshold"})
+    speed = model_speed_threshold(library)
+    fit, val = cmp.validation_split(library, train_trials)
+    tv = PrefixTemplates.fit(fit, library.behaviours_, rate_hz, speed)
+
+    def recs(w):
+        return cmp.mode_records(make_recognizer(library, "fused", rate_hz=rate_hz, templates=tv, prefix_weight=w,
+                                                threshold=math.inf, **dyn), val)
+
+    v0, v1 = recs(0.0), recs(1.0)
+    leads = int(dyn.get("horizon", 3)) if dyn.get("leads", "all") == "all" else 1
+    lw = likelihood_weight(v0, v1, leads, library.dim_)
+    op = cmp.choose_threshold(with_prefix_weight(v0, prefix_components(v0, v1), lw["weight"]))
+    templates = PrefixTemplates.fit(train_trials, library.behaviours_, rate_hz, speed)
+    params = {**dyn, "templates": templates, "prefix_weight": lw["weight"], "threshold": float(op["threshold"])}
+    report = {**lw, "validation": {k: op[k] for k in ("accuracy", "earliness_all", "hm") if k in op},
+              "validation_trials": len(val)}
+    return {"templates": templates, "prefix_weight": lw["weight"], "threshold": float(op["threshold"]),
+            "parameters": params, "report": report}
