@@ -135,6 +135,55 @@ def transfer_dataset(name: str, lib, train, test, rate: float, leave_out=None) -
             "leave_one_out": lobo, "seconds": time.perf_counter() - t0}
 
 
+def stress(lib, train, test, rate: float, sec: dict, draws: int = 2) -> dict:
+    """Accuracy change of the recommended mode, the fused mode (likelihood weight) and 1-NN DTW under marker noise
+    x5 and a time warp x0.7-1.4 of the same test trials (``draws`` draws each), at the operating points of
+    ``sec`` (chosen on clean validation): {variant: {method: {"accuracy", "change", "change_se"}}}."""
+    from dmp_recognition.baselines import DTWNearestNeighbour
+    from dmp_recognition.evaluation.stress import stress_draws
+
+    speed = model_speed_threshold(lib)
+    tt = fu.PrefixTemplates.fit(train, lib.behaviours_, rate, speed)
+    w = sec["methods"]["fused (likelihood weight)"]["params"]["prefix_weight"]
+    th = {m: sec["methods"][m]["threshold"] for m in ("recommended", "fused (likelihood weight)", "1-NN DTW")}
+    dtw = DTWNearestNeighbour(speed_threshold=speed).fit(train)
+    clean0, clean1 = (_fused_records(lib, tt, test, rate, x) for x in (0.0, 1.0))
+    clean = {"recommended": clean0, "fused (likelihood weight)": fu.with_prefix_weight(
+        clean0, fu.prefix_components(clean0, clean1), w), "1-NN DTW": dtw.records(test)}
+    out = {}
+    sets = stress_draws(test, draws=draws)
+    for name, runs in sets.items():
+        if not (name.startswith("marker noise") or name.startswith("speed")):
+            continue
+        per: dict = {m: [] for m in th}
+        for trials, delay in runs:
+            r0 = cmp.mode_records(make_recognizer(lib, "fused", rate_hz=rate, templates=tt, prefix_weight=0.0,
+                                                  threshold=INF, **DYNAMICS), trials, onset_delay=delay)
+            r1 = cmp.mode_records(make_recognizer(lib, "fused", rate_hz=rate, templates=tt, prefix_weight=1.0,
+                                                  threshold=INF, **DYNAMICS), trials, onset_delay=delay)
+            per["recommended"].append(r0)
+            per["fused (likelihood weight)"].append(fu.with_prefix_weight(r0, fu.prefix_components(r0, r1), w))
+            per["1-NN DTW"].append(dtw.records(trials, delay))
+        out[name] = {}
+        for m, rs in per.items():
+            ch = cmp.paired_change_draws(clean[m], rs, th[m])
+            acc = float(np.mean([cmp.summarise(r, th[m])["accuracy"] for r in rs]))
+            out[name][m] = {"accuracy": acc, "change": ch["change"], "change_se": ch["change_se"]}
+    return out
+
+
+def markdown_stress(sections: list) -> str:
+    """Stress table: accuracy and paired change (points) per data set, variant and method."""
+    lines = ["| data | variant | recommended | fused (likelihood weight) | 1-NN DTW |", "|---|---|---|---|---|"]
+    for s in sections:
+        for v, row in s.get("stress", {}).items():
+            cells = [f"{100 * row[m]['accuracy']:.1f} % ({100 * row[m]['change']:+.1f} ± "
+                     f"{100 * row[m]['change_se']:.1f})" for m in ("recommended", "fused (likelihood weight)",
+                                                                 "1-NN DTW")]
+            lines.append(f"| {s['name']} | {v} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 HEADLINE = ("recommended", "fused (likelihood weight)", "fused (weight by validation HM)", "paper",
             "paper (Upsilon 1.9)", "1-NN DTW", "k-NN Euclidean", "Gaussian prefix")
 
@@ -186,6 +235,8 @@ def tables(folder) -> str:
     out = []
     for fam, group in families.items():
         out += [f"### {fam}", "", markdown_table(group), "", markdown_lobo(group), ""]
+        if any("stress" in g for g in group):
+            out += [markdown_stress(group), ""]
     return "\n".join(out)
 
 
@@ -197,6 +248,17 @@ def main(argv: list | None = None) -> int:
         argv = sys.argv[1:]
     if argv[:1] == ["--tables"] and len(argv) == 2:
         print(tables(argv[1]))
+        return 0
+    if argv[:1] == ["--stress"] and len(argv) == 4:  # --stress DATA MODEL SECTION.json: adds the stress rows
+        from dmp_recognition.datasets.trials import read_trials
+
+        lib = BehaviourLibrary.load(argv[2])
+        ts = read_trials(argv[1])
+        path = Path(argv[3])
+        sec = json.loads(path.read_text(encoding="utf-8"))
+        sec["stress"] = stress(lib, ts.split("train"), ts.split("test"), ts.rate_hz, sec)
+        path.write_text(json.dumps(sec, indent=1, default=float), encoding="utf-8")
+        print(markdown_stress([sec]))
         return 0
     p = argparse.ArgumentParser(prog="comparison_transfer", description=__doc__.split("\n\n")[0])
     src = p.add_mutually_exclusive_group(required=True)
