@@ -31,6 +31,14 @@ mode               configuration and parameters (defaults)
                    ``score_horizon`` (None: all leads; else only leads <= it are scored, the longer leads of
                    ``horizon`` only feed the fit), ``fit_min_lead`` (1: leads >= it feed the fit),
                    ``retract`` (False; True: a poor fit after the decision still sets ``rejected``).
+``fused``          ``reanchored`` (recommended dynamics: horizon 3, midpoint, shared 3-tempo grid) plus
+                   ``prefix_weight`` (1/m, 0) x the nearest-demonstration prefix score of ``templates``
+                   (:class:`~dmp_recognition.recognition.fusion.PrefixTemplates` or their JSON file, required);
+                   ``prefix_tempos`` ((0.75, 1.0, 1.33)). :func:`~dmp_recognition.recognition.fusion.
+                   calibrate_fused` chooses templates, weight and threshold on the validation split.
+``fused_reject``   ``fused`` plus "no known action" during the motion when the best hypothesis' per-frame NLL
+                   exceeds ``reject_threshold`` x its validation curve ``reject_curve``
+                   (:mod:`~dmp_recognition.recognition.cumulative_reject`); ``reject_min_frames`` (5).
 =================  ==========================================================================================
 
 Every mode but ``paper`` also takes ``tempo_pooling`` ("hypothesis" | "shared", see ``reanchored``),
