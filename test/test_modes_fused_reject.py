@@ -59,7 +59,7 @@ def test_online_equals_offline_and_unknown_scores_higher(setup):
         assert np.allclose(on.fit[ok], off.fit[ok], rtol=1e-9)
         assert np.all(np.isnan(on.fit[np.isnan(off.fit) & on.observed]))
     # the online recognizer stops deciding once rejected: compare its decisions with the offline rule
-    for r_on, r_off, tr in zip(online, offline, test):
+    for r_off, tr in zip(offline, test):
         res_rec = make_recognizer(sub, "fused_reject", templates=tpl, prefix_weight=lw["weight"], reject_curve=curve,
                                   threshold=1.05)
         from dmp_recognition.recognition.recognizer import recognize_trial

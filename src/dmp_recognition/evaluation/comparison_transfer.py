@@ -190,7 +190,8 @@ HEADLINE = ("recommended", "fused (likelihood weight)", "fused (weight by valida
 
 def markdown_table(sections: list) -> str:
     """Method table of one data set over its seeds: A / E (all) / HM / forced at 100 % per seed, mean."""
-    head = "| method | " + " | ".join(f"{s['name']}: A / E / HM / forced 100 %" for s in sections) + " | mean HM | mean forced 100 % |"
+    head = ("| method | " + " | ".join(f"{s['name']}: A / E / HM / forced 100 %" for s in sections)
+            + " | mean HM | mean forced 100 % |")
     lines = [head, "|---|" + "---|" * (len(sections) + 2)]
     for m in HEADLINE:
         cells, hms, fs = [], [], []
@@ -217,7 +218,8 @@ def markdown_lobo(sections: list) -> str:
         for r in s["leave_one_out"]:
             lines.append(f"| {s['name']} | {r['left_out']} | {100 * r['unknown']['rejected']:.1f} % | "
                          f"{100 * r['unknown']['decided']:.1f} % ({100 * r['unknown_without_reject']['decided']:.1f} %)"
-                         f" | {100 * r['unknown']['flagged']:.1f} % | {100 * r['known_rejected_before_decision']:.1f} % | "
+                         f" | {100 * r['unknown']['flagged']:.1f} % | "
+                         f"{100 * r['known_rejected_before_decision']:.1f} % | "
                          f"{100 * r['known_flagged']:.1f} % | "
                          f"{100 * r['known_with_reject']['accuracy']:.1f} / "
                          f"{100 * r['known_without_reject']['accuracy']:.1f} % |")

@@ -90,7 +90,8 @@ class RejectCurve:
             th = None if th is None else float(th)
         except (KeyError, TypeError, ValueError) as exc:
             raise RejectCurveError(f"{path}: missing or invalid field ({exc})") from None
-        curve = cls(values=values, rate_hz=rate, residual_mean_m=b, reject_threshold=th, report=dict(d.get("report", {})))
+        curve = cls(values=values, rate_hz=rate, residual_mean_m=b, reject_threshold=th,
+                    report=dict(d.get("report", {})))
         try:
             curve.check()
         except RejectCurveError as exc:
@@ -209,7 +210,7 @@ class FusedRejectRecognizer(FusedRecognizer):
         return m / float(self.curve.at(k))
 
     def start(self, t0, hand_position, objects, hand_velocity):
-        state = super().start(t0, hand_position, objects, hand_velocity)
+        super().start(t0, hand_position, objects, hand_velocity)
         self._fit = self._ratio(float(t0))
         return self._state(float(t0))
 
