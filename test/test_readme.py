@@ -4,7 +4,7 @@ Every fenced block is collected: ``python`` blocks are executed in a fresh inter
 that they cannot depend on the checkout's working directory), ``bash`` / ``sh`` blocks run in bash with
 ``set -euo pipefail`` from the repository root. A block preceded by ``<!-- readme: skip (reason) -->`` is
 skipped with that reason (hardware, or slow); ``text`` blocks are printouts and diagrams. Links to files of the
-repository must point at files that exist (pages other branches write are listed in ``PLANNED``).
+repository must point at files that exist.
 """
 
 from __future__ import annotations
@@ -23,9 +23,6 @@ SKIP = re.compile(r"<!--\s*readme:\s*skip\s*\((?P<reason>[^)]*)\)\s*-->")
 FENCE = re.compile(r"^```(?P<lang>[\w+-]*)\s*$")
 RUN_LANGS = {"python", "bash", "sh"}
 LANGS = RUN_LANGS | {"text"}
-# documentation pages the README links to that other parts of the project provide
-PLANNED = {"docs/lab_setup.md", "docs/architecture.md", "docs/ros.md", "docs/recognizer_node.md", "docs/modes.md",
-           "docs/vz4000.md", "docs/icub.md"}
 
 
 def readme_blocks(text: str) -> list[dict]:
@@ -98,7 +95,7 @@ def test_links_to_repository_files_exist():
     targets = [t.split("#", 1)[0] for t in re.findall(r"\]\(([^)\s]+)\)", text)]
     local = [t for t in targets if t and "://" not in t]
     assert not [t for t in targets if t.startswith(("http://", "https://"))], "the README links outside the repository"
-    missing = [t for t in local if not (ROOT / t).exists() and t not in PLANNED]
+    missing = [t for t in local if not (ROOT / t).exists()]
     assert not missing, missing
     assert not re.search(r"(?<![\w.])/(work|home|tmp)/", text), "absolute machine paths in the README"
 
@@ -112,7 +109,6 @@ def test_reference_pages_link_to_files_that_exist():
         assert "://" not in "".join(re.findall(r"\]\(([^)\s]+)\)", text)), f"{page.name} links outside the repository"
         for target in re.findall(r"\]\(([^)\s]+)\)", text):
             path = (page.parent / target.split("#", 1)[0]).resolve()
-            rel = path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else str(path)
-            if not path.exists() and rel not in PLANNED:
+            if not path.exists():
                 missing.append(f"{page.name}: {target}")
     assert not missing, missing
