@@ -77,7 +77,8 @@ class PrefixBaseline:
         trials = list(trials)
         if not trials:
             raise BaselineError("no training trials")
-        self.labels_, self.train_, self.train_label_ = [], [], []
+        self.labels_, self.train_ = [], []
+        labels: list[int] = []
         for tr in trials:
             if tr.behaviour is None or tr.object is None:
                 raise BaselineError(f"training trial {tr.trial_id} has no label")
@@ -86,8 +87,8 @@ class PrefixBaseline:
                 self.labels_.append(lab)
             _, x, _ = motion_of_trial(tr, self.speed_threshold)
             self.train_.append(x)
-            self.train_label_.append(self.labels_.index(lab))
-        self.train_label_ = np.asarray(self.train_label_)
+            labels.append(self.labels_.index(lab))
+        self.train_label_ = np.asarray(labels)
         self._fit()
         return self
 
@@ -188,12 +189,12 @@ class GaussianPrefix(PrefixBaseline):
 
     def _fit(self) -> None:
         self.length_ = max(len(x) for x in self.train_)
-        self.mean_, self.var_ = [], []
+        means, variances = [], []
         for c in range(len(self.labels_)):
             X = np.stack([_pad(x, self.length_) for x, lab in zip(self.train_, self.train_label_) if lab == c])
-            self.mean_.append(X.mean(axis=0))
-            self.var_.append(np.maximum(X.var(axis=0, ddof=1 if len(X) > 1 else 0), self.sigma_floor ** 2))
-        self.mean_, self.var_ = np.stack(self.mean_), np.stack(self.var_)  # (C, T, D)
+            means.append(X.mean(axis=0))
+            variances.append(np.maximum(X.var(axis=0, ddof=1 if len(X) > 1 else 0), self.sigma_floor ** 2))
+        self.mean_, self.var_ = np.stack(means), np.stack(variances)  # (C, T, D)
 
     def scores(self, x, observed):
         F = len(x)

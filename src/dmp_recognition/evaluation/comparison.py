@@ -88,7 +88,8 @@ class _Recorder:
     """Proxy of a recognizer that keeps ``state.fit`` of every frame (recognize_trial drives it)."""
 
     def __init__(self, rec) -> None:
-        self.rec, self.fits = rec, []
+        self.rec = rec
+        self.fits: list = []
         self.speed_threshold = rec.speed_threshold
         self.velocity_window = rec.velocity_window
 
@@ -118,8 +119,8 @@ def mode_records(recognizer, trials: Sequence, onset_delay: int = 0, desc: str =
     rest = getattr(recognizer, "rest_check", None)
     rest_threshold = math.inf if rest is None else float(rest.threshold)
     for tr in tqdm(trials, desc=desc, disable=not progress, leave=False):
-        res = recognize_trial(proxy, tr, onset_delay=onset_delay)
-        out.append(ModeRecord(trial_id=tr.trial_id, true_label=tuple(res.true_label),
+        res = recognize_trial(proxy, tr, onset_delay=onset_delay)  # type: ignore[arg-type]  # a duck-typed proxy
+        out.append(ModeRecord(trial_id=tr.trial_id, true_label=tuple(res.true_label or ()),
                               labels=[tuple(x) for x in res.labels], t=res.t - res.t[0], errors=res.errors,
                               observed=res.observed, motion_frames=res.motion_frames,
                               fit=np.asarray(proxy.fits, dtype=float), rest_misfit=res.rest_misfit,
@@ -239,7 +240,9 @@ def method_result(name: str, val_records, test_records, threshold: float | None 
     """Operating point on validation (unless ``threshold`` is fixed), test summary, sweep and forced accuracy."""
     val = _slim(summarise(val_records, threshold)) if threshold is not None and val_records else (
         choose_threshold(val_records, thresholds) if val_records else None)
-    th = threshold if threshold is not None else val["threshold"]
+    if threshold is None and val is None:
+        raise ValueError("method_result: no threshold and no validation records to choose one")
+    th = threshold if threshold is not None else val["threshold"]  # type: ignore[index]  # val set just above
     test_sweep = sweep(test_records, thresholds)
     within = choose_threshold_within(val_records, thresholds=thresholds) if val_records else None
     budget = None if within is None else {"threshold": within["threshold"], "validation": within,

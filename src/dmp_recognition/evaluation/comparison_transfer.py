@@ -22,6 +22,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,7 +34,7 @@ from dmp_recognition.recognition.modes import RECOMMENDED_PARAMETERS
 from dmp_recognition.recognition.recognizer import model_speed_threshold
 
 INF = math.inf
-DYNAMICS = {k: v for k, v in RECOMMENDED_PARAMETERS.items() if k != "threshold"}
+DYNAMICS: dict[str, Any] = {k: v for k, v in RECOMMENDED_PARAMETERS.items() if k != "threshold"}
 
 
 def _fused_records(lib, templates, trials, rate: float, weight: float):
@@ -150,7 +151,7 @@ def stress(lib, train, test, rate: float, sec: dict, draws: int = 2) -> dict:
     clean0, clean1 = (_fused_records(lib, tt, test, rate, x) for x in (0.0, 1.0))
     clean = {"recommended": clean0, "fused (likelihood weight)": fu.with_prefix_weight(
         clean0, fu.prefix_components(clean0, clean1), w), "1-NN DTW": dtw.records(test)}
-    out = {}
+    out: dict = {}
     sets = stress_draws(test, draws=draws)
     for name, runs in sets.items():
         if not (name.startswith("marker noise") or name.startswith("speed")):
