@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import socket
 import struct
 import sys
 import time
@@ -33,7 +32,7 @@ from dmp_recognition.mocap.config import load_config
 from dmp_recognition.mocap.driver import Vz4000Driver
 from dmp_recognition.mocap.framing import AsciiLineFraming, AstrobeeFraming, RawFrame
 from dmp_recognition.mocap.processing import MAX_ABS_DEVICE_TIME_S, FrameProcessor
-from dmp_recognition.testing.mocap import unique_lcm_url
+from dmp_recognition.testing.mocap import RelayPeer, unique_lcm_url
 
 PARSER_TARGETS = ("astrobee", "ascii", "ascii-datagram", "processing")
 DRIVER_TARGETS = ("driver-udp", "driver-tcp", "driver-serial")
@@ -290,59 +289,6 @@ def fuzz_parser(target: str, n_inputs: int, seconds: float, seed: int, hang_s: f
 # ------------------------------------------------------------------------------------------------------------
 # driver targets
 # ------------------------------------------------------------------------------------------------------------
-class _Relay:
-    """The relay side of one transport on 127.0.0.1 (UDP sender, TCP server, pty master)."""
-
-    def __init__(self, kind: str, cfg) -> None:
-        self.kind = kind
-        if kind == "udp":
-            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            probe.bind(("127.0.0.1", 0))
-            cfg.transport.udp_port = probe.getsockname()[1]
-            probe.close()
-            self.target = ("127.0.0.1", cfg.transport.udp_port)
-        elif kind == "tcp":
-            self.server = socket.socket()
-            self.server.bind(("127.0.0.1", 0))
-            self.server.listen(1)
-            cfg.transport.tcp_port = self.server.getsockname()[1]
-            self.conn = None
-        else:
-            import tty
-
-            self.master, self.slave = os.openpty()
-            tty.setraw(self.slave)
-            cfg.transport.serial_port = os.ttyname(self.slave)
-
-    def connect(self, timeout_s: float = 10.0) -> None:
-        if self.kind == "tcp":
-            self.server.settimeout(timeout_s)
-            self.conn, _ = self.server.accept()
-        elif self.kind == "serial":
-            os.write(self.master, b"\n")
-
-    def send(self, data: bytes) -> None:
-        if self.kind == "udp":
-            self.sock.sendto(data[:65_000], self.target)
-        elif self.kind == "tcp":
-            self.conn.sendall(data)
-        else:
-            view = memoryview(data)
-            while view:
-                view = view[os.write(self.master, view):]
-
-    def close(self) -> None:
-        if self.kind == "udp":
-            self.sock.close()
-        elif self.kind == "tcp":
-            if self.conn is not None:
-                self.conn.close()
-            self.server.close()
-        else:
-            os.close(self.master)
-            os.close(self.slave)
-
 
 def _finish(rep: Report, drv, alive: bool, t_start: float, warm_rss: int | None) -> None:
     """Fill the report's crash count, time, RSS growth and counters once the driver stopped."""
@@ -385,7 +331,7 @@ def fuzz_driver(target: str, n_inputs: int, seconds: float, seed: int, hang_s: f
     cfg = load_config(overrides={"transport": {"kind": kind}, "framing": {"kind": framing},
                                  "lcm": {"url": url, "status_rate_hz": 20.0}, "status": {"stdout_interval_s": 0},
                                  "expected_rate_hz": 30.0})
-    relay = _Relay(kind, cfg)
+    relay = RelayPeer(kind, cfg)
     drv = Vz4000Driver(cfg, print_fn=None)
     done = {"bytes": 0, "items": 0}
     handle = drv.handle_bytes

@@ -1,7 +1,6 @@
 """No single frame ends the driver: extreme device times over UDP, TCP and serial are counted and dropped."""
 
 import os
-import socket
 import time
 
 import numpy as np
@@ -9,70 +8,14 @@ import pytest
 
 from dmp_recognition.mocap.config import load_config
 from dmp_recognition.mocap.driver import Vz4000Driver
-from dmp_recognition.mocap.framing import AsciiLineFraming, AstrobeeFraming
+from dmp_recognition.mocap.framing import AsciiLineFraming
 from dmp_recognition.mocap.lcm_io import LcmCollector, decode_marker_frame
-from dmp_recognition.testing.mocap import free_udp_port, unique_lcm_url
+from dmp_recognition.testing.mocap import RelayPeer, free_udp_port, unique_lcm_url
 from dmp_recognition_lcm import driver_status_t
 
 FRAMES, STATUS = "VZ4000_FRAMES", "VZ4000_STATUS"
 WORLD = np.array([[0.1, -0.25, 0.95], [0.45, 0.17, 1.15], [0.45, -0.17, 1.15]])
 BAD_TIMES = [1e308, -1e308, 1e300, 1e18, -1e18, 1e4, 2.2250738585072014e-308 * -1e10]
-
-
-class Peer:
-    """The relay side of one transport: ``send(device_time, mm)`` writes one frame the way that relay does."""
-
-    def __init__(self, kind, cfg):
-        self.kind = kind
-        self.framing = AstrobeeFraming() if kind == "udp" else AsciiLineFraming()
-        if kind == "udp":
-            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self.target = ("127.0.0.1", cfg.transport.udp_port)
-        elif kind == "tcp":
-            self.server = socket.socket()
-            self.server.bind(("127.0.0.1", 0))
-            self.server.listen(1)
-            cfg.transport.tcp_port = self.server.getsockname()[1]
-            self.conn = None
-        else:
-            self.master, self.slave = os.openpty()
-            import tty
-
-            tty.setraw(self.slave)
-            cfg.transport.serial_port = os.ttyname(self.slave)
-
-    def connect(self):
-        if self.kind == "tcp":
-            self.server.settimeout(5)
-            self.conn, _ = self.server.accept()
-        elif self.kind == "serial":
-            os.write(self.master, b"\n")  # the driver skips to the first line end of a serial line it opens
-
-    def send(self, device_time, mm):
-        data = self.framing.encode(device_time, [1, 1, 1], [1, 2, 3], mm)
-        if self.kind == "udp":
-            self.sock.sendto(data, self.target)
-        elif self.kind == "tcp":
-            self.conn.sendall(data)
-        else:
-            os.write(self.master, data)
-
-    def send_raw_line(self, line: bytes):
-        if self.kind == "tcp":
-            self.conn.sendall(line)
-        else:
-            os.write(self.master, line)
-
-    def close(self):
-        if self.kind == "udp":
-            self.sock.close()
-        elif self.kind == "tcp":
-            if self.conn:
-                self.conn.close()
-            self.server.close()
-        else:
-            os.close(self.master)
-            os.close(self.slave)
 
 
 def config(url, kind):
@@ -100,7 +43,7 @@ def wait_until(pred, timeout_s=5.0):
 def test_extreme_device_times_are_counted_and_dropped_and_the_driver_lives_on(kind):
     url = unique_lcm_url()
     cfg = config(url, kind)
-    peer = Peer(kind, cfg)
+    peer = RelayPeer(kind, cfg)
     col = LcmCollector(url, {FRAMES: decode_marker_frame, STATUS: driver_status_t.decode}).start()
     mm = cfg.calibration.to_device(WORLD) / cfg.scale_to_m
     drv = Vz4000Driver(cfg, print_fn=None).start()
@@ -108,12 +51,12 @@ def test_extreme_device_times_are_counted_and_dropped_and_the_driver_lives_on(ki
         assert wait_until(lambda: drv.state == driver_status_t.STATE_CONNECTED)
         peer.connect()
         t0 = time.time() if kind == "udp" else 100.0
-        peer.send(t0, mm)
+        peer.send_frame(t0, mm)
         assert col.wait_for(FRAMES, 1, timeout_s=5)
         for k, bad in enumerate(BAD_TIMES):
             # a bad frame, then a good one: the good one is published (never stuck behind the bad time)
-            peer.send(bad, mm + k + 1)
-            peer.send(t0 + 0.01 * (k + 1), mm + k + 0.5)
+            peer.send_frame(bad, mm + k + 1)
+            peer.send_frame(t0 + 0.01 * (k + 1), mm + k + 0.5)
             assert col.wait_for(FRAMES, k + 2, timeout_s=5), f"no frame after device time {bad!r}"
         n_bad = len(BAD_TIMES)
         assert wait_until(lambda: drv.counters()["time_rejections"] == n_bad)
@@ -135,7 +78,7 @@ def test_extreme_device_times_are_counted_and_dropped_and_the_driver_lives_on(ki
 def test_ascii_lines_with_extreme_numbers_never_end_the_driver(kind):
     url = unique_lcm_url()
     cfg = config(url, kind)
-    peer = Peer(kind, cfg)
+    peer = RelayPeer(kind, cfg)
     col = LcmCollector(url, {FRAMES: decode_marker_frame, STATUS: driver_status_t.decode}).start()
     drv = Vz4000Driver(cfg, print_fn=None).start()
     lines = [b"1e308 Channel1 1 2 3\n", b"-1e308 Channel1 1 2 3\n", b"1e400 Channel1 1 2 3\n",
@@ -146,10 +89,10 @@ def test_ascii_lines_with_extreme_numbers_never_end_the_driver(kind):
         assert wait_until(lambda: drv.state == driver_status_t.STATE_CONNECTED)
         peer.connect()
         for line in lines:
-            peer.send_raw_line(line)
+            peer.send(line)
         # three consistent frames re-anchor the time gate whatever the bad lines left behind
         for k, t in enumerate((6.0, 6.033, 6.067)):
-            peer.send_raw_line(b"%.3f Channel1 %d -350 1500 Channel2 -170 -150 1150 Channel3 170 -150 1150\n"
+            peer.send(b"%.3f Channel1 %d -350 1500 Channel2 -170 -150 1150 Channel3 170 -150 1150\n"
                                % (t, 250 + k))
         assert col.wait_for(FRAMES, 1, timeout_s=5, predicate=lambda f: f.device_time == 6.067)
         assert col.wait_for(STATUS, 1, timeout_s=5)
