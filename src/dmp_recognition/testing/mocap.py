@@ -45,16 +45,14 @@ class RelayPeer:
 
         self.kind = kind
         self._os = os
-        if kind == "udp":
-            from dmp_recognition.mocap.framing import AstrobeeFraming
+        from dmp_recognition.mocap.framing import AsciiLineFraming, AstrobeeFraming
 
-            self.framing = AstrobeeFraming()
+        if kind == "udp":
+            self.framing: AstrobeeFraming | AsciiLineFraming = AstrobeeFraming()
             self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             cfg.transport.udp_host, cfg.transport.udp_port = "127.0.0.1", free_udp_port()
             self.target = ("127.0.0.1", cfg.transport.udp_port)
         else:
-            from dmp_recognition.mocap.framing import AsciiLineFraming
-
             self.framing = AsciiLineFraming()
             if kind == "tcp":
                 self.server = socket.socket()
