@@ -8,12 +8,19 @@ last frame the subscriber received, the frames received, the frames lost, the fr
 lost (``frames_dropped``: gaps in device time), and the loss the driver did not count (goal 0). Exit code 1 when
 any loss is uncounted.
 
+With ``--intruder`` (pty only) another program takes the pseudo-terminal's device name each time the simulator
+removes it (``/dev/pts/N`` numbers are reused, lowest first, by every process on the machine) and holds it, silent,
+to the end; the simulator's next pty gets another name and the link follows it. A driver that stays on the old
+name misses every later frame: the driver must follow the link.
+
 Usage: source tools/env.sh && python bench/fault_mocap.py [--duration 120] [--period 3] [--down 1] [--rate 100]
+       [--transports tcp udp pty] [--intruder]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -30,8 +37,43 @@ TRANSPORTS = ("tcp", "udp", "pty")
 FRAMES = "VZ4000_FRAMES"
 
 
-def run_case(transport: str, duration: float, period: float, down: float, rate: float) -> dict:
-    """One transport; returns the counts printed by :func:`main`."""
+class PtyIntruder:
+    """Another program's pseudo-terminal taking a device name the simulator just freed (see ``--intruder``)."""
+
+    MAX_TRIES = 64
+
+    def __init__(self) -> None:
+        self.held: list = []  # (master, slave) fds kept open, silent, until close()
+        self.takeovers = 0
+
+    def take(self, path: str) -> bool:
+        """Open ptys until one gets the device name ``path`` (lower free names first); keep that one."""
+        spare = []
+        try:
+            for _ in range(self.MAX_TRIES):
+                master, slave = os.openpty()
+                if os.ttyname(slave) == path:
+                    self.held.append((master, slave))
+                    self.takeovers += 1
+                    return True
+                spare.append((master, slave))
+            return False
+        finally:
+            for fds in spare:
+                for fd in fds:
+                    os.close(fd)
+
+    def close(self) -> None:
+        """Close every pty held."""
+        for fds in self.held:
+            for fd in fds:
+                os.close(fd)
+        self.held = []
+
+
+def run_case(transport: str, duration: float, period: float, down: float, rate: float,
+             intruder: bool = False) -> dict:
+    """One transport; returns the counts printed by :func:`main` (``intruder``: see ``--intruder``, pty only)."""
     url = unique_lcm_url()
     kind = {"tcp": "tcp", "udp": "udp", "pty": "serial"}[transport]
     over = {"lcm": {"url": url}, "status": {"stdout_interval_s": 0}, "expected_rate_hz": rate,
@@ -46,8 +88,15 @@ def run_case(transport: str, duration: float, period: float, down: float, rate: 
                       disconnect_every_s=period - down, disconnect_for_s=down, record_send_times=True)
     ts = synthetic_trials(1, rate_hz=30.0)
     mode = {"tcp": "tcp", "udp": "udp", "pty": "pty"}[transport]
+    thief = PtyIntruder() if intruder and mode == "pty" else None
+
+    def on_event(ev) -> None:  # in the simulator thread, right after it removed its pty
+        if thief is not None and ev.kind == "down" and sim.pty_path:
+            thief.take(sim.pty_path)
+
     sim = Vz4000Simulator(ts, cfg, mode=mode, host="127.0.0.1",
-                          port=cfg.transport.udp_port if mode == "udp" else 0, link=link, options=opts)
+                          port=cfg.transport.udp_port if mode == "udp" else 0, link=link, options=opts,
+                          on_event=on_event)
     col = LcmCollector(url, {FRAMES: decode_marker_frame}, maxlen=10_000_000).start()
     sim.start()  # binds the TCP port / creates the pty first
     if mode == "tcp":
@@ -64,6 +113,8 @@ def run_case(transport: str, duration: float, period: float, down: float, rate: 
         time.sleep(0.5)
         drv.stop()
         col.stop()
+        if thief is not None:
+            thief.close()
     got = sorted({round(f.device_time * rate) for f in col.get(FRAMES)})
     if not got:
         raise SystemExit(f"{transport}: no frame received")
@@ -74,7 +125,8 @@ def run_case(transport: str, duration: float, period: float, down: float, rate: 
     outages = sum(1 for e in sim.events if e.kind == "down")
     return {"transport": transport, "outages": outages, "reconnects": c["reconnects"], "emitted": emitted,
             "received": len(got), "lost": lost, "counted": c["frames_dropped"], "uncounted": lost - c["frames_dropped"],
-            "parse_errors": c["parse_errors"], "internal_errors": c["internal_errors"]}
+            "parse_errors": c["parse_errors"], "internal_errors": c["internal_errors"],
+            "takeovers": thief.takeovers if thief is not None else 0}
 
 
 def main(argv: list | None = None) -> int:
@@ -85,6 +137,8 @@ def main(argv: list | None = None) -> int:
     p.add_argument("--down", type=float, default=1.0, help="seconds the relay is gone per cycle (default 1)")
     p.add_argument("--rate", type=float, default=100.0, help="frame rate, Hz (default 100)")
     p.add_argument("--transports", nargs="+", choices=TRANSPORTS, default=list(TRANSPORTS))
+    p.add_argument("--intruder", action="store_true",
+                   help="pty: another program takes the freed device name at every outage")
     args = p.parse_args(argv)
     if not 0 < args.down < args.period:
         p.error("need 0 < --down < --period")
@@ -93,7 +147,7 @@ def main(argv: list | None = None) -> int:
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
     bad = False
     for tr in args.transports:
-        r = run_case(tr, args.duration, args.period, args.down, args.rate)
+        r = run_case(tr, args.duration, args.period, args.down, args.rate, intruder=args.intruder)
         bad |= r["uncounted"] != 0
         print(f"| {r['transport']} | {r['outages']} | {r['reconnects']} | {r['emitted']} | {r['received']} | "
               f"{r['lost']} | {r['counted']} | {r['uncounted']} |", flush=True)

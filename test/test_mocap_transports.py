@@ -163,3 +163,43 @@ def test_reads_are_bounded():
     conn.close()
     c.close()
     server.close()
+
+
+@pytest.mark.parametrize("reader", SerialPort.READERS)
+def test_serial_path_repointed_to_another_device_is_a_lost_line(tmp_path, reader):
+    import tty
+
+    a_master, a_slave = os.openpty()
+    b_master, b_slave = os.openpty()
+    tty.setraw(a_slave)
+    link = tmp_path / "vz4000"
+    link.symlink_to(os.ttyname(a_slave))
+    port = SerialPort(str(link), reader=reader, reader_nice=0)
+    try:
+        port.open()
+        os.write(a_master, b"2.0 Channel1 4 5 6\n")
+        assert read_all(port, want=19) == b"2.0 Channel1 4 5 6\n"
+        tmp = tmp_path / "tmp"
+        tmp.symlink_to(os.ttyname(b_slave))
+        os.replace(tmp, link)  # the line came back under another name; the old one still exists
+        with pytest.raises(TransportError, match="now names another device"):
+            deadline = time.monotonic() + 5.0  # the old device keeps sending: the path is what changed
+            while time.monotonic() < deadline:
+                os.write(a_master, b"2.1 Channel1 4 5 6\n")
+                port.read(0.05)
+                time.sleep(0.01)
+    finally:
+        port.close()
+        for fd in (a_master, a_slave, b_master, b_slave):
+            os.close(fd)
+
+
+def test_serial_missing_device_fails_before_starting_a_reader(monkeypatch):
+    import subprocess
+
+    def no_reader(*a, **k):
+        raise AssertionError("a reader process was started for a missing device")
+
+    monkeypatch.setattr(subprocess, "Popen", no_reader)
+    with pytest.raises(TransportError, match="No such file"):
+        SerialPort("/dev/does-not-exist-vz4000", reader="process").open()

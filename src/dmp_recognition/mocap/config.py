@@ -104,8 +104,8 @@ class SerialSection:
 class ReconnectConfig:
     """Capped exponential back-off between reconnection attempts (s): initial_s * factor^k, at most max_s."""
 
-    initial_s: Annotated[float, Field(gt=0, le=60)] = 0.05
-    max_s: Annotated[float, Field(gt=0, le=600)] = 0.5
+    initial_s: Annotated[float, Field(gt=0, le=60)] = 0.02
+    max_s: Annotated[float, Field(gt=0, le=600)] = 0.1
     factor: Annotated[float, Field(ge=1, le=10)] = 2.0
 
 

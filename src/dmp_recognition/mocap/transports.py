@@ -5,6 +5,12 @@ A transport has ``open()``, ``read(timeout_s) -> bytes | None`` (None: nothing a
 ``close()`` and ``datagram`` (True when every ``read`` returns one whole datagram). ``read`` raises
 :class:`~dmp_recognition.mocap.errors.TransportError` when the connection is lost; the driver then closes the
 transport and reopens it after :class:`Backoff` delays. Reads are bounded (``max_read_bytes``).
+
+A serial device path is followed, not just opened: when the path (often a symbolic link, as udev's
+``/dev/serial/by-id/...``) names another device than the one being read, or nothing, the line is lost and reopened
+through the path. A re-plugged adapter, or a pseudo-terminal created again, can come back under a new device name
+while the old name goes to another device; reading on from the old name would miss the new line and read a
+stranger's bytes.
 """
 
 from __future__ import annotations
@@ -21,19 +27,32 @@ from dmp_recognition.mocap.config import ReconnectConfig, TransportConfig
 from dmp_recognition.mocap.errors import TransportError
 
 UDP_MAX_DATAGRAM = 65_535
+DEVICE_CHECK_S = 0.05  # how often a serial device path is checked to still name the device being read (s)
+
+
+def device_identity(path: str) -> tuple | None:
+    """``(st_dev, st_ino, st_rdev)`` of what ``path`` names (symbolic links followed), None when it names nothing."""
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    return (st.st_dev, st.st_ino, st.st_rdev)
 
 
 class Backoff:
     """Capped exponential back-off: delays ``initial_s, initial_s*factor, ...`` up to ``max_s`` (seconds).
 
+    It starts small and is capped low: a relay back after an outage is read again within ``max_s``, and a failed
+    attempt costs little (a refused loopback connection, a ``stat`` of a missing device path).
+
     Parameters
     ----------
-    initial_s : float, optional (default: 0.05)
-    max_s : float, optional (default: 0.5)
+    initial_s : float, optional (default: 0.02)
+    max_s : float, optional (default: 0.1)
     factor : float, optional (default: 2)
     """
 
-    def __init__(self, initial_s: float = 0.05, max_s: float = 0.5, factor: float = 2.0) -> None:
+    def __init__(self, initial_s: float = 0.02, max_s: float = 0.1, factor: float = 2.0) -> None:
         if initial_s <= 0 or max_s < initial_s or factor < 1:
             raise ValueError("need 0 < initial_s <= max_s and factor >= 1")
         self.initial_s, self.max_s, self.factor = float(initial_s), float(max_s), float(factor)
@@ -176,6 +195,10 @@ class SerialPort:
     small tty buffer while the driver's thread waits for the interpreter lock; ``reader="inline"`` reads the
     device in this process with ``select``. URL handlers without a file descriptor (``socket://``, ``loop://``)
     are read in this process, non-blocking, every ``poll_interval_s`` seconds.
+
+    A device path is checked before each open (a missing device fails at once, without starting a reader) and
+    every ``DEVICE_CHECK_S`` while reading: when it no longer names the device opened, :meth:`read` raises
+    :class:`TransportError` and the driver reopens the line through the path.
     """
 
     datagram = False
@@ -197,6 +220,8 @@ class SerialPort:
         self._ser = None
         self._fd: int | None = None
         self._proc: subprocess.Popen | None = None
+        self._identity: tuple | None = None  # what the device path named when opened
+        self._next_check = 0.0
 
     def describe(self) -> str:
         """Port and baud rate."""
@@ -210,10 +235,19 @@ class SerialPort:
     def open(self) -> None:
         """Open the port; raises :class:`TransportError` (absent device, permission, bad URL)."""
         self.close()
-        if self.reader == "process" and not self.is_url:
-            self._open_process()
-        else:
-            self._open_inline()
+        if not self.is_url:
+            self._identity = device_identity(self.port)
+            if self._identity is None:
+                raise TransportError(f"cannot open serial port {self.port}: [Errno 2] No such file or directory")
+        try:
+            if self.reader == "process" and not self.is_url:
+                self._open_process()
+            else:
+                self._open_inline()
+            self._check_device(force=True)  # the path was re-pointed while the port opened
+        except TransportError:
+            self.close()
+            raise
 
     def _open_inline(self) -> None:
         import serial
@@ -263,8 +297,24 @@ class SerialPort:
             return detail
         return f"{what} {self.port}: {detail or 'reader process ended'}"
 
+    def _check_device(self, force: bool = False) -> None:
+        """Raise :class:`TransportError` when the device path no longer names the device opened (checked at most
+        every ``DEVICE_CHECK_S`` unless ``force``)."""
+        if self._identity is None:
+            return
+        now = time.monotonic()
+        if not force and now < self._next_check:
+            return
+        self._next_check = now + DEVICE_CHECK_S
+        now_names = device_identity(self.port)
+        if now_names == self._identity:
+            return
+        what = "is gone" if now_names is None else "now names another device"
+        raise TransportError(f"serial port {self.port} lost: the path {what}")
+
     def read(self, timeout_s: float) -> bytes | None:
         """Bytes available (at most ``max_read_bytes``), or None after ``timeout_s`` seconds."""
+        self._check_device()
         if self._proc is not None:
             return self._read_process(timeout_s)
         import serial
@@ -315,6 +365,7 @@ class SerialPort:
 
     def close(self) -> None:
         """Close the port / stop the reader process (idempotent)."""
+        self._identity = None
         if self._proc is not None:
             proc, self._proc, self._fd = self._proc, None, None
             try:
