@@ -9,9 +9,11 @@ lost (``frames_dropped``: gaps in device time), and the loss the driver did not 
 any loss is uncounted.
 
 With ``--intruder`` (pty only) another program takes the pseudo-terminal's device name each time the simulator
-removes it (``/dev/pts/N`` numbers are reused, lowest first, by every process on the machine) and holds it, silent,
-to the end; the simulator's next pty gets another name and the link follows it. A driver that stays on the old
-name misses every later frame: the driver must follow the link.
+removes it (``/dev/pts/N`` numbers are reused, lowest first, by every process on the machine), holds it to the end
+and streams another relay's frames on it, 1 s behind; the simulator's next pty gets another name and the link
+follows it. A driver that stays on the old name reads the stranger from then on; one that counts drops from
+frame to frame counts the stretch it stepped back over twice. The driver must follow the link and count each
+device time once.
 
 Usage: source tools/env.sh && python bench/fault_mocap.py [--duration 120] [--period 3] [--down 1] [--rate 100]
        [--transports tcp udp pty] [--intruder]
@@ -23,11 +25,14 @@ import argparse
 import os
 import sys
 import tempfile
+import threading
 import time
+import tty
 from pathlib import Path
 
 from dmp_recognition.mocap.config import load_config
 from dmp_recognition.mocap.driver import Vz4000Driver
+from dmp_recognition.mocap.framing import AsciiLineFraming
 from dmp_recognition.mocap.lcm_io import LcmCollector, decode_marker_frame
 from dmp_recognition.mocap.simulator import SimOptions, Vz4000Simulator
 from dmp_recognition.testing.mocap import free_udp_port, unique_lcm_url
@@ -38,13 +43,21 @@ FRAMES = "VZ4000_FRAMES"
 
 
 class PtyIntruder:
-    """Another program's pseudo-terminal taking a device name the simulator just freed (see ``--intruder``)."""
+    """Another program's pseudo-terminal taking a device name the simulator just freed (see ``--intruder``): it
+    holds the name to the end of the run and streams another relay's ASCII frames on it (the same marker ids,
+    device time ``lag_s`` behind the simulator's), as the other simulators on a shared machine do."""
 
     MAX_TRIES = 64
 
-    def __init__(self) -> None:
-        self.held: list = []  # (master, slave) fds kept open, silent, until close()
+    def __init__(self, rate_hz: float, lag_s: float = 1.0) -> None:
+        self.rate_hz, self.lag_s = float(rate_hz), float(lag_s)
+        self.held: list = []  # [master, slave, bytes not yet written] per pty taken
         self.takeovers = 0
+        self._t0 = time.perf_counter()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._talk, name="pty-intruder", daemon=True)
+        self._thread.start()
 
     def take(self, path: str) -> bool:
         """Open ptys until one gets the device name ``path`` (lower free names first); keep that one."""
@@ -53,7 +66,10 @@ class PtyIntruder:
             for _ in range(self.MAX_TRIES):
                 master, slave = os.openpty()
                 if os.ttyname(slave) == path:
-                    self.held.append((master, slave))
+                    tty.setraw(slave)
+                    os.set_blocking(master, False)
+                    with self._lock:
+                        self.held.append([master, slave, b""])
                     self.takeovers += 1
                     return True
                 spare.append((master, slave))
@@ -63,11 +79,28 @@ class PtyIntruder:
                 for fd in fds:
                     os.close(fd)
 
+    def _talk(self) -> None:
+        enc = AsciiLineFraming()
+        xyz = [[100.0, 200.0, 300.0], [400.0, 500.0, 600.0], [700.0, 800.0, 900.0]]
+        k = 0
+        while not self._stop.wait(max(0.0, self._t0 + k / self.rate_hz - time.perf_counter())):
+            line = enc.encode(k / self.rate_hz - self.lag_s, [1, 1, 1], [1, 2, 3], xyz)
+            k += 1
+            with self._lock:
+                for h in self.held:  # whole lines only: the rest of a partly taken one first
+                    try:
+                        data = h[2] or line
+                        h[2] = data[os.write(h[0], data):]
+                    except BlockingIOError:
+                        pass
+
     def close(self) -> None:
-        """Close every pty held."""
-        for fds in self.held:
-            for fd in fds:
-                os.close(fd)
+        """Stop streaming and close every pty held."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        for master, slave, _ in self.held:
+            os.close(master)
+            os.close(slave)
         self.held = []
 
 
@@ -88,7 +121,7 @@ def run_case(transport: str, duration: float, period: float, down: float, rate: 
                       disconnect_every_s=period - down, disconnect_for_s=down, record_send_times=True)
     ts = synthetic_trials(1, rate_hz=30.0)
     mode = {"tcp": "tcp", "udp": "udp", "pty": "pty"}[transport]
-    thief = PtyIntruder() if intruder and mode == "pty" else None
+    thief = PtyIntruder(rate) if intruder and mode == "pty" else None
 
     def on_event(ev) -> None:  # in the simulator thread, right after it removed its pty
         if thief is not None and ev.kind == "down" and sim.pty_path:

@@ -316,3 +316,38 @@ def test_reconnect_attempts_back_off_exponentially_to_the_cap_and_status_continu
     status = col.get(STATUS)
     assert len(status) >= 2 and all(s.connection_state != driver_status_t.STATE_CONNECTED for s in status)
     assert "connection refused (test)" in status[-1].last_error
+
+
+def _fed_driver(kind, frame_indices, rate=100.0):
+    """A driver (not started) fed one frame per device-time index (at ``rate`` Hz) through handle_bytes."""
+    from dmp_recognition.mocap.framing import AsciiLineFraming
+
+    drv = Vz4000Driver(driver_config("memq://", kind, expected_rate_hz=rate), print_fn=None)
+    enc = AstrobeeFraming() if kind == "udp" else AsciiLineFraming()
+    base = np.array([[100.0, 200.0, 300.0], [400.0, 500.0, 600.0], [700.0, 800.0, 900.0]])
+    for k in frame_indices:
+        t = k / rate
+        drv.handle_bytes(enc.encode(t, [1, 1, 1], [1, 2, 3], base + 0.1 * k), host_time_s=1000.0 + t)
+    return drv
+
+
+def _lost_by_index(frame_indices):
+    """Frames never received between the first and the last device time (the fault bench's definition)."""
+    got = set(frame_indices)
+    return max(got) - min(got) + 1 - len(got)
+
+
+def test_a_stream_resuming_behind_after_a_reconnection_counts_no_stretch_twice():
+    # 0..9, an outage (10..59 lost), 60..69, then the stream resumes behind: a stretch already published (62..66)
+    # and one inside the outage (40..45), then on (70..79); counting step by step counted 40..69 again
+    idx = [*range(10), *range(60, 70), *range(62, 67), *range(40, 46), *range(70, 80)]
+    drv = _fed_driver("tcp", idx)
+    c = drv.counters()
+    assert c["frames_published"] == len(idx)
+    assert c["frames_dropped"] == _lost_by_index(idx) == 44
+
+
+def test_reordered_datagrams_are_not_counted_lost():
+    idx = [0, 1, 3, 2, 4, 5, 9, 6, 7, 8, 10, 12, 11, 11, 13, 20]  # 11 twice: a relay resend is one frame
+    drv = _fed_driver("udp", idx)
+    assert drv.counters()["frames_dropped"] == _lost_by_index(idx) == 6

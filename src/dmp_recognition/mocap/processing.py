@@ -31,7 +31,12 @@ Steps of :meth:`FrameProcessor.process`, in order:
 7. **Jump gate**: a position farther than ``max_speed_m_s * dt + margin_m`` from the marker's last accepted
    position is a reflection and is rejected (status JUMP_REJECTED); after ``max_consecutive_rejects``
    rejections in a row the new position is accepted (the marker really moved while we were rejecting).
-8. **Drops**: gaps in device time longer than one period at ``expected_rate_hz`` count the missing frames.
+8. **Drops** (:class:`DropCounter`): a step forward in device time of k periods at ``expected_rate_hz`` beyond the
+   latest device time published counts k - 1 missing frames. A frame at an earlier device time (a late, reordered
+   datagram; a stream that resumes behind after a reconnection) never counts a stretch again: it leaves the
+   latest device time where it was, and when it falls in a gap counted before it takes its own frame off the
+   count (each missing frame once). Counting from one published frame to the next instead counted every stretch
+   the stream stepped back over twice.
 """
 
 from __future__ import annotations
@@ -174,6 +179,55 @@ class DeviceClock:
         return t
 
 
+class DropCounter:
+    """Frames that never arrived, from device-time gaps at ``rate_hz`` (see step 8 of the module docstring).
+
+    Parameters
+    ----------
+    rate_hz : float
+        The device's frame rate (Hz).
+    gaps_kept : int, optional (default: 64)
+        Latest gaps remembered, so that a late frame falling in one is taken off the count.
+    """
+
+    def __init__(self, rate_hz: float, gaps_kept: int = 64) -> None:
+        self.rate_hz = float(rate_hz)
+        self.dropped = 0
+        self.latest: float | None = None  # latest device time counted (s)
+        self._gaps: deque = deque(maxlen=int(gaps_kept))  # [device time before the gap (s), frames, filled set]
+
+    def new_time_base(self) -> None:
+        """Forget the latest device time and the gaps (a tracker restart: its jump is no gap of lost frames)."""
+        self.latest = None
+        self._gaps.clear()
+
+    def add(self, device_time_s: float) -> int:
+        """Count the frame at ``device_time_s`` (s, finite); returns the change of :attr:`dropped`."""
+        if self.latest is None:
+            self.latest = device_time_s
+            return 0
+        step = device_time_s - self.latest
+        if step >= 0:
+            self.latest = device_time_s
+            missing = int(round(step * self.rate_hz)) - 1
+            if missing > 0:
+                self._gaps.append((device_time_s - step, missing, set()))
+                self.dropped += missing
+                return missing
+            return 0
+        for start, missing, filled in reversed(self._gaps):  # late: does it fill a counted gap?
+            j = int(round((device_time_s - start) * self.rate_hz))
+            if 1 <= j <= missing and device_time_s > start:
+                if j in filled:
+                    return 0
+                filled.add(j)
+                self.dropped -= 1
+                return -1
+            if device_time_s > start:
+                return 0
+        return 0
+
+
 class TimeGate:
     """Plausibility of device times (s) against the host clock (s); see step 2 of the module docstring.
 
@@ -296,6 +350,7 @@ class FrameProcessor:
         self._extra_slots: dict = {}
         self._layouts: dict = {}
         self._last_pub_time: float | None = None
+        self.drops = DropCounter(config.expected_rate_hz)
         self._time_in_repeats = config.framing.carries_tracker_time
         self._steps: deque = deque(maxlen=_RATE_STEPS)
         self.marker_present = np.zeros(len(self._configured), dtype=np.int64)  # frames listing each marker
@@ -385,6 +440,7 @@ class FrameProcessor:
         self.clock.commit(raw_time)
         if verdict == TimeGate.RESET:
             self._last_pub_time = None  # a new time base: the jump is no gap of lost frames
+            self.drops.new_time_base()
             self._gate.known[:] = False  # jump-gate times are on the old base
             self.stats.time_resets += 1
         else:
@@ -444,16 +500,13 @@ class FrameProcessor:
         t_gate = device_time if math.isfinite(device_time) else host_time_s
         if self.hygiene.jump_gate:
             self._jump_gate(lay.slots, pos, status, t_gate)
-        rate = self.config.expected_rate_hz
         if math.isfinite(device_time):
             if self._last_pub_time is not None:
                 step = device_time - self._last_pub_time
                 if step > 0:
                     self._steps.append(step)
-                gap = int(round(step * rate)) - 1
-                if gap > 0:
-                    st.dropped += gap
             self._last_pub_time = device_time
+            st.dropped += self.drops.add(device_time)
         n_conf = self.marker_present.shape[0]
         if n_conf:
             self.marker_present += lay.present[:n_conf]
