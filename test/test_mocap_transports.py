@@ -203,3 +203,31 @@ def test_serial_missing_device_fails_before_starting_a_reader(monkeypatch):
     monkeypatch.setattr(subprocess, "Popen", no_reader)
     with pytest.raises(TransportError, match="No such file"):
         SerialPort("/dev/does-not-exist-vz4000", reader="process").open()
+
+
+@pytest.mark.parametrize("reader", SerialPort.READERS)
+def test_serial_bytes_received_before_the_path_moved_are_handed_over_first(tmp_path, reader):
+    import tty
+
+    a_master, a_slave = os.openpty()
+    b_master, b_slave = os.openpty()
+    tty.setraw(a_slave)
+    link = tmp_path / "vz4000"
+    link.symlink_to(os.ttyname(a_slave))
+    port = SerialPort(str(link), reader=reader, reader_nice=0)
+    try:
+        port.open()
+        os.write(a_master, b"2.0 Channel1 4 5 6\n")
+        assert read_all(port, want=19) == b"2.0 Channel1 4 5 6\n"
+        os.write(a_master, b"2.1 Channel1 4 5 6\n")
+        time.sleep(0.3)  # the line is in (the reader process, then the pipe or) the tty buffer
+        tmp = tmp_path / "tmp"
+        tmp.symlink_to(os.ttyname(b_slave))
+        os.replace(tmp, link)
+        assert port.read(0.05) == b"2.1 Channel1 4 5 6\n"
+        with pytest.raises(TransportError, match="now names another device"):
+            port.read(0.05)
+    finally:
+        port.close()
+        for fd in (a_master, a_slave, b_master, b_slave):
+            os.close(fd)

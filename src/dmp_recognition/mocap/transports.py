@@ -222,6 +222,7 @@ class SerialPort:
         self._proc: subprocess.Popen | None = None
         self._identity: tuple | None = None  # what the device path named when opened
         self._next_check = 0.0
+        self._moved: TransportError | None = None  # the path no longer names the device opened
 
     def describe(self) -> str:
         """Port and baud rate."""
@@ -314,7 +315,23 @@ class SerialPort:
 
     def read(self, timeout_s: float) -> bytes | None:
         """Bytes available (at most ``max_read_bytes``), or None after ``timeout_s`` seconds."""
-        self._check_device()
+        if self._moved is not None:
+            raise self._moved
+        try:
+            self._check_device()
+        except TransportError as exc:  # hand over what the device sent before, then report the loss
+            self._moved = exc
+            try:
+                data = self._read_now(0.0)
+            except TransportError:
+                data = None
+            if data:
+                return data
+            raise
+        return self._read_now(timeout_s)
+
+    def _read_now(self, timeout_s: float) -> bytes | None:
+        """One read of the open port (see :meth:`read`)."""
         if self._proc is not None:
             return self._read_process(timeout_s)
         import serial
@@ -366,6 +383,7 @@ class SerialPort:
     def close(self) -> None:
         """Close the port / stop the reader process (idempotent)."""
         self._identity = None
+        self._moved = None
         if self._proc is not None:
             proc, self._proc, self._fd = self._proc, None, None
             try:
