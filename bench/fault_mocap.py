@@ -8,8 +8,9 @@ last frame the subscriber received, the frames received, the frames lost, the fr
 lost (``frames_dropped``: gaps in device time), and the loss the driver did not count (goal 0). Exit code 1 when
 any loss is uncounted.
 
-With ``--intruder`` (pty only) another program takes the pseudo-terminal's device name each time the simulator
-removes it (``/dev/pts/N`` numbers are reused, lowest first, by every process on the machine), holds it to the end
+The simulator removes its pty's link during an outage, as udev removes a ``/dev/serial/by-id`` link when the
+adapter goes. With ``--intruder`` (pty only) the link is a hand-made one, left pointing at the removed pty, and
+another program takes the pseudo-terminal's device name each time the simulator removes it (``/dev/pts/N`` numbers are reused, lowest first, by every process on the machine), holds it to the end
 and streams another relay's frames on it, 1 s behind; the simulator's next pty gets another name and the link
 follows it. A driver that stays on the old name reads the stranger from then on; one that counts drops from
 frame to frame counts the stretch it stepped back over twice. The driver must follow the link and count each
@@ -118,7 +119,8 @@ def run_case(transport: str, duration: float, period: float, down: float, rate: 
         over["transport"]["serial"] = {"port": link}
     cfg = load_config(overrides=over)
     opts = SimOptions(rate_hz=rate, loop=True, noise_mm=0.05, transition_s=0.0, astrobee_time="device",
-                      disconnect_every_s=period - down, disconnect_for_s=down, record_send_times=True)
+                      disconnect_every_s=period - down, disconnect_for_s=down, record_send_times=True,
+                      keep_link_while_down=intruder)
     ts = synthetic_trials(1, rate_hz=30.0)
     mode = {"tcp": "tcp", "udp": "udp", "pty": "pty"}[transport]
     thief = PtyIntruder(rate) if intruder and mode == "pty" else None

@@ -106,6 +106,10 @@ class SimOptions:
         :attr:`Vz4000Simulator.send_log` (benchmarks and tests).
     wait_for_client : bool (default: False)
         tcp mode: start the timeline only once a client has connected (so no trial frame is lost).
+    keep_link_while_down : bool (default: False)
+        pty mode: leave the link pointing at the removed pty during an outage, as a hand-made symbolic link
+        does; by default it is removed until the next pty exists, as udev removes a ``/dev/serial/by-id`` link
+        when the adapter goes (the freed ``/dev/pts/N`` name may meanwhile go to another program's pty).
     """
 
     rate_hz: float | None = None
@@ -129,6 +133,7 @@ class SimOptions:
     ascii_decimals: int = 3
     record_send_times: bool = False
     wait_for_client: bool = False
+    keep_link_while_down: bool = False
 
     def validate(self) -> None:
         """Raise :class:`SimulatorError` for an invalid option."""
@@ -382,6 +387,8 @@ class Vz4000Simulator:
             return
         if self.mode != "udp":
             self._close_output() if change == "down" else self._open_output()
+        if change == "down" and isinstance(self._output, PtyOutput) and not self.options.keep_link_while_down:
+            self._output.remove_link()
         self._event(change)
 
     def _wait_for_client(self) -> None:
