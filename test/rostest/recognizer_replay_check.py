@@ -12,7 +12,7 @@ made from that log (test/data/vz4000_reaching.bag) through launch/replay_bag.lau
 - the episodes the node rejects (REJECTED state: reject option, or rest check at the end of the motion) equal the
   offline ones; with ``~unknown_behaviours`` (behaviours left out of the node's library, recognizer_replay_unknown
   .test) every trial of those behaviours is rejected or decided only after half of its motion, and no trial of a
-  known behaviour is rejected (issue 7's leave-one-out criterion, online).
+  known behaviour is rejected (the leave-one-behaviour-out criterion, online).
 
 The replay starts only when this node advertises ~ready (replay.launch wait_for), i.e. after its subscribers
 are connected, so no message is missed.

@@ -498,7 +498,10 @@ def log_to_trials(log: MarkerLog, wrist: str = "wrist", objects: list | None = N
     """
     segments, skipped, grid = segment_log(log, wrist=wrist, **segment_kw)
     if not segments:
-        raise LogToolError(f"no motion of {wrist!r} above {segment_kw.get('speed_threshold', 0.05)} m/s in the log")
+        from dmp_recognition.preprocessing import DEFAULT_SPEED_THRESHOLD
+
+        threshold = segment_kw.get("speed_threshold", DEFAULT_SPEED_THRESHOLD)
+        raise LogToolError(f"no motion of {wrist!r} above {threshold} m/s in the log")
     objects = [n for n in log.names if n != wrist] if objects is None else list(objects)
     for name in objects:
         if name not in log.positions:

@@ -24,6 +24,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, StringConstraints
 
 from dmp_recognition import paths, schema
+from dmp_recognition.preprocessing import DEFAULT_SPEED_THRESHOLD
 
 TIME_SOURCES = ("auto", "device", "host")
 STAMP_SOURCES = ("host", "receive")
@@ -85,7 +86,7 @@ class SegmentationParams:
         start pose out of view, and fake an onset). None disables the rule.
     """
 
-    speed_threshold: Annotated[float, Field(gt=0, le=10)] = 0.05
+    speed_threshold: Annotated[float, Field(gt=0, le=10)] = DEFAULT_SPEED_THRESHOLD
     confirm_frames: Annotated[int, Field(ge=1, le=100)] = 3
     rest_duration: Annotated[float, Field(ge=0, le=MAX_EPISODE_S)] = 0.3
     velocity_window: Annotated[int, Field(ge=2, le=1000)] = 5
