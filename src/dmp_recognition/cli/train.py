@@ -1,12 +1,17 @@
-"""Train a behaviour library (one forcing network per behaviour) from labelled demonstrations.
+"""Train a deployed recognizer from labelled demonstrations: one model folder holding the behaviour library, its
+trajectory fine-tuned variant, the model files the chosen configuration uses and the operating point (mode,
+parameters, threshold) chosen on the library's validation split, named in ``deployment.json``; prints a report.
 
 Examples::
 
     python -m dmp_recognition.cli.train --data build/data/reaching --out build/models/reaching
     python -m dmp_recognition.cli.train --generate --out build/models/reaching   # generated reaching set
     python -m dmp_recognition.cli.train --lasa --out build/models/lasa
+    python -m dmp_recognition.cli.train --generate --library-only --out build/models/reaching_paper  # library only
 
-An existing model folder is never replaced without ``--force``, which keeps a copy as ``NAME.bak-<UTC time>``;
+What the folder holds and how each part is chosen: :mod:`dmp_recognition.recognition.deployment` (docs/deploy.md).
+``--library-only`` writes the behaviour library alone (metadata.json + weights.pt; the paper's training unless
+``--rollout-epochs`` is given). An existing model folder is never replaced without ``--force``, which keeps a copy as ``NAME.bak-<UTC time>``;
 the new model is written atomically (a crash leaves the old one in place).
 """
 
@@ -19,9 +24,11 @@ import sys
 import time
 from pathlib import Path
 
+from dmp_recognition.cli import common
 from dmp_recognition.cli.common import run_cli
 from dmp_recognition.datasets.trials import backup_name
 from dmp_recognition.dmp.library import BehaviourLibrary, demonstrations_from_trials
+from dmp_recognition.recognition.deployment import DEFAULT_FINETUNE_EPOCHS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,14 +38,18 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--data", help="trial folder (manifest.json); its 'train' split is used")
     src.add_argument("--generate", action="store_true", help="use the generated reaching set (seed --seed)")
     src.add_argument("--lasa", action="store_true", help="use LASA handwriting (4 demos per shape)")
-    p.add_argument("--out", required=True, help="model folder to write (metadata.json + weights.pt)")
+    p.add_argument("--out", required=True, help="model folder to write")
     p.add_argument("--split", default="train", help="split of --data to train on (default: train; 'all' = all)")
     p.add_argument("--seed", type=int, default=2010, help="data seed for --generate (default: 2010)")
     p.add_argument("--train-seed", type=int, default=0, help="network initialisation / validation split seed")
     p.add_argument("--hidden", type=int, nargs="+", default=[32, 32], help="hidden layer widths (default: 32 32)")
     p.add_argument("--max-epochs", type=int, default=3000, help="regression epochs (default: 3000)")
-    p.add_argument("--rollout-epochs", type=int, default=0,
-                   help="trajectory fine-tuning epochs after regression (default: 0 = the paper's training)")
+    p.add_argument("--rollout-epochs", type=int, default=None,
+                   help="trajectory fine-tuning epochs of the fine-tuned library (default: "
+                        f"{DEFAULT_FINETUNE_EPOCHS}; 0 = no fine-tuned library); with --library-only, epochs after "
+                        "the regression (default: 0 = the paper's training)")
+    p.add_argument("--library-only", action="store_true",
+                   help="write the behaviour library alone (no fine-tuned variant, no operating point)")
     p.add_argument("--speed-threshold", type=float, default=None,
                    help="trimming threshold, m/s (default: 0.05; LASA default: 5%% of each demo's peak)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -68,37 +79,79 @@ def keep_backup(out: str | Path) -> Path | None:
     return backup
 
 
-def load_training_trials(a) -> list:
-    """Training trials selected by the CLI arguments."""
+def load_training_data(a) -> tuple[list, str, str, float]:
+    """(training trials, data set name from its manifest, source, rate in Hz) selected by the CLI arguments."""
+    from dmp_recognition.preprocessing import stream_rate
+
     if a.data:
         from dmp_recognition.datasets.trials import read_trials
 
         ts = read_trials(a.data)
-        return ts.trials if a.split == "all" else ts.split(a.split)
-    if a.generate:
+        trials = ts.trials if a.split == "all" else ts.split(a.split)
+        name, source = ts.description or Path(a.data).name, str(Path(a.data).resolve())
+    elif a.generate:
         from dmp_recognition.datasets.reaching import generate_reaching
 
-        return generate_reaching(seed=a.seed).train
-    from dmp_recognition.datasets.lasa import load_lasa
+        ts = generate_reaching(seed=a.seed)
+        trials, name, source = ts.train, f"generated reaching set, seed {a.seed}", f"--generate --seed {a.seed}"
+    else:
+        from dmp_recognition.datasets.lasa import load_lasa
 
-    return load_lasa().train
+        ts = load_lasa()
+        trials, name, source = ts.train, "LASA handwriting", "--lasa"
+    if not trials:
+        raise FileNotFoundError(f"no training trials selected (split {a.split!r})")
+    return trials, name, source, stream_rate(trials, declared=ts.rate_hz)
+
+
+def load_training_trials(a) -> list:
+    """Training trials selected by the CLI arguments."""
+    return load_training_data(a)[0]
+
+
+def speed_threshold(a) -> float | None:
+    """Trimming threshold (m/s) of the arguments (None: the library's default)."""
+    if a.speed_threshold is not None:
+        return a.speed_threshold
+    if a.lasa:
+        from dmp_recognition.datasets.lasa import LASA_SPEED_THRESHOLD
+
+        return LASA_SPEED_THRESHOLD
+    return None
+
+
+def deploy(a) -> int:
+    """The deployed folder (the default)."""
+    from dmp_recognition.recognition.deployment import DeploySettings, train_deployment
+
+    trials, name, source, rate = load_training_data(a)
+    settings = DeploySettings(hidden=tuple(a.hidden), max_epochs=a.max_epochs, seed=a.train_seed,
+                              finetune_epochs=DEFAULT_FINETUNE_EPOCHS if a.rollout_epochs is None else
+                              a.rollout_epochs, speed_threshold=speed_threshold(a), progress=not a.quiet)
+
+    def before_write() -> None:
+        check_out(a.out, a.force)  # nothing appeared there while training
+        backup = keep_backup(a.out)
+        if backup is not None:
+            print(f"kept the previous {a.out} as {backup}")
+
+    train_deployment(trials, a.out, settings, data_name=name, source=source, rate_hz=rate,
+                     before_write=before_write)
+    return 0
 
 
 def main(argv: list | None = None) -> int:
     """Entry point."""
     a = build_parser().parse_args(argv)
     check_out(a.out, a.force)
+    if a.rollout_epochs is not None and a.rollout_epochs < 0:
+        raise common.OptionError(f"--rollout-epochs must be >= 0, got {a.rollout_epochs}")
+    if not a.library_only:
+        return deploy(a)
     trials = load_training_trials(a)
-    if not trials:
-        raise FileNotFoundError("no training trials selected")
-    kw = {}
-    if a.speed_threshold is not None:
-        kw["speed_threshold"] = a.speed_threshold
-    elif a.lasa:
-        from dmp_recognition.datasets.lasa import LASA_SPEED_THRESHOLD
-
-        kw["speed_threshold"] = LASA_SPEED_THRESHOLD
-    lib = BehaviourLibrary(hidden=tuple(a.hidden), max_epochs=a.max_epochs, rollout_epochs=a.rollout_epochs,
+    st = speed_threshold(a)
+    kw = {} if st is None else {"speed_threshold": st}
+    lib = BehaviourLibrary(hidden=tuple(a.hidden), max_epochs=a.max_epochs, rollout_epochs=a.rollout_epochs or 0,
                            seed=a.train_seed, progress=not a.quiet, **kw)
     t0 = time.perf_counter()
     lib.fit(demonstrations_from_trials(trials))

@@ -375,6 +375,44 @@ class BehaviourLibrary:
         return {"rollout_epochs": epoch, "rollout_best_epoch": best_epoch,
                 "rollout_val_rms_m_before": math.sqrt(first * scale), "rollout_val_rms_m": rms}
 
+    def finetuned(self, demonstrations: Sequence[Demonstration], rollout_epochs: int = 200) -> BehaviourLibrary:
+        """A copy of this regression-trained library with ``rollout_epochs`` of trajectory fine-tuning (see the
+        class docstring) on ``demonstrations``, the ones it was fitted on: what :meth:`fit` with
+        ``rollout_epochs`` gives, without repeating the regression stage. The validation split (stored by trial
+        id) is kept: the same demonstrations are held out. Raises :class:`DemonstrationError` when the library
+        is already fine-tuned, stores no split by trial id, or a behaviour has no training demonstration."""
+        import copy
+
+        self._check_fitted()
+        if self.rollout_epochs:
+            raise DemonstrationError("the library is already trajectory fine-tuned")
+        val_ids = self.validation_ids()
+        if val_ids is None:
+            raise DemonstrationError("the library stores no validation split by trial id: refit it on "
+                                     "demonstrations with trial ids")
+        out = copy.deepcopy(self)
+        out.rollout_epochs = int(rollout_epochs)
+        out._stacked = None
+        t_start = time.perf_counter()
+        demos = list(demonstrations)
+        bar = tqdm(total=len(out.behaviours_) * out.rollout_epochs, disable=not self.progress,
+                   desc="fine-tuning forcing networks", unit="epoch", leave=False)
+        for name in out.behaviours_:
+            mine = [d for d in demos if str(d.behaviour) == name]
+            train = [d for d in mine if str(d.trial_id) not in val_ids]
+            val = [d for d in mine if str(d.trial_id) in val_ids]
+            if not train:
+                raise DemonstrationError(f"no training demonstration of behaviour {name!r} among those given")
+            net = out.networks_[name]
+            samples = [out.training_samples(d) for d in train]
+            zt = (torch.as_tensor(np.vstack([s[0] for s in samples])) - net.in_mean) / net.in_std
+            ft = (torch.as_tensor(np.vstack([s[1] for s in samples])) - net.out_mean) / net.out_std
+            out.training_report_["behaviours"][name].update(out._finetune_rollouts(net, train, val, zt, ft, bar))
+            net.eval()
+        bar.close()
+        out.training_report_["finetune_seconds"] = time.perf_counter() - t_start
+        return out
+
     # ------------------------------------------------------------------ use
     def _check_fitted(self) -> None:
         if not self.networks_:
