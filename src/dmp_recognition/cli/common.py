@@ -50,8 +50,9 @@ def add_mode_arguments(p) -> None:
     """``--mode``, ``--mode-params`` and ``--threshold`` (the recognizer factory's inputs)."""
     from dmp_recognition.recognition.modes import mode_names
 
-    p.add_argument("--mode", default="paper", choices=[*mode_names(), "recommended"],
-                   help="recognizer mode (default: paper); recommended = the recommended configuration "
+    p.add_argument("--mode", default=None, choices=[*mode_names(), "recommended", "deployed"],
+                   help="recognizer mode (default: deployed for a deployed model folder, else paper); deployed = "
+                        "the folder's configuration (docs/deploy.md); recommended = the recommended configuration "
                         "(docs/modes.md), with the model folder's rest_check.json if it has one")
     p.add_argument("--mode-params", default="",
                    help="parameters of the mode as a YAML mapping, e.g. '{horizon: 3, integrator: midpoint}'")
@@ -73,7 +74,7 @@ def mode_from_arguments(a, model_folder) -> tuple[str, dict]:
         extra = {}
     if not isinstance(extra, dict):
         raise OptionError(f"--mode-params must be a mapping such as '{{horizon: 3}}', got {a.mode_params!r}")
-    mode, params = recommended(model_folder) if a.mode == "recommended" else (a.mode, {})
+    mode, params = recommended(model_folder) if a.mode == "recommended" else (a.mode or "paper", {})
     params.update({k: (tuple(v) if isinstance(v, list) else v) for k, v in extra.items()})
     if a.threshold is not None:
         params["threshold"] = a.threshold

@@ -53,8 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
     own = p.add_argument_group("your own data (instead of the reaching set and LASA)")
     own.add_argument("--data", help="trial folder (manifest.json) with train and test splits")
     own.add_argument("--model", help="model folder trained on the train split of --data")
-    own.add_argument("--mode", action="append", choices=[*mode_names(), "recommended"],
-                     help="mode to measure (repeatable; default: recommended)")
+    own.add_argument("--mode", action="append", choices=[*mode_names(), "recommended", "deployed"],
+                     help="mode to measure (repeatable; default: deployed for a deployed model folder, else "
+                          "recommended); deployed = the folder's configuration at its threshold, paper = paper mode "
+                          "on its regression-trained library")
     own.add_argument("--mode-params", default="", help="parameters of the modes as a YAML mapping")
     own.add_argument("--threshold", type=float, default=None,
                      help="fixed decision threshold (default: chosen on the validation split)")
@@ -66,22 +68,33 @@ def own_data(a) -> dict:
     from dmp_recognition.dmp.library import BehaviourLibrary
     from dmp_recognition.evaluation.experiments import own_data_comparison
 
+    from dmp_recognition.cli.evaluate import data_of_deployment, model_configuration
+    from dmp_recognition.recognition import deployment as dp
+
     if not a.model:
         raise common.OptionError("--data needs --model (a model trained on the train split of --data)")
-    lib = BehaviourLibrary.load(a.model)
-    ts, test, name = common.data_from_arguments(argparse.Namespace(data=a.data, generate=False, lasa=False,
-                                                                   split="test", seed=a.seed))
+    deployed = dp.is_deployment(a.model)
+    lib = dp.Deployment.load(a.model).libraries["regression"] if deployed else BehaviourLibrary.load(a.model)
+    where = argparse.Namespace(data=a.data, generate=False, lasa=False, split="test", seed=a.seed)
+    if deployed and not a.data:
+        data_of_deployment(where, dp.Deployment.load(a.model))
+    ts, test, name = common.data_from_arguments(where)
     train = ts.split("train")
     rate = common.check_model_for_data(lib, ts, train + test)
     modes = {}
-    for mode in a.mode or ["recommended"]:
-        resolved, params = common.mode_from_arguments(argparse.Namespace(
-            mode=mode, mode_params=a.mode_params, threshold=a.threshold), a.model)
-        if a.threshold is None:
-            params.pop("threshold", None)  # chosen on the validation split
-        modes[mode if mode == resolved else f"{mode} ({resolved})"] = (resolved, params)
+    for mode in a.mode or ([dp.DEPLOYED] if deployed else ["recommended"]):
+        mlib, resolved, params, _ = model_configuration(a.model, mode, a.mode_params, a.threshold)
+        if a.threshold is None and mode != dp.DEPLOYED:
+            params.pop("threshold", None)  # chosen on the validation split (deployed: the folder's, chosen there)
+        modes[mode if mode == resolved else f"{mode} ({resolved})"] = (resolved, params, mlib)
     sec = own_data_comparison(lib, train, test, modes, rate, Path(a.out), name, progress=not a.quiet)
     return {"own": sec}
+
+
+def _deployed(model) -> bool:
+    from dmp_recognition.recognition.deployment import is_deployment
+
+    return is_deployment(model)
 
 
 def generated_and_lasa(a) -> dict:
@@ -145,7 +158,7 @@ def main(argv: list | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     report = {"command": "python -m dmp_recognition.cli.compare" + (" " + " ".join(argv) if argv else ""),
               "date": rp.now()}
-    report.update(own_data(a) if a.data else generated_and_lasa(a))
+    report.update(own_data(a) if a.data or (a.model and _deployed(a.model)) else generated_and_lasa(a))
     report["seconds"] = time.perf_counter() - t0
     (out / "report.json").write_text(json.dumps(report, indent=1, default=float), encoding="utf-8")
     (out / "report.md").write_text(markdown(report), encoding="utf-8")

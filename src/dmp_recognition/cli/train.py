@@ -120,11 +120,10 @@ def speed_threshold(a) -> float | None:
     return None
 
 
-def deploy(a) -> int:
-    """The deployed folder (the default)."""
+def deploy(a, trials: list, name: str, source: str, rate: float) -> int:
+    """The deployed folder (the default) from the selected trials, data set name, source and rate (Hz)."""
     from dmp_recognition.recognition.deployment import DeploySettings, train_deployment
 
-    trials, name, source, rate = load_training_data(a)
     settings = DeploySettings(hidden=tuple(a.hidden), max_epochs=a.max_epochs, seed=a.train_seed,
                               finetune_epochs=DEFAULT_FINETUNE_EPOCHS if a.rollout_epochs is None else
                               a.rollout_epochs, speed_threshold=speed_threshold(a), progress=not a.quiet)
@@ -146,9 +145,14 @@ def main(argv: list | None = None) -> int:
     check_out(a.out, a.force)
     if a.rollout_epochs is not None and a.rollout_epochs < 0:
         raise common.OptionError(f"--rollout-epochs must be >= 0, got {a.rollout_epochs}")
+    trials, name, source, rate = load_training_data(a)
     if not a.library_only:
-        return deploy(a)
-    trials = load_training_trials(a)
+        from dmp_recognition.recognition.deployment import MIN_DEMONSTRATIONS, can_hold_out
+
+        if can_hold_out(trials):
+            return deploy(a, trials, name, source, rate)
+        print(f"too few demonstrations to hold out a validation split (a behaviour needs {MIN_DEMONSTRATIONS}): "
+              "training the behaviour library alone (no deployed configuration; the node runs it in paper mode)")
     st = speed_threshold(a)
     kw = {} if st is None else {"speed_threshold": st}
     lib = BehaviourLibrary(hidden=tuple(a.hidden), max_epochs=a.max_epochs, rollout_epochs=a.rollout_epochs or 0,

@@ -486,8 +486,9 @@ def own_data_comparison(library, train, test, modes: dict, rate_hz: float, out: 
         Trained on ``train`` (its validation split, stored by trial id, chooses every operating point).
     train, test : sequences of Trial
     modes : dict
-        Method name -> (mode, parameters) for the factory; a ``threshold`` parameter is used as given (not
-        chosen on validation).
+        Method name -> (mode, parameters) or (mode, parameters, library) for the factory (default library:
+        ``library``, whose stored validation split every library must share); a ``threshold`` parameter is used
+        as given (not chosen on validation).
     rate_hz : float
         Frame rate of the trials, Hz.
     out : Path
@@ -508,10 +509,10 @@ def own_data_comparison(library, train, test, modes: dict, rate_hz: float, out: 
     fit_trials, val = cmp.validation_split(library, train)
     sec: dict = {"name": name, "train": len(train), "validation": len(val), "test": len(test), "rate_hz": rate_hz,
                  "speed_threshold": speed, "methods": {}}
-    for method, (mode, params) in modes.items():
+    for method, (mode, params, *lib) in modes.items():
         params = dict(params)
         fixed = params.pop("threshold", None)
-        rec = make_recognizer(library, mode, rate_hz=rate_hz, threshold=INF, **params)
+        rec = make_recognizer(lib[0] if lib else library, mode, rate_hz=rate_hz, threshold=INF, **params)
         rv = cmp.mode_records(rec, val, progress=progress, desc=f"{method} (validation)")
         rt = cmp.mode_records(rec, test, progress=progress, desc=f"{method} (test)")
         sec["methods"][method] = cmp.method_result(method, rv, rt, threshold=fixed,

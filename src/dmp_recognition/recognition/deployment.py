@@ -245,13 +245,24 @@ class Deployment:
                 raise DeploymentError(f"{path}: {conf_name}: {exc}") from None
 
     # ------------------------------------------------------------------ use
-    def configuration(self, which: str = "deployed") -> tuple:
-        """(library, mode, factory parameters with ``threshold`` and the loaded model files) of the deployed
-        configuration (``which="deployed"``) or of paper mode (``"paper"``)."""
+    def configuration(self, which: str = "deployed", paths: bool = False) -> tuple:
+        """(library, mode, factory parameters with ``threshold`` and the model files) of the deployed
+        configuration (``which="deployed"``) or of paper mode (``"paper"``); the model files loaded, or with
+        ``paths`` as the paths of their files (for JSON reports)."""
         conf = getattr(self.spec, which)
         params = {**_plain_params(conf.params), "threshold": float(conf.threshold)}
-        params.update({key: self.parts[key] for key in conf.files})
+        params.update({key: (str(self.folder / name) if paths else self.parts[key]) for key, name in conf.files.items()})
         return self.libraries[conf.library], conf.mode, params
+
+    def resolve(self, mode: str | None = None, paths: bool = False) -> tuple:
+        """(library, mode, factory parameters) for ``mode``: None or ``"deployed"`` gives the deployed
+        configuration, ``"paper"`` paper mode on the regression-trained library at Upsilon 1.9, any other mode
+        its own defaults on the deployed configuration's library (parameters and threshold up to the caller)."""
+        if mode in (None, DEPLOYED):
+            return self.configuration("deployed", paths)
+        if mode == "paper":
+            return self.configuration("paper", paths)
+        return self.libraries[self.spec.deployed.library], mode, {}
 
     def library_folder(self, which: str = "deployed") -> Path:
         """Folder of the library the configuration ``which`` runs on."""
@@ -466,6 +477,17 @@ class _Selection:
         return {k: v for k, v in summarise(rv, PAPER_THRESHOLD).items() if k != "per_trial"}
 
 
+MIN_DEMONSTRATIONS = 3  # a behaviour holds out validation demonstrations from this many on (BehaviourLibrary)
+
+
+def can_hold_out(trials: Sequence) -> bool:
+    """True when the trials give a validation split: some behaviour has :data:`MIN_DEMONSTRATIONS` or more."""
+    counts: dict = {}
+    for t in trials:
+        counts[t.behaviour] = counts.get(t.behaviour, 0) + 1
+    return any(n >= MIN_DEMONSTRATIONS for n in counts.values())
+
+
 def _json_params(params: dict) -> tuple[dict, dict]:
     """(JSON-able factory parameters, model objects by part name) of a chosen configuration."""
     plain, objects = {}, {}
@@ -528,7 +550,8 @@ def train_deployment(trials: Sequence, out: str | os.PathLike, settings: DeployS
     t0 = time.perf_counter()
     sel = _Selection(libs, trials, rate, log)
     if not sel.val:
-        raise DemonstrationError("no validation demonstrations: every behaviour needs 3 demonstrations or more")
+        raise DemonstrationError(f"no validation demonstrations: a behaviour needs {MIN_DEMONSTRATIONS} "
+                                 "demonstrations or more")
     best = sel.rest_check(sel.onset_prior(sel.candidates()))
     paper_val = sel.paper_point()
     timing["selection_s"] = time.perf_counter() - t0

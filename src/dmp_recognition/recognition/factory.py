@@ -22,6 +22,13 @@ At the model's rate every factor is 1 and the recognizer computes exactly what i
 Calibrated noise models are fitted per lead at one rate: a calibration used at another rate is an error (fit it
 on demonstrations at the stream's rate).
 
+Deployed model folders
+----------------------
+:func:`from_model_folder` builds the recognizer of a deployed model folder (written by
+``python -m dmp_recognition.cli.train``; :mod:`dmp_recognition.recognition.deployment`): its mode, parameters,
+threshold, library and model files as chosen on its validation split, unless ``mode`` says otherwise
+(``mode="paper"``: the paper's method on the regression-trained library).
+
 Horizon
 -------
 ``rollout_horizon`` (s, optional) is honoured by every mode: in ``paper`` mode it is how far ahead the open-loop
@@ -243,3 +250,37 @@ def make_recognizer(library, mode: str = "paper", *, rate_hz: float | None = Non
         return _calibrated(library, mode, p, timing, frames, rollout_horizon)
     except (ReanchoredError, TempoError, TypeError) as exc:
         raise ModeError(f"mode {mode!r}: {exc}") from None
+
+
+def from_model_folder(path, *, rate_hz: float | None = None, mode: str | None = None,
+                      rollout_horizon: float | None = None, **params) -> OnlineRecognizer:
+    """Build the recognizer of a deployed model folder for a stream at ``rate_hz``.
+
+    Parameters
+    ----------
+    path : path or Deployment
+        Deployed model folder (``deployment.json``), or a loaded
+        :class:`~dmp_recognition.recognition.deployment.Deployment`.
+    rate_hz : float, optional (default: the model's own rate)
+        Frame rate of the stream, Hz.
+    mode : str, optional (default: None = the folder's configuration; also ``"deployed"``)
+        ``"paper"``: paper mode on the regression-trained library (threshold 1.9); another mode: its defaults on
+        the deployed configuration's library.
+    rollout_horizon : float, optional
+        Seconds (see :func:`make_recognizer`).
+    **params
+        Override the configuration's parameters (e.g. ``threshold``); ``None`` values are ignored.
+
+    Raises
+    ------
+    DeploymentError
+        The folder is not a deployed folder, or a part is missing or corrupt (one line naming it).
+    ModeError
+        A parameter the mode cannot use.
+    """
+    from dmp_recognition.recognition.deployment import Deployment
+
+    dep = path if isinstance(path, Deployment) else Deployment.load(path)
+    library, resolved, p = dep.resolve(mode)
+    p.update({k: v for k, v in params.items() if v is not None})
+    return make_recognizer(library, resolved, rate_hz=rate_hz, rollout_horizon=rollout_horizon, **p)

@@ -307,10 +307,11 @@ class RecognizerParams:
     Attributes
     ----------
     model_path : str
-        Folder of a trained behaviour library (absolute, or relative to the package root). Required.
-    mode : str (default: "paper")
+        Folder of a trained behaviour library or of a deployed recognizer (``deployment.json``; absolute, or
+        relative to the package root). Required.
+    mode : str (default: "paper"; a deployed folder's mode when ``~mode`` is not set)
         Recognizer mode (:func:`dmp_recognition.ros.recognizer_node.make_recognizer`).
-    upsilon : float (default: 1.9)
+    upsilon : float (default: 1.9; a deployed folder's threshold when ``~mode`` and ``~upsilon`` are not set)
         Decision threshold of the ratio rule (>= 1; .inf never decides).
     rollout_rate_hz : float (default: 30.0)
         Sampling rate of the simulated behaviours, Hz (paper mode: the mocap rate).
@@ -325,6 +326,9 @@ class RecognizerParams:
         Marker name of the wrist (the recognised end-effector).
     objects : dict of str to str (default: {"LO": "LO", "RO": "RO"})
         Object name (as in the model's trials and the decisions) -> marker name of its centre.
+    library_path : str (default: "" = ``model_path``)
+        With a deployed folder: the folder of the library the mode runs on (the regression-trained one for
+        ``paper``, the deployed configuration's otherwise), absolute.
     """
 
     model_path: str
@@ -341,11 +345,13 @@ class RecognizerParams:
     frames: FrameParams = field(default_factory=FrameParams)
     output: OutputParams = field(default_factory=OutputParams)
     diagnostics: DiagnosticsParams = field(default_factory=DiagnosticsParams)
+    library_path: str = ""
 
     @property
     def model_folder(self) -> Path:
-        """``model_path`` resolved (relative paths against the package root)."""
-        return resolve_path(self.model_path)
+        """Folder of the behaviour library the node loads: ``model_path`` resolved (relative paths against the
+        package root), or in a deployed folder the library of the mode (``library_path``)."""
+        return resolve_path(self.library_path or self.model_path)
 
 
 def resolve_path(path: str) -> Path:
@@ -407,9 +413,32 @@ def _objects(v: Any) -> dict:
     return out
 
 
-def _mode_params(tree: _Tree) -> dict:
-    mp = {str(k): v for k, v in tree.mode_params.items()}
-    if tree.mode == "paper" and mp:
+def _deployed(tree: _Tree, raw: Mapping) -> tuple[str, float, dict, str]:
+    """(mode, upsilon, mode_params, library folder) in force: a deployed ``~model_path`` (``deployment.json``)
+    gives its configuration when ``~mode`` is not set (``~upsilon`` and ``~mode_params`` given override its
+    threshold and parameters) and, when ``~mode`` is set, the library of that mode; any other folder gives the
+    parameters as set ("" = the folder itself)."""
+    from dmp_recognition.recognition import deployment as dp
+
+    folder = resolve_path(tree.model_path)
+    given = {str(k): v for k, v in tree.mode_params.items()}
+    if not dp.is_deployment(folder):
+        return tree.mode, float(tree.upsilon), given, ""
+    try:
+        dep = dp.Deployment.load(folder)
+    except (dp.ModelFormatError, OSError) as exc:
+        raise _error("model_path", f"{tree.model_path!r}: {exc}") from None
+    if "mode" in raw:
+        which = "paper" if tree.mode == "paper" else "deployed"
+        return tree.mode, float(tree.upsilon), given, str(dep.library_folder(which).resolve())
+    conf = dep.node_parameters("deployed")
+    upsilon = float(tree.upsilon) if "upsilon" in raw else float(conf["upsilon"])
+    return conf["mode"], upsilon, {**conf["mode_params"], **given}, conf["model_path"]
+
+
+def _mode_params(mode: str, given: dict) -> dict:
+    mp = dict(given)
+    if mode == "paper" and mp:
         raise _error("mode_params", f"{sorted(mp)} given, but mode 'paper' takes none (its only parameter is "
                                     "~upsilon)")
     if "threshold" in mp:
@@ -470,9 +499,11 @@ def load_params(raw: Mapping | None) -> RecognizerParams:
         raise ParameterError("~model_path is required: the folder of a trained behaviour library (metadata.json + "
                                    "weights.pt), e.g. $(find dmp_recognition)/test/data/model_reaching; train one "
                                    "with 'python -m dmp_recognition.cli.train --generate --out <folder>'")
-    p = RecognizerParams(model_path=tree.model_path, mode=tree.mode, upsilon=float(tree.upsilon),
+    mode, upsilon, given, library_path = _deployed(tree, raw or {})
+    p = RecognizerParams(model_path=tree.model_path, mode=mode, upsilon=upsilon,
                          rollout_rate_hz=float(tree.rollout_rate_hz), rollout_horizon=float(tree.rollout_horizon),
-                         mode_params=_mode_params(tree), wrist_marker=tree.markers.wrist,
+                         mode_params=_mode_params(mode, given), library_path=library_path,
+                         wrist_marker=tree.markers.wrist,
                          objects=_objects(tree.markers.objects), segmentation=tree.segmentation, input=tree.input,
                          gates=tree.gates, frames=tree.frames, output=tree.output, diagnostics=tree.diagnostics)
     _check_consistency(p)

@@ -143,9 +143,15 @@ def load_model_request(pipeline: RecognizerPipeline, model_path: str) -> tuple[b
     wrong dimension, a recognizer that cannot be built on it) the message says why and the pipeline keeps its model.
     """
     try:
-        lib = load_library(model_path)
-        applied = pipeline.set_library(lib, str(resolve_path(model_path)))
-    except (StartupError, RecognizerInputError, ParameterError) as exc:
+        from dmp_recognition.recognition import deployment as dp
+
+        folder = resolve_path(model_path)
+        if dp.is_deployment(folder):  # a deployed folder: the library of the mode the node runs
+            folder = dp.Deployment.load(folder).library_folder("paper" if pipeline.params.mode == "paper" else
+                                                                 "deployed")
+        lib = load_library(folder)
+        applied = pipeline.set_library(lib, str(folder))
+    except (StartupError, RecognizerInputError, ParameterError, ValueError) as exc:
         return False, False, str(exc), []
     except Exception as exc:  # noqa: BLE001 - the service answers every request; the node keeps its model
         return False, False, f"cannot use the model {model_path}: {type(exc).__name__}: {exc}", []

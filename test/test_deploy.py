@@ -1,0 +1,293 @@
+"""Deployed model folders: trained from few demonstrations (tiny epochs), read back, refused when corrupt, and run
+through the factory, the command lines and the recognizer node's parameter path."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from dmp_recognition.cli import evaluate, train
+from dmp_recognition.cli.common import run_cli
+from dmp_recognition.datasets.reaching import ReachingParameters, generate_reaching
+from dmp_recognition.datasets.trials import read_trials, write_trials
+from dmp_recognition.dmp.library import BehaviourLibrary, demonstrations_from_trials
+from dmp_recognition.evaluation import comparison as cmp
+from dmp_recognition.recognition import deployment as dp
+from dmp_recognition.recognition.factory import from_model_folder, make_recognizer
+from dmp_recognition.recognition.recognizer import recognize_trial
+from dmp_recognition.ros.params import ParameterError, load_params
+
+TINY = ["--max-epochs", "30", "--rollout-epochs", "3", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    """A small trial folder: every class 3 times (4 training demonstrations per behaviour, 1 held out)."""
+    folder = tmp_path_factory.mktemp("deploy") / "trials"
+    ts = generate_reaching(ReachingParameters(repetitions=3), seed=7)
+    ts.description = "small reaching set for the deployment tests"
+    write_trials(folder, ts)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def folder(data, tmp_path_factory):
+    out = tmp_path_factory.mktemp("deploy") / "model"
+    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def deployment(folder):
+    return dp.Deployment.load(folder)
+
+
+def corrupt_copy(folder, tmp_path, edit=None):
+    """A copy of the deployed folder with ``edit(deployment.json as dict)`` applied (returns the copy)."""
+    copy = tmp_path / "copy"
+    shutil.copytree(folder, copy)
+    if edit is not None:
+        path = copy / dp.DEPLOYMENT_FILE
+        d = json.loads(path.read_text())
+        edit(d)
+        path.write_text(json.dumps(d))
+    return copy
+
+
+# ------------------------------------------------------------------------------------------ training
+def test_train_writes_one_folder_with_every_part_it_names(folder, deployment, data):
+    spec = deployment.spec
+    assert spec.data.name == "small reaching set for the deployment tests"
+    assert spec.data.rate_hz == pytest.approx(30.0) and spec.data.units == "m"
+    assert (folder / "metadata.json").is_file() and (folder / "weights.pt").is_file()
+    for name in spec.deployed.files.values():
+        assert (folder / name).is_file()
+    for role, name in spec.libraries.items():
+        assert (folder / name / "metadata.json").is_file()
+    assert spec.libraries["regression"] == "."
+    assert deployment.libraries["regression"].rollout_epochs == 0
+    if "finetuned" in deployment.libraries:
+        assert deployment.libraries["finetuned"].rollout_epochs == 3
+    # the validation split is stored by trial id, is the libraries' own, and contains training trials only
+    ts = read_trials(data)
+    train_ids = {t.trial_id for t in ts.train}
+    assert set(spec.validation_ids) <= train_ids
+    assert set(spec.validation_ids) == deployment.libraries["regression"].validation_ids()
+    assert len(spec.validation_ids) == 3  # one per behaviour
+    # every candidate was measured, on validation only
+    assert len(spec.report["candidates"]) == len(dp.CANDIDATES) * 2  # on the regression and fine-tuned libraries
+    assert {"onset_prior", "rest_check"} <= set(spec.report["included"])
+
+
+def test_stored_operating_point_is_the_validation_optimum_of_the_deployed_configuration(deployment):
+    lib, mode, params = deployment.configuration()
+    threshold = params.pop("threshold")
+    assert threshold == deployment.spec.deployed.threshold
+    ts_val = [t for t in generate_reaching(ReachingParameters(repetitions=3), seed=7).train
+              if t.trial_id in set(deployment.spec.validation_ids)]
+    rv = cmp.mode_records(make_recognizer(lib, mode, rate_hz=30.0, threshold=math.inf, **params), ts_val)
+    best = cmp.choose_threshold(rv)
+    assert best["threshold"] == pytest.approx(threshold)
+    assert best["hm"] == pytest.approx(deployment.spec.validation["hm"])
+    top = max(c["validation"]["hm"] for c in deployment.spec.report["candidates"])
+    assert deployment.spec.validation["hm"] >= top - 1e-9  # no candidate was better on validation
+
+
+def test_report_is_printed(data, tmp_path, capsys):
+    out = tmp_path / "m"
+    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY]) == 0
+    text = capsys.readouterr().out
+    assert "deployed: " in text and "validation A " in text and " HM " in text
+    assert "onset prior: " in text and "rest check: " in text and "paper mode" in text
+    assert str(out) in text
+
+
+def test_existing_folder_is_never_replaced_without_force(data, folder, tmp_path, capsys):
+    out = corrupt_copy(folder, tmp_path)
+    before = (out / dp.DEPLOYMENT_FILE).read_bytes()
+    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, "--train-seed", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "already exists; nothing was trained" in err and err.count("\n") == 1
+    assert (out / dp.DEPLOYMENT_FILE).read_bytes() == before
+    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, "--train-seed", "1", "--force"]) == 0
+    backups = list(tmp_path.glob("copy.bak-*"))
+    assert len(backups) == 1 and (backups[0] / dp.DEPLOYMENT_FILE).read_bytes() == before
+    dp.Deployment.load(out)  # the new one is complete
+    assert not list(tmp_path.glob(".copy.*"))  # no temporary folder left
+
+
+def test_too_few_demonstrations_for_a_validation_split_train_the_library_alone(tmp_path, capsys):
+    small = tmp_path / "small"
+    write_trials(small, generate_reaching(ReachingParameters(repetitions=2), seed=3))
+    out = tmp_path / "m"
+    assert run_cli(train.main, ["--data", str(small), "--out", str(out), *TINY]) == 0
+    assert "too few demonstrations" in capsys.readouterr().out
+    assert not dp.is_deployment(out)
+    BehaviourLibrary.load(out)
+
+
+def test_finetuned_copy_equals_fitting_with_rollout_epochs():
+    trials = generate_reaching(ReachingParameters(repetitions=3), seed=5).train
+    demos = demonstrations_from_trials(trials)
+    direct = BehaviourLibrary(max_epochs=20, rollout_epochs=3, progress=False).fit(demos)
+    reg = BehaviourLibrary(max_epochs=20, progress=False).fit(demos)
+    ft = reg.finetuned(demos, rollout_epochs=3)
+    assert ft.validation_ids() == direct.validation_ids() == reg.validation_ids()
+    for b in direct.behaviours_:
+        for k, v in direct.networks_[b].state_dict().items():
+            torch.testing.assert_close(ft.networks_[b].state_dict()[k], v, atol=1e-6, rtol=1e-5)
+    # the regression library itself is untouched
+    reg_again = BehaviourLibrary(max_epochs=20, progress=False).fit(demos)
+    for b in reg.behaviours_:
+        for k, v in reg_again.networks_[b].state_dict().items():
+            torch.testing.assert_close(reg.networks_[b].state_dict()[k], v)
+    with pytest.raises(ValueError, match="already trajectory fine-tuned"):
+        ft.finetuned(demos)
+
+
+# ------------------------------------------------------------------------------------------ corrupt folders
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["deployed"].update(threshold="high"), r"deployed\.threshold: "),
+    (lambda d: d["deployed"].update(threshold=0.5), r"deployed\.threshold: "),
+    (lambda d: d["deployed"].update(mode="fast"), r"deployed\.mode: 'fast' is not a recognizer mode"),
+    (lambda d: d["deployed"].update(library="other"), r"deployed\.library: "),
+    (lambda d: d["deployed"]["params"].update(horizon=-2), r"deployed: "),
+    (lambda d: d["deployed"]["params"].update(speed=2), r"deployed: .*no parameter"),
+    (lambda d: d.update(validation_ids=["nope"]), r"validation_ids do not match"),
+    (lambda d: d.update(validation_ids="all"), r"validation_ids: "),
+    (lambda d: d.update(extra=1), r"extra: unknown key"),
+    (lambda d: d.pop("deployed"), r"deployed: missing required key"),
+    (lambda d: d["data"].update(rate_hz=float("nan")), r"data\.rate_hz: "),
+    (lambda d: d["libraries"].update(regression="../x"), r"libraries\.regression: '\.\./x' must be a name inside"),
+    (lambda d: d.update(version=99), r"version 99 is not supported"),
+])
+def test_corrupt_deployment_json_is_one_clear_error(folder, tmp_path, edit, message):
+    copy = corrupt_copy(folder, tmp_path, edit)
+    with pytest.raises(dp.DeploymentError, match=message) as info:
+        dp.Deployment.load(copy)
+    assert "\n" not in str(info.value)
+
+
+def test_bad_json_and_missing_parts_are_refused(folder, deployment, tmp_path):
+    copy = corrupt_copy(folder, tmp_path)
+    (copy / dp.DEPLOYMENT_FILE).write_text('{"format": "dmp_recognition.deployment", ')
+    with pytest.raises(dp.DeploymentError, match="not valid JSON"):
+        dp.Deployment.load(copy)
+    shutil.rmtree(copy)
+    parts = [*deployment.spec.deployed.files.values(),
+             *[n for r, n in deployment.spec.libraries.items() if n != "."]]
+    for name in parts:
+        copy = corrupt_copy(folder, tmp_path)
+        target = copy / name
+        shutil.rmtree(target) if target.is_dir() else target.unlink()
+        with pytest.raises(dp.DeploymentError, match=f"'{name}' is missing from the folder"):
+            dp.Deployment.load(copy)
+        shutil.rmtree(copy)
+    copy = corrupt_copy(folder, tmp_path)
+    (copy / "weights.pt").write_bytes(b"not weights")
+    with pytest.raises(dp.ModelFormatError, match="corrupt or truncated"):
+        dp.Deployment.load(copy)
+    with pytest.raises(dp.DeploymentError, match="nothing does not exist"):
+        dp.Deployment.load(tmp_path / "nothing")
+    BehaviourLibrary.load(folder).save(tmp_path / "library")
+    with pytest.raises(dp.DeploymentError, match="not a deployed model folder"):
+        dp.Deployment.load(tmp_path / "library")
+
+
+def test_a_corrupt_part_file_is_refused(folder, deployment, tmp_path):
+    if not deployment.spec.deployed.files:
+        pytest.skip("the deployed configuration uses no model file on this data")
+    name = next(iter(deployment.spec.deployed.files.values()))
+    copy = corrupt_copy(folder, tmp_path)
+    (copy / name).write_text('{"format": "something else", "version": 1}')
+    with pytest.raises(dp.DeploymentError, match=name):
+        dp.Deployment.load(copy)
+
+
+# ------------------------------------------------------------------------------------------ factory
+def test_factory_builds_the_deployed_configuration_and_paper_mode_one_parameter_away(deployment, folder):
+    trial = generate_reaching(ReachingParameters(repetitions=3), seed=7).test[0]
+    rec = from_model_folder(folder, rate_hz=30.0)
+    assert rec.threshold == pytest.approx(deployment.spec.deployed.threshold)
+    lib, mode, params = deployment.configuration()
+    direct = make_recognizer(lib, mode, rate_hz=30.0, **params)
+    a, b = recognize_trial(rec, trial), recognize_trial(direct, trial)
+    np.testing.assert_allclose(a.errors, b.errors)
+    assert type(rec).__name__ == ("OnlineRecognizer" if mode == "paper" else "ExtendedRecognizer")
+    paper = from_model_folder(deployment, rate_hz=30.0, mode="paper")
+    assert type(paper).__name__ == "OnlineRecognizer" and paper.threshold == 1.9
+    assert paper.library is deployment.libraries["regression"]
+    ref = make_recognizer(deployment.libraries["regression"], "paper", rate_hz=30.0)
+    np.testing.assert_allclose(recognize_trial(paper, trial).errors, recognize_trial(ref, trial).errors)
+    assert from_model_folder(deployment, rate_hz=30.0, threshold=1.5).threshold == 1.5
+    with pytest.raises(dp.DeploymentError, match="does not exist"):
+        from_model_folder(folder.parent / "nothing")
+
+
+# ------------------------------------------------------------------------------------------ node parameters
+def test_node_runs_the_folders_configuration_when_mode_is_unset(folder, deployment):
+    from dmp_recognition.ros.recognizer_node import build_pipeline
+
+    conf = deployment.node_parameters()
+    p = load_params({"model_path": str(folder)})
+    assert p.mode == deployment.spec.deployed.mode and p.upsilon == pytest.approx(deployment.spec.deployed.threshold)
+    assert p.mode_params == conf["mode_params"]
+    assert p.model_folder == deployment.library_folder().resolve()
+    pipe = build_pipeline(p)
+    assert pipe.threshold == p.upsilon
+    assert pipe.library.rollout_epochs == lib_rollout(deployment)
+    trial = generate_reaching(ReachingParameters(repetitions=3), seed=7).test[1]
+    lib, mode, params = deployment.configuration()
+    got = recognize_trial(pipe.runner.recognizer, trial).errors
+    np.testing.assert_allclose(got, recognize_trial(make_recognizer(lib, mode, rate_hz=30.0, **params), trial).errors)
+    # ~upsilon and ~mode_params given override the threshold and parameters
+    p2 = load_params({"model_path": str(folder), "upsilon": 3.5})
+    assert p2.mode == p.mode and p2.upsilon == 3.5
+
+
+def test_node_paper_mode_is_one_parameter_away(folder):
+    p = load_params({"model_path": str(folder), "mode": "paper"})
+    assert p.mode == "paper" and p.upsilon == 1.9 and p.mode_params == {}
+    assert p.model_folder == folder.resolve()
+    with pytest.raises(ParameterError, match=r"^~mode_params: .*mode 'paper' takes none"):
+        load_params({"model_path": str(folder), "mode": "paper", "mode_params": {"horizon": 3}})
+
+
+def test_node_refuses_a_corrupt_deployed_folder_in_one_line(folder, tmp_path):
+    copy = corrupt_copy(folder, tmp_path, lambda d: d["deployed"].update(threshold="x"))
+    with pytest.raises(ParameterError, match=r"^~model_path: .*deployed\.threshold") as info:
+        load_params({"model_path": str(copy)})
+    assert "\n" not in str(info.value)
+
+
+# ------------------------------------------------------------------------------------------ command lines
+def test_evaluate_runs_the_deployed_configuration_by_default(folder, deployment, data, tmp_path, capsys):
+    out = tmp_path / "eval"
+    assert run_cli(evaluate.main, ["--model", str(folder), "--data", str(data), "--out", str(out), "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["mode"] == deployment.spec.deployed.mode
+    assert report["reaching"]["summary"]["threshold"] == pytest.approx(deployment.spec.deployed.threshold)
+    assert report["data"].startswith("small reaching set for the deployment tests")
+    assert "(deployed)" in report["title"]
+    out2 = tmp_path / "eval_paper"
+    assert run_cli(evaluate.main, ["--model", str(folder), "--mode", "paper", "--out", str(out2), "--quiet"]) == 0
+    report2 = json.loads((out2 / "report.json").read_text())
+    assert report2["mode"] == "paper" and report2["reaching"]["summary"]["threshold"] == 1.9
+    assert report2["data"].startswith("small reaching set")  # the folder's own data, named from its manifest
+    capsys.readouterr()
+    lib_only = tmp_path / "lib"
+    BehaviourLibrary.load(folder).save(lib_only)
+    assert run_cli(evaluate.main, ["--model", str(lib_only), "--data", str(data), "--mode", "deployed",
+                                   "--out", str(tmp_path / "e3")]) == 2
+    err = capsys.readouterr().err
+    assert "--mode deployed needs a deployed model folder" in err and err.count("\n") == 1
+
+
+def lib_rollout(deployment) -> int:
+    """Fine-tuning epochs of the deployed configuration's library."""
+    return deployment.libraries[deployment.spec.deployed.library].rollout_epochs
