@@ -291,3 +291,21 @@ def test_evaluate_runs_the_deployed_configuration_by_default(folder, deployment,
 def lib_rollout(deployment) -> int:
     """Fine-tuning epochs of the deployed configuration's library."""
     return deployment.libraries[deployment.spec.deployed.library].rollout_epochs
+
+
+def test_demo_runs_the_shipped_deployment_by_default(folder, deployment, monkeypatch):
+    import dmp_recognition.ros.demo as ros_demo
+    from dmp_recognition.cli import demo
+
+    calls = []
+    monkeypatch.setattr(ros_demo, "run_demo", lambda **kw: calls.append(kw) or 0)
+    monkeypatch.setattr(demo, "DEPLOYED", str(folder))
+    assert demo.main([]) == 0
+    conf = deployment.node_parameters()
+    assert calls[-1]["model"] == conf["model_path"] and calls[-1]["mode"] == conf["mode"]
+    assert calls[-1]["upsilon"] == conf["upsilon"] and json.loads(calls[-1]["mode_params"]) == conf["mode_params"]
+    assert demo.main(["--mode", "paper"]) == 0  # one parameter away
+    assert calls[-1]["mode"] == "paper" and calls[-1]["upsilon"] == 1.9 and calls[-1]["model"] is None
+    monkeypatch.setattr(demo, "DEPLOYED", str(folder.parent / "none"))
+    assert demo.main([]) == 0  # no deployment shipped: paper mode as before
+    assert calls[-1]["mode"] == "paper" and calls[-1]["upsilon"] == 1.9 and calls[-1]["model"] is None

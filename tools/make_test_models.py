@@ -5,11 +5,17 @@
 - ``test/data/model_reaching_ft_RD/`` (that library without behaviour L) and ``test/data/rest_check_reaching_RD.json``
   (its rest check): "L" is then an unknown action for ``test/rostest/recognizer_replay_unknown.test``.
 
+With ``--deployed`` it writes instead the deployed recognizer the demo runs by default, ``models/reaching_deployed``
+(``python -m dmp_recognition.cli.train --generate --seed 2010 --out models/reaching_deployed --force``: the
+behaviour library, its fine-tuned variant if chosen, the model files and the operating point chosen on the
+library's validation split; about 70 kB).
+
 Rest points come from the gradient-training demonstrations of the generated reaching set (seed 2010) and the
 threshold from the library's held-out demonstrations (the protocol of ``python -m dmp_recognition.cli.compare``);
 no test trial is used. Run from the repository root with the venv (``source tools/env.sh``)::
 
     python tools/make_test_models.py
+    python tools/make_test_models.py --deployed
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 LEFT_OUT = "L"
+DEPLOYED = ROOT / "models" / "reaching_deployed"  # the demo's default model (cli/demo.py)
 
 
 def main(argv: list | None = None) -> int:
@@ -27,7 +34,14 @@ def main(argv: list | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", default=str(ROOT / "test/data/model_reaching_ft"), help="source library folder")
     p.add_argument("--out", default=str(ROOT / "test/data"), help="output folder (default: test/data)")
+    p.add_argument("--deployed", action="store_true",
+                   help=f"write the demo's deployed recognizer {DEPLOYED.relative_to(ROOT)} instead")
     a = p.parse_args(argv)
+    if a.deployed:
+        from dmp_recognition.cli import train
+        from dmp_recognition.cli.common import run_cli
+
+        return run_cli(train.main, ["--generate", "--seed", "2010", "--out", str(DEPLOYED), "--force", "--quiet"])
 
     from dmp_recognition.datasets.reaching import generate_reaching
     from dmp_recognition.dmp.library import BehaviourLibrary

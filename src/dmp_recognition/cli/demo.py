@@ -17,10 +17,12 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
 DATA = Path(__file__).resolve().parents[3] / "test" / "data"  # the package's shipped models and rest checks
+DEPLOYED = "models/reaching_deployed"  # the shipped deployed recognizer (tools/make_test_models.py --deployed)
 RECOMMENDED_UPSILON = 1.035
 RECOMMENDED_PARAMS = "horizon: 3, leads: all, integrator: midpoint, tempos: [0.75, 1.0, 1.33], tempo_pooling: shared"
 
@@ -31,9 +33,10 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--trials", type=int, default=12, help="test trials to stream (default: 12, all six classes)")
     p.add_argument("--all", action="store_true", help="stream every held-out test trial (120)")
-    p.add_argument("--model", help="behaviour library (default: build/models/reaching_paper, trained if missing)")
-    p.add_argument("--mode", default="paper", help="recognizer mode (default: paper)")
-    p.add_argument("--upsilon", type=float, default=1.9, help="decision threshold (default: 1.9)")
+    p.add_argument("--model", help="behaviour library (default: the shipped deployed recognizer models/reaching_deployed "
+                                   "in its configuration; without it build/models/reaching_paper, trained if missing)")
+    p.add_argument("--mode", help="recognizer mode (default: the deployed configuration's, else paper)")
+    p.add_argument("--upsilon", type=float, help="decision threshold (default: the deployed configuration's, else 1.9)")
     p.add_argument("--mode-params", help='YAML mapping of the mode\'s parameters, e.g. "{horizon: 3}"')
     p.add_argument("--recommended", action="store_true",
                    help="the recommended mode (docs/comparison/report.md): reanchored, horizon 3, midpoint steps, "
@@ -69,6 +72,14 @@ def main(argv: list | None = None) -> int:
         model = model or str(DATA / f"model_reaching_ft{suffix}")
         mode_params = mode_params or (f"{{{RECOMMENDED_PARAMS}, rest_check: "
                                       f"{DATA / f'rest_check_reaching{suffix}.json'}}}")
+    from dmp_recognition.paths import share_path
+    from dmp_recognition.recognition.deployment import Deployment, is_deployment
+
+    if not (a.recommended or model or mode) and is_deployment(share_path(DEPLOYED)):  # the shipped deployment
+        conf = Deployment.load(share_path(DEPLOYED)).node_parameters()
+        model, mode, upsilon = conf["model_path"], conf["mode"], conf["upsilon"] if upsilon is None else upsilon
+        mode_params = mode_params or json.dumps(conf["mode_params"])
+    mode, upsilon = mode or "paper", 1.9 if upsilon is None else upsilon
     hardware = ({"source": a.source, "framing": a.framing, "robot_backend": a.robot_backend} if a.source else None)
     return run_demo(trials=a.trials, all_trials=a.all, model=model, mode=mode, upsilon=upsilon,
                     speed=a.speed, console=a.console, log=a.log, hardware=hardware, timeout=a.timeout,
