@@ -309,3 +309,17 @@ def test_demo_runs_the_shipped_deployment_by_default(folder, deployment, monkeyp
     monkeypatch.setattr(demo, "DEPLOYED", str(folder.parent / "none"))
     assert demo.main([]) == 0  # no deployment shipped: paper mode as before
     assert calls[-1]["mode"] == "paper" and calls[-1]["upsilon"] == 1.9 and calls[-1]["model"] is None
+
+
+def test_compare_measures_the_deployed_configuration_against_the_baselines(folder, deployment, tmp_path):
+    from dmp_recognition.cli import compare
+
+    out = tmp_path / "cmp"
+    assert run_cli(compare.main, ["--model", str(folder), "--mode", "deployed", "--mode", "paper", "--out", str(out),
+                                  "--quiet"]) == 0
+    own = json.loads((out / "report.json").read_text())["own"]
+    assert own["name"].startswith("small reaching set for the deployment tests")  # its data, from the manifest
+    name = f"deployed ({deployment.spec.deployed.mode})"
+    assert own["methods"][name]["threshold"] == pytest.approx(deployment.spec.deployed.threshold)
+    assert own["validation"] == len(deployment.spec.validation_ids)
+    assert {"paper", "1-NN DTW"} <= set(own["methods"])
