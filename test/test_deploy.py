@@ -85,17 +85,27 @@ def test_train_writes_one_folder_with_every_part_it_names(folder, deployment, da
 
 
 def test_stored_operating_point_is_the_validation_optimum_of_the_deployed_configuration(deployment):
+    """The threshold maximises the HM averaged over the validation trials and their stress variants, recomputed
+    here from the stored split; no candidate scored higher."""
+    from dmp_recognition.evaluation.metrics import summarise, sweep
+    from dmp_recognition.evaluation.stress import stress_variants
+
     lib, mode, params = deployment.configuration()
     threshold = params.pop("threshold")
     assert threshold == deployment.spec.deployed.threshold
-    ts_val = [t for t in generate_reaching(ReachingParameters(repetitions=3), seed=7).train
-              if t.trial_id in set(deployment.spec.validation_ids)]
-    rv = cmp.mode_records(make_recognizer(lib, mode, rate_hz=30.0, threshold=math.inf, **params), ts_val)
-    best = cmp.choose_threshold(rv)
-    assert best["threshold"] == pytest.approx(threshold)
-    assert best["hm"] == pytest.approx(deployment.spec.validation["hm"])
-    top = max(c["validation"]["hm"] for c in deployment.spec.report["candidates"])
-    assert deployment.spec.validation["hm"] >= top - 1e-9  # no candidate was better on validation
+    val = [t for t in generate_reaching(ReachingParameters(repetitions=3), seed=7).train
+           if t.trial_id in set(deployment.spec.validation_ids)]
+    rec = make_recognizer(lib, mode, rate_hz=30.0, threshold=math.inf, **params)
+    sets = [cmp.mode_records(rec, val)] + [cmp.mode_records(rec, trials, onset_delay=delay)
+                                           for trials, delay in stress_variants(val).values()]
+    mean = np.mean([[r["hm"] if math.isfinite(r["hm"]) else 0.0 for r in sweep(rs, cmp.THRESHOLDS)]
+                    for rs in sets], axis=0)
+    assert cmp.THRESHOLDS[int(np.argmax(mean))] == pytest.approx(threshold)
+    stored = deployment.spec.validation
+    assert stored["hm_stressed_mean"] == pytest.approx(mean.max())
+    assert stored["hm"] == pytest.approx(summarise(sets[0], threshold)["hm"])
+    top = max(c["validation"]["hm_stressed_mean"] for c in deployment.spec.report["candidates"])
+    assert stored["hm_stressed_mean"] >= top - 1e-9  # no candidate was better on validation
 
 
 def test_report_is_printed(data, tmp_path, capsys):

@@ -15,12 +15,16 @@ Every choice is made on the *validation split*: the demonstrations the library h
 (its early-stopping split, stored by trial id in the model and in ``deployment.json``); no other trial is used:
 
 1. every candidate configuration of :data:`CANDIDATES` (modes within the per-frame cost of the recommended
-   configuration) runs on both libraries over the validation trials; its threshold is the validation HM
-   optimum (:func:`dmp_recognition.evaluation.comparison.choose_threshold`); the noise model of a calibrated
-   candidate and its temperature are fitted on the same trials (the protocol of the comparison);
-2. the candidate with the highest validation HM is kept (ties: the earlier, cheaper one);
+   configuration) runs on both libraries over the validation trials and their four stress variants (the same
+   trials faster or slower, with more marker noise, with dropout bursts, with a late onset:
+   :func:`dmp_recognition.evaluation.stress.stress_variants`); its threshold is the one whose HM averaged over
+   the five sets is highest. The clean validation trials alone put the threshold where they are easy: the
+   libraries were early-stopped on them, so held-out motions look better there than new ones (on the generated
+   reaching set the clean optimum lost 3 points of test HM). The noise model of a calibrated candidate and its
+   temperature are fitted on the clean validation trials (the protocol of the comparison);
+2. the candidate with the highest such HM is kept (ties: the earlier, cheaper one);
 3. the onset prior (fitted on the gradient-training demonstrations) is tried at :data:`PRIOR_WEIGHTS` on it and
-   kept when the validation HM gains at least :data:`PRIOR_MIN_GAIN` (measured online, as deployed);
+   kept when that HM gains at least :data:`PRIOR_MIN_GAIN` (measured online, as deployed);
 4. the rest check (rest points from the gradient-training demonstrations, threshold from the validation ones)
    is kept when it can tell an unknown action from a known one on this data: with each behaviour left out in
    turn it must catch at least :data:`REST_MIN_CAUGHT` of that behaviour's validation trials on average, and,
@@ -68,6 +72,9 @@ PRIOR_MIN_GAIN = 0.01  # validation HM the onset prior must add to be kept
 REST_MIN_CAUGHT = 0.5  # the rest check must catch this share of a left-out behaviour's validation trials ...
 REST_MAX_FALSE = 0.1  # ... while wrongly rejecting at most this share of known ones
 SHARED_TEMPOS = (0.75, 1.0, 1.33)
+SCORE = "hm_stressed_mean"  # what every choice maximises (see SELECTION_RULE)
+SELECTION_RULE = ("validation HM averaged over the clean validation trials and their four stress variants "
+                  "(speed, marker noise, dropout bursts, onset delay; dmp_recognition.evaluation.stress)")
 
 #: candidate configurations (name, mode, parameters), cheapest first. Each costs at most about what the
 #: recommended configuration costs per frame (midpoint steps x tempos x horizon <= 20 network evaluations per
@@ -329,8 +336,8 @@ class DeploySettings:
 
 
 def _summary(row: dict) -> dict:
-    return {k: row[k] for k in ("threshold", "accuracy", "earliness_correct", "earliness_all", "hm", "decided")
-            if k in row}
+    return {k: row[k] for k in ("threshold", "accuracy", "earliness_correct", "earliness_all", "hm", "decided",
+                                SCORE) if k in row}
 
 
 class _Selection:
@@ -346,7 +353,32 @@ class _Selection:
             if lb.validation_ids() != libs["regression"].validation_ids():
                 raise DeploymentError(f"the {role} library holds out other validation demonstrations")
         self.speed = model_speed_threshold(libs["regression"])
-        self.report: dict = {"candidates": [], "included": {}}
+        self.report: dict = {"candidates": [], "included": {}, "rule": SELECTION_RULE}
+        from dmp_recognition.evaluation.stress import stress_variants
+
+        # the validation trials and their stress variants (same ids): (trials, onset delay in frames)
+        self.sets = [(self.val, 0), *stress_variants(self.val).values()] if self.val else []
+
+    def records(self, lb, mode: str, params: dict) -> list:
+        """Records of the configuration on every set of :attr:`sets` (threshold inf)."""
+        rec = self.make(lb, mode, **params)
+        return [self.cmp.mode_records(rec, trials, onset_delay=delay) for trials, delay in self.sets]
+
+    def point(self, record_sets: list) -> dict:
+        """The operating point: the threshold whose HM averaged over the clean validation trials and their stress
+        variants is highest (ties: the lowest); the clean validation summary there and that mean HM."""
+        import numpy as np
+
+        from dmp_recognition.evaluation.metrics import summarise, sweep
+
+        curves = np.array([[r["hm"] if math.isfinite(r["hm"]) else 0.0 for r in sweep(rs, self.cmp.THRESHOLDS)]
+                           for rs in record_sets])
+        mean = curves.mean(axis=0)
+        k = int(np.argmax(mean))
+        th = float(self.cmp.THRESHOLDS[k])
+        row = {k2: v for k2, v in summarise(record_sets[0], th).items() if k2 != "per_trial"}
+        row.update(threshold=th, hm_stressed_mean=float(mean[k]))
+        return row
 
     def make(self, lb, mode: str, **params):
         from dmp_recognition.recognition.factory import make_recognizer
@@ -386,16 +418,17 @@ class _Selection:
                 if mode == "calibrated":
                     params["calibration"] = self.noise_model(lb, params["horizon"], params["integrator"])
                     params.pop("horizon")  # the calibration's
-                rv = self.cmp.mode_records(self.make(lb, mode, **params), self.val)
-                row = self.cmp.choose_threshold(rv)
+                rv = self.records(lb, mode, params)
+                row = self.point(rv)
                 entry = {"name": name, "library": role, "mode": mode, "validation": _summary(row),
                          "cpu_s": time.process_time() - t0}
                 self.report["candidates"].append(entry)
-                if best is None or row["hm"] > best["row"]["hm"] + 1e-12:
+                if best is None or row[SCORE] > best["row"][SCORE] + 1e-12:
                     best = {"entry": entry, "row": row, "records": rv, "mode": mode, "params": params, "lib": lb,
                             "role": role}
         self.log(f"best of {len(self.report['candidates'])} candidates on validation: {best['entry']['name']} on "
-                 f"the {best['role']} library (HM {best['row']['hm']:.3f})")
+                 f"the {best['role']} library (HM {best['row']['hm']:.3f}; with the stress variants "
+                 f"{best['row'][SCORE]:.3f})")
         return best
 
     def onset_prior(self, best: dict) -> dict:
@@ -404,25 +437,26 @@ class _Selection:
 
         lb = self.libs["regression"]
         prior = OnsetPrior.fit(self.fit_trials, behaviours=lb.behaviours_, speed_threshold=self.speed)
-        rows = [{"weight": 0.0, "validation_hm": best["row"]["hm"]}]
+        rows = [{"weight": 0.0, "validation_hm": best["row"][SCORE]}]
         if best["mode"] == "paper":
             self.report["included"]["onset_prior"] = {"kept": False, "why": "paper mode takes no onset prior"}
             return best
         for w in PRIOR_WEIGHTS:
-            rows.append({"weight": w, "validation_hm": self.cmp.choose_threshold(
-                self.cmp.with_onset_prior(best["records"], self.val, prior, w))["hm"]})
+            rows.append({"weight": w, "validation_hm": self.point([
+                self.cmp.with_onset_prior(rs, trials, prior, w) for rs, (trials, _) in zip(best["records"],
+                                                                                            self.sets)])[SCORE]})
         top = max(rows, key=lambda r: r["validation_hm"])
         kept, why = False, f"validation HM gains less than {PRIOR_MIN_GAIN} at every weight"
         if top["weight"] > 0 and top["validation_hm"] >= rows[0]["validation_hm"] + PRIOR_MIN_GAIN:
             params = {**best["params"], "onset_prior": prior, "onset_prior_weight": top["weight"]}
-            rv = self.cmp.mode_records(self.make(best["lib"], best["mode"], **params), self.val)
-            row = self.cmp.choose_threshold(rv)
-            if row["hm"] >= best["row"]["hm"] + PRIOR_MIN_GAIN:
-                kept, why = True, (f"validation HM {best['row']['hm']:.3f} -> {row['hm']:.3f} at weight "
+            rv = self.records(best["lib"], best["mode"], params)
+            row = self.point(rv)
+            if row[SCORE] >= best["row"][SCORE] + PRIOR_MIN_GAIN:
+                kept, why = True, (f"validation HM {best['row'][SCORE]:.3f} -> {row[SCORE]:.3f} at weight "
                                    f"{top['weight']:g}")
                 best = {**best, "params": params, "records": rv, "row": row}
             else:
-                why = f"online validation HM {row['hm']:.3f} gains less than {PRIOR_MIN_GAIN}"
+                why = f"online validation HM {row[SCORE]:.3f} gains less than {PRIOR_MIN_GAIN}"
         self.report["included"]["onset_prior"] = {"kept": kept, "why": why, "weights": rows}
         return best
 
@@ -460,8 +494,8 @@ class _Selection:
             info.update(kept=True, why=f"catches {100 * mean_caught:.0f} % of a left-out behaviour's validation "
                                        f"trials, wrongly rejects {100 * false:.0f} % of known ones")
             params = {**best["params"], "rest_check": full}
-            rv = self.cmp.mode_records(self.make(best["lib"], best["mode"], **params), self.val)
-            best = {**best, "params": params, "records": rv, "row": self.cmp.choose_threshold(rv)}
+            rv = self.records(best["lib"], best["mode"], params)
+            best = {**best, "params": params, "records": rv, "row": self.point(rv)}
         else:
             info["why"] = (f"catches {100 * mean_caught:.0f} % of a left-out behaviour's validation trials "
                            f"(needs {100 * REST_MIN_CAUGHT:.0f} %), wrongly rejects {100 * false:.0f} % of known "
