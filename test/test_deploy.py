@@ -67,7 +67,7 @@ def test_train_writes_one_folder_with_every_part_it_names(folder, deployment, da
     assert (folder / "metadata.json").is_file() and (folder / "weights.pt").is_file()
     for name in spec.deployed.files.values():
         assert (folder / name).is_file()
-    for role, name in spec.libraries.items():
+    for name in spec.libraries.values():
         assert (folder / name / "metadata.json").is_file()
     assert spec.libraries["regression"] == "."
     assert deployment.libraries["regression"].rollout_epochs == 0

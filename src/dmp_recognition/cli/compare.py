@@ -65,10 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def own_data(a) -> dict:
     """``--data DIR --model MODEL``: the chosen modes against the baselines; returns the report."""
+    from dmp_recognition.cli.evaluate import data_of_deployment, model_configuration
     from dmp_recognition.dmp.library import BehaviourLibrary
     from dmp_recognition.evaluation.experiments import own_data_comparison
-
-    from dmp_recognition.cli.evaluate import data_of_deployment, model_configuration
     from dmp_recognition.recognition import deployment as dp
 
     if not a.model:

@@ -33,8 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--trials", type=int, default=12, help="test trials to stream (default: 12, all six classes)")
     p.add_argument("--all", action="store_true", help="stream every held-out test trial (120)")
-    p.add_argument("--model", help="behaviour library (default: the shipped deployed recognizer models/reaching_deployed "
-                                   "in its configuration; without it build/models/reaching_paper, trained if missing)")
+    p.add_argument("--model", help="behaviour library (default: the shipped deployed recognizer "
+                                   "models/reaching_deployed in its configuration; without it "
+                                   "build/models/reaching_paper, trained if missing)")
     p.add_argument("--mode", help="recognizer mode (default: the deployed configuration's, else paper)")
     p.add_argument("--upsilon", type=float, help="decision threshold (default: the deployed configuration's, else 1.9)")
     p.add_argument("--mode-params", help='YAML mapping of the mode\'s parameters, e.g. "{horizon: 3}"')

@@ -11,8 +11,8 @@ Examples::
 
 What the folder holds and how each part is chosen: :mod:`dmp_recognition.recognition.deployment` (docs/deploy.md).
 ``--library-only`` writes the behaviour library alone (metadata.json + weights.pt; the paper's training unless
-``--rollout-epochs`` is given). An existing model folder is never replaced without ``--force``, which keeps a copy as ``NAME.bak-<UTC time>``;
-the new model is written atomically (a crash leaves the old one in place).
+``--rollout-epochs`` is given). An existing model folder is never replaced without ``--force``, which keeps a copy
+as ``NAME.bak-<UTC time>``; the new model is written atomically (a crash leaves the old one in place).
 """
 
 from __future__ import annotations

@@ -258,7 +258,8 @@ class Deployment:
         ``paths`` as the paths of their files (for JSON reports)."""
         conf = getattr(self.spec, which)
         params = {**_plain_params(conf.params), "threshold": float(conf.threshold)}
-        params.update({key: (str(self.folder / name) if paths else self.parts[key]) for key, name in conf.files.items()})
+        params.update({key: (str(self.folder / name) if paths else self.parts[key])
+                       for key, name in conf.files.items()})
         return self.libraries[conf.library], conf.mode, params
 
     def resolve(self, mode: str | None = None, paths: bool = False) -> tuple:
@@ -595,7 +596,7 @@ def train_deployment(trials: Sequence, out: str | os.PathLike, settings: DeployS
     role = best["role"]
     used = {"regression"} | {role}
     spec = {"format": DEPLOYMENT_FORMAT, "version": DEPLOYMENT_VERSION,
-            "created": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            "created": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "data": {"name": data_name or "training trials", "source": source, "rate_hz": rate,
                      "units": reg.units, "train_trials": len(trials), "behaviours": list(reg.behaviours_),
                      "speed_threshold": reg.speed_threshold},
