@@ -72,6 +72,9 @@ PRIOR_MIN_GAIN = 0.01  # validation HM the onset prior must add to be kept
 REST_MIN_CAUGHT = 0.5  # the rest check must catch this share of a left-out behaviour's validation trials ...
 REST_MAX_FALSE = 0.1  # ... while wrongly rejecting at most this share of known ones
 SHARED_TEMPOS = (0.75, 1.0, 1.33)
+#: torch threads while training: the forcing networks are small, so on 2 cores one thread costs a quarter of the
+#: CPU time of two (regression, 300 epochs on the 180 reaching demonstrations: 2.7 s vs 11.9 s of CPU)
+TRAIN_THREADS = 1
 SCORE = "hm_stressed_mean"  # what every choice maximises (see SELECTION_RULE)
 SELECTION_RULE = ("validation HM averaged over the clean validation trials and their four stress variants "
                   "(speed, marker noise, dropout bursts, onset delay; dmp_recognition.evaluation.stress)")
@@ -562,11 +565,21 @@ def train_deployment(trials: Sequence, out: str | os.PathLike, settings: DeployS
     Deployment
         The folder, read back and checked.
     """
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(TRAIN_THREADS)
+    try:
+        return _train(trials, out, settings or DeploySettings(), data_name, source, rate_hz, log, before_write)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz, log, before_write) -> Deployment:
     from dmp_recognition.dmp.library import BehaviourLibrary, DemonstrationError, demonstrations_from_trials
     from dmp_recognition.preprocessing import stream_rate
     from dmp_recognition.recognition.modes import PAPER_THRESHOLD
 
-    s = settings or DeploySettings()
     trials = list(trials)
     if not trials:
         raise DemonstrationError("no training trials given")
