@@ -278,3 +278,18 @@ def test_hardware_path_prints_live_episodes_and_sigterm_stops_everything(tmp_pat
         for p in (relay, proc):
             if p is not None and p.poll() is None:
                 p.kill()
+
+
+def test_the_default_is_the_shipped_deployed_recognizer_and_paper_mode_is_one_option_away(monkeypatch):
+    from dmp_recognition.cli import demo
+    from dmp_recognition.recognition.deployment import Deployment
+    from dmp_recognition.ros import demo as ros_demo
+
+    seen = {}
+    monkeypatch.setattr(ros_demo, "run_demo", lambda **kw: seen.update(kw) or 0)
+    assert demo.main([]) == 0
+    conf = Deployment.load(ROOT / demo.DEPLOYED).node_parameters()
+    assert seen["mode"] == conf["mode"] and seen["upsilon"] == conf["upsilon"]
+    assert Path(seen["model"]).resolve() == Path(conf["model_path"]).resolve()
+    assert demo.main(["--mode", "paper"]) == 0
+    assert seen["mode"] == "paper" and seen["upsilon"] == 1.9 and seen["model"].endswith("test/data/model_reaching")

@@ -22,6 +22,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import subprocess
 import sys
@@ -31,7 +32,8 @@ from pathlib import Path
 from dmp_recognition import paths
 
 DATA = "test/data"  # the package's shipped models and rest checks (relative to the package root)
-DEFAULT_MODEL = f"{DATA}/model_reaching"
+DEFAULT_MODEL = f"{DATA}/model_reaching"  # paper mode's library (the reproduction's)
+DEPLOYED = "models/reaching_deployed"  # the shipped deployed recognizer (tools/make_test_models.py --deployed)
 RECOMMENDED_UPSILON = 1.035
 RECOMMENDED_PARAMS = "horizon: 3, leads: all, integrator: midpoint, tempos: [0.75, 1.0, 1.33], tempo_pooling: shared"
 
@@ -42,13 +44,16 @@ def build_parser() -> argparse.ArgumentParser:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--trials", type=int, default=12, help="test trials to stream (default: 12, all six classes)")
     p.add_argument("--all", action="store_true", help="stream every held-out test trial (120)")
-    p.add_argument("--model", help=f"behaviour library folder (default: the shipped {DEFAULT_MODEL}); it must "
-                                   "exist unless --train-model is given")
+    p.add_argument("--model", help=f"behaviour library or deployed model folder (default: the shipped deployed "
+                                   f"recognizer {DEPLOYED} in its configuration; with --mode alone: {DEFAULT_MODEL}); "
+                                   "it must exist unless --train-model is given")
     p.add_argument("--train-model", action="store_true",
                    help="train the generated reaching set's library (paper training) into --model first; refused "
                         "when --model already holds a model; counts against --timeout")
-    p.add_argument("--mode", default="paper", help="recognizer mode (default: paper)")
-    p.add_argument("--upsilon", type=float, default=1.9, help="decision threshold (default: 1.9)")
+    p.add_argument("--mode", help="recognizer mode (default: the deployed configuration's; 'paper' for the paper's "
+                                  "method)")
+    p.add_argument("--upsilon", type=float,
+                   help="decision threshold (default: the deployed configuration's; else 1.9)")
     p.add_argument("--mode-params", help='YAML mapping of the mode\'s parameters, e.g. "{horizon: 3}"')
     p.add_argument("--recommended", action="store_true",
                    help="the recommended mode (docs/comparison/report.md): reanchored, horizon 3, midpoint steps, "
@@ -135,6 +140,16 @@ def main(argv: list | None = None) -> int:
         model = model or f"{DATA}/model_reaching_ft{suffix}"
         mode_params = mode_params or (f"{{{RECOMMENDED_PARAMS}, rest_check: "
                                       f"{paths.share_path(f'{DATA}/rest_check_reaching{suffix}.json')}}}")
+    if not (a.recommended or model or mode or a.train_model):  # the shipped deployed recognizer, as trained
+        from dmp_recognition.recognition.deployment import Deployment, is_deployment
+
+        if is_deployment(paths.share_path(DEPLOYED)):
+            conf = Deployment.load(paths.share_path(DEPLOYED)).node_parameters()
+            model, mode = conf["model_path"], conf["mode"]
+            upsilon = conf["upsilon"] if upsilon is None else upsilon
+            mode_params = mode_params or json.dumps(conf["mode_params"])
+    mode = mode or "paper"
+    upsilon = 1.9 if upsilon is None else upsilon
     model = model or DEFAULT_MODEL
     timeout = a.timeout
     try:
