@@ -43,6 +43,7 @@ rostest: setup
 test: setup
 	$(ENV)
 	ruff check .
+	mypy
 	python -m pytest -q test
 	bash tools/run_rostests.sh
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -312,13 +313,16 @@ def test_demo_runs_the_shipped_deployment_by_default(folder, deployment, monkeyp
     monkeypatch.setattr(demo, "DEPLOYED", str(folder))
     assert demo.main([]) == 0
     conf = deployment.node_parameters()
-    assert calls[-1]["model"] == conf["model_path"] and calls[-1]["mode"] == conf["mode"]
+    assert Path(calls[-1]["model"]).resolve() == Path(conf["model_path"]).resolve()
+    assert calls[-1]["mode"] == conf["mode"]
     assert calls[-1]["upsilon"] == conf["upsilon"] and json.loads(calls[-1]["mode_params"]) == conf["mode_params"]
     assert demo.main(["--mode", "paper"]) == 0  # one parameter away
-    assert calls[-1]["mode"] == "paper" and calls[-1]["upsilon"] == 1.9 and calls[-1]["model"] is None
+    assert calls[-1]["mode"] == "paper" and calls[-1]["upsilon"] == 1.9
+    assert calls[-1]["model"].endswith("test/data/model_reaching")  # paper mode's shipped library
     monkeypatch.setattr(demo, "DEPLOYED", str(folder.parent / "none"))
     assert demo.main([]) == 0  # no deployment shipped: paper mode as before
-    assert calls[-1]["mode"] == "paper" and calls[-1]["upsilon"] == 1.9 and calls[-1]["model"] is None
+    assert calls[-1]["mode"] == "paper" and calls[-1]["upsilon"] == 1.9
+    assert calls[-1]["model"].endswith("test/data/model_reaching")
 
 
 def test_compare_measures_the_deployed_configuration_against_the_baselines(folder, deployment, tmp_path):

@@ -155,8 +155,8 @@ def main(argv: list | None = None) -> int:
     t0 = time.perf_counter()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    report = {"command": "python -m dmp_recognition.cli.compare" + (" " + " ".join(argv) if argv else ""),
-              "date": rp.now()}
+    report: dict = {"command": "python -m dmp_recognition.cli.compare" + (" " + " ".join(argv) if argv else ""),
+                    "date": rp.now()}
     report.update(own_data(a) if a.data or (a.model and _deployed(a.model)) else generated_and_lasa(a))
     report["seconds"] = time.perf_counter() - t0
     (out / "report.json").write_text(json.dumps(report, indent=1, default=float), encoding="utf-8")

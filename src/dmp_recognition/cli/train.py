@@ -23,6 +23,7 @@ import shutil
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from dmp_recognition.cli import common
 from dmp_recognition.cli.common import run_cli
@@ -154,7 +155,7 @@ def main(argv: list | None = None) -> int:
         print(f"too few demonstrations to hold out a validation split (a behaviour needs {MIN_DEMONSTRATIONS}): "
               "training the behaviour library alone (no deployed configuration; the node runs it in paper mode)")
     st = speed_threshold(a)
-    kw = {} if st is None else {"speed_threshold": st}
+    kw: dict[str, Any] = {} if st is None else {"speed_threshold": st}
     lib = BehaviourLibrary(hidden=tuple(a.hidden), max_epochs=a.max_epochs, rollout_epochs=a.rollout_epochs or 0,
                            seed=a.train_seed, progress=not a.quiet, **kw)
     t0 = time.perf_counter()

@@ -82,7 +82,7 @@ SELECTION_RULE = ("validation HM averaged over the clean validation trials and t
 #: candidate configurations (name, mode, parameters), cheapest first. Each costs at most about what the
 #: recommended configuration costs per frame (midpoint steps x tempos x horizon <= 20 network evaluations per
 #: hypothesis and frame; ``python bench/bench_modes_update.py --horizons 3 5 10 --only midpoint --clock cpu``).
-CANDIDATES = (
+CANDIDATES: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("paper", "paper", {}),
     ("reanchored H=3 midpoint", "reanchored", {"horizon": 3, "integrator": "midpoint"}),
     ("reanchored H=5 midpoint", "reanchored", {"horizon": 5, "integrator": "midpoint"}),
@@ -414,13 +414,13 @@ class _Selection:
 
     def candidates(self) -> dict:
         """Every candidate on every library; returns the best (by validation HM, ties to the earlier)."""
-        best = None
+        best: dict[str, Any] | None = None
         for role, lb in self.libs.items():
             for name, mode, params in CANDIDATES:
                 params = dict(params)
                 t0 = time.process_time()
                 if mode == "calibrated":
-                    params["calibration"] = self.noise_model(lb, params["horizon"], params["integrator"])
+                    params["calibration"] = self.noise_model(lb, int(params["horizon"]), str(params["integrator"]))
                     params.pop("horizon")  # the calibration's
                 rv = self.records(lb, mode, params)
                 row = self.point(rv)
@@ -430,6 +430,8 @@ class _Selection:
                 if best is None or row[SCORE] > best["row"][SCORE] + 1e-12:
                     best = {"entry": entry, "row": row, "records": rv, "mode": mode, "params": params, "lib": lb,
                             "role": role}
+        if best is None:
+            raise RuntimeError("no candidate configuration could be scored on the validation split")
         self.log(f"best of {len(self.report['candidates'])} candidates on validation: {best['entry']['name']} on "
                  f"the {best['role']} library (HM {best['row']['hm']:.3f}; with the stress variants "
                  f"{best['row'][SCORE]:.3f})")
@@ -585,7 +587,7 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
         raise DemonstrationError("no training trials given")
     rate = stream_rate(trials) if rate_hz is None else float(rate_hz)
     t_start, c_start = time.perf_counter(), time.process_time()
-    kw = {} if s.speed_threshold is None else {"speed_threshold": s.speed_threshold}
+    kw: dict[str, Any] = {} if s.speed_threshold is None else {"speed_threshold": s.speed_threshold}
     demos = demonstrations_from_trials(trials)
     reg = BehaviourLibrary(hidden=tuple(s.hidden), max_epochs=s.max_epochs, seed=s.seed, progress=s.progress, **kw)
     reg.fit(demos)
@@ -613,7 +615,7 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
             "data": {"name": data_name or "training trials", "source": source, "rate_hz": rate,
                      "units": reg.units, "train_trials": len(trials), "behaviours": list(reg.behaviours_),
                      "speed_threshold": reg.speed_threshold},
-            "validation_ids": sorted(reg.validation_ids()),
+            "validation_ids": sorted(reg.validation_ids() or ()),
             "libraries": {r: ("." if r == "regression" else FINETUNED_FOLDER) for r in LIBRARIES if r in used},
             "deployed": {"library": role, "mode": best["mode"], "threshold": float(best["row"]["threshold"]),
                          "params": plain, "files": {k: PART_FILES[k] for k in objects}},

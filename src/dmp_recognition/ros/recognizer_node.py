@@ -286,7 +286,7 @@ class RecognizerNode:
             d = out.decision
             rospy.loginfo(f"recognizer: episode {out.episode}: {d.behaviour} on {d.object} (ratio {d.ratio:.3g}, "
                           f"{d.elapsed * 1e3:.0f} ms after onset, {d.frame + 1} frames)")
-        if out.ended_rejected:
+        if out.ended_rejected and out.final_state is not None:
             st = out.final_state
             why = st.reject_reason or "reject option"
             if st.reject_reason == "rest":
