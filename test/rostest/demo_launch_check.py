@@ -145,8 +145,9 @@ class DemoLaunchCheck(unittest.TestCase):
         return self._latest(self.items("diag"))
 
     def test_bad_input_is_counted_and_survived(self):
-        """Garbage, an out-of-order frame, a frame from the future with an unknown marker (the next real frame is
-        then far in the past: a time reset): all counted in /diagnostics, and the node keeps publishing."""
+        """Garbage, an out-of-order frame, a frame 5 s in the future with an unknown marker (a jump forward beyond
+        ~input/max_frame_gap, and the next real frame then far in the past: a time reset): all counted in
+        /diagnostics, and the node keeps publishing."""
         url = rospy.get_param(f"{NODE}/input/lcm_url")
         channel = rospy.get_param(f"{NODE}/input/channel")
         last = self.items("frames")[-1]
@@ -164,8 +165,9 @@ class DemoLaunchCheck(unittest.TestCase):
         vals = {}
         while time.monotonic() < deadline:
             vals = {kv.key: kv.value for s in self.latest_diagnostics().values() for kv in s.values}
+            jumped = int(vals.get("Time resets", 0)) + sum(int(v) for k, v in vals.items() if k.startswith("Time jumps"))
             if (int(vals.get("Undecodable messages", 0)) >= 5 and int(vals.get("Out-of-order frames", 0)) >= 1
-                    and int(vals.get("Time resets", 0)) >= 1 and "ghost" in vals.get("Unknown markers", "")):
+                    and jumped >= 1 and "ghost" in vals.get("Unknown markers", "")):
                 break
             time.sleep(0.2)
         else:
