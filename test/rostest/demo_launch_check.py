@@ -165,7 +165,8 @@ class DemoLaunchCheck(unittest.TestCase):
         vals = {}
         while time.monotonic() < deadline:
             vals = {kv.key: kv.value for s in self.latest_diagnostics().values() for kv in s.values}
-            jumped = int(vals.get("Time resets", 0)) + sum(int(v) for k, v in vals.items() if k.startswith("Time jumps"))
+            jumps = sum(int(v) for k, v in vals.items() if k.startswith("Time jumps"))
+            jumped = int(vals.get("Time resets", 0)) + jumps
             if (int(vals.get("Undecodable messages", 0)) >= 5 and int(vals.get("Out-of-order frames", 0)) >= 1
                     and jumped >= 1 and "ghost" in vals.get("Unknown markers", "")):
                 break
