@@ -341,12 +341,20 @@ def test_recording_source_prefers_config_then_recognizer_then_driver(tmp_path):
 
 
 @pytest.mark.parametrize("data, message", [
-    ({"rox": {}}, "unknown section"), ({"ros": {"node": "x"}}, "unknown key"),
-    ({"ros": {"service_timeout": -1}}, "> 0"), ({"ros": {"service_timeout": "fast"}}, "number"),
-    ({"ros": {"recognizer_node": "recognizer"}}, "global ROS name"), ({"display": {"log_lines": 1.5}}, "integer"),
-    ({"recording": {"split": "val"}}, "train, test or null"), ({"training": {"split": None}}, "non-empty string"),
-    ({"training": {"hidden": [0]}}, "positive integers"), ({"recording": {"keep_raw_log": "yes"}}, "true or false"),
-    ({"recording": {"velocity_window": 1}}, ">= 2"), ({"ros": {"health_timeout": 2.0}}, "shorter"),
+    ({"rox": {}}, "^rox: unknown key"), ({"ros": {"node": "x"}}, "^ros.node: unknown key"),
+    ({"ros": {"service_timeout": -1}}, "^ros.service_timeout: .*greater than 0"),
+    ({"ros": {"service_timeout": "fast"}}, "^ros.service_timeout: must be a number"),
+    ({"ros": {"recognizer_node": "recognizer"}}, "^ros.recognizer_node: must be a global ROS name"),
+    ({"display": {"log_lines": 1.5}}, "^display.log_lines: must be a whole number"),
+    ({"recording": {"split": "val"}}, "^recording.split: .*'train', 'validation' or 'test'"),
+    ({"training": {"split": None}}, "^training.split: "),
+    ({"training": {"hidden": [0]}}, "^training.hidden.0: .*greater than 0"),
+    ({"recording": {"keep_raw_log": "yes"}}, "^recording.keep_raw_log: must be true or false"),
+    ({"recording": {"velocity_window": 1}}, "^recording.velocity_window: .*greater than or equal to 2"),
+    ({"ros": {"health_timeout": 2.0}}, "^ros.health_timeout: must be shorter"),
+    ({"recording": {"split_fractions": [0.5, 0.5, 0.5]}}, "^recording.split_fractions: must sum to 1"),
+    ({"display": {"refresh_rate": float("nan")}}, "^display.refresh_rate: "),
+    ({"source_path": "/x"}, "^source_path: unknown key"),
     ({"recording": {"objects": []}}, None),
 ])
 def test_configuration_errors(data, message):
@@ -359,14 +367,14 @@ def test_configuration_errors(data, message):
 
 
 def test_configuration_file_errors(tmp_path):
-    with pytest.raises(ConsoleConfigError, match="cannot read"):
+    with pytest.raises(ConsoleConfigError, match="no such file"):
         load_config(tmp_path / "missing.yaml")
     bad = tmp_path / "bad.yaml"
     bad.write_text("ros: [1, 2\n")
-    with pytest.raises(ConsoleConfigError, match="invalid YAML"):
+    with pytest.raises(ConsoleConfigError, match="not valid YAML"):
         load_config(bad)
     bad.write_text("ros: {nope: 1}\n")
-    with pytest.raises(ConsoleConfigError, match=str(bad)):
+    with pytest.raises(ConsoleConfigError, match=f"{bad}: ros.nope: unknown key"):
         load_config(bad)
 
 
@@ -418,3 +426,33 @@ def test_record_refuses_unknown_labels_warns_on_duplicates_and_undo_deletes(tmp_
     assert any(f"deleted trial {jobs[1].trial_id}" in t for t in texts(state, "ok"))
     assert d.execute("undo") and not d.execute("undo")
     assert any("no recording of this session to delete" in t for t in texts(state, "error"))
+
+
+def test_operator_console_script_exits_2_with_one_line_naming_the_key(tmp_path):
+    import subprocess
+    import sys
+
+    from dmp_recognition.paths import package_root
+
+    bad = tmp_path / "console.yaml"
+    bad.write_text("recording:\n  keep_raw_log: 'no'\n")
+    script = package_root() / "scripts" / "operator_console"
+    for args in (["--config", str(bad)], ["--refresh", "-5", "--status", "0"]):
+        proc = subprocess.run([sys.executable, str(script), *args], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2, proc.stderr
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("operator_console: error: "), proc.stderr
+        assert ("recording.keep_raw_log: must be true or false" in lines[0]) or ("display.refresh_rate" in lines[0])
+
+
+def test_shipped_console_yaml_carries_no_values_only_documented_defaults():
+    from dataclasses import fields
+
+    from dmp_recognition import schema
+
+    cfg = load_config()
+    assert schema.to_dict(cfg) == {**schema.to_dict(config_from_dict({})), "source_path": cfg.source_path}
+    text = (cfg.source_path and open(cfg.source_path, encoding="utf-8").read()) or ""
+    for section in ("ros", "display", "episodes", "recording", "training"):
+        for f in fields(type(getattr(cfg, section))):
+            assert f"#   {f.name}:" in text, f"{section}.{f.name} is not documented in config/console.yaml"

@@ -52,7 +52,7 @@ COMMANDS = (
     CommandSpec("undo", "undo", "delete the last recording of this session from the trial folder (again: the one "
                                 "before)", "", ("delete-last",)),
     CommandSpec("folder", "folder [DIR]", "show or set the trial folder used by record and train"),
-    CommandSpec("train", "train [--epochs N] [--split train|test|all] [--no-switch]",
+    CommandSpec("train", "train [--epochs N] [--split train|validation|test|all] [--no-switch]",
                 "retrain the behaviour library from the trial folder, then load it into the recognizer",
                 "t (types 'train')"),
     CommandSpec("cancel", "cancel", "cancel the running recording and training", "c"),
@@ -383,8 +383,8 @@ class Dispatcher:
                         raise CommandError(f"--epochs must be a positive integer, got {v!r}")
                     settings.max_epochs = int(v)
                 else:
-                    if v not in ("train", "test", "all"):
-                        raise CommandError(f"--split must be train, test or all, got {v!r}")
+                    if v not in ("train", "validation", "test", "all"):
+                        raise CommandError(f"--split must be train, validation, test or all, got {v!r}")
                     settings.split = v
             else:
                 raise CommandError(f"unknown option {a!r} (usage: {_BY_NAME['train'].usage})")

@@ -8,16 +8,19 @@ VZ4000 driver's configuration (:func:`recording_source`).
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated, Literal
 
-import yaml
+from pydantic import AfterValidator, Field
+from pydantic_core import PydanticCustomError
+
+from dmp_recognition import schema
 
 
-class ConsoleConfigError(ValueError):
-    """The console configuration (file or command line) is unreadable, has an unknown key or a bad value."""
+class ConsoleConfigError(schema.ConfigError):
+    """The console configuration (file or command line) is unreadable, has an unknown key or a bad value
+    (one line: ``key: reason``; a :class:`~dmp_recognition.schema.ConfigError`)."""
 
 
 def package_root() -> Path:
@@ -29,7 +32,9 @@ def package_root() -> Path:
 
 def default_config_path() -> Path:
     """``config/console.yaml`` of the package."""
-    return package_root() / "config" / "console.yaml"
+    from dmp_recognition.paths import config_dir
+
+    return config_dir() / "console.yaml"
 
 
 def resolve_path(path: str | Path) -> Path:
@@ -38,19 +43,39 @@ def resolve_path(path: str | Path) -> Path:
     return p if p.is_absolute() else package_root() / p
 
 
+Seconds = Annotated[float, Field(gt=0, le=3600)]
+NonNegSeconds = Annotated[float, Field(ge=0, le=3600)]
+Hz = Annotated[float, Field(gt=0, le=1000)]
+Name = Annotated[str, Field(min_length=1)]
+
+
+def _global_name(value: str) -> str:
+    """``value`` when it is a global ROS name (starts with '/', no blanks), else a validation error."""
+    if not value.startswith("/") or len(value) < 2 or any(c.isspace() for c in value):
+        raise PydanticCustomError("ros_name", "must be a global ROS name starting with '/'")
+    return value
+
+
+GlobalName = Annotated[str, AfterValidator(_global_name)]
+#: splits a recording may be given; None: assigned per recording, stratified and seeded (train/validation/test)
+RecordingSplit = Literal["train", "validation", "test"] | None
+TrainingSplit = Literal["train", "validation", "test", "all"]
+
+
+@schema.section
 @dataclass
 class RosSection:
     """Names and timeouts of the ROS side (see ``config/console.yaml``; times in seconds)."""
 
-    recognizer_node: str = "/recognizer"
-    controller_node: str = "/icub_controller"
-    joint_states_topic: str = "/joint_states"
-    diagnostics_topic: str = "/diagnostics"
-    node_name: str = "operator_console"
-    service_timeout: float = 2.0
-    load_model_timeout: float = 20.0
-    health_period: float = 1.0
-    health_timeout: float = 0.5
+    recognizer_node: GlobalName = "/recognizer"
+    controller_node: GlobalName = "/icub_controller"
+    joint_states_topic: GlobalName = "/joint_states"
+    diagnostics_topic: GlobalName = "/diagnostics"
+    node_name: Name = "operator_console"
+    service_timeout: Seconds = 2.0
+    load_model_timeout: Seconds = 20.0
+    health_period: Seconds = 1.0
+    health_timeout: Seconds = 0.5
 
     def recognizer(self, name: str) -> str:
         """Resolved name of the recognizer's private topic / service ``name`` (e.g. ``/recognizer/signals``)."""
@@ -61,78 +86,89 @@ class RosSection:
         return f"{self.controller_node.rstrip('/')}/{name}"
 
 
+@schema.section
 @dataclass
 class DisplaySection:
     """Redraw rate (Hz), measurement windows (s), sizes."""
 
-    refresh_rate: float = 30.0
-    panel_rate: float = 10.0
-    rate_window: float = 2.0
-    stale_after: float = 1.0
-    log_lines: int = 2000
-    expected_rate: float = 30.0
-    max_joints: int = 24
+    refresh_rate: Hz = 30.0
+    panel_rate: Hz = 10.0
+    rate_window: Seconds = 2.0
+    stale_after: Seconds = 1.0
+    log_lines: Annotated[int, Field(gt=0, le=1_000_000)] = 2000
+    expected_rate: Hz = 30.0
+    max_joints: Annotated[int, Field(gt=0, le=1000)] = 24
 
 
+@schema.section
 @dataclass
 class EpisodeSection:
     """Fallbacks for the recognizer's segmentation parameters (s)."""
 
-    rest_duration: float = 0.3
-    max_episode_duration: float = 5.0
+    rest_duration: Seconds = 0.3
+    max_episode_duration: Seconds = 5.0
 
 
+@schema.section
 @dataclass
 class RecordingParameters:
     """How a demonstration is cut from the stream (units: s, m/s): shared by the ``recording`` section of
-    ``config/console.yaml`` and the recorder's settings."""
+    ``config/console.yaml`` and the recorder's settings. ``split`` None: each new recording is assigned
+    train/validation/test, stratified by (behaviour, object) and seeded (``split_seed``, ``split_fractions``)."""
 
-    split: str | None = "train"
-    speed_threshold: float = 0.05
-    confirm_frames: int = 3
-    rest_duration: float = 0.3
-    velocity_window: int = 5
-    pre_roll: float = 1.0
-    post_roll: float = 0.3
-    pad: float = 0.5
-    min_motion: float = 0.3
-    wait_timeout: float = 60.0
-    max_motion: float = 10.0
-    no_frames_timeout: float = 2.0
+    split: RecordingSplit = None
+    split_fractions: tuple[Annotated[float, Field(ge=0, le=1)], Annotated[float, Field(ge=0, le=1)],
+                           Annotated[float, Field(ge=0, le=1)]] = (0.6, 0.2, 0.2)
+    split_seed: Annotated[int, Field(ge=0)] = 0
+    speed_threshold: Annotated[float, Field(gt=0, le=10)] = 0.05
+    confirm_frames: Annotated[int, Field(gt=0, le=1000)] = 3
+    rest_duration: Seconds = 0.3
+    velocity_window: Annotated[int, Field(ge=2, le=1000)] = 5
+    pre_roll: NonNegSeconds = 1.0
+    post_roll: NonNegSeconds = 0.3
+    pad: NonNegSeconds = 0.5
+    min_motion: NonNegSeconds = 0.3
+    wait_timeout: Seconds = 60.0
+    max_motion: Seconds = 10.0
+    no_frames_timeout: Seconds = 2.0
     keep_raw_log: bool = True
 
 
+@schema.section
 @dataclass
 class RecordingSection(RecordingParameters):
     """Recording of demonstrations from the LCM marker stream (see ``config/console.yaml``)."""
 
-    folder: str = "build/recordings/console"
-    vz4000_config: str = "config/vz4000.yaml"
-    lcm_url: str | None = None
-    channel: str | None = None
-    wrist: str | None = None
-    objects: list | None = None
-    behaviours: list = field(default_factory=lambda: ["R", "D", "L"])
-    min_per_class: int = 30
+    folder: Name = "build/recordings/console"
+    vz4000_config: Name = "config/vz4000.yaml"
+    lcm_url: Name | None = None
+    channel: Name | None = None
+    wrist: Name | None = None
+    objects: list[Name] | None = None
+    behaviours: list[Name] = field(default_factory=lambda: ["R", "D", "L"])
+    min_per_class: Annotated[int, Field(gt=0, le=100_000)] = 30
 
 
+@schema.section
 @dataclass
 class TrainingSection:
     """Retraining of the behaviour library (hyper-parameters of
     :class:`~dmp_recognition.dmp.library.BehaviourLibrary`)."""
 
-    models_folder: str = "build/models/console"
-    split: str = "train"
-    max_epochs: int = 3000
-    rollout_epochs: int = 0
-    hidden: list = field(default_factory=lambda: [32, 32])
+    models_folder: Name = "build/models/console"
+    split: TrainingSplit = "train"
+    max_epochs: Annotated[int, Field(gt=0, le=10_000_000)] = 3000
+    rollout_epochs: Annotated[int, Field(ge=0, le=10_000_000)] = 0
+    hidden: Annotated[list[Annotated[int, Field(gt=0, le=100_000)]], Field(min_length=1)] = \
+        field(default_factory=lambda: [32, 32])
     seed: int = 0
     switch: bool = True
 
 
+@schema.section
 @dataclass
 class ConsoleConfig:
-    """Complete console configuration."""
+    """Complete console configuration (``source_path``: the file it was read from, not a YAML key)."""
 
     ros: RosSection = field(default_factory=RosSection)
     display: DisplaySection = field(default_factory=DisplaySection)
@@ -142,116 +178,33 @@ class ConsoleConfig:
     source_path: str | None = None
 
 
-_SECTIONS = {"ros": RosSection, "display": DisplaySection, "episodes": EpisodeSection,
-             "recording": RecordingSection, "training": TrainingSection}
-_POSITIVE = {"service_timeout", "load_model_timeout", "health_period", "health_timeout", "refresh_rate", "panel_rate",
-             "rate_window", "stale_after", "log_lines", "expected_rate", "max_joints", "rest_duration",
-             "max_episode_duration", "speed_threshold", "confirm_frames", "wait_timeout", "max_motion",
-             "no_frames_timeout", "max_epochs", "min_per_class"}
-_NONNEG = {"pre_roll", "post_roll", "pad", "min_motion", "rollout_epochs"}
-_SPLITS = ("train", "test")
-
-
-def _check_value(section: str, key: str, value, default):
-    """``value`` of ``section.key`` checked against the type of its ``default`` and the key's range."""
-    where = f"{section}.{key}"
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConsoleConfigError(f"{where} must be true or false, got {value!r}")
-        return value
-    if isinstance(default, (int, float)):
-        value = _check_number(where, value, default)
-    elif isinstance(default, list) or key == "objects":
-        return _check_list(where, key, value)
-    else:  # str or optional str
-        if value is None and (default is None or (section, key) == ("recording", "split")):
-            return None
-        if not isinstance(value, str) or not value:
-            raise ConsoleConfigError(f"{where} must be a non-empty string, got {value!r}")
-    _check_range(where, section, key, value)
-    return value
-
-
-def _check_number(where: str, value, default: int | float) -> int | float:
-    """An integer where ``default`` is one, else a finite number (as float); booleans are neither."""
-    if isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConsoleConfigError(f"{where} must be an integer, got {value!r}")
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConsoleConfigError(f"{where} must be a finite number, got {value!r}")
-    return float(value)
-
-
-def _check_list(where: str, key: str, value) -> list | None:
-    """A list of positive integers (``hidden``) or of non-empty names; ``objects`` may be None."""
-    if value is None and key == "objects":
-        return None
-    if not isinstance(value, list):
-        raise ConsoleConfigError(f"{where} must be a list, got {value!r}")
-    if key == "hidden":
-        if not value or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value):
-            raise ConsoleConfigError(f"{where} must be a non-empty list of positive integers, got {value!r}")
-    elif not all(isinstance(v, str) and v for v in value):
-        raise ConsoleConfigError(f"{where} must be a list of non-empty names, got {value!r}")
-    return list(value)
-
-
-def _check_range(where: str, section: str, key: str, value) -> None:
-    """Ranges of the numbers, global ROS names and split names (``value`` already has the right type)."""
-    if key in _POSITIVE and value <= 0:
-        raise ConsoleConfigError(f"{where} must be > 0, got {value!r}")
-    if key in _NONNEG and value < 0:
-        raise ConsoleConfigError(f"{where} must be >= 0, got {value!r}")
-    if key == "velocity_window" and value < 2:
-        raise ConsoleConfigError(f"{where} must be >= 2, got {value!r}")
-    if key in ("recognizer_node", "controller_node", "joint_states_topic", "diagnostics_topic") and \
-            not value.startswith("/"):
-        raise ConsoleConfigError(f"{where} must be a global ROS name starting with '/', got {value!r}")
-    if section == "recording" and key == "split" and value not in _SPLITS:
-        raise ConsoleConfigError(f"{where} must be train, test or null, got {value!r}")
-    if section == "training" and key == "split" and value not in (*_SPLITS, "all"):
-        raise ConsoleConfigError(f"{where} must be train, test or all, got {value!r}")
-
-
 def config_from_dict(data: dict | None, source_path: str | None = None) -> ConsoleConfig:
     """Validated :class:`ConsoleConfig` from a mapping shaped like ``config/console.yaml``.
 
     Raises
     ------
     ConsoleConfigError
-        Unknown section or key, wrong type, value out of range.
+        Unknown section or key, wrong type, value out of range (one line naming the key).
     """
-    data = data or {}
-    if not isinstance(data, dict):
-        raise ConsoleConfigError(f"the console configuration must be a mapping, got {type(data).__name__}")
-    unknown = sorted(set(data) - set(_SECTIONS))
-    if unknown:
-        raise ConsoleConfigError(f"unknown section(s) {', '.join(unknown)}; known: {', '.join(_SECTIONS)}")
-    cfg = ConsoleConfig(source_path=source_path)
-    for name, cls in _SECTIONS.items():
-        given = data.get(name) or {}
-        if not isinstance(given, dict):
-            raise ConsoleConfigError(f"section {name} must be a mapping, got {given!r}")
-        section = getattr(cfg, name)
-        known = {f.name for f in dataclasses.fields(cls)}
-        bad = sorted(set(given) - known)
-        if bad:
-            raise ConsoleConfigError(f"unknown key(s) {', '.join(name + '.' + k for k in bad)}; known under "
-                                     f"{name}: {', '.join(sorted(known))}")
-        for key, value in given.items():
-            setattr(section, key, _check_value(name, key, value, getattr(section, key)))
+    if isinstance(data, dict) and "source_path" in data:
+        raise ConsoleConfigError("source_path", "unknown key (a typo? see the documented keys of this section)")
+    try:
+        cfg = schema.validate(ConsoleConfig, data)
+    except schema.ConfigError as exc:
+        raise ConsoleConfigError(exc.key, exc.reason) from None
     if cfg.ros.health_timeout >= cfg.ros.health_period:
-        raise ConsoleConfigError("ros.health_timeout must be shorter than ros.health_period")
+        raise ConsoleConfigError("ros.health_timeout", f"must be shorter than ros.health_period "
+                                 f"({cfg.ros.health_period:g} s; got {cfg.ros.health_timeout:g} s)")
+    if abs(sum(cfg.recording.split_fractions) - 1.0) > 1e-6:
+        raise ConsoleConfigError("recording.split_fractions",
+                                 f"must sum to 1 (got {list(cfg.recording.split_fractions)})")
+    cfg.source_path = source_path
     return cfg
 
 
 def merge(base: dict, overrides: dict) -> dict:
-    """Recursive dict merge (``overrides`` wins); returns a new dict."""
-    out = dict(base)
-    for k, v in (overrides or {}).items():
-        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
+    """Recursive dict merge (``overrides`` wins); returns a new dict (:func:`dmp_recognition.schema.merge`)."""
+    return schema.merge(base, overrides)
 
 
 def load_config(path: str | Path | None = None, overrides: dict | None = None) -> ConsoleConfig:
@@ -260,21 +213,17 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
     Raises
     ------
     ConsoleConfigError
-        File unreadable, invalid YAML, unknown key, bad value (the message names the file).
+        File unreadable, invalid YAML, unknown key, bad value (the message names the file and the key).
     """
     path = Path(path) if path is not None else default_config_path()
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConsoleConfigError(f"cannot read console configuration {path}: {exc}") from exc
-    except yaml.YAMLError as exc:
-        raise ConsoleConfigError(f"{path}: invalid YAML: {exc}") from exc
-    if data is not None and not isinstance(data, dict):
-        raise ConsoleConfigError(f"{path}: top level must be a mapping")
+        data = schema.load_yaml(path)
+    except schema.ConfigError as exc:
+        raise ConsoleConfigError(exc.key, exc.reason) from None
     try:
-        return config_from_dict(merge(data or {}, overrides or {}), source_path=str(path))
+        return config_from_dict(schema.merge(data, overrides or {}), source_path=str(path))
     except ConsoleConfigError as exc:
-        raise ConsoleConfigError(f"{path}: {exc}") from exc
+        raise ConsoleConfigError(f"{path}: {exc.key}", exc.reason) from None
 
 
 @dataclass
@@ -314,18 +263,18 @@ def recording_source(rec: RecordingSection, discovered: dict | None = None) -> R
         try:
             drv = load_driver_config(resolve_path(rec.vz4000_config))
         except ConfigError as exc:
-            raise ConsoleConfigError(f"recording.vz4000_config: {exc}") from exc
+            raise ConsoleConfigError("recording.vz4000_config", str(exc)) from exc
         url = url if url is not None else drv.lcm.url
         channel = channel or drv.lcm.frames_channel
         if wrist is None:
             try:
                 wrist = drv.wrist.name
             except ConfigError as exc:
-                raise ConsoleConfigError(f"recording.vz4000_config: {exc}") from exc
+                raise ConsoleConfigError("recording.vz4000_config", str(exc)) from exc
         if objects is None:
             objects = [m.name for m in drv.marker("object")]
     if not objects:
-        raise ConsoleConfigError("recording: no object markers (set recording.objects or give markers with role "
-                                 "object in the VZ4000 configuration)")
+        raise ConsoleConfigError("recording.objects", "no object markers (set recording.objects or give markers "
+                                 "with role object in the VZ4000 configuration)")
     assert channel is not None and wrist is not None  # need_driver filled both in
     return RecordingSource(lcm_url=url or None, channel=channel, wrist=wrist, objects=list(objects))

@@ -8,7 +8,8 @@ import os
 import sys
 import time
 
-from dmp_recognition.console.config import ConsoleConfig, ConsoleConfigError, default_config_path, load_config
+from dmp_recognition import schema
+from dmp_recognition.console.config import ConsoleConfig, default_config_path, load_config
 from dmp_recognition.console.state import ConsoleState
 
 EXIT_USAGE = 2
@@ -113,10 +114,10 @@ def main(argv: list | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args([a for a in argv if ":=" not in a])   # ROS remappings are not ours
     try:
-        cfg = config_from_args(args)
-    except ConsoleConfigError as exc:
-        print(f"operator_console: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        with schema.exit_on_config_error("operator_console"):   # "operator_console: error: key: reason"
+            cfg = config_from_args(args)
+    except SystemExit as exc:
+        return int(exc.code or EXIT_USAGE)
     if args.master_uri:
         os.environ["ROS_MASTER_URI"] = args.master_uri
     client = None
