@@ -54,7 +54,7 @@ def test_capture_records_the_next_motion_as_a_trial():
     assert events == ["ready", "onset", "end", "complete"]
     res = cap.result("x.lcmlog")
     tr = res.trial
-    assert (tr.behaviour, tr.object, tr.split) == ("R", "LO", "train")
+    assert (tr.behaviour, tr.object, tr.split) == ("R", "LO", None)   # the split is assigned by append_trial
     assert res.rate_hz == pytest.approx(RATE)
     assert tr.hand.shape[1] == 3 and set(tr.objects) == {"LO", "RO"}
     np.testing.assert_allclose(tr.objects["LO"], DEFAULT_OBJECTS["LO"])
@@ -131,6 +131,41 @@ def test_append_trial_creates_and_extends_a_folder(tmp_path):
     np.testing.assert_allclose(ts.trials[2].hand, small_trial().hand, atol=1e-8)
 
 
+def test_append_trial_assigns_stratified_seeded_splits(tmp_path):
+    def record(folder, labels, seed=0):
+        splits = []
+        for label in labels:
+            trial = small_trial(label)
+            trial.split = None
+            counts: dict = {}
+            append_trial(folder, trial, RATE, ["LO", "RO"], split_seed=seed, split_table=counts)
+            splits.append(trial.split)
+        return splits, counts
+
+    labels = [("R", "LO")] * 10 + [("D", "RO")] * 5
+    splits, counts = record(tmp_path / "a", labels)
+    assert set(splits) == {"train", "validation", "test"}
+    ts = read_trials(tmp_path / "a")
+    assert [t.split for t in ts.trials] == splits              # written to the manifest
+    by_class = {lab: [t.split for t in ts.trials if t.label == lab] for lab in set(labels)}
+    assert [by_class[("R", "LO")].count(k) for k in ("train", "validation", "test")] == [6, 2, 2]
+    assert [by_class[("D", "RO")].count(k) for k in ("train", "validation", "test")] == [3, 1, 1]
+    assert counts == {"train": 3, "validation": 1, "test": 1}  # the last class' counts after its last trial
+    assert record(tmp_path / "b", labels)[0] == splits         # reproducible
+    # a trial that comes with a split keeps it; fractions are honoured
+    fixed = small_trial()
+    append_trial(tmp_path / "a", fixed, RATE, ["LO", "RO"])
+    assert fixed.split == "train"
+    only_test = small_trial()
+    only_test.split = None
+    append_trial(tmp_path / "c", only_test, RATE, ["LO", "RO"], split_fractions=(0.0, 0.0, 1.0))
+    assert only_test.split == "test"
+    with pytest.raises(RecordingError, match="fractions"):
+        bad = small_trial()
+        bad.split = None
+        append_trial(tmp_path / "d", bad, RATE, ["LO", "RO"], split_fractions=(0.5, 0.5, 0.5))
+
+
 def test_append_trial_refuses_mismatched_folders(tmp_path):
     existing = tmp_path / "set"
     write_trials(existing, TrialSet(trials=[small_trial(objects=("A", "B"), label=("R", "A"))], objects=["A", "B"],
@@ -191,6 +226,10 @@ def test_recorder_over_lcm_appends_trials_and_keeps_the_raw_log(tmp_path):
     log = read_marker_log(folder / "raw" / "rec_L_LO_001.lcmlog")
     assert log.names == ["wrist", "LO", "RO"] and len(log) == rec.result.frames
     assert any("recorded trial rec_L_LO_001" in e.text for e in state.entries_since(0))
+    # the default split is assigned per class (first trial of a class: train) and printed in the log panel
+    assert [t.split for t in ts.trials] == ["train", "train"]
+    assert any("trial rec_L_LO_001 split: train (assigned (stratified, seeded)); L on LO: train 1, validation 0, "
+               "test 0" in e.text for e in state.entries_since(0))
 
 
 def test_recorder_without_frames_warns_and_gives_up(tmp_path):

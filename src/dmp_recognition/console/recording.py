@@ -39,6 +39,7 @@ from dmp_recognition.recognition.recognizer import FrameOrderError
 LCM_POLL_S = 0.05               # longest select() wait of the receive loop (bounds the cancel latency)
 STATUS_PERIOD_S = 0.1           # state updates while recording
 RATE_TOLERANCE = 0.05           # relative difference of frame rates accepted when appending to a folder
+DEFAULT_SPLIT_FRACTIONS = (0.6, 0.2, 0.2)   # train, validation, test shares aimed at per class
 
 
 class RecordingError(RuntimeError):
@@ -297,12 +298,18 @@ def unique_trial_id(existing: set, behaviour: str, obj: str, prefix: str = "rec"
 
 
 def append_trial(folder: str | os.PathLike, trial: Trial, rate_hz: float, objects: list, raw_log: bool = False,
-                 description: str = "demonstrations recorded with the operator console") -> tuple:
+                 description: str = "demonstrations recorded with the operator console",
+                 split_fractions=DEFAULT_SPLIT_FRACTIONS, split_seed: int = 0,
+                 split_table: dict | None = None) -> tuple:
     """Add ``trial`` to the trial folder ``folder`` (created with a manifest when missing).
 
     The trial gets a unique id (:func:`unique_trial_id`). An existing folder must have the same dimension and
     objects and a frame rate within 5 %. With ``raw_log`` the trial's meta ``source_log`` names
-    ``raw/<trial id>.lcmlog`` (written by the caller).
+    ``raw/<trial id>.lcmlog`` (written by the caller). A trial without a split gets train, validation or test
+    (:func:`~dmp_recognition.mocap.logtools.assign_splits`: stratified by its (behaviour, object) class over the
+    folder's trials that have a split, toward ``split_fractions``, reproducibly from ``split_seed`` and the
+    folder's size); ``split_table``, when given, receives that class' counts afterwards
+    (``{"train": n, "validation": n, "test": n}``).
 
     Returns
     -------
@@ -336,6 +343,10 @@ def append_trial(folder: str | os.PathLike, trial: Trial, rate_hz: float, object
         ts = TrialSet(trials=[], objects=list(objects), behaviours=[], rate_hz=float(rate_hz), dim=trial.dim,
                       description=description, generator={"name": "dmp_recognition.console.recording"})
     trial.trial_id = unique_trial_id({t.trial_id for t in ts.trials}, trial.behaviour, trial.object)
+    counts = _assign_split(trial, ts.trials, split_fractions, split_seed)
+    if split_table is not None:
+        split_table.clear()
+        split_table.update(counts)
     if raw_log:
         trial.meta["source_log"] = raw_log_name(trial.trial_id)
     ts.trials.append(trial)
@@ -346,6 +357,22 @@ def append_trial(folder: str | os.PathLike, trial: Trial, rate_hz: float, object
     except (TrialFormatError, OSError) as exc:
         raise RecordingError(f"cannot write {folder}: {exc}") from exc
     return trial.trial_id, len(ts.trials)
+
+
+def _assign_split(trial: Trial, existing: list, fractions, seed: int) -> dict:
+    """Give ``trial`` a split when it has none (stratified, seeded: see :func:`append_trial`); returns its class'
+    ``{"train": n, "validation": n, "test": n}`` over ``existing`` + ``trial``."""
+    from dmp_recognition.mocap.errors import LogToolError
+    from dmp_recognition.mocap.logtools import SPLITS, assign_splits
+
+    if trial.split is None:
+        try:
+            assign_splits([trial], [t for t in existing if t.split is not None], fractions,
+                          seed=int(seed) + len(existing))
+        except LogToolError as exc:
+            raise RecordingError(str(exc)) from exc
+    same = [t.split for t in [*existing, trial] if t.label == trial.label]
+    return {k: same.count(k) for k in SPLITS}
 
 
 def raw_log_name(trial_id: str) -> str:
@@ -555,8 +582,10 @@ class DemonstrationRecorder:
         self._update(phase="saving", message="segmenting and saving")
         self.result = c.result()
         trial = self.result.trial
+        counts: dict = {}
         self.trial_id, self.count = append_trial(self.folder, trial, self.result.rate_hz, s.objects,
-                                                 raw_log=s.keep_raw_log)
+                                                 raw_log=s.keep_raw_log, split_fractions=s.split_fractions,
+                                                 split_seed=s.split_seed, split_table=counts)
         if s.keep_raw_log:
             write_raw_log(self.folder / raw_log_name(self.trial_id), s.channel, self.result.rows)
         self.outcome = "done"
@@ -564,3 +593,6 @@ class DemonstrationRecorder:
                f"{self.folder} ({self.count} trials)")
         self._update(phase="done", message=msg, trials=self.count, last_trial=self.trial_id)
         self._log("ok", f"recorded {msg}")
+        how = "assigned (stratified, seeded)" if s.split is None else "from recording.split"
+        self._log("info", f"trial {self.trial_id} split: {trial.split} ({how}); {trial.behaviour} on {trial.object}: "
+                          + ", ".join(f"{k} {n}" for k, n in counts.items()))
