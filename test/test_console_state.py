@@ -92,6 +92,17 @@ def test_signal_rate_and_staleness():
     assert r.stale and r.rate_hz == 0.0
 
 
+def test_rates_of_a_stream_that_starts_late_or_resumes_are_not_diluted_by_the_silence():
+    st, clock = make_state(rate_window=2.0, stale_after=1.0)
+    for attempt in range(2):                # the stream starts 10 s after the console, then resumes after 5 s
+        clock.t += 10.0 if attempt == 0 else 5.0
+        for _ in range(15):                 # 0.5 s at 30 Hz
+            clock.t += 1 / 30
+            st.on_signals(signals(1, RecognitionSignals.OBSERVING, [0.25] * 4))
+        r = st.snapshot().recognition
+        assert not r.stale and r.rate_hz == pytest.approx(30.0, rel=0.05)
+
+
 def test_percent_of_motion_filled_when_episode_ends_at_rest():
     st, clock = make_state(rest_duration=0.3)
     run_episode(st, clock, 4, n_frames=45, decide_at=12)   # 1.5 s of signals, decision at 0.4 s

@@ -7,6 +7,7 @@ Core module (standard library only). The clock is injectable so tests drive time
     meter.tick(5)         # five events now
     meter.rate()          # events per second over the last window_s seconds
     meter.seconds_since_last()
+    meter.tick(now=t); meter.rate(now=t)   # explicit timestamps (s on the same clock), e.g. one per snapshot
 """
 
 from __future__ import annotations
@@ -39,11 +40,12 @@ class RateMeter:
         self.count = 0
         self.last_time: float | None = None
 
-    def tick(self, n: int = 1) -> None:
-        """Count ``n`` events (>= 0) happening now; ``n == 0`` counts nothing."""
+    def tick(self, n: int = 1, now: float | None = None) -> None:
+        """Count ``n`` events (>= 0) happening now (or at ``now``, s on the meter's clock, not before the previous
+        event); ``n == 0`` counts nothing."""
         if n <= 0:
             return
-        now = self._clock()
+        now = self._clock() if now is None else float(now)
         self._events.append((now, n))
         self._in_window += n
         self.count += n
@@ -56,20 +58,23 @@ class RateMeter:
         while ev and ev[0][0] <= edge:
             self._in_window -= ev.popleft()[1]
 
-    def rate(self) -> float:
-        """Events per second over the last ``window_s`` seconds (over the meter's age while it is younger)."""
-        now = self._clock()
+    def rate(self, now: float | None = None) -> float:
+        """Events per second over the last ``window_s`` seconds (over the meter's age while it is younger);
+        ``now``: the time to measure at (s on the meter's clock; default: the clock's current time)."""
+        now = self._clock() if now is None else float(now)
         self._trim(now)
         span = min(self.window_s, now - self._created)
         return self._in_window / span if span > 0 else 0.0
 
-    def seconds_since_last(self) -> float | None:
-        """Seconds since the last event, None before the first one."""
-        return None if self.last_time is None else self._clock() - self.last_time
+    def seconds_since_last(self, now: float | None = None) -> float | None:
+        """Seconds since the last event (until ``now``, default the clock's current time), None before the first."""
+        if self.last_time is None:
+            return None
+        return (self._clock() if now is None else float(now)) - self.last_time
 
-    def reset(self) -> None:
-        """Forget every event (the meter's age starts again)."""
-        self._created = self._clock()
+    def reset(self, now: float | None = None) -> None:
+        """Forget every event (the meter's age starts again, now or at ``now``, s on the meter's clock)."""
+        self._created = self._clock() if now is None else float(now)
         self._events.clear()
         self._in_window = 0
         self.count = 0

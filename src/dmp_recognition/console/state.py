@@ -38,9 +38,9 @@ from dmp_recognition.console.views import (
     Snapshot,
     TrainingView,
     _float,
-    _RateMeter,
     _values,
 )
+from dmp_recognition.rate_meter import RateMeter
 
 
 class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, WorkflowPanel):
@@ -92,9 +92,9 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
         self.recording = RecordingView()
         self.training = TrainingView()
         self.selection = SelectionView()
-        self._frame_rate = _RateMeter(rate_window)
-        self._signal_rate = _RateMeter(rate_window)
-        self._joint_rate = _RateMeter(rate_window)
+        self._frame_rate = RateMeter(rate_window, clock=clock)
+        self._signal_rate = RateMeter(rate_window, clock=clock)
+        self._joint_rate = RateMeter(rate_window, clock=clock)
         self._drop_times: deque = deque()
         self._rate_window = float(rate_window)
         self._last_frame_mono: float | None = None
@@ -231,7 +231,7 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
         now = self.clock()
         with self._lock:
             m = self.mocap
-            m.rate_hz = self._frame_rate.rate(now)
+            m.rate_hz = self._frame_rate.rate(now=now)
             m.age = None if self._last_frame_mono is None else now - self._last_frame_mono
             m.stale = m.age is None or m.age > self.stale_after
             if m.stale:
@@ -240,13 +240,13 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
                 self._drop_times.popleft()
             m.drops_window = len(self._drop_times)
             r = self.recognition
-            r.rate_hz = self._signal_rate.rate(now)
+            r.rate_hz = self._signal_rate.rate(now=now)
             r.age = None if self._last_signal_mono is None else now - self._last_signal_mono
             r.stale = r.age is None or r.age > self.stale_after
             if r.stale:
                 r.rate_hz = 0.0
             rb = self.robot
-            rb.joint_rate_hz = self._joint_rate.rate(now)
+            rb.joint_rate_hz = self._joint_rate.rate(now=now)
             rb.joint_age = None if self._last_joint_mono is None else now - self._last_joint_mono
             return Snapshot(link=copy.deepcopy(self.link), mocap=copy.deepcopy(m), recognition=copy.deepcopy(r),
                             robot=copy.deepcopy(rb), recording=copy.deepcopy(self.recording),

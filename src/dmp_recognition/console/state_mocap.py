@@ -7,6 +7,7 @@ from dmp_recognition.console.views import (
     MOCAP_REDRAW_M,
     MarkerView,
     PanelState,
+    _count,
     _moved,
 )
 
@@ -22,7 +23,7 @@ class MocapPanel(PanelState):
         with self._lock:
             m = self.mocap
             m.frames += 1
-            self._frame_rate.add(now)
+            _count(self._frame_rate, now, self._last_frame_mono, self.stale_after)
             self._last_frame_mono = now
             m.frame_id = msg.header.frame_id
             seq = int(msg.sequence)

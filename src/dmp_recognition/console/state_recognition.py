@@ -26,6 +26,7 @@ from dmp_recognition.console.views import (
     BarView,
     DecisionView,
     PanelState,
+    _count,
 )
 
 
@@ -39,7 +40,7 @@ class RecognitionPanel(PanelState):
         now = self.clock()
         with self._lock:
             r = self.recognition
-            self._signal_rate.add(now)
+            _count(self._signal_rate, now, self._last_signal_mono, self.stale_after)
             self._last_signal_mono = now
             r.messages += 1
             state = SIGNAL_STATES.get(int(msg.state), f"state {msg.state}")

@@ -10,6 +10,7 @@ from dmp_recognition.console.views import (
     JOINT_REDRAW_RAD,
     JointView,
     PanelState,
+    _count,
     _moved,
 )
 
@@ -45,7 +46,7 @@ class RobotPanel(PanelState):
             vel = list(msg.velocity)
             self.robot.joints = [JointView(n, float(p), float(vel[k]) if k < len(vel) else math.nan)
                                  for k, (n, p) in enumerate(zip(msg.name, msg.position))]
-            self._joint_rate.add(now)
+            _count(self._joint_rate, now, self._last_joint_mono, self.stale_after)
             self._last_joint_mono = now
             key = [hash(tuple(msg.name))] + [j.position for j in self.robot.joints]
             if _moved(key, self._drawn_joints, JOINT_REDRAW_RAD):

@@ -9,6 +9,8 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from dmp_recognition.rate_meter import RateMeter
+
 # RecognitionSignals.state codes (msg/RecognitionSignals.msg)
 SIGNAL_STATES = {0: "IDLE", 1: "OBSERVING", 2: "DECIDED", 3: "REJECTED"}
 ACTIVE_STATES = ("OBSERVING", "DECIDED")
@@ -244,28 +246,14 @@ def _moved(new: list, old: list | None, tol: float) -> bool:
     return False
 
 
-class _RateMeter:
-    """Arrival rate over a sliding window (monotonic seconds)."""
-
-    def __init__(self, window: float) -> None:
-        self.window = float(window)
-        self.times: deque = deque()
-
-    def add(self, t: float) -> None:
-        self.times.append(t)
-        self._trim(t)
-
-    def _trim(self, now: float) -> None:
-        while self.times and self.times[0] < now - self.window:
-            self.times.popleft()
-
-    def rate(self, now: float) -> float:
-        self._trim(now)
-        n = len(self.times)
-        if n < 2:
-            return 0.0
-        span = max(now, self.times[-1]) - self.times[0]
-        return (n - 1) / span if span > 0 else 0.0
+def _count(meter: RateMeter, now: float, last: float | None, stale_after: float) -> None:
+    """Count one message at ``now`` (s). The first message of a stream that starts or resumes after
+    ``stale_after`` seconds of silence restarts the meter at its time instead, so the rate is the intervals of
+    the new stream only (n - 1 messages over their span, not diluted by the silence)."""
+    if last is None or now - last > stale_after:
+        meter.reset(now=now)
+        return
+    meter.tick(now=now)
 
 
 def _values(status) -> dict:
@@ -288,6 +276,7 @@ class PanelState:
     clock: Callable[[], float]
     wall: Callable[[], float]
     rest_duration: float
+    stale_after: float
     max_episode_duration: float
     link: LinkView
     mocap: MocapView
@@ -297,9 +286,9 @@ class PanelState:
     training: TrainingView
     selection: SelectionView
     recognizer_source: dict
-    _frame_rate: _RateMeter
-    _signal_rate: _RateMeter
-    _joint_rate: _RateMeter
+    _frame_rate: RateMeter
+    _signal_rate: RateMeter
+    _joint_rate: RateMeter
     _drop_times: deque
     _last_frame_mono: float | None
     _last_signal_mono: float | None
