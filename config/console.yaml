@@ -20,7 +20,10 @@
 #   refresh_rate: 30.0                  # Hz: recognition bars and event log redrawn at most this often (>= mocap rate)
 #   panel_rate: 10.0                    # Hz: mocap, robot, status and recording panels redrawn at most this often
 #   rate_window: 2.0                    # s over which input rates are measured
-#   stale_after: 1.0                    # s without marker frames / signals / diagnostics after which a panel says so
+#   stale_after: 1.0                    # s without marker frames / signals / joint states after which a panel says so
+#   diagnostics_timeout: 3.0            # s without a fresh /diagnostics status (published at 1 Hz) after which its
+#                                       # line (input, driver, safety) shows STALE, not its last level; at once when
+#                                       # the ROS master goes down
 #   log_lines: 2000                     # event log lines kept on screen
 #   expected_rate: 30.0                 # Hz, mocap rate the input panel compares against
 #   max_joints: 24                      # joint rows shown in the robot panel

@@ -267,3 +267,40 @@ def test_a_stack_at_rest_costs_about_one_redraw_a_second(tmp_path):
                 return int(app.panel_text("mocap").split("Frames")[1].split()[0])
             assert await settle(pilot, lambda: shown() >= frames, 3.0)   # the periodic redraw shows current data
     run(scenario())
+
+
+def test_master_restart_leaves_no_stale_ok_lines():
+    from dmp_recognition.console.render import render_plain
+    from dmp_recognition.console.state import ConsoleState
+
+    def wait_for(pred, timeout_s=20.0):
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if pred(state.snapshot()):
+                return True
+            time.sleep(0.05)
+        return False
+
+    state = ConsoleState(diagnostics_timeout=2.0)
+    client = FakeStackClient(simulate=True, idle=True)
+    client.start(state)
+    try:
+        assert wait_for(lambda s: (s.mocap.input_level, s.mocap.driver_level, s.robot.safety_level)
+                        == ("OK", "OK", "OK")), "the simulated stack sent no diagnostics"
+        client.master_down()
+        snap = state.snapshot()
+        assert (snap.mocap.input_level, snap.mocap.driver_level, snap.robot.safety_level) == ("STALE",) * 3
+        client.master_up(nodes_running=False)       # a bare master restart: the nodes are gone
+        time.sleep(2.5)                             # longer than the diagnostics timeout
+        snap = state.snapshot()
+        text = render_plain(snap)
+        assert snap.link.master == "up" and all(n.state == "missing" for n in snap.link.nodes.values())
+        assert (snap.mocap.input_level, snap.mocap.driver_level, snap.robot.safety_level) == ("STALE",) * 3
+        import re
+
+        health = [ln for ln in text.splitlines() if re.match(r"\s*(Input|Driver|Safety)\s", ln)]
+        assert len(health) == 3 and all(re.match(r"\s*\w+\s+STALE ", ln) for ln in health), text
+        client.master_up(nodes_running=True)        # the stack restarted with the master: fresh statuses
+        assert wait_for(lambda s: s.mocap.input_level == "OK" and s.robot.safety_level == "OK")
+    finally:
+        client.stop()

@@ -335,3 +335,45 @@ def test_traffic_at_rest_marks_no_panel_changed_but_motion_does():
     st.on_diagnostics(arr)
     moved = st.versions
     assert all(moved[k] > after[k] for k in ("mocap", "recognition", "robot"))
+
+
+def _diag(level=0, message="receiving at 30.0 Hz"):
+    from dmp_recognition.testing.console_fake import diagnostics_message
+
+    return diagnostics_message([("recognizer: input", level, message, {"Input rate (Hz)": "30.0"}),
+                                ("recognizer: driver", level, "driver connected", {"Connection": "connected"}),
+                                ("icub_controller: safety", level, "armed", {"armed": True, "estop": False})])
+
+
+def test_diagnostics_lines_go_stale_without_fresh_statuses():
+    st, clock = make_state(diagnostics_timeout=3.0)
+    snap = st.snapshot()
+    assert snap.mocap.input_level == "" and snap.robot.safety_level == ""     # never received: not shown
+    st.on_diagnostics(_diag())
+    clock.t += 2.5
+    snap = st.snapshot()
+    assert (snap.mocap.input_level, snap.mocap.driver_level, snap.robot.safety_level) == ("OK", "OK", "OK")
+    clock.t += 1.0                                   # 3.5 s without a status
+    snap = st.snapshot()
+    assert (snap.mocap.input_level, snap.mocap.driver_level, snap.robot.safety_level) == ("STALE",) * 3
+    assert snap.mocap.input_message == "no diagnostics for 4 s (last: OK receiving at 30.0 Hz)"
+    assert st.mocap.input_level == "OK"             # the last status itself is kept
+    st.on_diagnostics(_diag())                       # fresh again
+    assert st.snapshot().mocap.input_level == "OK"
+
+
+def test_diagnostics_lines_are_stale_at_once_when_the_master_goes_down():
+    st, clock = make_state(diagnostics_timeout=3.0)
+    st.set_master("http://m:11311/", True)
+    st.on_diagnostics(_diag())
+    clock.t += 0.1
+    st.set_master("http://m:11311/", False, "connection refused")
+    snap = st.snapshot()
+    assert snap.mocap.input_level == "STALE" and snap.robot.safety_level == "STALE"
+    assert snap.mocap.driver_message.startswith("no diagnostics since the ROS master went down")
+    st.set_master("http://m:11311/", True)          # the master is back, no node publishes yet
+    clock.t += 0.1
+    assert st.snapshot().robot.safety_level == "STALE"
+    versions = st.versions["mocap"]
+    st.on_diagnostics(_diag())                       # the same statuses as before the restart: redrawn
+    assert st.snapshot().mocap.input_level == "OK" and st.versions["mocap"] > versions

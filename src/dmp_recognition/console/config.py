@@ -95,6 +95,7 @@ class DisplaySection:
     panel_rate: Hz = 10.0
     rate_window: Seconds = 2.0
     stale_after: Seconds = 1.0
+    diagnostics_timeout: Seconds = 3.0
     log_lines: Annotated[int, Field(gt=0, le=1_000_000)] = 2000
     expected_rate: Hz = 30.0
     max_joints: Annotated[int, Field(gt=0, le=1000)] = 24

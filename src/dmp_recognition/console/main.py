@@ -72,7 +72,7 @@ def build(cfg: ConsoleConfig, client=None, **dispatcher_kw) -> tuple:
     state = ConsoleState(cfg.ros.recognizer_node, cfg.ros.controller_node, rate_window=d.rate_window,
                          stale_after=d.stale_after, rest_duration=cfg.episodes.rest_duration,
                          max_episode_duration=cfg.episodes.max_episode_duration, log_lines=d.log_lines,
-                         expected_rate=d.expected_rate)
+                         expected_rate=d.expected_rate, diagnostics_timeout=d.diagnostics_timeout)
     if client is None:
         from dmp_recognition.console.ros_client import RosClient
 

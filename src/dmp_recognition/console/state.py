@@ -63,6 +63,9 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
         Event log entries kept.
     expected_rate : float, optional (default: 30.0)
         Mocap rate (Hz) shown for comparison.
+    diagnostics_timeout : float, optional (default: 3.0)
+        Seconds without a fresh ``/diagnostics`` status after which its line (input, driver, episodes, safety) is
+        shown as STALE instead of its last level; at once when the ROS master goes down.
     clock, wall : callable, optional
         Monotonic and wall clocks, s (injectable for tests).
     """
@@ -70,8 +73,10 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
     def __init__(self, recognizer_node: str = "/recognizer", controller_node: str = "/icub_controller",
                  rate_window: float = 2.0, stale_after: float = 1.0, rest_duration: float = 0.3,
                  max_episode_duration: float = 5.0, log_lines: int = 2000, expected_rate: float = 30.0,
-                 clock: Callable = time.monotonic, wall: Callable = time.time) -> None:
+                 diagnostics_timeout: float = 3.0, clock: Callable = time.monotonic,
+                 wall: Callable = time.time) -> None:
         self.clock, self.wall = clock, wall
+        self.diagnostics_timeout = float(diagnostics_timeout)
         self.stale_after = float(stale_after)
         self.rest_duration = float(rest_duration)
         self.max_episode_duration = float(max_episode_duration)
@@ -109,6 +114,7 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
         self._joined_decided = False
         self._diag_levels: dict = {}
         self._diag_seen: dict = {}    # status name -> (level, message, values) last applied
+        self._diag_time: dict = {}    # (role, task) -> clock time of its last status (cleared when the master goes)
         self._listeners: list = []    # called (no arguments, under the state lock) whenever a panel changes
         self._model_behaviours: list = []
         self._extra_behaviours: list = []
@@ -161,11 +167,16 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
 
     def on_diagnostics(self, msg) -> None:
         """A ``diagnostic_msgs/DiagnosticArray`` (``/diagnostics``)."""
+        now = self.clock()
         with self._lock:
             for st in msg.status:
                 role, task = self._role_of(st.name)
                 if role is None:
                     continue
+                last = self._diag_time.get((role, task))
+                self._diag_time[role, task] = now
+                if last is None or now - last > self.diagnostics_timeout:
+                    self._diag_seen.pop(st.name, None)   # fresh again after a silence: redraw the line
                 level = DIAG_LEVELS.get(int(st.level), str(st.level))
                 old = self._diag_levels.get(st.name)
                 self._diag_levels[st.name] = level
@@ -248,7 +259,27 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
             rb = self.robot
             rb.joint_rate_hz = self._joint_rate.rate(now=now)
             rb.joint_age = None if self._last_joint_mono is None else now - self._last_joint_mono
-            return Snapshot(link=copy.deepcopy(self.link), mocap=copy.deepcopy(m), recognition=copy.deepcopy(r),
+            snap = Snapshot(link=copy.deepcopy(self.link), mocap=copy.deepcopy(m), recognition=copy.deepcopy(r),
                             robot=copy.deepcopy(rb), recording=copy.deepcopy(self.recording),
                             training=copy.deepcopy(self.training), selection=copy.deepcopy(self.selection),
                             versions=dict(self._versions))
+            self._mark_stale_diagnostics(snap, now)
+            return snap
+
+    def _mark_stale_diagnostics(self, snap: Snapshot, now: float) -> None:
+        """In ``snap``: every diagnostics line without a fresh status within :attr:`diagnostics_timeout` seconds
+        (or since the master went down) shows STALE and its last level, never a stale OK."""
+        lines = ((snap.mocap, "input", ("recognizer", "input")), (snap.mocap, "driver", ("recognizer", "driver")),
+                 (snap.recognition, "episodes", ("recognizer", "episodes")),
+                 (snap.robot, "safety", ("controller", "safety")))
+        for view, name, key in lines:
+            level = getattr(view, f"{name}_level")
+            if not level:
+                continue        # never received: the line is not shown
+            last = self._diag_time.get(key)
+            if last is not None and now - last <= self.diagnostics_timeout:
+                continue
+            why = ("no diagnostics since the ROS master went down" if last is None else
+                   f"no diagnostics for {now - last:.0f} s")
+            setattr(view, f"{name}_level", "STALE")
+            setattr(view, f"{name}_message", f"{why} (last: {level} {getattr(view, f'{name}_message')})")

@@ -30,6 +30,7 @@ class LinkPanel(PanelState):
                                              f"running (roscore / make demo)?")
                     for node in self.link.nodes.values():
                         node.state, node.detail = "unknown", "master down"
+                    self._diag_time.clear()    # diagnostics lines are STALE until fresh statuses arrive
             self._touch("link")
 
     def set_ros_ready(self, ready: bool, detail: str = "") -> None:

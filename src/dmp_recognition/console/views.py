@@ -277,6 +277,8 @@ class PanelState:
     wall: Callable[[], float]
     rest_duration: float
     stale_after: float
+    diagnostics_timeout: float
+    _diag_time: dict
     max_episode_duration: float
     link: LinkView
     mocap: MocapView

@@ -143,6 +143,26 @@ class FakeStackClient(StackClient):
             self.sim = SimulatedStack(state, idle=self.idle)
             self.sim.start()
 
+    def master_down(self) -> None:
+        """The ROS master goes away (killed or restarting): the master ping fails and no message arrives any more
+        (the console's subscriptions are registered with the old master)."""
+        if self.sim is not None:
+            self.sim.silent.set()
+        if self.state is not None:
+            self.state.set_master("fake://", False, "fake: connection refused")
+
+    def master_up(self, nodes_running: bool = False) -> None:
+        """The master is back. ``nodes_running``: the nodes were restarted with it and publish again (the
+        console resubscribed); else they are missing (a bare ``roscore`` restart leaves no node registered)."""
+        if self.state is None:
+            return
+        self.state.set_master("fake://", True, "fake master")
+        for role in ("recognizer", "controller"):
+            self.state.set_node(role, "up" if nodes_running else "missing",
+                                "fake" if nodes_running else "not registered with the new master")
+        if nodes_running and self.sim is not None:
+            self.sim.silent.clear()
+
     def stop(self) -> None:
         """Stop the simulation; release hung calls."""
         self._release.set()
@@ -223,6 +243,7 @@ class SimulatedStack:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="simulated stack", daemon=True)
         self._reset = threading.Event()
+        self.silent = threading.Event()   # set: nothing reaches the console (master gone, nodes dead)
         self.episode = 0
         self.reaction = 0
 
@@ -290,6 +311,10 @@ class SimulatedStack:
             for k in range(n_rest + n_move + n_rest):
                 if self._stop.is_set():
                     return
+                if self.silent.is_set():          # the console's subscriptions deliver nothing
+                    next_tick += dt
+                    self._stop.wait(max(0.0, next_tick - time.monotonic()))
+                    continue
                 moving = n_rest <= k < n_rest + n_move
                 s = min(max((k - n_rest) / n_move, 0.0), 1.0)
                 u = s ** 3 * (10 - 15 * s + 6 * s ** 2)
