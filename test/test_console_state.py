@@ -92,6 +92,17 @@ def test_signal_rate_and_staleness():
     assert r.stale and r.rate_hz == 0.0
 
 
+def test_rates_of_a_stream_that_starts_late_or_resumes_are_not_diluted_by_the_silence():
+    st, clock = make_state(rate_window=2.0, stale_after=1.0)
+    for attempt in range(2):                # the stream starts 10 s after the console, then resumes after 5 s
+        clock.t += 10.0 if attempt == 0 else 5.0
+        for _ in range(15):                 # 0.5 s at 30 Hz
+            clock.t += 1 / 30
+            st.on_signals(signals(1, RecognitionSignals.OBSERVING, [0.25] * 4))
+        r = st.snapshot().recognition
+        assert not r.stale and r.rate_hz == pytest.approx(30.0, rel=0.05)
+
+
 def test_percent_of_motion_filled_when_episode_ends_at_rest():
     st, clock = make_state(rest_duration=0.3)
     run_episode(st, clock, 4, n_frames=45, decide_at=12)   # 1.5 s of signals, decision at 0.4 s
@@ -324,3 +335,45 @@ def test_traffic_at_rest_marks_no_panel_changed_but_motion_does():
     st.on_diagnostics(arr)
     moved = st.versions
     assert all(moved[k] > after[k] for k in ("mocap", "recognition", "robot"))
+
+
+def _diag(level=0, message="receiving at 30.0 Hz"):
+    from dmp_recognition.testing.console_fake import diagnostics_message
+
+    return diagnostics_message([("recognizer: input", level, message, {"Input rate (Hz)": "30.0"}),
+                                ("recognizer: driver", level, "driver connected", {"Connection": "connected"}),
+                                ("icub_controller: safety", level, "armed", {"armed": True, "estop": False})])
+
+
+def test_diagnostics_lines_go_stale_without_fresh_statuses():
+    st, clock = make_state(diagnostics_timeout=3.0)
+    snap = st.snapshot()
+    assert snap.mocap.input_level == "" and snap.robot.safety_level == ""     # never received: not shown
+    st.on_diagnostics(_diag())
+    clock.t += 2.5
+    snap = st.snapshot()
+    assert (snap.mocap.input_level, snap.mocap.driver_level, snap.robot.safety_level) == ("OK", "OK", "OK")
+    clock.t += 1.0                                   # 3.5 s without a status
+    snap = st.snapshot()
+    assert (snap.mocap.input_level, snap.mocap.driver_level, snap.robot.safety_level) == ("STALE",) * 3
+    assert snap.mocap.input_message == "no diagnostics for 4 s (last: OK receiving at 30.0 Hz)"
+    assert st.mocap.input_level == "OK"             # the last status itself is kept
+    st.on_diagnostics(_diag())                       # fresh again
+    assert st.snapshot().mocap.input_level == "OK"
+
+
+def test_diagnostics_lines_are_stale_at_once_when_the_master_goes_down():
+    st, clock = make_state(diagnostics_timeout=3.0)
+    st.set_master("http://m:11311/", True)
+    st.on_diagnostics(_diag())
+    clock.t += 0.1
+    st.set_master("http://m:11311/", False, "connection refused")
+    snap = st.snapshot()
+    assert snap.mocap.input_level == "STALE" and snap.robot.safety_level == "STALE"
+    assert snap.mocap.driver_message.startswith("no diagnostics since the ROS master went down")
+    st.set_master("http://m:11311/", True)          # the master is back, no node publishes yet
+    clock.t += 0.1
+    assert st.snapshot().robot.safety_level == "STALE"
+    versions = st.versions["mocap"]
+    st.on_diagnostics(_diag())                       # the same statuses as before the restart: redrawn
+    assert st.snapshot().mocap.input_level == "OK" and st.versions["mocap"] > versions
