@@ -8,7 +8,7 @@ and the node stamps messages with it), and the same for each ``~decision``. Repo
 messages lost, the node's queue high-water mark (from ``/diagnostics``) and the drift of the latency from the
 first to the last fifth of the run (backlog growth shows as a rising latency and a growing queue).
 
-Goal (issue 4): median <= 2 ms and p99 <= 10 ms, no backlog growth at either rate.
+Goal: median <= 2 ms and p99 <= 10 ms, no backlog growth at either rate.
 
     source tools/env.sh && python bench/bench_ros_latency.py [--trials 12] [--rates 30 300]
 """

@@ -425,7 +425,7 @@ def test_record_refuses_unknown_labels_warns_on_duplicates_and_undo_deletes(tmp_
     assert state.snapshot().recording.counts == {("X", "LO"): 1}
     assert any(f"deleted trial {jobs[1].trial_id}" in t for t in texts(state, "ok"))
     assert d.execute("undo") and not d.execute("undo")
-    assert any("no recording of this session to delete" in t for t in texts(state, "error"))
+    assert any("no recording made since the console started to delete" in t for t in texts(state, "error"))
 
 
 def test_operator_console_script_exits_2_with_one_line_naming_the_key(tmp_path):

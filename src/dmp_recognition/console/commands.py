@@ -49,8 +49,8 @@ COMMANDS = (
     CommandSpec("select", "select BEHAVIOUR OBJECT", "label of the next recording", "b / o cycle behaviour / object"),
     CommandSpec("record", "record [BEHAVIOUR OBJECT] [--new]", "record the next motion (LCM, speed threshold) as "
                 "a trial into the trial folder; a behaviour the loaded model does not know needs --new", "n"),
-    CommandSpec("undo", "undo", "delete the last recording of this session from the trial folder (again: the one "
-                                "before)", "", ("delete-last",)),
+    CommandSpec("undo", "undo", "delete the last recording made since the console started from the trial folder "
+                                "(again: the one before)", "", ("delete-last",)),
     CommandSpec("folder", "folder [DIR]", "show or set the trial folder used by record and train"),
     CommandSpec("train", "train [--epochs N] [--split train|validation|test|all] [--no-switch]",
                 "retrain the behaviour library from the trial folder, then load it into the recognizer",
@@ -150,7 +150,7 @@ class Dispatcher:
         self.models_folder = resolve_path(config.training.models_folder)
         self.recorder = None
         self.trainer = None
-        self.recorded: list = []         # (folder, trial id) of this session's recordings, oldest first
+        self.recorded: list = []         # (folder, trial id) of the recordings made since start-up, oldest first
         self._refresh_folder()
         try:
             objects = self._settings().objects
@@ -350,7 +350,7 @@ class Dispatcher:
         if self.recorder is not None and self.recorder.running:
             raise CommandError("a recording is running; cancel it (c) first")
         if not self.recorded:
-            raise CommandError("no recording of this session to delete")
+            raise CommandError("no recording made since the console started to delete")
         folder, trial_id = self.recorded[-1]
         try:
             left = remove_trial(folder, trial_id)
