@@ -26,7 +26,8 @@ compare: setup
 
 lint: setup
 	$(ENV)
-	ruff check .
+	ruff check . scripts/*
+	ruff format --check . scripts/*
 
 typecheck: setup
 	$(ENV)
@@ -42,7 +43,8 @@ rostest: setup
 
 test: setup
 	$(ENV)
-	ruff check .
+	ruff check . scripts/*
+	ruff format --check . scripts/*
 	mypy
 	python -m pytest -q test
 	bash tools/run_rostests.sh

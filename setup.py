@@ -1,4 +1,5 @@
 """catkin_python_setup() entry: exposes src/dmp_recognition (all subpackages) in devel/."""
+
 from catkin_pkg.python_setup import generate_distutils_setup
 from setuptools import find_packages, setup
 

@@ -50,8 +50,10 @@ def main() -> None:
     p.add_argument("--scenarios", nargs="+", default=["idle", "episodes", "down"], choices=["idle", "episodes", "down"])
     p.add_argument("--refresh", type=float, default=None, help="display.refresh_rate, Hz (default: the config's)")
     a = p.parse_args()
-    print(f"console CPU, headless, {a.seconds:g} s per scenario, refresh {a.refresh or 'from config'} Hz, "
-          f"{os.cpu_count()} CPUs")
+    print(
+        f"console CPU, headless, {a.seconds:g} s per scenario, refresh {a.refresh or 'from config'} Hz, "
+        f"{os.cpu_count()} CPUs"
+    )
     for sc in a.scenarios:
         cpu, redraws = measure(sc, a.seconds, a.refresh)
         print(f"{sc:9s} {100 * cpu:5.1f} % of one core, {redraws / a.seconds:5.1f} redraws/s")

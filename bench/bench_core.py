@@ -67,16 +67,20 @@ def rate_accuracy(rates=(30.0, 60.0, 100.0, 120.0)) -> None:
     trials = generate_reaching(seed=2010).test[::2]
     mode, params = recommended()
     th = params.pop("threshold")
-    for label, model, m, kw, threshold in (("paper", "model_reaching", "paper", {}, 1.9),
-                                           ("recommended", "model_reaching_ft", mode, params, th)):
+    for label, model, m, kw, threshold in (
+        ("paper", "model_reaching", "paper", {}, 1.9),
+        ("recommended", "model_reaching_ft", mode, params, th),
+    ):
         lib = BehaviourLibrary.load(ROOT / "test" / "data" / model)
         for rate in rates:
             at = trials if rate == 30.0 else [resample_rate(t, rate) for t in trials]
             recs = mode_records(make_recognizer(lib, m, rate_hz=rate, threshold=math.inf, **kw), at)
             s = summarise(recs, threshold)
-            print(f"{label:11s} {rate:5.0f} Hz, {len(at)} trials, threshold {threshold}: "
-                  f"A {100 * s['accuracy']:.1f} %, E (all) {100 * s['earliness_all']:.1f} %, "
-                  f"forced at 100 % {100 * forced_accuracy(recs)[1.0]:.1f} %")
+            print(
+                f"{label:11s} {rate:5.0f} Hz, {len(at)} trials, threshold {threshold}: "
+                f"A {100 * s['accuracy']:.1f} %, E (all) {100 * s['earliness_all']:.1f} %, "
+                f"forced at 100 % {100 * forced_accuracy(recs)[1.0]:.1f} %"
+            )
 
 
 def main() -> int:
@@ -108,11 +112,26 @@ def main() -> int:
     if not a.skip_reproduction:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "dmp_recognition.cli.reproduce", "--out", f"{tmp}/out",
-                            "--models", f"{tmp}/models", "--quiet"], check=True, cwd=ROOT,
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            print(f"whole reproduction (train reaching + LASA, evaluate, figures): "
-                  f"{time.perf_counter() - t0:.0f} s (goal <= 180 s)")
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "dmp_recognition.cli.reproduce",
+                    "--out",
+                    f"{tmp}/out",
+                    "--models",
+                    f"{tmp}/models",
+                    "--quiet",
+                ],
+                check=True,
+                cwd=ROOT,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+            print(
+                f"whole reproduction (train reaching + LASA, evaluate, figures): "
+                f"{time.perf_counter() - t0:.0f} s (goal <= 180 s)"
+            )
     return 0
 
 

@@ -46,8 +46,14 @@ def run_case(transport: str, rate: float, duration: float) -> dict:
     cfg = load_config()
     # transition_s=0: no hidden-wrist frames between trials, which over Astrobee UDP (no tracker time) would be
     # exact repeats of each other and rightly not republished
-    opts = SimOptions(rate_hz=rate, loop=True, astrobee_time="device", record_send_times=True, transition_s=0.0,
-                      wait_for_client=transport == "tcp")
+    opts = SimOptions(
+        rate_hz=rate,
+        loop=True,
+        astrobee_time="device",
+        record_send_times=True,
+        transition_s=0.0,
+        wait_for_client=transport == "tcp",
+    )
     ts = synthetic_trials(1, rate_hz=30.0)
     env = {**os.environ, "PYTHONPATH": f"{ROOT / 'src'}:{os.environ.get('PYTHONPATH', '')}"}
     if transport == "udp":
@@ -58,10 +64,22 @@ def run_case(transport: str, rate: float, duration: float) -> dict:
         port = free_tcp_port()
         source, framing = f"tcp://127.0.0.1:{port}", "ascii"
         sim = Vz4000Simulator(ts, cfg, mode="tcp", port=port, options=opts)
-    col = LcmCollector(url, {"VZ4000_FRAMES": decode_marker_frame, "VZ4000_STATUS": driver_status_t.decode},
-                       maxlen=10_000_000).start()
-    cmd = [sys.executable, str(ROOT / "scripts" / "vz4000_driver"), "--source", source, "--framing", framing,
-           "--lcm-url", url, "--rate", str(rate), "--quiet"]
+    col = LcmCollector(
+        url, {"VZ4000_FRAMES": decode_marker_frame, "VZ4000_STATUS": driver_status_t.decode}, maxlen=10_000_000
+    ).start()
+    cmd = [
+        sys.executable,
+        str(ROOT / "scripts" / "vz4000_driver"),
+        "--source",
+        source,
+        "--framing",
+        framing,
+        "--lcm-url",
+        url,
+        "--rate",
+        str(rate),
+        "--quiet",
+    ]
     drv = subprocess.Popen(cmd, env=env)
     try:
         if not col.wait_for("VZ4000_STATUS", 1, timeout_s=10):
@@ -88,13 +106,25 @@ def run_case(transport: str, rate: float, duration: float) -> dict:
     lat = np.array([recv[round(d, 6)] - ts_ for d, ts_, _ in measured if round(d, 6) in recv])
     seq = np.array([f.sequence for f in col.get("VZ4000_FRAMES")])
     lcm_gaps = int((np.diff(seq) - 1).clip(min=0).sum()) if seq.size > 1 else 0
-    return {"transport": f"{transport} ({framing})", "rate": rate, "duration": t1 - t0, "sent": len(measured),
-            "received": lat.size, "lost": len(measured) - lat.size, "median_ms": 1e3 * float(np.median(lat)),
-            "p99_ms": 1e3 * float(np.percentile(lat, 99)), "max_ms": 1e3 * float(lat.max()),
-            "cpu_pct": 100.0 * (c1 - c0) / (t1 - t0), "parse_errors": status.parse_errors,
-            "repeats": status.frames_repeated, "half": status.frames_half_updated,
-            "reconnects": status.reconnects, "lcm_gaps": lcm_gaps, "published": status.frames_published,
-            "dropped": status.frames_dropped}
+    return {
+        "transport": f"{transport} ({framing})",
+        "rate": rate,
+        "duration": t1 - t0,
+        "sent": len(measured),
+        "received": lat.size,
+        "lost": len(measured) - lat.size,
+        "median_ms": 1e3 * float(np.median(lat)),
+        "p99_ms": 1e3 * float(np.percentile(lat, 99)),
+        "max_ms": 1e3 * float(lat.max()),
+        "cpu_pct": 100.0 * (c1 - c0) / (t1 - t0),
+        "parse_errors": status.parse_errors,
+        "repeats": status.frames_repeated,
+        "half": status.frames_half_updated,
+        "reconnects": status.reconnects,
+        "lcm_gaps": lcm_gaps,
+        "published": status.frames_published,
+        "dropped": status.frames_dropped,
+    }
 
 
 def main() -> None:
@@ -110,12 +140,16 @@ def main() -> None:
     print("| transport | rate | measured | frames sent | lost | latency median | p99 | max | driver CPU |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
-        print(f"| {r['transport']} | {r['rate']:g} Hz | {r['duration']:.0f} s | {r['sent']} | {r['lost']} | "
-              f"{r['median_ms']:.2f} ms | {r['p99_ms']:.2f} ms | {r['max_ms']:.2f} ms | {r['cpu_pct']:.1f} % |")
+        print(
+            f"| {r['transport']} | {r['rate']:g} Hz | {r['duration']:.0f} s | {r['sent']} | {r['lost']} | "
+            f"{r['median_ms']:.2f} ms | {r['p99_ms']:.2f} ms | {r['max_ms']:.2f} ms | {r['cpu_pct']:.1f} % |"
+        )
     for r in rows:
-        print(f"{r['transport']} {r['rate']:g} Hz: driver published {r['published']}, parse errors "
-              f"{r['parse_errors']}, repeats {r['repeats']}, half-updated {r['half']}, dropped (device-time gaps) "
-              f"{r['dropped']}, reconnects {r['reconnects']}; sequence gaps seen by the subscriber {r['lcm_gaps']}")
+        print(
+            f"{r['transport']} {r['rate']:g} Hz: driver published {r['published']}, parse errors "
+            f"{r['parse_errors']}, repeats {r['repeats']}, half-updated {r['half']}, dropped (device-time gaps) "
+            f"{r['dropped']}, reconnects {r['reconnects']}; sequence gaps seen by the subscriber {r['lcm_gaps']}"
+        )
 
 
 if __name__ == "__main__":

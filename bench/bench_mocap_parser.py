@@ -50,7 +50,7 @@ def main() -> None:
         def run_ascii(stream=stream):
             f = AsciiLineFraming()
             for i in range(0, len(stream), 4096):  # as a TCP stream arrives
-                f.feed(stream[i:i + 4096])
+                f.feed(stream[i : i + 4096])
             return 200
 
         for name, fn in (("astrobee (UDP float64)", run_astrobee), ("ascii (KU lines)", run_ascii)):

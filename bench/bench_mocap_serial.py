@@ -41,8 +41,17 @@ def _spin(stop) -> None:
 
 
 def _counts(status) -> dict:
-    return {k: int(getattr(status, k, 0)) for k in ("frames_dropped", "parse_errors", "bytes_overflowed",
-                                                    "frames_published", "time_rejections", "internal_errors")}
+    return {
+        k: int(getattr(status, k, 0))
+        for k in (
+            "frames_dropped",
+            "parse_errors",
+            "bytes_overflowed",
+            "frames_published",
+            "time_rejections",
+            "internal_errors",
+        )
+    }
 
 
 def run_case(transport: str, rate: float, duration: float, load: int, reader: str = "process") -> dict:
@@ -52,8 +61,9 @@ def run_case(transport: str, rate: float, duration: float, load: int, reader: st
     cfg_path = os.path.join(tempfile.mkdtemp(prefix="vz4000_bench_"), "vz4000.yaml")
     with open(cfg_path, "w", encoding="utf-8") as f:  # the shipped config with the serial reader chosen here
         f.write((ROOT / "config" / "vz4000.yaml").read_text().replace("reader: process", f"reader: {reader}"))
-    opts = SimOptions(rate_hz=rate, loop=True, astrobee_time="device", transition_s=0.0, record_send_times=True,
-                      noise_mm=0.05)
+    opts = SimOptions(
+        rate_hz=rate, loop=True, astrobee_time="device", transition_s=0.0, record_send_times=True, noise_mm=0.05
+    )
     ts = synthetic_trials(1, rate_hz=30.0)
     env = {**os.environ, "PYTHONPATH": f"{ROOT / 'src'}:{os.environ.get('PYTHONPATH', '')}"}
     if transport == "udp":
@@ -64,13 +74,26 @@ def run_case(transport: str, rate: float, duration: float, load: int, reader: st
         link = os.path.join(tempfile.mkdtemp(prefix="vz4000_bench_"), "vz4000")
         source, framing = link, "ascii"
         sim = Vz4000Simulator(ts, cfg, mode="pty", link=link, options=opts)
-    col = LcmCollector(url, {"VZ4000_FRAMES": decode_marker_frame, "VZ4000_STATUS": driver_status_t.decode},
-                       maxlen=10_000_000).start()
+    col = LcmCollector(
+        url, {"VZ4000_FRAMES": decode_marker_frame, "VZ4000_STATUS": driver_status_t.decode}, maxlen=10_000_000
+    ).start()
     stop = mp.Event()
     spinners = [mp.Process(target=_spin, args=(stop,), daemon=True) for _ in range(load)]
-    cmd = [sys.executable, str(ROOT / "scripts" / "vz4000_driver"), "--config", cfg_path, "--source", source,
-           "--framing", framing,
-           "--lcm-url", url, "--rate", str(rate), "--quiet"]
+    cmd = [
+        sys.executable,
+        str(ROOT / "scripts" / "vz4000_driver"),
+        "--config",
+        cfg_path,
+        "--source",
+        source,
+        "--framing",
+        framing,
+        "--lcm-url",
+        url,
+        "--rate",
+        str(rate),
+        "--quiet",
+    ]
     drv = None
     try:
         sim.start()
@@ -111,9 +134,16 @@ def run_case(transport: str, rate: float, duration: float, load: int, reader: st
     lost = sum(1 for d in window if d not in received)  # refused frames are in the window and never received
     d = {k: after[k] - before[k] for k in after}
     name = f"{transport} ({framing}, {reader} reader)" if transport == "pty" else f"{transport} ({framing})"
-    return {"transport": name, "load": load, "emitted": len(window),
-            "refused": refused, "received": len(window) - lost, "lost": lost, **d,
-            "uncounted": max(lost - d["frames_dropped"], 0)}
+    return {
+        "transport": name,
+        "load": load,
+        "emitted": len(window),
+        "refused": refused,
+        "received": len(window) - lost,
+        "lost": lost,
+        **d,
+        "uncounted": max(lost - d["frames_dropped"], 0),
+    }
 
 
 def main() -> None:
@@ -122,8 +152,13 @@ def main() -> None:
     p.add_argument("--rate", type=float, default=1000.0, help="frame rate, Hz")
     p.add_argument("--load", type=int, default=2, help="busy-looping processes during the loaded cases")
     p.add_argument("--transports", nargs="+", default=["pty", "udp"], choices=("pty", "udp"))
-    p.add_argument("--readers", nargs="+", default=["process"], choices=("process", "inline"),
-                   help="serial reader(s) compared on the pty (transport.serial.reader)")
+    p.add_argument(
+        "--readers",
+        nargs="+",
+        default=["process"],
+        choices=("process", "inline"),
+        help="serial reader(s) compared on the pty (transport.serial.reader)",
+    )
     p.add_argument("--loads", nargs="+", type=int, default=None, help="CPU loads to run (default: 0 and --load)")
     p.add_argument("--repeat", type=int, default=1, help="run every case this many times (interleaved)")
     args = p.parse_args()
@@ -133,15 +168,19 @@ def main() -> None:
             for tr in args.transports:
                 for reader in args.readers if tr == "pty" else ["-"]:
                     rows.append(run_case(tr, args.rate, args.duration, load, reader if tr == "pty" else "process"))
-    print(f"| transport | CPU load | frames emitted | refused by the line | received | lost | lost % | "
-          f"driver: dropped (gaps) | parse errors | bytes overflowed | uncounted |   ({args.rate:g} Hz, "
-          f"{args.duration:g} s)")
+    print(
+        f"| transport | CPU load | frames emitted | refused by the line | received | lost | lost % | "
+        f"driver: dropped (gaps) | parse errors | bytes overflowed | uncounted |   ({args.rate:g} Hz, "
+        f"{args.duration:g} s)"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         pct = 100.0 * r["lost"] / max(r["emitted"], 1)
-        print(f"| {r['transport']} | {r['load']} | {r['emitted']} | {r['refused']} | {r['received']} | "
-              f"{r['lost']} | {pct:.2f} % | {r['frames_dropped']} | {r['parse_errors']} | {r['bytes_overflowed']} | "
-              f"{r['uncounted']} |")
+        print(
+            f"| {r['transport']} | {r['load']} | {r['emitted']} | {r['refused']} | {r['received']} | "
+            f"{r['lost']} | {pct:.2f} % | {r['frames_dropped']} | {r['parse_errors']} | {r['bytes_overflowed']} | "
+            f"{r['uncounted']} |"
+        )
 
 
 if __name__ == "__main__":

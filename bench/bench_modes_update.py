@@ -29,8 +29,12 @@ def _args():
     p.add_argument("--horizons", type=int, nargs="+", default=[3, 5, 10], help="horizons H (default 3 5 10)")
     p.add_argument("--rates", type=float, nargs="+", default=[30.0], help="stream rates, Hz (default 30)")
     p.add_argument("--only", default="", help="run only the configurations whose name contains this text")
-    p.add_argument("--clock", choices=("wall", "cpu"), default="wall",
-                   help="wall: perf_counter; cpu: process CPU time (robust on a machine shared with other jobs)")
+    p.add_argument(
+        "--clock",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="wall: perf_counter; cpu: process CPU time (robust on a machine shared with other jobs)",
+    )
     return p.parse_args()
 
 
@@ -69,44 +73,66 @@ def per_update(rec, objects, frames=60) -> float:
 
 def main() -> None:
     global CLOCK
-    args = ARGS or argparse.Namespace(blas_threads=1, repeats=5, horizons=[3, 5, 10], clock="wall", rates=[30.0],
-                                      only="")
+    args = ARGS or argparse.Namespace(
+        blas_threads=1, repeats=5, horizons=[3, 5, 10], clock="wall", rates=[30.0], only=""
+    )
     CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     lib = BehaviourLibrary.load(MODEL)
     rng = np.random.default_rng(0)
     small = {"LO": np.array([0.45, 0.17, 1.15]), "RO": np.array([0.45, -0.17, 1.15])}
     big = {f"o{k}": np.array([0.45, 0.0, 1.15]) + rng.normal(0, 0.1, 3) for k in range(334)}
-    print(f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS', 'library default')}; median of {args.repeats} "
-          f"runs; {args.clock} clock; python {sys.version.split()[0]}, numpy {np.__version__}")
+    print(
+        f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS', 'library default')}; median of {args.repeats} "
+        f"runs; {args.clock} clock; python {sys.version.split()[0]}, numpy {np.__version__}"
+    )
     templates = synthetic_templates(lib, rng)
     curve = RejectCurve(values=np.full(60, 4.5), rate_hz=30.0, residual_mean_m=0.004, reject_threshold=2.0)
     for rate, H in ((r, h) for r in args.rates for h in args.horizons):
-        var = np.full((3, H, 1), 0.01 ** 2)
-        nm = ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3,
-                                policy={"horizon": H, "rate_hz": rate})
-        configs = [("paper", {}), ("reanchored", {"horizon": H}),
-                   ("reanchored tempo-shared", {"horizon": H, "tempos": (0.75, 1.0, 1.33),
-                                                "tempo_pooling": "shared"}),
-                   ("reanchored tempo-shared midpoint", {"horizon": H, "tempos": (0.75, 1.0, 1.33),
-                                                         "tempo_pooling": "shared", "integrator": "midpoint"}),
-                   ("reanchored midpoint", {"horizon": H, "integrator": "midpoint"}),
-                   ("calibrated", {"calibration": nm}),
-                   ("calibrated midpoint", {"calibration": nm, "integrator": "midpoint"}),
-                   ("reject euclidean", {"calibration": nm, "reject_threshold": 50.0, "score": "euclidean"}),
-                   ("tempo", {"calibration": nm}),
-                   ("fused", {"horizon": H, "templates": templates, "prefix_weight": 4.0}),
-                   ("fused_reject", {"horizon": H, "templates": templates, "prefix_weight": 4.0,
-                                     "reject_curve": curve})]
+        var = np.full((3, H, 1), 0.01**2)
+        nm = ResidualNoiseModel(
+            behaviours=list(lib.behaviours_),
+            var=var,
+            counts=np.ones_like(var),
+            dim=3,
+            policy={"horizon": H, "rate_hz": rate},
+        )
+        configs = [
+            ("paper", {}),
+            ("reanchored", {"horizon": H}),
+            ("reanchored tempo-shared", {"horizon": H, "tempos": (0.75, 1.0, 1.33), "tempo_pooling": "shared"}),
+            (
+                "reanchored tempo-shared midpoint",
+                {"horizon": H, "tempos": (0.75, 1.0, 1.33), "tempo_pooling": "shared", "integrator": "midpoint"},
+            ),
+            ("reanchored midpoint", {"horizon": H, "integrator": "midpoint"}),
+            ("calibrated", {"calibration": nm}),
+            ("calibrated midpoint", {"calibration": nm, "integrator": "midpoint"}),
+            ("reject euclidean", {"calibration": nm, "reject_threshold": 50.0, "score": "euclidean"}),
+            ("tempo", {"calibration": nm}),
+            ("fused", {"horizon": H, "templates": templates, "prefix_weight": 4.0}),
+            ("fused_reject", {"horizon": H, "templates": templates, "prefix_weight": 4.0, "reject_curve": curve}),
+        ]
         for name, kw in configs:
             if args.only not in name:
                 continue
             mode = name.split()[0]
-            r6 = np.median([per_update(make_recognizer(lib, mode, threshold=math.inf, rate_hz=rate, **kw), small)
-                            for _ in range(args.repeats)])
-            r1k = np.median([per_update(make_recognizer(lib, mode, threshold=math.inf, rate_hz=rate, **kw), big,
-                                        frames=10) for _ in range(args.repeats)])
-            print(f"{rate:5.0f} Hz H={H:2d} {name:32s} 6 hyp: {r6:8.0f} us/update   1002 hyp: {r1k / 1000:7.2f} "
-                  "ms/update", flush=True)
+            r6 = np.median(
+                [
+                    per_update(make_recognizer(lib, mode, threshold=math.inf, rate_hz=rate, **kw), small)
+                    for _ in range(args.repeats)
+                ]
+            )
+            r1k = np.median(
+                [
+                    per_update(make_recognizer(lib, mode, threshold=math.inf, rate_hz=rate, **kw), big, frames=10)
+                    for _ in range(args.repeats)
+                ]
+            )
+            print(
+                f"{rate:5.0f} Hz H={H:2d} {name:32s} 6 hyp: {r6:8.0f} us/update   1002 hyp: {r1k / 1000:7.2f} "
+                "ms/update",
+                flush=True,
+            )
         print()
     boundary_costs(lib, small, big, args.repeats)
 
@@ -115,8 +141,10 @@ def synthetic_templates(lib, rng, per_behaviour: int = 60, frames: int = 60):
     """Prefix templates of the size the fused mode meets on the reaching sets: 60 demonstrations of 60 frames
     (2 s at 30 Hz) per behaviour, object-centred straight approaches with noise, m."""
     s = np.linspace(1.0, 0.0, frames)[:, None]
-    motions = {b: [s * np.array([-0.35, 0.4, -0.2]) + rng.normal(0, 0.01, (frames, 3)) for _ in range(per_behaviour)]
-               for b in lib.behaviours_}
+    motions = {
+        b: [s * np.array([-0.35, 0.4, -0.2]) + rng.normal(0, 0.01, (frames, 3)) for _ in range(per_behaviour)]
+        for b in lib.behaviours_
+    }
     return PrefixTemplates(behaviours=list(lib.behaviours_), motions=motions, rate_hz=30.0)
 
 

@@ -64,8 +64,7 @@ def bench_yarp(n: int) -> dict:
     cfg0 = load_config()
     fake = FakeICub("/icubSim", home=home_postures(cfg0, part_specs(cfg0)))
     try:
-        cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False},
-                                     "yarp": fake.yarp_config()})
+        cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False}, "yarp": fake.yarp_config()})
         ctl = build_controller(cfg, WallClock())
         ctl.arm()
         first, face, head = [], [], []
@@ -92,9 +91,11 @@ def bench_yarp(n: int) -> dict:
         ctl.close()
     finally:
         fake.close()
-    return {"decision -> first command line sent (yarp)": first,
-            "decision -> face command at robot (yarp)": face,
-            "decision -> head set poss at robot (yarp)": head}
+    return {
+        "decision -> first command line sent (yarp)": first,
+        "decision -> face command at robot (yarp)": face,
+        "decision -> head set poss at robot (yarp)": head,
+    }
 
 
 def bench_estop(n: int) -> dict:
@@ -103,8 +104,7 @@ def bench_estop(n: int) -> dict:
     fake = FakeICub("/icubSim", home=home_postures(cfg0, part_specs(cfg0)), ramp=True)
     out = []
     try:
-        cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False},
-                                     "yarp": fake.yarp_config()})
+        cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False}, "yarp": fake.yarp_config()})
         ctl = build_controller(cfg, WallClock())
         for i in range(n):
             ctl.arm()
@@ -118,8 +118,9 @@ def bench_estop(n: int) -> dict:
             ctl.estop("bench")
             assert ctl.estop_state.delivered
             deadline = time.monotonic() + 1.0
-            while (len(fake.head.stop_times) <= n_head or len(fake.right_arm.stop_times) <= n_arm) \
-                    and time.monotonic() < deadline:
+            while (
+                len(fake.head.stop_times) <= n_head or len(fake.right_arm.stop_times) <= n_arm
+            ) and time.monotonic() < deadline:
                 time.sleep(0.0002)
             last = max(fake.head.stop_times[n_head], fake.right_arm.stop_times[n_arm])
             out.append((last - t0) * 1e3)
@@ -150,8 +151,7 @@ def bench_timeline() -> list:
     cfg0 = load_config()
     rows = []
     with FakeICub("/icubSim", home=home_postures(cfg0, part_specs(cfg0)), ramp=True, dons_always_zero=True) as fake:
-        cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False},
-                                     "yarp": fake.yarp_config()})
+        cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False}, "yarp": fake.yarp_config()})
         ctl = build_controller(cfg, WallClock())
         ctl.arm()
         for i, (b, o) in enumerate(CLASSES):
@@ -163,7 +163,7 @@ def bench_timeline() -> list:
             assert ev.kind == EVENT_STARTED, ev.reason
             while ctl.executor.busy and time.monotonic() - t0 < 30.0:
                 ctl.tick()
-                time.sleep(0.01)   # the node's 100 Hz loop
+                time.sleep(0.01)  # the node's 100 Hz loop
             last = ctl.events[-1]
             rows.append((f"{b}/{o}", time.monotonic() - t0, yaml_timeline(plan), last.kind_name))
         ctl.close()
@@ -185,11 +185,15 @@ def main() -> None:
     for k, v in res.items():
         print(f"{k:44s} {_stats(v)}   {len(v)}")
     med = float(np.median(res["decision -> first command (mock)"]))
-    print(f"goal: decision -> first command <= 5 ms on the mock: {'met' if med <= 5.0 else 'NOT met'}"
-          f" (median {med:.3f} ms)")
+    print(
+        f"goal: decision -> first command <= 5 ms on the mock: {'met' if med <= 5.0 else 'NOT met'}"
+        f" (median {med:.3f} ms)"
+    )
     med = float(np.median(res["e-stop request -> last part stopped (yarp)"]))
-    print(f"goal: e-stop request -> last part stopped <= 20 ms over YARP: {'met' if med <= 20.0 else 'NOT met'}"
-          f" (median {med:.3f} ms)")
+    print(
+        f"goal: e-stop request -> last part stopped <= 20 ms over YARP: {'met' if med <= 20.0 else 'NOT met'}"
+        f" (median {med:.3f} ms)"
+    )
     if not args.no_timeline:
         print(f"\n{'full reaction (yarp, dons always 0)':36s} {'measured s':>10s} {'YAML s':>8s} {'excess s':>9s}  end")
         for name, got, want, end in bench_timeline():

@@ -32,8 +32,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 CHANNEL = "VZ4000_FRAMES"
 GOAL_MEDIAN_MS, GOAL_P99_MS = 2.0, 10.0
-SETTLE_S = 1.5       # after the last frame, time for the last messages to arrive
-STARTUP_S = 60.0     # longest node start-up
+SETTLE_S = 1.5  # after the last frame, time for the last messages to arrive
+STARTUP_S = 60.0  # longest node start-up
 
 
 def trial_stream(rate_hz: float, n_trials: int) -> list:
@@ -63,19 +63,26 @@ def run_rate(rate_hz: float, n_trials: int, extra: dict | None = None) -> dict:
     frames = trial_stream(rate_hz, n_trials)
     url = rt.unique_lcm_url()
     scale = rate_hz / 30.0
-    params = {"model_path": str(ROOT / "test/data/model_reaching"),
-              "input": {"lcm_url": url, "status_channel": "", "expected_rate_hz": rate_hz,
-                        "queue_size": 100000},
-              # same time constants at every rate: onset confirmation 0.1 s, velocity fit over 0.17 s
-              "segmentation": {"confirm_frames": max(3, int(round(3 * scale))),
-                               "velocity_window": max(5, int(round(5 * scale)))},
-              "output": {"stamp_source": "host"}}
+    params = {
+        "model_path": str(ROOT / "test/data/model_reaching"),
+        "input": {"lcm_url": url, "status_channel": "", "expected_rate_hz": rate_hz, "queue_size": 100000},
+        # same time constants at every rate: onset confirmation 0.1 s, velocity fit over 0.17 s
+        "segmentation": {
+            "confirm_frames": max(3, int(round(3 * scale))),
+            "velocity_window": max(5, int(round(5 * scale))),
+        },
+        "output": {"stamp_source": "host"},
+    }
     params.update(extra or {})
     name = f"recognizer_{int(rate_hz)}"
     rosparam.upload_params(f"/{name}", params)
     node_log = open(os.path.join(tempfile.gettempdir(), f"bench_ros_latency_{name}.log"), "w")  # noqa: SIM115
-    node = subprocess.Popen([str(ROOT / "scripts/recognizer_node"), f"__name:={name}"], stdout=node_log,
-                            stderr=subprocess.STDOUT, start_new_session=True)
+    node = subprocess.Popen(
+        [str(ROOT / "scripts/recognizer_node"), f"__name:={name}"],
+        stdout=node_log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     sig_lat: list = []
     dec_lat: list = []
     diag_hw = [0]
@@ -98,15 +105,15 @@ def run_rate(rate_hz: float, n_trials: int, extra: dict | None = None) -> dict:
                     if kv.key == "Queue high water":
                         diag_hw[0] = max(diag_hw[0], int(kv.value))
 
-    subs = [rospy.Subscriber(f"/{name}/signals", RecognitionSignals, on_signals, queue_size=100000,
-                             tcp_nodelay=True),
-            rospy.Subscriber(f"/{name}/decision", Decision, on_decision, queue_size=1000, tcp_nodelay=True),
-            rospy.Subscriber("/diagnostics", DiagnosticArray, on_diag, queue_size=100)]
+    subs = [
+        rospy.Subscriber(f"/{name}/signals", RecognitionSignals, on_signals, queue_size=100000, tcp_nodelay=True),
+        rospy.Subscriber(f"/{name}/decision", Decision, on_decision, queue_size=1000, tcp_nodelay=True),
+        rospy.Subscriber("/diagnostics", DiagnosticArray, on_diag, queue_size=100),
+    ]
     try:
         rospy.wait_for_service(f"/{name}/reset", timeout=STARTUP_S)
         deadline = time.monotonic() + 10.0
-        while (subs[0].get_num_connections() < 1 or subs[1].get_num_connections() < 1) and \
-                time.monotonic() < deadline:
+        while (subs[0].get_num_connections() < 1 or subs[1].get_num_connections() < 1) and time.monotonic() < deadline:
             time.sleep(0.05)
         time.sleep(0.5)
         lc = lcm.LCM(url)
@@ -137,10 +144,17 @@ def run_rate(rate_hz: float, n_trials: int, extra: dict | None = None) -> dict:
     sig_ms = np.array([(now - us * 1e-6) * 1e3 for us, now in sig if us in sent])
     dec_ms = np.array([(now - us * 1e-6) * 1e3 for us, now in dec if us in sent])
     fifth = max(1, sig_ms.size // 5)
-    return {"rate": rate_hz, "frames": len(frames), "signals": int(sig_ms.size), "decisions": int(dec_ms.size),
-            "sig": stats(sig_ms), "dec": stats(dec_ms), "queue_high_water": diag_hw[0],
-            "drift_ms": float(np.median(sig_ms[-fifth:]) - np.median(sig_ms[:fifth])) if sig_ms.size else float("nan"),
-            "duration_s": len(frames) / rate_hz}
+    return {
+        "rate": rate_hz,
+        "frames": len(frames),
+        "signals": int(sig_ms.size),
+        "decisions": int(dec_ms.size),
+        "sig": stats(sig_ms),
+        "dec": stats(dec_ms),
+        "queue_high_water": diag_hw[0],
+        "drift_ms": float(np.median(sig_ms[-fifth:]) - np.median(sig_ms[:fifth])) if sig_ms.size else float("nan"),
+        "duration_s": len(frames) / rate_hz,
+    }
 
 
 def main(argv: list | None = None) -> int:
@@ -161,18 +175,24 @@ def main(argv: list | None = None) -> int:
             rows.append(run_rate(rate, args.trials, extra))
         rospy.signal_shutdown("done")
     print()
-    print("| input | frames | signals recv. | signals median / p99 / max (ms) | decisions | decision median / p99 / "
-          "max (ms) | queue high water | latency drift (ms) |")
+    print(
+        "| input | frames | signals recv. | signals median / p99 / max (ms) | decisions | decision median / p99 / "
+        "max (ms) | queue high water | latency drift (ms) |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     ok = True
     for r in rows:
         s, d = r["sig"], r["dec"]
-        print(f"| {r['rate']:g} Hz | {r['frames']} | {r['signals']} | {s['median']:.2f} / {s['p99']:.2f} / "
-              f"{s['max']:.2f} | {r['decisions']} | {d['median']:.2f} / {d['p99']:.2f} / {d['max']:.2f} | "
-              f"{r['queue_high_water']} | {r['drift_ms']:+.2f} |")
+        print(
+            f"| {r['rate']:g} Hz | {r['frames']} | {r['signals']} | {s['median']:.2f} / {s['p99']:.2f} / "
+            f"{s['max']:.2f} | {r['decisions']} | {d['median']:.2f} / {d['p99']:.2f} / {d['max']:.2f} | "
+            f"{r['queue_high_water']} | {r['drift_ms']:+.2f} |"
+        )
         ok &= s["median"] <= GOAL_MEDIAN_MS and s["p99"] <= GOAL_P99_MS and r["signals"] == r["frames"]
-    print(f"\ngoal: median <= {GOAL_MEDIAN_MS:g} ms, p99 <= {GOAL_P99_MS:g} ms, every frame answered: "
-          f"{'met' if ok else 'NOT met'}")
+    print(
+        f"\ngoal: median <= {GOAL_MEDIAN_MS:g} ms, p99 <= {GOAL_P99_MS:g} ms, every frame answered: "
+        f"{'met' if ok else 'NOT met'}"
+    )
     return 0
 
 

@@ -92,7 +92,7 @@ class PtyIntruder:
                 for h in self.held:  # whole lines only: the rest of a partly taken one first
                     try:
                         data = h[2] or line
-                        h[2] = data[os.write(h[0], data):]
+                        h[2] = data[os.write(h[0], data) :]
                     except BlockingIOError:
                         pass
 
@@ -106,22 +106,34 @@ class PtyIntruder:
         self.held = []
 
 
-def run_case(transport: str, duration: float, period: float, down: float, rate: float,
-             intruder: bool = False) -> dict:
+def run_case(transport: str, duration: float, period: float, down: float, rate: float, intruder: bool = False) -> dict:
     """One transport; returns the counts printed by :func:`main` (``intruder``: see ``--intruder``, pty only)."""
     url = unique_lcm_url()
     kind = {"tcp": "tcp", "udp": "udp", "pty": "serial"}[transport]
-    over = {"lcm": {"url": url}, "status": {"stdout_interval_s": 0}, "expected_rate_hz": rate,
-            "transport": {"kind": kind}, "framing": {"kind": "astrobee" if kind == "udp" else "ascii"}}
+    over = {
+        "lcm": {"url": url},
+        "status": {"stdout_interval_s": 0},
+        "expected_rate_hz": rate,
+        "transport": {"kind": kind},
+        "framing": {"kind": "astrobee" if kind == "udp" else "ascii"},
+    }
     if kind == "udp":
         over["transport"]["udp"] = {"host": "127.0.0.1", "port": free_udp_port()}
     link = str(Path(tempfile.mkdtemp(prefix="vz4000_fault_")) / "vz4000")
     if kind == "serial":
         over["transport"]["serial"] = {"port": link}
     cfg = load_config(overrides=over)
-    opts = SimOptions(rate_hz=rate, loop=True, noise_mm=0.05, transition_s=0.0, astrobee_time="device",
-                      disconnect_every_s=period - down, disconnect_for_s=down, record_send_times=True,
-                      keep_link_while_down=intruder)
+    opts = SimOptions(
+        rate_hz=rate,
+        loop=True,
+        noise_mm=0.05,
+        transition_s=0.0,
+        astrobee_time="device",
+        disconnect_every_s=period - down,
+        disconnect_for_s=down,
+        record_send_times=True,
+        keep_link_while_down=intruder,
+    )
     ts = synthetic_trials(1, rate_hz=30.0)
     mode = {"tcp": "tcp", "udp": "udp", "pty": "pty"}[transport]
     thief = PtyIntruder(rate) if intruder and mode == "pty" else None
@@ -130,9 +142,16 @@ def run_case(transport: str, duration: float, period: float, down: float, rate: 
         if thief is not None and ev.kind == "down" and sim.pty_path:
             thief.take(sim.pty_path)
 
-    sim = Vz4000Simulator(ts, cfg, mode=mode, host="127.0.0.1",
-                          port=cfg.transport.udp_port if mode == "udp" else 0, link=link, options=opts,
-                          on_event=on_event)
+    sim = Vz4000Simulator(
+        ts,
+        cfg,
+        mode=mode,
+        host="127.0.0.1",
+        port=cfg.transport.udp_port if mode == "udp" else 0,
+        link=link,
+        options=opts,
+        on_event=on_event,
+    )
     col = LcmCollector(url, {FRAMES: decode_marker_frame}, maxlen=10_000_000).start()
     sim.start()  # binds the TCP port / creates the pty first
     if mode == "tcp":
@@ -159,10 +178,19 @@ def run_case(transport: str, duration: float, period: float, down: float, rate: 
     lost = emitted - len(got)
     c = drv.counters()
     outages = sum(1 for e in sim.events if e.kind == "down")
-    return {"transport": transport, "outages": outages, "reconnects": c["reconnects"], "emitted": emitted,
-            "received": len(got), "lost": lost, "counted": c["frames_dropped"], "uncounted": lost - c["frames_dropped"],
-            "parse_errors": c["parse_errors"], "internal_errors": c["internal_errors"],
-            "takeovers": thief.takeovers if thief is not None else 0}
+    return {
+        "transport": transport,
+        "outages": outages,
+        "reconnects": c["reconnects"],
+        "emitted": emitted,
+        "received": len(got),
+        "lost": lost,
+        "counted": c["frames_dropped"],
+        "uncounted": lost - c["frames_dropped"],
+        "parse_errors": c["parse_errors"],
+        "internal_errors": c["internal_errors"],
+        "takeovers": thief.takeovers if thief is not None else 0,
+    }
 
 
 def main(argv: list | None = None) -> int:
@@ -173,20 +201,26 @@ def main(argv: list | None = None) -> int:
     p.add_argument("--down", type=float, default=1.0, help="seconds the relay is gone per cycle (default 1)")
     p.add_argument("--rate", type=float, default=100.0, help="frame rate, Hz (default 100)")
     p.add_argument("--transports", nargs="+", choices=TRANSPORTS, default=list(TRANSPORTS))
-    p.add_argument("--intruder", action="store_true",
-                   help="pty: another program takes the freed device name at every outage")
+    p.add_argument(
+        "--intruder", action="store_true", help="pty: another program takes the freed device name at every outage"
+    )
     args = p.parse_args(argv)
     if not 0 < args.down < args.period:
         p.error("need 0 < --down < --period")
-    print(f"| transport | outages | reconnects | frames sent | received | lost | counted by the driver | uncounted |"
-          f"   ({args.down:g} s of every {args.period:g} s, {args.duration:g} s, {args.rate:g} Hz)")
+    print(
+        f"| transport | outages | reconnects | frames sent | received | lost | counted by the driver | uncounted |"
+        f"   ({args.down:g} s of every {args.period:g} s, {args.duration:g} s, {args.rate:g} Hz)"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
     bad = False
     for tr in args.transports:
         r = run_case(tr, args.duration, args.period, args.down, args.rate, intruder=args.intruder)
         bad |= r["uncounted"] != 0
-        print(f"| {r['transport']} | {r['outages']} | {r['reconnects']} | {r['emitted']} | {r['received']} | "
-              f"{r['lost']} | {r['counted']} | {r['uncounted']} |", flush=True)
+        print(
+            f"| {r['transport']} | {r['outages']} | {r['reconnects']} | {r['emitted']} | {r['received']} | "
+            f"{r['lost']} | {r['counted']} | {r['uncounted']} |",
+            flush=True,
+        )
     return 1 if bad else 0
 
 

@@ -82,8 +82,16 @@ class Checker:
 def random_value(rng: random.Random):
     """Any value at all, for the malformed fields."""
     k = rng.randrange(8)
-    return [None, rng.random(), rng.randrange(-10**12, 10**12), "x" * rng.randrange(200), [1, 2], {"a": 1},
-            True, b"LO"][k]
+    return [
+        None,
+        rng.random(),
+        rng.randrange(-(10**12), 10**12),
+        "x" * rng.randrange(200),
+        [1, 2],
+        {"a": 1},
+        True,
+        b"LO",
+    ][k]
 
 
 def random_decision(rng: random.Random):
@@ -168,11 +176,19 @@ def run(inputs: int, seconds: float, seed: int, hang: float = 1.0, quiet: bool =
             samples.append(rss_mib())
     elapsed = time.monotonic() - t_start
     half = samples[len(samples) // 2] if samples else rss0
-    out = {"inputs": n, "crashes": crashes, "hangs": hangs, "violations": len(chk.violations),
-           "limit_hits": int(sum(j.limit_hits for j in getattr(ctl.backend, "_joints", {}).values())),
-           "rss_growth_mib": round(rss_mib() - rss0, 1), "rss_growth_2nd_half_mib": round(rss_mib() - half, 1),
-           "inputs_per_s": round(n / max(elapsed, 1e-9)),
-           "seconds": round(elapsed, 1), "first_crash": first_crash, "first_violation": (chk.violations or [""])[0]}
+    out = {
+        "inputs": n,
+        "crashes": crashes,
+        "hangs": hangs,
+        "violations": len(chk.violations),
+        "limit_hits": int(sum(j.limit_hits for j in getattr(ctl.backend, "_joints", {}).values())),
+        "rss_growth_mib": round(rss_mib() - rss0, 1),
+        "rss_growth_2nd_half_mib": round(rss_mib() - half, 1),
+        "inputs_per_s": round(n / max(elapsed, 1e-9)),
+        "seconds": round(elapsed, 1),
+        "first_crash": first_crash,
+        "first_violation": (chk.violations or [""])[0],
+    }
     ctl.close()
     return out
 
@@ -188,10 +204,12 @@ def main(argv=None) -> int:
     if args.inputs < 1 or not args.seconds > 0:
         ap.error("--inputs must be >= 1 and --seconds > 0")
     res = run(args.inputs, args.seconds, args.seed, args.hang)
-    print(f"inputs {res['inputs']}  crashes {res['crashes']}  hangs {res['hangs']}  violations {res['violations']}  "
-          f"limit hits {res['limit_hits']}  RSS growth {res['rss_growth_mib']} MiB "
-          f"({res['rss_growth_2nd_half_mib']} MiB in the second half)  "
-          f"{res['inputs_per_s']} inputs/s  {res['seconds']} s")
+    print(
+        f"inputs {res['inputs']}  crashes {res['crashes']}  hangs {res['hangs']}  violations {res['violations']}  "
+        f"limit hits {res['limit_hits']}  RSS growth {res['rss_growth_mib']} MiB "
+        f"({res['rss_growth_2nd_half_mib']} MiB in the second half)  "
+        f"{res['inputs_per_s']} inputs/s  {res['seconds']} s"
+    )
     if res["first_crash"]:
         print("first crash:\n" + res["first_crash"], file=sys.stderr)
     if res["first_violation"]:

@@ -37,12 +37,63 @@ from dmp_recognition.testing.mocap import RelayPeer, unique_lcm_url
 PARSER_TARGETS = ("astrobee", "ascii", "ascii-datagram", "processing")
 DRIVER_TARGETS = ("driver-udp", "driver-tcp", "driver-serial")
 TARGETS = PARSER_TARGETS + DRIVER_TARGETS
-SPECIAL_FLOATS = (math.nan, math.inf, -math.inf, 1e308, -1e308, 5e-324, -0.0, 0.0, 2.0 ** 53, 2.0 ** 63, 65535.0,
-                  65535.5, 65536.0, -1.0, 1e11, -1e11, 1e4, 1e5, 100000.5, 1.7e9, 1e18)
-SPECIAL_TOKENS = (b"nan", b"NaN", b"inf", b"-inf", b"Infinity", b"1e308", b"-1e308", b"1e400", b"-1e400", b"1e-400",
-                  b"-0", b"+5", b"0x10", b"1_000", b"", b"\x00", b"Channel0", b"Channel65535", b"Channel65536",
-                  b"Channel99999", b"65535:65535", b"65536:1", b"1:", b":1", b"1:2:3", b"9" * 400, b"1e18", b"1e11",
-                  b"-1e11", b"\xd9\xa3", b"1.7e9", b"100000.5")
+SPECIAL_FLOATS = (
+    math.nan,
+    math.inf,
+    -math.inf,
+    1e308,
+    -1e308,
+    5e-324,
+    -0.0,
+    0.0,
+    2.0**53,
+    2.0**63,
+    65535.0,
+    65535.5,
+    65536.0,
+    -1.0,
+    1e11,
+    -1e11,
+    1e4,
+    1e5,
+    100000.5,
+    1.7e9,
+    1e18,
+)
+SPECIAL_TOKENS = (
+    b"nan",
+    b"NaN",
+    b"inf",
+    b"-inf",
+    b"Infinity",
+    b"1e308",
+    b"-1e308",
+    b"1e400",
+    b"-1e400",
+    b"1e-400",
+    b"-0",
+    b"+5",
+    b"0x10",
+    b"1_000",
+    b"",
+    b"\x00",
+    b"Channel0",
+    b"Channel65535",
+    b"Channel65536",
+    b"Channel99999",
+    b"65535:65535",
+    b"65536:1",
+    b"1:",
+    b":1",
+    b"1:2:3",
+    b"9" * 400,
+    b"1e18",
+    b"1e11",
+    b"-1e11",
+    b"\xd9\xa3",
+    b"1.7e9",
+    b"100000.5",
+)
 CONTROL = (b"\r", b"\t", b"\x0b", b"\x0c", b"\x00", b"\n", b"\r\n", b"\x1c", b"\x85", b"\xa0")
 WORLD_MM = np.array([[250.0, -350.0, 1500.0], [-170.0, -150.0, 1150.0], [170.0, -150.0, 1150.0]])
 
@@ -87,7 +138,7 @@ class Mutator:
         elif op == 2:
             b[i:i] = bytes(rng.integers(0, 256, int(rng.integers(1, 16)), dtype=np.uint8))
         elif op == 3:
-            del b[i:i + int(rng.integers(1, 16))]
+            del b[i : i + int(rng.integers(1, 16))]
         elif op == 4:
             del b[i:]
         elif op == 5:
@@ -107,7 +158,7 @@ class Mutator:
             v = SPECIAL_FLOATS[int(self.rng.integers(0, len(SPECIAL_FLOATS)))]
             if self.rng.random() < 0.3:
                 v = float(self.rng.choice([-1, 1])) * 10.0 ** float(self.rng.uniform(-320, 308))
-            b[8 * slot:8 * slot + 8] = struct.pack(order + "d", v)
+            b[8 * slot : 8 * slot + 8] = struct.pack(order + "d", v)
 
     def _mutate_tokens(self, line: bytes) -> bytes:
         toks = line.rstrip(b"\n").split(b" ")
@@ -166,8 +217,13 @@ class Mutator:
         ids = np.arange(1, n + 1, dtype=np.int32)
         if n > 1 and rng.random() < 0.1:
             ids = rng.permutation(ids).astype(np.int32)
-        return RawFrame(device_time=float(t), tcm_id=np.ones(n, dtype=np.int32), led_id=ids, xyz_mm=xyz,
-                        visible=~(xyz == 0).any(axis=1))
+        return RawFrame(
+            device_time=float(t),
+            tcm_id=np.ones(n, dtype=np.int32),
+            led_id=ids,
+            xyz_mm=xyz,
+            visible=~(xyz == 0).any(axis=1),
+        )
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -242,8 +298,12 @@ def fuzz_parser(target: str, n_inputs: int, seconds: float, seed: int, hang_s: f
     cfg = load_config(overrides={"framing": {"kind": "ascii" if target.startswith("ascii") else "astrobee"}})
     parser = cfg.framing.make()
     proc = FrameProcessor(cfg)
-    gen = {"astrobee": mut.astrobee_datagram, "ascii": mut.ascii_line, "ascii-datagram": mut.ascii_line,
-           "processing": mut.raw_frame}[target]
+    gen = {
+        "astrobee": mut.astrobee_datagram,
+        "ascii": mut.ascii_line,
+        "ascii-datagram": mut.ascii_line,
+        "processing": mut.raw_frame,
+    }[target]
     t_start = time.monotonic()
     warm_rss = None
     host = 1000.0
@@ -273,8 +333,12 @@ def fuzz_parser(target: str, n_inputs: int, seconds: float, seed: int, hang_s: f
                     if bad:
                         rep.fail("violations", bad)
         except Exception as exc:  # noqa: BLE001 - that is what a fuzzer looks for
-            rep.fail("crashes", f"{type(exc).__name__}: {exc} on input {bytes(data)[:80]!r}"
-                     if isinstance(data, bytes) else f"{type(exc).__name__}: {exc}")
+            rep.fail(
+                "crashes",
+                f"{type(exc).__name__}: {exc} on input {bytes(data)[:80]!r}"
+                if isinstance(data, bytes)
+                else f"{type(exc).__name__}: {exc}",
+            )
         dt = time.perf_counter() - t0
         rep.slowest_ms = max(rep.slowest_ms, 1e3 * dt)
         if dt > hang_s:
@@ -290,6 +354,7 @@ def fuzz_parser(target: str, n_inputs: int, seconds: float, seed: int, hang_s: f
 # driver targets
 # ------------------------------------------------------------------------------------------------------------
 
+
 def _finish(rep: Report, drv, alive: bool, t_start: float, warm_rss: int | None) -> None:
     """Fill the report's crash count, time, RSS growth and counters once the driver stopped."""
     if not alive and not rep.crashes:
@@ -300,8 +365,9 @@ def _finish(rep: Report, drv, alive: bool, t_start: float, warm_rss: int | None)
         rep.first_failure = rep.first_failure or f"crashes: {drv.last_error}"
     rep.seconds = time.monotonic() - t_start
     rep.rss_growth_kb = rss_kb() - (warm_rss if warm_rss is not None else rss_kb())
-    rep.notes = {k: c[k] for k in ("parse_errors", "time_rejections", "frames_published", "reconnects",
-                                   "bytes_overflowed")}
+    rep.notes = {
+        k: c[k] for k in ("parse_errors", "time_rejections", "frames_published", "reconnects", "bytes_overflowed")
+    }
 
 
 def _wait_below(sent: int, key: str, window: int, drv, done: dict, hang_s: float) -> str:
@@ -328,9 +394,15 @@ def fuzz_driver(target: str, n_inputs: int, seconds: float, seed: int, hang_s: f
     framing = "astrobee" if kind == "udp" else "ascii"
     # a private multicast URL nobody subscribes to (memq:// would queue every message until handled)
     url = unique_lcm_url()
-    cfg = load_config(overrides={"transport": {"kind": kind}, "framing": {"kind": framing},
-                                 "lcm": {"url": url, "status_rate_hz": 20.0}, "status": {"stdout_interval_s": 0},
-                                 "expected_rate_hz": 30.0})
+    cfg = load_config(
+        overrides={
+            "transport": {"kind": kind},
+            "framing": {"kind": framing},
+            "lcm": {"url": url, "status_rate_hz": 20.0},
+            "status": {"stdout_interval_s": 0},
+            "expected_rate_hz": 30.0,
+        }
+    )
     relay = RelayPeer(kind, cfg)
     drv = Vz4000Driver(cfg, print_fn=None)
     done = {"bytes": 0, "items": 0}
@@ -417,14 +489,18 @@ def main(argv: list | None = None) -> int:
     args = p.parse_args(argv)
     targets = TARGETS if args.target == "all" else (args.target,)
     failed = False
-    print("| target | inputs | seconds | crashes | violations | hangs | slowest input | RSS growth | "
-          "frames published |")
+    print(
+        "| target | inputs | seconds | crashes | violations | hangs | slowest input | RSS growth | frames published |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for t in targets:
         r = run(t, args.inputs, args.seconds, args.seed, args.hang_s)
         failed |= r.failed
-        print(f"| {r.target} | {r.inputs} | {r.seconds:.1f} | {r.crashes} | {r.violations} | {r.hangs} | "
-              f"{r.slowest_ms:.1f} ms | {r.rss_growth_kb} kB | {r.frames} |", flush=True)
+        print(
+            f"| {r.target} | {r.inputs} | {r.seconds:.1f} | {r.crashes} | {r.violations} | {r.hangs} | "
+            f"{r.slowest_ms:.1f} ms | {r.rss_growth_kb} kB | {r.frames} |",
+            flush=True,
+        )
         if r.first_failure:
             print(f"  first failure: {r.first_failure}", flush=True)
         print(f"  counters: {r.notes}", flush=True)

@@ -124,9 +124,27 @@ class Inputs:
         rng = self.rng
         kind = "valid"
         if rng.random() < self.mutation_rate:
-            kind = ("wrist", "LO", "RO", "wrist_all", "teleport", "unknown", "drop", "time", "burst", "duplicate",
-                    "nan_time", "sequence", "status", "names", "nonfinite_utime", "flip", "truncate", "append",
-                    "garbage")[rng.integers(19)]
+            kind = (
+                "wrist",
+                "LO",
+                "RO",
+                "wrist_all",
+                "teleport",
+                "unknown",
+                "drop",
+                "time",
+                "burst",
+                "duplicate",
+                "nan_time",
+                "sequence",
+                "status",
+                "names",
+                "nonfinite_utime",
+                "flip",
+                "truncate",
+                "append",
+                "garbage",
+            )[rng.integers(19)]
         self.kinds[kind] += 1
         if kind == "garbage":
             return rng.bytes(int(rng.integers(0, 200)))
@@ -165,8 +183,9 @@ def publishable(out) -> None:
         m.serialize(io.BytesIO())
 
 
-def run(inputs: int, seconds: float | None, seed: int, hang_ms: float = 1000.0, quiet: bool = False,
-        messages: bool = True) -> dict:
+def run(
+    inputs: int, seconds: float | None, seed: int, hang_ms: float = 1000.0, quiet: bool = False, messages: bool = True
+) -> dict:
     """Feed up to ``inputs`` inputs for at most ``seconds`` (None: no limit); returns the counts. With
     ``messages`` every output is also turned into the node's ROS messages and serialised."""
     pipe = build_pipeline()
@@ -196,18 +215,37 @@ def run(inputs: int, seconds: float | None, seed: int, hang_ms: float = 1000.0, 
     rss_end = rss_mb()
     elapsed = time.perf_counter() - start
     c = pipe.counters
-    result = {"inputs": n, "crashes": crashes, "hangs": hangs, "seconds": elapsed, "slowest_ms": slowest * 1e3,
-              "rss_start_mb": rss_start, "rss_growth_mb": rss_end - rss_start if n > WARMUP_INPUTS else 0.0,
-              "episodes": c.episodes, "decisions": c.decisions, "undecodable": c.undecodable,
-              "time_jumps": c.time_jumps, "implausible": c.outside_workspace + c.implausible_speed
-              + c.implausible_acceleration + c.implausible_interval + c.object_outside_workspace,
-              "internal_errors": c.internal_errors, "examples": examples, "kinds": dict(gen.kinds)}
+    result = {
+        "inputs": n,
+        "crashes": crashes,
+        "hangs": hangs,
+        "seconds": elapsed,
+        "slowest_ms": slowest * 1e3,
+        "rss_start_mb": rss_start,
+        "rss_growth_mb": rss_end - rss_start if n > WARMUP_INPUTS else 0.0,
+        "episodes": c.episodes,
+        "decisions": c.decisions,
+        "undecodable": c.undecodable,
+        "time_jumps": c.time_jumps,
+        "implausible": c.outside_workspace
+        + c.implausible_speed
+        + c.implausible_acceleration
+        + c.implausible_interval
+        + c.object_outside_workspace,
+        "internal_errors": c.internal_errors,
+        "examples": examples,
+        "kinds": dict(gen.kinds),
+    }
     if not quiet:
-        print(f"inputs {n}  crashes {crashes}  hangs {hangs} (> {hang_ms:g} ms)  slowest {slowest * 1e3:.1f} ms  "
-              f"RSS growth {result['rss_growth_mb']:+.1f} MB (from {rss_start:.0f} MB after {WARMUP_INPUTS} "
-              f"inputs)  {elapsed:.1f} s ({n / max(elapsed, 1e-9):.0f} inputs/s)")
-        print(f"pipeline: {c.episodes} episodes, {c.decisions} decisions, {c.undecodable} undecodable, "
-              f"{c.time_jumps} time jumps, {result['implausible']} implausible, {c.episode_errors} episode errors")
+        print(
+            f"inputs {n}  crashes {crashes}  hangs {hangs} (> {hang_ms:g} ms)  slowest {slowest * 1e3:.1f} ms  "
+            f"RSS growth {result['rss_growth_mb']:+.1f} MB (from {rss_start:.0f} MB after {WARMUP_INPUTS} "
+            f"inputs)  {elapsed:.1f} s ({n / max(elapsed, 1e-9):.0f} inputs/s)"
+        )
+        print(
+            f"pipeline: {c.episodes} episodes, {c.decisions} decisions, {c.undecodable} undecodable, "
+            f"{c.time_jumps} time jumps, {result['implausible']} implausible, {c.episode_errors} episode errors"
+        )
         for line in examples:
             print(f"crash: {line}")
     return result
@@ -233,8 +271,10 @@ def time_jumps(quiet: bool = False) -> list:
             ms = (time.perf_counter() - t0) * 1e3
             rows.append((jump, gap, ms, out.events))
             if not quiet:
-                print(f"jump {jump:g} s forward during an episode, max_frame_gap {gap}: {ms:.2f} ms "
-                      f"(events {out.events}, phase after: {out.phase})")
+                print(
+                    f"jump {jump:g} s forward during an episode, max_frame_gap {gap}: {ms:.2f} ms "
+                    f"(events {out.events}, phase after: {out.phase})"
+                )
     return rows
 
 
@@ -245,10 +285,16 @@ def main(argv: list | None = None) -> int:
     p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds (default: no limit)")
     p.add_argument("--seed", type=int, default=0, help="seed of the input generator (default: 0)")
     p.add_argument("--hang-ms", type=float, default=1000.0, help="a call longer than this is a hang (default: 1000)")
-    p.add_argument("--time-jumps", action="store_true",
-                   help="only measure one frame jumping 1e4 / 1e7 / 1e12 s forward during an episode")
-    p.add_argument("--no-messages", action="store_true",
-                   help="do not build and serialise the ROS messages of each output (pipeline only)")
+    p.add_argument(
+        "--time-jumps",
+        action="store_true",
+        help="only measure one frame jumping 1e4 / 1e7 / 1e12 s forward during an episode",
+    )
+    p.add_argument(
+        "--no-messages",
+        action="store_true",
+        help="do not build and serialise the ROS messages of each output (pipeline only)",
+    )
     a = p.parse_args(argv)
     if a.time_jumps:
         time_jumps()

@@ -128,21 +128,43 @@ def main(argv=None) -> int:
     from dmp_recognition.msg import Decision, ReactionEvent, RecognitionSignals
 
     port = free_port()
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1",
-               ROS_HOME=tempfile.mkdtemp(prefix="soak_ros_"))
+    env = dict(
+        os.environ,
+        ROS_MASTER_URI=f"http://127.0.0.1:{port}",
+        ROS_IP="127.0.0.1",
+        ROS_HOME=tempfile.mkdtemp(prefix="soak_ros_"),
+    )
     os.environ.update({k: env[k] for k in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOME")})
     lcm_url = f"udpm://239.255.76.67:{random.randint(20000, 50000)}?ttl=0"
     log = open(Path(env["ROS_HOME"]) / "soak_roslaunch.log", "w")
-    core = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    core = subprocess.Popen(
+        ["roscore", "-p", str(port)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     launch = None
     tally = Tally()
     try:
         time.sleep(3.0)
         launch = subprocess.Popen(
-            ["roslaunch", "--wait", "dmp_recognition", "demo.launch", "loop:=true", "limit:=120",
-             f"speed:={args.speed}", f"rest:={args.rest}", f"lcm_url:={lcm_url}"],
-            env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+            [
+                "roslaunch",
+                "--wait",
+                "dmp_recognition",
+                "demo.launch",
+                "loop:=true",
+                "limit:=120",
+                f"speed:={args.speed}",
+                f"rest:={args.rest}",
+                f"lcm_url:={lcm_url}",
+            ],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         rospy.init_node("soak_monitor", anonymous=True, disable_signals=True)
 
         def on_decision(m):
@@ -158,8 +180,11 @@ def main(argv=None) -> int:
         rospy.Subscriber("/recognizer/decision", Decision, on_decision, queue_size=100)
         rospy.Subscriber("/icub_controller/events", ReactionEvent, on_event, queue_size=1000)
         rospy.Subscriber("/recognizer/signals", RecognitionSignals, on_signals, queue_size=1000)
-        print(f"soak: master {env['ROS_MASTER_URI']}, LCM {lcm_url}, speed {args.speed}, "
-              f"{args.minutes:g} min after a {args.warmup:g} s warm-up; roslaunch log {log.name}", flush=True)
+        print(
+            f"soak: master {env['ROS_MASTER_URI']}, LCM {lcm_url}, speed {args.speed}, "
+            f"{args.minutes:g} min after a {args.warmup:g} s warm-up; roslaunch log {log.name}",
+            flush=True,
+        )
         time.sleep(args.warmup)
         first = snapshot(launch.pid)
         if not first:
@@ -174,15 +199,20 @@ def main(argv=None) -> int:
             time.sleep(1.0)
             if time.monotonic() >= next_line:
                 next_line += 60.0
-                print(f"  {len(tally.decisions)} decisions, {len(tally.reactions)} episodes with reaction events, "
-                      f"{tally.signals} signal messages", flush=True)
+                print(
+                    f"  {len(tally.decisions)} decisions, {len(tally.reactions)} episodes with reaction events, "
+                    f"{tally.signals} signal messages",
+                    flush=True,
+                )
         last = snapshot(launch.pid)
         time.sleep(2.0)  # reaction events of the last decisions
         report(first, last)
         missing = tally.unaccounted()
         died = sorted(set(first) - set(last))
-        print(f"decisions: {len(tally.decisions)}; with a reaction event: {len(tally.decisions) - len(missing)}; "
-              f"unaccounted: {len(missing)}{' ' + str(missing[:10]) if missing else ''}; nodes gone: {died or 'none'}")
+        print(
+            f"decisions: {len(tally.decisions)}; with a reaction event: {len(tally.decisions) - len(missing)}; "
+            f"unaccounted: {len(missing)}{' ' + str(missing[:10]) if missing else ''}; nodes gone: {died or 'none'}"
+        )
         return 0 if tally.decisions and not missing and not died else 1
     finally:
         for p in (launch, core):

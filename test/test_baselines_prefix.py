@@ -15,11 +15,18 @@ def trial(cls, k, rng, split="train"):
     """Rest, a 1 s minimum-jerk reach bending up (cls A) or down (cls B), rest; 2-D, metres."""
     t = np.arange(0, 2.0, 1 / RATE)
     tau = np.clip((t - 0.4) / 1.0, 0, 1)
-    u = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+    u = tau**3 * (10 - 15 * tau + 6 * tau**2)
     bend = (0.05 if cls == "A" else -0.05) * np.sin(np.pi * u)
     x = np.column_stack([0.4 * u, bend]) + rng.normal(0, 0.0005, (len(t), 2))
-    return Trial(t=t, hand=x, objects={"o": np.array([0.4, 0.0])}, behaviour=cls, object="o",
-                 trial_id=f"{cls}{k}{split}", split=split)
+    return Trial(
+        t=t,
+        hand=x,
+        objects={"o": np.array([0.4, 0.0])},
+        behaviour=cls,
+        object="o",
+        trial_id=f"{cls}{k}{split}",
+        split=split,
+    )
 
 
 @pytest.fixture(scope="module")

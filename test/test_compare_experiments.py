@@ -17,12 +17,22 @@ MODEL_FT = ROOT / "test" / "data" / "model_reaching_ft"
 
 
 def test_every_step_on_a_small_test_set(reaching_model, reaching_set, tmp_path):
-    sec = DatasetComparison("reaching", {"": reaching_model}, reaching_set.train, reaching_set.test[::20], tmp_path,
-                            reaching_set.rate_hz).run(None, leave_out=True)
+    sec = DatasetComparison(
+        "reaching", {"": reaching_model}, reaching_set.train, reaching_set.test[::20], tmp_path, reaching_set.rate_hz
+    ).run(None, leave_out=True)
     save_model_files(sec, tmp_path, "reaching")
     methods = sec["methods"]
-    for m in ("paper (Upsilon 1.9)", "paper", "reanchored", "calibrated", "tempo", "reject", "1-NN DTW",
-              "k-NN Euclidean", "Gaussian prefix"):
+    for m in (
+        "paper (Upsilon 1.9)",
+        "paper",
+        "reanchored",
+        "calibrated",
+        "tempo",
+        "reject",
+        "1-NN DTW",
+        "k-NN Euclidean",
+        "Gaussian prefix",
+    ):
         assert m in methods, m
     assert sec["best_mode"] in sec["selection"]["modes"] and "tempo" in sec["cost_excluded"]
     assert [r["left_out"] for r in sec["leave_one_out"]] == reaching_model.behaviours_
@@ -44,8 +54,13 @@ def test_shipped_report_is_the_template_over_its_json():
 
 @pytest.fixture(scope="module")
 def own_folder(reaching_set, tmp_path_factory):
-    ts = TrialSet(trials=reaching_set.train + reaching_set.test[::10], objects=reaching_set.objects,
-                  behaviours=reaching_set.behaviours, rate_hz=30.0, description="Lab X reaching")
+    ts = TrialSet(
+        trials=reaching_set.train + reaching_set.test[::10],
+        objects=reaching_set.objects,
+        behaviours=reaching_set.behaviours,
+        rate_hz=30.0,
+        description="Lab X reaching",
+    )
     folder = tmp_path_factory.mktemp("own") / "lab"
     write_trials(folder, ts)
     return folder

@@ -18,9 +18,13 @@ LABELS = [("R", "LO"), ("R", "RO"), ("D", "LO"), ("D", "RO")]
 
 
 def make_app(tmp_path, **client_kw):
-    cfg = config_from_dict({"recording": {"folder": str(tmp_path / "trials")},
-                            "training": {"models_folder": str(tmp_path / "models")},
-                            "display": {"refresh_rate": 50.0}})
+    cfg = config_from_dict(
+        {
+            "recording": {"folder": str(tmp_path / "trials")},
+            "training": {"models_folder": str(tmp_path / "models")},
+            "display": {"refresh_rate": 50.0},
+        }
+    )
     client = FakeStackClient(**client_kw)
     app = build_app(cfg, client, recorder_settings=RecorderSettings())
     return app, client
@@ -66,6 +70,7 @@ def test_keys_drive_the_right_services(tmp_path):
             # every answer reaches the event log
             assert await settle(pilot, lambda: sum("ms)" in e.text for e in app.state.entries_since(0)) >= n)
             assert await settle(pilot, lambda: "Upsilon 2.5" in app.panel_text("recognition"))
+
     run(scenario())
 
 
@@ -74,12 +79,12 @@ def test_estop_works_while_typing_and_keys_are_text_in_the_command_line(tmp_path
         app, client = make_app(tmp_path)
         async with app.run_test(size=SIZE) as pilot:
             await pilot.press("colon")
-            for k in "arm":                      # typed into the command line, not the arm key
+            for k in "arm":  # typed into the command line, not the arm key
                 await pilot.press(k)
             assert client.calls == []
-            await pilot.press("ctrl+e")          # priority binding: e-stop even while typing
+            await pilot.press("ctrl+e")  # priority binding: e-stop even while typing
             assert await settle(pilot, lambda: client.commands() == ["estop"])
-            await pilot.press("enter")           # runs the typed "arm"
+            await pilot.press("enter")  # runs the typed "arm"
             assert await settle(pilot, lambda: client.commands() == ["estop", "arm"])
             box = app.query_one("#command")
             assert box.value == "" and not box.has_focus
@@ -92,6 +97,7 @@ def test_estop_works_while_typing_and_keys_are_text_in_the_command_line(tmp_path
             assert await settle(pilot, lambda: client.commands()[-1:] == ["load_model"])
             assert client.calls[-1][1][0].endswith("test/data/model_reaching")
             assert await settle(pilot, lambda: "model_reaching" in app.panel_text("recognition"))
+
     run(scenario())
 
 
@@ -101,15 +107,14 @@ def test_a_stream_of_signals_updates_the_bars(tmp_path):
         async with app.run_test(size=SIZE) as pilot:
             st = app.state
             names = [b for b, _ in LABELS], [o for _, o in LABELS]
-            for k in range(30):                  # one second at 30 Hz, the first hypothesis rising
+            for k in range(30):  # one second at 30 Hz, the first hypothesis rising
                 s0 = 0.25 + 0.02 * k
                 sig = [s0] + [(1 - s0) / 3] * 3
                 st.on_signals(signals_message(7, 1, *names, sig, elapsed=k / 30, frames=k + 1))
                 st.on_marker_frame(marker_frame_message(k, {"wrist": (0.1, 0.2, 0.3), "LO": (0.4, 0.2, 1.1)}))
                 await pilot.pause(1 / 30)
                 if k == 5:
-                    assert await settle(pilot, lambda: app.shown_bars and app.shown_bars[0][1] == pytest.approx(
-                        0.35))
+                    assert await settle(pilot, lambda: app.shown_bars and app.shown_bars[0][1] == pytest.approx(0.35))
             assert await settle(pilot, lambda: app.shown_bars and app.shown_bars[0][1] == pytest.approx(0.83))
             assert [label for label, _ in app.shown_bars] == ["R/LO", "R/RO", "D/LO", "D/RO"]
             text = app.panel_text("recognition")
@@ -121,6 +126,7 @@ def test_a_stream_of_signals_updates_the_bars(tmp_path):
             st.on_signals(signals_message(7, 0))
             assert await settle(pilot, lambda: "last signals of episode 7" in app.panel_text("recognition"))
             assert app.redraws > 10
+
     run(scenario())
 
 
@@ -132,12 +138,15 @@ def test_stack_down_is_shown_and_commands_fail_at_once(tmp_path):
             assert "NOT REACHABLE" in app.panel_text("status", width=200)
             assert "ROS master not reachable" in app.panel_text("recognition")
             await pilot.press("a")
-            assert await settle(pilot, lambda: any("arm FAILED" in e.text and "not running" in e.text
-                                                   for e in app.state.entries_since(0)))
+            assert await settle(
+                pilot,
+                lambda: any("arm FAILED" in e.text and "not running" in e.text for e in app.state.entries_since(0)),
+            )
             app.state.set_master("fake://", True)
             app.state.set_node("recognizer", "dead", "registered at http://x/ but connection refused")
             assert await settle(pilot, lambda: "died" in app.panel_text("recognition"))
             assert "DEAD" in app.panel_text("status", width=200)
+
     run(scenario())
 
 
@@ -151,9 +160,11 @@ def test_a_hung_service_leaves_the_ui_responsive(tmp_path):
             await pilot.press("e")
             assert time.monotonic() - t0 < 1.5
             assert await settle(pilot, lambda: client.commands() == ["reset_episode", "estop"])
-            assert await settle(pilot, lambda: any("episode reset FAILED: no answer" in e.text
-                                                   for e in app.state.entries_since(0)), 5.0)
+            assert await settle(
+                pilot, lambda: any("episode reset FAILED: no answer" in e.text for e in app.state.entries_since(0)), 5.0
+            )
         client.stop()
+
     run(scenario())
 
 
@@ -172,6 +183,7 @@ def test_selection_keys_help_and_quit(tmp_path):
             await pilot.pause(0.1)
         assert app.return_code == 0 or app.return_code is None
         assert client.calls == []
+
     run(scenario())
 
 
@@ -180,11 +192,15 @@ def test_simulated_stack_fills_every_panel(tmp_path):
         app, client = make_app(tmp_path, simulate=True)
         async with app.run_test(size=SIZE) as pilot:
             assert await settle(pilot, lambda: app.state.snapshot().mocap.frames > 10)
-            assert await settle(pilot, lambda: "Rate" in app.panel_text("mocap") and
-                                "ARMED" in app.panel_text("robot") and app.shown_bars, 6.0)
-            app.simulate_key("e")    # pilot.press would wait for an idle CPU, which a 30 Hz stream never gives
+            assert await settle(
+                pilot,
+                lambda: "Rate" in app.panel_text("mocap") and "ARMED" in app.panel_text("robot") and app.shown_bars,
+                6.0,
+            )
+            app.simulate_key("e")  # pilot.press would wait for an idle CPU, which a 30 Hz stream never gives
             assert await settle(pilot, lambda: "LATCHED" in app.panel_text("robot"))
         client.stop()
+
     run(scenario())
 
 
@@ -212,10 +228,13 @@ def test_train_from_the_ui_shows_progress_and_switches_the_recognizer(tmp_path):
     epochs = 40
     folder = tmp_path / "trials"
     write_trials(folder, synthetic_trials(n_per_class=2, split="train"))
-    cfg = config_from_dict({"recording": {"folder": str(folder)},
-                            "training": {"models_folder": str(tmp_path / "models"), "max_epochs": epochs,
-                                         "hidden": [8]},
-                            "display": {"refresh_rate": 50.0}})
+    cfg = config_from_dict(
+        {
+            "recording": {"folder": str(folder)},
+            "training": {"models_folder": str(tmp_path / "models"), "max_epochs": epochs, "hidden": [8]},
+            "display": {"refresh_rate": 50.0},
+        }
+    )
     client = FakeStackClient()
     app = build_app(cfg, client, recorder_settings=RecorderSettings())
 
@@ -233,7 +252,7 @@ def test_train_from_the_ui_shows_progress_and_switches_the_recognizer(tmp_path):
                 await pilot.pause(0.05)
             assert job.outcome == "done", job.error
             assert seen & {"starting", "running"}
-            total = 3 * epochs                  # three behaviours x epochs: the library's own progress bar
+            total = 3 * epochs  # three behaviours x epochs: the library's own progress bar
             assert job.progress == (total, total)
             tr = app.state.snapshot().training
             assert tr.phase == "done" and tr.progress == 1.0 and tr.model_path == job.model_path
@@ -253,6 +272,7 @@ def test_train_from_the_ui_shows_progress_and_switches_the_recognizer(tmp_path):
 def test_a_stack_at_rest_costs_about_one_redraw_a_second(tmp_path):
     """Frames, IDLE signals, joint states and diagnostics keep coming at rest; nothing shown changes beyond noise,
     so the panels are only redrawn by the 1 s age timer (a load on the machine can only lower the count)."""
+
     async def scenario():
         app, client = make_app(tmp_path, simulate=True, idle=True)
         async with app.run_test(size=SIZE) as pilot:
@@ -265,7 +285,9 @@ def test_a_stack_at_rest_costs_about_one_redraw_a_second(tmp_path):
 
             def shown() -> int:
                 return int(app.panel_text("mocap").split("Frames")[1].split()[0])
-            assert await settle(pilot, lambda: shown() >= frames, 3.0)   # the periodic redraw shows current data
+
+            assert await settle(pilot, lambda: shown() >= frames, 3.0)  # the periodic redraw shows current data
+
     run(scenario())
 
 
@@ -285,13 +307,14 @@ def test_master_restart_leaves_no_stale_ok_lines():
     client = FakeStackClient(simulate=True, idle=True)
     client.start(state)
     try:
-        assert wait_for(lambda s: (s.mocap.input_level, s.mocap.driver_level, s.robot.safety_level)
-                        == ("OK", "OK", "OK")), "the simulated stack sent no diagnostics"
+        assert wait_for(
+            lambda s: (s.mocap.input_level, s.mocap.driver_level, s.robot.safety_level) == ("OK", "OK", "OK")
+        ), "the simulated stack sent no diagnostics"
         client.master_down()
         snap = state.snapshot()
         assert (snap.mocap.input_level, snap.mocap.driver_level, snap.robot.safety_level) == ("STALE",) * 3
-        client.master_up(nodes_running=False)       # a bare master restart: the nodes are gone
-        time.sleep(2.5)                             # longer than the diagnostics timeout
+        client.master_up(nodes_running=False)  # a bare master restart: the nodes are gone
+        time.sleep(2.5)  # longer than the diagnostics timeout
         snap = state.snapshot()
         text = render_plain(snap)
         assert snap.link.master == "up" and all(n.state == "missing" for n in snap.link.nodes.values())
@@ -300,7 +323,7 @@ def test_master_restart_leaves_no_stale_ok_lines():
 
         health = [ln for ln in text.splitlines() if re.match(r"\s*(Input|Driver|Safety)\s", ln)]
         assert len(health) == 3 and all(re.match(r"\s*\w+\s+STALE ", ln) for ln in health), text
-        client.master_up(nodes_running=True)        # the stack restarted with the master: fresh statuses
+        client.master_up(nodes_running=True)  # the stack restarted with the master: fresh statuses
         assert wait_for(lambda s: s.mocap.input_level == "OK" and s.robot.safety_level == "OK")
     finally:
         client.stop()

@@ -36,8 +36,9 @@ def wait_until(pred, timeout_s=3.0):
 
 
 def make(tmp_path, **client_kw):
-    cfg = config_from_dict({"recording": {"folder": str(tmp_path / "trials")},
-                            "training": {"models_folder": str(tmp_path / "models")}})
+    cfg = config_from_dict(
+        {"recording": {"folder": str(tmp_path / "trials")}, "training": {"models_folder": str(tmp_path / "models")}}
+    )
     client = FakeStackClient(**client_kw)
     state = ConsoleState()
     client.start(state)
@@ -49,11 +50,20 @@ def texts(state, level=None):
     return [e.text for e in state.entries_since(0) if level is None or e.level == level]
 
 
-@pytest.mark.parametrize("line, command, args", [
-    ("arm", "arm", (True,)), ("disarm", "disarm", (False,)), ("estop", "estop", ()), ("e-stop", "estop", ()),
-    ("reset", "reset_estop", ()), ("episode", "reset_episode", ()), ("reset-episode", "reset_episode", ()),
-    ("upsilon 2.5", "set_threshold", (2.5,)), ("threshold inf", "set_threshold", (float("inf"),)),
-])
+@pytest.mark.parametrize(
+    "line, command, args",
+    [
+        ("arm", "arm", (True,)),
+        ("disarm", "disarm", (False,)),
+        ("estop", "estop", ()),
+        ("e-stop", "estop", ()),
+        ("reset", "reset_estop", ()),
+        ("episode", "reset_episode", ()),
+        ("reset-episode", "reset_episode", ()),
+        ("upsilon 2.5", "set_threshold", (2.5,)),
+        ("threshold inf", "set_threshold", (float("inf"),)),
+    ],
+)
 def test_commands_call_the_right_service(tmp_path, line, command, args):
     client, state, d = make(tmp_path)
     assert d.execute(line)
@@ -64,7 +74,7 @@ def test_commands_call_the_right_service(tmp_path, line, command, args):
 def test_load_resolves_a_local_model_folder(tmp_path):
     client, state, d = make(tmp_path)
     assert d.execute(f"load {MODEL}")
-    (cmd, (path,)), = client.calls
+    ((cmd, (path,)),) = client.calls
     assert cmd == "load_model" and path.endswith(MODEL) and path.startswith("/")
     assert wait_until(lambda: state.snapshot().recognition.model == path)
     assert state.snapshot().recognition.behaviours == ["R", "D", "L"]
@@ -84,13 +94,27 @@ def test_threshold_shown_only_when_applied(tmp_path):
     assert wait_until(lambda: state.snapshot().recognition.threshold == 3.0)
 
 
-@pytest.mark.parametrize("line, message", [
-    ("", "empty command"), ("fly", "unknown command"), ("upsilon", "usage"), ("upsilon 0.5", ">= 1"),
-    ("upsilon abc", "number"), ("upsilon nan", ">= 1"), ("arm now", "no arguments"), ("load", "usage"),
-    ("record R", "usage"), ("train --epochs", "needs a value"), ("train --epochs -3", "positive"),
-    ("train --split x", "--split"), ("train --fast", "unknown option"), ("cancel", "nothing to cancel"),
-    ('load "a', "cannot parse"), ("help fly", "unknown command"),
-])
+@pytest.mark.parametrize(
+    "line, message",
+    [
+        ("", "empty command"),
+        ("fly", "unknown command"),
+        ("upsilon", "usage"),
+        ("upsilon 0.5", ">= 1"),
+        ("upsilon abc", "number"),
+        ("upsilon nan", ">= 1"),
+        ("arm now", "no arguments"),
+        ("load", "usage"),
+        ("record R", "usage"),
+        ("train --epochs", "needs a value"),
+        ("train --epochs -3", "positive"),
+        ("train --split x", "--split"),
+        ("train --fast", "unknown option"),
+        ("cancel", "nothing to cancel"),
+        ('load "a', "cannot parse"),
+        ("help fly", "unknown command"),
+    ],
+)
 def test_bad_command_lines_are_rejected_with_a_message(tmp_path, line, message):
     client, state, d = make(tmp_path)
     assert not d.execute(line)
@@ -112,7 +136,7 @@ def test_a_hung_service_never_blocks_other_commands(tmp_path):
     client, state, d = make(tmp_path, hang={"reset_episode"}, timeout_s=0.3)
     t0 = time.monotonic()
     d.execute("episode")
-    d.execute("estop")           # not queued behind the hung call
+    d.execute("estop")  # not queued behind the hung call
     assert time.monotonic() - t0 < 0.1
     assert wait_until(lambda: any("e-stop:" in t for t in texts(state, "ok")), 1.0)
     assert wait_until(lambda: any("episode reset FAILED: no answer" in t for t in texts(state, "error")), 1.0)
@@ -125,10 +149,12 @@ def test_call_in_thread_outcomes():
 
     def refuse():
         raise CallFailed("service /s is not available")
+
     assert call_in_thread(refuse, "/s", 1.0).result(1.0).message == "service /s is not available"
 
     def crash():
         raise KeyError("boom")
+
     r = call_in_thread(crash, "/s", 1.0).result(1.0)
     assert not r.ok and "KeyError" in r.message
     gate = threading.Event()
@@ -140,6 +166,7 @@ def test_call_in_thread_outcomes():
 def test_an_unexpected_failure_is_logged_not_raised(tmp_path):
     def broken(*_args):
         raise OSError("disk full")
+
     client, state, d = make(tmp_path)
     d.recorder_factory = broken
     assert not d.execute("record R LO")
@@ -200,14 +227,24 @@ def test_record_and_train_dispatch(tmp_path):
     client = FakeStackClient()
     state = ConsoleState()
     client.start(state)
-    cfg = config_from_dict({"recording": {"folder": str(tmp_path / "trials")},
-                            "training": {"models_folder": str(tmp_path / "models"), "max_epochs": 50}})
-    d = Dispatcher(client, state, cfg, recorder_factory=recorder, trainer_factory=trainer,
-                   recorder_settings=RecorderSettings(objects=["LO", "RO"]))
+    cfg = config_from_dict(
+        {
+            "recording": {"folder": str(tmp_path / "trials")},
+            "training": {"models_folder": str(tmp_path / "models"), "max_epochs": 50},
+        }
+    )
+    d = Dispatcher(
+        client,
+        state,
+        cfg,
+        recorder_factory=recorder,
+        trainer_factory=trainer,
+        recorder_settings=RecorderSettings(objects=["LO", "RO"]),
+    )
     assert d.execute("record L RO")
     settings, folder, behaviour, obj, _state, _done = jobs[0].args
     assert (folder, behaviour, obj) == (tmp_path / "trials", "L", "RO") and settings.objects == ["LO", "RO"]
-    assert not d.execute("record")                      # one recording at a time
+    assert not d.execute("record")  # one recording at a time
     assert any("already running" in t for t in texts(state, "error"))
     assert d.execute("cancel") and jobs[0].cancelled
     assert d.execute("folder " + str(tmp_path / "other"))
@@ -218,7 +255,7 @@ def test_record_and_train_dispatch(tmp_path):
     folder, out, tsettings, _state, _done = jobs[2].args
     assert folder == tmp_path / "other" and out.parent == tmp_path / "models"
     assert tsettings.max_epochs == 7 and tsettings.split == "all"
-    jobs[2].finish()                                    # success -> the recognizer loads the new model
+    jobs[2].finish()  # success -> the recognizer loads the new model
     assert client.calls[-1] == ("load_model", (str(tmp_path / "m"),))
     d.execute("train --no-switch")
     n = len(client.calls)
@@ -255,9 +292,13 @@ def test_graph_probe_master_nodes_and_timeouts():
     gate = threading.Event()
     slow = _XmlRpc({"getPid": lambda caller: (gate.wait(2.0), [1, "", 1])[1]})
     nodes = {"/recognizer": node.uri, "/dead": dead_uri, "/slow": slow.uri}
-    master = _XmlRpc({"getPid": lambda caller: [1, "", 77],
-                      "lookupNode": lambda caller, name: [1, "", nodes[name]] if name in nodes else [-1, "unknown", ""],
-                      "getParam": lambda caller, key: [1, "", 0.4] if key == "/recognizer/x" else [-1, "no", 0]})
+    master = _XmlRpc(
+        {
+            "getPid": lambda caller: [1, "", 77],
+            "lookupNode": lambda caller, name: [1, "", nodes[name]] if name in nodes else [-1, "unknown", ""],
+            "getParam": lambda caller, key: [1, "", 0.4] if key == "/recognizer/x" else [-1, "no", 0],
+        }
+    )
     try:
         probe = GraphProbe(master.uri, timeout_s=0.3)
         assert probe.master_pid() == 77
@@ -304,10 +345,11 @@ def test_shipped_configuration_loads_and_resolves_the_recording_source():
     assert isinstance(cfg, ConsoleConfig)
     assert cfg.ros.recognizer("signals") == "/recognizer/signals"
     assert cfg.ros.controller("arm") == "/icub_controller/arm"
-    src = recording_source(cfg.recording)        # from config/vz4000.yaml
+    src = recording_source(cfg.recording)  # from config/vz4000.yaml
     assert src.wrist == "wrist" and src.objects == ["LO", "RO"] and src.channel == "VZ4000_FRAMES"
-    cfg2 = load_config(overrides={"recording": {"channel": "X", "wrist": "hand", "objects": ["A"],
-                                                "lcm_url": "memq://"}})
+    cfg2 = load_config(
+        overrides={"recording": {"channel": "X", "wrist": "hand", "objects": ["A"], "lcm_url": "memq://"}}
+    )
     src = recording_source(cfg2.recording)
     assert (src.channel, src.wrist, src.objects, src.lcm_url) == ("X", "hand", ["A"], "memq://")
 
@@ -329,36 +371,49 @@ def test_recording_source_prefers_config_then_recognizer_then_driver(tmp_path):
     def recorder(settings, *args):
         seen.append(settings)
         return FakeJob(settings, *args)
+
     d = Dispatcher(client, state, cfg, recorder_factory=recorder)
-    state.set_recognizer_params({"input": {"lcm_url": found["lcm_url"], "channel": "FRAMES2"},
-                                 "markers": {"wrist": "hand", "objects": {"LO": "lo_marker", "RO": "ro_marker"}}})
+    state.set_recognizer_params(
+        {
+            "input": {"lcm_url": found["lcm_url"], "channel": "FRAMES2"},
+            "markers": {"wrist": "hand", "objects": {"LO": "lo_marker", "RO": "ro_marker"}},
+        }
+    )
     assert d.execute("record R lo_marker")
     s = seen[-1]
-    assert (s.lcm_url, s.channel, s.wrist, s.objects) == (found["lcm_url"], "FRAMES2", "hand",
-                                                          ["lo_marker", "ro_marker"])
+    assert (s.lcm_url, s.channel, s.wrist, s.objects) == (
+        found["lcm_url"],
+        "FRAMES2",
+        "hand",
+        ["lo_marker", "ro_marker"],
+    )
     assert found["lcm_url"] in state.snapshot().recording.source
     assert any("recognizer input: LCM" in e.text for e in state.entries_since(0))
 
 
-@pytest.mark.parametrize("data, message", [
-    ({"rox": {}}, "^rox: unknown key"), ({"ros": {"node": "x"}}, "^ros.node: unknown key"),
-    ({"ros": {"service_timeout": -1}}, "^ros.service_timeout: .*greater than 0"),
-    ({"ros": {"service_timeout": "fast"}}, "^ros.service_timeout: must be a number"),
-    ({"ros": {"recognizer_node": "recognizer"}}, "^ros.recognizer_node: must be a global ROS name"),
-    ({"display": {"log_lines": 1.5}}, "^display.log_lines: must be a whole number"),
-    ({"recording": {"split": "val"}}, "^recording.split: .*'train', 'validation' or 'test'"),
-    ({"training": {"split": None}}, "^training.split: "),
-    ({"training": {"hidden": [0]}}, "^training.hidden.0: .*greater than 0"),
-    ({"recording": {"keep_raw_log": "yes"}}, "^recording.keep_raw_log: must be true or false"),
-    ({"recording": {"velocity_window": 1}}, "^recording.velocity_window: .*greater than or equal to 2"),
-    ({"ros": {"health_timeout": 2.0}}, "^ros.health_timeout: must be shorter"),
-    ({"recording": {"split_fractions": [0.5, 0.5, 0.5]}}, "^recording.split_fractions: must sum to 1"),
-    ({"display": {"refresh_rate": float("nan")}}, "^display.refresh_rate: "),
-    ({"source_path": "/x"}, "^source_path: unknown key"),
-    ({"recording": {"objects": []}}, None),
-])
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ({"rox": {}}, "^rox: unknown key"),
+        ({"ros": {"node": "x"}}, "^ros.node: unknown key"),
+        ({"ros": {"service_timeout": -1}}, "^ros.service_timeout: .*greater than 0"),
+        ({"ros": {"service_timeout": "fast"}}, "^ros.service_timeout: must be a number"),
+        ({"ros": {"recognizer_node": "recognizer"}}, "^ros.recognizer_node: must be a global ROS name"),
+        ({"display": {"log_lines": 1.5}}, "^display.log_lines: must be a whole number"),
+        ({"recording": {"split": "val"}}, "^recording.split: .*'train', 'validation' or 'test'"),
+        ({"training": {"split": None}}, "^training.split: "),
+        ({"training": {"hidden": [0]}}, "^training.hidden.0: .*greater than 0"),
+        ({"recording": {"keep_raw_log": "yes"}}, "^recording.keep_raw_log: must be true or false"),
+        ({"recording": {"velocity_window": 1}}, "^recording.velocity_window: .*greater than or equal to 2"),
+        ({"ros": {"health_timeout": 2.0}}, "^ros.health_timeout: must be shorter"),
+        ({"recording": {"split_fractions": [0.5, 0.5, 0.5]}}, "^recording.split_fractions: must sum to 1"),
+        ({"display": {"refresh_rate": float("nan")}}, "^display.refresh_rate: "),
+        ({"source_path": "/x"}, "^source_path: unknown key"),
+        ({"recording": {"objects": []}}, None),
+    ],
+)
 def test_configuration_errors(data, message):
-    if message is None:     # an empty object list is only an error when the recording source is resolved
+    if message is None:  # an empty object list is only an error when the recording source is resolved
         with pytest.raises(ConsoleConfigError, match="no object markers"):
             recording_source(config_from_dict(data).recording)
         return
@@ -391,9 +446,15 @@ def test_record_refuses_unknown_labels_warns_on_duplicates_and_undo_deletes(tmp_
         job = FakeJob(settings, folder_, behaviour, obj, _state, on_done)
         t = np.arange(20) / 30.0
         hand = np.zeros((20, 3)) + t[:, None] + (0.1 if behaviour == "X" else 0.0)
-        trial = Trial(t=t, hand=hand, objects={o: np.ones(3) for o in ("LO", "RO")},
-                      behaviour=behaviour, object=obj, split="train")
-        job.trial_id, _ = append_trial(folder_, trial, 30.0, ["LO", "RO"])   # the same motion per label
+        trial = Trial(
+            t=t,
+            hand=hand,
+            objects={o: np.ones(3) for o in ("LO", "RO")},
+            behaviour=behaviour,
+            object=obj,
+            split="train",
+        )
+        job.trial_id, _ = append_trial(folder_, trial, 30.0, ["LO", "RO"])  # the same motion per label
         jobs.append(job)
         return job
 
@@ -402,11 +463,12 @@ def test_record_refuses_unknown_labels_warns_on_duplicates_and_undo_deletes(tmp_
     client.start(state)
     state.set_model_shown("m", ["R", "D", "L"])
     cfg = config_from_dict({"recording": {"folder": str(folder), "min_per_class": 4}})
-    d = Dispatcher(client, state, cfg, recorder_factory=recorder,
-                   recorder_settings=RecorderSettings(objects=["LO", "RO"]))
-    assert not d.execute("record X LO") and not jobs          # not in the model: refused, with the way out
+    d = Dispatcher(
+        client, state, cfg, recorder_factory=recorder, recorder_settings=RecorderSettings(objects=["LO", "RO"])
+    )
+    assert not d.execute("record X LO") and not jobs  # not in the model: refused, with the way out
     assert any("not in the loaded model (R, D, L)" in t and "record X LO --new" in t for t in texts(state, "error"))
-    assert not d.execute("record R TABLE") and not jobs        # no marker for that object
+    assert not d.execute("record R TABLE") and not jobs  # no marker for that object
     assert any("object 'TABLE' has no marker" in t for t in texts(state, "error"))
     assert d.execute("record X LO --new") and len(jobs) == 1
     jobs[0].finish()
@@ -414,13 +476,13 @@ def test_record_refuses_unknown_labels_warns_on_duplicates_and_undo_deletes(tmp_
     jobs[1].finish()
     assert not any("duplicate" in t for t in texts(state, "warn"))
     assert d.execute("record R LO")
-    jobs[2].finish()                                           # byte for byte the previous R(LO): warned
+    jobs[2].finish()  # byte for byte the previous R(LO): warned
     assert any(f"trial {jobs[2].trial_id} is a duplicate of {jobs[1].trial_id}" in t for t in texts(state, "warn"))
     snap = state.snapshot()
     assert snap.recording.counts == {("X", "LO"): 1, ("R", "LO"): 2} and snap.recording.min_per_class == 4
     panel = render_plain(snap)
     assert "R/LO 2" in panel and "X/LO 1" in panel and "recommended >= 4 each" in panel
-    assert d.execute("undo") and d.execute("delete-last")      # the duplicate, then the R(LO) before it
+    assert d.execute("undo") and d.execute("delete-last")  # the duplicate, then the R(LO) before it
     assert [t.trial_id for t in read_trials(folder).trials] == [jobs[0].trial_id]
     assert state.snapshot().recording.counts == {("X", "LO"): 1}
     assert any(f"deleted trial {jobs[1].trial_id}" in t for t in texts(state, "ok"))

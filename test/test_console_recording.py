@@ -54,7 +54,7 @@ def test_capture_records_the_next_motion_as_a_trial():
     assert events == ["ready", "onset", "end", "complete"]
     res = cap.result("x.lcmlog")
     tr = res.trial
-    assert (tr.behaviour, tr.object, tr.split) == ("R", "LO", None)   # the split is assigned by append_trial
+    assert (tr.behaviour, tr.object, tr.split) == ("R", "LO", None)  # the split is assigned by append_trial
     assert res.rate_hz == pytest.approx(RATE)
     assert tr.hand.shape[1] == 3 and set(tr.objects) == {"LO", "RO"}
     np.testing.assert_allclose(tr.objects["LO"], DEFAULT_OBJECTS["LO"])
@@ -66,20 +66,20 @@ def test_capture_records_the_next_motion_as_a_trial():
     # the hand ends beside the object, as the reach does
     end = np.asarray(DEFAULT_OBJECTS["LO"]) + (-0.01, -0.07, 0.0)
     assert np.linalg.norm(tr.hand[-1] - end) < 0.005
-    assert feed(cap, reach_frames(t0=10.0)) == []      # complete: later frames are ignored
+    assert feed(cap, reach_frames(t0=10.0)) == []  # complete: later frames are ignored
 
 
 def test_capture_ignores_a_twitch_and_keeps_only_the_pre_roll():
     s = RecorderSettings(min_motion=0.3, pre_roll=1.0)
     cap = MotionCapture(s, "L", "RO")
     # a 0.15 s twitch of 3 cm: above the speed threshold, too short for a motion
-    twitch = reach_frames(end=np.asarray(DEFAULT_START) + (0.03, 0, 0), duration=0.15, rest_before=1.0,
-                          rest_after=1.0)
+    twitch = reach_frames(end=np.asarray(DEFAULT_START) + (0.03, 0, 0), duration=0.15, rest_before=1.0, rest_after=1.0)
     events = feed(cap, twitch)
     assert events == ["ready", "onset", "too_short"] and cap.phase == "waiting"
     assert cap.rows[-1].t - cap.rows[0].t <= 1.0 + 1e-9
-    events = feed(cap, reach_frames(end=np.asarray(DEFAULT_OBJECTS["RO"]) + (-0.01, 0.07, 0.0),
-                                    t0=2.2, seq0=len(twitch)))
+    events = feed(
+        cap, reach_frames(end=np.asarray(DEFAULT_OBJECTS["RO"]) + (-0.01, 0.07, 0.0), t0=2.2, seq0=len(twitch))
+    )
     assert events[-1] == "complete"
     assert cap.result().trial.label == ("L", "RO")
 
@@ -88,14 +88,14 @@ def test_capture_waits_for_a_rest_before_the_next_motion():
     """Started in the middle of a motion, the recording skips it and takes the next one."""
     cap = MotionCapture(RecorderSettings(), "D", "LO")
     first = reach_frames(rest_before=0.5, rest_after=1.0)
-    events = feed(cap, first[int(0.9 * RATE):])          # starts 0.4 s into the first reach
+    events = feed(cap, first[int(0.9 * RATE) :])  # starts 0.4 s into the first reach
     assert events == ["ready"] and cap.phase == "waiting"
     end = np.asarray(DEFAULT_OBJECTS["LO"]) + (-0.07, 0.0, 0.0)
     events = feed(cap, reach_frames(end=end, t0=5.0, seq0=500))
     # the jump back to the start pose looks like a twitch (ignored); then the reach
     assert events[-3:] == ["onset", "end", "complete"] and set(events[:-3]) <= {"onset", "too_short"}
     tr = cap.result().trial
-    assert tr.t[0] >= 0.0 and tr.meta["log_time_start"] >= 5.0          # nothing of the first motion
+    assert tr.t[0] >= 0.0 and tr.meta["log_time_start"] >= 5.0  # nothing of the first motion
     assert np.linalg.norm(tr.hand[-1] - end) < 0.005
 
 
@@ -113,8 +113,14 @@ def test_capture_gives_up_on_endless_motion_and_bad_labels():
 
 def small_trial(label=("R", "LO"), objects=("LO", "RO"), n=20):
     t = np.arange(n) / RATE
-    return Trial(t=t, hand=np.zeros((n, 3)) + t[:, None], objects={o: np.ones(3) for o in objects},
-                 behaviour=label[0], object=label[1], split="train")
+    return Trial(
+        t=t,
+        hand=np.zeros((n, 3)) + t[:, None],
+        objects={o: np.ones(3) for o in objects},
+        behaviour=label[0],
+        object=label[1],
+        split="train",
+    )
 
 
 def test_append_trial_creates_and_extends_a_folder(tmp_path):
@@ -146,12 +152,12 @@ def test_append_trial_assigns_stratified_seeded_splits(tmp_path):
     splits, counts = record(tmp_path / "a", labels)
     assert set(splits) == {"train", "validation", "test"}
     ts = read_trials(tmp_path / "a")
-    assert [t.split for t in ts.trials] == splits              # written to the manifest
+    assert [t.split for t in ts.trials] == splits  # written to the manifest
     by_class = {lab: [t.split for t in ts.trials if t.label == lab] for lab in set(labels)}
     assert [by_class[("R", "LO")].count(k) for k in ("train", "validation", "test")] == [6, 2, 2]
     assert [by_class[("D", "RO")].count(k) for k in ("train", "validation", "test")] == [3, 1, 1]
     assert counts == {"train": 3, "validation": 1, "test": 1}  # the last class' counts after its last trial
-    assert record(tmp_path / "b", labels)[0] == splits         # reproducible
+    assert record(tmp_path / "b", labels)[0] == splits  # reproducible
     # a trial that comes with a split keeps it; fractions are honoured
     fixed = small_trial()
     append_trial(tmp_path / "a", fixed, RATE, ["LO", "RO"])
@@ -168,8 +174,15 @@ def test_append_trial_assigns_stratified_seeded_splits(tmp_path):
 
 def test_append_trial_refuses_mismatched_folders(tmp_path):
     existing = tmp_path / "set"
-    write_trials(existing, TrialSet(trials=[small_trial(objects=("A", "B"), label=("R", "A"))], objects=["A", "B"],
-                                    behaviours=["R"], rate_hz=RATE))
+    write_trials(
+        existing,
+        TrialSet(
+            trials=[small_trial(objects=("A", "B"), label=("R", "A"))],
+            objects=["A", "B"],
+            behaviours=["R"],
+            rate_hz=RATE,
+        ),
+    )
     with pytest.raises(RecordingError, match="has objects"):
         append_trial(existing, small_trial(), RATE, ["LO", "RO"])
     with pytest.raises(RecordingError, match="sampled at"):
@@ -220,16 +233,18 @@ def test_recorder_over_lcm_appends_trials_and_keeps_the_raw_log(tmp_path):
     assert [t.trial_id for t in ts.trials] == ["rec_R_LO_001", "rec_L_LO_001"]
     snap = state.snapshot().recording
     assert snap.phase == "done" and snap.trials == 2 and snap.last_trial == "rec_L_LO_001"
-    assert sorted(p.name for p in (folder / "raw").glob("*.lcmlog")) == ["rec_L_LO_001.lcmlog",
-                                                                         "rec_R_LO_001.lcmlog"]
+    assert sorted(p.name for p in (folder / "raw").glob("*.lcmlog")) == ["rec_L_LO_001.lcmlog", "rec_R_LO_001.lcmlog"]
     assert ts.trials[1].meta["source_log"] == "raw/rec_L_LO_001.lcmlog"
     log = read_marker_log(folder / "raw" / "rec_L_LO_001.lcmlog")
     assert log.names == ["wrist", "LO", "RO"] and len(log) == rec.result.frames
     assert any("recorded trial rec_L_LO_001" in e.text for e in state.entries_since(0))
     # the default split is assigned per class (first trial of a class: train) and printed in the log panel
     assert [t.split for t in ts.trials] == ["train", "train"]
-    assert any("trial rec_L_LO_001 split: train (assigned (stratified, seeded)); L on LO: train 1, validation 0, "
-               "test 0" in e.text for e in state.entries_since(0))
+    assert any(
+        "trial rec_L_LO_001 split: train (assigned (stratified, seeded)); L on LO: train 1, validation 0, "
+        "test 0" in e.text
+        for e in state.entries_since(0)
+    )
 
 
 def test_recorder_without_frames_warns_and_gives_up(tmp_path):
@@ -246,8 +261,9 @@ def test_recorder_without_frames_warns_and_gives_up(tmp_path):
 
 def test_recorder_cancel(tmp_path):
     state = ConsoleState()
-    rec = DemonstrationRecorder(RecorderSettings(lcm_url=unique_lcm_url()), tmp_path / "rec", "R", "LO",
-                                state=state).start()
+    rec = DemonstrationRecorder(
+        RecorderSettings(lcm_url=unique_lcm_url()), tmp_path / "rec", "R", "LO", state=state
+    ).start()
     rec.cancel()
     assert rec.wait(2.0) and rec.outcome == "cancelled"
     assert state.snapshot().recording.phase == "cancelled"
@@ -277,10 +293,10 @@ def test_trial_folder_counts_duplicates_and_removal(tmp_path):
     (folder / "raw").mkdir(exist_ok=True)
     (folder / "raw" / f"{first}.lcmlog").write_bytes(b"log")
     other = small_trial()
-    other.hand = other.hand + 0.01                              # 1 cm away: another demonstration
+    other.hand = other.hand + 0.01  # 1 cm away: another demonstration
     second, _ = append_trial(folder, other, RATE, ["LO", "RO"])
     same = small_trial()
-    same.hand = same.hand + 5e-5                                # within 0.1 mm of the first: the same recording
+    same.hand = same.hand + 5e-5  # within 0.1 mm of the first: the same recording
     third, _ = append_trial(folder, same, RATE, ["LO", "RO"])
     append_trial(folder, small_trial(("D", "RO")), RATE, ["LO", "RO"])
     assert class_counts(folder) == {("R", "LO"): 3, ("D", "RO"): 1}

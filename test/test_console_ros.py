@@ -22,9 +22,9 @@ import pytest
 
 HERE = Path(__file__).resolve()
 LABELS = [("R", "LO"), ("R", "RO"), ("L", "LO"), ("L", "RO")]
-REST_DURATION = 0.4           # set on the fake recognizer's parameter server; the console must read it
+REST_DURATION = 0.4  # set on the fake recognizer's parameter server; the console must read it
 CHILD_TIMEOUT_S = 40.0
-FAKE_LCM_URL = "udpm://239.255.76.67:24999?ttl=0"   # only read back by the console (nothing is published)
+FAKE_LCM_URL = "udpm://239.255.76.67:24999?ttl=0"  # only read back by the console (nothing is published)
 
 
 def _say(**kw) -> None:
@@ -57,8 +57,11 @@ def _fake_recognizer() -> None:
         _say(call="load_model", path=req.model_path)
         return LoadModelResponse(True, True, f"model {req.model_path} applies now", ["R", "L"])
 
-    services = [rospy.Service("~reset", Trigger, reset), rospy.Service("~set_threshold", SetThreshold, set_threshold),
-                rospy.Service("~load_model", LoadModel, load_model)]
+    services = [
+        rospy.Service("~reset", Trigger, reset),
+        rospy.Service("~set_threshold", SetThreshold, set_threshold),
+        rospy.Service("~load_model", LoadModel, load_model),
+    ]
     sig = rospy.Publisher("~signals", RecognitionSignals, queue_size=100)
     frames = rospy.Publisher("~marker_frames", MarkerFrame, queue_size=100)
     diag = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=10)
@@ -68,19 +71,47 @@ def _fake_recognizer() -> None:
     while not rospy.is_shutdown():
         k += 1
         s0 = 0.3 + 0.4 * ((k % 30) / 30)
-        m = RecognitionSignals(episode=1, state=RecognitionSignals.OBSERVING, mode="paper", elapsed=k / 30, frames=k,
-                               behaviours=[b for b, _ in LABELS], objects=[o for _, o in LABELS],
-                               signals=[s0] + [(1 - s0) / 3] * 3, cumulative_errors=[0.0] * 4)
+        m = RecognitionSignals(
+            episode=1,
+            state=RecognitionSignals.OBSERVING,
+            mode="paper",
+            elapsed=k / 30,
+            frames=k,
+            behaviours=[b for b, _ in LABELS],
+            objects=[o for _, o in LABELS],
+            signals=[s0] + [(1 - s0) / 3] * 3,
+            cumulative_errors=[0.0] * 4,
+        )
         m.header.stamp = rospy.Time.now()
         sig.publish(m)
-        frames.publish(MarkerFrame(sequence=k, device_time=k / 30, names=["wrist", "LO"], tcm_ids=[1, 1],
-                                   led_ids=[1, 2], positions=[Point(0.1, 0.2, 0.3), Point(0.45, 0.17, 1.15)],
-                                   visible=[True, True]))
+        frames.publish(
+            MarkerFrame(
+                sequence=k,
+                device_time=k / 30,
+                names=["wrist", "LO"],
+                tcm_ids=[1, 1],
+                led_ids=[1, 2],
+                positions=[Point(0.1, 0.2, 0.3), Point(0.45, 0.17, 1.15)],
+                visible=[True, True],
+            )
+        )
         if k % 30 == 0:
-            diag.publish(DiagnosticArray(status=[DiagnosticStatus(
-                level=0, name="recognizer: episodes", message="observing",
-                values=[KeyValue("Threshold (Upsilon)", "1.9"), KeyValue("Model", "/fake/model"),
-                        KeyValue("Behaviours", "R, L")])]))
+            diag.publish(
+                DiagnosticArray(
+                    status=[
+                        DiagnosticStatus(
+                            level=0,
+                            name="recognizer: episodes",
+                            message="observing",
+                            values=[
+                                KeyValue("Threshold (Upsilon)", "1.9"),
+                                KeyValue("Model", "/fake/model"),
+                                KeyValue("Behaviours", "R, L"),
+                            ],
+                        )
+                    ]
+                )
+            )
         rate.sleep()
 
 
@@ -118,8 +149,11 @@ def _fake_controller() -> None:
         publish()
         return TriggerResponse(True, "e-stop reset; arm to move")
 
-    services = [rospy.Service("~arm", SetBool, arm), rospy.Service("~estop", Trigger, estop),
-                rospy.Service("~reset", Trigger, reset)]
+    services = [
+        rospy.Service("~arm", SetBool, arm),
+        rospy.Service("~estop", Trigger, estop),
+        rospy.Service("~reset", Trigger, reset),
+    ]
     publish()
     _say(ready="controller", services=len(services))
     rospy.spin()
@@ -133,8 +167,13 @@ def _console(folder: str) -> None:
     from dmp_recognition.console.main import build_app
     from dmp_recognition.console.recording import RecorderSettings
 
-    cfg = config_from_dict({"ros": {"health_period": 0.3, "health_timeout": 0.2, "service_timeout": 2.0},
-                            "recording": {"folder": folder}, "training": {"models_folder": folder}})
+    cfg = config_from_dict(
+        {
+            "ros": {"health_period": 0.3, "health_timeout": 0.2, "service_timeout": 2.0},
+            "recording": {"folder": folder},
+            "training": {"models_folder": folder},
+        }
+    )
     app = build_app(cfg, recorder_settings=RecorderSettings())
     result: dict = {}
 
@@ -144,8 +183,7 @@ def _console(folder: str) -> None:
             if pred():
                 return
             await pilot.pause(0.05)
-        raise AssertionError(f"timed out waiting for {what}; log: "
-                             f"{[e.text for e in app.state.entries_since(0)][-12:]}")
+        raise AssertionError(f"timed out waiting for {what}; log: {[e.text for e in app.state.entries_since(0)][-12:]}")
 
     def ok_count() -> int:
         return sum(e.source == "command" and e.level == "ok" for e in app.state.entries_since(0))
@@ -157,12 +195,17 @@ def _console(folder: str) -> None:
             def graph_up():
                 link = st.snapshot().link
                 return link.ros_ready and all(n.state == "up" for n in link.nodes.values())
+
             # started before the stack: the master is reported down, commands fail at once, nothing hangs
             await until(pilot, lambda: st.snapshot().link.master == "down", 10.0, "master reported down at start")
             await until(pilot, lambda: "NOT REACHABLE" in app.panel_text("status", width=220), 2.0, "status line")
             app.simulate_key("x")
-            await until(pilot, lambda: any("episode reset FAILED: not connected to ROS" in e.text
-                                           for e in st.entries_since(0)), 2.0, "command refused while down")
+            await until(
+                pilot,
+                lambda: any("episode reset FAILED: not connected to ROS" in e.text for e in st.entries_since(0)),
+                2.0,
+                "command refused while down",
+            )
             _say(request="start_stack")
             await until(pilot, graph_up, 30.0, "ROS ready and both nodes up")
             _say(phase="graph up")
@@ -170,8 +213,15 @@ def _console(folder: str) -> None:
             # keys are sent with simulate_key: pilot.press waits for an idle CPU, which a console receiving
             # 60 messages/s never is (up to 2 s per key); each step waits for its answer instead
             box = app.query_one("#command")
-            steps = [("a", ""), ("d", ""), ("e", ""), ("r", ""), ("x", ""), ("u", "3.5"),
-                     ("l", "test/data/model_reaching")]
+            steps = [
+                ("a", ""),
+                ("d", ""),
+                ("e", ""),
+                ("r", ""),
+                ("x", ""),
+                ("u", "3.5"),
+                ("l", "test/data/model_reaching"),
+            ]
             for n, (key, typed) in enumerate(steps, 1):
                 app.simulate_key(key)
                 if typed:
@@ -180,18 +230,28 @@ def _console(folder: str) -> None:
                     app.simulate_key("enter")
                 await until(pilot, lambda n=n: ok_count() >= n, 5.0, f"answer to {key} {typed}")
             _say(phase="keys done")
-            await until(pilot, lambda: len(app.shown_bars) == 4 and st.snapshot().mocap.frames > 10, 5.0,
-                        "signals in the bars")
+            await until(
+                pilot, lambda: len(app.shown_bars) == 4 and st.snapshot().mocap.frames > 10, 5.0, "signals in the bars"
+            )
             await until(pilot, lambda: st.rest_duration == REST_DURATION, 5.0, "recognizer parameters")
             snap = st.snapshot()
             result["recognizer_source"] = st.recognizer_source
-            result.update(bars=[label for label, _ in app.shown_bars], signal_rate=snap.recognition.rate_hz,
-                          armed=snap.robot.armed, estopped=snap.robot.estopped, threshold=snap.recognition.threshold,
-                          recognition_text=app.panel_text("recognition"),
-                          failures=[e.text for e in st.entries_since(seq_up) if "FAILED" in e.text])
+            result.update(
+                bars=[label for label, _ in app.shown_bars],
+                signal_rate=snap.recognition.rate_hz,
+                armed=snap.robot.armed,
+                estopped=snap.robot.estopped,
+                threshold=snap.recognition.threshold,
+                recognition_text=app.panel_text("recognition"),
+                failures=[e.text for e in st.entries_since(seq_up) if "FAILED" in e.text],
+            )
             _say(request="kill_recognizer")
-            await until(pilot, lambda: st.snapshot().link.nodes["recognizer"].state in ("dead", "missing"), 5.0,
-                        "recognizer reported dead")
+            await until(
+                pilot,
+                lambda: st.snapshot().link.nodes["recognizer"].state in ("dead", "missing"),
+                5.0,
+                "recognizer reported dead",
+            )
             result["recognizer_state"] = st.snapshot().link.nodes["recognizer"].state
             await until(pilot, lambda: "died" in app.panel_text("recognition"), 2.0, "recognizer panel note")
             result["recognizer_panel"] = app.panel_text("recognition")
@@ -201,15 +261,20 @@ def _console(folder: str) -> None:
             result["status_line"] = app.panel_text("status", width=220)
             t0 = time.monotonic()
             app.simulate_key("a")
-            await until(pilot, lambda: any("arm FAILED" in e.text for e in st.entries_since(0)), 5.0,
-                        "arm failure without master")
+            await until(
+                pilot,
+                lambda: any("arm FAILED" in e.text for e in st.entries_since(0)),
+                5.0,
+                "arm failure without master",
+            )
             result["arm_failure_s"] = time.monotonic() - t0
             result["arm_failure"] = [e.text for e in st.entries_since(0) if "arm FAILED" in e.text][-1]
             # a new master and recognizer: the console subscribes again by itself
             n0 = st.snapshot().recognition.messages
             _say(request="restart_stack")
-            await until(pilot, lambda: st.snapshot().link.nodes["recognizer"].state == "up", 20.0,
-                        "recognizer up again")
+            await until(
+                pilot, lambda: st.snapshot().link.nodes["recognizer"].state == "up", 20.0, "recognizer up again"
+            )
             await until(pilot, lambda: st.snapshot().recognition.messages > n0 + 30, 10.0, "signals again")
             result["resumed"] = True
             result["log"] = [e.text for e in st.entries_since(0)]
@@ -223,8 +288,14 @@ class Child:
     """A child process of this script; stdout JSON lines in a queue."""
 
     def __init__(self, role: str, env: dict, *args: str) -> None:
-        self.proc = subprocess.Popen([sys.executable, str(HERE), role, *args], stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, str(HERE), role, *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+            start_new_session=True,
+        )
         self.lines: queue.Queue = queue.Queue()
         self.seen: list = []
         threading.Thread(target=self._read, daemon=True).start()
@@ -263,7 +334,7 @@ class Child:
 def test_console_over_real_ros(tmp_path):
     from dmp_recognition.testing.recognizer_testing import RosMaster
 
-    master = RosMaster()          # port chosen now, started after the console
+    master = RosMaster()  # port chosen now, started after the console
     env = dict(os.environ, ROS_HOME=str(tmp_path / "ros_home"), PYTHONUNBUFFERED="1", ROS_MASTER_URI=master.uri)
     console = Child("console", env, str(tmp_path / "console"))
     nodes: dict = {}
@@ -279,14 +350,14 @@ def test_console_over_real_ros(tmp_path):
                 assert child.next(15.0).get("ready") == role
             while "phase" in console.next(CHILD_TIMEOUT_S):
                 pass
-            nodes["recognizer"].proc.kill()            # SIGKILL: still registered with the master, not answering
+            nodes["recognizer"].proc.kill()  # SIGKILL: still registered with the master, not answering
             nodes["recognizer"].proc.wait(5)
             assert console.next(CHILD_TIMEOUT_S) == {"request": "kill_master"}
             master.proc.terminate()
             master.proc.wait(5)
             assert console.next(CHILD_TIMEOUT_S) == {"request": "restart_stack"}
             again = RosMaster()
-            again.port, again.uri = master.port, master.uri          # same URI: a restarted roscore
+            again.port, again.uri = master.port, master.uri  # same URI: a restarted roscore
             with again:
                 nodes["recognizer2"] = Child("recognizer", env)
                 assert nodes["recognizer2"].next(15.0).get("ready") == "recognizer"
@@ -298,24 +369,28 @@ def test_console_over_real_ros(tmp_path):
             for child in [*nodes.values(), console]:
                 child.stop()
     calls = [m for m in nodes["controller"].drain() if "call" in m]
-    assert calls == [{"call": "arm", "data": True}, {"call": "arm", "data": False}, {"call": "estop"},
-                     {"call": "reset"}]
+    assert calls == [
+        {"call": "arm", "data": True},
+        {"call": "arm", "data": False},
+        {"call": "estop"},
+        {"call": "reset"},
+    ]
     calls = [m for m in nodes["recognizer"].drain() if "call" in m]
     assert calls[0] == {"call": "reset"} and calls[1] == {"call": "set_threshold", "value": 3.5}
     assert calls[2]["call"] == "load_model" and calls[2]["path"].endswith("test/data/model_reaching")
     assert r["failures"] == []
-    assert r["recognizer_source"]["lcm_url"] == FAKE_LCM_URL       # the recorder listens where the recognizer does
+    assert r["recognizer_source"]["lcm_url"] == FAKE_LCM_URL  # the recorder listens where the recognizer does
     assert r["bars"] == ["R/LO", "R/RO", "L/LO", "L/RO"]
     assert r["signal_rate"] == pytest.approx(30.0, rel=0.25)
-    assert r["armed"] is False and r["estopped"] is False      # latched topics after arm, disarm, e-stop, reset
-    assert r["threshold"] in (3.5, 1.9)                         # confirmed value; diagnostics may repeat 1.9
+    assert r["armed"] is False and r["estopped"] is False  # latched topics after arm, disarm, e-stop, reset
+    assert r["threshold"] in (3.5, 1.9)  # confirmed value; diagnostics may repeat 1.9
     assert "R/LO" in r["recognition_text"] and "█" in r["recognition_text"]
     assert r["recognizer_state"] == "dead"
     assert "died" in r["recognizer_panel"]
     assert "NOT REACHABLE" in r["status_line"]
     assert r["arm_failure_s"] < 3.0 and "not available" in r["arm_failure"]
     assert any("ROS master" in t and "lost" in t for t in r["log"])
-    assert any("not reachable" in t for t in r["log"])             # at start, before the stack ran
+    assert any("not reachable" in t for t in r["log"])  # at start, before the stack ran
     assert r["resumed"] and any("ROS master restarted" in t for t in r["log"])
 
 

@@ -43,8 +43,16 @@ def signals(episode, state, sig=None, elapsed=0.0, frames=0):
 
 
 def decision(episode, latency, behaviour="R", obj="LO", threshold=1.9):
-    return Decision(episode=episode, behaviour=behaviour, object=obj, ratio=2.2, threshold=threshold,
-                    latency=latency, frames=12, mode="paper")
+    return Decision(
+        episode=episode,
+        behaviour=behaviour,
+        object=obj,
+        ratio=2.2,
+        threshold=threshold,
+        latency=latency,
+        frames=12,
+        mode="paper",
+    )
 
 
 def run_episode(st, clock, episode, n_frames, decide_at=None, rate=30.0, end_state=RecognitionSignals.IDLE):
@@ -56,11 +64,24 @@ def run_episode(st, clock, episode, n_frames, decide_at=None, rate=30.0, end_sta
         decided = decide_at is not None and k >= decide_at
         if decide_at is not None and k == decide_at:
             st.on_decision(decision(episode, k / rate))
-        st.on_signals(signals(episode, RecognitionSignals.DECIDED if decided else RecognitionSignals.OBSERVING,
-                              [s, rest, rest, rest], elapsed=k / rate, frames=k + 1))
+        st.on_signals(
+            signals(
+                episode,
+                RecognitionSignals.DECIDED if decided else RecognitionSignals.OBSERVING,
+                [s, rest, rest, rest],
+                elapsed=k / rate,
+                frames=k + 1,
+            )
+        )
     clock.t += 1 / rate
-    st.on_signals(signals(episode, end_state, [0.25] * 4 if end_state == RecognitionSignals.REJECTED else None,
-                          elapsed=n_frames / rate))
+    st.on_signals(
+        signals(
+            episode,
+            end_state,
+            [0.25] * 4 if end_state == RecognitionSignals.REJECTED else None,
+            elapsed=n_frames / rate,
+        )
+    )
 
 
 def test_signals_update_bars_and_episode_state():
@@ -94,9 +115,9 @@ def test_signal_rate_and_staleness():
 
 def test_rates_of_a_stream_that_starts_late_or_resumes_are_not_diluted_by_the_silence():
     st, clock = make_state(rate_window=2.0, stale_after=1.0)
-    for attempt in range(2):                # the stream starts 10 s after the console, then resumes after 5 s
+    for attempt in range(2):  # the stream starts 10 s after the console, then resumes after 5 s
         clock.t += 10.0 if attempt == 0 else 5.0
-        for _ in range(15):                 # 0.5 s at 30 Hz
+        for _ in range(15):  # 0.5 s at 30 Hz
             clock.t += 1 / 30
             st.on_signals(signals(1, RecognitionSignals.OBSERVING, [0.25] * 4))
         r = st.snapshot().recognition
@@ -105,7 +126,7 @@ def test_rates_of_a_stream_that_starts_late_or_resumes_are_not_diluted_by_the_si
 
 def test_percent_of_motion_filled_when_episode_ends_at_rest():
     st, clock = make_state(rest_duration=0.3)
-    run_episode(st, clock, 4, n_frames=45, decide_at=12)   # 1.5 s of signals, decision at 0.4 s
+    run_episode(st, clock, 4, n_frames=45, decide_at=12)  # 1.5 s of signals, decision at 0.4 s
     d = st.snapshot().recognition.decision
     motion = 44 / 30 - 0.3
     assert d.status == "final" and d.end_reason == "rest"
@@ -164,8 +185,13 @@ def test_joining_an_episode_after_its_decision_is_not_a_rejection():
 
 def test_recognizer_parameters_set_rest_duration():
     st, clock = make_state(rest_duration=0.3)
-    st.set_recognizer_params({"segmentation": {"rest_duration": 0.5, "max_episode_duration": 4.0}, "upsilon": 2.5,
-                              "model_path": "test/data/model_reaching"})
+    st.set_recognizer_params(
+        {
+            "segmentation": {"rest_duration": 0.5, "max_episode_duration": 4.0},
+            "upsilon": 2.5,
+            "model_path": "test/data/model_reaching",
+        }
+    )
     assert st.rest_duration == 0.5 and st.max_episode_duration == 4.0
     r = st.snapshot().recognition
     assert r.threshold == 2.5 and r.model == "test/data/model_reaching"
@@ -174,15 +200,20 @@ def test_recognizer_parameters_set_rest_duration():
 
 
 def marker_frame(seq, visible=(True, True, True)):
-    return MarkerFrame(sequence=seq, device_time=seq / 30, names=["wrist", "LO", "RO"], tcm_ids=[1, 1, 1],
-                       led_ids=[1, 2, 3], positions=[Point(0.1, 0.2, 0.3), Point(0.4, 0.2, 1.1),
-                                                     Point(math.nan, math.nan, math.nan)],
-                       visible=list(visible))
+    return MarkerFrame(
+        sequence=seq,
+        device_time=seq / 30,
+        names=["wrist", "LO", "RO"],
+        tcm_ids=[1, 1, 1],
+        led_ids=[1, 2, 3],
+        positions=[Point(0.1, 0.2, 0.3), Point(0.4, 0.2, 1.1), Point(math.nan, math.nan, math.nan)],
+        visible=list(visible),
+    )
 
 
 def test_marker_frames_rate_visibility_and_drops():
     st, clock = make_state()
-    for seq in list(range(10)) + list(range(13, 20)):       # 3 frames missing in the driver sequence
+    for seq in list(range(10)) + list(range(13, 20)):  # 3 frames missing in the driver sequence
         clock.t += 1 / 30
         st.on_marker_frame(marker_frame(seq, (True, True, False)))
     m = st.snapshot().mocap
@@ -198,23 +229,45 @@ def test_marker_frames_rate_visibility_and_drops():
 
 
 def diag(name, level, message, values=None):
-    return DiagnosticStatus(level=level, name=name, message=message,
-                            values=[KeyValue(k, str(v)) for k, v in (values or {}).items()])
+    return DiagnosticStatus(
+        level=level, name=name, message=message, values=[KeyValue(k, str(v)) for k, v in (values or {}).items()]
+    )
 
 
 def test_diagnostics_fill_panels_and_log_level_changes():
     st, _ = make_state(recognizer_node="/recognizer", controller_node="/icub_controller")
-    arr = DiagnosticArray(status=[
-        diag("recognizer: input", DiagnosticStatus.OK, "receiving at 30.0 Hz",
-             {"Dropped upstream (sequence gaps)": 2, "Dropped here (queue overflow)": 0}),
-        diag("recognizer: driver", DiagnosticStatus.OK, "driver connected (udp)", {"Device input rate (Hz)": "30.00"}),
-        diag("recognizer: episodes", DiagnosticStatus.OK, "idle",
-             {"Threshold (Upsilon)": "2.5", "Model": "/m/x", "Behaviours": "R, D, L", "Mode": "paper",
-              "Change pending (applies at episode end)": "True"}),
-        diag("icub_controller: safety", DiagnosticStatus.WARN, "disarmed",
-             {"backend": "mock", "armed": "False", "estop": "False", "estop_reason": ""}),
-        diag("some_other_node: thing", DiagnosticStatus.ERROR, "not ours"),
-    ])
+    arr = DiagnosticArray(
+        status=[
+            diag(
+                "recognizer: input",
+                DiagnosticStatus.OK,
+                "receiving at 30.0 Hz",
+                {"Dropped upstream (sequence gaps)": 2, "Dropped here (queue overflow)": 0},
+            ),
+            diag(
+                "recognizer: driver", DiagnosticStatus.OK, "driver connected (udp)", {"Device input rate (Hz)": "30.00"}
+            ),
+            diag(
+                "recognizer: episodes",
+                DiagnosticStatus.OK,
+                "idle",
+                {
+                    "Threshold (Upsilon)": "2.5",
+                    "Model": "/m/x",
+                    "Behaviours": "R, D, L",
+                    "Mode": "paper",
+                    "Change pending (applies at episode end)": "True",
+                },
+            ),
+            diag(
+                "icub_controller: safety",
+                DiagnosticStatus.WARN,
+                "disarmed",
+                {"backend": "mock", "armed": "False", "estop": "False", "estop_reason": ""},
+            ),
+            diag("some_other_node: thing", DiagnosticStatus.ERROR, "not ours"),
+        ]
+    )
     st.on_diagnostics(arr)
     snap = st.snapshot()
     assert snap.mocap.input_level == "OK" and snap.mocap.driver_message == "driver connected (udp)"
@@ -235,23 +288,36 @@ def test_robot_topics_and_reaction_events():
     st, clock = make_state()
     st.on_armed(Bool(True))
     st.on_estopped(Bool(False))
-    st.on_joint_states(JointState(name=["neck_pitch", "r_elbow"], position=[math.radians(10), math.radians(-45)],
-                                  velocity=[0.0, 0.1]))
-    st.on_face_state(FaceState(left_eyebrow="sur", right_eyebrow="sur", mouth="hap", eyelids="neu",
-                               eyelids_open=True, blinks=3))
-    st.on_reaction_event(ReactionEvent(kind=ReactionEvent.STARTED, reaction_id=2, episode=5, behaviour="R",
-                                       object="LO"))
-    st.on_reaction_event(ReactionEvent(kind=ReactionEvent.STEP, reaction_id=2, episode=5, behaviour="R",
-                                       object="LO", step="look_at_object", step_kind="gaze", step_index=1,
-                                       part="head", detail="gaze to LO"))
+    st.on_joint_states(
+        JointState(name=["neck_pitch", "r_elbow"], position=[math.radians(10), math.radians(-45)], velocity=[0.0, 0.1])
+    )
+    st.on_face_state(
+        FaceState(left_eyebrow="sur", right_eyebrow="sur", mouth="hap", eyelids="neu", eyelids_open=True, blinks=3)
+    )
+    st.on_reaction_event(
+        ReactionEvent(kind=ReactionEvent.STARTED, reaction_id=2, episode=5, behaviour="R", object="LO")
+    )
+    st.on_reaction_event(
+        ReactionEvent(
+            kind=ReactionEvent.STEP,
+            reaction_id=2,
+            episode=5,
+            behaviour="R",
+            object="LO",
+            step="look_at_object",
+            step_kind="gaze",
+            step_index=1,
+            part="head",
+            detail="gaze to LO",
+        )
+    )
     rb = st.snapshot().robot
     assert rb.armed is True and rb.estopped is False
     assert rb.reaction.startswith("reaction 2 (R/LO") and "look_at_object" in rb.step
     assert [j.name for j in rb.joints] == ["neck_pitch", "r_elbow"]
     text = render.render_plain(st.snapshot())
     assert "ARMED" in text and "+10.0" in text and "-45.0" in text and "look_at_object" in text
-    st.on_reaction_event(ReactionEvent(kind=ReactionEvent.DONE, reaction_id=2, episode=5, behaviour="R",
-                                       object="LO"))
+    st.on_reaction_event(ReactionEvent(kind=ReactionEvent.DONE, reaction_id=2, episode=5, behaviour="R", object="LO"))
     st.on_estopped(Bool(True))
     rb = st.snapshot().robot
     assert rb.reaction == "" and rb.estopped is True
@@ -287,7 +353,7 @@ def test_selection_cycles_through_choices():
     assert (sel.behaviour, sel.object) == ("R", "LO")
     assert [st.cycle_selection("behaviour") for _ in range(3)] == ["D", "L", "R"]
     assert st.cycle_selection("object") == "RO"
-    st.set_model_shown("/m", ["W", "R"])       # model behaviours come first, configured ones follow
+    st.set_model_shown("/m", ["W", "R"])  # model behaviours come first, configured ones follow
     assert st.snapshot().selection.behaviours == ["W", "R", "D", "L"]
 
 
@@ -310,7 +376,7 @@ def test_traffic_at_rest_marks_no_panel_changed_but_motion_does():
     st.on_joint_states(joints)
     st.on_diagnostics(arr)
     before = st.versions
-    for seq in range(1, 60):                  # two seconds at rest: 1 mm noise, IDLE signals, still joints
+    for seq in range(1, 60):  # two seconds at rest: 1 mm noise, IDLE signals, still joints
         clock.t += 1 / 30
         frame = marker_frame(seq)
         frame.positions[0].x += 0.001 * (-1) ** seq
@@ -322,11 +388,14 @@ def test_traffic_at_rest_marks_no_panel_changed_but_motion_does():
         if seq % 30 == 0:
             st.on_diagnostics(arr)
     after = st.versions
-    assert {k: after[k] - before[k] for k in ("mocap", "recognition", "robot")} == \
-        {"mocap": 0, "recognition": 0, "robot": 0}
-    assert st.snapshot().mocap.frames == 60   # the data itself is current (shown at the periodic redraw)
+    assert {k: after[k] - before[k] for k in ("mocap", "recognition", "robot")} == {
+        "mocap": 0,
+        "recognition": 0,
+        "robot": 0,
+    }
+    assert st.snapshot().mocap.frames == 60  # the data itself is current (shown at the periodic redraw)
     frame = marker_frame(60)
-    frame.positions[0].x += 0.02              # the wrist moves 2 cm
+    frame.positions[0].x += 0.02  # the wrist moves 2 cm
     st.on_marker_frame(frame)
     st.on_signals(signals(2, RecognitionSignals.OBSERVING, [0.4, 0.2, 0.2, 0.2], elapsed=0.03, frames=1))
     joints.position = [0.10, -0.15]
@@ -340,25 +409,29 @@ def test_traffic_at_rest_marks_no_panel_changed_but_motion_does():
 def _diag(level=0, message="receiving at 30.0 Hz"):
     from dmp_recognition.testing.console_fake import diagnostics_message
 
-    return diagnostics_message([("recognizer: input", level, message, {"Input rate (Hz)": "30.0"}),
-                                ("recognizer: driver", level, "driver connected", {"Connection": "connected"}),
-                                ("icub_controller: safety", level, "armed", {"armed": True, "estop": False})])
+    return diagnostics_message(
+        [
+            ("recognizer: input", level, message, {"Input rate (Hz)": "30.0"}),
+            ("recognizer: driver", level, "driver connected", {"Connection": "connected"}),
+            ("icub_controller: safety", level, "armed", {"armed": True, "estop": False}),
+        ]
+    )
 
 
 def test_diagnostics_lines_go_stale_without_fresh_statuses():
     st, clock = make_state(diagnostics_timeout=3.0)
     snap = st.snapshot()
-    assert snap.mocap.input_level == "" and snap.robot.safety_level == ""     # never received: not shown
+    assert snap.mocap.input_level == "" and snap.robot.safety_level == ""  # never received: not shown
     st.on_diagnostics(_diag())
     clock.t += 2.5
     snap = st.snapshot()
     assert (snap.mocap.input_level, snap.mocap.driver_level, snap.robot.safety_level) == ("OK", "OK", "OK")
-    clock.t += 1.0                                   # 3.5 s without a status
+    clock.t += 1.0  # 3.5 s without a status
     snap = st.snapshot()
     assert (snap.mocap.input_level, snap.mocap.driver_level, snap.robot.safety_level) == ("STALE",) * 3
     assert snap.mocap.input_message == "no diagnostics for 4 s (last: OK receiving at 30.0 Hz)"
-    assert st.mocap.input_level == "OK"             # the last status itself is kept
-    st.on_diagnostics(_diag())                       # fresh again
+    assert st.mocap.input_level == "OK"  # the last status itself is kept
+    st.on_diagnostics(_diag())  # fresh again
     assert st.snapshot().mocap.input_level == "OK"
 
 
@@ -371,9 +444,9 @@ def test_diagnostics_lines_are_stale_at_once_when_the_master_goes_down():
     snap = st.snapshot()
     assert snap.mocap.input_level == "STALE" and snap.robot.safety_level == "STALE"
     assert snap.mocap.driver_message.startswith("no diagnostics since the ROS master went down")
-    st.set_master("http://m:11311/", True)          # the master is back, no node publishes yet
+    st.set_master("http://m:11311/", True)  # the master is back, no node publishes yet
     clock.t += 0.1
     assert st.snapshot().robot.safety_level == "STALE"
     versions = st.versions["mocap"]
-    st.on_diagnostics(_diag())                       # the same statuses as before the restart: redrawn
+    st.on_diagnostics(_diag())  # the same statuses as before the restart: redrawn
     assert st.snapshot().mocap.input_level == "OK" and st.versions["mocap"] > versions

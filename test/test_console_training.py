@@ -38,7 +38,7 @@ def test_select_trials_errors(tmp_path):
         select_trials(tmp_path, "train")
     assert len(select_trials(tmp_path, "all")) == 6
     with pytest.raises(TrainingError):
-        TrainingJob(tmp_path, tmp_path / "m", TrainingSettings()).start()   # checked before spawning
+        TrainingJob(tmp_path, tmp_path / "m", TrainingSettings()).start()  # checked before spawning
 
 
 def test_training_cancel(trial_folder, tmp_path):

@@ -22,8 +22,14 @@ def test_help(script):
 def test_corrupt_model_is_a_one_line_error(tmp_path):
     (tmp_path / "model").mkdir()
     (tmp_path / "model" / "metadata.json").write_text("garbage")
-    out = run(str(ROOT / "scripts" / "evaluate"), "--model", str(tmp_path / "model"), "--generate",
-              "--out", str(tmp_path / "out"))
+    out = run(
+        str(ROOT / "scripts" / "evaluate"),
+        "--model",
+        str(tmp_path / "model"),
+        "--generate",
+        "--out",
+        str(tmp_path / "out"),
+    )
     assert out.returncode == 2
     assert "error:" in out.stderr and "not valid JSON" in out.stderr and "Traceback" not in out.stderr
 
@@ -31,12 +37,14 @@ def test_corrupt_model_is_a_one_line_error(tmp_path):
 def test_generate_then_train_then_evaluate(tmp_path):
     data, model, rep = tmp_path / "data", tmp_path / "model", tmp_path / "report"
     assert run(str(ROOT / "scripts" / "generate_reaching"), "--out", str(data), "--repetitions", "5").returncode == 0
-    out = run(str(ROOT / "scripts" / "train"), "--data", str(data), "--out", str(model), "--max-epochs", "200",
-              "--quiet")
+    out = run(
+        str(ROOT / "scripts" / "train"), "--data", str(data), "--out", str(model), "--max-epochs", "200", "--quiet"
+    )
     assert out.returncode == 0, out.stderr
     assert (model / "metadata.json").exists() and (model / "weights.pt").exists()
-    out = run(str(ROOT / "scripts" / "evaluate"), "--model", str(model), "--data", str(data), "--out", str(rep),
-              "--quiet")
+    out = run(
+        str(ROOT / "scripts" / "evaluate"), "--model", str(model), "--data", str(data), "--out", str(rep), "--quiet"
+    )
     assert out.returncode == 0, out.stderr
     assert (rep / "report.md").exists() and (rep / "figure6_sweep.png").exists()
     assert "accuracy" in out.stdout

@@ -65,7 +65,7 @@ def synthetic_demos(n=8, seed=0):
         start = goal + np.array([-0.4, -0.1]) + rng.normal(0, 0.01, 2)
         t = np.arange(0, 2.0, 1 / 30)
         tau = np.clip((t - 0.4) / 1.2, 0, 1)
-        u = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+        u = tau**3 * (10 - 15 * tau + 6 * tau**2)
         bump = 64 * (u * (1 - u)) ** 3
         x = start + (goal - start) * u[:, None] + np.array([0.0, 0.12])[None] * bump[:, None]
         demos.append(Demonstration(t, x, goal, "curve"))
@@ -92,16 +92,24 @@ def test_trajectory_finetuning_does_not_worsen_rollouts():
     assert rep["rollout_val_rms_m"] <= rep["rollout_val_rms_m_before"] + 1e-9
 
 
-@pytest.mark.parametrize("demos,match", [
-    ([], "no demonstrations"),
-    ([Demonstration(np.zeros(0), np.zeros((0, 3)), np.zeros(3), "a")], "empty"),
-    ([Demonstration(np.arange(10) / 30, np.zeros((9, 3)), np.zeros(3), "a")], "do not match"),
-    ([Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.array([np.nan, 0, 0]), "a")], "NaN"),
-    ([Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.zeros(2), "a")], "goal must have shape"),
-    ([Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.zeros(3), "a")], "never exceeds"),
-    ([Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.zeros(3), "a"),
-      Demonstration(np.arange(40) / 30, np.zeros((40, 2)), np.zeros(2), "b")], "one dimension"),
-])
+@pytest.mark.parametrize(
+    "demos,match",
+    [
+        ([], "no demonstrations"),
+        ([Demonstration(np.zeros(0), np.zeros((0, 3)), np.zeros(3), "a")], "empty"),
+        ([Demonstration(np.arange(10) / 30, np.zeros((9, 3)), np.zeros(3), "a")], "do not match"),
+        ([Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.array([np.nan, 0, 0]), "a")], "NaN"),
+        ([Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.zeros(2), "a")], "goal must have shape"),
+        ([Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.zeros(3), "a")], "never exceeds"),
+        (
+            [
+                Demonstration(np.arange(40) / 30, np.zeros((40, 3)), np.zeros(3), "a"),
+                Demonstration(np.arange(40) / 30, np.zeros((40, 2)), np.zeros(2), "b"),
+            ],
+            "one dimension",
+        ),
+    ],
+)
 def test_bad_demonstrations_are_reported(demos, match):
     from dmp_recognition.dmp.library import DemonstrationError
 

@@ -88,7 +88,7 @@ def test_a_frame_beyond_the_episode_limit_ends_it_without_reaching_the_recognize
         k += 1
     frames = rec._frames
     samples = rec.rollout_policy.trajectories.shape[0]
-    u = run.push(tr.t[k] + 1e7, tr.hand[k], objects)     # a corrupt time stamp far in the future
+    u = run.push(tr.t[k] + 1e7, tr.hand[k], objects)  # a corrupt time stamp far in the future
     assert u.phase == IDLE and [ev.reason for ev in u.events if ev.kind == "end"] == ["max_duration"]
     assert rec._frames == frames and rec.rollout_policy.trajectories.shape[0] == samples
     assert u.final_state is not None and u.final_state.decision is None

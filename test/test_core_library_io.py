@@ -113,26 +113,29 @@ def _edit_meta(folder, **changes):
     (folder / "metadata.json").write_text(json.dumps(meta))
 
 
-@pytest.mark.parametrize("changes, match", [
-    ({"activation": "sigmoid"}, r"activation: .*'tanh' or 'relu'"),
-    ({"activation": 3}, r"activation"),
-    ({"K": float("nan")}, r"K: "),
-    ({"K": 0.0}, r"K: .*greater than 0"),
-    ({"K": "10"}, r"K: must be a number"),
-    ({"D": -1e300}, r"D: .*greater than 0"),
-    ({"D": float("inf")}, r"D: "),
-    ({"dim": -3}, r"dim: .*greater than or equal to 1"),
-    ({"hidden": [32, -32]}, r"hidden\.1: .*greater than or equal to 1"),
-    ({"hidden": [10**9]}, r"hidden\.0: .*less than or equal to 4096"),
-    ({"behaviours": []}, r"behaviours: "),
-    ({"behaviours": ["R", "R", "L"]}, r"appears twice"),
-    ({"weights_sha256": 5}, r"weights_sha256"),
-    ({"hyper": {"learning_rate": "fast"}}, r"hyperparameters\.learning_rate: must be a number"),
-    ({"hyper": {"max_epochs": float("inf")}}, r"hyperparameters\.max_epochs: "),
-    ({"hyper": {"smoothing_window": float("inf")}}, r"hyperparameters\.smoothing_window: "),
-    ({"hyper": {"patience": None}}, r"hyperparameters\.patience: must be a number"),
-    ({"hyperparameters": "none"}, r"hyperparameters"),
-])
+@pytest.mark.parametrize(
+    "changes, match",
+    [
+        ({"activation": "sigmoid"}, r"activation: .*'tanh' or 'relu'"),
+        ({"activation": 3}, r"activation"),
+        ({"K": float("nan")}, r"K: "),
+        ({"K": 0.0}, r"K: .*greater than 0"),
+        ({"K": "10"}, r"K: must be a number"),
+        ({"D": -1e300}, r"D: .*greater than 0"),
+        ({"D": float("inf")}, r"D: "),
+        ({"dim": -3}, r"dim: .*greater than or equal to 1"),
+        ({"hidden": [32, -32]}, r"hidden\.1: .*greater than or equal to 1"),
+        ({"hidden": [10**9]}, r"hidden\.0: .*less than or equal to 4096"),
+        ({"behaviours": []}, r"behaviours: "),
+        ({"behaviours": ["R", "R", "L"]}, r"appears twice"),
+        ({"weights_sha256": 5}, r"weights_sha256"),
+        ({"hyper": {"learning_rate": "fast"}}, r"hyperparameters\.learning_rate: must be a number"),
+        ({"hyper": {"max_epochs": float("inf")}}, r"hyperparameters\.max_epochs: "),
+        ({"hyper": {"smoothing_window": float("inf")}}, r"hyperparameters\.smoothing_window: "),
+        ({"hyper": {"patience": None}}, r"hyperparameters\.patience: must be a number"),
+        ({"hyperparameters": "none"}, r"hyperparameters"),
+    ],
+)
 def test_metadata_out_of_range_is_a_model_format_error(model_copy, changes, match):
     _edit_meta(model_copy, **changes)
     with pytest.raises(ModelFormatError, match=match) as info:
@@ -142,8 +145,7 @@ def test_metadata_out_of_range_is_a_model_format_error(model_copy, changes, matc
 
 def test_deeply_nested_metadata_is_a_model_format_error(model_copy):
     text = (model_copy / "metadata.json").read_text()
-    (model_copy / "metadata.json").write_text(text[:-1] + ', "training_extra": ' + "[" * 100_000 + "]" * 100_000
-                                              + "}")
+    (model_copy / "metadata.json").write_text(text[:-1] + ', "training_extra": ' + "[" * 100_000 + "]" * 100_000 + "}")
     with pytest.raises(ModelFormatError, match="nested too deeply"):
         BehaviourLibrary.load(model_copy)
 
@@ -158,14 +160,19 @@ def _write_states(folder, states):
     _edit_meta(folder, weights_sha256=hashlib.sha256(buf.getvalue()).hexdigest())
 
 
-@pytest.mark.parametrize("edit, match", [
-    (lambda sd: sd["net.2.weight"].mul_(1e30), r"magnitude 9.56e\+29 \(more than"),
-    (lambda sd: sd["in_std"].zero_(), r"normalisation scale"),
-    (lambda sd: sd["out_std"].neg_(), r"normalisation scale"),
-])
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda sd: sd["net.2.weight"].mul_(1e30), r"magnitude 9.56e\+29 \(more than"),
+        (lambda sd: sd["in_std"].zero_(), r"normalisation scale"),
+        (lambda sd: sd["out_std"].neg_(), r"normalisation scale"),
+    ],
+)
 def test_implausible_weights_are_reported(model_copy, reaching_model, edit, match):
-    states = {b: {k: v.clone() for k, v in reaching_model.networks_[b].state_dict().items()}
-              for b in reaching_model.behaviours_}
+    states = {
+        b: {k: v.clone() for k, v in reaching_model.networks_[b].state_dict().items()}
+        for b in reaching_model.behaviours_
+    }
     edit(states["D"])
     _write_states(model_copy, states)
     with pytest.raises(ModelFormatError, match=match):
@@ -267,11 +274,14 @@ def test_a_save_killed_at_a_random_moment_leaves_a_loadable_model(reaching_model
     folder = reaching_model.save(tmp_path / "model")
     rng = np.random.default_rng(3)
     for _ in range(3):
-        proc = subprocess.Popen([sys.executable, "-c", KILL_SCRIPT, str(folder), str(folder)],
-                                stdout=subprocess.PIPE, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+        proc = subprocess.Popen(
+            [sys.executable, "-c", KILL_SCRIPT, str(folder), str(folder)],
+            stdout=subprocess.PIPE,
+            env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
+        )
         assert proc.stdout.readline().strip() == b"ready"
         time.sleep(float(rng.uniform(0.2, 0.8)))
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
-        lib = BehaviourLibrary.load(folder)   # the old or the new model, complete
+        lib = BehaviourLibrary.load(folder)  # the old or the new model, complete
         assert lib.behaviours_ == reaching_model.behaviours_

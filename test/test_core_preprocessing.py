@@ -8,7 +8,7 @@ from dmp_recognition import preprocessing as pp
 
 def test_differentiation_of_a_known_signal():
     t = np.arange(0, 3, 1 / 30)
-    x = np.column_stack([0.2 * np.sin(2 * t), 0.1 * t ** 2])
+    x = np.column_stack([0.2 * np.sin(2 * t), 0.1 * t**2])
     xs, v, a = pp.differentiate(t, x)
     inner = slice(5, -5)
     np.testing.assert_allclose(v[inner, 0], 0.4 * np.cos(2 * t[inner]), atol=2e-3)
@@ -29,10 +29,10 @@ def test_differentiation_smooths_marker_noise():
 def test_trimming_finds_the_known_motion():
     t = np.arange(0, 4, 1 / 30)
     tau = np.clip((t - 1.0) / 1.5, 0, 1)
-    u = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+    u = tau**3 * (10 - 15 * tau + 6 * tau**2)
     x = np.column_stack([0.5 * u, np.zeros_like(u), np.zeros_like(u)])
     s, e = pp.trim_by_speed(t, x, threshold=0.05)
-    speed = 0.5 / 1.5 * 30 * tau ** 2 * (1 - tau) ** 2  # analytic speed of the minimum-jerk profile
+    speed = 0.5 / 1.5 * 30 * tau**2 * (1 - tau) ** 2  # analytic speed of the minimum-jerk profile
     expected = np.flatnonzero(speed > 0.05)
     assert abs(s - expected[0]) <= 1 and abs(e - 1 - expected[-1]) <= 1
 
@@ -69,7 +69,7 @@ def test_segment_motions_splits_at_rests():
     pos = np.zeros_like(t)
     for start in (0.5, 3.5):
         tau = np.clip((t - start) / 1.0, 0, 1)
-        pos = pos + 0.4 * tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+        pos = pos + 0.4 * tau**3 * (10 - 15 * tau + 6 * tau**2)
     x = np.column_stack([pos, np.zeros_like(pos)])
     segs = pp.segment_motions(t, x)
     assert len(segs) == 2
@@ -80,7 +80,7 @@ def test_causal_velocity_is_exact_on_quadratic_motion():
     est = pp.CausalVelocityEstimator(window=5)
     for k in range(8):
         tk = k / 30
-        est.push(tk, np.array([0.3 * tk + 0.5 * tk ** 2, -0.1 * tk]))
+        est.push(tk, np.array([0.3 * tk + 0.5 * tk**2, -0.1 * tk]))
     np.testing.assert_allclose(est.velocity(), [0.3 + 7 / 30, -0.1], atol=1e-9)
     est.push(1.0, np.array([np.nan, 0.0]))  # ignored
     np.testing.assert_allclose(est.velocity(), [0.3 + 7 / 30, -0.1], atol=1e-9)

@@ -79,8 +79,9 @@ def test_errors_are_summed_euclidean_distances(reaching_model):
 def test_occluded_frames_are_skipped_without_corrupting_errors(reaching_model, reaching_set):
     tr = reaching_set.test[0]
     full = recognize_trial(OnlineRecognizer(reaching_model, math.inf), tr)
-    holed = type(tr)(t=tr.t, hand=tr.hand.copy(), objects=tr.objects, behaviour=tr.behaviour, object=tr.object,
-                     trial_id="holed")
+    holed = type(tr)(
+        t=tr.t, hand=tr.hand.copy(), objects=tr.objects, behaviour=tr.behaviour, object=tr.object, trial_id="holed"
+    )
     k = full.onset + 10
     holed.hand[k] = np.nan
     res = recognize_trial(OnlineRecognizer(reaching_model, math.inf), holed)
@@ -103,13 +104,16 @@ def test_older_frames_are_rejected_and_repeats_ignored(reaching_model):
         rec.update(0.05, np.array([0.12, -0.25, 0.96]))
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    (dict(objects={"LO": [np.nan, 0, 1]}), "NaN"),
-    (dict(objects={"LO": [0, 1]}), "shape"),
-    (dict(objects={}), "at least one object"),
-    (dict(x0=[0, 1]), "shape"),
-    (dict(x0=[np.nan, 0, 1]), "finite"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(objects={"LO": [np.nan, 0, 1]}), "NaN"),
+        (dict(objects={"LO": [0, 1]}), "shape"),
+        (dict(objects={}), "at least one object"),
+        (dict(x0=[0, 1]), "shape"),
+        (dict(x0=[np.nan, 0, 1]), "finite"),
+    ],
+)
 def test_bad_start_input_is_reported(reaching_model, kwargs, match):
     rec = OnlineRecognizer(reaching_model)
     x0 = np.asarray(kwargs.get("x0", [0.1, -0.25, 0.95]), dtype=float)

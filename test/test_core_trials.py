@@ -11,8 +11,12 @@ from dmp_recognition.preprocessing import speed
 
 
 def test_round_trip_keeps_everything(tmp_path, reaching_set):
-    small = TrialSet(trials=reaching_set.trials[::25], objects=reaching_set.objects,
-                     behaviours=reaching_set.behaviours, generator=reaching_set.generator)
+    small = TrialSet(
+        trials=reaching_set.trials[::25],
+        objects=reaching_set.objects,
+        behaviours=reaching_set.behaviours,
+        generator=reaching_set.generator,
+    )
     write_trials(tmp_path, small)
     back = read_trials(tmp_path)
     assert [tr.trial_id for tr in back.trials] == [tr.trial_id for tr in small.trials]
@@ -25,7 +29,8 @@ def test_round_trip_keeps_everything(tmp_path, reaching_set):
             np.testing.assert_allclose(a.objects[name], b.objects[name], atol=1e-9)
     assert back.generator["seed"] == 2010
     assert [tr.trial_id for tr in read_trials(tmp_path, split="test").trials] == [
-        tr.trial_id for tr in small.trials if tr.split == "test"]
+        tr.trial_id for tr in small.trials if tr.split == "test"
+    ]
 
 
 def test_bad_trial_folders_are_reported(tmp_path):
@@ -81,8 +86,15 @@ def test_lasa_loader():
 def _small_set(tmp_path):
     from dmp_recognition.datasets.trials import TrialSet, write_trials
 
-    tr = Trial(t=np.arange(5) / 30.0, hand=np.zeros((5, 3)), objects={"LO": np.ones(3)}, behaviour="R", object="LO",
-               trial_id="R_LO_000", split="train")
+    tr = Trial(
+        t=np.arange(5) / 30.0,
+        hand=np.zeros((5, 3)),
+        objects={"LO": np.ones(3)},
+        behaviour="R",
+        object="LO",
+        trial_id="R_LO_000",
+        split="train",
+    )
     write_trials(tmp_path / "set", TrialSet(trials=[tr], objects=["LO"], behaviours=["R"]))
     return tmp_path / "set"
 
@@ -94,16 +106,19 @@ def _edit_manifest(folder, **changes):
     return m
 
 
-@pytest.mark.parametrize("changes, match", [
-    ({"trials": 5}, r"manifest.json: trials: Input should be a valid list"),
-    ({"trials": [5]}, r"manifest.json: trials.0: "),
-    ({"trials": [{"id": "a"}]}, r"manifest.json: trials.0.file: missing required key"),
-    ({"dim": "3"}, r"manifest.json: dim: must be a number"),
-    ({"dim": -1}, r"manifest.json: dim: "),
-    ({"objects": "LO"}, r"manifest.json: objects: "),
-    ({"rate_hz": float("inf")}, r"manifest.json: rate_hz: "),
-    ({"rate_hz": 0}, r"manifest.json: rate_hz: "),
-])
+@pytest.mark.parametrize(
+    "changes, match",
+    [
+        ({"trials": 5}, r"manifest.json: trials: Input should be a valid list"),
+        ({"trials": [5]}, r"manifest.json: trials.0: "),
+        ({"trials": [{"id": "a"}]}, r"manifest.json: trials.0.file: missing required key"),
+        ({"dim": "3"}, r"manifest.json: dim: must be a number"),
+        ({"dim": -1}, r"manifest.json: dim: "),
+        ({"objects": "LO"}, r"manifest.json: objects: "),
+        ({"rate_hz": float("inf")}, r"manifest.json: rate_hz: "),
+        ({"rate_hz": 0}, r"manifest.json: rate_hz: "),
+    ],
+)
 def test_malformed_manifests_are_one_line_errors(tmp_path, changes, match):
     folder = _small_set(tmp_path)
     _edit_manifest(folder, **changes)
@@ -112,8 +127,9 @@ def test_malformed_manifests_are_one_line_errors(tmp_path, changes, match):
     assert "\n" not in str(info.value)
 
 
-@pytest.mark.parametrize("file", ["../../../../etc/passwd", "/etc/passwd", "trials/../../outside.csv",
-                                  "link/secret.csv"])
+@pytest.mark.parametrize(
+    "file", ["../../../../etc/passwd", "/etc/passwd", "trials/../../outside.csv", "link/secret.csv"]
+)
 def test_trial_files_must_stay_inside_their_folder(tmp_path, file):
     folder = _small_set(tmp_path)
     secret = tmp_path / "outside.csv"

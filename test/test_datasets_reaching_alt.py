@@ -32,8 +32,11 @@ def test_set_shape_split_and_reproducibility(alt):
 
 def test_every_behaviour_ends_at_the_object(alt):
     for b in ("R", "D", "L"):
-        ends = [np.linalg.norm(t.hand[np.isfinite(t.hand[:, 0])][-1] - t.objects[t.object])
-                for t in alt.trials if t.behaviour == b]
+        ends = [
+            np.linalg.norm(t.hand[np.isfinite(t.hand[:, 0])][-1] - t.objects[t.object])
+            for t in alt.trials
+            if t.behaviour == b
+        ]
         assert np.median(ends) < 0.02, b
 
 

@@ -12,9 +12,24 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_demo_prints_each_trial_and_the_summary_and_shuts_down(tmp_path):
     env = dict(os.environ)
     env.pop("ROS_MASTER_URI", None)
-    out = subprocess.run([sys.executable, "-m", "dmp_recognition.cli.demo", "--trials", "2", "--rest", "1.5",
-                          "--model", str(ROOT / "test" / "data" / "model_reaching")],
-                         capture_output=True, text=True, cwd=ROOT, env=env, timeout=240)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "dmp_recognition.cli.demo",
+            "--trials",
+            "2",
+            "--rest",
+            "1.5",
+            "--model",
+            str(ROOT / "test" / "data" / "model_reaching"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env=env,
+        timeout=240,
+    )
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     lines = out.stdout.splitlines()
     trials = [ln for ln in lines if ln.startswith("[")]
@@ -52,8 +67,13 @@ def test_recommended_and_unknown_options_choose_the_shipped_models(monkeypatch):
 
 
 def _demo(*args, timeout=120):
-    return subprocess.run([sys.executable, "-m", "dmp_recognition.cli.demo", *args], capture_output=True, text=True,
-                          cwd=ROOT, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "dmp_recognition.cli.demo", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=timeout,
+    )
 
 
 def test_a_missing_model_is_an_error_naming_the_path_and_the_training_command(tmp_path):
@@ -105,8 +125,9 @@ def test_live_input_prints_one_line_per_episode_on_the_episode_scale(monkeypatch
         m.on_signals(_signals(1, observing if k < 5 else decided, k * 0.1))
         if k == 5:
             stamp = SimpleNamespace(to_sec=lambda: 100.0)
-            m.on_decision(SimpleNamespace(episode=1, behaviour="R", object="LO", latency=0.3,
-                                          header=SimpleNamespace(stamp=stamp)))
+            m.on_decision(
+                SimpleNamespace(episode=1, behaviour="R", object="LO", latency=0.3, header=SimpleNamespace(stamp=stamp))
+            )
     m.on_reaction(SimpleNamespace(kind=0, step="", reason="", episode=1))
     m.on_signals(_signals(1, idle, 0.0))  # episode 1 ended at rest after 0.9 s: 0.6 s of motion
     assert lines == []  # its reaction still runs
@@ -135,8 +156,18 @@ def test_a_trial_line_waits_for_the_end_of_its_reaction(monkeypatch):
     m = ros_demo.DemoMonitor({}, printer=lines.append)
 
     def sim(event, index, trial_id="", label=("", "")):
-        m.on_sim_event(SimpleNamespace(event=event, num_trials=3, trial_index=index, trial_id=trial_id,
-                                       behaviour=label[0], object=label[1], utime=0, device_time=0.0))
+        m.on_sim_event(
+            SimpleNamespace(
+                event=event,
+                num_trials=3,
+                trial_index=index,
+                trial_id=trial_id,
+                behaviour=label[0],
+                object=label[1],
+                utime=0,
+                device_time=0.0,
+            )
+        )
 
     def reaction(kind, episode):
         m.on_reaction(SimpleNamespace(kind=kind, step="", reason="", episode=episode))
@@ -144,8 +175,11 @@ def test_a_trial_line_waits_for_the_end_of_its_reaction(monkeypatch):
     stamp = SimpleNamespace(to_sec=lambda: 0.0)
     for i, label in enumerate((("L", "LO"), ("R", "RO"), ("D", "LO"))):
         sim("start", i, f"T{i}", label)
-        m.on_decision(SimpleNamespace(episode=i + 1, behaviour=label[0], object=label[1], latency=0.9,
-                                      header=SimpleNamespace(stamp=stamp)))
+        m.on_decision(
+            SimpleNamespace(
+                episode=i + 1, behaviour=label[0], object=label[1], latency=0.9, header=SimpleNamespace(stamp=stamp)
+            )
+        )
         reaction(0, i + 1)
         if i == 1:  # trial 1's reaction ends while trial 2 runs: its line comes then, with "done"
             assert lines == []
@@ -160,13 +194,14 @@ def test_stop_stack_also_stops_what_a_child_started_in_a_session_of_its_own():
     from dmp_recognition.ros import demo as ros_demo
 
     # like roslaunch: the parent starts a node with setsid and, on SIGINT, exits without stopping it
-    code = ("import signal, subprocess, sys, time\n"
-            "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(120)'], start_new_session=True)\n"
-            "signal.signal(signal.SIGINT, lambda *a: sys.exit(0))\n"
-            "print('up', flush=True)\n"
-            "time.sleep(120)\n")
-    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
-                              start_new_session=True)
+    code = (
+        "import signal, subprocess, sys, time\n"
+        "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(120)'], start_new_session=True)\n"
+        "signal.signal(signal.SIGINT, lambda *a: sys.exit(0))\n"
+        "print('up', flush=True)\n"
+        "time.sleep(120)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, start_new_session=True)
     assert parent.stdout.readline().strip() == "up"
     tree = ros_demo.process_tree(parent.pid)
     assert len(tree) == 1
@@ -178,9 +213,21 @@ def test_stop_stack_also_stops_what_a_child_started_in_a_session_of_its_own():
 def _start_demo(*args):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     env.pop("ROS_MASTER_URI", None)
-    return subprocess.Popen([sys.executable, "-m", "dmp_recognition.cli.demo",
-                             "--model", str(ROOT / "test" / "data" / "model_reaching"), *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=env)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "dmp_recognition.cli.demo",
+            "--model",
+            str(ROOT / "test" / "data" / "model_reaching"),
+            *args,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=ROOT,
+        env=env,
+    )
 
 
 def _read_until(proc, predicate, timeout_s, seen):
@@ -259,12 +306,29 @@ def test_hardware_path_prints_live_episodes_and_sigterm_stops_everything(tmp_pat
     relay = None
     seen: list = []
     try:
-        assert _read_until(proc, lambda ln: ln.startswith("following the recognizer's episodes"), 240, seen), \
-            "\n".join(seen)[-3000:]
+        assert _read_until(proc, lambda ln: ln.startswith("following the recognizer's episodes"), 240, seen), "\n".join(
+            seen
+        )[-3000:]
         # the relay: the package's VZ4000 device simulator sending Astrobee datagrams, no trial events
-        relay = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "vz4000_sim"), str(folder), "--mode",
-                                  "udp", "--port", str(udp_port), "--limit", "3", "--rest", "3", "--loop"],
-                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+        relay = subprocess.Popen(
+            [
+                sys.executable,
+                str(ROOT / "scripts" / "vz4000_sim"),
+                str(folder),
+                "--mode",
+                "udp",
+                "--port",
+                str(udp_port),
+                "--limit",
+                "3",
+                "--rest",
+                "3",
+                "--loop",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            cwd=ROOT,
+        )
         assert _read_until(proc, lambda ln: ln.startswith("[ 2] episode"), 240, seen), "\n".join(seen)[-3000:]
         port = int("\n".join(seen).split("ROS master: http://127.0.0.1:")[1].split()[0])
         tree = ros_demo.process_tree(proc.pid)

@@ -94,13 +94,18 @@ def test_stored_operating_point_is_the_validation_optimum_of_the_deployed_config
     lib, mode, params = deployment.configuration()
     threshold = params.pop("threshold")
     assert threshold == deployment.spec.deployed.threshold
-    val = [t for t in generate_reaching(ReachingParameters(repetitions=3), seed=7).train
-           if t.trial_id in set(deployment.spec.validation_ids)]
+    val = [
+        t
+        for t in generate_reaching(ReachingParameters(repetitions=3), seed=7).train
+        if t.trial_id in set(deployment.spec.validation_ids)
+    ]
     rec = make_recognizer(lib, mode, rate_hz=30.0, threshold=math.inf, **params)
-    sets = [cmp.mode_records(rec, val)] + [cmp.mode_records(rec, trials, onset_delay=delay)
-                                           for trials, delay in stress_variants(val).values()]
-    mean = np.mean([[r["hm"] if math.isfinite(r["hm"]) else 0.0 for r in sweep(rs, cmp.THRESHOLDS)]
-                    for rs in sets], axis=0)
+    sets = [cmp.mode_records(rec, val)] + [
+        cmp.mode_records(rec, trials, onset_delay=delay) for trials, delay in stress_variants(val).values()
+    ]
+    mean = np.mean(
+        [[r["hm"] if math.isfinite(r["hm"]) else 0.0 for r in sweep(rs, cmp.THRESHOLDS)] for rs in sets], axis=0
+    )
     assert cmp.THRESHOLDS[int(np.argmax(mean))] == pytest.approx(threshold)
     stored = deployment.spec.validation
     assert stored["hm_stressed_mean"] == pytest.approx(mean.max())
@@ -162,21 +167,24 @@ def test_finetuned_copy_equals_fitting_with_rollout_epochs():
 
 
 # ------------------------------------------------------------------------------------------ corrupt folders
-@pytest.mark.parametrize("edit, message", [
-    (lambda d: d["deployed"].update(threshold="high"), r"deployed\.threshold: "),
-    (lambda d: d["deployed"].update(threshold=0.5), r"deployed\.threshold: "),
-    (lambda d: d["deployed"].update(mode="fast"), r"deployed\.mode: 'fast' is not a recognizer mode"),
-    (lambda d: d["deployed"].update(library="other"), r"deployed\.library: "),
-    (lambda d: d["deployed"]["params"].update(horizon=-2), r"deployed: "),
-    (lambda d: d["deployed"]["params"].update(speed=2), r"deployed: .*no parameter"),
-    (lambda d: d.update(validation_ids=["nope"]), r"validation_ids do not match"),
-    (lambda d: d.update(validation_ids="all"), r"validation_ids: "),
-    (lambda d: d.update(extra=1), r"extra: unknown key"),
-    (lambda d: d.pop("deployed"), r"deployed: missing required key"),
-    (lambda d: d["data"].update(rate_hz=float("nan")), r"data\.rate_hz: "),
-    (lambda d: d["libraries"].update(regression="../x"), r"libraries\.regression: '\.\./x' must be a name inside"),
-    (lambda d: d.update(version=99), r"version 99 is not supported"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda d: d["deployed"].update(threshold="high"), r"deployed\.threshold: "),
+        (lambda d: d["deployed"].update(threshold=0.5), r"deployed\.threshold: "),
+        (lambda d: d["deployed"].update(mode="fast"), r"deployed\.mode: 'fast' is not a recognizer mode"),
+        (lambda d: d["deployed"].update(library="other"), r"deployed\.library: "),
+        (lambda d: d["deployed"]["params"].update(horizon=-2), r"deployed: "),
+        (lambda d: d["deployed"]["params"].update(speed=2), r"deployed: .*no parameter"),
+        (lambda d: d.update(validation_ids=["nope"]), r"validation_ids do not match"),
+        (lambda d: d.update(validation_ids="all"), r"validation_ids: "),
+        (lambda d: d.update(extra=1), r"extra: unknown key"),
+        (lambda d: d.pop("deployed"), r"deployed: missing required key"),
+        (lambda d: d["data"].update(rate_hz=float("nan")), r"data\.rate_hz: "),
+        (lambda d: d["libraries"].update(regression="../x"), r"libraries\.regression: '\.\./x' must be a name inside"),
+        (lambda d: d.update(version=99), r"version 99 is not supported"),
+    ],
+)
 def test_corrupt_deployment_json_is_one_clear_error(folder, tmp_path, edit, message):
     copy = corrupt_copy(folder, tmp_path, edit)
     with pytest.raises(dp.DeploymentError, match=message) as info:
@@ -190,8 +198,7 @@ def test_bad_json_and_missing_parts_are_refused(folder, deployment, tmp_path):
     with pytest.raises(dp.DeploymentError, match="not valid JSON"):
         dp.Deployment.load(copy)
     shutil.rmtree(copy)
-    parts = [*deployment.spec.deployed.files.values(),
-             *[n for r, n in deployment.spec.libraries.items() if n != "."]]
+    parts = [*deployment.spec.deployed.files.values(), *[n for r, n in deployment.spec.libraries.items() if n != "."]]
     for name in parts:
         copy = corrupt_copy(folder, tmp_path)
         target = copy / name
@@ -293,8 +300,13 @@ def test_evaluate_runs_the_deployed_configuration_by_default(folder, deployment,
     capsys.readouterr()
     lib_only = tmp_path / "lib"
     BehaviourLibrary.load(folder).save(lib_only)
-    assert run_cli(evaluate.main, ["--model", str(lib_only), "--data", str(data), "--mode", "deployed",
-                                   "--out", str(tmp_path / "e3")]) == 2
+    assert (
+        run_cli(
+            evaluate.main,
+            ["--model", str(lib_only), "--data", str(data), "--mode", "deployed", "--out", str(tmp_path / "e3")],
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert "--mode deployed needs a deployed model folder" in err and err.count("\n") == 1
 
@@ -329,8 +341,13 @@ def test_compare_measures_the_deployed_configuration_against_the_baselines(folde
     from dmp_recognition.cli import compare
 
     out = tmp_path / "cmp"
-    assert run_cli(compare.main, ["--model", str(folder), "--mode", "deployed", "--mode", "paper", "--out", str(out),
-                                  "--quiet"]) == 0
+    assert (
+        run_cli(
+            compare.main,
+            ["--model", str(folder), "--mode", "deployed", "--mode", "paper", "--out", str(out), "--quiet"],
+        )
+        == 0
+    )
     own = json.loads((out / "report.json").read_text())["own"]
     assert own["name"].startswith("small reaching set for the deployment tests")  # its data, from the manifest
     name = f"deployed ({deployment.spec.deployed.mode})"

@@ -39,16 +39,21 @@ def test_type_jar_decodes_python_encoded_frames(tmp_path):
     assert jar.is_file()
     from dmp_recognition.testing.recognizer_testing import frame_message
 
-    data = frame_message(42, 1_700_000_000_000_000, 1.5, {"wrist": (0.1, 0.2, 0.3), "LO": (float("nan"),) * 3},
-                         frame_id="world").encode()
+    data = frame_message(
+        42, 1_700_000_000_000_000, 1.5, {"wrist": (0.1, 0.2, 0.3), "LO": (float("nan"),) * 3}, frame_id="world"
+    ).encode()
     (tmp_path / "frame.bin").write_bytes(data)
     (tmp_path / "Decode.java").write_text(DECODE_JAVA)
     import lcm
 
     lcm_jar = Path(lcm.__file__).resolve().parent.parent / "share" / "java" / "lcm.jar"
     cp = f"{lcm_jar}:{jar}"
-    r = subprocess.run(["java", "-cp", cp, str(tmp_path / "Decode.java"), str(tmp_path / "frame.bin")],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        ["java", "-cp", cp, str(tmp_path / "Decode.java"), str(tmp_path / "frame.bin")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["42", "2", "wrist,LO", "world"]
     # second run: up to date, nothing rebuilt; without a display the GUI is not started

@@ -38,8 +38,7 @@ SCRIPT = ROOT / "scripts" / "calibrate_vz4000"
 TRUE_R = Rotation.from_euler("xyz", [95.0, 3.0, -88.0], degrees=True).as_matrix()
 TRUE_T = np.array([1.55, 0.04, 1.27])
 # five calibration points on a table and a stand (world, metres): not coplanar, not collinear
-WORLD = np.array([[0.30, 0.30, 0.75], [0.30, -0.30, 0.75], [0.70, 0.00, 0.75], [0.50, 0.20, 1.20],
-                  [0.55, -0.25, 1.05]])
+WORLD = np.array([[0.30, 0.30, 0.75], [0.30, -0.30, 0.75], [0.70, 0.00, 0.75], [0.50, 0.20, 1.20], [0.55, -0.25, 1.05]])
 NAMES = ["c1", "c2", "c3", "c4", "c5"]
 
 
@@ -58,10 +57,20 @@ def frames(world_by_marker: dict, n: int = 30, noise_m: float = 0.0, seed: int =
         pos = base + rng.normal(0, noise_m, base.shape)
         if moving is not None:
             pos[names.index(moving)] += [0.002 * i, 0.0, 0.0]  # 2 mm per frame
-        out.append(MarkerFrame(utime=1_700_000_000_000_000 + i * 33_333, device_time=i / 30.0, sequence=i,
-                               frame_id="world", tcm_id=np.ones(len(names), dtype=np.int32),
-                               led_id=np.arange(11, 11 + len(names), dtype=np.int32), names=names, position=pos,
-                               visible=np.ones(len(names), dtype=bool), status=np.zeros(len(names), dtype=np.int8)))
+        out.append(
+            MarkerFrame(
+                utime=1_700_000_000_000_000 + i * 33_333,
+                device_time=i / 30.0,
+                sequence=i,
+                frame_id="world",
+                tcm_id=np.ones(len(names), dtype=np.int32),
+                led_id=np.arange(11, 11 + len(names), dtype=np.int32),
+                names=names,
+                position=pos,
+                visible=np.ones(len(names), dtype=bool),
+                status=np.zeros(len(names), dtype=np.int8),
+            )
+        )
     return out
 
 
@@ -81,8 +90,7 @@ def points_yaml(path: Path, known: np.ndarray, names=NAMES, extra: dict | None =
 
 
 def run(*args):
-    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True,
-                          timeout=120)
+    return subprocess.run([sys.executable, str(SCRIPT), *map(str, args)], capture_output=True, text=True, timeout=120)
 
 
 def rot_err_deg(R):
@@ -146,16 +154,16 @@ def test_tracker_calibration_from_frames_published_through_another_calibration()
     pub = running.to_world(device_of(WORLD))
     readings = static_readings(frames(dict(zip(NAMES, pub)), noise_m=0.0003))
     assert readings["1:11"] is readings["c1"] and readings["c1"].frames == 30
-    pf = schema.validate(PointsFile,
-                         {"points": [{"marker": n, "position_m": list(p)} for n, p in zip(NAMES, WORLD)]})
+    pf = schema.validate(PointsFile, {"points": [{"marker": n, "position_m": list(p)} for n, p in zip(NAMES, WORLD)]})
     fit = calibrate_tracker(pf, readings, running)
     assert rot_err_deg(fit.rotation) < 0.1 and np.linalg.norm(fit.translation - TRUE_T) < 0.001
     moving = static_readings(frames(dict(zip(NAMES, pub)), moving="c2"))
     with pytest.raises(CalibrationError, match="'c2' moved during the recording"):
         calibrate_tracker(pf, moving, running)
     with pytest.raises(CalibrationError, match=r"'c9' is not in the stream \(markers seen: 1:11 \(c1\)"):
-        calibrate_tracker(schema.validate(PointsFile, {"points": [{"marker": "c9", "position_m": [0, 0, 0]}]}),
-                          readings, running)
+        calibrate_tracker(
+            schema.validate(PointsFile, {"points": [{"marker": "c9", "position_m": [0, 0, 0]}]}), readings, running
+        )
 
 
 def test_robot_root_calibration_matches_the_controller_transform():
@@ -172,8 +180,7 @@ def test_robot_root_calibration_matches_the_controller_transform():
 
 def test_points_file_validation():
     with pytest.raises(schema.ConfigError, match="points.0.positon_m: unknown key"):
-        schema.validate(PointsFile, {"points": [{"marker": "a", "position_m": [0, 0, 0],
-                                                         "positon_m": [0, 0, 0]}]})
+        schema.validate(PointsFile, {"points": [{"marker": "a", "position_m": [0, 0, 0], "positon_m": [0, 0, 0]}]})
     with pytest.raises(schema.ConfigError, match="listed more than once"):
         load_points(None, [("a", 0, 0, 0), ("a", 1, 0, 0)])
     with pytest.raises(schema.ConfigError, match="--point: b: X Y Z must be numbers"):
@@ -185,8 +192,7 @@ def test_replace_block_keeps_the_rest_of_the_file():
     new = replace_block(text, "calibration", "calibration:\n  frame_id: lab\n  translation_m: [1.0, 2.0, 3.0]\n")
     old, got = yaml.safe_load(text), yaml.safe_load(new)
     assert got["calibration"] == {"frame_id": "lab", "translation_m": [1.0, 2.0, 3.0]}
-    assert {k: v for k, v in got.items() if k != "calibration"} == {k: v for k, v in old.items()
-                                                                     if k != "calibration"}
+    assert {k: v for k, v in got.items() if k != "calibration"} == {k: v for k, v in old.items() if k != "calibration"}
     assert "# Rigid transform world <- tracker" in new and "# Markers by (TCM id, LED id)." in new
     appended = replace_block("a: 1\n", "root_in_world", "root_in_world:\n  position: [0, 0, 0]\n")
     assert yaml.safe_load(appended) == {"a": 1, "root_in_world": {"position": [0, 0, 0]}}
@@ -197,8 +203,9 @@ def test_replace_block_keeps_the_rest_of_the_file():
 # --------------------------------------------------------------------------------------------------------------
 def test_cli_tracker_writes_a_block_the_driver_loads_and_check_reports_the_error(tmp_path):
     default = load_config().calibration  # the driver of this log ran with the package's calibration
-    log = write_log(tmp_path / "static.lcmlog", frames(dict(zip(NAMES, default.to_world(device_of(WORLD)))),
-                                                       noise_m=0.0002))
+    log = write_log(
+        tmp_path / "static.lcmlog", frames(dict(zip(NAMES, default.to_world(device_of(WORLD)))), noise_m=0.0002)
+    )
     pts = points_yaml(tmp_path / "points.yaml", WORLD)
     out = tmp_path / "my_vz4000.yaml"
     res = run("tracker", pts, "--log", log, "--out", out)
@@ -220,8 +227,10 @@ def test_cli_tracker_writes_a_block_the_driver_loads_and_check_reports_the_error
     assert loaded.markers == load_config().markers
     np.testing.assert_allclose(loaded.calibration.matrix, cal.matrix, atol=1e-6)
     # check: the stream of a driver running with the new calibration is within a millimetre
-    good = write_log(tmp_path / "good.lcmlog", frames(dict(zip(NAMES, loaded.calibration.to_world(
-        device_of(WORLD)))), noise_m=0.0002))
+    good = write_log(
+        tmp_path / "good.lcmlog",
+        frames(dict(zip(NAMES, loaded.calibration.to_world(device_of(WORLD)))), noise_m=0.0002),
+    )
     res = run("check", pts, "--log", good)
     assert res.returncode == 0 and "check OK" in res.stdout, res.stdout + res.stderr
     res = run("check", pts, "--log", log)  # the old calibration: far off
@@ -253,8 +262,9 @@ def test_cli_robot_block_loads_as_root_in_world_and_check_robot(tmp_path):
     np.testing.assert_allclose(got.rotation, truth.rotation, atol=1e-5)
     shipped_text = (ROOT / "config" / "icub.yaml").read_text()
     shipped = yaml.safe_load(shipped_text) or {}
-    assert {k: v for k, v in data.items() if k != "root_in_world"} == {k: v for k, v in shipped.items()
-                                                                       if k != "root_in_world"}
+    assert {k: v for k, v in data.items() if k != "root_in_world"} == {
+        k: v for k, v in shipped.items() if k != "root_in_world"
+    }
     assert shipped_text.splitlines()[0] in icub.read_text()  # the file's comments are kept
     res = run("check-robot", pts, "--log", log, "--robot-config", icub)
     assert res.returncode == 0 and "check OK" in res.stdout

@@ -20,21 +20,30 @@ MM = np.array([[250.0, -350.0, 1500.0], [-170.0, -150.0, 1150.0], [170.0, -150.0
 
 
 def udp_config(url, framing="astrobee"):
-    return load_config(overrides={"lcm": {"url": url, "status_rate_hz": 10.0}, "status": {"stdout_interval_s": 0},
-                                  "transport": {"kind": "udp", "udp": {"host": "127.0.0.1", "port": free_udp_port()}},
-                                  "framing": {"kind": framing}})
+    return load_config(
+        overrides={
+            "lcm": {"url": url, "status_rate_hz": 10.0},
+            "status": {"stdout_interval_s": 0},
+            "transport": {"kind": "udp", "udp": {"host": "127.0.0.1", "port": free_udp_port()}},
+            "framing": {"kind": framing},
+        }
+    )
 
 
 def wait_status(col, pred, timeout_s=8.0):
     assert col.wait_for(STATUS, 1, timeout_s=timeout_s, predicate=pred), [
-        (m.level, m.diagnosis) for m in col.get(STATUS)[-3:]]
+        (m.level, m.diagnosis) for m in col.get(STATUS)[-3:]
+    ]
     return [m for m in col.get(STATUS) if pred(m)][-1]
 
 
-@pytest.mark.parametrize("framing, payload, advice", [
-    ("astrobee", lambda k: AsciiLineFraming().encode(k / 30, [1, 1, 1], [1, 2, 3], MM), "framing.kind: ascii"),
-    ("ascii", lambda k: AstrobeeFraming().encode(k / 30, [1, 1, 1], [1, 2, 3], MM), "framing.kind: astrobee"),
-])
+@pytest.mark.parametrize(
+    "framing, payload, advice",
+    [
+        ("astrobee", lambda k: AsciiLineFraming().encode(k / 30, [1, 1, 1], [1, 2, 3], MM), "framing.kind: ascii"),
+        ("ascii", lambda k: AstrobeeFraming().encode(k / 30, [1, 1, 1], [1, 2, 3], MM), "framing.kind: astrobee"),
+    ],
+)
 def test_wrong_framing_is_an_error_that_names_the_right_one(framing, payload, advice):
     url = unique_lcm_url()
     cfg = udp_config(url, framing)
@@ -54,13 +63,35 @@ def test_wrong_framing_is_an_error_that_names_the_right_one(framing, payload, ad
 
 
 def snap(**kw):
-    base = dict(time_s=100.0, connected=True, source="udp://0.0.0.0:9090 astrobee", transport_kind="udp",
-                framing="astrobee", counters={k: 0 for k in (
-                    "frames_parsed", "frames_published", "frames_repeated", "frames_half_updated", "frames_dropped",
-                    "parse_errors", "bytes_discarded", "jump_rejections", "time_wraps", "reconnects",
-                    "time_rejections", "time_resets", "internal_errors", "bytes_overflowed")},
-                seconds_since_last_frame=0.01, expected_rate_hz=30.0,
-                markers=[("wrist", 1, 1, 100, 100), ("LO", 1, 2, 100, 100), ("RO", 1, 3, 100, 100)])
+    base = dict(
+        time_s=100.0,
+        connected=True,
+        source="udp://0.0.0.0:9090 astrobee",
+        transport_kind="udp",
+        framing="astrobee",
+        counters={
+            k: 0
+            for k in (
+                "frames_parsed",
+                "frames_published",
+                "frames_repeated",
+                "frames_half_updated",
+                "frames_dropped",
+                "parse_errors",
+                "bytes_discarded",
+                "jump_rejections",
+                "time_wraps",
+                "reconnects",
+                "time_rejections",
+                "time_resets",
+                "internal_errors",
+                "bytes_overflowed",
+            )
+        },
+        seconds_since_last_frame=0.01,
+        expected_rate_hz=30.0,
+        markers=[("wrist", 1, 1, 100, 100), ("LO", 1, 2, 100, 100), ("RO", 1, 3, 100, 100)],
+    )
     counters = kw.pop("counters", {})
     s = dg.Snapshot(**{**base, **kw})
     s.counters.update(counters)
@@ -73,17 +104,21 @@ def test_healthy_driver_is_ok():
 
 
 def test_configured_markers_never_seen_are_named_with_their_ids_and_what_the_device_sends():
-    s = snap(counters={"frames_parsed": 100, "frames_published": 100},
-             markers=[("wrist", 1, 1, 100, 100), ("LO", 1, 2, 0, 0), ("RO", 1, 3, 0, 0)],
-             unconfigured_ids=[(1, 5), (1, 6)])
+    s = snap(
+        counters={"frames_parsed": 100, "frames_published": 100},
+        markers=[("wrist", 1, 1, 100, 100), ("LO", 1, 2, 0, 0), ("RO", 1, 3, 0, 0)],
+        unconfigured_ids=[(1, 5), (1, 6)],
+    )
     level, text = dg.diagnose(s, None, 0.0)
     assert level == dg.LEVEL_WARN
     assert "never seen: LO (1:2), RO (1:3)" in text and "unconfigured ids 1:5, 1:6" in text
 
 
 def test_markers_present_but_always_zero_are_reported():
-    s = snap(counters={"frames_parsed": 100, "frames_published": 100},
-             markers=[("wrist", 1, 1, 100, 0), ("LO", 1, 2, 100, 100)])
+    s = snap(
+        counters={"frames_parsed": 100, "frames_published": 100},
+        markers=[("wrist", 1, 1, 100, 0), ("LO", 1, 2, 100, 100)],
+    )
     assert "never visible" in dg.diagnose(s, None, 0.0)[1] and "wrist" in dg.diagnose(s, None, 0.0)[1]
 
 
@@ -95,12 +130,15 @@ def test_ok_only_while_frames_arrive():
     assert level == dg.LEVEL_ERROR and "no datagram on udp://0.0.0.0:9090" in text
 
 
-@pytest.mark.parametrize("error, hint", [
-    ("cannot connect to tcp://127.0.0.1:12345: [Errno 111] Connection refused", "is the relay running"),
-    ("cannot open serial port /dev/ttyUSB0: [Errno 2] could not open port", "ls /dev/ttyUSB*"),
-    ("cannot open serial port /dev/ttyUSB0: [Errno 13] Permission denied", "'dialout' group"),
-    ("cannot listen on udp://0.0.0.0:9090: [Errno 98] Address already in use", "already listens"),
-])
+@pytest.mark.parametrize(
+    "error, hint",
+    [
+        ("cannot connect to tcp://127.0.0.1:12345: [Errno 111] Connection refused", "is the relay running"),
+        ("cannot open serial port /dev/ttyUSB0: [Errno 2] could not open port", "ls /dev/ttyUSB*"),
+        ("cannot open serial port /dev/ttyUSB0: [Errno 13] Permission denied", "'dialout' group"),
+        ("cannot listen on udp://0.0.0.0:9090: [Errno 98] Address already in use", "already listens"),
+    ],
+)
 def test_not_connected_names_the_fix(error, hint):
     level, text = dg.diagnose(snap(connected=False, last_error=error), None, 0.0)
     assert level == dg.LEVEL_ERROR and text.startswith("not connected to") and hint in text
@@ -113,12 +151,25 @@ def test_frames_parsed_but_none_published_names_the_stage():
 
 def test_rate_mismatch_and_degradation_are_warnings():
     before = snap(time_s=99.0, counters={"frames_parsed": 0, "parse_errors": 0})
-    now = snap(counters={"frames_parsed": 100, "frames_published": 100, "parse_errors": 20, "time_rejections": 2,
-                         "bytes_overflowed": 300}, device_rate_hz=120.0, last_error="bad number")
+    now = snap(
+        counters={
+            "frames_parsed": 100,
+            "frames_published": 100,
+            "parse_errors": 20,
+            "time_rejections": 2,
+            "bytes_overflowed": 300,
+        },
+        device_rate_hz=120.0,
+        last_error="bad number",
+    )
     level, text = dg.diagnose(now, before, 0.0)
     assert level == dg.LEVEL_WARN
-    for part in ("17 % of the input malformed", "implausible device time", "fell behind: 300",
-                 "sends 120 Hz but expected_rate_hz is 30"):
+    for part in (
+        "17 % of the input malformed",
+        "implausible device time",
+        "fell behind: 300",
+        "sends 120 Hz but expected_rate_hz is 30",
+    ):
         assert part in text, text
 
 

@@ -12,4 +12,5 @@ def test_configuration_table_matches_the_schema():
     start = text.index("test_mocap_docs keeps it current -->\n") + len("test_mocap_docs keeps it current -->\n")
     end = text.index("<!-- end of generated table -->")
     assert text[start:end] == config_reference(), (
-        "docs/vz4000.md is out of date: paste dmp_recognition.mocap.config.config_reference() into it")
+        "docs/vz4000.md is out of date: paste dmp_recognition.mocap.config.config_reference() into it"
+    )

@@ -27,8 +27,10 @@ FRAMES, STATUS = "VZ4000_FRAMES", "VZ4000_STATUS"
 def driver_config(url, kind, **extra):
     over = {"lcm": {"url": url}, "status": {"stdout_interval_s": 0}}
     if kind == "udp":
-        over.update(transport={"kind": "udp", "udp": {"host": "127.0.0.1", "port": free_udp_port()}},
-                    framing={"kind": "astrobee"})
+        over.update(
+            transport={"kind": "udp", "udp": {"host": "127.0.0.1", "port": free_udp_port()}},
+            framing={"kind": "astrobee"},
+        )
     elif kind == "tcp":
         over.update(transport={"kind": "tcp", "tcp": {"port": 1}}, framing={"kind": "ascii"})
     else:
@@ -83,9 +85,14 @@ def test_udp_astrobee_end_to_end_positions_in_metres():
     col = collector(url)
     with Vz4000Driver(cfg, print_fn=None) as drv:
         wait_connected(drv)
-        sim = Vz4000Simulator(trials(), cfg, mode="udp", host="127.0.0.1", port=cfg.transport.udp_port,
-                              options=SimOptions(speed=4.0, astrobee_time="device", rest_s=0.4,
-                                                 transition_s=0.0))
+        sim = Vz4000Simulator(
+            trials(),
+            cfg,
+            mode="udp",
+            host="127.0.0.1",
+            port=cfg.transport.udp_port,
+            options=SimOptions(speed=4.0, astrobee_time="device", rest_s=0.4, transition_s=0.0),
+        )
         with sim:
             assert sim.wait_done(10)
         assert col.wait_for(FRAMES, sim.frames_sent, timeout_s=2)
@@ -155,8 +162,13 @@ def test_pty_serial_disconnects_and_reconnects(tmp_path):
     link = str(tmp_path / "vz4000")
     cfg = driver_config(url, link)
     col = collector(url)
-    sim = Vz4000Simulator(trials(), cfg, mode="pty", link=link,
-                          options=SimOptions(speed=2.0, disconnect_every_s=0.6, disconnect_for_s=0.3))
+    sim = Vz4000Simulator(
+        trials(),
+        cfg,
+        mode="pty",
+        link=link,
+        options=SimOptions(speed=2.0, disconnect_every_s=0.6, disconnect_for_s=0.3),
+    )
     with sim, Vz4000Driver(cfg, print_fn=None) as drv:
         assert sim.wait_done(15)
         time.sleep(0.2)
@@ -195,9 +207,20 @@ def test_faults_are_counted_and_never_published(mode):
     url = unique_lcm_url()
     cfg = driver_config(url, mode)
     col = collector(url)
-    opts = SimOptions(speed=3.0, seed=3, noise_mm=0.05, rest_s=0.4, transition_s=0.0, drop_prob=0.05,
-                      repeat_prob=0.2, half_prob=0.1, corrupt_prob=0.1, astrobee_time="device",
-                      record_send_times=True, wait_for_client=True)
+    opts = SimOptions(
+        speed=3.0,
+        seed=3,
+        noise_mm=0.05,
+        rest_s=0.4,
+        transition_s=0.0,
+        drop_prob=0.05,
+        repeat_prob=0.2,
+        half_prob=0.1,
+        corrupt_prob=0.1,
+        astrobee_time="device",
+        record_send_times=True,
+        wait_for_client=True,
+    )
     port = cfg.transport.udp_port if mode == "udp" else 0
     sim = Vz4000Simulator(trials(3), cfg, mode=mode, host="127.0.0.1", port=port, options=opts)
     if mode == "tcp":
@@ -264,9 +287,20 @@ def test_lcm_url_that_cannot_open_gives_a_clear_message():
     cfg = driver_config("udpm://1.2.3.4:7667?ttl=0", "udp")
     with pytest.raises(LcmOpenError, match=r"ip route add 224\.0\.0\.0/4 dev lo"):
         Vz4000Driver(cfg)
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "vz4000_driver"), "--lcm-url",
-                          "udpm://1.2.3.4:7667?ttl=0", "--duration", "1"], capture_output=True, text=True,
-                         timeout=30, env=script_env())
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "vz4000_driver"),
+            "--lcm-url",
+            "udpm://1.2.3.4:7667?ttl=0",
+            "--duration",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        env=script_env(),
+    )
     assert out.returncode == 3
     assert "ip route add 224.0.0.0/4 dev lo" in out.stderr and "Traceback" not in out.stderr
 
@@ -278,10 +312,26 @@ def test_driver_script_end_to_end():
     sim.start()
     col = collector(url)
     env = script_env()
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "vz4000_driver"), "--source",
-                          f"tcp://127.0.0.1:{sim.port}", "--framing", "ascii", "--lcm-url", url,
-                          "--status-interval", "0.5", "--duration", "2.5"], capture_output=True, text=True,
-                         timeout=30, env=env)
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "vz4000_driver"),
+            "--source",
+            f"tcp://127.0.0.1:{sim.port}",
+            "--framing",
+            "ascii",
+            "--lcm-url",
+            url,
+            "--status-interval",
+            "0.5",
+            "--duration",
+            "2.5",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        env=env,
+    )
     sim.stop()
     col.stop()
     assert out.returncode == 0, out.stderr
@@ -289,8 +339,9 @@ def test_driver_script_end_to_end():
     frames = col.get(FRAMES)
     assert len(frames) > 20 and frames[0].names == ["wrist", "LO", "RO"]
     assert len(col.get(STATUS)) >= 1
-    help_out = subprocess.run([sys.executable, str(ROOT / "scripts" / "vz4000_driver"), "--help"],
-                              capture_output=True, text=True, env=env)
+    help_out = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "vz4000_driver"), "--help"], capture_output=True, text=True, env=env
+    )
     assert help_out.returncode == 0 and "--source" in help_out.stdout
 
 

@@ -114,7 +114,7 @@ def test_ascii_stream_split_anywhere_gives_the_same_frames():
     got, i = [], 0
     while i < len(stream):
         n = int(rng.integers(1, 40))
-        got += [fr.xyz_mm for fr in g.feed(stream[i:i + n])]
+        got += [fr.xyz_mm for fr in g.feed(stream[i : i + n])]
         i += n
     assert len(whole) == len(got) == 20
     for a, b in zip(whole, got):
@@ -122,18 +122,21 @@ def test_ascii_stream_split_anywhere_gives_the_same_frames():
     assert g.stats.errors == 0 and g.buffered_bytes == 0
 
 
-@pytest.mark.parametrize("line,kind", [
-    (b"1.0 Channel1 1 2", "token_count"),
-    (b"1.0", "token_count"),
-    (b"1.0 Channel1 1 2 x", "bad_number"),
-    (b"nan Channel1 1 2 3", "bad_number"),
-    (b"1.0 Channel1 1 inf 3", "non_finite"),
-    (b"1.0 Channel1 1 2 1e300", "out_of_range"),
-    (b"1.0 Marker7 1 2 3", "bad_id"),
-    (b"1.0 Channel1 1 2 3 Channel1 4 5 6", "duplicate_marker"),
-    (b"1.0 1:99999 1 2 3", "bad_id"),
-    (b"1.0 \xff\xfe 1 2 3", "bad_id"),
-])
+@pytest.mark.parametrize(
+    "line,kind",
+    [
+        (b"1.0 Channel1 1 2", "token_count"),
+        (b"1.0", "token_count"),
+        (b"1.0 Channel1 1 2 x", "bad_number"),
+        (b"nan Channel1 1 2 3", "bad_number"),
+        (b"1.0 Channel1 1 inf 3", "non_finite"),
+        (b"1.0 Channel1 1 2 1e300", "out_of_range"),
+        (b"1.0 Marker7 1 2 3", "bad_id"),
+        (b"1.0 Channel1 1 2 3 Channel1 4 5 6", "duplicate_marker"),
+        (b"1.0 1:99999 1 2 3", "bad_id"),
+        (b"1.0 \xff\xfe 1 2 3", "bad_id"),
+    ],
+)
 def test_ascii_malformed_lines_are_counted_and_resynchronised(line, kind):
     f = AsciiLineFraming()
     good = f.encode(2.0, [1], [1], [[10.0, 20.0, 30.0]])
@@ -209,8 +212,11 @@ def test_property_ascii_any_byte_chunks(chunks):
         assert f.buffered_bytes <= 256
 
 
-_token = st.one_of(st.sampled_from(["Channel1", "Channel2", "1:3", "nan", "inf", "-0", "1e999", "12.5", "x", ""]),
-                   st.floats(allow_nan=True, allow_infinity=True).map(repr), st.text(max_size=6))
+_token = st.one_of(
+    st.sampled_from(["Channel1", "Channel2", "1:3", "nan", "inf", "-0", "1e999", "12.5", "x", ""]),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.text(max_size=6),
+)
 
 
 @SETTINGS
@@ -222,8 +228,11 @@ def test_property_ascii_token_soup(lines):
 
 
 @SETTINGS
-@given(st.lists(st.tuples(st.integers(0, 65535), st.integers(0, 65535)), min_size=1, max_size=30, unique=True),
-       st.floats(-1e4, 1e4), st.integers(0, 2**32))
+@given(
+    st.lists(st.tuples(st.integers(0, 65535), st.integers(0, 65535)), min_size=1, max_size=30, unique=True),
+    st.floats(-1e4, 1e4),
+    st.integers(0, 2**32),
+)
 def test_property_round_trip(ids, t, seed):
     rng = np.random.default_rng(seed)
     xyz = np.round(rng.uniform(-5000, 5000, (len(ids), 3)), 3)

@@ -25,10 +25,14 @@ def test_short_seeded_fuzz_run_finds_nothing(target):
 
 def test_the_fuzzer_would_see_a_crash(monkeypatch):
     """The harness counts an exception out of the parser as a crash (it is not swallowed)."""
+
     def boom(self, data):
         raise OverflowError("planted")
 
     monkeypatch.setattr(fuzz.AstrobeeFraming, "feed_datagram", boom)
     rep = fuzz.run("astrobee", n_inputs=50, seconds=2.0, seed=1, hang_s=10.0)
-    assert rep.crashes == 50 and "planted" in rep.first_failure and fuzz.main(["--target", "processing",
-                                                                                 "--inputs", "10"]) == 0
+    assert (
+        rep.crashes == 50
+        and "planted" in rep.first_failure
+        and fuzz.main(["--target", "processing", "--inputs", "10"]) == 0
+    )

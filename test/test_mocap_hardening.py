@@ -21,8 +21,10 @@ BAD_TIMES = [1e308, -1e308, 1e300, 1e18, -1e18, 1e4, 2.2250738585072014e-308 * -
 def config(url, kind):
     over = {"lcm": {"url": url, "status_rate_hz": 10.0}, "status": {"stdout_interval_s": 0}}
     if kind == "udp":
-        over.update(transport={"kind": "udp", "udp": {"host": "127.0.0.1", "port": free_udp_port()}},
-                    framing={"kind": "astrobee"})
+        over.update(
+            transport={"kind": "udp", "udp": {"host": "127.0.0.1", "port": free_udp_port()}},
+            framing={"kind": "astrobee"},
+        )
     elif kind == "tcp":
         over.update(transport={"kind": "tcp", "tcp": {"port": 1}}, framing={"kind": "ascii"})
     else:
@@ -81,10 +83,18 @@ def test_ascii_lines_with_extreme_numbers_never_end_the_driver(kind):
     peer = RelayPeer(kind, cfg)
     col = LcmCollector(url, {FRAMES: decode_marker_frame, STATUS: driver_status_t.decode}).start()
     drv = Vz4000Driver(cfg, print_fn=None).start()
-    lines = [b"1e308 Channel1 1 2 3\n", b"-1e308 Channel1 1 2 3\n", b"1e400 Channel1 1 2 3\n",
-             b"nan Channel1 1 2 3\n", b"5 Channel1 1e308 2 3\n", b"5 Channel1 inf 2 3\n",
-             b"5 Channel99999 1 2 3\n", b"5 Channel1 -0 2 3\n", b"1e-320 Channel1 1 2 3\n",
-             b"9" * 400 + b" Channel1 1 2 3\n"]
+    lines = [
+        b"1e308 Channel1 1 2 3\n",
+        b"-1e308 Channel1 1 2 3\n",
+        b"1e400 Channel1 1 2 3\n",
+        b"nan Channel1 1 2 3\n",
+        b"5 Channel1 1e308 2 3\n",
+        b"5 Channel1 inf 2 3\n",
+        b"5 Channel99999 1 2 3\n",
+        b"5 Channel1 -0 2 3\n",
+        b"1e-320 Channel1 1 2 3\n",
+        b"9" * 400 + b" Channel1 1 2 3\n",
+    ]
     try:
         assert wait_until(lambda: drv.state == driver_status_t.STATE_CONNECTED)
         peer.connect()
@@ -92,8 +102,7 @@ def test_ascii_lines_with_extreme_numbers_never_end_the_driver(kind):
             peer.send(line)
         # three consistent frames re-anchor the time gate whatever the bad lines left behind
         for k, t in enumerate((6.0, 6.033, 6.067)):
-            peer.send(b"%.3f Channel1 %d -350 1500 Channel2 -170 -150 1150 Channel3 170 -150 1150\n"
-                               % (t, 250 + k))
+            peer.send(b"%.3f Channel1 %d -350 1500 Channel2 -170 -150 1150 Channel3 170 -150 1150\n" % (t, 250 + k))
         assert col.wait_for(FRAMES, 1, timeout_s=5, predicate=lambda f: f.device_time == 6.067)
         assert col.wait_for(STATUS, 1, timeout_s=5)
         assert drv._thread.is_alive()
@@ -144,8 +153,9 @@ def test_lines_the_full_pty_refused_are_all_counted_by_the_driver(tmp_path):
     cfg.expected_rate_hz = 1000.0
     ts = synthetic_trials(1, rate_hz=30.0)
     ts.trials = ts.trials[:1]
-    sim = Vz4000Simulator(ts, cfg, mode="pty", link=link,
-                          options=SimOptions(rate_hz=1000.0, loop=True, noise_mm=0.05, transition_s=0.0))
+    sim = Vz4000Simulator(
+        ts, cfg, mode="pty", link=link, options=SimOptions(rate_hz=1000.0, loop=True, noise_mm=0.05, transition_s=0.0)
+    )
     col = LcmCollector(url, {FRAMES: decode_marker_frame}).start()
     with sim:
         drv = Vz4000Driver(cfg, print_fn=None).start()

@@ -17,12 +17,12 @@ LCM_GEN = Path(lcm.LCM_BIN_DIR) / "lcm-gen"
 def test_generated_python_is_up_to_date(tmp_path):
     sources = sorted(str(p) for p in (ROOT / "lcmtypes").glob("*.lcm"))
     assert sources, "no .lcm files"
-    subprocess.run([str(LCM_GEN), "--python", "--ppath", str(tmp_path), *sources], check=True,
-                   capture_output=True)
+    subprocess.run([str(LCM_GEN), "--python", "--ppath", str(tmp_path), *sources], check=True, capture_output=True)
     fresh = {p.name: p.read_text() for p in (tmp_path / "dmp_recognition_lcm").glob("*.py")}
     committed = {p.name: p.read_text() for p in (ROOT / "src" / "dmp_recognition_lcm").glob("*.py")}
     assert sorted(fresh) == sorted(committed), (
-        "generated files differ from the committed ones; run: lcm-gen --python --ppath src lcmtypes/*.lcm")
+        "generated files differ from the committed ones; run: lcm-gen --python --ppath src lcmtypes/*.lcm"
+    )
     stale = [name for name in fresh if fresh[name] != committed[name]]
     assert not stale, f"out of date: {stale}; run: lcm-gen --python --ppath src lcmtypes/*.lcm"
 
@@ -55,18 +55,31 @@ def test_lcm_gen_is_the_wheels():
     assert "1.5.3" in (out.stdout + out.stderr)
 
 
-@pytest.mark.parametrize("first, second", [("dmp_recognition_lcm", "dmp_recognition.msg"),
-                                           ("dmp_recognition.msg", "dmp_recognition_lcm"),
-                                           ("dmp_recognition_lcm", "dmp_recognition.srv")])
+@pytest.mark.parametrize(
+    "first, second",
+    [
+        ("dmp_recognition_lcm", "dmp_recognition.msg"),
+        ("dmp_recognition.msg", "dmp_recognition_lcm"),
+        ("dmp_recognition_lcm", "dmp_recognition.srv"),
+    ],
+)
 def test_lcm_types_and_ros_messages_import_in_either_order(first, second):
     """catkin's shim of dmp_recognition_lcm puts the source folder first on sys.path; the ROS messages (devel
     space) must still import after it (fresh interpreter: import order matters only there)."""
     import sys
 
-    probe = subprocess.run([sys.executable, "-c", "import dmp_recognition.msg, dmp_recognition.srv"],
-                           capture_output=True, text=True, timeout=60)
+    probe = subprocess.run(
+        [sys.executable, "-c", "import dmp_recognition.msg, dmp_recognition.srv"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     if probe.returncode != 0:
         pytest.skip("ROS messages are not built (no catkin devel space on PYTHONPATH)")
-    out = subprocess.run([sys.executable, "-c", f"import {first}; import {second}; import dmp_recognition.mocap"],
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, "-c", f"import {first}; import {second}; import dmp_recognition.mocap"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stderr

@@ -75,8 +75,7 @@ def test_shipped_log_reproduces_the_generated_trials(log, sidecar):
         got = log.positions["wrist"][sel]
         assert np.array_equal(np.isnan(got), np.isnan(tr.hand))  # occlusions arrive as not visible
         np.testing.assert_allclose(got, tr.hand, atol=1e-6, equal_nan=True)  # metres, world frame
-        np.testing.assert_allclose(np.nanmean(log.positions[tr.object][sel], axis=0), tr.objects[tr.object],
-                                   atol=1e-6)
+        np.testing.assert_allclose(np.nanmean(log.positions[tr.object][sel], axis=0), tr.objects[tr.object], atol=1e-6)
 
 
 def test_log_to_trials_labels_from_sim_events(log, sidecar):
@@ -121,8 +120,9 @@ def test_log_to_trials_cli_with_sidecar_labels_and_errors(tmp_path):
     assert len(read_trials(out).trials) == 24
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("x")
-    res = subprocess.run(cmd[:3] + [str(tmp_path / "other"), "--behaviour", "R"], capture_output=True, text=True,
-                         env=ENV)
+    res = subprocess.run(
+        cmd[:3] + [str(tmp_path / "other"), "--behaviour", "R"], capture_output=True, text=True, env=ENV
+    )
     assert res.returncode == 2 and "not empty" in res.stderr
     labels = tmp_path / "labels.txt"
     labels.write_text("# behaviour,object\nR,LO\nD RO\n")
@@ -165,8 +165,9 @@ def test_lcm_logger_records_and_logplayer_replays(tmp_path):
     url2 = unique_lcm_url()
     col = LcmCollector(url2, {"VZ4000_FRAMES": decode_marker_frame}).start()
     player = Path(lcm.LCM_BIN_DIR) / "lcm-logplayer"
-    subprocess.run([str(player), f"--lcm-url={url2}", "--speed=50", "-e", "VZ4000_FRAMES", str(LOG)], check=True,
-                   timeout=30)
+    subprocess.run(
+        [str(player), f"--lcm-url={url2}", "--speed=50", "-e", "VZ4000_FRAMES", str(LOG)], check=True, timeout=30
+    )
     n = read_marker_log(LOG).sequence.size
     assert col.wait_for("VZ4000_FRAMES", n, timeout_s=3)
     col.stop()
@@ -190,8 +191,13 @@ def copy_log(dst, keep=lambda ev, frame_time: True, src=LOG):
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, str(ROOT / "scripts" / "lcm_log_to_trials"), *map(str, args)],
-                          capture_output=True, text=True, env=ENV, timeout=120)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "lcm_log_to_trials"), *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=120,
+    )
 
 
 def test_recording_cut_mid_motion_drops_the_cut_motions_with_a_warning(tmp_path, sidecar):
@@ -257,8 +263,10 @@ def test_duplicates_byte_identical_and_near_identical(tmp_path, log):
     shifted.trial_id = "shifted"
     shifted.t, shifted.hand = shifted.t[1:] - shifted.t[1], shifted.hand[1:]
     found = find_duplicates([near, far, shifted], ts.trials)
-    assert [(tr.trial_id, other) for tr, other, _ in found] == [("near", ts.trials[3].trial_id),
-                                                                 ("shifted", ts.trials[3].trial_id)]
+    assert [(tr.trial_id, other) for tr, other, _ in found] == [
+        ("near", ts.trials[3].trial_id),
+        ("shifted", ts.trials[3].trial_id),
+    ]
     assert find_duplicates(ts.trials) == []  # twelve different motions
 
 
@@ -273,8 +281,9 @@ def test_labels_outside_the_model_are_refused_unless_allowed(tmp_path):
     # the folder's own behaviours are the reference without --model
     res = run_cli(LOG, out, "--behaviour", "W", "--object", "LO", "--prefix", "w", "--keep-duplicates")
     assert res.returncode == 2 and "not a behaviour of the trial folder" in res.stderr
-    res = run_cli(LOG, out, "--behaviour", "W", "--object", "LO", "--prefix", "w", "--keep-duplicates",
-                  "--allow-new-labels")
+    res = run_cli(
+        LOG, out, "--behaviour", "W", "--object", "LO", "--prefix", "w", "--keep-duplicates", "--allow-new-labels"
+    )
     assert res.returncode == 0 and "W" in read_trials(out).behaviours
     res = run_cli(LOG, tmp_path / "t2", "--behaviour", "R", "--model", tmp_path / "no_model")
     assert res.returncode == 2 and "cannot read the model" in res.stderr
@@ -315,8 +324,7 @@ def test_split_is_stratified_seeded_printed_and_keeps_earlier_assignments(tmp_pa
         tr.split = None
     table = assign_splits(more, many, seed=0)
     assert [tr.split for tr in many] == before
-    assert all((row["train"], row["validation"], row["test"], row["new"]) == (9, 3, 3, 5)
-               for row in table.values())
+    assert all((row["train"], row["validation"], row["test"], row["new"]) == (9, 3, 3, 5) for row in table.values())
     with pytest.raises(LogToolError, match="summing to 1"):
         assign_splits(more, fractions=(0.6, 0.6, 0.2))
     # the command line prints the table and `train` finds its split
@@ -343,9 +351,16 @@ def test_visible_returns_between_reaches_are_skipped_before_labelling():
     hand = np.concatenate(parts) + np.random.default_rng(0).normal(0, 0.0002, (sum(map(len, parts)), 3))
     n = hand.shape[0]
     t = np.arange(n) / 30.0
-    log = MarkerLog(utime=(1e15 + t * 1e6).astype(np.int64), device_time=t, sequence=np.arange(n),
-                    names=["wrist", "LO", "RO"], positions={"wrist": hand, **{o: np.repeat(
-                        np.asarray(p, dtype=float)[None], n, axis=0) for o, p in DEFAULT_OBJECTS.items()}})
+    log = MarkerLog(
+        utime=(1e15 + t * 1e6).astype(np.int64),
+        device_time=t,
+        sequence=np.arange(n),
+        names=["wrist", "LO", "RO"],
+        positions={
+            "wrist": hand,
+            **{o: np.repeat(np.asarray(p, dtype=float)[None], n, axis=0) for o, p in DEFAULT_OBJECTS.items()},
+        },
+    )
     ts, segments, skipped = log_to_trials(log, labels=[("R", "LO"), ("D", "LO"), ("L", "LO")], skip_returns=True)
     assert [tr.label for tr in ts.trials] == [("R", "LO"), ("D", "LO"), ("L", "LO")]
     assert [s.reason for s in skipped] == ["return"] * 3

@@ -22,8 +22,7 @@ IDS = [(1, 1), (1, 2), (1, 3)]
 def raw(t, xyz, ids=IDS):
     xyz = np.asarray(xyz, dtype=float)
     tcm, led = np.array(ids, dtype=np.int32).T
-    return RawFrame(device_time=t, tcm_id=tcm.copy(), led_id=led.copy(), xyz_mm=xyz,
-                    visible=~(xyz == 0).any(axis=1))
+    return RawFrame(device_time=t, tcm_id=tcm.copy(), led_id=led.copy(), xyz_mm=xyz, visible=~(xyz == 0).any(axis=1))
 
 
 @pytest.fixture

@@ -49,9 +49,13 @@ def test_udp_stream_applies_inverse_calibration_and_mm():
     ts = small_set(1)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
         rx.bind(("127.0.0.1", 0))
-        sim = Vz4000Simulator(ts, cfg, mode="udp", port=rx.getsockname()[1],
-                              options=SimOptions(speed=8.0, rest_s=0.2, transition_s=0.0, rest_noise_mm=0.0,
-                                                 astrobee_time="device"))
+        sim = Vz4000Simulator(
+            ts,
+            cfg,
+            mode="udp",
+            port=rx.getsockname()[1],
+            options=SimOptions(speed=8.0, rest_s=0.2, transition_s=0.0, rest_noise_mm=0.0, astrobee_time="device"),
+        )
         with sim:
             data = recv_datagrams(rx, until=lambda: sim.done)
     f = AstrobeeFraming()
@@ -72,15 +76,24 @@ def test_udp_stream_applies_inverse_calibration_and_mm():
 def test_timeline_events_and_current_trial():
     ts = small_set(3)
     seen = []
-    sim = Vz4000Simulator(ts, load_config(), mode="tcp", port=0, on_event=seen.append,
-                          options=SimOptions(speed=10.0, rest_s=0.3))
+    sim = Vz4000Simulator(
+        ts, load_config(), mode="tcp", port=0, on_event=seen.append, options=SimOptions(speed=10.0, rest_s=0.3)
+    )
     currents = []
     with sim:
         while not sim.wait_done(0.01):
             currents.append(sim.current_trial)
     kinds = [(e.kind, e.trial_index) for e in seen]
-    assert kinds == [("listening", -1), ("start", 0), ("end", 0), ("start", 1), ("end", 1), ("start", 2),
-                     ("end", 2), ("done", -1)]
+    assert kinds == [
+        ("listening", -1),
+        ("start", 0),
+        ("end", 0),
+        ("start", 1),
+        ("end", 1),
+        ("start", 2),
+        ("end", 2),
+        ("done", -1),
+    ]
     assert seen[0].detail["port"] == sim.port
     starts = [e for e in seen if e.kind == "start"]
     assert [e.trial_id for e in starts] == [tr.trial_id for tr in ts.trials]
@@ -123,15 +136,28 @@ def test_lcm_side_channel_and_trial_folder(tmp_path):
     write_trials(tmp_path / "trials", ts)
     url = unique_lcm_url()
     col = LcmCollector(url, {"VZ4000_SIM_TRIALS": sim_trial_event_t.decode}).start()
-    sim = Vz4000Simulator.from_folder(tmp_path / "trials", split="test", limit=2, config=load_config(), mode="udp",
-                                      port=free_udp_port(), options=SimOptions(speed=10.0), events_lcm=url)
+    sim = Vz4000Simulator.from_folder(
+        tmp_path / "trials",
+        split="test",
+        limit=2,
+        config=load_config(),
+        mode="udp",
+        port=free_udp_port(),
+        options=SimOptions(speed=10.0),
+        events_lcm=url,
+    )
     with sim:
         assert sim.wait_done(5)
         assert col.wait_for("VZ4000_SIM_TRIALS", 5, timeout_s=2)
     col.stop()
     msgs = col.get("VZ4000_SIM_TRIALS")
-    assert [(m.event, m.trial_index) for m in msgs] == [("start", 0), ("end", 0), ("start", 1), ("end", 1),
-                                                         ("done", -1)]
+    assert [(m.event, m.trial_index) for m in msgs] == [
+        ("start", 0),
+        ("end", 0),
+        ("start", 1),
+        ("end", 1),
+        ("done", -1),
+    ]
     assert msgs[0].trial_id == ts.trials[0].trial_id and msgs[0].num_trials == 2
     assert msgs[1].device_time - msgs[0].device_time == pytest.approx((ts.trials[0].t.size - 1) / 30)
 
@@ -141,8 +167,14 @@ def test_ascii_pair_ids_and_device_time_wrap():
     cfg = load_config()
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
         rx.bind(("127.0.0.1", 0))
-        sim = Vz4000Simulator(ts, cfg, mode="udp", framing="ascii", port=rx.getsockname()[1],
-                              options=SimOptions(speed=10.0, ascii_id_style="pair", device_time_wrap=0.5))
+        sim = Vz4000Simulator(
+            ts,
+            cfg,
+            mode="udp",
+            framing="ascii",
+            port=rx.getsockname()[1],
+            options=SimOptions(speed=10.0, ascii_id_style="pair", device_time_wrap=0.5),
+        )
         with sim:
             data = recv_datagrams(rx, until=lambda: sim.done)
     assert data[0].split()[1] == b"1:1"
@@ -181,10 +213,27 @@ def test_sim_script_streams_udp_and_reports_events(tmp_path):
     env = {**os.environ, "PYTHONPATH": f"{ROOT / 'src'}:{os.environ.get('PYTHONPATH', '')}"}
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
         rx.bind(("127.0.0.1", 0))
-        proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "vz4000_sim"), "--synthetic", "1",
-                                 "--limit", "1", "--mode", "udp", "--port", str(rx.getsockname()[1]),
-                                 "--speed", "10", "--events-jsonl", "-"], stdout=subprocess.PIPE, text=True,
-                                env=env)
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                str(ROOT / "scripts" / "vz4000_sim"),
+                "--synthetic",
+                "1",
+                "--limit",
+                "1",
+                "--mode",
+                "udp",
+                "--port",
+                str(rx.getsockname()[1]),
+                "--speed",
+                "10",
+                "--events-jsonl",
+                "-",
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
         data = recv_datagrams(rx, timeout_s=10, until=lambda: proc.poll() is not None)
         out, _ = proc.communicate(timeout=10)
     assert proc.returncode == 0
@@ -192,18 +241,22 @@ def test_sim_script_streams_udp_and_reports_events(tmp_path):
     assert [e["event"] for e in events] == ["start", "end", "done"]
     assert len(data) > 40 and all((len(d) - 8) % 40 == 0 for d in data)
     assert math.isclose(len(data), events[0]["num_frames"] + 30, abs_tol=2)
-    bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "vz4000_sim"), str(tmp_path)],
-                         capture_output=True, text=True, env=env)
+    bad = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "vz4000_sim"), str(tmp_path)], capture_output=True, text=True, env=env
+    )
     assert bad.returncode == 2 and "manifest" in bad.stderr and "Traceback" not in bad.stderr
 
 
-@pytest.mark.parametrize("argv, text", [
-    (["--port", "99999"], "port must be in 0..65535"),
-    (["--speed", "inf"], "speed must be a finite number"),
-    (["--noise-mm", "nan"], "noise_mm must be a finite number"),
-    (["--drop-prob", "2"], "drop_prob must be in [0, 1]"),
-    (["--config", "/nonexistent/vz4000.yaml"], "no such file"),
-])
+@pytest.mark.parametrize(
+    "argv, text",
+    [
+        (["--port", "99999"], "port must be in 0..65535"),
+        (["--speed", "inf"], "speed must be a finite number"),
+        (["--noise-mm", "nan"], "noise_mm must be a finite number"),
+        (["--drop-prob", "2"], "drop_prob must be in [0, 1]"),
+        (["--config", "/nonexistent/vz4000.yaml"], "no such file"),
+    ],
+)
 def test_sim_cli_bad_options_are_one_line_errors_with_exit_2(argv, text, capsys):
     from dmp_recognition.mocap.simulator import main
 

@@ -33,7 +33,7 @@ def test_fit_recovers_known_sigma_by_lead_and_progress():
     prog = rng.random(n)
     sigma = 0.002 * lead * np.where(prog < 0.5, 1.0, 2.0)  # m, grows with lead, doubles after half-way
     r = rng.normal(0, 1, (n, 3)) * sigma[:, None]
-    nm = ResidualNoiseModel.fit({"A": (lead, prog, (r ** 2).sum(1))}, dim=3, progress_bins=2)
+    nm = ResidualNoiseModel.fit({"A": (lead, prog, (r**2).sum(1))}, dim=3, progress_bins=2)
     for ld in range(1, 6):
         assert nm.sigma("A", ld, 0.25) == pytest.approx(0.002 * ld, rel=0.05)
         assert nm.sigma("A", ld, 0.75) == pytest.approx(0.004 * ld, rel=0.05)
@@ -51,14 +51,23 @@ def test_end_to_end_recovers_marker_noise(lib):
                 x0 = np.array([0.10, -0.25, 0.95]) + rng.normal(0, 0.02, 3)
                 v0 = np.array([0.35, 0.05, 0.12]) + rng.normal(0, 0.03, 3)
                 xs = lib.simulate(x0, v0, GOALS, 40, DT)[:, lib.behaviour_index(b), j]
-                eps.append({"t": np.arange(41) * DT, "x": xs + rng.normal(0, 0.003, xs.shape), "x0": x0,
-                            "v0": v0, "goals": GOALS, "behaviour": b, "object_index": j})
+                eps.append(
+                    {
+                        "t": np.arange(41) * DT,
+                        "x": xs + rng.normal(0, 0.003, xs.shape),
+                        "x0": x0,
+                        "v0": v0,
+                        "goals": GOALS,
+                        "behaviour": b,
+                        "object_index": j,
+                    }
+                )
     res = collect_residuals(lib, eps, lambda: OpenLoopFromOnset(dt=DT))
     nm = ResidualNoiseModel.fit(res, dim=3, max_lead=40)
     sig = np.sqrt(nm.var[:, :, 0])
     # 16 residuals (48 squared components) per lead: each lead within 40 % (4 sd), pooled within 5 %
     assert np.all(np.abs(sig / 0.003 - 1) < 0.4), sig
-    assert np.sqrt(np.mean(sig ** 2, axis=1)) == pytest.approx(np.full(3, 0.003), rel=0.05)
+    assert np.sqrt(np.mean(sig**2, axis=1)) == pytest.approx(np.full(3, 0.003), rel=0.05)
 
 
 def test_temperature_recovers_known_scale():
@@ -77,9 +86,10 @@ def test_temperature_recovers_known_scale():
 
 def test_calibrated_mode_generating_hypothesis_wins(lib):
     H = 5
-    var = np.full((3, H, 1), 0.003 ** 2)
-    nm = ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3,
-                            policy={"horizon": H})
+    var = np.full((3, H, 1), 0.003**2)
+    nm = ResidualNoiseModel(
+        behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3, policy={"horizon": H}
+    )
     rng = np.random.default_rng(4)
     for b in lib.behaviours_:
         for j in range(2):
@@ -94,7 +104,7 @@ def test_calibrated_mode_generating_hypothesis_wins(lib):
 
 
 def test_cost_matches_flat_interface(lib):
-    var = np.full((3, 2, 1), 0.01 ** 2)
+    var = np.full((3, 2, 1), 0.01**2)
     nm = ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3)
     em = CalibratedError(nm)
     em.bind([(b, o) for b in lib.behaviours_ for o in ("LO", "RO")])

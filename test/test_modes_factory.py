@@ -21,10 +21,9 @@ def lib():
 
 
 def noise_model(lib, H=3, rate_hz=None):
-    var = np.full((len(lib.behaviours_), H, 1), 0.01 ** 2)
+    var = np.full((len(lib.behaviours_), H, 1), 0.01**2)
     policy = {"horizon": H, "leads": "all", **({"rate_hz": rate_hz} if rate_hz else {})}
-    return ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3,
-                              policy=policy)
+    return ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3, policy=policy)
 
 
 def test_shipped_model_rate_is_30_hz(lib):
@@ -89,7 +88,6 @@ def test_calibration_at_another_rate_is_an_error(lib):
         make_recognizer(lib, "reanchored", rate_hz=0.0)
     with pytest.raises(ModeError, match="rate_hz must be a positive"):
         make_recognizer(lib, "paper", rate_hz=float("nan"))
-
 
 
 def test_rate_in_mode_params_is_an_error(lib):

@@ -102,8 +102,14 @@ class ReferenceRecognizer(ExtendedRecognizer):
 def noise(lib, H, bins):
     rng = np.random.default_rng(H)
     var = (0.004 * (1 + np.arange(H))[None, :, None] * (1 + rng.random((len(lib.behaviours_), H, bins)))) ** 2
-    return ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3,
-                              temperature=0.05, policy={"horizon": H})
+    return ResidualNoiseModel(
+        behaviours=list(lib.behaviours_),
+        var=var,
+        counts=np.ones_like(var),
+        dim=3,
+        temperature=0.05,
+        policy={"horizon": H},
+    )
 
 
 def test_trials_identical_before_and_after(lib):
@@ -112,14 +118,22 @@ def test_trials_identical_before_and_after(lib):
     configs = [
         (dict(horizon=3), EuclideanError, {}),
         (dict(horizon=5, tempos=(0.8, 1.0, 1.25)), lambda: CalibratedError(noise(lib, 5, 3)), {}),
-        (dict(horizon=4, integrator="midpoint"), lambda: CalibratedError(noise(lib, 4, 1)),
-         {"reject_threshold": 3.0, "threshold": 19.0}),
+        (
+            dict(horizon=4, integrator="midpoint"),
+            lambda: CalibratedError(noise(lib, 4, 1)),
+            {"reject_threshold": 3.0, "threshold": 19.0},
+        ),
     ]
     for pol_kw, err, kw in configs:
         recs = []
         for rec_cls, pol_cls in ((ExtendedRecognizer, ReanchoredRollout), (ReferenceRecognizer, ReferenceRollout)):
-            rec = rec_cls(lib, threshold=kw.get("threshold", math.inf), rollout_policy=pol_cls(**pol_kw),
-                          error_model=err(), reject_threshold=kw.get("reject_threshold", math.inf))
+            rec = rec_cls(
+                lib,
+                threshold=kw.get("threshold", math.inf),
+                rollout_policy=pol_cls(**pol_kw),
+                error_model=err(),
+                reject_threshold=kw.get("reject_threshold", math.inf),
+            )
             recs.append(mode_records(rec, trials))
         for new, old in zip(*recs):
             np.testing.assert_allclose(new.errors, old.errors, rtol=1e-9, atol=1e-12)

@@ -24,8 +24,9 @@ def templates(reaching_model, reaching_set):
 def test_weight_zero_is_the_reanchored_mode(reaching_model, reaching_set, templates):
     trial = reaching_set.test[0]
     ref = recognize_trial(make_recognizer(reaching_model, "reanchored", threshold=np.inf, **DYNAMICS), trial)
-    got = recognize_trial(make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=0.0,
-                                          threshold=np.inf), trial)
+    got = recognize_trial(
+        make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=0.0, threshold=np.inf), trial
+    )
     assert np.array_equal(ref.errors, got.errors)
 
 
@@ -33,8 +34,9 @@ def test_linear_in_the_weight(reaching_model, reaching_set, templates):
     trials = reaching_set.test[:4]
 
     def recs(w):
-        return cmp.mode_records(make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=w,
-                                                threshold=np.inf), trials)
+        return cmp.mode_records(
+            make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=w, threshold=np.inf), trials
+        )
 
     r0, r1, r5 = recs(0.0), recs(1.0), recs(5.0)
     comps = fu.prefix_components(r0, r1)
@@ -46,8 +48,7 @@ def test_linear_in_the_weight(reaching_model, reaching_set, templates):
 def test_a_demonstration_matches_itself(reaching_model, reaching_set):
     trial = next(t for t in reaching_set.train if t.behaviour == "L")
     others = [t for b in ("R", "D") for t in [t for t in reaching_set.train if t.behaviour == b][:5]]
-    tpl = fu.PrefixTemplates.fit([trial] + others,
-                                 reaching_model.behaviours_, rate_hz=reaching_set.rate_hz)
+    tpl = fu.PrefixTemplates.fit([trial] + others, reaching_model.behaviours_, rate_hz=reaching_set.rate_hz)
     rec = make_recognizer(reaching_model, "fused", templates=tpl, prefix_weight=1.0, threshold=np.inf)
     recognize_trial(rec, trial)
     scores = rec.prefix_scores()
@@ -61,8 +62,9 @@ def test_weight_chosen_on_validation(reaching_model, reaching_set, templates):
     val = val[::3]
 
     def recs(w):
-        return cmp.mode_records(make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=w,
-                                                threshold=np.inf), val)
+        return cmp.mode_records(
+            make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=w, threshold=np.inf), val
+        )
 
     w, rows = fu.choose_prefix_weight(recs(0.0), recs(1.0), weights=(0.0, 1.0, 10.0))
     assert [r["weight"] for r in rows] == [0.0, 1.0, 10.0]
@@ -121,8 +123,9 @@ def test_prefix_score_is_the_same_at_other_rates(reaching_model, reaching_set, t
     scores = {}
     for rate in (30, 60, 120):
         at_rate = trial if rate == 30 else resample_rate(trial, rate)
-        rec = make_recognizer(reaching_model, "fused", templates=templates, prefix_weight=1.0, threshold=np.inf,
-                              rate_hz=rate)
+        rec = make_recognizer(
+            reaching_model, "fused", templates=templates, prefix_weight=1.0, threshold=np.inf, rate_hz=rate
+        )
         recognize_trial(rec, at_rate)
         scores[rate] = rec.prefix_scores()
     for rate in (60, 120):

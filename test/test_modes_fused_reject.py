@@ -25,16 +25,16 @@ def setup(reaching_model, reaching_set):
     kval = [t for t in val if t.behaviour != LEFT_OUT]
 
     def recs(w, trials):
-        return cmp.mode_records(make_recognizer(sub, "fused", templates=tpl, prefix_weight=w, threshold=np.inf),
-                                trials)
+        return cmp.mode_records(make_recognizer(sub, "fused", templates=tpl, prefix_weight=w, threshold=np.inf), trials)
 
     v0, v1 = recs(0.0, kval), recs(1.0, kval)
     lw = fu.likelihood_weight(v0, v1, 3, sub.dim_)
     rv = fu.with_prefix_weight(v0, fu.prefix_components(v0, v1), lw["weight"])
     curve = cr.fit_curve(rv, lw["residual_mean_m"], 30.0)
     curve.reject_threshold = cmp.reject_threshold_from(cr.with_ratio(rv, curve))
-    test = [t for t in reaching_set.test if t.behaviour == LEFT_OUT][:8] + \
-        [t for t in reaching_set.test if t.behaviour != LEFT_OUT][:8]
+    test = [t for t in reaching_set.test if t.behaviour == LEFT_OUT][:8] + [
+        t for t in reaching_set.test if t.behaviour != LEFT_OUT
+    ][:8]
     return sub, tpl, lw, curve, test, rv
 
 
@@ -48,11 +48,13 @@ def test_curve_is_near_the_known_level(setup):
 
 def test_online_equals_offline_and_unknown_scores_higher(setup):
     sub, tpl, lw, curve, test, _ = setup
-    rec = make_recognizer(sub, "fused_reject", templates=tpl, prefix_weight=lw["weight"], reject_curve=curve,
-                          threshold=1.05)
+    rec = make_recognizer(
+        sub, "fused_reject", templates=tpl, prefix_weight=lw["weight"], reject_curve=curve, threshold=1.05
+    )
     online = cmp.mode_records(rec, test)
-    plain = cmp.mode_records(make_recognizer(sub, "fused", templates=tpl, prefix_weight=lw["weight"],
-                                             threshold=np.inf), test)
+    plain = cmp.mode_records(
+        make_recognizer(sub, "fused", templates=tpl, prefix_weight=lw["weight"], threshold=np.inf), test
+    )
     offline = cr.with_ratio(plain, curve, reject_threshold=curve.reject_threshold)
     for on, off in zip(online, offline):
         ok = on.observed & np.isfinite(off.fit)
@@ -60,8 +62,9 @@ def test_online_equals_offline_and_unknown_scores_higher(setup):
         assert np.all(np.isnan(on.fit[np.isnan(off.fit) & on.observed]))
     # the online recognizer stops deciding once rejected: compare its decisions with the offline rule
     for r_off, tr in zip(offline, test):
-        res_rec = make_recognizer(sub, "fused_reject", templates=tpl, prefix_weight=lw["weight"], reject_curve=curve,
-                                  threshold=1.05)
+        res_rec = make_recognizer(
+            sub, "fused_reject", templates=tpl, prefix_weight=lw["weight"], reject_curve=curve, threshold=1.05
+        )
         from dmp_recognition.recognition.recognizer import recognize_trial
 
         res = recognize_trial(res_rec, tr)

@@ -18,7 +18,7 @@ def straight_trial(start, behaviour, k, rate=30.0):
     """Rest 0.5 s at ``start``, a 1 s minimum-jerk reach to the object, rest 0.5 s."""
     t = np.arange(0.0, 2.0, 1.0 / rate)
     s = np.clip((t - 0.5) / 1.0, 0.0, 1.0)
-    u = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+    u = 10 * s**3 - 15 * s**4 + 6 * s**5
     x = start[None, :] + (OBJ - start)[None, :] * u[:, None]
     return Trial(t=t, hand=x, objects={"LO": OBJ.copy()}, behaviour=behaviour, object="LO", trial_id=f"{behaviour}{k}")
 
@@ -82,16 +82,24 @@ def test_mode_adds_weight_times_cost_exactly(reaching_model, reaching_set, tmp_p
     path = prior.save(tmp_path / "prior.json")
     trial = reaching_set.test[0]
     plain = recognize_trial(make_recognizer(reaching_model, "reanchored", horizon=3, threshold=math.inf), trial)
-    with_prior = recognize_trial(make_recognizer(reaching_model, "reanchored", horizon=3, threshold=math.inf,
-                                                 onset_prior=str(path), onset_prior_weight=0.5), trial)
+    with_prior = recognize_trial(
+        make_recognizer(
+            reaching_model, "reanchored", horizon=3, threshold=math.inf, onset_prior=str(path), onset_prior_weight=0.5
+        ),
+        trial,
+    )
     x0, k = trial_onset(trial)
     names = list(dict.fromkeys(o for _, o in plain.labels))
     goals = np.array([trial.object_position(o, k) for o in names])
     cost = prior.cost(x0, goals, [b for b, _ in plain.labels], [names.index(o) for _, o in plain.labels])
     assert np.all(cost > 0)
     assert np.allclose(with_prior.errors, plain.errors + 0.5 * cost[None, :], rtol=0, atol=1e-9)
-    off = recognize_trial(make_recognizer(reaching_model, "reanchored", horizon=3, threshold=math.inf,
-                                          onset_prior=prior, onset_prior_weight=0.0), trial)
+    off = recognize_trial(
+        make_recognizer(
+            reaching_model, "reanchored", horizon=3, threshold=math.inf, onset_prior=prior, onset_prior_weight=0.0
+        ),
+        trial,
+    )
     assert np.array_equal(off.errors, plain.errors)
 
 

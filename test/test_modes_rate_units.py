@@ -68,8 +68,9 @@ def test_training_stores_rate_units_and_split(reaching_set, tmp_path):
     back = BehaviourLibrary.load(lib.save(tmp_path / "m"))
     assert back.rate_hz_ == pytest.approx(30.0) and back.units == "m" and back.validation_ids() == ids
     fast = [resample_rate(t, 60.0) for t in train]
-    assert BehaviourLibrary(max_epochs=10, progress=False).fit(demonstrations_from_trials(fast)).rate_hz_ == \
-        pytest.approx(60.0)
+    assert BehaviourLibrary(max_epochs=10, progress=False).fit(
+        demonstrations_from_trials(fast)
+    ).rate_hz_ == pytest.approx(60.0)
 
 
 def test_units_are_checked_on_load(tmp_path):

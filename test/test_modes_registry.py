@@ -22,9 +22,14 @@ def lib():
 
 
 def noise_model(lib, H=5, sigma=0.01):
-    var = np.full((len(lib.behaviours_), H, 1), sigma ** 2)
-    return ResidualNoiseModel(behaviours=list(lib.behaviours_), var=var, counts=np.ones_like(var), dim=3,
-                              policy={"horizon": H, "leads": "all"})
+    var = np.full((len(lib.behaviours_), H, 1), sigma**2)
+    return ResidualNoiseModel(
+        behaviours=list(lib.behaviours_),
+        var=var,
+        counts=np.ones_like(var),
+        dim=3,
+        policy={"horizon": H, "leads": "all"},
+    )
 
 
 def test_names():
@@ -66,8 +71,13 @@ def test_calibration_file_roundtrip_and_errors(lib, tmp_path):
 
 def test_every_mode_runs_online(lib):
     nm = noise_model(lib)
-    for mode, kw in [("paper", {}), ("reanchored", {"horizon": 4}), ("calibrated", {"calibration": nm}),
-                     ("tempo", {"calibration": nm}), ("reject", {"calibration": nm, "reject_threshold": 50.0})]:
+    for mode, kw in [
+        ("paper", {}),
+        ("reanchored", {"horizon": 4}),
+        ("calibrated", {"calibration": nm}),
+        ("tempo", {"calibration": nm}),
+        ("reject", {"calibration": nm, "reject_threshold": 50.0}),
+    ]:
         rec = make_recognizer(lib, mode, **kw)
         x0 = np.array([0.1, -0.25, 0.95])
         v0 = np.array([0.3, 0.1, 0.1])
@@ -83,8 +93,7 @@ def test_reject_with_euclidean_score_keeps_reanchored_scores(lib):
     """score="euclidean": the scores are exactly the re-anchored mode's; the noise model only adds the fit."""
     nm = noise_model(lib, H=4)
     a = make_recognizer(lib, "reanchored", horizon=4, threshold=math.inf)
-    b = make_recognizer(lib, "reject", calibration=nm, reject_threshold=math.inf, score="euclidean",
-                        threshold=math.inf)
+    b = make_recognizer(lib, "reject", calibration=nm, reject_threshold=math.inf, score="euclidean", threshold=math.inf)
     x0, v0 = np.array([0.1, -0.25, 0.95]), np.array([0.3, 0.1, 0.1])
     sa, sb = a.start(0.0, x0, OBJECTS, v0), b.start(0.0, x0, OBJECTS, v0)
     for k in range(1, 15):
@@ -107,8 +116,17 @@ def test_accuracy_first_operating_point_spends_the_budget():
     for i in range(6):
         e = np.zeros((F, 2))
         e[:, 1] = (0.05 + 0.01 * i) * np.arange(F)  # the true hypothesis (column 0) gains steadily
-        recs.append(TrialRecord(trial_id=str(i), true_label=("A", "o"), labels=[("A", "o"), ("B", "o")],
-                                t=np.arange(F) / 30, errors=e, observed=np.ones(F, bool), motion_frames=F))
+        recs.append(
+            TrialRecord(
+                trial_id=str(i),
+                true_label=("A", "o"),
+                labels=[("A", "o"), ("B", "o")],
+                t=np.arange(F) / 30,
+                errors=e,
+                observed=np.ones(F, bool),
+                motion_frames=F,
+            )
+        )
     thresholds = tuple(np.exp(np.linspace(0.01, 2.0, 40)))
     row = choose_threshold_within(recs, 0.3, thresholds)
     assert row["accuracy"] == 1.0 and row["earliness_all"] <= 0.3

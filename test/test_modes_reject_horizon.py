@@ -21,9 +21,10 @@ def lib():
 
 
 def noise(behaviours, H, sigma=0.003):
-    var = np.full((len(behaviours), H, 1), sigma ** 2)
-    return ResidualNoiseModel(behaviours=list(behaviours), var=var, counts=np.ones_like(var), dim=3,
-                              policy={"horizon": H})
+    var = np.full((len(behaviours), H, 1), sigma**2)
+    return ResidualNoiseModel(
+        behaviours=list(behaviours), var=var, counts=np.ones_like(var), dim=3, policy={"horizon": H}
+    )
 
 
 def run(rec, xs, x0, v0):
@@ -39,13 +40,38 @@ def test_score_horizon_scores_like_the_short_horizon(lib):
     xs = lib.simulate(x0, v0, GOALS, 40, DT)[:, lib.behaviour_index("L"), 0] + rng.normal(0, 1e-3, (41, 3))
     xs[12:15] = np.nan  # an occlusion: predictions keep their time grid in both pipelines
     short = run(make_recognizer(lib, "reanchored", horizon=3, threshold=np.inf), xs, x0, v0)
-    long_ = run(make_recognizer(lib, "reject", calibration=noise(lib.behaviours_, 15), horizon=15, score_horizon=3,
-                                score="euclidean", threshold=np.inf, reject_threshold=np.inf), xs, x0, v0)
+    long_ = run(
+        make_recognizer(
+            lib,
+            "reject",
+            calibration=noise(lib.behaviours_, 15),
+            horizon=15,
+            score_horizon=3,
+            score="euclidean",
+            threshold=np.inf,
+            reject_threshold=np.inf,
+        ),
+        xs,
+        x0,
+        v0,
+    )
     e_s = np.array([s.errors for s in short])
     e_l = np.array([s.errors for s in long_])
     np.testing.assert_allclose(e_l, e_s, rtol=1e-5, atol=1e-9)
-    every = run(make_recognizer(lib, "reject", calibration=noise(lib.behaviours_, 15), horizon=15,
-                                score="euclidean", threshold=np.inf, reject_threshold=np.inf), xs, x0, v0)
+    every = run(
+        make_recognizer(
+            lib,
+            "reject",
+            calibration=noise(lib.behaviours_, 15),
+            horizon=15,
+            score="euclidean",
+            threshold=np.inf,
+            reject_threshold=np.inf,
+        ),
+        xs,
+        x0,
+        v0,
+    )
     assert np.array([s.errors for s in every])[-1].min() > 2 * e_l[-1].min()  # the long leads were left out
 
 
@@ -54,14 +80,23 @@ def test_fit_from_long_leads_is_larger_for_a_misfit(lib):
     x0, v0 = np.array([0.10, -0.25, 0.95]), np.array([0.35, 0.05, 0.12])
     t = np.arange(41) * DT
     away = np.array([-0.25, 0.0, 0.35])
-    unknown = x0 + away[None] * (t - 0.3 * t ** 2)[:, None]
+    unknown = x0 + away[None] * (t - 0.3 * t**2)[:, None]
     known = lib.simulate(x0, v0, GOALS, 40, DT)[:, lib.behaviour_index("R"), 1]
     fits = {}
     for name, xs, v in (("unknown", unknown, away), ("known", known, v0)):
         for lead in (1, 10):
-            rec = make_recognizer(lib, "reject", calibration=noise(lib.behaviours_, 15), horizon=15, score_horizon=3,
-                                  fit_min_lead=lead, score="euclidean", threshold=np.inf, reject_threshold=np.inf,
-                                  reject_min_predictions=5)
+            rec = make_recognizer(
+                lib,
+                "reject",
+                calibration=noise(lib.behaviours_, 15),
+                horizon=15,
+                score_horizon=3,
+                fit_min_lead=lead,
+                score="euclidean",
+                threshold=np.inf,
+                reject_threshold=np.inf,
+                reject_min_predictions=5,
+            )
             fits[name, lead] = np.nanmax([s.fit for s in run(rec, xs, xs[0], v)])
     assert fits["unknown", 10] > fits["unknown", 1] > fits["known", 10]
 
@@ -82,12 +117,21 @@ def test_retract_flags_a_misfit_after_the_decision(lib, retract):
     xs = lib.simulate(x0, v0, GOALS, 40, DT)[:, lib.behaviour_index("R"), 1] + rng.normal(0, 5e-4, (41, 3))
     k = 18  # from here on the hand leaves the known motion: back and up, away from both objects
     xs[k:] = xs[k] + np.array([-0.6, 0.0, 0.5])[None] * (np.arange(41 - k) * DT)[:, None] ** 1.5
-    rec = make_recognizer(lib, "reject", calibration=noise(lib.behaviours_, 10, sigma=0.01), horizon=10,
-                          score_horizon=3, score="euclidean", threshold=1.05, reject_threshold=4.0,
-                          reject_min_predictions=20, retract=retract)
+    rec = make_recognizer(
+        lib,
+        "reject",
+        calibration=noise(lib.behaviours_, 10, sigma=0.01),
+        horizon=10,
+        score_horizon=3,
+        score="euclidean",
+        threshold=1.05,
+        reject_threshold=4.0,
+        reject_min_predictions=20,
+        retract=retract,
+    )
     states = run(rec, xs, x0, v0)
     st = states[-1]
     assert st.decision is not None and (st.decision.behaviour, st.decision.object) == ("R", "RO")
     assert st.decision.frame < k
     assert st.rejected is retract
-    assert all(not s.rejected for s in states[:st.decision.frame + 1])
+    assert all(not s.rejected for s in states[: st.decision.frame + 1])

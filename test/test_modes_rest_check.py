@@ -55,8 +55,7 @@ def test_unknown_motion_ends_rejected_online(split, reaching_set):
     res = recognize_trial(rec, unknown)
     assert res.rejected and res.rest_misfit > check.threshold
     assert res.decision is not None  # decided early on the look-alike known behaviour, then retracted at the end
-    res_known = recognize_trial(make_recognizer(sub, "reanchored", horizon=3, threshold=1.023, rest_check=check),
-                                known)
+    res_known = recognize_trial(make_recognizer(sub, "reanchored", horizon=3, threshold=1.023, rest_check=check), known)
     assert not res_known.rejected and res_known.rest_misfit <= check.threshold
     # without the check nothing is rejected and the scores are the same
     plain = recognize_trial(make_recognizer(sub, "reanchored", horizon=3, threshold=1.023), unknown)

@@ -80,14 +80,16 @@ def test_marker_noise_has_the_stated_size():
     rng = np.random.default_rng(0)
     extra = [stress.add_marker_noise(tr, rng).hand - tr.hand for _ in range(20)]
     sd = np.std(np.concatenate(extra))
-    want = stress.MARKER_NOISE_SD * math.sqrt(stress.NOISE_SCALE ** 2 - 1)
+    want = stress.MARKER_NOISE_SD * math.sqrt(stress.NOISE_SCALE**2 - 1)
     assert want == pytest.approx(0.0003 * 4.899, rel=1e-3)
     assert sd == pytest.approx(want, rel=0.05)
     # total variance = 25 x the generator's white noise (on a noise-only trial)
     flat = _trial(3, ReachingParameters(dropout_prob=0.0, tremor_sd=0.0))
-    resid = stress.add_marker_noise(flat, rng).hand - _trial(3, ReachingParameters(
-        dropout_prob=0.0, tremor_sd=0.0, marker_noise_sd=0.0)).hand
-    assert np.var(resid) == pytest.approx(25 * 0.0003 ** 2, rel=0.15)
+    resid = (
+        stress.add_marker_noise(flat, rng).hand
+        - _trial(3, ReachingParameters(dropout_prob=0.0, tremor_sd=0.0, marker_noise_sd=0.0)).hand
+    )
+    assert np.var(resid) == pytest.approx(25 * 0.0003**2, rel=0.15)
 
 
 def test_dropout_bursts_have_at_most_the_stated_length():
@@ -99,7 +101,7 @@ def test_dropout_bursts_have_at_most_the_stated_length():
         nan = np.isnan(d.hand).all(axis=1)
         assert np.isnan(d.hand).any(axis=1).sum() == nan.sum()  # whole rows
         for k, n in d.meta["stress_bursts"]:
-            assert nan[k:k + n].all()
+            assert nan[k : k + n].all()
             lengths.append(n)
         assert nan.sum() == sum(n for _, n in d.meta["stress_bursts"])  # the clean trial has no occlusion
         # bursts never touch: no run of masked frames is longer than max_len
@@ -117,8 +119,15 @@ def test_paired_change_counts_lost_and_gained_trials():
 
     def rec(i, right):
         errors = np.array([[0.0, 5.0]] * 3) if right else np.array([[5.0, 0.0]] * 3)
-        return TrialRecord(trial_id=f"t{i}", true_label=("R", "LO"), labels=[("R", "LO"), ("L", "LO")],
-                           t=np.arange(3) / 30, errors=errors, observed=np.ones(3, bool), motion_frames=3)
+        return TrialRecord(
+            trial_id=f"t{i}",
+            true_label=("R", "LO"),
+            labels=[("R", "LO"), ("L", "LO")],
+            t=np.arange(3) / 30,
+            errors=errors,
+            observed=np.ones(3, bool),
+            motion_frames=3,
+        )
 
     clean = [rec(i, r) for i, r in enumerate([1, 1, 1, 1, 0, 0])]
     stressed = [rec(i, r) for i, r in enumerate([1, 0, 0, 0, 1, 0])]
@@ -152,8 +161,15 @@ def test_paired_change_over_draws():
 
     def rec(i, right):
         errors = np.array([[0.0, 5.0]] * 3) if right else np.array([[5.0, 0.0]] * 3)
-        return TrialRecord(trial_id=f"t{i}", true_label=("R", "LO"), labels=[("R", "LO"), ("L", "LO")],
-                           t=np.arange(3) / 30, errors=errors, observed=np.ones(3, bool), motion_frames=3)
+        return TrialRecord(
+            trial_id=f"t{i}",
+            true_label=("R", "LO"),
+            labels=[("R", "LO"), ("L", "LO")],
+            t=np.arange(3) / 30,
+            errors=errors,
+            observed=np.ones(3, bool),
+            motion_frames=3,
+        )
 
     clean = [rec(i, 1) for i in range(10)]
     draws = [[rec(i, i >= k) for i in range(10)] for k in (1, 2, 3)]  # lose 1, 2, 3 trials

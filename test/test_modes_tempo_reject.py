@@ -27,9 +27,10 @@ def lib():
 
 
 def noise(behaviours, H=8, sigma=0.003):
-    var = np.full((len(behaviours), H, 1), sigma ** 2)
-    return ResidualNoiseModel(behaviours=list(behaviours), var=var, counts=np.ones_like(var), dim=3,
-                              policy={"horizon": H})
+    var = np.full((len(behaviours), H, 1), sigma**2)
+    return ResidualNoiseModel(
+        behaviours=list(behaviours), var=var, counts=np.ones_like(var), dim=3, policy={"horizon": H}
+    )
 
 
 def scaled_trajectory(lib, behaviour, obj, s, frames=30):
@@ -82,8 +83,17 @@ def fitted_noise(lib, known, H=8, seed=11, noise_m=5e-4):
                 x0 = np.array([0.10, -0.25, 0.95]) + rng.normal(0, 0.01, 3)
                 v0 = np.array([0.35, 0.05, 0.12]) + rng.normal(0, 0.02, 3)
                 xs = lib.simulate(x0, v0, GOALS, 40, DT)[:, lib.behaviour_index(b), j]
-                eps.append({"t": np.arange(41) * DT, "x": xs + rng.normal(0, noise_m, xs.shape), "x0": x0, "v0": v0,
-                            "goals": GOALS, "behaviour": b, "object_index": j})
+                eps.append(
+                    {
+                        "t": np.arange(41) * DT,
+                        "x": xs + rng.normal(0, noise_m, xs.shape),
+                        "x0": x0,
+                        "v0": v0,
+                        "goals": GOALS,
+                        "behaviour": b,
+                        "object_index": j,
+                    }
+                )
     res = collect_residuals(lib, eps, lambda: ReanchoredRollout(horizon=H))
     return ResidualNoiseModel.fit(res, dim=3, max_lead=H, policy={"horizon": H, "leads": "all"})
 
@@ -101,13 +111,17 @@ def test_reject_unknown_behaviour_accepts_known(lib, score):
     # an unknown behaviour: the hand moves up and back, away from both objects (nothing in the library does)
     t = np.arange(41) * DT
     away = np.array([-0.25, 0.0, 0.35])
-    xs = x0 + away[None] * (t - 0.3 * t ** 2)[:, None] + rng.normal(0, 5e-4, (41, 3))
+    xs = x0 + away[None] * (t - 0.3 * t**2)[:, None] + rng.normal(0, 5e-4, (41, 3))
     st = run(make_recognizer(known, "reject", **kw), xs, xs[0], away)
     assert st.rejected and st.decision is None
     # the same without the reject option: the recognizer does pick a (necessarily wrong) known action
     plain = {"calibration": nm} if score == "nll" else {"horizon": 8}
-    st = run(make_recognizer(known, "calibrated" if score == "nll" else "reanchored", threshold=threshold, **plain),
-             xs, xs[0], away)
+    st = run(
+        make_recognizer(known, "calibrated" if score == "nll" else "reanchored", threshold=threshold, **plain),
+        xs,
+        xs[0],
+        away,
+    )
     assert st.decision is not None and not st.rejected
     for b in ("R", "D"):  # known behaviours: decided correctly, not rejected
         for j in range(2):

@@ -23,9 +23,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-NET = "10.213.57"            # private /30: .1 mocap machine, .2 robot machine
+NET = "10.213.57"  # private /30: .1 mocap machine, .2 robot machine
 MOCAP_IP, ROBOT_IP = f"{NET}.1", f"{NET}.2"
-MASTER_PORT = 11311          # each namespace has its own ports: no clash with the host's
+MASTER_PORT = 11311  # each namespace has its own ports: no clash with the host's
 LCM_URL = "udpm://239.255.76.67:7667?ttl=1"
 INPUT_RATE_HZ = 30.0
 RATE_TOLERANCE = 0.15
@@ -68,13 +68,19 @@ def namespaces():
 
 def in_ns(ns: str, ip: str, command: str, **kw) -> subprocess.Popen:
     """Start ``command`` in namespace ``ns`` with the project environment, ROS_IP and ROS_MASTER_URI."""
-    env = dict(os.environ, ROS_IP=ip, ROS_MASTER_URI=f"http://{ROBOT_IP}:{MASTER_PORT}",
-               ROS_HOME=kw.pop("ros_home"))
+    env = dict(os.environ, ROS_IP=ip, ROS_MASTER_URI=f"http://{ROBOT_IP}:{MASTER_PORT}", ROS_HOME=kw.pop("ros_home"))
     env.pop("ROS_HOSTNAME", None)
     script = f'source "{ROOT}/tools/env.sh" && exec {command}'
-    return subprocess.Popen(["ip", "netns", "exec", ns, "bash", "-c", script], env=env, cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
-                            **kw)
+    return subprocess.Popen(
+        ["ip", "netns", "exec", ns, "bash", "-c", script],
+        env=env,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+        **kw,
+    )
 
 
 def run_ns(ns: str, ip: str, command: str, timeout: float, ros_home: str) -> str:
@@ -125,8 +131,12 @@ def test_stack_across_two_machines(namespaces, tmp_path):
             pytest.fail(f"no master in the robot namespace: {out}")
         controller = in_ns(robot, ROBOT_IP, "roslaunch launch/icub_controller.launch backend:=mock", ros_home=home)
         procs.append(controller)
-        stack = in_ns(mocap, MOCAP_IP, f"roslaunch launch/demo.launch robot:=false limit:=6 loop:=true "
-                                       f"lcm_url:='{LCM_URL}' signal_topics:=false", ros_home=home)
+        stack = in_ns(
+            mocap,
+            MOCAP_IP,
+            f"roslaunch launch/demo.launch robot:=false limit:=6 loop:=true lcm_url:='{LCM_URL}' signal_topics:=false",
+            ros_home=home,
+        )
         procs.append(stack)
         # far side: decisions, the controller's reaction, the signal rate, LCM frames over multicast
         out = run_ns(robot, ROBOT_IP, "rostopic echo -n 2 /recognizer/decision", TIMEOUT_S, home)

@@ -41,8 +41,14 @@ def readme_blocks(text: str) -> list[dict]:
             raise ValueError(f"README.md:{start + 1}: code block never closed")
         prev = next((ln for ln in reversed(lines[:start]) if ln.strip()), "")
         skip = SKIP.search(prev)
-        blocks.append({"lang": lang, "line": start + 1, "code": "\n".join(lines[start + 1:j]) + "\n",
-                       "skip": skip.group("reason") if skip else None})
+        blocks.append(
+            {
+                "lang": lang,
+                "line": start + 1,
+                "code": "\n".join(lines[start + 1 : j]) + "\n",
+                "skip": skip.group("reason") if skip else None,
+            }
+        )
         i = j + 1
     return blocks
 

@@ -79,15 +79,18 @@ def test_root_transform_maps_world_points_and_round_trips():
         RootTransform.from_config({"position": [0, 0, float("nan")]})
 
 
-@pytest.mark.parametrize("change,match", [
-    (lambda r: r.update(preemption="sometimes"), "preemption"),
-    (lambda r: r["counter_action"]["gestures"]["LO"].update(near=["no_such_posture"]), "unknown posture"),
-    (lambda r: r["postures"]["arm_home"]["joints"].update(r_knee=3.0), "no joint 'r_knee'"),
-    (lambda r: r["postures"]["arm_home"].update(duration=0), r"postures.arm_home.duration: .*greater than 0"),
-    (lambda r: r.setdefault("expressions", {}).update(bad={"leb": "grin"}), r"expressions.bad.leb: .*'neu'"),
-    (lambda r: r["sequence"].append({"do": "dance"}), r"sequence.8.do: .*'expression'"),
-    (lambda r: r["counter_action"]["side"].update(R="above"), "no gesture for it"),
-])
+@pytest.mark.parametrize(
+    "change,match",
+    [
+        (lambda r: r.update(preemption="sometimes"), "preemption"),
+        (lambda r: r["counter_action"]["gestures"]["LO"].update(near=["no_such_posture"]), "unknown posture"),
+        (lambda r: r["postures"]["arm_home"]["joints"].update(r_knee=3.0), "no joint 'r_knee'"),
+        (lambda r: r["postures"]["arm_home"].update(duration=0), r"postures.arm_home.duration: .*greater than 0"),
+        (lambda r: r.setdefault("expressions", {}).update(bad={"leb": "grin"}), r"expressions.bad.leb: .*'neu'"),
+        (lambda r: r["sequence"].append({"do": "dance"}), r"sequence.8.do: .*'expression'"),
+        (lambda r: r["counter_action"]["side"].update(R="above"), "no gesture for it"),
+    ],
+)
 def test_reaction_config_errors_are_clear(change, match):
     cfg = load_config()
     r = copy.deepcopy(cfg["_reactions"])
@@ -100,11 +103,9 @@ def test_robot_config_errors_are_clear():
     with pytest.raises(RobotConfigError, match="backend"):
         build_controller(load_config(overrides={"backend": "telepathy"}), SimClock())
     with pytest.raises(RobotConfigError, match="has no joint 'neck_twist'"):
-        build_controller(load_config(overrides={"safety": {"envelope": {"head": {"neck_twist": [0, 1]}}}}),
-                         SimClock())
+        build_controller(load_config(overrides={"safety": {"envelope": {"head": {"neck_twist": [0, 1]}}}}), SimClock())
     with pytest.raises(RobotConfigError, match="do not overlap"):
-        build_controller(load_config(overrides={"safety": {"envelope": {"head": {"neck_yaw": [60, 70]}}}}),
-                         SimClock())
+        build_controller(load_config(overrides={"safety": {"envelope": {"head": {"neck_yaw": [60, 70]}}}}), SimClock())
     with pytest.raises(RobotConfigError, match="unknown key"):
         build_controller(load_config(overrides={"controller": {"tick_hz": 3}}), SimClock())
     with pytest.raises(RobotConfigError, match="no such file"):
@@ -136,8 +137,7 @@ def test_ros_backend_publishes_one_trajectory_per_part_in_radians():
     assert head.joint_names[2] == "neck_yaw" and head.positions[2] < np.radians(-10)
     arm = io.trajectories[1]
     target = ctl.reactions.postures["arm_LO_robot_left"].joints
-    np.testing.assert_allclose(np.degrees(arm.positions[:4]),
-                               [target[j] for j in arm.joint_names[:4]], atol=1e-9)
+    np.testing.assert_allclose(np.degrees(arm.positions[:4]), [target[j] for j in arm.joint_names[:4]], atol=1e-9)
     assert 0.9 < arm.duration <= 1.2 + 1e-6  # constant-time keyframe, never faster than configured
     assert io.faces and io.faces[0].left_eyebrow == "sur"
     run(ctl, clock, 12.0, until=lambda: not ctl.executor.busy)
@@ -151,8 +151,9 @@ def test_ros_backend_publishes_one_trajectory_per_part_in_radians():
 def test_ros_backend_stale_feedback_trips_the_watchdog():
     io = _IO()
     clock = SimClock()
-    cfg = load_config(overrides={"backend": "ros", "blinker": {"enabled": False},
-                                 "ros": {"feedback_topic": "/icub/joint_states"}})
+    cfg = load_config(
+        overrides={"backend": "ros", "blinker": {"enabled": False}, "ros": {"feedback_topic": "/icub/joint_states"}}
+    )
     ctl = build_controller(cfg, clock, ros_io=io)
     names = [j for p in ctl.backend.parts() for j in ctl.backend.spec(p).joints]
     ctl.backend.update_feedback(names, [0.1] * len(names))

@@ -48,24 +48,30 @@ def test_shipped_reactions_validate_and_the_optional_sections_are_the_defaults()
         assert re.search(rf"^#? ?{name}:", text, re.M), f"reactions.yaml does not document {name}"
 
 
-@pytest.mark.parametrize("override,key,reason", [
-    ({"safety": {"margn_deg": 1.0}}, "safety.margn_deg", "unknown key"),
-    ({"controller": {"start_armed": "no"}}, "controller.start_armed", "must be true or false"),
-    ({"controller": {"tick_rate": "fast"}}, "controller.tick_rate", "must be a number"),
-    ({"diagnostics_rate": 0}, "diagnostics_rate", "greater than 0"),
-    ({"controller": {"watchdog_timeout": float("nan")}}, "controller.watchdog_timeout", "finite"),
-    ({"parts": {"left_leg": {}}}, "parts.left_leg", "unknown key"),
-    ({"parts": {"head": {"max_speed": "fast"}}}, "parts.head.max_speed", "must be a number"),
-    ({"parts": {"head": {"joint_max_speed": {"neck_yaw": -1.0}}}}, "parts.head.joint_max_speed.neck_yaw",
-     "greater than 0"),
-    ({"yarp": {"timeout": "1"}}, "yarp.timeout", "must be a number"),
-    ({"yarp": {"name_server": {"port": 99999}}}, "yarp.name_server.port", "less than or equal to 65535"),
-    ({"yarp": {"emotions_reply": "maybe"}}, "yarp.emotions_reply", "'auto'"),
-    ({"yarp": {"ports": {"torso": "/icub/torso/rpc:i"}}}, "yarp.ports.torso", "unknown key"),
-    ({"blinker": {"min_interval": 9.0}}, "blinker.min_interval", "max_interval"),
-    ({"backend": "telepathy"}, "backend", "'mock'"),
-    ({"safety": {"envelope": {"head": {"neck_yaw": [10.0, -10.0]}}}}, "safety.envelope.head.neck_yaw", "lower"),
-])
+@pytest.mark.parametrize(
+    "override,key,reason",
+    [
+        ({"safety": {"margn_deg": 1.0}}, "safety.margn_deg", "unknown key"),
+        ({"controller": {"start_armed": "no"}}, "controller.start_armed", "must be true or false"),
+        ({"controller": {"tick_rate": "fast"}}, "controller.tick_rate", "must be a number"),
+        ({"diagnostics_rate": 0}, "diagnostics_rate", "greater than 0"),
+        ({"controller": {"watchdog_timeout": float("nan")}}, "controller.watchdog_timeout", "finite"),
+        ({"parts": {"left_leg": {}}}, "parts.left_leg", "unknown key"),
+        ({"parts": {"head": {"max_speed": "fast"}}}, "parts.head.max_speed", "must be a number"),
+        (
+            {"parts": {"head": {"joint_max_speed": {"neck_yaw": -1.0}}}},
+            "parts.head.joint_max_speed.neck_yaw",
+            "greater than 0",
+        ),
+        ({"yarp": {"timeout": "1"}}, "yarp.timeout", "must be a number"),
+        ({"yarp": {"name_server": {"port": 99999}}}, "yarp.name_server.port", "less than or equal to 65535"),
+        ({"yarp": {"emotions_reply": "maybe"}}, "yarp.emotions_reply", "'auto'"),
+        ({"yarp": {"ports": {"torso": "/icub/torso/rpc:i"}}}, "yarp.ports.torso", "unknown key"),
+        ({"blinker": {"min_interval": 9.0}}, "blinker.min_interval", "max_interval"),
+        ({"backend": "telepathy"}, "backend", "'mock'"),
+        ({"safety": {"envelope": {"head": {"neck_yaw": [10.0, -10.0]}}}}, "safety.envelope.head.neck_yaw", "lower"),
+    ],
+)
 def test_robot_config_errors_are_one_line_naming_the_key(override, key, reason):
     with pytest.raises(RobotConfigError) as err:
         load_config(overrides=override)
@@ -74,17 +80,22 @@ def test_robot_config_errors_are_one_line_naming_the_key(override, key, reason):
     assert err.value.key == key
 
 
-@pytest.mark.parametrize("change,key", [
-    (lambda r: r.update(preemtion="ignore"), "reactions.preemtion"),
-    (lambda r: r.update(gaze={"workspace": {"min": [0, 0, 0], "max": [1, 1]}}), "reactions.gaze.workspace.max"),
-    (lambda r: r.update(gaze={"workspace": {"min": [0.0, 0.0, 0.0], "max": [-1.0, 1.0, 1.0]}}),
-     "reactions.gaze.workspace.min"),
-    (lambda r: r.update(blink={"closed": "X99"}), "reactions.blink.closed"),
-    (lambda r: r["sequence"].append({"do": "hold"}), "reactions.sequence.8.duration"),
-    (lambda r: r["sequence"][0].update(wiat=True), "reactions.sequence.0.wiat"),
-    (lambda r: r["postures"]["arm_home"].update(duration="long"), "reactions.postures.arm_home.duration"),
-    (lambda r: r.pop("sequence"), "reactions.sequence"),
-])
+@pytest.mark.parametrize(
+    "change,key",
+    [
+        (lambda r: r.update(preemtion="ignore"), "reactions.preemtion"),
+        (lambda r: r.update(gaze={"workspace": {"min": [0, 0, 0], "max": [1, 1]}}), "reactions.gaze.workspace.max"),
+        (
+            lambda r: r.update(gaze={"workspace": {"min": [0.0, 0.0, 0.0], "max": [-1.0, 1.0, 1.0]}}),
+            "reactions.gaze.workspace.min",
+        ),
+        (lambda r: r.update(blink={"closed": "X99"}), "reactions.blink.closed"),
+        (lambda r: r["sequence"].append({"do": "hold"}), "reactions.sequence.8.duration"),
+        (lambda r: r["sequence"][0].update(wiat=True), "reactions.sequence.0.wiat"),
+        (lambda r: r["postures"]["arm_home"].update(duration="long"), "reactions.postures.arm_home.duration"),
+        (lambda r: r.pop("sequence"), "reactions.sequence"),
+    ],
+)
 def test_reaction_config_errors_name_the_key(change, key):
     r = schema.load_yaml(CONFIG / "reactions.yaml")
     change(r)
@@ -104,8 +115,12 @@ def test_a_typo_in_a_yaml_file_is_an_error_naming_the_key(tmp_path):
 
 
 def test_overrides_reach_the_controller():
-    ctl = build_controller(load_config(overrides={"controller": {"input_timeout": 2.5, "start_armed": False},
-                                                  "safety": {"margin_deg": 1.0}}), SimClock())
+    ctl = build_controller(
+        load_config(
+            overrides={"controller": {"input_timeout": 2.5, "start_armed": False}, "safety": {"margin_deg": 1.0}}
+        ),
+        SimClock(),
+    )
     try:
         assert ctl.params.input_timeout == 2.5 and not ctl.armed and ctl.margin_deg == 1.0
         assert robot_config(load_config()).yarp.emotions_reply == "auto"
@@ -119,8 +134,11 @@ def test_the_node_exits_2_with_one_line_on_a_config_error(tmp_path, capsys):
 
     bad = tmp_path / "overlay.yaml"
     bad.write_text("safety: {margn_deg: 1.0}\n")
-    for params in ({"overlay_file": str(bad)}, {"controller": {"start_armed": "no"}},
-                   {"controller": {"tick_rate": "x"}}):
+    for params in (
+        {"overlay_file": str(bad)},
+        {"controller": {"start_armed": "no"}},
+        {"controller": {"tick_rate": "x"}},
+    ):
         with pytest.raises(SystemExit) as ex, schema.exit_on_config_error("icub_controller"):
             node_config(params)
         assert ex.value.code == 2

@@ -16,7 +16,7 @@ from dmp_recognition.ros.icub_controller import event_msg, face_msg, fill_safety
 
 @pytest.fixture(autouse=True)
 def ros_time():
-    rospy.rostime.set_rostime_initialized(True)   # wall-clock rospy.Time.now() without a master
+    rospy.rostime.set_rostime_initialized(True)  # wall-clock rospy.Time.now() without a master
     yield
 
 
@@ -39,6 +39,7 @@ def test_safety_diagnostics_follow_arming_and_a_failed_estop():
 
         def refuse(part):
             raise RuntimeError("unreachable")
+
         ctl.reset()
         ctl.backend.stop = refuse
         ctl.estop("again")

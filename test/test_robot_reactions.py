@@ -27,8 +27,11 @@ EXPECTED_SIDE = {"R": "robot_right", "L": "robot_left", "D": "near"}
 
 
 def _moves(ctl, part):
-    return [np.array([float(x) for x in e.text.split()[1:]]) for e in ctl.backend.command_log.entries("sent", part)
-            if e.text.startswith("move")]
+    return [
+        np.array([float(x) for x in e.text.split()[1:]])
+        for e in ctl.backend.command_log.entries("sent", part)
+        if e.text.startswith("move")
+    ]
 
 
 @pytest.mark.parametrize("behaviour,obj", CLASSES)
@@ -55,8 +58,11 @@ def test_each_class_produces_face_gaze_arm_keyframes_in_order_within_limits(beha
     steps = [e.step for e in ctl.events if e.kind == EVENT_STEP]
     gesture = lib.gestures[obj][EXPECTED_SIDE[behaviour]]
     assert all(EXPECTED_SIDE[behaviour] in g or g == "arm_RO_lift" for g in gesture)
-    assert steps == (["surprise", "blink", "look_at_object"] + [f"counter_action:{g}" for g in gesture]
-                     + ["hold", "arm_home", "head_home", "neutral"])
+    assert steps == (
+        ["surprise", "blink", "look_at_object"]
+        + [f"counter_action:{g}" for g in gesture]
+        + ["hold", "arm_home", "head_home", "neutral"]
+    )
     # gaze: toward the object, LO on the robot's right (negative yaw with yaw_sign +1), RO on its left
     look = next(e for e in ctl.events if e.step == "look_at_object")
     yaw = look.targets_deg[look.joint_names.index("neck_yaw")]
@@ -80,8 +86,9 @@ def test_each_class_produces_face_gaze_arm_keyframes_in_order_within_limits(beha
     assert opened - closed == pytest.approx(lib.blink_closed_time, abs=0.011)
     face = ctl.backend.face_state()
     assert face.eyelids_open and face.blinks == 1 and face.left_eyebrow == "neu" == face.right_eyebrow
-    np.testing.assert_allclose(ctl.backend.positions("right_arm")[:7],
-                               [lib.postures["arm_home"].joints[j] for j in spec.joints[:7]], atol=0.5)
+    np.testing.assert_allclose(
+        ctl.backend.positions("right_arm")[:7], [lib.postures["arm_home"].joints[j] for j in spec.joints[:7]], atol=0.5
+    )
 
 
 def test_estop_mid_reaction_stops_every_joint_within_100ms_of_simulated_time():
@@ -189,8 +196,7 @@ def test_one_owner_per_actuator_between_reaction_and_manual_commands():
 
 
 def test_blinker_is_paused_around_the_scripted_blink():
-    ctl, clock = make_controller({"blinker": {"enabled": True, "min_interval": 0.3, "max_interval": 0.4,
-                                              "seed": 1}})
+    ctl, clock = make_controller({"blinker": {"enabled": True, "min_interval": 0.3, "max_interval": 0.4, "seed": 1}})
     run(ctl, clock, 1.0)
     assert ctl.blinker.blinks >= 2  # it blinks on its own
     assert ctl.ownership.owner("eyelids") == "blinker"
@@ -237,7 +243,7 @@ def test_retraction_cancels_only_the_running_reaction_of_that_episode():
     ab = [e for e in ctl.events if e.kind == EVENT_ABORTED]
     assert len(ab) == 1 and "retracted: rest check (episode 5)" in ab[0].reason
     sent = [e.text for e in ctl.backend.command_log.entries("sent")]
-    assert "stop" in sent and "raw S48" in sent[sent.index("stop"):]  # parts stopped, eyelids reopened
+    assert "stop" in sent and "raw S48" in sent[sent.index("stop") :]  # parts stopped, eyelids reopened
     assert ctl.backend.face_state().eyelids_open
     assert not ctl.on_retraction(5)  # nothing runs any more
     # a finished reaction is left as it is

@@ -15,19 +15,36 @@ from test_robot_helpers import decision, make_controller, run
 
 from dmp_recognition.robot.model import EVENT_ABORTED, EVENT_REFUSED, EVENT_STARTED, DecisionInput
 
-_spec = importlib.util.spec_from_file_location("fuzz_controller",
-                                               Path(__file__).resolve().parents[1] / "bench" / "fuzz_controller.py")
+_spec = importlib.util.spec_from_file_location(
+    "fuzz_controller", Path(__file__).resolve().parents[1] / "bench" / "fuzz_controller.py"
+)
 fuzz = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(fuzz)
 
 floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.45, 0.17, -0.17, 1.15, 1e6]))
-positions = st.one_of(st.none(), st.tuples(floats, floats, floats),
-                      st.tuples(st.floats(0.0, 1.0), st.floats(-0.5, 0.5), st.floats(0.5, 1.5)))
-decisions = st.builds(DecisionInput, st.sampled_from(["R", "D", "L", "", "Q"]), st.sampled_from(["LO", "RO", "X"]),
-                      positions, st.sampled_from(["world", "", "map"]), st.integers(0, 2**31))
-actions = st.lists(st.one_of(decisions.map(lambda d: ("decide", d)),
-                             st.floats(0.001, 0.5).map(lambda dt: ("tick", dt)),
-                             st.just(("estop", None)), st.just(("reset_arm", None))), min_size=1, max_size=25)
+positions = st.one_of(
+    st.none(),
+    st.tuples(floats, floats, floats),
+    st.tuples(st.floats(0.0, 1.0), st.floats(-0.5, 0.5), st.floats(0.5, 1.5)),
+)
+decisions = st.builds(
+    DecisionInput,
+    st.sampled_from(["R", "D", "L", "", "Q"]),
+    st.sampled_from(["LO", "RO", "X"]),
+    positions,
+    st.sampled_from(["world", "", "map"]),
+    st.integers(0, 2**31),
+)
+actions = st.lists(
+    st.one_of(
+        decisions.map(lambda d: ("decide", d)),
+        st.floats(0.001, 0.5).map(lambda dt: ("tick", dt)),
+        st.just(("estop", None)),
+        st.just(("reset_arm", None)),
+    ),
+    min_size=1,
+    max_size=25,
+)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -46,7 +63,7 @@ def test_no_command_outside_limits_or_workspace_and_the_estop_latches(seq):
                 ctl.estop("property")
                 assert ctl.estop_state.active and not ctl.armed and not ctl.executor.busy
                 n = len(ctl.backend.command_log.entries("sent"))
-                ev = ctl.on_decision(decision("R", "LO"))        # latched: refused, nothing sent
+                ev = ctl.on_decision(decision("R", "LO"))  # latched: refused, nothing sent
                 run(ctl, clock, 0.2)
                 assert ev.kind == EVENT_REFUSED and "e-stop latched" in ev.reason
                 assert ctl.estop_state.active
@@ -82,7 +99,7 @@ def test_a_reaction_starts_only_for_a_target_inside_the_workspace(pos):
 def test_far_object_is_refused_even_without_a_gaze_controller():
     ctl, _ = make_controller()
     try:
-        assert not ctl.backend.has_gaze_controller    # the mock turns the neck joints
+        assert not ctl.backend.has_gaze_controller  # the mock turns the neck joints
         n = len(ctl.backend.command_log.entries("sent"))
         ev = ctl.on_decision(decision("R", "LO", position=(1e6, 0.17, 1.15)))
         assert ev.kind == EVENT_REFUSED and "outside the workspace" in ev.reason
@@ -97,9 +114,16 @@ def test_far_object_is_refused_even_without_a_gaze_controller():
 def test_malformed_decisions_are_refused_with_a_reason():
     ctl, _ = make_controller()
     try:
-        for bad in (None, "R LO", DecisionInput(None, "LO"), DecisionInput("R", "LO", (1.0, 2.0)),
-                    DecisionInput("R", "LO", ("a", 1.0, 2.0)), DecisionInput("R", "LO", episode=1.5),
-                    DecisionInput("R", "LO", frame_id=7), DecisionInput("R" * 100, "LO")):
+        for bad in (
+            None,
+            "R LO",
+            DecisionInput(None, "LO"),
+            DecisionInput("R", "LO", (1.0, 2.0)),
+            DecisionInput("R", "LO", ("a", 1.0, 2.0)),
+            DecisionInput("R", "LO", episode=1.5),
+            DecisionInput("R", "LO", frame_id=7),
+            DecisionInput("R" * 100, "LO"),
+        ):
             ev = ctl.on_decision(bad)
             assert ev.kind == EVENT_REFUSED and ev.reason.startswith("malformed decision:"), ev.reason
         assert not ctl.executor.busy
@@ -112,19 +136,19 @@ def test_input_watchdog_stops_and_disarms_when_the_recognizer_goes_silent():
     try:
         assert ctl.armed
         run(ctl, clock, 3.0)
-        assert ctl.armed             # nothing heard since arming: no decision was expected yet
-        for _ in range(20):          # the recognizer's signals at 10 Hz
+        assert ctl.armed  # nothing heard since arming: no decision was expected yet
+        for _ in range(20):  # the recognizer's signals at 10 Hz
             ctl.feed_input()
             run(ctl, clock, 0.1)
         assert ctl.armed
         assert ctl.on_decision(decision("L", "RO")).kind == EVENT_STARTED
         run(ctl, clock, 0.9)
         assert ctl.armed and ctl.executor.busy
-        run(ctl, clock, 0.3)         # silent for > 1 s
+        run(ctl, clock, 0.3)  # silent for > 1 s
         assert not ctl.armed and not ctl.executor.busy
         assert ctl.input_watchdog_trips == 1 and "input watchdog" in ctl.arm_message
         assert any(e.kind == EVENT_ABORTED and "input watchdog" in e.reason for e in ctl.events)
-        run(ctl, clock, 0.2)         # the stop decelerates to rest
+        run(ctl, clock, 0.2)  # the stop decelerates to rest
         stopped = np.concatenate([ctl.backend.velocities(p) for p in ctl.backend.parts()])
         assert np.allclose(stopped, 0.0)
         assert ctl.status()["input_watchdog_trips"] == 1

@@ -57,15 +57,18 @@ def test_bottle_encoding_follows_the_text_rules():
     assert parse_bottle('[is] encs (1.0 -2 "a b") x') == ["is", "encs", [1.0, -2, "a b"], "x"]
 
 
-@pytest.mark.parametrize("line,echo,status,values", [
-    ("[is] enc 10.0 [tsta] 1 1797285213.24 [ok]", ("enc",), "ok", [10.0]),
-    ("[is] enc 10.0 [ok]", ("enc",), "ok", [10.0]),              # older YARP: no stamp
-    ("[is] encs (1.0 2.5) [tsta] 7 12.5 [ok]", ("encs",), "ok", [[1.0, 2.5]]),
-    ("[is] 3 [pos] [tsta] 2 1.0 [ok]", ("icmd", "cmod"), "ok", [3, "pos"]),
-    ("[fail]", (), "fail", []),
-    ("[nak]", (), "nak", []),
-    ("[ack]", (), "ack", []),
-])
+@pytest.mark.parametrize(
+    "line,echo,status,values",
+    [
+        ("[is] enc 10.0 [tsta] 1 1797285213.24 [ok]", ("enc",), "ok", [10.0]),
+        ("[is] enc 10.0 [ok]", ("enc",), "ok", [10.0]),  # older YARP: no stamp
+        ("[is] encs (1.0 2.5) [tsta] 7 12.5 [ok]", ("encs",), "ok", [[1.0, 2.5]]),
+        ("[is] 3 [pos] [tsta] 2 1.0 [ok]", ("icmd", "cmod"), "ok", [3, "pos"]),
+        ("[fail]", (), "fail", []),
+        ("[nak]", (), "nak", []),
+        ("[ack]", (), "ack", []),
+    ],
+)
 def test_reply_parser_accepts_stamped_unstamped_and_status_forms(line, echo, status, values):
     r = parse_reply(line, echo)
     assert r.status == status and r.values == values
@@ -127,10 +130,17 @@ def test_controlboard_client_sends_exactly_the_expected_lines(fake):
     time.sleep(0.15)
     assert cb.motion_done() is True
     cb.stop()
-    assert fake.head.received == [("d", "get axes"), ("d", "get llim 2"), ("d", "get icmd cmod 0"),
-                                  ("d", "get encs"), ("d", "set vels (10.0 10.0 20.0 10.0 10.0 10.0)"),
-                                  ("d", "set poss (0.0 0.0 2.0 0.0 0.0 10.0)"), ("d", "get dons"),
-                                  ("d", "get dons"), ("d", "set stos")]
+    assert fake.head.received == [
+        ("d", "get axes"),
+        ("d", "get llim 2"),
+        ("d", "get icmd cmod 0"),
+        ("d", "get encs"),
+        ("d", "set vels (10.0 10.0 20.0 10.0 10.0 10.0)"),
+        ("d", "set poss (0.0 0.0 2.0 0.0 0.0 10.0)"),
+        ("d", "get dons"),
+        ("d", "get dons"),
+        ("d", "set stos"),
+    ]
     assert fake.head.lines[0] == f"CONNECT {CLIENT}"
     sent = [e.text for e in log.entries("sent", "/icubSim/head/rpc:i")]
     recv = [e.text for e in log.entries("recv", "/icubSim/head/rpc:i")]
@@ -183,8 +193,13 @@ def test_plain_data_port_without_reply_times_out_and_connack_is_supported(fake):
     port.write("S24")
     with pytest.raises(YarpTimeout):
         port.rpc("S24")
-    c = TextConnection(NameServerClient(fake.name_server.host, fake.name_server.port, CLIENT, 0.5)
-                       .query("/icubSim/head/rpc:i"), CLIENT, 0.5, 0.5, ack=True).open()
+    c = TextConnection(
+        NameServerClient(fake.name_server.host, fake.name_server.port, CLIENT, 0.5).query("/icubSim/head/rpc:i"),
+        CLIENT,
+        0.5,
+        0.5,
+        ack=True,
+    ).open()
     assert parse_reply(c.rpc("get axes"), ("axes",)).values == [6]
     c.write("get axes")
     c.close()
@@ -206,8 +221,7 @@ def test_unstamped_controlboard_replies(fake):
 
 # ---------------------------------------------------------------- backend + controller
 def _yarp_controller(fake, **yarp):
-    cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False},
-                                 "yarp": fake.yarp_config(**yarp)})
+    cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False}, "yarp": fake.yarp_config(**yarp)})
     return build_controller(cfg, WallClock())
 
 
@@ -242,8 +256,9 @@ def test_yarp_backend_starts_disarmed_reads_limits_and_reacts(fake):
         x, y, z = fake.gaze_stream.points[0]
         assert (x, y, z) == pytest.approx((-0.50, -0.17, 0.30))
         arm_cmds = [t for t in fake.right_arm.texts()[n_arm:] if t != "get encs"]
-        assert arm_cmds[0].startswith("set vels (") and \
-            arm_cmds[1].startswith("set poss (-55.0 20.0 50.0 55.0 0.0 -10.0 10.0")
+        assert arm_cmds[0].startswith("set vels (") and arm_cmds[1].startswith(
+            "set poss (-55.0 20.0 50.0 55.0 0.0 -10.0 10.0"
+        )
         _run_wall(ctl, 10.0, until=lambda: not ctl.executor.busy)
         assert ctl.events[-1].kind == EVENT_DONE, [e.reason for e in ctl.events]
         assert fake.blinker.texts() == ["stop", "start"]
@@ -294,8 +309,13 @@ def test_missing_ports_give_clear_errors(fake):
 def test_gaze_rpc_look_3d_expects_ack(fake):
     specs = part_specs(load_config())
     ns = NameServerClient(fake.name_server.host, fake.name_server.port, CLIENT, 0.5)
-    b = YarpBackend(specs, ns, {"head": "{robot}/head/rpc:i", "right_arm": "{robot}/right_arm/rpc:i",
-                                "gaze": "/iKinGazeCtrl/rpc"}, "/icubSim", CLIENT)
+    b = YarpBackend(
+        specs,
+        ns,
+        {"head": "{robot}/head/rpc:i", "right_arm": "{robot}/right_arm/rpc:i", "gaze": "/iKinGazeCtrl/rpc"},
+        "/icubSim",
+        CLIENT,
+    )
     try:
         b.look_at((-0.4, 0.1, 0.2))
         assert fake.gaze_rpc.texts() == ["look 3D (-0.4 0.1 0.2)"]

@@ -48,8 +48,7 @@ def fake():
 
 
 def _controller(fake, **yarp):
-    cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False},
-                                 "yarp": fake.yarp_config(**yarp)})
+    cfg = load_config(overrides={"backend": "yarp", "blinker": {"enabled": False}, "yarp": fake.yarp_config(**yarp)})
     return build_controller(cfg, WallClock())
 
 
@@ -102,7 +101,7 @@ def test_fake_answers_do_like_d_stamps_from_seq_0_and_acks_q(fake):
     assert reply[:3] == ["[is]", "axes", "6"] and reply[3:5] == ["[tsta]", "0"] and reply[-1] == "[ok]"
     assert len(reply[5].replace(".", "")) >= 18  # ~20 digits of time
     assert f.readline().strip() == b"<ACK>"
-    s.sendall(b"d\nset pos 2 200.0\n")       # no limits, no ramp
+    s.sendall(b"d\nset pos 2 200.0\n")  # no limits, no ramp
     assert f.readline().strip() == b"[ok]" and f.readline().strip() == b"<ACK>"
     s.sendall(b"d\nget enc 2\n")
     assert f.readline().split()[2] == b"200.0"
@@ -121,7 +120,7 @@ def test_fake_answers_do_like_d_stamps_from_seq_0_and_acks_q(fake):
 
 def test_do_replies_are_read_and_never_taken_for_the_next_answer(fake):
     c = _connect(fake, "/icubSim/head/rpc:i", CLIENT)
-    c.write("get axes")        # a controlboard answers do like d
+    c.write("get axes")  # a controlboard answers do like d
     assert _wait(lambda: len(fake.head.received) == 1)
     time.sleep(0.05)
     reply = c.rpc("get encs")  # the stale [is] axes reply is drained first
@@ -195,12 +194,12 @@ def test_reconnect_after_a_name_server_restart(fake):
     ctl = _controller(fake)
     try:
         ctl.arm()
-        fake.restart_name_server(register=False)   # registrations lost
+        fake.restart_name_server(register=False)  # registrations lost
         for b in fake.boards:
-            b.drop_connections()                    # and the connections are gone too
+            b.drop_connections()  # and the connections are gone too
         with pytest.raises(YarpPortNotFound, match="not registered"):
             ctl.backend.ping()
-        fake.register_all()                         # the modules register again
+        fake.register_all()  # the modules register again
         ctl.backend.ping()
         ctl.estop("after restart")
         assert ctl.estop_state.delivered
@@ -254,7 +253,7 @@ def test_estop_falls_back_to_the_command_connection_when_the_stop_connection_is_
         ctl.arm()
         fake.name_server.stop()
         for _part, cb in ctl.backend.boards.items():
-            cb.stop_port._drop()   # stop connections lost, no name server to reopen them
+            cb.stop_port._drop()  # stop connections lost, no name server to reopen them
         t0 = time.perf_counter()
         ctl.estop("fallback")
         assert ctl.estop_state.delivered
@@ -268,7 +267,7 @@ def test_undeliverable_estop_is_reported_as_failed(fake):
     try:
         ctl.arm()
         fake.name_server.stop()
-        fake.right_arm.close()   # the arm's controlboard is gone
+        fake.right_arm.close()  # the arm's controlboard is gone
         msg = ctl.estop("arm gone")
         assert ctl.estop_state.active
         assert not ctl.estop_state.delivered and "right_arm" in ctl.estop_state.undelivered
@@ -303,13 +302,13 @@ def test_estop_reaches_every_part_with_two_controller_processes(fake):
     ov = {"backend": "yarp", "blinker": {"enabled": False}, "yarp": fake.yarp_config()}
     ctl = build_controller(load_config(overrides=ov), WallClock())
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[1] / "src"),
-                                         env.get("PYTHONPATH", "")])
-    child = subprocess.Popen([sys.executable, "-c", CHILD, json.dumps(ov)], stdin=subprocess.PIPE,
-                             stdout=subprocess.PIPE, text=True, env=env)
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[1] / "src"), env.get("PYTHONPATH", "")])
+    child = subprocess.Popen(
+        [sys.executable, "-c", CHILD, json.dumps(ov)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env
+    )
     try:
         ctl.arm()
-        ctl.disarm("parent")      # our stop connections are open and used once
+        ctl.disarm("parent")  # our stop connections are open and used once
         line = child.stdout.readline()
         assert line.strip() == "ready", line
         ctl.arm()
@@ -317,11 +316,11 @@ def test_estop_reaches_every_part_with_two_controller_processes(fake):
         msg = ctl.estop("two processes")
         assert ctl.estop_state.delivered, msg
         assert _stos_after(fake.head, t0) and _stos_after(fake.right_arm, t0)
-        assert len(set(fake.head.clients)) >= 4   # two processes, two connections each on the head
+        assert len(set(fake.head.clients)) >= 4  # two processes, two connections each on the head
         assert fake.head.takeovers == 0 and fake.right_arm.takeovers == 0
         ctl.reset()
         ctl.arm()
-        ctl.backend.ping()        # our command connections survived the other process too
+        ctl.backend.ping()  # our command connections survived the other process too
     finally:
         child.communicate("quit\n", timeout=30)
         ctl.close()
@@ -342,10 +341,11 @@ def test_full_reaction_completes_when_dons_stays_zero():
             assert ctl.on_decision(decision("L", "RO")).kind == EVENT_STARTED
             assert _run(ctl, 15.0, until=lambda: not ctl.executor.busy)
             assert ctl.events[-1].kind == EVENT_DONE, [e.reason for e in ctl.events]
-            assert f.emotions.texts()[-2:] == ["set leb neu", "set reb neu"]   # through the neutral step
+            assert f.emotions.texts()[-2:] == ["set leb neu", "set reb neu"]  # through the neutral step
             np.testing.assert_allclose(f.right_arm.positions()[:4], [-30.0, 30.0, 0.0, 45.0], atol=0.5)
-            assert all("dons 0" in e.text for e in ctl.backend.command_log.entries("recv")
-                       if e.text.startswith("[is] dons"))
+            assert all(
+                "dons 0" in e.text for e in ctl.backend.command_log.entries("recv") if e.text.startswith("[is] dons")
+            )
         finally:
             ctl.close()
 
@@ -370,8 +370,8 @@ def test_eyelids_are_reopened_after_a_backend_error(fake):
     ctl = _controller(fake)
     try:
         ctl.arm()
-        ctl.tick()                     # a fresh state sample: the plan check reads no encoder
-        fake.right_arm.fail_next = 1   # the counter action's first command fails after the blink closed the eyes
+        ctl.tick()  # a fresh state sample: the plan check reads no encoder
+        fake.right_arm.fail_next = 1  # the counter action's first command fails after the blink closed the eyes
         ev = ctl.on_decision(decision("R", "LO"))
         assert ev.kind != EVENT_STARTED and "backend error" in ev.reason
         assert _wait(lambda: fake.emotions.raw[-1:] == ["S48"]), fake.emotions.raw
@@ -382,7 +382,7 @@ def test_eyelids_are_reopened_after_a_backend_error(fake):
 
 def test_arming_warns_about_a_joint_resting_outside_its_limits():
     home = _home()
-    home["right_arm"][7] = 75.0    # r_hand_finger beyond its 60 deg limit (no reaction moves it)
+    home["right_arm"][7] = 75.0  # r_hand_finger beyond its 60 deg limit (no reaction moves it)
     with FakeICub("/icubSim", home=home) as f:
         ctl = _controller(f)
         try:
@@ -418,7 +418,7 @@ def test_a_silent_part_does_not_delay_the_stop_of_the_others(fake):
         t0 = time.perf_counter()
         msg = ctl.estop("head silent")
         assert _stos_after(fake.right_arm, t0)
-        assert fake.right_arm.stop_times[-2] - t0 < 0.8   # not behind the head's 1 s timeouts
+        assert fake.right_arm.stop_times[-2] - t0 < 0.8  # not behind the head's 1 s timeouts
         assert not ctl.estop_state.delivered and set(ctl.estop_state.undelivered) == {"head"}, msg
     finally:
         fake.head.silent = False

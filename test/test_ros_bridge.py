@@ -76,8 +76,12 @@ def test_player_command_refuses_the_default_url_and_bad_input(tmp_path):
     cmd = bridge_logplayer.player_command(str(log), "udpm://239.255.76.67:7711?ttl=0", 2.0, "^A$")
     assert Path(cmd[0]).name == "lcm-logplayer" and Path(cmd[0]).is_file()
     assert cmd[1:] == ["--speed=2", "--lcm-url=udpm://239.255.76.67:7711?ttl=0", "--regexp=^A$", str(log)]
-    assert bridge_logplayer.main([str(tmp_path / "missing"), "--lcm-url", "udpm://239.255.76.67:7711?ttl=0",
-                                  "--wait-for", "none"]) == 2
+    assert (
+        bridge_logplayer.main(
+            [str(tmp_path / "missing"), "--lcm-url", "udpm://239.255.76.67:7711?ttl=0", "--wait-for", "none"]
+        )
+        == 2
+    )
 
 
 def test_replay_plays_the_shipped_log():
@@ -87,8 +91,9 @@ def test_replay_plays_the_shipped_log():
     side = json.loads(SIDECAR.read_text())
     url = rt.unique_lcm_url()
     with LcmCollector(url, {"VZ4000_FRAMES": decode_marker_frame}) as col:
-        rc = bridge_logplayer.main([str(LOG), "--lcm-url", url, "--speed", "20", "--channels", "^VZ4000_FRAMES$",
-                                    "--wait-for", "none"])
+        rc = bridge_logplayer.main(
+            [str(LOG), "--lcm-url", url, "--speed", "20", "--channels", "^VZ4000_FRAMES$", "--wait-for", "none"]
+        )
         assert rc == 0
         assert col.wait_for("VZ4000_FRAMES", side["num_frames"], timeout_s=5.0)
         seq = [f.sequence for f in col.get("VZ4000_FRAMES")]
@@ -97,7 +102,9 @@ def test_replay_plays_the_shipped_log():
 
 def test_bridge_run_strips_ros_arguments_and_checks_the_module(capsys):
     assert bridge_run.strip_ros_args(["--source", "udp://0.0.0.0:9090", "__name:=drv", "__log:=/x", "a:=b"]) == [
-        "--source", "udp://0.0.0.0:9090"]
+        "--source",
+        "udp://0.0.0.0:9090",
+    ]
     assert bridge_run.main(["os.path"]) == 2
     assert "refusing module" in capsys.readouterr().err
     assert bridge_run.main(["dmp_recognition.nope"]) == 2
@@ -110,8 +117,9 @@ def test_bridge_run_strips_ros_arguments_and_checks_the_module(capsys):
 
 def test_demo_trial_source(tmp_path, reaching_set):
     order = bridge_demo.interleave(reaching_set.test)
-    assert [tr.label for tr in order[:6]] == sorted({tr.label for tr in reaching_set.test},
-                                                    key=[tr.label for tr in order[:6]].index)
+    assert [tr.label for tr in order[:6]] == sorted(
+        {tr.label for tr in reaching_set.test}, key=[tr.label for tr in order[:6]].index
+    )
     assert len({tr.label for tr in order[:6]}) == 6 and len(order) == len(reaching_set.test)
     folder = bridge_demo.reaching_test_folder(root=tmp_path)
     manifest = json.loads((folder / "manifest.json").read_text())
@@ -188,7 +196,7 @@ def test_ros_input_queues_frames_and_drops_malformed_messages():
     pytest.importorskip("dmp_recognition.msg")
     from dmp_recognition.ros.marker_input import MarkerMessageError, RosMarkerInput, frame_to_msg, msg_to_frame
 
-    (data, f), = _log_frames(1)
+    ((data, f),) = _log_frames(1)
     q = FrameQueue(10)
     inp = RosMarkerInput("marker_frames", "VZ4000_FRAMES", q)
     inp._on_msg(frame_to_msg(f))
@@ -227,26 +235,48 @@ def test_shipped_bag_holds_the_shipped_log(tmp_path):
     import sys
 
     out = tmp_path / "x.bag"
-    r = subprocess.run([sys.executable, str(ROOT / "tools" / "lcm_log_to_bag.py"), str(LOG), str(out)],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "lcm_log_to_bag.py"), str(LOG), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
 
     def messages(path):
         with rosbag.Bag(str(path)) as b:
-            return [(t, m.header.stamp, m.sequence, m.device_time, tuple(m.names), tuple(m.visible))
-                    for t, m, _ in b.read_messages()]
+            return [
+                (t, m.header.stamp, m.sequence, m.device_time, tuple(m.names), tuple(m.visible))
+                for t, m, _ in b.read_messages()
+            ]
 
     assert messages(out) == messages(ROOT / "test" / "data" / "vz4000_reaching.bag")
-    r = subprocess.run([sys.executable, str(ROOT / "tools" / "lcm_log_to_bag.py"), str(tmp_path / "none.lcmlog"),
-                        str(tmp_path / "y.bag")], capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "tools" / "lcm_log_to_bag.py"),
+            str(tmp_path / "none.lcmlog"),
+            str(tmp_path / "y.bag"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "no such LCM log" in r.stderr
 
 
 def test_bag_player_command_and_errors(tmp_path, capsys):
     from dmp_recognition.ros import bridge_bagplay
 
-    assert bridge_bagplay.play_command("a.bag", 3.0, ["/x=/y"]) == ["rosbag", "play", "--rate", "3", "--quiet",
-                                                                     "a.bag", "/x:=/y"]
+    assert bridge_bagplay.play_command("a.bag", 3.0, ["/x=/y"]) == [
+        "rosbag",
+        "play",
+        "--rate",
+        "3",
+        "--quiet",
+        "a.bag",
+        "/x:=/y",
+    ]
     with pytest.raises(ValueError, match="FROM=TO"):
         bridge_bagplay.play_command("a.bag", 1.0, ["/x"])
     assert bridge_bagplay.main([str(tmp_path / "none.bag")]) == 2

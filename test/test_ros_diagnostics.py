@@ -37,9 +37,20 @@ def snapshot(**counters) -> dict:
     c = PipelineCounters(object_occluded={"LO": 0, "RO": 0}, object_missing={"LO": 0, "RO": 0})
     for k, v in counters.items():
         setattr(c, k, v)
-    return {"counters": c, "phase": "idle", "episode": 3, "threshold": 1.9, "mode": "paper", "model_path": "m",
-            "behaviours": ["R", "D", "L"], "pending_change": False, "unknown_markers": [], "last_error": "",
-            "held_objects": ["LO", "RO"], "last_decision": None}
+    return {
+        "counters": c,
+        "phase": "idle",
+        "episode": 3,
+        "threshold": 1.9,
+        "mode": "paper",
+        "model_path": "m",
+        "behaviours": ["R", "D", "L"],
+        "pending_change": False,
+        "unknown_markers": [],
+        "last_error": "",
+        "held_objects": ["LO", "RO"],
+        "last_decision": None,
+    }
 
 
 def feed(monitor, clock, n, rate=30.0, visible=True, latency=0.001, processing=0.0005):
@@ -72,12 +83,18 @@ def test_input_rate_drops_and_bad_frames_warn(setup):
     st = diag.fill_input(DiagnosticStatusWrapper(), snapshot(), mon, QUEUE, {})
     assert st.level == WARN and "expected 30 Hz" in st.message
     feed(mon, clock, 200)
-    st = diag.fill_input(DiagnosticStatusWrapper(), snapshot(), mon, dict(QUEUE, overflows=4),
-                         {"sequence_gaps": 3, "queue_overflows": 4, "undecodable": 2, "out_of_order": 1})
+    st = diag.fill_input(
+        DiagnosticStatusWrapper(),
+        snapshot(),
+        mon,
+        dict(QUEUE, overflows=4),
+        {"sequence_gaps": 3, "queue_overflows": 4, "undecodable": 2, "out_of_order": 1},
+    )
     assert st.level == WARN and "7 frames dropped" in st.message and "2 undecodable" in st.message
     assert "1 out of order" in st.message and values(st)["Dropped here (queue overflow)"] == "4"
-    st = diag.fill_input(DiagnosticStatusWrapper(), snapshot(), mon, dict(QUEUE, receiver_alive=False,
-                                                                          receiver_error="boom"), {})
+    st = diag.fill_input(
+        DiagnosticStatusWrapper(), snapshot(), mon, dict(QUEUE, receiver_alive=False, receiver_error="boom"), {}
+    )
     assert st.level == ERROR and "boom" in st.message
 
 
@@ -151,10 +168,22 @@ def test_deltas_over_the_window(setup):
 def test_gates_and_time_jumps_are_reported(setup):
     params, clock, mon = setup
     feed(mon, clock, 150)
-    snap = snapshot(processed=150, outside_workspace=4, implausible_speed=2, time_jumps=1, implausible_interval=7,
-                    episodes_ended_by_time_jump=1, decisions_refused=0)
-    deltas = {"outside_workspace": 4, "implausible_speed": 2, "time_jumps": 1, "implausible_interval": 7,
-              "episodes_ended_by_time_jump": 1}
+    snap = snapshot(
+        processed=150,
+        outside_workspace=4,
+        implausible_speed=2,
+        time_jumps=1,
+        implausible_interval=7,
+        episodes_ended_by_time_jump=1,
+        decisions_refused=0,
+    )
+    deltas = {
+        "outside_workspace": 4,
+        "implausible_speed": 2,
+        "time_jumps": 1,
+        "implausible_interval": 7,
+        "episodes_ended_by_time_jump": 1,
+    }
     st = diag.fill_markers(DiagnosticStatusWrapper(), snap, mon, deltas)
     assert st.level == WARN and "4 wrist outside the workspace" in st.message and "2 wrist speed" in st.message
     assert values(st)["Ignored: wrist outside the workspace"] == "4"

@@ -72,7 +72,7 @@ def test_a_jump_forward_ends_the_episode_and_never_extends_the_rollout(reaching_
     assert out.phase == IDLE and out.decision is None
     assert rollout_samples(pipe) == before  # not one sample simulated toward the far frame
     if max_gap is None:
-        assert "end" in out.events                        # the episode limit ended it
+        assert "end" in out.events  # the episode limit ended it
         assert pipe.counters.time_jumps == 0
     else:
         assert "time_jump" in out.events and out.ended_undecided
@@ -119,10 +119,13 @@ def ramp(pipe, target: np.ndarray, seconds: float = 1.0, rate: float = 30.0, obj
     return outs
 
 
-@pytest.mark.parametrize("target, counter", [
-    (np.array([1e9, 0.0, 1.0]), "outside_workspace"),
-    (np.array([50.0, 0.0, 1.0]), "implausible_speed"),
-])
+@pytest.mark.parametrize(
+    "target, counter",
+    [
+        (np.array([1e9, 0.0, 1.0]), "outside_workspace"),
+        (np.array([50.0, 0.0, 1.0]), "implausible_speed"),
+    ],
+)
 def test_implausible_reaches_never_start_an_episode(reaching_model, target, counter):
     pipe = pipeline(reaching_model)
     outs = ramp(pipe, target)
@@ -139,8 +142,7 @@ def test_implausible_reaches_never_start_an_episode(reaching_model, target, coun
 def test_objects_outside_the_workspace_are_never_held_and_never_decided_on(reaching_model, stream):
     far = {"LO": np.array([1e6, 0.0, 1.0]), "RO": np.array([0.0, 1e6, 1.0])}
     pipe = pipeline(reaching_model)
-    outs = [pipe.process(encode(k, f.device_time, {"wrist": f.markers["wrist"], **far}))
-            for k, f in enumerate(stream)]
+    outs = [pipe.process(encode(k, f.device_time, {"wrist": f.markers["wrist"], **far})) for k, f in enumerate(stream)]
     c = pipe.counters
     assert c.decisions == 0 and c.object_outside_workspace == 2 * len(stream)
     assert all(o.objects == {} for o in outs)
@@ -176,7 +178,7 @@ def test_acceleration_gate(reaching_model):
 
 def test_workspace_is_configurable(reaching_model):
     pipe = pipeline(reaching_model, gates={"workspace_min": [0.0, 0.0, 0.0], "workspace_max": [1.0, 1.0, 2.0]})
-    out = pipe.process(encode(0, 0.0, {"wrist": REST, "LO": LO, "RO": RO}))   # REST and RO have y < 0
+    out = pipe.process(encode(0, 0.0, {"wrist": REST, "LO": LO, "RO": RO}))  # REST and RO have y < 0
     assert out.wrist is None and set(out.objects) == {"LO"}
     assert pipe.counters.outside_workspace == 1 and pipe.counters.object_outside_workspace == 1
 
@@ -186,10 +188,10 @@ def test_workspace_is_configurable(reaching_model):
 # ---------------------------------------------------------------------------------------------------------------
 BAD_NUMBERS = st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 1e9, 50.0, -50.0, 1e-300, 0.0])
 MUTATION = st.tuples(
-    st.integers(0, 10_000),                                  # which frame
+    st.integers(0, 10_000),  # which frame
     st.sampled_from(["wrist", "LO", "RO", "time", "extra", "drop_wrist"]),
     st.one_of(BAD_NUMBERS, st.floats(allow_nan=True, allow_infinity=True, width=64)),
-    st.integers(0, 2),                                       # which axis
+    st.integers(0, 2),  # which axis
 )
 
 
@@ -235,13 +237,13 @@ def test_property_no_input_crashes_or_decides_outside_the_workspace(shared_pipel
 
 COORD = st.floats(allow_nan=True, allow_infinity=True, width=64)
 OUTSIDE = st.tuples(COORD, COORD, COORD).filter(
-    lambda p: not all(math.isfinite(v) for v in p) or not (-1.0 <= p[0] <= 2.0 and -1.5 <= p[1] <= 1.5
-                                                          and 0.0 <= p[2] <= 2.5))
+    lambda p: not all(math.isfinite(v) for v in p)
+    or not (-1.0 <= p[0] <= 2.0 and -1.5 <= p[1] <= 1.5 and 0.0 <= p[2] <= 2.5)
+)
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(path=st.lists(OUTSIDE, min_size=5, max_size=120), dts=st.lists(st.floats(1e-5, 0.5), min_size=1,
-                                                                      max_size=8))
+@given(path=st.lists(OUTSIDE, min_size=5, max_size=120), dts=st.lists(st.floats(1e-5, 0.5), min_size=1, max_size=8))
 def test_property_a_wrist_outside_the_workspace_never_starts_an_episode(reaching_model, path, dts):
     pipe = pipeline(reaching_model)
     t = 0.0

@@ -25,7 +25,7 @@ def test_generate_over_an_existing_trial_folder_needs_force_and_keeps_a_backup(t
     assert run_cli(generate.main, ["--out", str(out), "--repetitions", "1"]) == 2
     err = capsys.readouterr().err
     assert "already exists" in err and "--force" in err and "\n" == err[-1] and err.count("\n") == 1
-    assert json.loads((out / "manifest.json").read_text()) == recorded   # untouched
+    assert json.loads((out / "manifest.json").read_text()) == recorded  # untouched
     assert run_cli(generate.main, ["--out", str(out), "--repetitions", "1", "--force"]) == 0
     backups = sorted(tmp_path.glob("set.bak-*"))
     assert len(backups) == 1 and json.loads((backups[0] / "manifest.json").read_text()) == recorded

@@ -23,15 +23,17 @@ def bad_copy(reaching_model, tmp_path, **changes):
     return folder
 
 
-@pytest.mark.parametrize("changes, reason", [
-    ({"activation": "swish"}, "activation"),
-    ({"K": 0.0}, "K: "),
-    ({"D": -1e300}, "D: "),
-    ({"hidden": [-1]}, "hidden.0"),
-    ({"hyperparameters": {"learning_rate": "fast"}}, "learning_rate"),
-])
-def test_load_model_refuses_a_bad_model_and_keeps_the_old_one(reaching_model, reaching_set, tmp_path, changes,
-                                                              reason):
+@pytest.mark.parametrize(
+    "changes, reason",
+    [
+        ({"activation": "swish"}, "activation"),
+        ({"K": 0.0}, "K: "),
+        ({"D": -1e300}, "D: "),
+        ({"hidden": [-1]}, "hidden.0"),
+        ({"hyperparameters": {"learning_rate": "fast"}}, "learning_rate"),
+    ],
+)
+def test_load_model_refuses_a_bad_model_and_keeps_the_old_one(reaching_model, reaching_set, tmp_path, changes, reason):
     pipe = build_pipeline(load_params({"model_path": MODEL}))
     old = pipe.library
     ok, applied, message, behaviours = load_model_request(pipe, str(bad_copy(reaching_model, tmp_path, **changes)))
@@ -39,8 +41,10 @@ def test_load_model_refuses_a_bad_model_and_keeps_the_old_one(reaching_model, re
     assert reason in message and "\n" not in message
     assert pipe.library is old and pipe.model_path.endswith("model_reaching")
     frames = rt.stream_frames(reaching_set.test[:2])
-    outs = [pipe.process(rt.frame_message(k, T0_US + k * 33_333, f.device_time, f.markers).encode())
-            for k, f in enumerate(frames)]
+    outs = [
+        pipe.process(rt.frame_message(k, T0_US + k * 33_333, f.device_time, f.markers).encode())
+        for k, f in enumerate(frames)
+    ]
     assert any(o.decision is not None for o in outs)  # still recognizing with the old model
 
 

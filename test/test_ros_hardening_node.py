@@ -19,8 +19,9 @@ MODEL = str(ROOT / "test" / "data" / "model_reaching")
 START_TIMEOUT_S = 120  # generous: a loaded machine imports numpy/torch slowly
 
 
-@pytest.mark.parametrize("name, args", [("recognition.launch", ()), ("demo.launch", ()),
-                                        ("replay.launch", ("log:=/tmp/x.lcmlog",))])
+@pytest.mark.parametrize(
+    "name, args", [("recognition.launch", ()), ("demo.launch", ()), ("replay.launch", ("log:=/tmp/x.lcmlog",))]
+)
 def test_launch_files_clear_the_recognizers_stale_parameters(name, args):
     import roslaunch.config
     import roslaunch.xmlloader
@@ -42,16 +43,24 @@ def start_node(master, params: dict) -> subprocess.CompletedProcess:
         proxy.deleteParam("/test", "/recognizer")
     proxy.setParam("/test", "/recognizer", params)
     env = {**os.environ, "ROS_MASTER_URI": master.uri, "ROS_HOSTNAME": "127.0.0.1", "OPENBLAS_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, str(ROOT / "scripts" / "recognizer_node")], capture_output=True,
-                          text=True, env=env, timeout=START_TIMEOUT_S)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "recognizer_node")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=START_TIMEOUT_S,
+    )
 
 
-@pytest.mark.parametrize("bad, key", [
-    ({"diagnostic_period": 0}, "~diagnostic_period"),
-    ({"rollout_horizon": 1e12}, "~rollout_horizon"),
-    ({"output": {"visualization_rate_hz": 1e9}}, "~output/visualization_rate_hz"),
-    ({"upsylon": 2.0}, "~upsylon"),   # e.g. left on the master by an earlier launch
-])
+@pytest.mark.parametrize(
+    "bad, key",
+    [
+        ({"diagnostic_period": 0}, "~diagnostic_period"),
+        ({"rollout_horizon": 1e12}, "~rollout_horizon"),
+        ({"output": {"visualization_rate_hz": 1e9}}, "~output/visualization_rate_hz"),
+        ({"upsylon": 2.0}, "~upsylon"),  # e.g. left on the master by an earlier launch
+    ],
+)
 def test_bad_parameters_exit_2_with_one_line_naming_the_key(master, bad, key):
     params = {"model_path": MODEL, "input": {"lcm_url": unique_lcm_url()}, **bad}
     proc = start_node(master, params)
@@ -81,11 +90,20 @@ def test_the_node_writes_the_parameters_in_force_back_to_the_master(master):
     proxy = xmlrpc.client.ServerProxy(master.uri)
     if proxy.hasParam("/test", "/recognizer")[2]:
         proxy.deleteParam("/test", "/recognizer")
-    proxy.setParam("/test", "/recognizer", {"model_path": MODEL, "upsilon": 2.5, "diagnostic_period": 2.0,
-                                             "input": {"lcm_url": unique_lcm_url()}})
+    proxy.setParam(
+        "/test",
+        "/recognizer",
+        {"model_path": MODEL, "upsilon": 2.5, "diagnostic_period": 2.0, "input": {"lcm_url": unique_lcm_url()}},
+    )
     env = {**os.environ, "ROS_MASTER_URI": master.uri, "ROS_HOSTNAME": "127.0.0.1", "OPENBLAS_NUM_THREADS": "1"}
-    proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "recognizer_node")], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "scripts" / "recognizer_node")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        start_new_session=True,
+    )
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
         while not proxy.hasParam("/test", "/recognizer/gates/workspace_max")[2]:
@@ -93,10 +111,10 @@ def test_the_node_writes_the_parameters_in_force_back_to_the_master(master):
             assert time.monotonic() < deadline, "the node never wrote its parameters"
             time.sleep(0.2)
         tree = proxy.getParam("/test", "/recognizer")[2]
-        assert tree["upsilon"] == 2.5 and tree["diagnostic_period"] == 2.0      # what the launch set is kept
-        assert tree["input"]["channel"] == "VZ4000_FRAMES"                      # defaults are visible
+        assert tree["upsilon"] == 2.5 and tree["diagnostic_period"] == 2.0  # what the launch set is kept
+        assert tree["input"]["channel"] == "VZ4000_FRAMES"  # defaults are visible
         assert tree["gates"]["workspace_min"] == [-1.0, -1.5, 0.0]
-        assert load_params(tree).upsilon == 2.5                                   # and valid as they are
+        assert load_params(tree).upsilon == 2.5  # and valid as they are
     finally:
         os.killpg(proc.pid, signal.SIGINT)
         try:

@@ -33,15 +33,16 @@ def private(cfg, ns: str) -> dict:
     for key, p in cfg.params.items():
         if key.startswith(f"/{ns}/"):
             d = out
-            parts = key[len(ns) + 2:].split("/")
+            parts = key[len(ns) + 2 :].split("/")
             for part in parts[:-1]:
                 d = d.setdefault(part, {})
             d[parts[-1]] = p.value
     return out
 
 
-@pytest.mark.parametrize("name, args", [("recognition.launch", ()), ("demo.launch", ()),
-                                        ("replay.launch", ("log:=/tmp/x.lcmlog",))])
+@pytest.mark.parametrize(
+    "name, args", [("recognition.launch", ()), ("demo.launch", ()), ("replay.launch", ("log:=/tmp/x.lcmlog",))]
+)
 def test_recognizer_parameters_of_every_launch_file_are_valid(name, args):
     cfg = load(name, *args)
     p = load_params(private(cfg, "recognizer"))
@@ -49,9 +50,16 @@ def test_recognizer_parameters_of_every_launch_file_are_valid(name, args):
 
 
 def test_recognition_launch_machines_and_commands():
-    cfg = load("recognition.launch", "mocap_host:=mocap-pc", "robot_host:=icub-pc", "ssh_user:=lab",
-               "source:=tcp://10.0.0.5:12345", "framing:=ascii", "lcm_url:=udpm://239.255.76.67:7667?ttl=1",
-               "robot_backend:=yarp")
+    cfg = load(
+        "recognition.launch",
+        "mocap_host:=mocap-pc",
+        "robot_host:=icub-pc",
+        "ssh_user:=lab",
+        "source:=tcp://10.0.0.5:12345",
+        "framing:=ascii",
+        "lcm_url:=udpm://239.255.76.67:7667?ttl=1",
+        "robot_backend:=yarp",
+    )
     assert cfg.machines["mocap"].address == "mocap-pc" and cfg.machines["mocap"].user == "lab"
     assert cfg.machines["robot"].address == "icub-pc"
     assert Path(cfg.machines["mocap"].env_loader).name == "bridge_env_loader.py"
@@ -68,8 +76,7 @@ def test_recognition_launch_machines_and_commands():
     assert cfg.params["/icub_controller/overlay_file"].value.endswith("config/icub_yarp.yaml")
     assert cfg.params["/icub_controller/decision_topic"].value == "/recognizer/decision"
     solo = load("recognition.launch", "driver:=false", "controller:=false", "signal_topics:=false")
-    assert [n.name for n in solo.nodes if not n.name.startswith("launch_args_check")] == ["recognizer",
-                                                                                           "robot_root_tf"]
+    assert [n.name for n in solo.nodes if not n.name.startswith("launch_args_check")] == ["recognizer", "robot_root_tf"]
     assert node(solo, "robot_root_tf").machine_name == "operator"
 
 
@@ -102,8 +109,14 @@ def test_replay_launch_player():
 
 
 # ---------------------------------------------------------------- inspection, documentation, typos, ROS input
-OWN_LAUNCH_FILES = ("demo.launch", "demo_replay.launch", "recognition.launch", "replay.launch", "replay_bag.launch",
-                    "inspection.launch")
+OWN_LAUNCH_FILES = (
+    "demo.launch",
+    "demo_replay.launch",
+    "recognition.launch",
+    "replay.launch",
+    "replay_bag.launch",
+    "inspection.launch",
+)
 
 
 @pytest.mark.parametrize("name", OWN_LAUNCH_FILES)
@@ -123,8 +136,10 @@ def test_launch_argument_typos_are_found_on_the_roslaunch_command_line():
     assert unknown_args(cmd, demo) == [("upsilom", ["upsilon"])]
     assert unknown_args(cmd[:4] + ["upsilon:=2.5"], demo) == []
     # other launch files, rostest, or not roslaunch at all: not this file's command line
-    assert command_args(["/usr/bin/python3", "/usr/bin/roslaunch", "dmp_recognition", "replay.launch", "x:=1"],
-                        demo) is None
+    assert (
+        command_args(["/usr/bin/python3", "/usr/bin/roslaunch", "dmp_recognition", "replay.launch", "x:=1"], demo)
+        is None
+    )
     assert command_args(["/usr/bin/python3", "/usr/bin/rostest", "t.test", "x:=1"], demo) is None
     assert command_args(["bash"], demo) is None
 
@@ -141,9 +156,22 @@ def test_a_launch_argument_typo_stops_roslaunch(tmp_path):
 
     port = free_port(kind=__import__("socket").SOCK_STREAM)
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_HOME=str(tmp_path))
-    r = subprocess.run(["roslaunch", "-p", str(port), str(LAUNCH / "replay_bag.launch"), "bag:=/none.bag",
-                        "play:=false", "inspection:=false", "upsilom:=2.5"], env=env, capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run(
+        [
+            "roslaunch",
+            "-p",
+            str(port),
+            str(LAUNCH / "replay_bag.launch"),
+            "bag:=/none.bag",
+            "play:=false",
+            "inspection:=false",
+            "upsilom:=2.5",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     out = r.stdout + r.stderr
     assert "replay_bag.launch: error: unknown launch argument(s): upsilom (did you mean upsilon?)" in out
     assert "shutting down" in out.lower() or "shutdown" in out.lower()
@@ -171,8 +199,13 @@ def test_rviz_layout_shows_the_recognizer_markers_and_tf():
     displays = {d["Class"]: d for d in vm["Displays"]}
     assert vm["Global Options"]["Fixed Frame"] == "world"
     assert displays["rviz/MarkerArray"]["Marker Topic"] == "/recognizer/visualization"
-    assert set(displays["rviz/MarkerArray"]["Namespaces"]) == {"observed", "hypotheses", "hypothesis_labels",
-                                                               "objects", "object_labels"}
+    assert set(displays["rviz/MarkerArray"]["Namespaces"]) == {
+        "observed",
+        "hypotheses",
+        "hypothesis_labels",
+        "objects",
+        "object_labels",
+    }
     assert "rviz/TF" in displays
 
 
@@ -188,8 +221,14 @@ def test_analyzers_cover_every_status_of_the_stack():
             walk(a)
 
     walk(cfg)
-    for status in ("recognizer: input", "recognizer: latency", "recognizer: markers", "recognizer: episodes",
-                   "recognizer: driver", "icub_controller: safety"):
+    for status in (
+        "recognizer: input",
+        "recognizer: latency",
+        "recognizer: markers",
+        "recognizer: episodes",
+        "recognizer: driver",
+        "icub_controller: safety",
+    ):
         assert sum(status.startswith(p) for p in prefixes) == 1, status
 
 

@@ -121,23 +121,29 @@ def test_signal_colour_runs_from_blue_to_red():
     assert rm.signal_colour(2.0) == hi and rm.signal_colour(-1.0) == lo
 
 
-def test_rest_check_rejection_is_published_on_the_frame_that_ends_the_episode(reaching_model, reaching_set,
-                                                                              tmp_path):
+def test_rest_check_rejection_is_published_on_the_frame_that_ends_the_episode(reaching_model, reaching_set, tmp_path):
     """Rest points moved 0.5 m away: every episode must end rejected, its decision retracted; the real ones pass."""
     from dmp_recognition.recognition.rest_check import RestCheck
 
     real = RestCheck.fit(reaching_set.train, behaviours=reaching_model.behaviours_)
     real.calibrate(reaching_set.train[:60])
-    moved = RestCheck(behaviours=real.behaviours, rest=real.rest + np.array([0.0, 0.0, 0.5]),
-                      threshold=real.threshold)
+    moved = RestCheck(behaviours=real.behaviours, rest=real.rest + np.array([0.0, 0.0, 0.5]), threshold=real.threshold)
     frames = rt.stream_frames(reaching_set.test[:3])
     for check, expect in ((moved, True), (real, False)):
         path = check.save(tmp_path / f"rest_{expect}.json")
-        params = load_params({"model_path": "test/data/model_reaching", "mode": "reanchored",
-                              "upsilon": 1.023, "mode_params": {"horizon": 3, "rest_check": str(path)}})
+        params = load_params(
+            {
+                "model_path": "test/data/model_reaching",
+                "mode": "reanchored",
+                "upsilon": 1.023,
+                "mode_params": {"horizon": 3, "rest_check": str(path)},
+            }
+        )
         pipe = RecognizerPipeline(params, reaching_model, make_recognizer)
-        outs = [pipe.process(rt.frame_message(k, T0_US + int(f.device_time * 1e6), f.device_time,
-                                              f.markers).encode()) for k, f in enumerate(frames)]
+        outs = [
+            pipe.process(rt.frame_message(k, T0_US + int(f.device_time * 1e6), f.device_time, f.markers).encode())
+            for k, f in enumerate(frames)
+        ]
         ended = [o for o in outs if o.final_state is not None]
         assert len(ended) == pipe.counters.episodes == 3
         assert pipe.counters.decisions == 3
@@ -165,7 +171,7 @@ def test_implausible_driver_times_never_make_a_message_unserialisable(reaching_m
             back = roundtrip(msg)
             assert 0 <= back.header.stamp.secs < 2**32
         if utime != 1:
-            assert out.stamp_us == int((1.7e9 + k) * 1e6)   # the receive time, not the impossible capture time
+            assert out.stamp_us == int((1.7e9 + k) * 1e6)  # the receive time, not the impossible capture time
     assert rm.stamp(-5).to_nsec() == 0 and rm.stamp(2**80).secs == 2**32 - 1
 
 

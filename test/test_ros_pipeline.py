@@ -32,8 +32,10 @@ def encode(k: int, t: float, markers: dict, utime: int | None = None, device_tim
 
 
 def run(pipe, frames) -> list:
-    return [pipe.process(encode(k, f.device_time, f.markers), receive_time=T0_US * 1e-6 + f.device_time)
-            for k, f in enumerate(frames)]
+    return [
+        pipe.process(encode(k, f.device_time, f.markers), receive_time=T0_US * 1e-6 + f.device_time)
+        for k, f in enumerate(frames)
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +66,11 @@ def test_episode_runner_without_stream_rules_sees_the_same_on_clean_single_trial
     """On one trial with no occlusion gap the node is exactly EpisodeRunner (no rule of its own acts)."""
     tr = next(t for t in reaching_set.test if np.isfinite(t.hand).all())
     pipe = pipeline(reaching_model)
-    runner = EpisodeRunner(make_recognizer("paper", reaching_model, threshold=1.9, rate_hz=30.0, rollout_horizon=1.0),
-                           MotionSegmenter(0.05, 3, 0.3), 5.0)
+    runner = EpisodeRunner(
+        make_recognizer("paper", reaching_model, threshold=1.9, rate_hz=30.0, rollout_horizon=1.0),
+        MotionSegmenter(0.05, 3, 0.3),
+        5.0,
+    )
     for k in range(tr.t.shape[0]):
         objs = {o: tr.object_position(o, k) for o in tr.objects}
         out = pipe.process(encode(k, tr.t[k], {"wrist": tr.hand[k], **objs}))
@@ -112,11 +117,11 @@ def test_occluded_nan_missing_and_unknown_markers(reaching_model):
     pipe = pipeline(reaching_model)
     base = {"wrist": np.array([0.1, -0.25, 0.95]), "LO": LO, "RO": RO}
     pipe.process(encode(0, 0.0, base))
-    pipe.process(encode(1, 1 / 30, {**base, "wrist": np.full(3, np.nan)}))          # occluded
+    pipe.process(encode(1, 1 / 30, {**base, "wrist": np.full(3, np.nan)}))  # occluded
     pipe.process(encode(2, 2 / 30, {k: v for k, v in base.items() if k != "wrist"}))  # wrist absent
-    pipe.process(encode(3, 3 / 30, {**base, "extra": np.zeros(3)}))                   # unknown marker
+    pipe.process(encode(3, 3 / 30, {**base, "extra": np.zeros(3)}))  # unknown marker
     msg = rt.frame_message(4, T0_US + 133_333, 4 / 30, base)
-    msg.position[0] = [math.nan, 0.0, 0.0]                                            # visible but NaN
+    msg.position[0] = [math.nan, 0.0, 0.0]  # visible but NaN
     out = pipe.process(msg.encode())
     c = pipe.counters
     assert (c.wrist_occluded, c.wrist_missing, c.nan_positions, c.unknown_marker_frames) == (1, 1, 1, 1)
@@ -138,8 +143,10 @@ def test_objects_are_held_when_occluded_and_missing_objects_are_left_out(reachin
     assert pipe.counters.onsets_missing_objects == 0
     # RO never seen: episodes start with LO only
     pipe = pipeline(reaching_model)
-    outs = [pipe.process(encode(k, f.device_time, {n: p for n, p in f.markers.items() if n != "RO"}))
-            for k, f in enumerate(stream[:200])]
+    outs = [
+        pipe.process(encode(k, f.device_time, {n: p for n, p in f.markers.items() if n != "RO"}))
+        for k, f in enumerate(stream[:200])
+    ]
     assert pipe.counters.object_missing["RO"] == 200
     assert pipe.counters.onsets_missing_objects >= 1
     assert "without objects ['RO']" in pipe.last_error
@@ -165,7 +172,7 @@ def test_out_of_order_duplicate_and_time_reset(reaching_model, stream):
     late = pipe.process(encode(2, 9.9, m))
     assert (dup.drop_reason, late.drop_reason) == ("duplicate", "out_of_order")
     assert pipe.process(encode(3, 10.1, m)).processed
-    reset = pipe.process(encode(4, 2.0, m))   # more than time_reset_threshold (1 s) back: a restarted stream
+    reset = pipe.process(encode(4, 2.0, m))  # more than time_reset_threshold (1 s) back: a restarted stream
     assert reset.processed and "time_reset" in reset.events
     c = pipe.counters
     assert (c.duplicates, c.out_of_order, c.time_resets, c.processed) == (1, 1, 1, 3)
@@ -187,8 +194,9 @@ def test_time_sources(reaching_model, stream):
     assert out.drop_reason == "invalid_time" and dev.counters.invalid_time == 1
     auto = pipeline(reaching_model)
     assert auto.process(encode(0, 0.0, m, utime=T0_US + 5_000_000, device_time=math.nan)).t == pytest.approx(
-        (T0_US + 5_000_000) * 1e-6)
-    out = auto.process(encode(1, 0.0, m, device_time=3.25))   # device time appears: far back -> time reset
+        (T0_US + 5_000_000) * 1e-6
+    )
+    out = auto.process(encode(1, 0.0, m, device_time=3.25))  # device time appears: far back -> time reset
     assert out.t == 3.25 and out.processed and auto.counters.time_resets == 1
     host = pipeline(reaching_model, input={"time_source": "host"})
     assert host.process(encode(0, 0.0, m, utime=T0_US, device_time=7.0)).t == pytest.approx(T0_US * 1e-6)
@@ -227,7 +235,7 @@ def test_set_threshold_applies_when_idle_or_at_episode_end(reaching_model, strea
         pipe.process(encode(k, f.device_time, f.markers))
         k += 1
     assert pipe.set_threshold(1.5) is False and pipe.pending_change
-    assert pipe.runner.recognizer.threshold == 2.5          # the running episode keeps its threshold
+    assert pipe.runner.recognizer.threshold == 2.5  # the running episode keeps its threshold
     while pipe.phase != IDLE:
         f = stream[k]
         pipe.process(encode(k, f.device_time, f.markers))

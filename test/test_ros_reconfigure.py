@@ -24,8 +24,9 @@ def stream(reaching_set):
 
 
 def make(reaching_model, **raw):
-    pipe = RecognizerPipeline(load_params({"model_path": "models/reaching_paper", **raw}), reaching_model,
-                              make_recognizer)
+    pipe = RecognizerPipeline(
+        load_params({"model_path": "models/reaching_paper", **raw}), reaching_model, make_recognizer
+    )
     logs: list = []
     return pipe, Reconfigurer(pipe, logs.append), logs
 
@@ -59,7 +60,7 @@ def test_segmentation_change_waits_for_the_end_of_the_episode(reaching_model, st
         feed(pipe, rec, stream, k)
         k += 1
     request(rec, speed_threshold=0.08, rest_duration=0.5, max_episode_duration=4.0, track_loss_reset=0.0)
-    assert rec.pending and pipe.runner.segmenter.speed_threshold == 0.05     # the running episode is untouched
+    assert rec.pending and pipe.runner.segmenter.speed_threshold == 0.05  # the running episode is untouched
     assert any("when the episode ends" in line for line in logs)
     while pipe.phase != IDLE:
         feed(pipe, rec, stream, k)
@@ -72,12 +73,18 @@ def test_segmentation_change_waits_for_the_end_of_the_episode(reaching_model, st
 
 def test_decisions_after_a_change_equal_the_offline_runner_with_the_new_values(reaching_model, stream):
     pipe, rec, _ = make(reaching_model)
-    request(rec, speed_threshold=0.08, confirm_frames=4, velocity_window=7)   # idle: applied at once
+    request(rec, speed_threshold=0.08, confirm_frames=4, velocity_window=7)  # idle: applied at once
     assert not rec.pending and pipe.runner.segmenter.velocity_window == 7
     outs = [feed(pipe, rec, stream, k) for k in range(len(stream))]
     got = [(o.episode, o.decision.t, o.decision.behaviour, o.decision.object) for o in outs if o.decision]
-    expected = rt.offline_decisions([(f.device_time, f.markers) for f in stream], reaching_model, make_recognizer,
-                                    speed_threshold=0.08, confirm_frames=4, velocity_window=7)
+    expected = rt.offline_decisions(
+        [(f.device_time, f.markers) for f in stream],
+        reaching_model,
+        make_recognizer,
+        speed_threshold=0.08,
+        confirm_frames=4,
+        velocity_window=7,
+    )
     assert len(got) >= 4 and got == expected
 
 
@@ -101,7 +108,7 @@ def test_threshold_goes_through_the_pipeline(reaching_model, stream):
 
 def test_bad_mode_params_are_refused_and_shown_unchanged(reaching_model):
     pipe, rec, logs = make(reaching_model)
-    shown = request(rec, mode_params="{horizon: 3}")          # paper mode takes none
+    shown = request(rec, mode_params="{horizon: 3}")  # paper mode takes none
     assert shown["mode_params"] == "" and pipe.params.mode_params == {} and "rejected" in logs[-1]
     for text, match in (("[1, 2]", "mapping"), ("{a: [", "YAML"), ("{threshold: 2}", "upsilon")):
         with pytest.raises(ReconfigureError, match=match):
@@ -123,10 +130,10 @@ def test_a_threshold_set_through_the_service_survives_other_changes(reaching_mod
     server's upsilon as it was must not put the old value back."""
     pipe, rec, _ = make(reaching_model)
     shown = dict(rec.shown)
-    pipe.set_threshold(3.0)                      # the service
-    shown["speed_threshold"] = 0.07              # e.g. rqt_reconfigure: another slider
+    pipe.set_threshold(3.0)  # the service
+    shown["speed_threshold"] = 0.07  # e.g. rqt_reconfigure: another slider
     rec.handle(shown)
     assert pipe.threshold == 3.0 and pipe.runner.segmenter.speed_threshold == 0.07
-    shown = dict(rec.shown, upsilon=2.0)         # the slider of upsilon itself: applied
+    shown = dict(rec.shown, upsilon=2.0)  # the slider of upsilon itself: applied
     rec.handle(shown)
     assert pipe.threshold == 2.0

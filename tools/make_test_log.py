@@ -37,8 +37,12 @@ def pick_trials(per_class: int, seed: int):
         generate_reaching = None
     if generate_reaching is not None:
         full = generate_reaching(seed=seed)
-        source = {"generator": "dmp_recognition.datasets.reaching.generate_reaching", "seed": seed,
-                  "split": "test", "generator_metadata": full.generator}
+        source = {
+            "generator": "dmp_recognition.datasets.reaching.generate_reaching",
+            "seed": seed,
+            "split": "test",
+            "generator_metadata": full.generator,
+        }
         pool = full.test
     else:  # fallback: the mocap package's own straight reaches
         from dmp_recognition.testing.synthetic import synthetic_trials
@@ -58,8 +62,15 @@ def pick_trials(per_class: int, seed: int):
             chosen.append(by_class[c][r])
     from dmp_recognition.datasets.trials import TrialSet
 
-    ts = TrialSet(trials=chosen, objects=list(full.objects), behaviours=list(full.behaviours),
-                  rate_hz=full.rate_hz, dim=3, description=full.description, generator=full.generator)
+    ts = TrialSet(
+        trials=chosen,
+        objects=list(full.objects),
+        behaviours=list(full.behaviours),
+        rate_hz=full.rate_hz,
+        dim=3,
+        description=full.description,
+        generator=full.generator,
+    )
     source["trial_ids"] = [tr.trial_id for tr in chosen]
     return ts, source
 
@@ -79,11 +90,20 @@ def frame_ranges(log_path: Path, events: list, trials: list) -> list:
         sel = np.flatnonzero((log.device_time >= d0 - 1e-6) & (log.device_time <= d1 + 1e-6))
         if sel.size == 0:
             raise SystemExit(f"no logged frame of trial {i}")
-        entry = {"index": i, "trial_id": tr.trial_id, "behaviour": tr.behaviour, "object": tr.object,
-                 "first_sequence": int(log.sequence[sel[0]]), "last_sequence": int(log.sequence[sel[-1]]),
-                 "first_utime": int(log.utime[sel[0]]), "last_utime": int(log.utime[sel[-1]]),
-                 "device_time_start": float(d0), "device_time_end": float(d1),
-                 "num_frames_sent": int(starts[i]["num_frames"]), "num_frames_logged": int(sel.size)}
+        entry = {
+            "index": i,
+            "trial_id": tr.trial_id,
+            "behaviour": tr.behaviour,
+            "object": tr.object,
+            "first_sequence": int(log.sequence[sel[0]]),
+            "last_sequence": int(log.sequence[sel[-1]]),
+            "first_utime": int(log.utime[sel[0]]),
+            "last_utime": int(log.utime[sel[-1]]),
+            "device_time_start": float(d0),
+            "device_time_end": float(d1),
+            "num_frames_sent": int(starts[i]["num_frames"]),
+            "num_frames_logged": int(sel.size),
+        }
         for key in ("motion_start_time", "motion_end_time"):
             if key in tr.meta:
                 entry[key.replace("_time", "_device_time")] = float(d0 + tr.meta[key])
@@ -108,8 +128,14 @@ def main(argv=None) -> int:
 
     ts, source = pick_trials(args.per_class, args.seed)
     url = unique_lcm_url()
-    cfg = load_config(overrides={"transport": {"kind": "tcp"}, "framing": {"kind": "ascii"}, "lcm": {"url": url},
-                                 "status": {"stdout_interval_s": 10.0}})
+    cfg = load_config(
+        overrides={
+            "transport": {"kind": "tcp"},
+            "framing": {"kind": "ascii"},
+            "lcm": {"url": url},
+            "status": {"stdout_interval_s": 10.0},
+        }
+    )
     opts = SimOptions(rest_s=args.rest, seed=args.seed, wait_for_client=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -141,18 +167,30 @@ def main(argv=None) -> int:
     sidecar = {
         "log": final.name,
         "description": "VZ4000 simulator -> driver -> lcm-logger recording of generated reaching trials "
-                       "(made by tools/make_test_log.py)",
+        "(made by tools/make_test_log.py)",
         "config": "config/vz4000.yaml",
-        "channels": {"frames": cfg.lcm.frames_channel, "status": cfg.lcm.status_channel,
-                     "sim_events": cfg.lcm.sim_events_channel},
+        "channels": {
+            "frames": cfg.lcm.frames_channel,
+            "status": cfg.lcm.status_channel,
+            "sim_events": cfg.lcm.sim_events_channel,
+        },
         "markers": {m.name: [m.tcm, m.led] for m in cfg.markers},
-        "units": "m", "frame_id": cfg.calibration.frame_id,
+        "units": "m",
+        "frame_id": cfg.calibration.frame_id,
         "source": source,
-        "simulator": {"mode": "tcp", "framing": "ascii", "rate_hz": sim.rate_hz, "rest_s": opts.rest_s,
-                      "transition_s": opts.transition_s, "rest_noise_mm": opts.rest_noise_mm,
-                      "noise_mm": opts.noise_mm, "seed": opts.seed},
+        "simulator": {
+            "mode": "tcp",
+            "framing": "ascii",
+            "rate_hz": sim.rate_hz,
+            "rest_s": opts.rest_s,
+            "transition_s": opts.transition_s,
+            "rest_noise_mm": opts.rest_noise_mm,
+            "noise_mm": opts.noise_mm,
+            "seed": opts.seed,
+        },
         "driver_counters": counters,
-        "num_frames": len(log), "bytes": size,
+        "num_frames": len(log),
+        "bytes": size,
         "trials": trials,
     }
     (out / f"{NAME}.json").write_text(json.dumps(sidecar, indent=1) + "\n", encoding="utf-8")
@@ -165,8 +203,10 @@ def main(argv=None) -> int:
     except ImportError as exc:  # no ROS (rosbag, messages) on this machine
         print(f"rosbag not written ({exc}); run tools/lcm_log_to_bag.py where ROS is installed")
     for t in trials:
-        print(f"  {t['index']:2d} {t['trial_id']:10s} {t['behaviour']} {t['object']}  seq {t['first_sequence']}"
-              f"..{t['last_sequence']}  ({t['num_frames_logged']}/{t['num_frames_sent']} frames)")
+        print(
+            f"  {t['index']:2d} {t['trial_id']:10s} {t['behaviour']} {t['object']}  seq {t['first_sequence']}"
+            f"..{t['last_sequence']}  ({t['num_frames_logged']}/{t['num_frames_sent']} frames)"
+        )
     return 0
 
 

@@ -34,8 +34,11 @@ def main(argv: list | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--model", default=str(ROOT / "test/data/model_reaching_ft"), help="source library folder")
     p.add_argument("--out", default=str(ROOT / "test/data"), help="output folder (default: test/data)")
-    p.add_argument("--deployed", action="store_true",
-                   help=f"write the demo's deployed recognizer {DEPLOYED.relative_to(ROOT)} instead")
+    p.add_argument(
+        "--deployed",
+        action="store_true",
+        help=f"write the demo's deployed recognizer {DEPLOYED.relative_to(ROOT)} instead",
+    )
     a = p.parse_args(argv)
     if a.deployed:
         from dmp_recognition.cli import train
@@ -55,14 +58,19 @@ def main(argv: list | None = None) -> int:
 
     full = RestCheck.fit(fit, behaviours=lib.behaviours_)
     full.calibrate(val)
-    print(f"rest check, all behaviours: threshold {100 * full.threshold:.1f} cm -> "
-          f"{full.save(out / 'rest_check_reaching.json')}")
+    print(
+        f"rest check, all behaviours: threshold {100 * full.threshold:.1f} cm -> "
+        f"{full.save(out / 'rest_check_reaching.json')}"
+    )
 
     known = [b for b in lib.behaviours_ if b != LEFT_OUT]
     sub = library_subset(lib, known)
-    sub.training_report_ = {**lib.training_report_, "behaviours": {
-        b: r for b, r in lib.training_report_.get("behaviours", {}).items() if b in known},
-        "subset_of": str(Path(a.model).name), "left_out": LEFT_OUT}
+    sub.training_report_ = {
+        **lib.training_report_,
+        "behaviours": {b: r for b, r in lib.training_report_.get("behaviours", {}).items() if b in known},
+        "subset_of": str(Path(a.model).name),
+        "left_out": LEFT_OUT,
+    }
     folder = sub.save(out / f"model_reaching_ft_{''.join(known)}")
     rc = RestCheck.fit([t for t in fit if t.behaviour != LEFT_OUT], behaviours=known)
     rc.calibrate([t for t in val if t.behaviour != LEFT_OUT])

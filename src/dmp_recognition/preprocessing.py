@@ -99,13 +99,16 @@ def stream_rate(trials, declared: float | None = None) -> float:
         raise PreprocessingError("no trial with two frames: the frame rate cannot be measured")
     rate = float(np.median(rates))
     if declared is not None and abs(rate - float(declared)) > RATE_TOLERANCE * float(declared):
-        raise PreprocessingError(f"the manifest says rate_hz {float(declared):g} but the timestamps are sampled at "
-                                 f"{rate:.4g} Hz: fix rate_hz")
+        raise PreprocessingError(
+            f"the manifest says rate_hz {float(declared):g} but the timestamps are sampled at "
+            f"{rate:.4g} Hz: fix rate_hz"
+        )
     return float(declared) if declared is not None else rate
 
 
-def differentiate(t: np.ndarray, x: np.ndarray, window_s: float = DEFAULT_SMOOTHING_WINDOW,
-                  polyorder: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def differentiate(
+    t: np.ndarray, x: np.ndarray, window_s: float = DEFAULT_SMOOTHING_WINDOW, polyorder: int = 3
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Smoothed position, velocity and acceleration by a Savitzky-Golay differentiator.
 
     Parameters
@@ -151,8 +154,9 @@ def speed(t: np.ndarray, x: np.ndarray, window_s: float = DEFAULT_SMOOTHING_WIND
     return np.linalg.norm(v, axis=1)
 
 
-def trim_by_speed(t: np.ndarray, x: np.ndarray, threshold: float = DEFAULT_SPEED_THRESHOLD,
-                  window_s: float = DEFAULT_SMOOTHING_WINDOW) -> tuple[int, int]:
+def trim_by_speed(
+    t: np.ndarray, x: np.ndarray, threshold: float = DEFAULT_SPEED_THRESHOLD, window_s: float = DEFAULT_SMOOTHING_WINDOW
+) -> tuple[int, int]:
     """Indices ``(start, stop)`` of the motion around the speed peak, trimmed with a speed threshold.
 
     ``x[start:stop]`` is the run of frames with speed above ``threshold`` (m/s) that contains the peak speed:
@@ -171,9 +175,14 @@ def trim_by_speed(t: np.ndarray, x: np.ndarray, threshold: float = DEFAULT_SPEED
     return start, stop
 
 
-def segment_motions(t: np.ndarray, x: np.ndarray, threshold: float = DEFAULT_SPEED_THRESHOLD,
-                    min_rest_s: float = 0.3, min_motion_s: float = 0.3,
-                    window_s: float = DEFAULT_SMOOTHING_WINDOW) -> list[tuple[int, int]]:
+def segment_motions(
+    t: np.ndarray,
+    x: np.ndarray,
+    threshold: float = DEFAULT_SPEED_THRESHOLD,
+    min_rest_s: float = 0.3,
+    min_motion_s: float = 0.3,
+    window_s: float = DEFAULT_SMOOTHING_WINDOW,
+) -> list[tuple[int, int]]:
     """Split a long recording into motions separated by rests.
 
     A motion is a run of frames with speed above ``threshold`` (m/s); runs separated by less than

@@ -43,6 +43,7 @@ class DemoLaunchCheck(unittest.TestCase):
             def cb(m):
                 with cls.lock:
                     cls.got[key].append((m, time.time()) if stamp_recv else m)
+
             return cb
 
         rospy.Subscriber(f"{NODE}/decision", Decision, keep("decision"), queue_size=100)
@@ -167,8 +168,12 @@ class DemoLaunchCheck(unittest.TestCase):
             vals = {kv.key: kv.value for s in self.latest_diagnostics().values() for kv in s.values}
             jumps = sum(int(v) for k, v in vals.items() if k.startswith("Time jumps"))
             jumped = int(vals.get("Time resets", 0)) + jumps
-            if (int(vals.get("Undecodable messages", 0)) >= 5 and int(vals.get("Out-of-order frames", 0)) >= 1
-                    and jumped >= 1 and "ghost" in vals.get("Unknown markers", "")):
+            if (
+                int(vals.get("Undecodable messages", 0)) >= 5
+                and int(vals.get("Out-of-order frames", 0)) >= 1
+                and jumped >= 1
+                and "ghost" in vals.get("Unknown markers", "")
+            ):
                 break
             time.sleep(0.2)
         else:
@@ -178,8 +183,9 @@ class DemoLaunchCheck(unittest.TestCase):
 
     def run_bad_node(self, *params):
         env = dict(os.environ)
-        proc = subprocess.run([NODE_SCRIPT, "__name:=bad_recognizer", *params], env=env, capture_output=True,
-                              text=True, timeout=60)
+        proc = subprocess.run(
+            [NODE_SCRIPT, "__name:=bad_recognizer", *params], env=env, capture_output=True, text=True, timeout=60
+        )
         return proc.returncode, proc.stdout + proc.stderr
 
     def test_startup_errors_are_clear(self):

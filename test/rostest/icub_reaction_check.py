@@ -68,12 +68,21 @@ class IcubReactionCheck(unittest.TestCase):
         self.pub.publish(self.decision("R", "LO", 1))
         self.wait_for(lambda: any(e.kind == ReactionEvent.STARTED for e in self.events), 5.0, "reaction start")
         # eyebrows raised, head turned to LO (robot's right: negative yaw), arm to LO's robot-right side
-        self.wait_for(lambda: any(f.left_eyebrow == "sur" and f.right_eyebrow == "sur" for f in self.faces), 5.0,
-                      "eyebrows raised")
-        self.wait_for(lambda: self.states[-1].position[yaw_i] < js0.position[yaw_i] - math.radians(10), 5.0,
-                      "head turning toward LO")
-        self.wait_for(lambda: self.states[-1].position[roll_i] > js0.position[roll_i] + math.radians(20), 5.0,
-                      "arm moving out to LO's robot-right side")
+        self.wait_for(
+            lambda: any(f.left_eyebrow == "sur" and f.right_eyebrow == "sur" for f in self.faces),
+            5.0,
+            "eyebrows raised",
+        )
+        self.wait_for(
+            lambda: self.states[-1].position[yaw_i] < js0.position[yaw_i] - math.radians(10),
+            5.0,
+            "head turning toward LO",
+        )
+        self.wait_for(
+            lambda: self.states[-1].position[roll_i] > js0.position[roll_i] + math.radians(20),
+            5.0,
+            "arm moving out to LO's robot-right side",
+        )
         self.wait_for(lambda: any(e.kind == ReactionEvent.DONE for e in self.events), 15.0, "reaction done")
         with self.lock:
             steps = [e.step for e in self.events if e.kind == ReactionEvent.STEP]
@@ -88,10 +97,18 @@ class IcubReactionCheck(unittest.TestCase):
         self.assertEqual(self.faces[-1].header.frame_id, "head")
 
         def statuses():
-            return {s.name.split(": ", 1)[-1]: s for d in self.diags for s in d.status
-                    if s.name.startswith("icub_controller: ")}
-        self.wait_for(lambda: {"safety", "controller loop", "joint_states topic status"} <= set(statuses()), 10.0,
-                      "diagnostics with the safety task and both frequency checks")
+            return {
+                s.name.split(": ", 1)[-1]: s
+                for d in self.diags
+                for s in d.status
+                if s.name.startswith("icub_controller: ")
+            }
+
+        self.wait_for(
+            lambda: {"safety", "controller loop", "joint_states topic status"} <= set(statuses()),
+            10.0,
+            "diagnostics with the safety task and both frequency checks",
+        )
         st = statuses()
         self.assertEqual(st["safety"].hardware_id, "mock backend")
         self.assertIn("estop_delivered", {kv.key for kv in st["safety"].values})
@@ -105,8 +122,9 @@ class IcubReactionCheck(unittest.TestCase):
         self.wait_for(lambda: self.armed and self.armed[-1] is False, 5.0, "armed=false after e-stop")
         n_before = len(self.events)
         self.pub.publish(self.decision("L", "RO", 2))
-        self.wait_for(lambda: any(e.kind == ReactionEvent.REFUSED for e in self.events[n_before:]), 5.0,
-                      "refusal while e-stopped")
+        self.wait_for(
+            lambda: any(e.kind == ReactionEvent.REFUSED for e in self.events[n_before:]), 5.0, "refusal while e-stopped"
+        )
         with self.lock:
             refused = [e for e in self.events[n_before:] if e.kind == ReactionEvent.REFUSED][0]
         self.assertIn("e-stop", refused.reason)
@@ -115,8 +133,11 @@ class IcubReactionCheck(unittest.TestCase):
         self.assertTrue(arm(True).success)
         n_before = len(self.events)
         self.pub.publish(self.decision("L", "RO", 3))
-        self.wait_for(lambda: any(e.kind == ReactionEvent.STARTED for e in self.events[n_before:]), 5.0,
-                      "reaction after reset + arm")
+        self.wait_for(
+            lambda: any(e.kind == ReactionEvent.STARTED for e in self.events[n_before:]),
+            5.0,
+            "reaction after reset + arm",
+        )
 
 
 if __name__ == "__main__":

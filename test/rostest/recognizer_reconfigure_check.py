@@ -43,11 +43,23 @@ class RecognizerReconfigureCheck(unittest.TestCase):
         p, s = cls.params, cls.params.segmentation
         lib = BehaviourLibrary.load(p.model_folder)
         cls.expected, _ = offline_episodes(
-            [(t_of[u], m) for u, _, m in frames], lib, make_recognizer, mode=p.mode, threshold=cls.upsilon,
-            rollout_rate_hz=p.rollout_rate_hz, rollout_horizon=p.rollout_horizon,
-            speed_threshold=cls.speed_threshold, confirm_frames=s.confirm_frames, rest_duration=s.rest_duration,
-            velocity_window=s.velocity_window, max_episode_duration=s.max_episode_duration,
-            track_loss_reset=s.track_loss_reset, wrist=p.wrist_marker, objects=p.objects, mode_params=p.mode_params)
+            [(t_of[u], m) for u, _, m in frames],
+            lib,
+            make_recognizer,
+            mode=p.mode,
+            threshold=cls.upsilon,
+            rollout_rate_hz=p.rollout_rate_hz,
+            rollout_horizon=p.rollout_horizon,
+            speed_threshold=cls.speed_threshold,
+            confirm_frames=s.confirm_frames,
+            rest_duration=s.rest_duration,
+            velocity_window=s.velocity_window,
+            max_episode_duration=s.max_episode_duration,
+            track_loss_reset=s.track_loss_reset,
+            wrist=p.wrist_marker,
+            objects=p.objects,
+            mode_params=p.mode_params,
+        )
         cls.lock = threading.Lock()
         cls.decisions, cls.last = [], [time.time()]
         sub = rospy.Subscriber(f"{NODE}/decision", Decision, cls._on_decision, queue_size=1000, tcp_nodelay=True)
@@ -74,8 +86,10 @@ class RecognizerReconfigureCheck(unittest.TestCase):
 
     def test_decisions_use_the_new_values(self):
         with self.lock:
-            got = [(d.episode, self.t_of.get(d.header.stamp.to_nsec() // 1000), d.behaviour, d.object)
-                   for d in self.decisions]
+            got = [
+                (d.episode, self.t_of.get(d.header.stamp.to_nsec() // 1000), d.behaviour, d.object)
+                for d in self.decisions
+            ]
             thresholds = {d.threshold for d in self.decisions}
         self.assertGreaterEqual(len(self.expected), 4)
         self.assertEqual(got, self.expected)

@@ -38,9 +38,9 @@ from dmp_recognition.testing.recognizer_testing import offline_episodes
 from dmp_recognition_lcm import marker_frame_t
 
 NODE = "/recognizer"
-MIN_OFFLINE_CORRECT = 0.75   # the check is only meaningful if the paper mode gets most trials right offline
-RATE_TOLERANCE = 0.15        # relative, measured signal rate vs the replay's input rate
-QUIET_S = 3.0                # no new signal for this long after the expected count: the replay is over
+MIN_OFFLINE_CORRECT = 0.75  # the check is only meaningful if the paper mode gets most trials right offline
+RATE_TOLERANCE = 0.15  # relative, measured signal rate vs the replay's input rate
+QUIET_S = 3.0  # no new signal for this long after the expected count: the replay is over
 
 
 def read_bag(path):
@@ -53,8 +53,11 @@ def read_bag(path):
     with rosbag.Bag(path) as bag:
         for _topic, msg, _t in bag.read_messages():
             f = msg_to_frame(msg)
-            markers = {n: (np.asarray(p, dtype=float) if v else np.full(3, np.nan))
-                       for n, p, v in zip(f.names, f.position, f.visible) if n}
+            markers = {
+                n: (np.asarray(p, dtype=float) if v else np.full(3, np.nan))
+                for n, p, v in zip(f.names, f.position, f.visible)
+                if n
+            }
             out.append((int(f.utime), float(f.device_time), markers))
     return out
 
@@ -71,8 +74,11 @@ def read_log(path, channel):
             if ev.channel != channel:
                 continue
             m = marker_frame_t.decode(ev.data)
-            markers = {n: (np.asarray(p, dtype=float) if v else np.full(3, np.nan))
-                       for n, p, v in zip(m.name, m.position, m.visible) if n}
+            markers = {
+                n: (np.asarray(p, dtype=float) if v else np.full(3, np.nan))
+                for n, p, v in zip(m.name, m.position, m.visible)
+                if n
+            }
             out.append((int(m.utime), float(m.device_time), markers))
     finally:
         log.close()
@@ -99,16 +105,31 @@ class RecognizerReplayCheck(unittest.TestCase):
         lib = BehaviourLibrary.load(p.model_folder)
         cls.unknown = [b for b in str(rospy.get_param("~unknown_behaviours", "")).replace(",", " ").split() if b]
         cls.expected, cls.expected_rejected = offline_episodes(
-            [(cls.t_of_utime[u], m) for u, _, m in cls.frames], lib, make_recognizer, mode=p.mode,
-            threshold=p.upsilon, rollout_rate_hz=p.rollout_rate_hz, rollout_horizon=p.rollout_horizon,
-            speed_threshold=s.speed_threshold, confirm_frames=s.confirm_frames, rest_duration=s.rest_duration,
-            velocity_window=s.velocity_window, max_episode_duration=s.max_episode_duration,
-            track_loss_reset=s.track_loss_reset, wrist=p.wrist_marker, objects=p.objects, mode_params=p.mode_params)
+            [(cls.t_of_utime[u], m) for u, _, m in cls.frames],
+            lib,
+            make_recognizer,
+            mode=p.mode,
+            threshold=p.upsilon,
+            rollout_rate_hz=p.rollout_rate_hz,
+            rollout_horizon=p.rollout_horizon,
+            speed_threshold=s.speed_threshold,
+            confirm_frames=s.confirm_frames,
+            rest_duration=s.rest_duration,
+            velocity_window=s.velocity_window,
+            max_episode_duration=s.max_episode_duration,
+            track_loss_reset=s.track_loss_reset,
+            wrist=p.wrist_marker,
+            objects=p.objects,
+            mode_params=p.mode_params,
+        )
         cls.lock = threading.Lock()
         cls.signals, cls.decisions = [], []
-        subs = [rospy.Subscriber(f"{NODE}/signals", RecognitionSignals, cls._on_signals, queue_size=10000,
-                                 tcp_nodelay=True),
-                rospy.Subscriber(f"{NODE}/decision", Decision, cls._on_decision, queue_size=1000, tcp_nodelay=True)]
+        subs = [
+            rospy.Subscriber(
+                f"{NODE}/signals", RecognitionSignals, cls._on_signals, queue_size=10000, tcp_nodelay=True
+            ),
+            rospy.Subscriber(f"{NODE}/decision", Decision, cls._on_decision, queue_size=1000, tcp_nodelay=True),
+        ]
         deadline = time.monotonic() + 20.0
         while any(sb.get_num_connections() < 1 for sb in subs) and time.monotonic() < deadline:
             time.sleep(0.05)
@@ -157,8 +178,11 @@ class RecognizerReplayCheck(unittest.TestCase):
         self.assertGreater(len(recv), 100)
         rate = (len(recv) - 1) / (recv[-1] - recv[0])
         input_rate = self.sidecar["simulator"]["rate_hz"] * self.speed
-        self.assertLess(abs(rate - input_rate) / input_rate, RATE_TOLERANCE,
-                        f"signals at {rate:.1f} Hz, input at {input_rate:.1f} Hz")
+        self.assertLess(
+            abs(rate - input_rate) / input_rate,
+            RATE_TOLERANCE,
+            f"signals at {rate:.1f} Hz, input at {input_rate:.1f} Hz",
+        )
 
     def test_signal_states(self):
         with self.lock:
@@ -176,8 +200,9 @@ class RecognizerReplayCheck(unittest.TestCase):
 
     def test_decisions_match_offline_episode_runner(self):
         with self.lock:
-            got = [(d.episode, self.t_of_utime.get(self.us(d.header.stamp)), d.behaviour, d.object)
-                   for d in self.decisions]
+            got = [
+                (d.episode, self.t_of_utime.get(self.us(d.header.stamp)), d.behaviour, d.object) for d in self.decisions
+            ]
         self.assertGreater(len(self.expected), 0)
         self.assertEqual(got, self.expected)
         episodes = [d[0] for d in got]
@@ -203,8 +228,11 @@ class RecognizerReplayCheck(unittest.TestCase):
             if offline == [label]:
                 right += 1
                 self.assertEqual(node, [label], f"trial {tr['trial_id']}")
-        self.assertGreaterEqual(right, MIN_OFFLINE_CORRECT * len(known),
-                                f"the mode gets only {right} of {len(known)} known trials right offline")
+        self.assertGreaterEqual(
+            right,
+            MIN_OFFLINE_CORRECT * len(known),
+            f"the mode gets only {right} of {len(known)} known trials right offline",
+        )
 
     def rejected_episodes(self) -> dict:
         """Episode -> device time of its first REJECTED signals message."""
@@ -230,10 +258,15 @@ class RecognizerReplayCheck(unittest.TestCase):
             eps = {e for e, t in list(rejected.items()) + decided if t is not None and lo <= t <= hi}
             rej = [e for e in eps if e in rejected]
             if tr["behaviour"] in self.unknown:
-                early = [t for e, t in decided if e in eps and e not in rejected and t is not None
-                         and (t - a) / (b - a) <= 0.5]
-                self.assertTrue(rej or not early, f"unknown trial {tr['trial_id']}: decided at "
-                                f"{early} (<= 50 % of its motion) and never rejected")
+                early = [
+                    t
+                    for e, t in decided
+                    if e in eps and e not in rejected and t is not None and (t - a) / (b - a) <= 0.5
+                ]
+                self.assertTrue(
+                    rej or not early,
+                    f"unknown trial {tr['trial_id']}: decided at {early} (<= 50 % of its motion) and never rejected",
+                )
             else:
                 self.assertEqual(rej, [], f"known trial {tr['trial_id']} was rejected (episodes {rej})")
         if self.unknown:

@@ -10,5 +10,11 @@ from dmp_recognition.baselines.prefix import (
     motion_of_trial,
 )
 
-__all__ = ["BaselineError", "DTWNearestNeighbour", "EuclideanKNN", "GaussianPrefix", "PrefixBaseline",
-           "motion_of_trial"]
+__all__ = [
+    "BaselineError",
+    "DTWNearestNeighbour",
+    "EuclideanKNN",
+    "GaussianPrefix",
+    "PrefixBaseline",
+    "motion_of_trial",
+]

@@ -32,8 +32,9 @@ class BaselineError(ValueError):
     """A baseline is used before fitting, or given unlabelled / malformed trials."""
 
 
-def motion_of_trial(trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD, onset_delay: int = 0
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def motion_of_trial(
+    trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD, onset_delay: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The trimmed motion the recognizer sees: times (F,) s, causally filled positions (F, D) m, observed (F,).
 
     Same onset rule as :func:`~dmp_recognition.recognition.recognizer.recognize_trial`.
@@ -104,8 +105,15 @@ class PrefixBaseline:
         if not self.labels_:
             raise BaselineError(f"{type(self).__name__} is not fitted")
         t, x, observed = motion_of_trial(trial, self.speed_threshold, onset_delay)
-        return TrialRecord(trial_id=trial.trial_id, true_label=tuple(trial.label), labels=list(self.labels_), t=t,
-                           errors=self.scores(x, observed), observed=observed, motion_frames=len(t))
+        return TrialRecord(
+            trial_id=trial.trial_id,
+            true_label=tuple(trial.label),
+            labels=list(self.labels_),
+            t=t,
+            errors=self.scores(x, observed),
+            observed=observed,
+            motion_frames=len(t),
+        )
 
     def records(self, trials: Sequence, onset_delay: int = 0) -> list[TrialRecord]:
         """:meth:`record` of every trial."""
@@ -141,8 +149,9 @@ class DTWNearestNeighbour(PrefixBaseline):
         F = len(x)
         dist = np.empty((F, len(self.train_)))
         for i, tr in enumerate(self.train_):
-            _, paths = dtw_ndim.warping_paths_fast(np.ascontiguousarray(x), np.ascontiguousarray(_pad(tr, F)),
-                                                   window=self.window)
+            _, paths = dtw_ndim.warping_paths_fast(
+                np.ascontiguousarray(x), np.ascontiguousarray(_pad(tr, F)), window=self.window
+            )
             diag = np.arange(1, F + 1)
             dist[:, i] = paths[diag, diag]
         return self._class_reduce(dist, 1)
@@ -193,7 +202,7 @@ class GaussianPrefix(PrefixBaseline):
         for c in range(len(self.labels_)):
             X = np.stack([_pad(x, self.length_) for x, lab in zip(self.train_, self.train_label_) if lab == c])
             means.append(X.mean(axis=0))
-            variances.append(np.maximum(X.var(axis=0, ddof=1 if len(X) > 1 else 0), self.sigma_floor ** 2))
+            variances.append(np.maximum(X.var(axis=0, ddof=1 if len(X) > 1 else 0), self.sigma_floor**2))
         self.mean_, self.var_ = np.stack(means), np.stack(variances)  # (C, T, D)
 
     def scores(self, x, observed):

@@ -16,8 +16,18 @@ class OptionError(ValueError):
     """A command-line option has a value that cannot be used."""
 
 
-USER_ERRORS = (OptionError, TrialFormatError, ModelFormatError, DemonstrationError, PreprocessingError,
-               RecognizerInputError, FileNotFoundError, FileExistsError, PermissionError, KeyError)
+USER_ERRORS = (
+    OptionError,
+    TrialFormatError,
+    ModelFormatError,
+    DemonstrationError,
+    PreprocessingError,
+    RecognizerInputError,
+    FileNotFoundError,
+    FileExistsError,
+    PermissionError,
+    KeyError,
+)
 
 
 def run_cli(main: Callable[[list | None], int], argv: list | None = None) -> int:
@@ -50,14 +60,22 @@ def add_mode_arguments(p) -> None:
     """``--mode``, ``--mode-params`` and ``--threshold`` (the recognizer factory's inputs)."""
     from dmp_recognition.recognition.modes import mode_names
 
-    p.add_argument("--mode", default=None, choices=[*mode_names(), "recommended", "deployed"],
-                   help="recognizer mode (default: deployed for a deployed model folder, else paper); deployed = "
-                        "the folder's configuration (docs/deploy.md); recommended = the recommended configuration "
-                        "(docs/modes.md), with the model folder's rest_check.json if it has one")
-    p.add_argument("--mode-params", default="",
-                   help="parameters of the mode as a YAML mapping, e.g. '{horizon: 3, integrator: midpoint}'")
-    p.add_argument("--threshold", type=float, default=None,
-                   help="decision threshold (default: the mode's; paper: Upsilon 1.9)")
+    p.add_argument(
+        "--mode",
+        default=None,
+        choices=[*mode_names(), "recommended", "deployed"],
+        help="recognizer mode (default: deployed for a deployed model folder, else paper); deployed = "
+        "the folder's configuration (docs/deploy.md); recommended = the recommended configuration "
+        "(docs/modes.md), with the model folder's rest_check.json if it has one",
+    )
+    p.add_argument(
+        "--mode-params",
+        default="",
+        help="parameters of the mode as a YAML mapping, e.g. '{horizon: 3, integrator: midpoint}'",
+    )
+    p.add_argument(
+        "--threshold", type=float, default=None, help="decision threshold (default: the mode's; paper: Upsilon 1.9)"
+    )
 
 
 def mode_from_arguments(a, model_folder) -> tuple[str, dict]:

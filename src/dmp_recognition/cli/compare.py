@@ -38,28 +38,44 @@ def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the comparison CLI."""
     from dmp_recognition.recognition.modes import mode_names
 
-    p = argparse.ArgumentParser(prog="compare", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="compare", description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--out", default="docs/comparison", help="report folder (default: docs/comparison)")
     p.add_argument("--models", default="build/models", help="model cache folder (default: build/models)")
     p.add_argument("--no-lasa", action="store_true", help="skip LASA")
     p.add_argument("--no-stress", action="store_true", help="skip the stress variants")
-    p.add_argument("--no-finetuned", action="store_true",
-                   help="run the modes on the reproduction's library only (no trajectory fine-tuned library)")
-    p.add_argument("--stress-draws", type=int, default=STRESS_DRAWS,
-                   help=f"independent draws of each random stress variant (default: {STRESS_DRAWS})")
+    p.add_argument(
+        "--no-finetuned",
+        action="store_true",
+        help="run the modes on the reproduction's library only (no trajectory fine-tuned library)",
+    )
+    p.add_argument(
+        "--stress-draws",
+        type=int,
+        default=STRESS_DRAWS,
+        help=f"independent draws of each random stress variant (default: {STRESS_DRAWS})",
+    )
     p.add_argument("--seed", type=int, default=2010, help="data seed (default: 2010)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     own = p.add_argument_group("your own data (instead of the reaching set and LASA)")
     own.add_argument("--data", help="trial folder (manifest.json) with train and test splits")
     own.add_argument("--model", help="model folder trained on the train split of --data")
-    own.add_argument("--mode", action="append", choices=[*mode_names(), "recommended", "deployed"],
-                     help="mode to measure (repeatable; default: deployed for a deployed model folder, else "
-                          "recommended); deployed = the folder's configuration at its threshold, paper = paper mode "
-                          "on its regression-trained library")
+    own.add_argument(
+        "--mode",
+        action="append",
+        choices=[*mode_names(), "recommended", "deployed"],
+        help="mode to measure (repeatable; default: deployed for a deployed model folder, else "
+        "recommended); deployed = the folder's configuration at its threshold, paper = paper mode "
+        "on its regression-trained library",
+    )
     own.add_argument("--mode-params", default="", help="parameters of the modes as a YAML mapping")
-    own.add_argument("--threshold", type=float, default=None,
-                     help="fixed decision threshold (default: chosen on the validation split)")
+    own.add_argument(
+        "--threshold",
+        type=float,
+        default=None,
+        help="fixed decision threshold (default: chosen on the validation split)",
+    )
     return p
 
 
@@ -104,11 +120,15 @@ def generated_and_lasa(a) -> dict:
 
     out, models, datasets = Path(a.out), Path(a.models), {}
     ts = generate_reaching(seed=a.seed)
-    libs = {"": rp.load_or_train(models / "reaching_paper", ts.train, progress=not a.quiet,
-                                      require_split=True)[0]}
+    libs = {"": rp.load_or_train(models / "reaching_paper", ts.train, progress=not a.quiet, require_split=True)[0]}
     if not a.no_finetuned:
-        libs[" +ft"] = rp.load_or_train(models / f"reaching_rollout{FINETUNE_EPOCHS}", ts.train,
-                                        progress=not a.quiet, require_split=True, rollout_epochs=FINETUNE_EPOCHS)[0]
+        libs[" +ft"] = rp.load_or_train(
+            models / f"reaching_rollout{FINETUNE_EPOCHS}",
+            ts.train,
+            progress=not a.quiet,
+            require_split=True,
+            rollout_epochs=FINETUNE_EPOCHS,
+        )[0]
     stress = None
     if not a.no_stress:
         from dmp_recognition.evaluation.stress import stress_draws
@@ -122,12 +142,15 @@ def generated_and_lasa(a) -> dict:
         from dmp_recognition.datasets.lasa import load_lasa
 
         la = load_lasa()
-        llibs = {"": rp.load_or_train(models / "lasa_paper", la.train, progress=not a.quiet,
-                                       require_split=True)[0]}
+        llibs = {"": rp.load_or_train(models / "lasa_paper", la.train, progress=not a.quiet, require_split=True)[0]}
         if not a.no_finetuned:
-            llibs[" +ft"] = rp.load_or_train(models / f"lasa_rollout{FINETUNE_EPOCHS}", la.train,
-                                             progress=not a.quiet, require_split=True,
-                                             rollout_epochs=FINETUNE_EPOCHS)[0]
+            llibs[" +ft"] = rp.load_or_train(
+                models / f"lasa_rollout{FINETUNE_EPOCHS}",
+                la.train,
+                progress=not a.quiet,
+                require_split=True,
+                rollout_epochs=FINETUNE_EPOCHS,
+            )[0]
         lsec = DatasetComparison("lasa", llibs, la.train, la.test, out, la.rate_hz).run(None, leave_out=False)
         save_model_files(lsec, out, "lasa")
         datasets["lasa"] = lsec
@@ -137,13 +160,18 @@ def generated_and_lasa(a) -> dict:
 
 def print_summary(report: dict) -> None:
     """One line per headline method of every data set."""
-    rows = [(name, m, sec["methods"][m]["test"]) for name, sec in report.get("datasets", {}).items()
-            for m in ("paper (Upsilon 1.9)", "paper", sec["best_mode"], "Gaussian prefix")]
+    rows = [
+        (name, m, sec["methods"][m]["test"])
+        for name, sec in report.get("datasets", {}).items()
+        for m in ("paper (Upsilon 1.9)", "paper", sec["best_mode"], "Gaussian prefix")
+    ]
     if "own" in report:
         rows += [(report["own"]["name"], m, r["test"]) for m, r in report["own"]["methods"].items()]
     for name, m, t in rows:
-        print(f"{name[:30]:30s} {m:32s} A {100 * t['accuracy']:5.1f} %  E(all) {100 * t['earliness_all']:5.1f} %  "
-              f"HM {t['hm']:.3f}")
+        print(
+            f"{name[:30]:30s} {m:32s} A {100 * t['accuracy']:5.1f} %  E(all) {100 * t['earliness_all']:5.1f} %  "
+            f"HM {t['hm']:.3f}"
+        )
 
 
 def main(argv: list | None = None) -> int:
@@ -155,8 +183,10 @@ def main(argv: list | None = None) -> int:
     t0 = time.perf_counter()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    report: dict = {"command": "python -m dmp_recognition.cli.compare" + (" " + " ".join(argv) if argv else ""),
-                    "date": rp.now()}
+    report: dict = {
+        "command": "python -m dmp_recognition.cli.compare" + (" " + " ".join(argv) if argv else ""),
+        "date": rp.now(),
+    }
     report.update(own_data(a) if a.data or (a.model and _deployed(a.model)) else generated_and_lasa(a))
     report["seconds"] = time.perf_counter() - t0
     (out / "report.json").write_text(json.dumps(report, indent=1, default=float), encoding="utf-8")

@@ -40,39 +40,57 @@ RECOMMENDED_PARAMS = "horizon: 3, leads: all, integrator: midpoint, tempos: [0.7
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the demo CLI."""
-    p = argparse.ArgumentParser(prog="demo", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="demo", description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--trials", type=int, default=12, help="test trials to stream (default: 12, all six classes)")
     p.add_argument("--all", action="store_true", help="stream every held-out test trial (120)")
-    p.add_argument("--model", help=f"behaviour library or deployed model folder (default: the shipped deployed "
-                                   f"recognizer {DEPLOYED} in its configuration; with --mode alone: {DEFAULT_MODEL}); "
-                                   "it must exist unless --train-model is given")
-    p.add_argument("--train-model", action="store_true",
-                   help="train the generated reaching set's library (paper training) into --model first; refused "
-                        "when --model already holds a model; counts against --timeout")
-    p.add_argument("--mode", help="recognizer mode (default: the deployed configuration's; 'paper' for the paper's "
-                                  "method)")
-    p.add_argument("--upsilon", type=float,
-                   help="decision threshold (default: the deployed configuration's; else 1.9)")
+    p.add_argument(
+        "--model",
+        help=f"behaviour library or deployed model folder (default: the shipped deployed "
+        f"recognizer {DEPLOYED} in its configuration; with --mode alone: {DEFAULT_MODEL}); "
+        "it must exist unless --train-model is given",
+    )
+    p.add_argument(
+        "--train-model",
+        action="store_true",
+        help="train the generated reaching set's library (paper training) into --model first; refused "
+        "when --model already holds a model; counts against --timeout",
+    )
+    p.add_argument(
+        "--mode", help="recognizer mode (default: the deployed configuration's; 'paper' for the paper's method)"
+    )
+    p.add_argument("--upsilon", type=float, help="decision threshold (default: the deployed configuration's; else 1.9)")
     p.add_argument("--mode-params", help='YAML mapping of the mode\'s parameters, e.g. "{horizon: 3}"')
-    p.add_argument("--recommended", action="store_true",
-                   help="the recommended mode (docs/comparison/report.md): reanchored, horizon 3, midpoint steps, "
-                        f"a shared tempo, threshold {RECOMMENDED_UPSILON}, the fine-tuned library "
-                        "test/data/model_reaching_ft, the rest check")
-    p.add_argument("--unknown", choices=("L",),
-                   help="with --recommended: the library without this behaviour (test/data/model_reaching_ft_RD) "
-                        "and its rest check, so its trials are an unknown action")
+    p.add_argument(
+        "--recommended",
+        action="store_true",
+        help="the recommended mode (docs/comparison/report.md): reanchored, horizon 3, midpoint steps, "
+        f"a shared tempo, threshold {RECOMMENDED_UPSILON}, the fine-tuned library "
+        "test/data/model_reaching_ft, the rest check",
+    )
+    p.add_argument(
+        "--unknown",
+        choices=("L",),
+        help="with --recommended: the library without this behaviour (test/data/model_reaching_ft_RD) "
+        "and its rest check, so its trials are an unknown action",
+    )
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (default: 1.0)")
-    p.add_argument("--rest", type=float, default=4.0,
-                   help="rest between trials, s (default: 4; a reaction to a late decision may still run when the "
-                        "next trial starts: its line waits for the reaction's end)")
+    p.add_argument(
+        "--rest",
+        type=float,
+        default=4.0,
+        help="rest between trials, s (default: 4; a reaction to a late decision may still run when the "
+        "next trial starts: its line waits for the reaction's end)",
+    )
     p.add_argument("--console", action="store_true", help="open the operator console instead of printing")
     p.add_argument("--log", help="replay this recorded LCM log instead of the simulator")
     p.add_argument("--source", help="real hardware: VZ4000 relay address (udp://, tcp://, serial device)")
     p.add_argument("--framing", default="astrobee", help="real hardware framing: astrobee | ascii")
     p.add_argument("--robot-backend", default="mock", help="real hardware robot backend: mock | yarp | ros")
-    p.add_argument("--timeout", type=float,
-                   help="give up after this many seconds, s (training included); with --source: stop then")
+    p.add_argument(
+        "--timeout", type=float, help="give up after this many seconds, s (training included); with --source: stop then"
+    )
     return p
 
 
@@ -87,8 +105,10 @@ def check_model(model: str) -> Path:
     path = paths.share_path(model)
     if not (path / "metadata.json").is_file():
         cmd = " ".join(train_command(model))
-        raise FileNotFoundError(f"no behaviour library at {path} (no metadata.json); train one there with: {cmd} "
-                                f"(or add --train-model), or leave out --model for the shipped {DEFAULT_MODEL}")
+        raise FileNotFoundError(
+            f"no behaviour library at {path} (no metadata.json); train one there with: {cmd} "
+            f"(or add --train-model), or leave out --model for the shipped {DEFAULT_MODEL}"
+        )
     from dmp_recognition.dmp.library import BehaviourLibrary
 
     BehaviourLibrary.load(path)  # ModelFormatError (one line, with the reason) when it is unusable
@@ -102,20 +122,24 @@ def train_model(model: str, timeout: float | None) -> float:
     """
     path = paths.share_path(model)
     if (path / "metadata.json").exists():
-        raise FileExistsError(f"{path} already holds a behaviour library; --train-model never overwrites one: "
-                              "drop --train-model to use it, or remove the folder first")
+        raise FileExistsError(
+            f"{path} already holds a behaviour library; --train-model never overwrites one: "
+            "drop --train-model to use it, or remove the folder first"
+        )
     if path.exists() and any(path.iterdir()):
         raise FileExistsError(f"{path} exists and is not empty; --train-model writes only into a new folder")
     cmd = [sys.executable, *train_command(str(path))[1:]]
-    print(f"training the generated reaching set's library into {path}: {' '.join(train_command(str(path)))}",
-          flush=True)
+    print(
+        f"training the generated reaching set's library into {path}: {' '.join(train_command(str(path)))}", flush=True
+    )
     t0 = time.monotonic()
     try:
         subprocess.run(cmd, check=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         shutil.rmtree(path, ignore_errors=True)
-        raise TimeoutError(f"training did not finish within --timeout {timeout:g} s; nothing was written to "
-                           f"{path}") from None
+        raise TimeoutError(
+            f"training did not finish within --timeout {timeout:g} s; nothing was written to {path}"
+        ) from None
     except subprocess.CalledProcessError as exc:
         shutil.rmtree(path, ignore_errors=True)
         raise RuntimeError(f"training failed (exit code {exc.returncode}); nothing was written to {path}") from None
@@ -138,8 +162,9 @@ def main(argv: list | None = None) -> int:
         suffix = "_RD" if a.unknown else ""
         mode, upsilon = "reanchored", RECOMMENDED_UPSILON
         model = model or f"{DATA}/model_reaching_ft{suffix}"
-        mode_params = mode_params or (f"{{{RECOMMENDED_PARAMS}, rest_check: "
-                                      f"{paths.share_path(f'{DATA}/rest_check_reaching{suffix}.json')}}}")
+        mode_params = mode_params or (
+            f"{{{RECOMMENDED_PARAMS}, rest_check: {paths.share_path(f'{DATA}/rest_check_reaching{suffix}.json')}}}"
+        )
     if not (a.recommended or model or mode or a.train_model):  # the shipped deployed recognizer, as trained
         from dmp_recognition.recognition.deployment import Deployment, is_deployment
 
@@ -157,15 +182,27 @@ def main(argv: list | None = None) -> int:
             spent = train_model(model, timeout)
             timeout = None if timeout is None else timeout - spent
             if timeout is not None and timeout <= 0:
-                raise TimeoutError(f"--timeout {a.timeout:g} s used up by training; the model is at "
-                                   f"{paths.share_path(model)}")
+                raise TimeoutError(
+                    f"--timeout {a.timeout:g} s used up by training; the model is at {paths.share_path(model)}"
+                )
         model_path = check_model(model)
     except (FileNotFoundError, FileExistsError, TimeoutError, RuntimeError, ModelFormatError) as exc:
         p.exit(2, f"{p.prog}: error: {exc}\n")
-    hardware = ({"source": a.source, "framing": a.framing, "robot_backend": a.robot_backend} if a.source else None)
-    return run_demo(trials=a.trials, all_trials=a.all, model=str(model_path), mode=mode, upsilon=upsilon,
-                    speed=a.speed, console=a.console, log=a.log, hardware=hardware, timeout=timeout,
-                    rest=a.rest, mode_params=mode_params)
+    hardware = {"source": a.source, "framing": a.framing, "robot_backend": a.robot_backend} if a.source else None
+    return run_demo(
+        trials=a.trials,
+        all_trials=a.all,
+        model=str(model_path),
+        mode=mode,
+        upsilon=upsilon,
+        speed=a.speed,
+        console=a.console,
+        log=a.log,
+        hardware=hardware,
+        timeout=timeout,
+        rest=a.rest,
+        mode_params=mode_params,
+    )
 
 
 if __name__ == "__main__":

@@ -35,8 +35,9 @@ from dmp_recognition.evaluation import reproduction as rp
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of the evaluation CLI."""
-    p = argparse.ArgumentParser(prog="evaluate", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="evaluate", description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--model", required=True, help="model folder (a deployed folder, or metadata.json + weights.pt)")
     common.add_data_arguments(p, required=False)
     common.add_mode_arguments(p)
@@ -56,15 +57,19 @@ def model_configuration(model, mode: str | None, mode_params: str = "", threshol
         mode = dp.DEPLOYED if dep is not None else "paper"
     if mode == dp.DEPLOYED:
         if dep is None:
-            raise common.OptionError(f"--mode deployed needs a deployed model folder; {model} has no "
-                                     f"{dp.DEPLOYMENT_FILE} (train one with python -m dmp_recognition.cli.train)")
+            raise common.OptionError(
+                f"--mode deployed needs a deployed model folder; {model} has no "
+                f"{dp.DEPLOYMENT_FILE} (train one with python -m dmp_recognition.cli.train)"
+            )
         lib, resolved, params = dep.resolve(None, paths=True)
-        _, extra = common.mode_from_arguments(argparse.Namespace(mode="paper", mode_params=mode_params,
-                                                                 threshold=threshold), None)
+        _, extra = common.mode_from_arguments(
+            argparse.Namespace(mode="paper", mode_params=mode_params, threshold=threshold), None
+        )
         params.update(extra)
         return lib, resolved, params, dep
-    resolved, params = common.mode_from_arguments(argparse.Namespace(mode=mode, mode_params=mode_params,
-                                                                     threshold=threshold), model)
+    resolved, params = common.mode_from_arguments(
+        argparse.Namespace(mode=mode, mode_params=mode_params, threshold=threshold), model
+    )
     lib = dep.resolve(resolved)[0] if dep is not None else BehaviourLibrary.load(model)
     return lib, resolved, params, dep
 
@@ -97,22 +102,33 @@ def main(argv: list | None = None) -> int:
     threshold = float(params.pop("threshold", MODES[mode].parameters["threshold"]))
     make_recognizer(lib, mode, rate_hz=rate, threshold=threshold, **params)  # parameter errors before the run
     t0 = time.perf_counter()
-    records = rp.evaluate_trials(lib, trials, progress=not a.quiet, make_recognizer=lambda lb: make_recognizer(
-        lb, mode, rate_hz=rate, threshold=math.inf, **params))
-    report = {"command": "python -m dmp_recognition.cli.evaluate " + " ".join(argv or sys.argv[1:]),
-              "date": rp.now(), "data": f"{name}, {len(trials)} trials at {rate:g} Hz", "model": str(a.model),
-              "title": f"Evaluation of mode {mode}{' (deployed)' if a.mode in (None, 'deployed') and dep else ''} "
-                       f"on {name}", "mode": mode,
-              "mode_params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in params.items()},
-              "rate_hz": rate, "speed_threshold": lib.speed_threshold}
+    records = rp.evaluate_trials(
+        lib,
+        trials,
+        progress=not a.quiet,
+        make_recognizer=lambda lb: make_recognizer(lb, mode, rate_hz=rate, threshold=math.inf, **params),
+    )
+    report = {
+        "command": "python -m dmp_recognition.cli.evaluate " + " ".join(argv or sys.argv[1:]),
+        "date": rp.now(),
+        "data": f"{name}, {len(trials)} trials at {rate:g} Hz",
+        "model": str(a.model),
+        "title": f"Evaluation of mode {mode}{' (deployed)' if a.mode in (None, 'deployed') and dep else ''} on {name}",
+        "mode": mode,
+        "mode_params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in params.items()},
+        "rate_hz": rate,
+        "speed_threshold": lib.speed_threshold,
+    }
     classes = [(b, o) for b in lib.behaviours_ for o in ts.objects]
     report["reaching"] = rp.reaching_section(records, classes, Path(a.out), threshold=threshold)
     report["seconds"] = time.perf_counter() - t0
     _, md = rp.write_report(report, a.out)
     s = report["reaching"]["summary"]
-    print(f"{name}: {len(trials)} trials at {rate:g} Hz, mode {mode}, threshold {threshold:g}: accuracy "
-          f"{100 * s['accuracy']:.1f} %, earliness (correct) {100 * s['earliness_correct']:.1f} %, HM {s['hm']:.3f}, "
-          f"forced at 100 %: {100 * report['reaching']['forced_accuracy'][1.0]:.1f} % -> {md}")
+    print(
+        f"{name}: {len(trials)} trials at {rate:g} Hz, mode {mode}, threshold {threshold:g}: accuracy "
+        f"{100 * s['accuracy']:.1f} %, earliness (correct) {100 * s['earliness_correct']:.1f} %, HM {s['hm']:.3f}, "
+        f"forced at 100 %: {100 * report['reaching']['forced_accuracy'][1.0]:.1f} % -> {md}"
+    )
     return 0
 
 

@@ -29,16 +29,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output trial folder (manifest.json + trials/*.csv)")
     p.add_argument("--seed", type=int, default=2010, help="seed of the whole set (default: 2010)")
     p.add_argument("--repetitions", type=int, default=50, help="trials per class (default: 50)")
-    p.add_argument("--generator", choices=sorted(GENERATORS), default="reaching",
-                   help="reaching: the paper-like generator; reaching_alt: the second, independently designed one "
-                        "(other paths, tempo and start spread; every behaviour ends at the object); default reaching")
-    p.add_argument("--speed-scale", type=float, nargs=2, metavar=("LO", "HI"), default=None,
-                   help="stress: scale each trial's speed by a factor in [LO, HI]")
+    p.add_argument(
+        "--generator",
+        choices=sorted(GENERATORS),
+        default="reaching",
+        help="reaching: the paper-like generator; reaching_alt: the second, independently designed one "
+        "(other paths, tempo and start spread; every behaviour ends at the object); default reaching",
+    )
+    p.add_argument(
+        "--speed-scale",
+        type=float,
+        nargs=2,
+        metavar=("LO", "HI"),
+        default=None,
+        help="stress: scale each trial's speed by a factor in [LO, HI]",
+    )
     p.add_argument("--noise-scale", type=float, default=1.0, help="stress: multiply the marker noise")
     p.add_argument("--dropout-max", type=int, default=None, help="stress: longest occlusion burst, frames")
     p.add_argument("--dropout-prob", type=float, default=None, help="stress: per-frame burst start probability")
-    p.add_argument("--force", action="store_true",
-                   help="replace an existing --out folder (it is kept as NAME.bak-<UTC time>)")
+    p.add_argument(
+        "--force", action="store_true", help="replace an existing --out folder (it is kept as NAME.bak-<UTC time>)"
+    )
     return p
 
 
@@ -50,8 +61,10 @@ def make_room(out: str | Path, force: bool, what: str = "trial folder", dry_run:
     if not out.exists() or (out.is_dir() and not any(out.iterdir())):
         return None
     if not force:
-        raise FileExistsError(f"--out {out} already exists (a {what}); nothing was written. Choose another --out, "
-                              f"or add --force to replace it (the old one is kept as {out.name}.bak-<UTC time>)")
+        raise FileExistsError(
+            f"--out {out} already exists (a {what}); nothing was written. Choose another --out, "
+            f"or add --force to replace it (the old one is kept as {out.name}.bak-<UTC time>)"
+        )
     if dry_run:
         return None
     backup = backup_name(out)
@@ -69,8 +82,11 @@ def main(argv: list | None = None) -> int:
             p.error("the stress options (--speed-scale, --noise-scale, --dropout-*) apply to --generator reaching")
         make_room(a.out, force=a.force, dry_run=True)
         return _write(a, generate(a.generator, seed=a.seed, repetitions=a.repetitions))
-    params = ReachingParameters(repetitions=a.repetitions, noise_scale=a.noise_scale,
-                                speed_scale=tuple(a.speed_scale) if a.speed_scale else None)
+    params = ReachingParameters(
+        repetitions=a.repetitions,
+        noise_scale=a.noise_scale,
+        speed_scale=tuple(a.speed_scale) if a.speed_scale else None,
+    )
     if a.dropout_max is not None:
         params.dropout_max = a.dropout_max
     if a.dropout_prob is not None:

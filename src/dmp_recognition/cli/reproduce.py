@@ -41,13 +41,17 @@ def main(argv: list | None = None) -> int:
     out, models = Path(a.out), Path(a.models)
     ts = generate_reaching(seed=a.seed)
     lib, trained = rp.load_or_train(models / "reaching_paper", ts.train, a.retrain, progress=not a.quiet)
-    print(f"reaching: {len(ts.train)} training / {len(ts.test)} test trials; model "
-          f"{'trained' if trained else 'loaded'} ({models / 'reaching_paper'})")
+    print(
+        f"reaching: {len(ts.train)} training / {len(ts.test)} test trials; model "
+        f"{'trained' if trained else 'loaded'} ({models / 'reaching_paper'})"
+    )
     records = rp.evaluate_trials(lib, ts.test, progress=not a.quiet)
     report: dict[str, Any] = {
         "command": "python -m dmp_recognition.cli.reproduce" + (" " + " ".join(argv) if argv else ""),
-        "date": rp.now(), "data": f"generated reaching set, seed {a.seed}, 300 trials, 60/40 split",
-        "model": "paper training (eq. 5 regression), K = 10, D = 2 sqrt(10)"}
+        "date": rp.now(),
+        "data": f"generated reaching set, seed {a.seed}, 300 trials, 60/40 split",
+        "model": "paper training (eq. 5 regression), K = 10, D = 2 sqrt(10)",
+    }
     report["reaching"] = rp.reaching_section(records, ts.classes, out, threshold=a.threshold)
     report["reaching"]["streaming"] = rp.evaluate_streaming(lib, ts.test, threshold=a.threshold)
     if not a.no_lasa:
@@ -62,17 +66,23 @@ def main(argv: list | None = None) -> int:
     report["seconds"] = time.perf_counter() - t_start
     js, md = rp.write_report(report, out)
     s = report["reaching"]["summary"]
-    print(f"\nPaper mode, Upsilon = {a.threshold}: accuracy {100 * s['accuracy']:.1f} % (paper: 90 %), decision at "
-          f"{100 * s['earliness_correct']:.1f} % of the motion for correct decisions (paper: 33 %), "
-          f"HM {s['hm']:.3f}, {s['decided']}/{s['trials']} decided")
+    print(
+        f"\nPaper mode, Upsilon = {a.threshold}: accuracy {100 * s['accuracy']:.1f} % (paper: 90 %), decision at "
+        f"{100 * s['earliness_correct']:.1f} % of the motion for correct decisions (paper: 33 %), "
+        f"HM {s['hm']:.3f}, {s['decided']}/{s['trials']} decided"
+    )
     st = report["reaching"]["streaming"]
-    print(f"Paper mode with the node's causal onset detection: accuracy {100 * st['accuracy']:.1f} %, decision at "
-          f"{100 * st['earliness_correct']:.1f} % of the motion (correct), HM {st['hm']:.3f}")
+    print(
+        f"Paper mode with the node's causal onset detection: accuracy {100 * st['accuracy']:.1f} %, decision at "
+        f"{100 * st['earliness_correct']:.1f} % of the motion (correct), HM {st['hm']:.3f}"
+    )
     if "lasa" in report:
         ls = report["lasa"]["summary"]
         fa = report["lasa"]["forced_accuracy"]
-        print(f"LASA, Upsilon = {a.threshold}: accuracy {100 * ls['accuracy']:.1f} %, decision at "
-              f"{100 * ls['earliness_all']:.1f} % of the motion; forced at 30 %: {100 * fa[0.3]:.1f} %")
+        print(
+            f"LASA, Upsilon = {a.threshold}: accuracy {100 * ls['accuracy']:.1f} %, decision at "
+            f"{100 * ls['earliness_all']:.1f} % of the motion; forced at 30 %: {100 * fa[0.3]:.1f} %"
+        )
     print(f"report: {md} ({report['seconds']:.0f} s)")
     return 0
 

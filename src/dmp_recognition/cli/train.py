@@ -45,17 +45,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--train-seed", type=int, default=0, help="network initialisation / validation split seed")
     p.add_argument("--hidden", type=int, nargs="+", default=[32, 32], help="hidden layer widths (default: 32 32)")
     p.add_argument("--max-epochs", type=int, default=3000, help="regression epochs (default: 3000)")
-    p.add_argument("--rollout-epochs", type=int, default=None,
-                   help="trajectory fine-tuning epochs of the fine-tuned library (default: "
-                        f"{DEFAULT_FINETUNE_EPOCHS}; 0 = no fine-tuned library); with --library-only, epochs after "
-                        "the regression (default: 0 = the paper's training)")
-    p.add_argument("--library-only", action="store_true",
-                   help="write the behaviour library alone (no fine-tuned variant, no operating point)")
-    p.add_argument("--speed-threshold", type=float, default=None,
-                   help="trimming threshold, m/s (default: 0.05; LASA default: 5%% of each demo's peak)")
+    p.add_argument(
+        "--rollout-epochs",
+        type=int,
+        default=None,
+        help="trajectory fine-tuning epochs of the fine-tuned library (default: "
+        f"{DEFAULT_FINETUNE_EPOCHS}; 0 = no fine-tuned library); with --library-only, epochs after "
+        "the regression (default: 0 = the paper's training)",
+    )
+    p.add_argument(
+        "--library-only",
+        action="store_true",
+        help="write the behaviour library alone (no fine-tuned variant, no operating point)",
+    )
+    p.add_argument(
+        "--speed-threshold",
+        type=float,
+        default=None,
+        help="trimming threshold, m/s (default: 0.05; LASA default: 5%% of each demo's peak)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--force", action="store_true",
-                   help="replace an existing --out model (a copy is kept as NAME.bak-<UTC time>)")
+    p.add_argument(
+        "--force", action="store_true", help="replace an existing --out model (a copy is kept as NAME.bak-<UTC time>)"
+    )
     return p
 
 
@@ -63,8 +75,10 @@ def check_out(out: str | Path, force: bool) -> None:
     """Refuse an existing, non-empty ``out`` unless ``force`` (checked before training starts)."""
     out = Path(out)
     if out.exists() and not (out.is_dir() and not any(out.iterdir())) and not force:
-        raise FileExistsError(f"--out {out} already exists; nothing was trained. Choose another --out, or add "
-                              f"--force to replace it (the old model is kept as {out.name}.bak-<UTC time>)")
+        raise FileExistsError(
+            f"--out {out} already exists; nothing was trained. Choose another --out, or add "
+            f"--force to replace it (the old model is kept as {out.name}.bak-<UTC time>)"
+        )
 
 
 def keep_backup(out: str | Path) -> Path | None:
@@ -125,9 +139,14 @@ def deploy(a, trials: list, name: str, source: str, rate: float) -> int:
     """The deployed folder (the default) from the selected trials, data set name, source and rate (Hz)."""
     from dmp_recognition.recognition.deployment import DeploySettings, train_deployment
 
-    settings = DeploySettings(hidden=tuple(a.hidden), max_epochs=a.max_epochs, seed=a.train_seed,
-                              finetune_epochs=DEFAULT_FINETUNE_EPOCHS if a.rollout_epochs is None else
-                              a.rollout_epochs, speed_threshold=speed_threshold(a), progress=not a.quiet)
+    settings = DeploySettings(
+        hidden=tuple(a.hidden),
+        max_epochs=a.max_epochs,
+        seed=a.train_seed,
+        finetune_epochs=DEFAULT_FINETUNE_EPOCHS if a.rollout_epochs is None else a.rollout_epochs,
+        speed_threshold=speed_threshold(a),
+        progress=not a.quiet,
+    )
 
     def before_write() -> None:
         check_out(a.out, a.force)  # nothing appeared there while training
@@ -135,8 +154,7 @@ def deploy(a, trials: list, name: str, source: str, rate: float) -> int:
         if backup is not None:
             print(f"kept the previous {a.out} as {backup}")
 
-    train_deployment(trials, a.out, settings, data_name=name, source=source, rate_hz=rate,
-                     before_write=before_write)
+    train_deployment(trials, a.out, settings, data_name=name, source=source, rate_hz=rate, before_write=before_write)
     return 0
 
 
@@ -152,12 +170,20 @@ def main(argv: list | None = None) -> int:
 
         if can_hold_out(trials):
             return deploy(a, trials, name, source, rate)
-        print(f"too few demonstrations to hold out a validation split (a behaviour needs {MIN_DEMONSTRATIONS}): "
-              "training the behaviour library alone (no deployed configuration; the node runs it in paper mode)")
+        print(
+            f"too few demonstrations to hold out a validation split (a behaviour needs {MIN_DEMONSTRATIONS}): "
+            "training the behaviour library alone (no deployed configuration; the node runs it in paper mode)"
+        )
     st = speed_threshold(a)
     kw: dict[str, Any] = {} if st is None else {"speed_threshold": st}
-    lib = BehaviourLibrary(hidden=tuple(a.hidden), max_epochs=a.max_epochs, rollout_epochs=a.rollout_epochs or 0,
-                           seed=a.train_seed, progress=not a.quiet, **kw)
+    lib = BehaviourLibrary(
+        hidden=tuple(a.hidden),
+        max_epochs=a.max_epochs,
+        rollout_epochs=a.rollout_epochs or 0,
+        seed=a.train_seed,
+        progress=not a.quiet,
+        **kw,
+    )
     t0 = time.perf_counter()
     lib.fit(demonstrations_from_trials(trials))
     check_out(a.out, a.force)  # nothing appeared there while training
@@ -165,10 +191,14 @@ def main(argv: list | None = None) -> int:
     if backup is not None:
         print(f"kept the previous {a.out} as {backup}")
     folder = lib.save(a.out)
-    summary = {b: {k: r[k] for k in ("demonstrations", "epochs", "val_mse_normalised") if k in r}
-               for b, r in lib.training_report_["behaviours"].items()}
-    print(f"trained {len(lib.behaviours_)} behaviours on {len(trials)} demonstrations in "
-          f"{time.perf_counter() - t0:.1f} s -> {folder}")
+    summary = {
+        b: {k: r[k] for k in ("demonstrations", "epochs", "val_mse_normalised") if k in r}
+        for b, r in lib.training_report_["behaviours"].items()
+    }
+    print(
+        f"trained {len(lib.behaviours_)} behaviours on {len(trials)} demonstrations in "
+        f"{time.perf_counter() - t0:.1f} s -> {folder}"
+    )
     print(json.dumps(summary, indent=1))
     return 0
 

@@ -26,10 +26,10 @@ from textual.widgets import Footer, Input, RichLog, Static
 from dmp_recognition.console import render
 from dmp_recognition.console.commands import Dispatcher
 
-AGE_REFRESH_S = 1.0      # every panel is redrawn at least this often (ages, stale notes), s
-BAR_MARGIN = 22          # columns of the recognition panel not used by the bars (label, value, border)
+AGE_REFRESH_S = 1.0  # every panel is redrawn at least this often (ages, stale notes), s
+BAR_MARGIN = 22  # columns of the recognition panel not used by the bars (label, value, border)
 MIN_BAR_WIDTH = 10
-TWO_JOINT_COLUMNS_WIDTH = 60   # robot panel width from which joints are listed in two columns
+TWO_JOINT_COLUMNS_WIDTH = 60  # robot panel width from which joints are listed in two columns
 
 
 def _plain(renderable) -> str:
@@ -86,7 +86,7 @@ class ConsoleApp(App):
     """
 
     TITLE = "dmp_recognition operator console"
-    AUTO_FOCUS = None        # keys act at once; ':' focuses the command line
+    AUTO_FOCUS = None  # keys act at once; ':' focuses the command line
     CSS = """
     #status { height: 1; padding: 0 1; background: $panel; }
     #panels { height: 1fr; min-height: 16; }
@@ -118,8 +118,15 @@ class ConsoleApp(App):
         Binding("escape", "unfocus", "leave command line", show=False),
     ]
 
-    def __init__(self, client, state, dispatcher: Dispatcher, refresh_rate: float = 30.0,
-                 max_joints: int = 24, panel_rate: float = 10.0) -> None:
+    def __init__(
+        self,
+        client,
+        state,
+        dispatcher: Dispatcher,
+        refresh_rate: float = 30.0,
+        max_joints: int = 24,
+        panel_rate: float = 10.0,
+    ) -> None:
         super().__init__()
         self.client, self.state, self.dispatcher = client, state, dispatcher
         dispatcher.on_quit = self.exit
@@ -132,26 +139,28 @@ class ConsoleApp(App):
         self._last_full = 0.0
         self._last_redraw = 0.0
         self._log_seq = 0
-        self.shown_bars: list = []       # (label, signal) of the last drawn bars (tests read it)
-        self._part_cache: dict = {}      # per part: its height (lines) or its last text
+        self.shown_bars: list = []  # (label, signal) of the last drawn bars (tests read it)
+        self._part_cache: dict = {}  # per part: its height (lines) or its last text
         self.redraws = 0
-        self._notified = threading.Event()   # a StateChanged message is pending
-        self._timer: Timer | None = None     # a deferred redraw is scheduled
+        self._notified = threading.Event()  # a StateChanged message is pending
+        self._timer: Timer | None = None  # a deferred redraw is scheduled
 
     def compose(self) -> ComposeResult:
         """Status line, three panels, workflow panel, event log, command line, key footer."""
         yield Static(id="status")
         with Horizontal(id="panels"):
             yield Panel("Mocap input", id="mocap")
-            yield PanelBox("Recognition", Static(id="rec_info"), Static(id="rec_live"), Static(id="rec_decision"),
-                           id="recognition")
+            yield PanelBox(
+                "Recognition", Static(id="rec_info"), Static(id="rec_live"), Static(id="rec_decision"), id="recognition"
+            )
             yield Panel("Robot", id="robot")
         yield Panel("Recording / training", id="workflow")
         log = RichLog(id="log", max_lines=self.state._log.maxlen, wrap=True)
         log.border_title = "Events"
         yield log
-        yield Input(placeholder="command (':' to type, 'help' for the list, Esc to leave)", id="command",
-                    select_on_focus=False)
+        yield Input(
+            placeholder="command (':' to type, 'help' for the list, Esc to leave)", id="command", select_on_focus=False
+        )
         yield Footer()
 
     def on_mount(self) -> None:
@@ -197,12 +206,12 @@ class ConsoleApp(App):
         """Redraw the panels whose data changed (all of them every AGE_REFRESH_S) and append new log lines."""
         try:
             self._refresh_panels()
-        except NoMatches:      # the app is closing: its widgets are gone
+        except NoMatches:  # the app is closing: its widgets are gone
             return
 
     def _refresh_panels(self) -> None:
         now = time.monotonic()
-        full = now - self._last_full >= AGE_REFRESH_S - 0.05   # the age timer may fire a little early
+        full = now - self._last_full >= AGE_REFRESH_S - 0.05  # the age timer may fire a little early
         versions = self.state.versions
         if not full and all(self._shown.get(k) == v for k, v in versions.items()):
             return
@@ -217,7 +226,7 @@ class ConsoleApp(App):
         def changed(*keys, slow: bool = True) -> bool:
             due = full or any(self._shown.get(k) != v[k] for k in keys)
             if due and slow and not slow_due:
-                keep.update(keys)           # drawn at the next slow tick; remember that it changed
+                keep.update(keys)  # drawn at the next slow tick; remember that it changed
                 return False
             return due
 
@@ -225,22 +234,25 @@ class ConsoleApp(App):
         # layout=False: the panels are sized by the layout, not by their content (a re-layout per update is
         # what costs most CPU in textual)
         if changed("link"):
-            self.query_one("#status", Static).update(render.render_status(snap.link, self.client.describe()),
-                                                     layout=False)
+            self.query_one("#status", Static).update(
+                render.render_status(snap.link, self.client.describe()), layout=False
+            )
         if changed("link", "mocap"):
             self.query_one("#mocap", Panel).update(render.render_mocap(snap), layout=False)
-        if changed("recognition", slow=False):       # the bars follow the input rate
+        if changed("recognition", slow=False):  # the bars follow the input rate
             r = snap.recognition
-            self._put("#rec_live", render.render_recognition_live(snap, self._bar_width()),
-                      lines=1 + (len(r.bars) + (not r.bars_live) if r.bars else 1))
+            self._put(
+                "#rec_live",
+                render.render_recognition_live(snap, self._bar_width()),
+                lines=1 + (len(r.bars) + (not r.bars_live) if r.bars else 1),
+            )
             self.shown_bars = [(f"{b.behaviour}/{b.object}", b.signal) for b in snap.recognition.bars]
         if changed("link", "recognition"):
             self._put("#rec_info", render.render_recognition_info(snap))
             self._put("#rec_decision", render.render_recognition_decision(snap))
         if changed("link", "robot"):
             columns = 2 if self.query_one("#robot").size.width >= TWO_JOINT_COLUMNS_WIDTH else 1
-            self.query_one("#robot", Panel).update(render.render_robot(snap, self.max_joints, columns),
-                                                   layout=False)
+            self.query_one("#robot", Panel).update(render.render_robot(snap, self.max_joints, columns), layout=False)
         if changed("recording", "training", "selection"):
             self.query_one("#workflow", Panel).update(render.render_workflow(snap, self._bar_width()), layout=False)
         if changed("log", slow=False):

@@ -72,8 +72,7 @@ def call_in_thread(fn: Callable[[], tuple], service: str, timeout_s: float) -> F
             resolve(CallResult(False, f"{type(exc).__name__}: {exc}", service, time.monotonic() - t0))
 
     def expire() -> None:
-        resolve(CallResult(False, f"no answer from {service} within {timeout_s:g} s", service,
-                           time.monotonic() - t0))
+        resolve(CallResult(False, f"no answer from {service} within {timeout_s:g} s", service, time.monotonic() - t0))
 
     timer = threading.Timer(timeout_s, expire)
     timer.daemon = True

@@ -36,30 +36,65 @@ class CommandSpec:
 COMMANDS = (
     CommandSpec("arm", "arm", "arm the robot (controller ~arm true)", "a"),
     CommandSpec("disarm", "disarm", "disarm the robot (controller ~arm false)", "d"),
-    CommandSpec("estop", "estop", "latch the e-stop: stop every joint, abort the reaction, disarm "
-                                  "(controller ~estop)", "e, Ctrl+E (also while typing)", ("e-stop", "stop")),
-    CommandSpec("reset", "reset", "clear a latched e-stop (controller ~reset); arm again to move", "r",
-                ("estop-reset",)),
-    CommandSpec("episode", "episode", "end the running episode and forget the motion history (recognizer ~reset)",
-                "x", ("reset-episode",)),
-    CommandSpec("upsilon", "upsilon VALUE", "set the decision threshold Upsilon (>= 1; inf never decides; "
-                                            "recognizer ~set_threshold)", "u (types 'upsilon ')", ("threshold",)),
-    CommandSpec("load", "load MODEL_FOLDER", "switch the recognizer to another behaviour library (recognizer "
-                                             "~load_model)", "l (types 'load ')", ("model",)),
+    CommandSpec(
+        "estop",
+        "estop",
+        "latch the e-stop: stop every joint, abort the reaction, disarm (controller ~estop)",
+        "e, Ctrl+E (also while typing)",
+        ("e-stop", "stop"),
+    ),
+    CommandSpec(
+        "reset", "reset", "clear a latched e-stop (controller ~reset); arm again to move", "r", ("estop-reset",)
+    ),
+    CommandSpec(
+        "episode",
+        "episode",
+        "end the running episode and forget the motion history (recognizer ~reset)",
+        "x",
+        ("reset-episode",),
+    ),
+    CommandSpec(
+        "upsilon",
+        "upsilon VALUE",
+        "set the decision threshold Upsilon (>= 1; inf never decides; recognizer ~set_threshold)",
+        "u (types 'upsilon ')",
+        ("threshold",),
+    ),
+    CommandSpec(
+        "load",
+        "load MODEL_FOLDER",
+        "switch the recognizer to another behaviour library (recognizer ~load_model)",
+        "l (types 'load ')",
+        ("model",),
+    ),
     CommandSpec("select", "select BEHAVIOUR OBJECT", "label of the next recording", "b / o cycle behaviour / object"),
-    CommandSpec("record", "record [BEHAVIOUR OBJECT] [--new]", "record the next motion (LCM, speed threshold) as "
-                "a trial into the trial folder; a behaviour the loaded model does not know needs --new", "n"),
-    CommandSpec("undo", "undo", "delete the last recording made since the console started from the trial folder "
-                                "(again: the one before)", "", ("delete-last",)),
+    CommandSpec(
+        "record",
+        "record [BEHAVIOUR OBJECT] [--new]",
+        "record the next motion (LCM, speed threshold) as "
+        "a trial into the trial folder; a behaviour the loaded model does not know needs --new",
+        "n",
+    ),
+    CommandSpec(
+        "undo",
+        "undo",
+        "delete the last recording made since the console started from the trial folder (again: the one before)",
+        "",
+        ("delete-last",),
+    ),
     CommandSpec("folder", "folder [DIR]", "show or set the trial folder used by record and train"),
-    CommandSpec("train", "train [--epochs N] [--split train|validation|test|all] [--no-switch]",
-                "retrain the behaviour library from the trial folder, then load it into the recognizer",
-                "t (types 'train')"),
+    CommandSpec(
+        "train",
+        "train [--epochs N] [--split train|validation|test|all] [--no-switch]",
+        "retrain the behaviour library from the trial folder, then load it into the recognizer",
+        "t (types 'train')",
+    ),
     CommandSpec("cancel", "cancel", "cancel the running recording and training", "c"),
     CommandSpec("clear", "clear", "clear the event log"),
     CommandSpec("help", "help [COMMAND]", "list the commands", "?"),
-    CommandSpec("quit", "quit", "leave the console (a running recording / training is cancelled)", "q, Ctrl+Q",
-                ("exit",)),
+    CommandSpec(
+        "quit", "quit", "leave the console (a running recording / training is cancelled)", "q, Ctrl+Q", ("exit",)
+    ),
 )
 _BY_NAME = {c.name: c for c in COMMANDS}
 _ALIASES = {a: c.name for c in COMMANDS for a in (c.name, *c.aliases)}
@@ -138,19 +173,27 @@ class Dispatcher:
         Called by ``quit`` and ``clear`` (the app).
     """
 
-    def __init__(self, client, state, config: ConsoleConfig, recorder_factory: Callable | None = None,
-                 trainer_factory: Callable | None = None, recorder_settings=None, on_quit: Callable | None = None,
-                 on_clear: Callable | None = None) -> None:
+    def __init__(
+        self,
+        client,
+        state,
+        config: ConsoleConfig,
+        recorder_factory: Callable | None = None,
+        trainer_factory: Callable | None = None,
+        recorder_settings=None,
+        on_quit: Callable | None = None,
+        on_clear: Callable | None = None,
+    ) -> None:
         self.client, self.state, self.config = client, state, config
         self.recorder_factory = recorder_factory or _default_recorder
         self.trainer_factory = trainer_factory or _default_trainer
-        self.recorder_settings = recorder_settings     # fixed settings (tests); None: resolved at each recording
+        self.recorder_settings = recorder_settings  # fixed settings (tests); None: resolved at each recording
         self.on_quit, self.on_clear = on_quit, on_clear
         self.folder = resolve_path(config.recording.folder)
         self.models_folder = resolve_path(config.training.models_folder)
         self.recorder = None
         self.trainer = None
-        self.recorded: list = []         # (folder, trial id) of the recordings made since start-up, oldest first
+        self.recorded: list = []  # (folder, trial id) of the recordings made since start-up, oldest first
         self._refresh_folder()
         try:
             objects = self._settings().objects
@@ -189,6 +232,7 @@ class Dispatcher:
                     on_ok(r)
             else:
                 self.state.log("error", "command", f"{label} FAILED: {r.message}")
+
         fut.add_done_callback(done)
 
     @staticmethod
@@ -199,9 +243,12 @@ class Dispatcher:
     def _refresh_folder(self) -> None:
         from dmp_recognition.console.trial_folder import class_counts
 
-        self.state.update_recording(folder=str(self.folder), trials=count_trials(self.folder),
-                                    counts=class_counts(self.folder),
-                                    min_per_class=self.config.recording.min_per_class)
+        self.state.update_recording(
+            folder=str(self.folder),
+            trials=count_trials(self.folder),
+            counts=class_counts(self.folder),
+            min_per_class=self.config.recording.min_per_class,
+        )
 
     def _recorded(self, recorder) -> None:
         """A recording ended: counts refreshed; a saved trial is remembered (``undo``) and checked for duplicates."""
@@ -214,8 +261,12 @@ class Dispatcher:
         self.recorded.append((self.folder, trial_id))
         twin = find_duplicate(self.folder, trial_id)
         if twin is not None:
-            self.state.log("warn", "record", f"trial {trial_id} is a duplicate of {twin} (the same hand trajectory "
-                                             f"within 0.1 mm): the stream repeats itself? delete it with undo")
+            self.state.log(
+                "warn",
+                "record",
+                f"trial {trial_id} is a duplicate of {twin} (the same hand trajectory "
+                f"within 0.1 mm): the stream repeats itself? delete it with undo",
+            )
 
     # ------------------------------------------------------------------ robot
     def _cmd_arm(self, args: list) -> None:
@@ -229,7 +280,7 @@ class Dispatcher:
         self._report("disarm", self.client.arm(False))
 
     def _cmd_estop(self, _args: list) -> None:
-        fut = self.client.estop()   # first: nothing may delay the e-stop
+        fut = self.client.estop()  # first: nothing may delay the e-stop
         self.state.log("error", "command", "E-STOP requested")
         self._report("e-stop", fut)
 
@@ -253,6 +304,7 @@ class Dispatcher:
         def ok(r) -> None:
             if r.data.get("applied", True):
                 self.state.set_threshold_shown(value)
+
         self.state.log("info", "command", f"Upsilon {value:g} requested")
         self._report(f"Upsilon {value:g}", self.client.set_threshold(value), ok)
 
@@ -268,13 +320,17 @@ class Dispatcher:
             sent = str(local)
         else:
             sent = path
-            self.state.log("warn", "command", f"{local} holds no model here (metadata.json); sending {path!r} as "
-                                              f"typed for the recognizer to resolve")
+            self.state.log(
+                "warn",
+                "command",
+                f"{local} holds no model here (metadata.json); sending {path!r} as typed for the recognizer to resolve",
+            )
 
         def ok(r) -> None:
             self.state.set_model_shown(sent, r.data.get("behaviours", []))
             if not r.data.get("applied", True):
                 self.state.log("info", "recognizer", "the new model applies when the current episode ends")
+
         self.state.log("info", "command", f"load model {sent} requested")
         self._report(f"load model {sent}", self.client.load_model(sent), ok)
 
@@ -326,16 +382,18 @@ class Dispatcher:
             raise CommandError("choose a label first: record BEHAVIOUR OBJECT (or b / o)")
         known = snap.recognition.behaviours
         if known and sel.behaviour not in known and not new:
-            raise CommandError(f"behaviour {sel.behaviour!r} is not in the loaded model ({', '.join(known)}); to "
-                               f"record a new behaviour: record {sel.behaviour} {sel.object} --new")
+            raise CommandError(
+                f"behaviour {sel.behaviour!r} is not in the loaded model ({', '.join(known)}); to "
+                f"record a new behaviour: record {sel.behaviour} {sel.object} --new"
+            )
         if settings.objects and sel.object not in settings.objects:
-            raise CommandError(f"object {sel.object!r} has no marker in the recording source (objects: "
-                               f"{', '.join(settings.objects)})")
+            raise CommandError(
+                f"object {sel.object!r} has no marker in the recording source (objects: {', '.join(settings.objects)})"
+            )
         from dmp_recognition.console.recording import RecordingError
 
         try:
-            rec = self.recorder_factory(settings, self.folder, sel.behaviour, sel.object, self.state,
-                                        self._recorded)
+            rec = self.recorder_factory(settings, self.folder, sel.behaviour, sel.object, self.state, self._recorded)
             rec.start()
         except RecordingError as exc:
             self.state.update_recording(phase="failed", message=str(exc))
@@ -399,6 +457,7 @@ class Dispatcher:
                 self.load_model(job.model_path)
             elif job.outcome == "done":
                 self.state.log("info", "train", f"not switching (--no-switch): load {job.model_path}")
+
         try:
             job = self.trainer_factory(self.folder, out, settings, self.state, done)
             job.start()

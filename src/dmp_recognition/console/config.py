@@ -118,8 +118,9 @@ class RecordingParameters:
     train/validation/test, stratified by (behaviour, object) and seeded (``split_seed``, ``split_fractions``)."""
 
     split: RecordingSplit = None
-    split_fractions: tuple[Annotated[float, Field(ge=0, le=1)], Annotated[float, Field(ge=0, le=1)],
-                           Annotated[float, Field(ge=0, le=1)]] = (0.6, 0.2, 0.2)
+    split_fractions: tuple[
+        Annotated[float, Field(ge=0, le=1)], Annotated[float, Field(ge=0, le=1)], Annotated[float, Field(ge=0, le=1)]
+    ] = (0.6, 0.2, 0.2)
     split_seed: Annotated[int, Field(ge=0)] = 0
     speed_threshold: Annotated[float, Field(gt=0, le=10)] = 0.05
     confirm_frames: Annotated[int, Field(gt=0, le=1000)] = 3
@@ -160,8 +161,9 @@ class TrainingSection:
     split: TrainingSplit = "train"
     max_epochs: Annotated[int, Field(gt=0, le=10_000_000)] = 3000
     rollout_epochs: Annotated[int, Field(ge=0, le=10_000_000)] = 0
-    hidden: Annotated[list[Annotated[int, Field(gt=0, le=100_000)]], Field(min_length=1)] = \
-        field(default_factory=lambda: [32, 32])
+    hidden: Annotated[list[Annotated[int, Field(gt=0, le=100_000)]], Field(min_length=1)] = field(
+        default_factory=lambda: [32, 32]
+    )
     seed: int = 0
     switch: bool = True
 
@@ -194,11 +196,14 @@ def config_from_dict(data: dict | None, source_path: str | None = None) -> Conso
     except schema.ConfigError as exc:
         raise ConsoleConfigError(exc.key, exc.reason) from None
     if cfg.ros.health_timeout >= cfg.ros.health_period:
-        raise ConsoleConfigError("ros.health_timeout", f"must be shorter than ros.health_period "
-                                 f"({cfg.ros.health_period:g} s; got {cfg.ros.health_timeout:g} s)")
+        raise ConsoleConfigError(
+            "ros.health_timeout",
+            f"must be shorter than ros.health_period ({cfg.ros.health_period:g} s; got {cfg.ros.health_timeout:g} s)",
+        )
     if abs(sum(cfg.recording.split_fractions) - 1.0) > 1e-6:
-        raise ConsoleConfigError("recording.split_fractions",
-                                 f"must sum to 1 (got {list(cfg.recording.split_fractions)})")
+        raise ConsoleConfigError(
+            "recording.split_fractions", f"must sum to 1 (got {list(cfg.recording.split_fractions)})"
+        )
     cfg.source_path = source_path
     return cfg
 
@@ -275,7 +280,9 @@ def recording_source(rec: RecordingSection, discovered: dict | None = None) -> R
         if objects is None:
             objects = [m.name for m in drv.marker("object")]
     if not objects:
-        raise ConsoleConfigError("recording.objects", "no object markers (set recording.objects or give markers "
-                                 "with role object in the VZ4000 configuration)")
+        raise ConsoleConfigError(
+            "recording.objects",
+            "no object markers (set recording.objects or give markers with role object in the VZ4000 configuration)",
+        )
     assert channel is not None and wrist is not None  # need_driver filled both in
     return RecordingSource(lcm_url=url or None, channel=channel, wrist=wrist, objects=list(objects))

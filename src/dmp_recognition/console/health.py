@@ -126,8 +126,15 @@ class HealthMonitor:
         ``on_node_up(role, name)`` when a node becomes reachable (e.g. to read its parameters).
     """
 
-    def __init__(self, probe: GraphProbe, state, nodes: dict, period_s: float = 1.0,
-                 on_master_restart: Callable | None = None, on_node_up: Callable | None = None) -> None:
+    def __init__(
+        self,
+        probe: GraphProbe,
+        state,
+        nodes: dict,
+        period_s: float = 1.0,
+        on_master_restart: Callable | None = None,
+        on_node_up: Callable | None = None,
+    ) -> None:
         self.probe, self.state, self.nodes = probe, state, dict(nodes)
         self.period_s = float(period_s)
         self.on_master_restart, self.on_node_up = on_master_restart, on_node_up

@@ -22,27 +22,41 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="operator_console",
         description="Terminal operator console of the dmp_recognition stack (works over SSH, no display needed): "
-                    "live mocap / recognition / robot panels and an event log; keys and a command line to arm, "
-                    "e-stop, reset, change Upsilon, load a model, record demonstrations from the VZ4000 LCM "
-                    "stream and retrain the behaviour library. Press ? in the console for the commands. "
-                    "Configuration: config/console.yaml.")
+        "live mocap / recognition / robot panels and an event log; keys and a command line to arm, "
+        "e-stop, reset, change Upsilon, load a model, record demonstrations from the VZ4000 LCM "
+        "stream and retrain the behaviour library. Press ? in the console for the commands. "
+        "Configuration: config/console.yaml.",
+    )
     p.add_argument("--config", default=None, help=f"console configuration (default: {default_config_path()})")
     p.add_argument("--master-uri", default=None, help="ROS master URI (default: $ROS_MASTER_URI)")
     p.add_argument("--recognizer", default=None, help="recognizer node name (default from config: /recognizer)")
     p.add_argument("--controller", default=None, help="iCub controller node name (default: /icub_controller)")
     p.add_argument("--folder", default=None, help="trial folder for recordings and training")
     p.add_argument("--models", default=None, help="folder for retrained models")
-    p.add_argument("--lcm-url", default=None,
-                   help="LCM URL the recorder listens to (default: the running recognizer's ~input/lcm_url, else "
-                        "config/vz4000.yaml)")
-    p.add_argument("--channel", default=None,
-                   help="LCM channel of the marker frames (default: the recognizer's, else VZ4000_FRAMES)")
+    p.add_argument(
+        "--lcm-url",
+        default=None,
+        help="LCM URL the recorder listens to (default: the running recognizer's ~input/lcm_url, else "
+        "config/vz4000.yaml)",
+    )
+    p.add_argument(
+        "--channel",
+        default=None,
+        help="LCM channel of the marker frames (default: the recognizer's, else VZ4000_FRAMES)",
+    )
     p.add_argument("--refresh", type=float, default=None, help="panel refresh rate, Hz (default: 30)")
-    p.add_argument("--fake", action="store_true",
-                   help="no ROS: a simulated stack feeds the panels (try the keys, check the terminal)")
-    p.add_argument("--status", type=float, default=None, metavar="SECONDS",
-                   help="no UI: connect, wait SECONDS, print the panels as text and exit (1 when the master or a "
-                        "node is down)")
+    p.add_argument(
+        "--fake",
+        action="store_true",
+        help="no ROS: a simulated stack feeds the panels (try the keys, check the terminal)",
+    )
+    p.add_argument(
+        "--status",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="no UI: connect, wait SECONDS, print the panels as text and exit (1 when the master or a node is down)",
+    )
     return p
 
 
@@ -69,10 +83,17 @@ def build(cfg: ConsoleConfig, client=None, **dispatcher_kw) -> tuple:
     from dmp_recognition.console.commands import Dispatcher
 
     d = cfg.display
-    state = ConsoleState(cfg.ros.recognizer_node, cfg.ros.controller_node, rate_window=d.rate_window,
-                         stale_after=d.stale_after, rest_duration=cfg.episodes.rest_duration,
-                         max_episode_duration=cfg.episodes.max_episode_duration, log_lines=d.log_lines,
-                         expected_rate=d.expected_rate, diagnostics_timeout=d.diagnostics_timeout)
+    state = ConsoleState(
+        cfg.ros.recognizer_node,
+        cfg.ros.controller_node,
+        rate_window=d.rate_window,
+        stale_after=d.stale_after,
+        rest_duration=cfg.episodes.rest_duration,
+        max_episode_duration=cfg.episodes.max_episode_duration,
+        log_lines=d.log_lines,
+        expected_rate=d.expected_rate,
+        diagnostics_timeout=d.diagnostics_timeout,
+    )
     if client is None:
         from dmp_recognition.console.ros_client import RosClient
 
@@ -85,8 +106,14 @@ def build_app(cfg: ConsoleConfig, client=None, **dispatcher_kw):
     from dmp_recognition.console.app import ConsoleApp
 
     state, client, dispatcher = build(cfg, client, **dispatcher_kw)
-    return ConsoleApp(client, state, dispatcher, refresh_rate=cfg.display.refresh_rate,
-                      max_joints=cfg.display.max_joints, panel_rate=cfg.display.panel_rate)
+    return ConsoleApp(
+        client,
+        state,
+        dispatcher,
+        refresh_rate=cfg.display.refresh_rate,
+        max_joints=cfg.display.max_joints,
+        panel_rate=cfg.display.panel_rate,
+    )
 
 
 def status_report(cfg: ConsoleConfig, seconds: float, client=None) -> tuple:
@@ -94,7 +121,7 @@ def status_report(cfg: ConsoleConfig, seconds: float, client=None) -> tuple:
     from dmp_recognition.console.render import render_log_entry, render_plain
 
     state, client, dispatcher = build(cfg, client)
-    out, sys.stdout = sys.stdout, io.StringIO()      # rospy prints "Unable to register ..." while the master is down
+    out, sys.stdout = sys.stdout, io.StringIO()  # rospy prints "Unable to register ..." while the master is down
     try:
         client.start(state)
         time.sleep(seconds)
@@ -112,9 +139,9 @@ def status_report(cfg: ConsoleConfig, seconds: float, client=None) -> tuple:
 def main(argv: list | None = None) -> int:
     """Entry point of ``scripts/operator_console``; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args([a for a in argv if ":=" not in a])   # ROS remappings are not ours
+    args = build_parser().parse_args([a for a in argv if ":=" not in a])  # ROS remappings are not ours
     try:
-        with schema.exit_on_config_error("operator_console"):   # "operator_console: error: key: reason"
+        with schema.exit_on_config_error("operator_console"):  # "operator_console: error: key: reason"
             cfg = config_from_args(args)
     except SystemExit as exc:
         return int(exc.code or EXIT_USAGE)
@@ -129,7 +156,7 @@ def main(argv: list | None = None) -> int:
         code, text = status_report(cfg, max(args.status, 0.0), client)
         try:
             print(text, flush=True)
-        except BrokenPipeError:          # e.g. piped into head
+        except BrokenPipeError:  # e.g. piped into head
             sys.stdout = None
         return code
     app = build_app(cfg, client)

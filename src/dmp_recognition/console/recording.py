@@ -36,10 +36,10 @@ from dmp_recognition.datasets.trials import Trial, TrialFormatError, TrialSet, r
 from dmp_recognition.recognition.episodes import MotionSegmenter, SegmentEvent
 from dmp_recognition.recognition.recognizer import FrameOrderError
 
-LCM_POLL_S = 0.05               # longest select() wait of the receive loop (bounds the cancel latency)
-STATUS_PERIOD_S = 0.1           # state updates while recording
-RATE_TOLERANCE = 0.05           # relative difference of frame rates accepted when appending to a folder
-DEFAULT_SPLIT_FRACTIONS = (0.6, 0.2, 0.2)   # train, validation, test shares aimed at per class
+LCM_POLL_S = 0.05  # longest select() wait of the receive loop (bounds the cancel latency)
+STATUS_PERIOD_S = 0.1  # state updates while recording
+RATE_TOLERANCE = 0.05  # relative difference of frame rates accepted when appending to a folder
+DEFAULT_SPLIT_FRACTIONS = (0.6, 0.2, 0.2)  # train, validation, test shares aimed at per class
 
 
 class RecordingError(RuntimeError):
@@ -58,8 +58,13 @@ class RecorderSettings(RecordingParameters):
     @classmethod
     def from_config(cls, rec: RecordingSection, source: RecordingSource) -> RecorderSettings:
         """Settings from the ``recording`` section and its resolved source (URL, channel, markers)."""
-        return cls(wrist=source.wrist, objects=list(source.objects), channel=source.channel, lcm_url=source.lcm_url,
-                   **{f.name: getattr(rec, f.name) for f in fields(RecordingParameters)})
+        return cls(
+            wrist=source.wrist,
+            objects=list(source.objects),
+            channel=source.channel,
+            lcm_url=source.lcm_url,
+            **{f.name: getattr(rec, f.name) for f in fields(RecordingParameters)},
+        )
 
 
 @dataclass
@@ -67,7 +72,7 @@ class _Row:
     utime: int
     device_time: float
     sequence: int
-    positions: dict          # name -> (3,) or None (not visible)
+    positions: dict  # name -> (3,) or None (not visible)
     t: float
     data: bytes | None
 
@@ -110,8 +115,12 @@ class MotionCapture:
             raise RecordingError(f"object {obj!r} is not an object marker ({', '.join(settings.objects)})")
         self.settings, self.behaviour, self.obj = settings, behaviour, obj
         s = settings
-        self.segmenter = MotionSegmenter(speed_threshold=s.speed_threshold, confirm_frames=s.confirm_frames,
-                                         rest_duration=s.rest_duration, velocity_window=s.velocity_window)
+        self.segmenter = MotionSegmenter(
+            speed_threshold=s.speed_threshold,
+            confirm_frames=s.confirm_frames,
+            rest_duration=s.rest_duration,
+            velocity_window=s.velocity_window,
+        )
         self.rows: deque = deque()
         self.phase = "settling"
         self._rest_since: float | None = None
@@ -129,8 +138,9 @@ class MotionCapture:
         """Current wrist speed estimate, m/s."""
         return self.segmenter.speed
 
-    def push(self, utime: int, device_time: float, sequence: int, names, positions, visible,
-             data: bytes | None = None) -> list:
+    def push(
+        self, utime: int, device_time: float, sequence: int, names, positions, visible, data: bytes | None = None
+    ) -> list:
         """Add one frame (positions (M, 3) m; ``visible`` (M,) bool). Returns the events (``onset``, ``end``,
         ``complete``, ``failed``) it caused."""
         if self.phase in ("complete", "failed"):
@@ -166,8 +176,10 @@ class MotionCapture:
             while self.rows and self.rows[0].t < t - s.pre_roll:
                 self.rows.popleft()
         elif self.phase == "moving" and t - _set(self.onset_t) > s.max_motion:
-            self.fail(f"the motion lasted more than {s.max_motion:g} s without a rest of {s.rest_duration:g} s "
-                      f"below {s.speed_threshold:g} m/s")
+            self.fail(
+                f"the motion lasted more than {s.max_motion:g} s without a rest of {s.rest_duration:g} s "
+                f"below {s.speed_threshold:g} m/s"
+            )
             events.append("failed")
         if self.phase == "after" and t >= _set(self.end_t) + s.post_roll:
             self.phase = "complete"
@@ -184,7 +196,7 @@ class MotionCapture:
             events.append("onset")
         elif ev.kind == "end" and self.phase == "moving":
             if ev.t - s.rest_duration - _set(self.onset_t) < s.min_motion:
-                self.phase, self.onset_t = "waiting", None      # a twitch: keep waiting
+                self.phase, self.onset_t = "waiting", None  # a twitch: keep waiting
                 events.append("too_short")
             else:
                 self.phase, self.end_t, self.end_utime = "after", ev.t, utime
@@ -193,7 +205,7 @@ class MotionCapture:
     def _settle(self, t: float, hand, seg_events: list, events: list) -> None:
         """Settling: wait for ``rest_duration`` of rest (a motion in progress must end first)."""
         s = self.settings
-        if any(ev.kind == "end" for ev in seg_events):       # a motion under way ended at rest
+        if any(ev.kind == "end" for ev in seg_events):  # a motion under way ended at rest
             self.phase = "waiting"
             events.append("ready")
             return
@@ -204,7 +216,7 @@ class MotionCapture:
             return
         self._visible_run += 1
         if self._visible_run < s.velocity_window or self.segmenter.speed > s.speed_threshold:
-            self._rest_since = None            # no speed estimate yet, or moving (onset not confirmed yet)
+            self._rest_since = None  # no speed estimate yet, or moving (onset not confirmed yet)
             return
         self._rest_since = t if self._rest_since is None else self._rest_since
         if t - self._rest_since >= s.rest_duration:
@@ -229,10 +241,15 @@ class MotionCapture:
             for name, p in r.positions.items():
                 if p is not None:
                     positions[name][i] = p
-        return MarkerLog(utime=np.asarray([r.utime for r in rows], dtype=np.int64),
-                         device_time=np.asarray([r.device_time for r in rows], dtype=float),
-                         sequence=np.asarray([r.sequence for r in rows], dtype=np.int64), names=names,
-                         positions=positions, path=path, channel=self.settings.channel)
+        return MarkerLog(
+            utime=np.asarray([r.utime for r in rows], dtype=np.int64),
+            device_time=np.asarray([r.device_time for r in rows], dtype=float),
+            sequence=np.asarray([r.sequence for r in rows], dtype=np.int64),
+            names=names,
+            positions=positions,
+            path=path,
+            channel=self.settings.channel,
+        )
 
     def result(self, source_name: str = "") -> CaptureResult:
         """The trial of the captured motion (call once :attr:`phase` is ``complete``).
@@ -255,9 +272,18 @@ class MotionCapture:
         log = self.marker_log(source_name)
         try:
             ts, segments, _skipped = log_to_trials(
-                log, wrist=s.wrist, objects=s.objects, behaviour=self.behaviour, obj=self.obj, split=s.split,
-                id_prefix="rec", speed_threshold=s.speed_threshold, min_rest_s=s.rest_duration,
-                min_motion_s=s.min_motion, pad_s=s.pad)
+                log,
+                wrist=s.wrist,
+                objects=s.objects,
+                behaviour=self.behaviour,
+                obj=self.obj,
+                split=s.split,
+                id_prefix="rec",
+                speed_threshold=s.speed_threshold,
+                min_rest_s=s.rest_duration,
+                min_motion_s=s.min_motion,
+                pad_s=s.pad,
+            )
         except LogToolError as exc:
             raise RecordingError(f"the recorded frames give no trial: {exc}") from exc
         # the online onset / end on the time base log_to_trials used (device time, or host time when the device
@@ -276,11 +302,18 @@ class MotionCapture:
             if score > best_score:
                 best, best_score = k, score
         trial = ts.trials[best]
-        trial.meta.update({"recorded_by": "dmp_recognition.console", "online_onset_time": on - float(times[0]),
-                           "online_end_time": off - float(times[0]), "frames": len(self.rows)})
+        trial.meta.update(
+            {
+                "recorded_by": "dmp_recognition.console",
+                "online_onset_time": on - float(times[0]),
+                "online_end_time": off - float(times[0]),
+                "frames": len(self.rows),
+            }
+        )
         dur = trial.meta["motion_end_time"] - trial.meta["motion_start_time"]
-        return CaptureResult(trial=trial, rate_hz=ts.rate_hz, frames=len(self.rows), motion_duration=float(dur),
-                             rows=list(self.rows))
+        return CaptureResult(
+            trial=trial, rate_hz=ts.rate_hz, frames=len(self.rows), motion_duration=float(dur), rows=list(self.rows)
+        )
 
 
 def _set(value: float | None) -> float:
@@ -297,10 +330,17 @@ def unique_trial_id(existing: set, behaviour: str, obj: str, prefix: str = "rec"
     return f"{prefix}_{behaviour}_{obj}_{k:03d}"
 
 
-def append_trial(folder: str | os.PathLike, trial: Trial, rate_hz: float, objects: list, raw_log: bool = False,
-                 description: str = "demonstrations recorded with the operator console",
-                 split_fractions=DEFAULT_SPLIT_FRACTIONS, split_seed: int = 0,
-                 split_table: dict | None = None) -> tuple:
+def append_trial(
+    folder: str | os.PathLike,
+    trial: Trial,
+    rate_hz: float,
+    objects: list,
+    raw_log: bool = False,
+    description: str = "demonstrations recorded with the operator console",
+    split_fractions=DEFAULT_SPLIT_FRACTIONS,
+    split_seed: int = 0,
+    split_table: dict | None = None,
+) -> tuple:
     """Add ``trial`` to the trial folder ``folder`` (created with a manifest when missing).
 
     The trial gets a unique id (:func:`unique_trial_id`). An existing folder must have the same dimension and
@@ -333,15 +373,23 @@ def append_trial(folder: str | os.PathLike, trial: Trial, rate_hz: float, object
         if ts.dim != trial.dim:
             raise RecordingError(f"{folder} holds {ts.dim}-D trials; the recording is {trial.dim}-D")
         if set(ts.objects) != set(objects):
-            raise RecordingError(f"{folder} has objects {ts.objects}; the recording has {list(objects)} (choose "
-                                 f"another folder)")
+            raise RecordingError(
+                f"{folder} has objects {ts.objects}; the recording has {list(objects)} (choose another folder)"
+            )
         if abs(ts.rate_hz - rate_hz) > RATE_TOLERANCE * ts.rate_hz:
             raise RecordingError(f"{folder} is sampled at {ts.rate_hz:g} Hz; the recording at {rate_hz:g} Hz")
     elif folder.exists() and any(folder.iterdir()) and not (folder / "raw").is_dir():
         raise RecordingError(f"{folder} exists, is not empty and has no manifest.json: not a trial folder")
     else:
-        ts = TrialSet(trials=[], objects=list(objects), behaviours=[], rate_hz=float(rate_hz), dim=trial.dim,
-                      description=description, generator={"name": "dmp_recognition.console.recording"})
+        ts = TrialSet(
+            trials=[],
+            objects=list(objects),
+            behaviours=[],
+            rate_hz=float(rate_hz),
+            dim=trial.dim,
+            description=description,
+            generator={"name": "dmp_recognition.console.recording"},
+        )
     trial.trial_id = unique_trial_id({t.trial_id for t in ts.trials}, trial.behaviour, trial.object)
     counts = _assign_split(trial, ts.trials, split_fractions, split_seed)
     if split_table is not None:
@@ -367,8 +415,9 @@ def _assign_split(trial: Trial, existing: list, fractions, seed: int) -> dict:
 
     if trial.split is None:
         try:
-            assign_splits([trial], [t for t in existing if t.split is not None], fractions,
-                          seed=int(seed) + len(existing))
+            assign_splits(
+                [trial], [t for t in existing if t.split is not None], fractions, seed=int(seed) + len(existing)
+            )
         except LogToolError as exc:
             raise RecordingError(str(exc)) from exc
     same = [t.split for t in [*existing, trial] if t.label == trial.label]
@@ -416,8 +465,17 @@ class DemonstrationRecorder:
     clock : callable, optional (default: time.monotonic)
     """
 
-    def __init__(self, settings: RecorderSettings, folder, behaviour: str, obj: str, state=None,
-                 on_done: Callable | None = None, lcm_instance=None, clock: Callable = time.monotonic) -> None:
+    def __init__(
+        self,
+        settings: RecorderSettings,
+        folder,
+        behaviour: str,
+        obj: str,
+        state=None,
+        on_done: Callable | None = None,
+        lcm_instance=None,
+        clock: Callable = time.monotonic,
+    ) -> None:
         self.settings = settings
         self.folder = Path(folder)
         self.capture = MotionCapture(settings, behaviour, obj)
@@ -429,7 +487,7 @@ class DemonstrationRecorder:
         self.trial_id = ""
         self.count = 0
         self.error = ""
-        self.outcome = ""          # done | failed | cancelled
+        self.outcome = ""  # done | failed | cancelled
         self.finished = threading.Event()
         self._subscription = None
         self._bad = 0
@@ -466,12 +524,22 @@ class DemonstrationRecorder:
                 raise RecordingError(str(exc)) from exc
         self._subscription = self._lc.subscribe(self.settings.channel, self._handler)
         c = self.capture
-        self._update(phase="settling", behaviour=c.behaviour, object=c.obj, folder=str(self.folder), frames=0,
-                     speed=0.0, message=f"waiting for the hand to rest, then for the next motion on "
-                                        f"{self.settings.channel} ({self.settings.lcm_url or 'LCM default URL'})")
-        self._log("info", f"recording {c.behaviour} on {c.obj}: after a rest, the next motion (speed above "
-                          f"{self.settings.speed_threshold:g} m/s) on LCM {self.settings.channel} "
-                          f"({self.settings.lcm_url or 'LCM default URL'})")
+        self._update(
+            phase="settling",
+            behaviour=c.behaviour,
+            object=c.obj,
+            folder=str(self.folder),
+            frames=0,
+            speed=0.0,
+            message=f"waiting for the hand to rest, then for the next motion on "
+            f"{self.settings.channel} ({self.settings.lcm_url or 'LCM default URL'})",
+        )
+        self._log(
+            "info",
+            f"recording {c.behaviour} on {c.obj}: after a rest, the next motion (speed above "
+            f"{self.settings.speed_threshold:g} m/s) on LCM {self.settings.channel} "
+            f"({self.settings.lcm_url or 'LCM default URL'})",
+        )
         self._thread.start()
         return self
 
@@ -557,8 +625,10 @@ class DemonstrationRecorder:
         s = self.settings
         silent = now - (self._last_frame if self._last_frame is not None else started)
         if silent > s.no_frames_timeout and not warned:
-            msg = (f"no marker frames on {s.channel} ({s.lcm_url or 'LCM default URL'}) for "
-                   f"{silent:.1f} s: is the VZ4000 driver running?")
+            msg = (
+                f"no marker frames on {s.channel} ({s.lcm_url or 'LCM default URL'}) for "
+                f"{silent:.1f} s: is the VZ4000 driver running?"
+            )
             self._log("warn", msg)
             self._update(message=msg)
             return True
@@ -583,16 +653,28 @@ class DemonstrationRecorder:
         self.result = c.result()
         trial = self.result.trial
         counts: dict = {}
-        self.trial_id, self.count = append_trial(self.folder, trial, self.result.rate_hz, s.objects,
-                                                 raw_log=s.keep_raw_log, split_fractions=s.split_fractions,
-                                                 split_seed=s.split_seed, split_table=counts)
+        self.trial_id, self.count = append_trial(
+            self.folder,
+            trial,
+            self.result.rate_hz,
+            s.objects,
+            raw_log=s.keep_raw_log,
+            split_fractions=s.split_fractions,
+            split_seed=s.split_seed,
+            split_table=counts,
+        )
         if s.keep_raw_log:
             write_raw_log(self.folder / raw_log_name(self.trial_id), s.channel, self.result.rows)
         self.outcome = "done"
-        msg = (f"trial {self.trial_id}: {self.result.motion_duration:.2f} s motion, {trial.t.shape[0]} frames -> "
-               f"{self.folder} ({self.count} trials)")
+        msg = (
+            f"trial {self.trial_id}: {self.result.motion_duration:.2f} s motion, {trial.t.shape[0]} frames -> "
+            f"{self.folder} ({self.count} trials)"
+        )
         self._update(phase="done", message=msg, trials=self.count, last_trial=self.trial_id)
         self._log("ok", f"recorded {msg}")
         how = "assigned (stratified, seeded)" if s.split is None else "from recording.split"
-        self._log("info", f"trial {self.trial_id} split: {trial.split} ({how}); {trial.behaviour} on {trial.object}: "
-                          + ", ".join(f"{k} {n}" for k, n in counts.items()))
+        self._log(
+            "info",
+            f"trial {self.trial_id} split: {trial.split} ({how}); {trial.behaviour} on {trial.object}: "
+            + ", ".join(f"{k} {n}" for k, n in counts.items()),
+        )

@@ -22,15 +22,16 @@ LEVEL_STYLE = {"OK": "green", "WARN": "yellow", "ERROR": "bold red", "STALE": "r
 LOG_STYLE = {"info": "", "ok": "green", "warn": "yellow", "error": "bold red"}
 STATE_STYLE = {"IDLE": "dim", "OBSERVING": "bold cyan", "DECIDED": "bold green", "REJECTED": "yellow"}
 NODE_STYLE = {"up": "green", "missing": "yellow", "dead": "bold red", "unknown": "dim"}
-RATE_TOLERANCE = 0.2     # relative deviation from the expected mocap rate shown as a warning
+RATE_TOLERANCE = 0.2  # relative deviation from the expected mocap rate shown as a warning
 
 
 def bar_text(value: float, width: int = BAR_WIDTH) -> str:
     """A horizontal bar of ``width`` cells for ``value`` in [0, 1], drawn by :class:`rich.bar.Bar` (eighth-cell
     resolution; NaN: empty). Plain cells, so that the bar lines stay one cheap ``Text`` redrawn at the input rate."""
     v = min(max(float(value), 0.0), 1.0) if math.isfinite(value) else 0.0
-    segments = _BAR_CONSOLE.render(Bar(size=1.0, begin=0.0, end=v, width=width),
-                                   _BAR_CONSOLE.options.update(width=width))
+    segments = _BAR_CONSOLE.render(
+        Bar(size=1.0, begin=0.0, end=v, width=width), _BAR_CONSOLE.options.update(width=width)
+    )
     return "".join(seg.text for seg in segments if seg.text != "\n")
 
 
@@ -64,8 +65,10 @@ def render_status(link, client: str = "") -> Text:
     for role, node in link.nodes.items():
         t.append(" | ")
         t.append(f"{role} {node.name}: ", style="bold")
-        t.append(node.state.upper() if node.state in ("dead", "missing") else node.state,
-                 style=NODE_STYLE.get(node.state, ""))
+        t.append(
+            node.state.upper() if node.state in ("dead", "missing") else node.state,
+            style=NODE_STYLE.get(node.state, ""),
+        )
     return t
 
 
@@ -75,8 +78,7 @@ def _down_note(link, role: str) -> Text | None:
     node = link.nodes.get(role)
     if node is not None and node.state in ("missing", "dead"):
         what = "died" if node.state == "dead" else "is not running"
-        return Text(f"{role} {node.name} {what} ({node.detail}): values below are the last received",
-                    style="bold red")
+        return Text(f"{role} {node.name} {what} ({node.detail}): values below are the last received", style="bold red")
     return None
 
 
@@ -93,17 +95,23 @@ def render_mocap(snap) -> Group:
     else:
         ok = abs(m.rate_hz - m.expected_rate_hz) <= RATE_TOLERANCE * m.expected_rate_hz
         style = "bold red" if m.stale else ("green" if ok else "yellow")
-        rate = (f"STALE: no frame for {m.age:.1f} s" if m.stale else
-                f"{m.rate_hz:5.1f} Hz (expected {m.expected_rate_hz:g})")
+        rate = (
+            f"STALE: no frame for {m.age:.1f} s"
+            if m.stale
+            else f"{m.rate_hz:5.1f} Hz (expected {m.expected_rate_hz:g})"
+        )
         _kv(g, "Rate", rate, style)
         _kv(g, "Frames", f"{m.frames} ({_age(m.age)})")
         _kv(g, "Visible", f"{m.visible}/{m.total} markers", "green" if m.visible == m.total else "yellow")
         for mk in m.markers:
             pos = ("  ".join(f"{v:+.3f}" for v in mk.position) + " m") if mk.visible else "not visible"
-            _kv(g, f"  {mk.name}", Text(("● " if mk.visible else "○ ") + pos,
-                                        style="" if mk.visible else "yellow"))
-        _kv(g, "Drops", f"{m.drops} frames ({m.drops_window} in the last window), {m.restarts} driver restarts",
-            "yellow" if m.drops_window else "")
+            _kv(g, f"  {mk.name}", Text(("● " if mk.visible else "○ ") + pos, style="" if mk.visible else "yellow"))
+        _kv(
+            g,
+            "Drops",
+            f"{m.drops} frames ({m.drops_window} in the last window), {m.restarts} driver restarts",
+            "yellow" if m.drops_window else "",
+        )
     if m.input_level:
         _kv(g, "Input", Text(f"{m.input_level} {m.input_message}", style=LEVEL_STYLE.get(m.input_level, "")))
         up = m.input_values.get("Dropped upstream (sequence gaps)")
@@ -113,8 +121,7 @@ def render_mocap(snap) -> Group:
     if m.driver_level:
         v = m.driver_values
         extra = f" ({v.get('Device input rate (Hz)', '?')} Hz)" if v.get("Device input rate (Hz)") else ""
-        _kv(g, "Driver", Text(f"{m.driver_level} {m.driver_message}{extra}",
-                              style=LEVEL_STYLE.get(m.driver_level, "")))
+        _kv(g, "Driver", Text(f"{m.driver_level} {m.driver_message}{extra}", style=LEVEL_STYLE.get(m.driver_level, "")))
     parts.append(g)
     return Group(*parts)
 
@@ -227,14 +234,20 @@ def render_robot(snap, max_joints: int = 24, columns: int = 2) -> Group:
         parts.append(note)
     g = _grid()
     _kv(g, "Backend", rb.backend or "?")
-    armed = {True: Text("ARMED", style="bold green"), False: Text("disarmed", style="yellow"),
-             None: Text("unknown", style="dim")}[rb.armed]
+    armed = {
+        True: Text("ARMED", style="bold green"),
+        False: Text("disarmed", style="yellow"),
+        None: Text("unknown", style="dim"),
+    }[rb.armed]
     _kv(g, "Armed", armed)
     if rb.estopped:
         _kv(g, "E-stop", Text(f"LATCHED {rb.estop_reason}".strip(), style="bold white on red"))
     else:
-        _kv(g, "E-stop", Text("clear" if rb.estopped is False else "unknown",
-                              style="green" if rb.estopped is False else "dim"))
+        _kv(
+            g,
+            "E-stop",
+            Text("clear" if rb.estopped is False else "unknown", style="green" if rb.estopped is False else "dim"),
+        )
     if rb.safety_level:
         _kv(g, "Safety", Text(f"{rb.safety_level} {rb.safety_message}", style=LEVEL_STYLE.get(rb.safety_level, "")))
     _kv(g, "Reaction", rb.reaction or "idle", "bold" if rb.reaction else "dim")
@@ -279,8 +292,15 @@ def render_workflow(snap, width: int = BAR_WIDTH) -> Group:
     a.append(f"  folder {rec.folder} ({rec.trials} trials)  ")
     if rec.source and rec.phase in ("settling", "waiting", "moving"):
         a.append(f"[{rec.source}]  ", style="dim")
-    style = {"settling": "yellow", "waiting": "yellow", "moving": "bold cyan", "saving": "cyan", "done": "green",
-             "failed": "bold red", "cancelled": "yellow"}.get(rec.phase, "dim")
+    style = {
+        "settling": "yellow",
+        "waiting": "yellow",
+        "moving": "bold cyan",
+        "saving": "cyan",
+        "done": "green",
+        "failed": "bold red",
+        "cancelled": "yellow",
+    }.get(rec.phase, "dim")
     a.append(rec.phase.upper() if rec.phase != "idle" else "idle (n: record the next motion)", style=style)
     if rec.phase in ("settling", "waiting", "moving"):
         a.append(f"  {rec.frames} frames, speed {rec.speed:.3f} m/s")
@@ -339,8 +359,12 @@ def render_plain(snap, width: int = 120) -> str:
     console = Console(width=width, record=True, color_system=None, force_terminal=False)
     with console.capture() as cap:
         console.print(render_status(snap.link))
-        for title, body in (("Mocap input", render_mocap(snap)), ("Recognition", render_recognition(snap)),
-                            ("Robot", render_robot(snap)), ("Recording / training", render_workflow(snap))):
+        for title, body in (
+            ("Mocap input", render_mocap(snap)),
+            ("Recognition", render_recognition(snap)),
+            ("Robot", render_robot(snap)),
+            ("Recording / training", render_workflow(snap)),
+        ):
             console.rule(title)
             console.print(body)
     return cap.get()

@@ -33,7 +33,7 @@ if TYPE_CHECKING:
 DEFAULT_MASTER_URI = "http://localhost:11311/"
 SUBSCRIBER_QUEUE = 100
 RECOGNIZER_PARAMS = ("segmentation", "upsilon", "model_path", "mode", "input", "markers")
-WAIT_FRACTION = 0.8   # share of a call's timeout spent waiting for the service to exist (the rest: the call)
+WAIT_FRACTION = 0.8  # share of a call's timeout spent waiting for the service to exist (the rest: the call)
 
 _LOGGING_YAML = """\
 version: 1
@@ -97,14 +97,25 @@ class RosClient(StackClient):
         self._stopped = False
         self._stop_event = threading.Event()
         self._init_started = False
-        self.services = {"arm": ros.controller("arm"), "estop": ros.controller("estop"),
-                         "reset_estop": ros.controller("reset"), "reset_episode": ros.recognizer("reset"),
-                         "set_threshold": ros.recognizer("set_threshold"), "load_model": ros.recognizer("load_model")}
-        self.topics = {"signals": ros.recognizer("signals"), "decision": ros.recognizer("decision"),
-                       "marker_frames": ros.recognizer("marker_frames"), "diagnostics": ros.diagnostics_topic,
-                       "joint_states": ros.joint_states_topic, "face_state": ros.controller("face_state"),
-                       "events": ros.controller("events"), "armed": ros.controller("armed"),
-                       "estopped": ros.controller("estopped")}
+        self.services = {
+            "arm": ros.controller("arm"),
+            "estop": ros.controller("estop"),
+            "reset_estop": ros.controller("reset"),
+            "reset_episode": ros.recognizer("reset"),
+            "set_threshold": ros.recognizer("set_threshold"),
+            "load_model": ros.recognizer("load_model"),
+        }
+        self.topics = {
+            "signals": ros.recognizer("signals"),
+            "decision": ros.recognizer("decision"),
+            "marker_frames": ros.recognizer("marker_frames"),
+            "diagnostics": ros.diagnostics_topic,
+            "joint_states": ros.joint_states_topic,
+            "face_state": ros.controller("face_state"),
+            "events": ros.controller("events"),
+            "armed": ros.controller("armed"),
+            "estopped": ros.controller("estopped"),
+        }
         self.health: HealthMonitor | None = None
 
     def describe(self) -> str:
@@ -123,10 +134,14 @@ class RosClient(StackClient):
         self.state = state
         state.link.master_uri = self.master_uri
         probe = GraphProbe(self.master_uri, f"/{self.ros.node_name}_probe_{os.getpid()}", self.ros.health_timeout)
-        self.health = HealthMonitor(probe, state, {"recognizer": self.ros.recognizer_node,
-                                                   "controller": self.ros.controller_node},
-                                    period_s=self.ros.health_period, on_master_restart=self._resubscribe,
-                                    on_node_up=self._on_node_up)
+        self.health = HealthMonitor(
+            probe,
+            state,
+            {"recognizer": self.ros.recognizer_node, "controller": self.ros.controller_node},
+            period_s=self.ros.health_period,
+            on_master_restart=self._resubscribe,
+            on_node_up=self._on_node_up,
+        )
         self.health.start()
         threading.Thread(target=self._init_ros, name="console rospy init", daemon=True).start()
 
@@ -164,8 +179,9 @@ class RosClient(StackClient):
 
     def _master_answers(self) -> bool:
         try:
-            GraphProbe(self.master_uri, f"/{self.ros.node_name}_init_{os.getpid()}",
-                       self.ros.health_timeout).master_pid()
+            GraphProbe(
+                self.master_uri, f"/{self.ros.node_name}_init_{os.getpid()}", self.ros.health_timeout
+            ).master_pid()
             return True
         except ProbeError:
             return False
@@ -179,17 +195,24 @@ class RosClient(StackClient):
         from dmp_recognition.msg import Decision, FaceState, MarkerFrame, ReactionEvent, RecognitionSignals
 
         st, t = self._state, self.topics
-        spec = [(t["signals"], RecognitionSignals, st.on_signals), (t["decision"], Decision, st.on_decision),
-                (t["marker_frames"], MarkerFrame, st.on_marker_frame),
-                (t["diagnostics"], DiagnosticArray, st.on_diagnostics),
-                (t["joint_states"], JointState, st.on_joint_states), (t["face_state"], FaceState, st.on_face_state),
-                (t["events"], ReactionEvent, st.on_reaction_event), (t["armed"], Bool, st.on_armed),
-                (t["estopped"], Bool, st.on_estopped)]
+        spec = [
+            (t["signals"], RecognitionSignals, st.on_signals),
+            (t["decision"], Decision, st.on_decision),
+            (t["marker_frames"], MarkerFrame, st.on_marker_frame),
+            (t["diagnostics"], DiagnosticArray, st.on_diagnostics),
+            (t["joint_states"], JointState, st.on_joint_states),
+            (t["face_state"], FaceState, st.on_face_state),
+            (t["events"], ReactionEvent, st.on_reaction_event),
+            (t["armed"], Bool, st.on_armed),
+            (t["estopped"], Bool, st.on_estopped),
+        ]
         with self._sub_lock:
             for sub in self._subs:
                 sub.unregister()
-            self._subs = [rospy.Subscriber(name, cls, self._guard(cb, name), queue_size=SUBSCRIBER_QUEUE)
-                          for name, cls, cb in spec]
+            self._subs = [
+                rospy.Subscriber(name, cls, self._guard(cb, name), queue_size=SUBSCRIBER_QUEUE)
+                for name, cls, cb in spec
+            ]
 
     def _guard(self, callback, topic: str):
         def run(msg) -> None:
@@ -197,6 +220,7 @@ class RosClient(StackClient):
                 callback(msg)
             except Exception as exc:  # noqa: BLE001 - a malformed message must not kill the subscriber thread
                 self._state.log("error", "console", f"cannot show a message of {topic}: {type(exc).__name__}: {exc}")
+
         return run
 
     def _resubscribe(self) -> None:
@@ -238,8 +262,9 @@ class RosClient(StackClient):
             import rospy
 
             if not self.ready.is_set():
-                raise CallFailed(f"not connected to ROS (master {self.master_uri} not reachable yet); {name} not "
-                                 f"called")
+                raise CallFailed(
+                    f"not connected to ROS (master {self.master_uri} not reachable yet); {name} not called"
+                )
             try:
                 rospy.wait_for_service(name, timeout=WAIT_FRACTION * timeout_s)
             except rospy.ROSException as exc:
@@ -284,13 +309,22 @@ class RosClient(StackClient):
         """Recognizer ``~set_threshold`` (dmp_recognition/SetThreshold)."""
         from dmp_recognition.srv import SetThreshold
 
-        return self._call("set_threshold", SetThreshold, (float(value),), self.ros.service_timeout,
-                          lambda r: (r.success, r.message, {"applied": bool(r.applied)}))
+        return self._call(
+            "set_threshold",
+            SetThreshold,
+            (float(value),),
+            self.ros.service_timeout,
+            lambda r: (r.success, r.message, {"applied": bool(r.applied)}),
+        )
 
     def load_model(self, path: str) -> Future:
         """Recognizer ``~load_model`` (dmp_recognition/LoadModel)."""
         from dmp_recognition.srv import LoadModel
 
-        return self._call("load_model", LoadModel, (str(path),), self.ros.load_model_timeout,
-                          lambda r: (r.success, r.message, {"applied": bool(r.applied),
-                                                            "behaviours": list(r.behaviours)}))
+        return self._call(
+            "load_model",
+            LoadModel,
+            (str(path),),
+            self.ros.load_model_timeout,
+            lambda r: (r.success, r.message, {"applied": bool(r.applied), "behaviours": list(r.behaviours)}),
+        )

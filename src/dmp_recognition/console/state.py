@@ -70,11 +70,20 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
         Monotonic and wall clocks, s (injectable for tests).
     """
 
-    def __init__(self, recognizer_node: str = "/recognizer", controller_node: str = "/icub_controller",
-                 rate_window: float = 2.0, stale_after: float = 1.0, rest_duration: float = 0.3,
-                 max_episode_duration: float = 5.0, log_lines: int = 2000, expected_rate: float = 30.0,
-                 diagnostics_timeout: float = 3.0, clock: Callable = time.monotonic,
-                 wall: Callable = time.time) -> None:
+    def __init__(
+        self,
+        recognizer_node: str = "/recognizer",
+        controller_node: str = "/icub_controller",
+        rate_window: float = 2.0,
+        stale_after: float = 1.0,
+        rest_duration: float = 0.3,
+        max_episode_duration: float = 5.0,
+        log_lines: int = 2000,
+        expected_rate: float = 30.0,
+        diagnostics_timeout: float = 3.0,
+        clock: Callable = time.monotonic,
+        wall: Callable = time.time,
+    ) -> None:
         self.clock, self.wall = clock, wall
         self.diagnostics_timeout = float(diagnostics_timeout)
         self.stale_after = float(stale_after)
@@ -88,8 +97,9 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
         self._lock = threading.RLock()
         self._log: deque = deque(maxlen=int(log_lines))
         self._seq = 0
-        self._versions = {k: 0 for k in ("link", "mocap", "recognition", "robot", "recording", "training",
-                                         "selection", "log")}
+        self._versions = {
+            k: 0 for k in ("link", "mocap", "recognition", "robot", "recording", "training", "selection", "log")
+        }
         self.link = LinkView(nodes={"recognizer": NodeView(recognizer_node), "controller": NodeView(controller_node)})
         self.mocap = MocapView(expected_rate_hz=float(expected_rate))
         self.recognition = RecognitionView()
@@ -106,19 +116,19 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
         self._last_signal_mono: float | None = None
         self._last_joint_mono: float | None = None
         self._last_seq: int | None = None
-        self._drawn_markers: list | None = None   # marker key / coordinates when mocap was last marked changed
-        self._drawn_joints: list | None = None    # joint positions when robot was last marked changed
+        self._drawn_markers: list | None = None  # marker key / coordinates when mocap was last marked changed
+        self._drawn_joints: list | None = None  # joint positions when robot was last marked changed
         self._active_episode: int | None = None
         self._last_elapsed = 0.0
         self._reset_requested = False
         self._joined_decided = False
         self._diag_levels: dict = {}
-        self._diag_seen: dict = {}    # status name -> (level, message, values) last applied
-        self._diag_time: dict = {}    # (role, task) -> clock time of its last status (cleared when the master goes)
-        self._listeners: list = []    # called (no arguments, under the state lock) whenever a panel changes
+        self._diag_seen: dict = {}  # status name -> (level, message, values) last applied
+        self._diag_time: dict = {}  # (role, task) -> clock time of its last status (cleared when the master goes)
+        self._listeners: list = []  # called (no arguments, under the state lock) whenever a panel changes
         self._model_behaviours: list = []
         self._extra_behaviours: list = []
-        self.recognizer_source: dict = {}   # LCM URL / channel / markers the recognizer listens to (its params)
+        self.recognizer_source: dict = {}  # LCM URL / channel / markers the recognizer listens to (its params)
 
     # ------------------------------------------------------------------ helpers
     def _touch(self, *panels: str) -> None:
@@ -176,7 +186,7 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
                 last = self._diag_time.get((role, task))
                 self._diag_time[role, task] = now
                 if last is None or now - last > self.diagnostics_timeout:
-                    self._diag_seen.pop(st.name, None)   # fresh again after a silence: redraw the line
+                    self._diag_seen.pop(st.name, None)  # fresh again after a silence: redraw the line
                 level = DIAG_LEVELS.get(int(st.level), str(st.level))
                 old = self._diag_levels.get(st.name)
                 self._diag_levels[st.name] = level
@@ -259,27 +269,39 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
             rb = self.robot
             rb.joint_rate_hz = self._joint_rate.rate(now=now)
             rb.joint_age = None if self._last_joint_mono is None else now - self._last_joint_mono
-            snap = Snapshot(link=copy.deepcopy(self.link), mocap=copy.deepcopy(m), recognition=copy.deepcopy(r),
-                            robot=copy.deepcopy(rb), recording=copy.deepcopy(self.recording),
-                            training=copy.deepcopy(self.training), selection=copy.deepcopy(self.selection),
-                            versions=dict(self._versions))
+            snap = Snapshot(
+                link=copy.deepcopy(self.link),
+                mocap=copy.deepcopy(m),
+                recognition=copy.deepcopy(r),
+                robot=copy.deepcopy(rb),
+                recording=copy.deepcopy(self.recording),
+                training=copy.deepcopy(self.training),
+                selection=copy.deepcopy(self.selection),
+                versions=dict(self._versions),
+            )
             self._mark_stale_diagnostics(snap, now)
             return snap
 
     def _mark_stale_diagnostics(self, snap: Snapshot, now: float) -> None:
         """In ``snap``: every diagnostics line without a fresh status within :attr:`diagnostics_timeout` seconds
         (or since the master went down) shows STALE and its last level, never a stale OK."""
-        lines = ((snap.mocap, "input", ("recognizer", "input")), (snap.mocap, "driver", ("recognizer", "driver")),
-                 (snap.recognition, "episodes", ("recognizer", "episodes")),
-                 (snap.robot, "safety", ("controller", "safety")))
+        lines = (
+            (snap.mocap, "input", ("recognizer", "input")),
+            (snap.mocap, "driver", ("recognizer", "driver")),
+            (snap.recognition, "episodes", ("recognizer", "episodes")),
+            (snap.robot, "safety", ("controller", "safety")),
+        )
         for view, name, key in lines:
             level = getattr(view, f"{name}_level")
             if not level:
-                continue        # never received: the line is not shown
+                continue  # never received: the line is not shown
             last = self._diag_time.get(key)
             if last is not None and now - last <= self.diagnostics_timeout:
                 continue
-            why = ("no diagnostics since the ROS master went down" if last is None else
-                   f"no diagnostics for {now - last:.0f} s")
+            why = (
+                "no diagnostics since the ROS master went down"
+                if last is None
+                else f"no diagnostics for {now - last:.0f} s"
+            )
             setattr(view, f"{name}_level", "STALE")
             setattr(view, f"{name}_message", f"{why} (last: {level} {getattr(view, f'{name}_message')})")

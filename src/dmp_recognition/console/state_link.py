@@ -26,11 +26,15 @@ class LinkPanel(PanelState):
                     self.log("ok", "ros", f"ROS master at {uri} is reachable")
                 else:
                     what = "lost" if old == "up" else "not reachable"
-                    self.log("error", "ros", f"ROS master at {uri} {what}: {detail or 'no answer'} -- is the stack "
-                                             f"running (roscore / make demo)?")
+                    self.log(
+                        "error",
+                        "ros",
+                        f"ROS master at {uri} {what}: {detail or 'no answer'} -- is the stack "
+                        f"running (roscore / make demo)?",
+                    )
                     for node in self.link.nodes.values():
                         node.state, node.detail = "unknown", "master down"
-                    self._diag_time.clear()    # diagnostics lines are STALE until fresh statuses arrive
+                    self._diag_time.clear()  # diagnostics lines are STALE until fresh statuses arrive
             self._touch("link")
 
     def set_ros_ready(self, ready: bool, detail: str = "") -> None:
@@ -53,8 +57,13 @@ class LinkPanel(PanelState):
                 if state == "up":
                     self.log("ok", role, f"{role} node {node.name} is running")
                 elif state == "dead" or old == "up":
-                    self.log("error", role, f"{role} node {node.name} died ({detail})" if old == "up" else
-                             f"{role} node {node.name} is not answering ({detail})")
+                    self.log(
+                        "error",
+                        role,
+                        f"{role} node {node.name} died ({detail})"
+                        if old == "up"
+                        else f"{role} node {node.name} is not answering ({detail})",
+                    )
                 else:
                     self.log("warn", role, f"{role} node {node.name} is not running ({detail})")
             self._touch("link")
@@ -67,12 +76,20 @@ class LinkPanel(PanelState):
             markers = params.get("markers") or {}
             objs = markers.get("objects")
             objs = list(objs.values()) if isinstance(objs, dict) else (list(objs) if objs else None)
-            source = {"lcm_url": inp.get("lcm_url") or None, "channel": inp.get("channel") or None,
-                      "wrist": markers.get("wrist") or None, "objects": objs}
+            source = {
+                "lcm_url": inp.get("lcm_url") or None,
+                "channel": inp.get("channel") or None,
+                "wrist": markers.get("wrist") or None,
+                "objects": objs,
+            }
             if any(source.values()) and source != self.recognizer_source:
                 self.recognizer_source = source
-                self.log("info", "recognizer", f"recognizer input: LCM {source['lcm_url'] or '(LCM default URL)'} "
-                                               f"channel {source['channel'] or '?'}")
+                self.log(
+                    "info",
+                    "recognizer",
+                    f"recognizer input: LCM {source['lcm_url'] or '(LCM default URL)'} "
+                    f"channel {source['channel'] or '?'}",
+                )
             seg = params.get("segmentation") or {}
             rd = _float(seg.get("rest_duration"))
             md = _float(seg.get("max_episode_duration"))

@@ -34,8 +34,9 @@ class MocapPanel(PanelState):
                     self._drop_times.extend([now] * min(gap, 10_000))
                 elif seq <= self._last_seq:
                     m.restarts += 1
-                    self.log("warn", "mocap", f"driver sequence jumped back ({self._last_seq} -> {seq}): driver "
-                                              f"restarted?")
+                    self.log(
+                        "warn", "mocap", f"driver sequence jumped back ({self._last_seq} -> {seq}): driver restarted?"
+                    )
             self._last_seq = seq
             markers = []
             tcm, led = list(msg.tcm_ids), list(msg.led_ids)
@@ -49,8 +50,9 @@ class MocapPanel(PanelState):
             m.markers = markers
             m.total = len(markers)
             m.visible = sum(mk.visible for mk in markers)
-            key = [hash((mk.name, mk.visible)) for mk in markers] + [c for mk in markers if mk.visible
-                                                                     for c in mk.position]
+            key = [hash((mk.name, mk.visible)) for mk in markers] + [
+                c for mk in markers if mk.visible for c in mk.position
+            ]
             if _moved(key, self._drawn_markers, MOCAP_REDRAW_M):
                 self._drawn_markers = key
                 self._touch("mocap")

@@ -60,16 +60,19 @@ class RecognitionPanel(PanelState):
                 r.elapsed, r.frames = float(msg.elapsed), int(msg.frames)
                 if msg.signals:
                     errs = list(msg.cumulative_errors)
-                    r.bars = [BarView(b, o, float(s), float(errs[k]) if k < len(errs) else math.nan)
-                              for k, (b, o, s) in enumerate(zip(msg.behaviours, msg.objects, msg.signals))]
+                    r.bars = [
+                        BarView(b, o, float(s), float(errs[k]) if k < len(errs) else math.nan)
+                        for k, (b, o, s) in enumerate(zip(msg.behaviours, msg.objects, msg.signals))
+                    ]
                     r.bars_episode, r.bars_live = episode, True
             else:
                 if self._active_episode is not None:
                     if state == "REJECTED":
                         self._last_elapsed = max(self._last_elapsed, float(msg.elapsed))
                         if msg.signals:
-                            r.bars = [BarView(b, o, float(s)) for b, o, s in
-                                      zip(msg.behaviours, msg.objects, msg.signals)]
+                            r.bars = [
+                                BarView(b, o, float(s)) for b, o, s in zip(msg.behaviours, msg.objects, msg.signals)
+                            ]
                     self._end_episode("rejected" if state == "REJECTED" else "rest")
                 r.bars_live = False
             shown = (episode, state, r.bars_live)
@@ -95,30 +98,43 @@ class RecognitionPanel(PanelState):
         motion = last - self.rest_duration
         if d is None and self._joined_decided:
             r.last_episode = f"episode {ep}: decided before the console saw its decision ({reason})"
-            self.log("info", "recognizer", f"episode {ep} ended ({reason}); its decision was made before the "
-                                           f"console connected")
+            self.log(
+                "info",
+                "recognizer",
+                f"episode {ep} ended ({reason}); its decision was made before the console connected",
+            )
             return
         if d is None:
             r.last_episode = f"episode {ep}: no decision ({reason}, {last:.2f} s)"
-            self.log("warn", "recognizer", f"episode {ep} ended without a decision ({reason}, {last:.2f} s after "
-                                           f"onset)")
+            self.log(
+                "warn", "recognizer", f"episode {ep} ended without a decision ({reason}, {last:.2f} s after onset)"
+            )
             return
         d.end_reason = reason
         if how == "rejected":  # the recognizer rejected the episode after deciding (rest check): retracted
             d.status, d.end_reason = "retracted", "no known action"
             r.last_episode = f"episode {ep}: {d.behaviour}/{d.object} RETRACTED: no known action"
-            self.log("warn", "recognizer", f"episode {ep} ended rejected: its decision {d.behaviour} on {d.object} "
-                                           "is retracted (no known action)")
+            self.log(
+                "warn",
+                "recognizer",
+                f"episode {ep} ended rejected: its decision {d.behaviour} on {d.object} is retracted (no known action)",
+            )
             return
         if reason == "rest" and motion > 0:
             d.motion_duration = motion
             d.percent = min(100.0, 100.0 * d.latency / motion)
             d.status = "final"
-            r.last_episode = (f"episode {ep}: {d.behaviour}/{d.object} at {d.latency:.2f} s = {d.percent:.0f} % "
-                              f"of a {motion:.2f} s motion")
-            self.log("info", "recognizer", f"episode {ep} ended at rest: motion ~{motion:.2f} s, decision "
-                                           f"{d.behaviour} on {d.object} at {d.latency:.2f} s = {d.percent:.0f} % "
-                                           f"of the motion")
+            r.last_episode = (
+                f"episode {ep}: {d.behaviour}/{d.object} at {d.latency:.2f} s = {d.percent:.0f} % "
+                f"of a {motion:.2f} s motion"
+            )
+            self.log(
+                "info",
+                "recognizer",
+                f"episode {ep} ended at rest: motion ~{motion:.2f} s, decision "
+                f"{d.behaviour} on {d.object} at {d.latency:.2f} s = {d.percent:.0f} % "
+                f"of the motion",
+            )
         else:
             d.status = "unknown"
             r.last_episode = f"episode {ep}: {d.behaviour}/{d.object} at {d.latency:.2f} s ({reason}: % unknown)"
@@ -127,15 +143,27 @@ class RecognitionPanel(PanelState):
     def on_decision(self, msg) -> None:
         """A ``dmp_recognition/Decision`` (``~decision``, one per episode)."""
         with self._lock:
-            d = DecisionView(episode=int(msg.episode), behaviour=msg.behaviour, object=msg.object,
-                             ratio=float(msg.ratio), threshold=float(msg.threshold), latency=float(msg.latency),
-                             frames=int(msg.frames), mode=msg.mode, wall=self.wall())
+            d = DecisionView(
+                episode=int(msg.episode),
+                behaviour=msg.behaviour,
+                object=msg.object,
+                ratio=float(msg.ratio),
+                threshold=float(msg.threshold),
+                latency=float(msg.latency),
+                frames=int(msg.frames),
+                mode=msg.mode,
+                wall=self.wall(),
+            )
             self.recognition.decision = d
             if math.isfinite(d.threshold):
                 self.recognition.threshold = d.threshold
-            self.log("ok", "recognizer", f"DECISION episode {d.episode}: {d.behaviour} on {d.object} "
-                                         f"{d.latency:.3f} s after onset (ratio {d.ratio:.2f}, Upsilon "
-                                         f"{d.threshold:g}, {d.frames} frames)")
+            self.log(
+                "ok",
+                "recognizer",
+                f"DECISION episode {d.episode}: {d.behaviour} on {d.object} "
+                f"{d.latency:.3f} s after onset (ratio {d.ratio:.2f}, Upsilon "
+                f"{d.threshold:g}, {d.frames} frames)",
+            )
             self._touch("recognition")
 
     def expect_episode_reset(self) -> None:

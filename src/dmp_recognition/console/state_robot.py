@@ -44,8 +44,10 @@ class RobotPanel(PanelState):
         now = self.clock()
         with self._lock:
             vel = list(msg.velocity)
-            self.robot.joints = [JointView(n, float(p), float(vel[k]) if k < len(vel) else math.nan)
-                                 for k, (n, p) in enumerate(zip(msg.name, msg.position))]
+            self.robot.joints = [
+                JointView(n, float(p), float(vel[k]) if k < len(vel) else math.nan)
+                for k, (n, p) in enumerate(zip(msg.name, msg.position))
+            ]
             _count(self._joint_rate, now, self._last_joint_mono, self.stale_after)
             self._last_joint_mono = now
             key = [hash(tuple(msg.name))] + [j.position for j in self.robot.joints]
@@ -57,8 +59,10 @@ class RobotPanel(PanelState):
         """``dmp_recognition/FaceState``."""
         with self._lock:
             eyes = "open" if msg.eyelids_open else "closed"
-            self.robot.face = (f"eyebrows {msg.left_eyebrow}/{msg.right_eyebrow}, mouth {msg.mouth}, eyelids "
-                               f"{msg.eyelids} ({eyes}), {msg.blinks} blinks")
+            self.robot.face = (
+                f"eyebrows {msg.left_eyebrow}/{msg.right_eyebrow}, mouth {msg.mouth}, eyelids "
+                f"{msg.eyelids} ({eyes}), {msg.blinks} blinks"
+            )
             self._touch("robot")
 
     def on_reaction_event(self, msg) -> None:

@@ -27,9 +27,9 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from multiprocessing.queues import Queue as MPQueue
 
-PROGRESS_PERIOD_S = 0.2        # shortest interval between progress messages from the worker
-POLL_S = 0.1                   # queue poll of the parent's reader thread
-JOIN_S = 2.0                   # wait for the worker to exit after its last message
+PROGRESS_PERIOD_S = 0.2  # shortest interval between progress messages from the worker
+POLL_S = 0.1  # queue poll of the parent's reader thread
+JOIN_S = 2.0  # wait for the worker to exit after its last message
 
 
 class TrainingError(RuntimeError):
@@ -49,8 +49,13 @@ class TrainingSettings:
     @classmethod
     def from_config(cls, tr) -> TrainingSettings:
         """From a :class:`~dmp_recognition.console.config.TrainingSection`."""
-        return cls(split=tr.split, max_epochs=tr.max_epochs, rollout_epochs=tr.rollout_epochs,
-                   hidden=list(tr.hidden), seed=tr.seed)
+        return cls(
+            split=tr.split,
+            max_epochs=tr.max_epochs,
+            rollout_epochs=tr.rollout_epochs,
+            hidden=list(tr.hidden),
+            seed=tr.seed,
+        )
 
 
 def select_trials(folder, split: str = "train") -> list:
@@ -70,8 +75,10 @@ def select_trials(folder, split: str = "train") -> list:
     trials = ts.trials if split == "all" else ts.split(split)
     labelled = [t for t in trials if t.behaviour is not None and t.object is not None]
     if not labelled:
-        raise TrainingError(f"{folder}: no labelled trials in split {split!r} ({len(ts.trials)} trials in all); "
-                            f"record demonstrations first")
+        raise TrainingError(
+            f"{folder}: no labelled trials in split {split!r} ({len(ts.trials)} trials in all); "
+            f"record demonstrations first"
+        )
     return labelled
 
 
@@ -143,15 +150,19 @@ def train_worker(folder: str, out: str, settings: dict, queue, log_path: str = "
         s = TrainingSettings(**settings)
         trials = select_trials(folder, s.split)
         queue.put(("started", len(trials), sorted({t.behaviour for t in trials})))
-        lib = BehaviourLibrary(hidden=tuple(s.hidden), max_epochs=s.max_epochs, rollout_epochs=s.rollout_epochs,
-                               seed=s.seed, progress=True)
+        lib = BehaviourLibrary(
+            hidden=tuple(s.hidden), max_epochs=s.max_epochs, rollout_epochs=s.rollout_epochs, seed=s.seed, progress=True
+        )
         try:
             lib.fit(demonstrations_from_trials(trials))
         except DemonstrationError as exc:
             raise TrainingError(str(exc)) from exc
         path = lib.save(out)
-        summary = {"behaviours": list(lib.behaviours_), "trials": len(trials),
-                   "seconds": round(float(lib.training_report_.get("seconds", 0.0)), 2)}
+        summary = {
+            "behaviours": list(lib.behaviours_),
+            "trials": len(trials),
+            "seconds": round(float(lib.training_report_.get("seconds", 0.0)), 2),
+        }
         queue.put(("done", str(path), summary))
     except TrainingError as exc:
         queue.put(("error", str(exc)))
@@ -222,12 +233,22 @@ class TrainingJob:
             raise TrainingError(f"cannot create {self.out.parent}: {exc}") from exc
         with real_stderr():
             self._queue = self._ctx.Queue()
-            self.process = self._ctx.Process(target=train_worker, name="console training", daemon=True,
-                                             args=(str(self.folder), str(self.out), asdict(self.settings),
-                                                   self._queue, self.log_path))
+            self.process = self._ctx.Process(
+                target=train_worker,
+                name="console training",
+                daemon=True,
+                args=(str(self.folder), str(self.out), asdict(self.settings), self._queue, self.log_path),
+            )
             self.process.start()
-        self._update(phase="starting", progress=0.0, done=0, total=0, model_path="", elapsed=0.0,
-                     message=f"training on {len(trials)} trials of {self.folder}")
+        self._update(
+            phase="starting",
+            progress=0.0,
+            done=0,
+            total=0,
+            model_path="",
+            elapsed=0.0,
+            message=f"training on {len(trials)} trials of {self.folder}",
+        )
         self._log("info", f"training started: {len(trials)} trials of {self.folder} -> {self.out}")
         self._reader.start()
         return self
@@ -257,8 +278,10 @@ class TrainingJob:
                         continue
                     if not process.is_alive():
                         code = process.exitcode
-                        self.outcome, self.error = "failed", (f"training process exited (code {code}) without a "
-                                                              f"result; see {self.log_path}")
+                        self.outcome, self.error = (
+                            "failed",
+                            (f"training process exited (code {code}) without a result; see {self.log_path}"),
+                        )
                         break
                     self._update(elapsed=time.monotonic() - self._started)
                     continue
@@ -268,8 +291,13 @@ class TrainingJob:
                 elif kind == "progress":
                     done, total = int(msg[1]), int(msg[2])
                     self.progress = (done, total)
-                    self._update(phase="running", done=done, total=total, progress=done / total if total else 0.0,
-                                 elapsed=time.monotonic() - self._started)
+                    self._update(
+                        phase="running",
+                        done=done,
+                        total=total,
+                        progress=done / total if total else 0.0,
+                        elapsed=time.monotonic() - self._started,
+                    )
                 elif kind == "done":
                     self.outcome, self.model_path, self.summary = "done", msg[1], msg[2]
                     break
@@ -281,9 +309,14 @@ class TrainingJob:
                 self.process.join(JOIN_S)
             elapsed = time.monotonic() - self._started
             if self.outcome == "done":
-                self._update(phase="done", progress=1.0, model_path=self.model_path, elapsed=elapsed,
-                             message=f"model {self.model_path} ({', '.join(self.summary.get('behaviours', []))}) "
-                                     f"in {elapsed:.1f} s")
+                self._update(
+                    phase="done",
+                    progress=1.0,
+                    model_path=self.model_path,
+                    elapsed=elapsed,
+                    message=f"model {self.model_path} ({', '.join(self.summary.get('behaviours', []))}) "
+                    f"in {elapsed:.1f} s",
+                )
                 self._log("ok", f"training done in {elapsed:.1f} s: {self.model_path}")
             elif self.outcome == "cancelled":
                 self._update(phase="cancelled", message="training cancelled", elapsed=elapsed)

@@ -15,8 +15,10 @@ import numpy as np
 from dmp_recognition.datasets.trials import TrialFormatError, read_manifest, read_trials
 
 DUPLICATE_TOLERANCE_M = 1e-4  # two trials whose hand positions all agree within 0.1 mm are the same recording
-MIN_PER_CLASS_REASON = ("the paper trained on 30 demonstrations per behaviour and object (50 repetitions, 60 % "
-                        "for training); see the learning curve in docs/lab_setup.md")
+MIN_PER_CLASS_REASON = (
+    "the paper trained on 30 demonstrations per behaviour and object (50 repetitions, 60 % "
+    "for training); see the learning curve in docs/lab_setup.md"
+)
 
 
 def class_counts(folder: str | os.PathLike) -> dict:
@@ -33,8 +35,7 @@ def class_counts(folder: str | os.PathLike) -> dict:
     return counts
 
 
-def find_duplicate(folder: str | os.PathLike, trial_id: str, tolerance_m: float = DUPLICATE_TOLERANCE_M
-                   ) -> str | None:
+def find_duplicate(folder: str | os.PathLike, trial_id: str, tolerance_m: float = DUPLICATE_TOLERANCE_M) -> str | None:
     """Id of an earlier trial of ``folder`` with the same hand trajectory as ``trial_id`` (same number of frames,
     same occlusions, every position within ``tolerance_m`` metres), or None."""
     try:
@@ -49,8 +50,9 @@ def find_duplicate(folder: str | os.PathLike, trial_id: str, tolerance_m: float 
     for other in trials[:k]:
         if other.hand.shape != new.hand.shape:
             continue
-        if np.array_equal(np.isfinite(other.hand), mask) and \
-                np.all(np.abs(other.hand[mask] - new.hand[mask]) <= tolerance_m):
+        if np.array_equal(np.isfinite(other.hand), mask) and np.all(
+            np.abs(other.hand[mask] - new.hand[mask]) <= tolerance_m
+        ):
             return other.trial_id
     return None
 

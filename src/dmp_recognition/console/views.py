@@ -20,7 +20,7 @@ EVENT_KINDS = {0: "STARTED", 1: "STEP", 2: "DONE", 3: "REFUSED", 4: "PREEMPTED",
 DIAG_LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
 LOG_LEVELS = ("info", "ok", "warn", "error")
 ROLES = ("recognizer", "controller")
-MAX_EPISODE_SLACK_S = 0.05   # an episode whose last elapsed time is this close to the maximum ended by it
+MAX_EPISODE_SLACK_S = 0.05  # an episode whose last elapsed time is this close to the maximum ended by it
 
 
 @dataclass
@@ -49,9 +49,9 @@ class LinkView:
     """Connection to the ROS graph."""
 
     master_uri: str = ""
-    master: str = "unknown"       # unknown | up | down
+    master: str = "unknown"  # unknown | up | down
     master_detail: str = ""
-    ros_ready: bool = False       # rospy initialised and subscribed
+    ros_ready: bool = False  # rospy initialised and subscribed
     ros_detail: str = "connecting"
     nodes: dict = field(default_factory=dict)
 
@@ -71,15 +71,15 @@ class MocapView:
 
     frames: int = 0
     rate_hz: float = 0.0
-    age: float | None = None          # s since the last frame (None: never)
+    age: float | None = None  # s since the last frame (None: never)
     stale: bool = True
     frame_id: str = ""
     markers: list = field(default_factory=list)
     visible: int = 0
     total: int = 0
-    drops: int = 0                    # frames missing in the driver sequence since the console started
-    drops_window: int = 0             # ... within the rate window
-    restarts: int = 0                 # backward jumps of the driver sequence (driver restarted)
+    drops: int = 0  # frames missing in the driver sequence since the console started
+    drops_window: int = 0  # ... within the rate window
+    restarts: int = 0  # backward jumps of the driver sequence (driver restarted)
     input_level: str = ""
     input_message: str = ""
     input_values: dict = field(default_factory=dict)
@@ -108,13 +108,13 @@ class DecisionView:
     object: str
     ratio: float
     threshold: float
-    latency: float                    # s from motion onset to the decision
+    latency: float  # s from motion onset to the decision
     frames: int
     mode: str
-    wall: float                       # console receive time, s since the epoch
-    percent: float | None = None      # percent of the motion observed at the decision (None: not known yet)
+    wall: float  # console receive time, s since the epoch
+    percent: float | None = None  # percent of the motion observed at the decision (None: not known yet)
     motion_duration: float | None = None
-    status: str = "pending"           # pending (episode running) | final | unknown (max duration / reset)
+    status: str = "pending"  # pending (episode running) | final | unknown (max duration / reset)
     end_reason: str = ""
 
 
@@ -129,7 +129,7 @@ class RecognitionView:
     frames: int = 0
     bars: list = field(default_factory=list)
     bars_episode: int = 0
-    bars_live: bool = False           # false: the bars are those of an episode that has ended
+    bars_live: bool = False  # false: the bars are those of an episode that has ended
     rate_hz: float = 0.0
     age: float | None = None
     stale: bool = True
@@ -162,8 +162,8 @@ class RobotView:
     estopped: bool | None = None
     estop_reason: str = ""
     arm_message: str = ""
-    reaction: str = ""                # current reaction ("" = none)
-    step: str = ""                    # current reaction step
+    reaction: str = ""  # current reaction ("" = none)
+    step: str = ""  # current reaction step
     last_event: str = ""
     joints: list = field(default_factory=list)
     joint_rate_hz: float = 0.0
@@ -189,7 +189,7 @@ class RecordingView:
     trials: int = 0
     last_trial: str = ""
     counts: dict = field(default_factory=dict)  # (behaviour, object) -> trials in the folder
-    min_per_class: int = 0                      # recommended minimum per class (0: none shown)
+    min_per_class: int = 0  # recommended minimum per class (0: none shown)
 
 
 @dataclass
@@ -232,8 +232,8 @@ class Snapshot:
 # At rest the stream keeps changing in its last digits (marker noise, joint jitter): a panel is marked changed
 # only when what it shows moves by more than this, or its markers' / joints' set changes; the app's periodic
 # redraw (every AGE_REFRESH_S) shows the small changes. This is what keeps the console cheap while nothing happens.
-MOCAP_REDRAW_M = 0.005        # a marker moved by more than 5 mm since the mocap panel was last marked changed
-JOINT_REDRAW_RAD = 0.0087     # a joint moved by more than 0.5 degree since the robot panel was last marked changed
+MOCAP_REDRAW_M = 0.005  # a marker moved by more than 5 mm since the mocap panel was last marked changed
+JOINT_REDRAW_RAD = 0.0087  # a joint moved by more than 0.5 degree since the robot panel was last marked changed
 
 
 def _moved(new: list, old: list | None, tol: float) -> bool:

@@ -111,11 +111,13 @@ class ReachingParameters:
     object_jitter: float = 0.005
     start: tuple = (0.10, -0.25, 0.95)
     start_sd: tuple = (0.03, 0.03, 0.02)
-    end_offset: dict = field(default_factory=lambda: {"R": (-0.01, -0.07, 0.0), "D": (-0.07, 0.0, 0.0),
-                                                      "L": (-0.01, 0.07, 0.0)})
+    end_offset: dict = field(
+        default_factory=lambda: {"R": (-0.01, -0.07, 0.0), "D": (-0.07, 0.0, 0.0), "L": (-0.01, 0.07, 0.0)}
+    )
     end_sd: float = 0.01
-    via_offset: dict = field(default_factory=lambda: {"R": (-0.04, -0.15, 0.02), "D": (-0.12, 0.0, 0.0),
-                                                      "L": (-0.04, 0.15, 0.02)})
+    via_offset: dict = field(
+        default_factory=lambda: {"R": (-0.04, -0.15, 0.02), "D": (-0.12, 0.0, 0.0), "L": (-0.04, 0.15, 0.02)}
+    )
     via_gain_sd: float = 0.25
     straight_sd: float = 0.02
     weak_curvature_prob: float = 0.2
@@ -140,12 +142,12 @@ class ReachingParameters:
 
 def minimum_jerk(s: np.ndarray) -> np.ndarray:
     """Minimum-jerk profile 10 s^3 - 15 s^4 + 6 s^5 on s in [0, 1]."""
-    return s ** 3 * (10.0 - 15.0 * s + 6.0 * s ** 2)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
 
 
 def _bump(u: np.ndarray, q: float) -> np.ndarray:
     w = np.clip(u, 0.0, 1.0) ** q
-    return 64.0 * w ** 3 * (1.0 - w) ** 3
+    return 64.0 * w**3 * (1.0 - w) ** 3
 
 
 def _low_pass_noise(rng: np.random.Generator, n: int, dim: int, sd: float, tau: float, dt: float) -> np.ndarray:
@@ -158,8 +160,7 @@ def _low_pass_noise(rng: np.random.Generator, n: int, dim: int, sd: float, tau: 
     return out
 
 
-def generate_trial(behaviour: str, obj: str, rng: np.random.Generator, p: ReachingParameters,
-                   trial_id: str) -> Trial:
+def generate_trial(behaviour: str, obj: str, rng: np.random.Generator, p: ReachingParameters, trial_id: str) -> Trial:
     """One trial of ``behaviour`` on ``obj`` drawn with ``rng`` (see the module docstring for the model)."""
     if behaviour not in BEHAVIOURS or obj not in p.objects:
         raise ValueError(f"unknown class ({behaviour!r}, {obj!r})")
@@ -188,7 +189,7 @@ def generate_trial(behaviour: str, obj: str, rng: np.random.Generator, p: Reachi
     n = int(np.ceil((rest0 + duration + rest1) * p.rate_hz)) + 1
     t = np.arange(n) * dt
     tau = np.clip((t - rest0) / duration, 0.0, 1.0)
-    u = minimum_jerk(tau ** r)
+    u = minimum_jerk(tau**r)
     path = start[None] + (end - start)[None] * u[:, None] + c[None] * _bump(u, q)[:, None]
     hand = path + _low_pass_noise(rng, n, 3, p.tremor_sd, p.tremor_time_constant, dt)
     hand += rng.normal(0, p.marker_noise_sd * p.noise_scale, hand.shape)
@@ -197,13 +198,22 @@ def generate_trial(behaviour: str, obj: str, rng: np.random.Generator, p: Reachi
     while k < n:
         if rng.random() < p.dropout_prob:
             length = int(rng.integers(1, p.dropout_max + 1))
-            hand[k:k + length] = np.nan
+            hand[k : k + length] = np.nan
             dropped += min(length, n - k)
             k += length
         k += 1
-    meta = {"duration": duration, "rest_before": rest0, "rest_after": rest1, "weak_curvature": weak,
-            "curvature_gain": float(gain), "peak_warp": float(q), "skew": float(r), "dropped_frames": dropped,
-            "motion_start_time": rest0, "motion_end_time": rest0 + duration}
+    meta = {
+        "duration": duration,
+        "rest_before": rest0,
+        "rest_after": rest1,
+        "weak_curvature": weak,
+        "curvature_gain": float(gain),
+        "peak_warp": float(q),
+        "skew": float(r),
+        "dropped_frames": dropped,
+        "motion_start_time": rest0,
+        "motion_end_time": rest0 + duration,
+    }
     return Trial(t=t, hand=hand, objects=objects, behaviour=behaviour, object=obj, trial_id=trial_id, meta=meta)
 
 
@@ -232,6 +242,12 @@ def generate_reaching(params: ReachingParameters | None = None, seed: int = 2010
                 trials.append(generate_trial(b, o, rng, p, f"{b}_{o}_{k:03d}"))
     paper_split(trials, p.train_fraction, seed=seed)
     gen = {"name": "dmp_recognition.datasets.reaching", "seed": seed, "parameters": asdict(p)}
-    return TrialSet(trials=trials, objects=list(p.objects), behaviours=list(BEHAVIOURS), rate_hz=p.rate_hz,
-                    dim=3, description="Generated stand-in for Akgun et al. 2010's reaching experiment",
-                    generator=gen)
+    return TrialSet(
+        trials=trials,
+        objects=list(p.objects),
+        behaviours=list(BEHAVIOURS),
+        rate_hz=p.rate_hz,
+        dim=3,
+        description="Generated stand-in for Akgun et al. 2010's reaching experiment",
+        generator=gen,
+    )

@@ -135,7 +135,7 @@ class AltReachingParameters:
 def bezier(u: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Cubic Bezier curve through control ``points`` (4, D) at parameters ``u`` (T,); returns (T, D)."""
     u = np.asarray(u, dtype=float)[:, None]
-    w = np.hstack([(1 - u) ** 3, 3 * (1 - u) ** 2 * u, 3 * (1 - u) * u ** 2, u ** 3])
+    w = np.hstack([(1 - u) ** 3, 3 * (1 - u) ** 2 * u, 3 * (1 - u) * u**2, u**3])
     return w @ np.asarray(points, dtype=float)
 
 
@@ -183,13 +183,20 @@ def _occlude(hand: np.ndarray, rng: np.random.Generator, p: AltReachingParameter
     for _ in range(int(rng.poisson(p.gaps_per_trial))):
         length = int(rng.integers(1, p.gap_max + 1))
         k = int(rng.integers(0, max(1, n - length)))
-        hand[k:k + length] = np.nan
+        hand[k : k + length] = np.nan
         dropped += length
     return dropped
 
 
-def generate_trial(behaviour: str, obj: str, rng: np.random.Generator, p: AltReachingParameters, trial_id: str,
-                   objects: dict, rest: np.ndarray) -> Trial:
+def generate_trial(
+    behaviour: str,
+    obj: str,
+    rng: np.random.Generator,
+    p: AltReachingParameters,
+    trial_id: str,
+    objects: dict,
+    rest: np.ndarray,
+) -> Trial:
     """One trial of ``behaviour`` on ``obj`` with the block's ``objects`` and rest location ``rest`` (m)."""
     if behaviour not in BEHAVIOURS or obj not in objects:
         raise ValueError(f"unknown class ({behaviour!r}, {obj!r})")
@@ -212,11 +219,27 @@ def generate_trial(behaviour: str, obj: str, rng: np.random.Generator, p: AltRea
     hand += amp_t[None] * np.sin(2 * math.pi * freq * t[:, None] + rng.uniform(0, 2 * math.pi, 3)[None])
     hand += rng.normal(0.0, p.marker_noise_sd, hand.shape)
     dropped = _occlude(hand, rng, p)
-    meta = {"duration": duration, "rest_before": rest0, "rest_after": rest1, "curvature": kind,
-            "lateral_m": amp, "lognormal_sigma": sigma, "control_fractions": [a1, a2], "dropped_frames": dropped,
-            "motion_start_time": rest0, "motion_end_time": rest0 + duration}
-    return Trial(t=t, hand=hand, objects={k: v.copy() for k, v in objects.items()}, behaviour=behaviour, object=obj,
-                 trial_id=trial_id, meta=meta)
+    meta = {
+        "duration": duration,
+        "rest_before": rest0,
+        "rest_after": rest1,
+        "curvature": kind,
+        "lateral_m": amp,
+        "lognormal_sigma": sigma,
+        "control_fractions": [a1, a2],
+        "dropped_frames": dropped,
+        "motion_start_time": rest0,
+        "motion_end_time": rest0 + duration,
+    }
+    return Trial(
+        t=t,
+        hand=hand,
+        objects={k: v.copy() for k, v in objects.items()},
+        behaviour=behaviour,
+        object=obj,
+        trial_id=trial_id,
+        meta=meta,
+    )
 
 
 def generate_reaching_alt(params: AltReachingParameters | None = None, seed: int = 2010) -> TrialSet:
@@ -243,20 +266,30 @@ def generate_reaching_alt(params: AltReachingParameters | None = None, seed: int
     trials = []
     for k, (b, o) in enumerate(order):
         if k % p.block_size == 0:
-            objects = {name: np.asarray(pos, float) + rng.normal(0.0, p.object_block_sd, 3)
-                       for name, pos in p.objects.items()}
+            objects = {
+                name: np.asarray(pos, float) + rng.normal(0.0, p.object_block_sd, 3) for name, pos in p.objects.items()
+            }
             rest = np.asarray(p.start, float) + rng.normal(0.0, p.start_block_sd, 3)
         trials.append(generate_trial(b, o, rng, p, f"alt_{b}_{o}_{counts[(b, o)]:03d}", objects, rest))
         counts[(b, o)] += 1
     paper_split(trials, p.train_fraction, seed=seed)
     gen = {"name": "dmp_recognition.datasets.reaching_alt", "seed": seed, "parameters": asdict(p)}
-    return TrialSet(trials=trials, objects=list(p.objects), behaviours=list(BEHAVIOURS), rate_hz=p.rate_hz, dim=3,
-                    description="Second generated reaching set (Bezier paths, log-normal speed, every behaviour "
-                                "ends at the object)", generator=gen)
+    return TrialSet(
+        trials=trials,
+        objects=list(p.objects),
+        behaviours=list(BEHAVIOURS),
+        rate_hz=p.rate_hz,
+        dim=3,
+        description="Second generated reaching set (Bezier paths, log-normal speed, every behaviour "
+        "ends at the object)",
+        generator=gen,
+    )
 
 
-GENERATORS = {"reaching": "dmp_recognition.datasets.reaching:generate_reaching",
-              "reaching_alt": "dmp_recognition.datasets.reaching_alt:generate_reaching_alt"}
+GENERATORS = {
+    "reaching": "dmp_recognition.datasets.reaching:generate_reaching",
+    "reaching_alt": "dmp_recognition.datasets.reaching_alt:generate_reaching_alt",
+}
 
 
 def generate(name: str, seed: int = 2010, **parameters) -> TrialSet:

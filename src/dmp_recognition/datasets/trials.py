@@ -85,8 +85,7 @@ class Trial:
             raise TrialFormatError(f"trial {self.trial_id}: t must be 1-D, got shape {self.t.shape}")
         if self.hand.ndim != 2 or self.hand.shape[0] != self.t.shape[0]:
             raise TrialFormatError(
-                f"trial {self.trial_id}: hand must have shape (T, D) with T={self.t.shape[0]}, "
-                f"got {self.hand.shape}"
+                f"trial {self.trial_id}: hand must have shape (T, D) with T={self.t.shape[0]}, got {self.hand.shape}"
             )
         if not np.all(np.isfinite(self.t)):
             raise TrialFormatError(f"trial {self.trial_id}: t contains non-finite values")
@@ -189,8 +188,7 @@ def write_trial_csv(path: str | os.PathLike, trial: Trial, object_names: Sequenc
         blocks.append(np.broadcast_to(p, (T, trial.dim)))
     data = np.hstack(blocks)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(path, data, delimiter=",", header=",".join(_columns(trial.dim, object_names)),
-               comments="", fmt="%.9g")
+    np.savetxt(path, data, delimiter=",", header=",".join(_columns(trial.dim, object_names)), comments="", fmt="%.9g")
 
 
 def read_trial_csv(path: str | os.PathLike, dim: int, object_names: Sequence[str], **labels) -> Trial:
@@ -209,9 +207,9 @@ def read_trial_csv(path: str | os.PathLike, dim: int, object_names: Sequence[str
         raise TrialFormatError(f"{path}: {data.shape[1]} columns, expected {len(expected)}")
     objects = {}
     for i, name in enumerate(object_names):
-        block = data[:, 1 + dim * (i + 1): 1 + dim * (i + 2)]
+        block = data[:, 1 + dim * (i + 1) : 1 + dim * (i + 2)]
         objects[name] = block[0].copy() if np.allclose(block, block[:1], equal_nan=True) else block
-    return Trial(t=data[:, 0], hand=data[:, 1:1 + dim], objects=objects, **labels)
+    return Trial(t=data[:, 0], hand=data[:, 1 : 1 + dim], objects=objects, **labels)
 
 
 def write_trials(folder: str | os.PathLike, trial_set: TrialSet) -> Path:
@@ -225,13 +223,27 @@ def write_trials(folder: str | os.PathLike, trial_set: TrialSet) -> Path:
     for tr in trial_set.trials:
         rel = f"trials/{tr.trial_id}.csv"
         write_trial_csv(folder / rel, tr, trial_set.objects)
-        entries.append({"id": tr.trial_id, "file": rel, "behaviour": tr.behaviour, "object": tr.object,
-                        "split": tr.split, "meta": tr.meta})
+        entries.append(
+            {
+                "id": tr.trial_id,
+                "file": rel,
+                "behaviour": tr.behaviour,
+                "object": tr.object,
+                "split": tr.split,
+                "meta": tr.meta,
+            }
+        )
     manifest = {
-        "format": FORMAT_NAME, "version": FORMAT_VERSION, "dim": trial_set.dim, "units": trial_set.units,
-        "rate_hz": trial_set.rate_hz, "objects": list(trial_set.objects),
-        "behaviours": list(trial_set.behaviours), "description": trial_set.description,
-        "generator": trial_set.generator, "trials": entries,
+        "format": FORMAT_NAME,
+        "version": FORMAT_VERSION,
+        "dim": trial_set.dim,
+        "units": trial_set.units,
+        "rate_hz": trial_set.rate_hz,
+        "objects": list(trial_set.objects),
+        "behaviours": list(trial_set.behaviours),
+        "description": trial_set.description,
+        "generator": trial_set.generator,
+        "trials": entries,
     }
     path = folder / "manifest.json"
     tmp = path.with_suffix(".json.tmp")
@@ -343,12 +355,28 @@ def read_trials(folder: str | os.PathLike, split: str | None = None) -> TrialSet
     for entry in m.trials:
         if split is not None and entry.split != split:
             continue
-        trials.append(read_trial_csv(
-            trial_file(folder, entry.file), m.dim, m.objects, behaviour=entry.behaviour, object=entry.object,
-            trial_id=entry.id, split=entry.split, meta=entry.meta or {},
-        ))
-    return TrialSet(trials=trials, objects=list(m.objects), behaviours=list(m.behaviours), rate_hz=float(m.rate_hz),
-                    dim=m.dim, units=m.units, description=m.description or "", generator=m.generator or {})
+        trials.append(
+            read_trial_csv(
+                trial_file(folder, entry.file),
+                m.dim,
+                m.objects,
+                behaviour=entry.behaviour,
+                object=entry.object,
+                trial_id=entry.id,
+                split=entry.split,
+                meta=entry.meta or {},
+            )
+        )
+    return TrialSet(
+        trials=trials,
+        objects=list(m.objects),
+        behaviours=list(m.behaviours),
+        rate_hz=float(m.rate_hz),
+        dim=m.dim,
+        units=m.units,
+        description=m.description or "",
+        generator=m.generator or {},
+    )
 
 
 def backup_name(path: str | os.PathLike, now: datetime.datetime | None = None) -> Path:

@@ -4,5 +4,12 @@ from dmp_recognition.dmp.dynamics import DEFAULT_D, DEFAULT_K, dmp_acceleration,
 from dmp_recognition.dmp.library import BehaviourLibrary, ModelFormatError
 from dmp_recognition.dmp.rollout import rollout
 
-__all__ = ["DEFAULT_D", "DEFAULT_K", "BehaviourLibrary", "ModelFormatError", "dmp_acceleration",
-           "forcing_targets", "rollout"]
+__all__ = [
+    "DEFAULT_D",
+    "DEFAULT_K",
+    "BehaviourLibrary",
+    "ModelFormatError",
+    "dmp_acceleration",
+    "forcing_targets",
+    "rollout",
+]

@@ -22,8 +22,9 @@ DEFAULT_K = 10.0
 DEFAULT_D = 2.0 * math.sqrt(DEFAULT_K)
 
 
-def dmp_acceleration(x: np.ndarray, v: np.ndarray, f: np.ndarray, K: float = DEFAULT_K,
-                     D: float = DEFAULT_D, g: np.ndarray | float = 0.0) -> np.ndarray:
+def dmp_acceleration(
+    x: np.ndarray, v: np.ndarray, f: np.ndarray, K: float = DEFAULT_K, D: float = DEFAULT_D, g: np.ndarray | float = 0.0
+) -> np.ndarray:
     """Equation (1): acceleration of the transformation system.
 
     Parameters
@@ -47,8 +48,9 @@ def dmp_acceleration(x: np.ndarray, v: np.ndarray, f: np.ndarray, K: float = DEF
     return K * (g - x) - D * v + K * f
 
 
-def forcing_targets(x: np.ndarray, v: np.ndarray, a: np.ndarray, K: float = DEFAULT_K, D: float = DEFAULT_D,
-                    g: np.ndarray | float = 0.0) -> np.ndarray:
+def forcing_targets(
+    x: np.ndarray, v: np.ndarray, a: np.ndarray, K: float = DEFAULT_K, D: float = DEFAULT_D, g: np.ndarray | float = 0.0
+) -> np.ndarray:
     """Equation (5): forcing term that makes equation (1) reproduce a demonstration.
 
     Parameters

@@ -139,13 +139,26 @@ class BehaviourLibrary:
     (:meth:`validation_ids`).
     """
 
-    def __init__(self, K: float = DEFAULT_K, D: float | None = None, hidden: tuple = (32, 32),
-                 activation: str = "tanh", speed_threshold: float | None = pp.DEFAULT_SPEED_THRESHOLD,
-                 smoothing_window: float = pp.DEFAULT_SMOOTHING_WINDOW, max_epochs: int = 3000,
-                 learning_rate: float = 3e-3, weight_decay: float = 1e-4, patience: int = 300,
-                 val_fraction: float = 0.2, seed: int = 0, rollout_epochs: int = 0,
-                 rollout_learning_rate: float = 1e-3, rollout_patience: int = 40, progress: bool = True,
-                 units: str = "m") -> None:
+    def __init__(
+        self,
+        K: float = DEFAULT_K,
+        D: float | None = None,
+        hidden: tuple = (32, 32),
+        activation: str = "tanh",
+        speed_threshold: float | None = pp.DEFAULT_SPEED_THRESHOLD,
+        smoothing_window: float = pp.DEFAULT_SMOOTHING_WINDOW,
+        max_epochs: int = 3000,
+        learning_rate: float = 3e-3,
+        weight_decay: float = 1e-4,
+        patience: int = 300,
+        val_fraction: float = 0.2,
+        seed: int = 0,
+        rollout_epochs: int = 0,
+        rollout_learning_rate: float = 1e-3,
+        rollout_patience: int = 40,
+        progress: bool = True,
+        units: str = "m",
+    ) -> None:
         self.K = float(K)
         self.D = float(2.0 * math.sqrt(K) if D is None else D)
         self.hidden = tuple(int(h) for h in hidden)
@@ -187,13 +200,15 @@ class BehaviourLibrary:
         x = np.asarray(demo.x, dtype=float)
         goal = np.asarray(demo.goal, dtype=float)
         if x.ndim != 2 or t.ndim != 1 or x.shape[0] != t.shape[0]:
-            raise DemonstrationError(f"demonstration of {demo.behaviour!r}: t (T,) and x (T, D) do not match "
-                                     f"({t.shape}, {x.shape})")
+            raise DemonstrationError(
+                f"demonstration of {demo.behaviour!r}: t (T,) and x (T, D) do not match ({t.shape}, {x.shape})"
+            )
         if x.shape[0] == 0:
             raise DemonstrationError(f"demonstration of {demo.behaviour!r} is empty")
         if goal.shape != (x.shape[1],):
-            raise DemonstrationError(f"demonstration of {demo.behaviour!r}: goal must have shape "
-                                     f"({x.shape[1]},), got {goal.shape}")
+            raise DemonstrationError(
+                f"demonstration of {demo.behaviour!r}: goal must have shape ({x.shape[1]},), got {goal.shape}"
+            )
         if not np.all(np.isfinite(goal)):
             raise DemonstrationError(f"demonstration of {demo.behaviour!r}: object position is NaN/inf")
         try:
@@ -227,8 +242,13 @@ class BehaviourLibrary:
         self.training_report_ = {"behaviours": {}}
         t_start = time.perf_counter()
         torch.manual_seed(self.seed)
-        bar = tqdm(total=len(self.behaviours_) * (self.max_epochs + self.rollout_epochs), disable=not self.progress,
-                   desc="training forcing networks", unit="epoch", leave=False)
+        bar = tqdm(
+            total=len(self.behaviours_) * (self.max_epochs + self.rollout_epochs),
+            disable=not self.progress,
+            desc="training forcing networks",
+            unit="epoch",
+            leave=False,
+        )
         for b_index, name in enumerate(self.behaviours_):
             net, report = self._fit_one(name, by_behaviour[name], dim, b_index, bar)
             self.networks_[name] = net
@@ -280,16 +300,25 @@ class BehaviourLibrary:
             net.load_state_dict(best_state)
         rollout_report = {}
         if self.rollout_epochs > 0:
-            rollout_report = self._finetune_rollouts(net, [demos[i] for i in train_idx],
-                                                     [demos[i] for i in val_idx], zt, ft, bar)
+            rollout_report = self._finetune_rollouts(
+                net, [demos[i] for i in train_idx], [demos[i] for i in val_idx], zt, ft, bar
+            )
         else:
             bar.update(0)
         net.eval()
         ids = [demos[i].trial_id for i in val_idx]
-        return net, {**rollout_report, "validation_ids": [str(i) for i in ids] if None not in ids else None,
-                     "demonstrations": len(samples), "train_demos": int(len(train_idx)),
-                     "val_demos": int(n_val), "train_samples": int(zt.shape[0]), "epochs": epoch,
-                     "best_epoch": best_epoch, "val_mse_normalised": best, "train_mse_normalised": float(loss.detach())}
+        return net, {
+            **rollout_report,
+            "validation_ids": [str(i) for i in ids] if None not in ids else None,
+            "demonstrations": len(samples),
+            "train_demos": int(len(train_idx)),
+            "val_demos": int(n_val),
+            "train_samples": int(zt.shape[0]),
+            "epochs": epoch,
+            "best_epoch": best_epoch,
+            "val_mse_normalised": best,
+            "train_mse_normalised": float(loss.detach()),
+        }
 
     def _rollout_targets(self, demos: list) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, float]:
         """Onset states, padded target paths (B, T, D) and mask (B, T) of demonstrations, object-centred."""
@@ -299,8 +328,11 @@ class BehaviourLibrary:
         for d in demos:
             t, x, goal = np.asarray(d.t, float), np.asarray(d.x, float), np.asarray(d.goal, float)
             xs, _, _ = pp.differentiate(t, x, window_s=self.smoothing_window)
-            start, stop = ((0, t.shape[0]) if self.speed_threshold is None else
-                           pp.trim_by_speed(t, x, self.speed_threshold, self.smoothing_window))
+            start, stop = (
+                (0, t.shape[0])
+                if self.speed_threshold is None
+                else pp.trim_by_speed(t, x, self.speed_threshold, self.smoothing_window)
+            )
             filled, _ = pp.fill_gaps(t, x)
             x0, v0 = onset_state(t, filled, start)
             x0s.append(x0 - goal)
@@ -312,13 +344,19 @@ class BehaviourLibrary:
         target = np.zeros((len(paths), T, dim))
         mask = np.zeros((len(paths), T))
         for i, p in enumerate(paths):
-            target[i, :p.shape[0]] = p
-            mask[i, :p.shape[0]] = 1.0
-        return (torch.as_tensor(np.array(x0s)), torch.as_tensor(np.array(v0s)), torch.as_tensor(target),
-                torch.as_tensor(mask), float(np.median(dts)))
+            target[i, : p.shape[0]] = p
+            mask[i, : p.shape[0]] = 1.0
+        return (
+            torch.as_tensor(np.array(x0s)),
+            torch.as_tensor(np.array(v0s)),
+            torch.as_tensor(target),
+            torch.as_tensor(mask),
+            float(np.median(dts)),
+        )
 
-    def _torch_rollout(self, net: ForcingNetwork, x0: torch.Tensor, v0: torch.Tensor, steps: int,
-                       dt: float) -> torch.Tensor:
+    def _torch_rollout(
+        self, net: ForcingNetwork, x0: torch.Tensor, v0: torch.Tensor, steps: int, dt: float
+    ) -> torch.Tensor:
         """Differentiable RK4 integration of eq. (1), same scheme as :func:`~dmp_recognition.dmp.rollout.rollout`."""
         K, D = self.K, self.D
 
@@ -339,12 +377,13 @@ class BehaviourLibrary:
             out.append(x)
         return torch.stack(out, dim=1)
 
-    def _finetune_rollouts(self, net: ForcingNetwork, train: list, val: list, zt: torch.Tensor, ft: torch.Tensor,
-                           bar) -> dict:
+    def _finetune_rollouts(
+        self, net: ForcingNetwork, train: list, val: list, zt: torch.Tensor, ft: torch.Tensor, bar
+    ) -> dict:
         x0, v0, target, mask, dt = self._rollout_targets(train)
         vx0, vv0, vtarget, vmask, _ = self._rollout_targets(val) if val else (x0, v0, target, mask, dt)
         steps, vsteps = target.shape[1] - 1, vtarget.shape[1] - 1
-        scale = float(torch.mean(target ** 2))  # m^2, makes the trajectory loss ~1 at the start
+        scale = float(torch.mean(target**2))  # m^2, makes the trajectory loss ~1 at the start
 
         def traj_loss(xx0, vv0, tt, mm, n_steps) -> torch.Tensor:
             sim = self._torch_rollout(net, xx0, vv0, n_steps, dt)
@@ -373,8 +412,12 @@ class BehaviourLibrary:
                 break
         net.load_state_dict(best_state)
         rms = math.sqrt(best * scale)
-        return {"rollout_epochs": epoch, "rollout_best_epoch": best_epoch,
-                "rollout_val_rms_m_before": math.sqrt(first * scale), "rollout_val_rms_m": rms}
+        return {
+            "rollout_epochs": epoch,
+            "rollout_best_epoch": best_epoch,
+            "rollout_val_rms_m_before": math.sqrt(first * scale),
+            "rollout_val_rms_m": rms,
+        }
 
     def finetuned(self, demonstrations: Sequence[Demonstration], rollout_epochs: int = 200) -> BehaviourLibrary:
         """A copy of this regression-trained library with ``rollout_epochs`` of trajectory fine-tuning (see the
@@ -389,15 +432,21 @@ class BehaviourLibrary:
             raise DemonstrationError("the library is already trajectory fine-tuned")
         val_ids = self.validation_ids()
         if val_ids is None:
-            raise DemonstrationError("the library stores no validation split by trial id: refit it on "
-                                     "demonstrations with trial ids")
+            raise DemonstrationError(
+                "the library stores no validation split by trial id: refit it on demonstrations with trial ids"
+            )
         out = copy.deepcopy(self)
         out.rollout_epochs = int(rollout_epochs)
         out._stacked = None
         t_start = time.perf_counter()
         demos = list(demonstrations)
-        bar = tqdm(total=len(out.behaviours_) * out.rollout_epochs, disable=not self.progress,
-                   desc="fine-tuning forcing networks", unit="epoch", leave=False)
+        bar = tqdm(
+            total=len(out.behaviours_) * out.rollout_epochs,
+            disable=not self.progress,
+            desc="fine-tuning forcing networks",
+            unit="epoch",
+            leave=False,
+        )
         for name in out.behaviours_:
             mine = [d for d in demos if str(d.behaviour) == name]
             train = [d for d in mine if str(d.trial_id) not in val_ids]
@@ -448,8 +497,16 @@ class BehaviourLibrary:
         full[i] = z
         return self.stacked(full)[i]
 
-    def simulate(self, x0: np.ndarray, v0: np.ndarray, goals: np.ndarray, steps: int, dt: float,
-                 behaviours: Sequence[str] | None = None, substeps: int = 1) -> np.ndarray:
+    def simulate(
+        self,
+        x0: np.ndarray,
+        v0: np.ndarray,
+        goals: np.ndarray,
+        steps: int,
+        dt: float,
+        behaviours: Sequence[str] | None = None,
+        substeps: int = 1,
+    ) -> np.ndarray:
         """Roll out every behaviour on every goal from one observed state (world frame).
 
         Parameters
@@ -489,17 +546,32 @@ class BehaviourLibrary:
     def metadata(self) -> dict:
         """JSON-serialisable description of the library (everything but the weights)."""
         self._check_fitted()
-        return {"format": MODEL_FORMAT, "version": MODEL_VERSION, "dim": self.dim_, "K": self.K, "D": self.D,
-                "units": self.units, "rate_hz": self.rate_hz_,
-                "behaviours": list(self.behaviours_), "hidden": list(self.hidden), "activation": self.activation,
-                "hyperparameters": {"speed_threshold": self.speed_threshold,
-                                    "smoothing_window": self.smoothing_window, "max_epochs": self.max_epochs,
-                                    "learning_rate": self.learning_rate, "weight_decay": self.weight_decay,
-                                    "patience": self.patience, "val_fraction": self.val_fraction,
-                                    "seed": self.seed, "rollout_epochs": self.rollout_epochs,
-                                    "rollout_learning_rate": self.rollout_learning_rate,
-                                    "rollout_patience": self.rollout_patience},
-                "training": self.training_report_}
+        return {
+            "format": MODEL_FORMAT,
+            "version": MODEL_VERSION,
+            "dim": self.dim_,
+            "K": self.K,
+            "D": self.D,
+            "units": self.units,
+            "rate_hz": self.rate_hz_,
+            "behaviours": list(self.behaviours_),
+            "hidden": list(self.hidden),
+            "activation": self.activation,
+            "hyperparameters": {
+                "speed_threshold": self.speed_threshold,
+                "smoothing_window": self.smoothing_window,
+                "max_epochs": self.max_epochs,
+                "learning_rate": self.learning_rate,
+                "weight_decay": self.weight_decay,
+                "patience": self.patience,
+                "val_fraction": self.val_fraction,
+                "seed": self.seed,
+                "rollout_epochs": self.rollout_epochs,
+                "rollout_learning_rate": self.rollout_learning_rate,
+                "rollout_patience": self.rollout_patience,
+            },
+            "training": self.training_report_,
+        }
 
     def validation_ids(self) -> set | None:
         """Ids of the demonstrations held out from gradient training (the validation split), or None when the
@@ -523,8 +595,7 @@ class BehaviourLibrary:
         data = buf.getvalue()
         meta = self.metadata()
         meta["weights_sha256"] = hashlib.sha256(data).hexdigest()
-        write_folder_atomically(folder, {"weights.pt": data,
-                                         "metadata.json": json.dumps(meta, indent=1).encode()})
+        write_folder_atomically(folder, {"weights.pt": data, "metadata.json": json.dumps(meta, indent=1).encode()})
         return folder
 
     @classmethod
@@ -538,8 +609,14 @@ class BehaviourLibrary:
         meta_path, weights_path = folder / "metadata.json", folder / "weights.pt"
         spec = _read_metadata(meta_path)
         states = _read_weights(weights_path, spec)
-        lib = cls(K=spec.K, D=spec.D, hidden=tuple(spec.hidden), activation=spec.activation, progress=False,
-                  **_hyperparameters(spec.hyperparameters, meta_path))
+        lib = cls(
+            K=spec.K,
+            D=spec.D,
+            hidden=tuple(spec.hidden),
+            activation=spec.activation,
+            progress=False,
+            **_hyperparameters(spec.hyperparameters, meta_path),
+        )
         lib.dim_, lib.behaviours_ = spec.dim, list(spec.behaviours)
         lib.units, lib.rate_hz_ = spec.units, spec.rate_hz
         lib.training_report_ = spec.training
@@ -616,8 +693,10 @@ def _read_metadata(meta_path: Path) -> _ModelSpec:
     if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
         raise ModelFormatError(f"{meta_path} is not a {MODEL_FORMAT} model")
     if meta.get("version") != MODEL_VERSION:
-        raise ModelFormatError(f"{meta_path}: model version {meta.get('version')} is not supported "
-                               f"(this code reads version {MODEL_VERSION})")
+        raise ModelFormatError(
+            f"{meta_path}: model version {meta.get('version')} is not supported "
+            f"(this code reads version {MODEL_VERSION})"
+        )
     try:
         spec = schema.validate(_ModelSpec, meta)
     except schema.ConfigError as exc:
@@ -667,16 +746,20 @@ def _network(state, spec: _ModelSpec, name: str, weights_path: Path) -> ForcingN
     net = ForcingNetwork(spec.dim, tuple(spec.hidden), spec.activation)
     expected = {k: tuple(v.shape) for k, v in net.state_dict().items()}
     if not isinstance(state, dict) or {k: tuple(getattr(v, "shape", ())) for k, v in state.items()} != expected:
-        raise ModelFormatError(f"{weights_path}: tensors of behaviour {name!r} do not match the architecture "
-                               f"in metadata (dim {spec.dim}, hidden {list(spec.hidden)})")
+        raise ModelFormatError(
+            f"{weights_path}: tensors of behaviour {name!r} do not match the architecture "
+            f"in metadata (dim {spec.dim}, hidden {list(spec.hidden)})"
+        )
     if not all(isinstance(v, torch.Tensor) and v.is_floating_point() for v in state.values()):
         raise ModelFormatError(f"{weights_path}: behaviour {name!r} has tensors that are not floating point")
     if not all(torch.isfinite(v).all() for v in state.values()):
         raise ModelFormatError(f"{weights_path}: behaviour {name!r} has non-finite weights")
     big = max(float(v.abs().max()) if v.numel() else 0.0 for v in state.values())
     if big > MAX_PARAMETER:
-        raise ModelFormatError(f"{weights_path}: behaviour {name!r} has a parameter of magnitude {big:.3g} "
-                               f"(more than {MAX_PARAMETER:g}: corrupt or not a trained network)")
+        raise ModelFormatError(
+            f"{weights_path}: behaviour {name!r} has a parameter of magnitude {big:.3g} "
+            f"(more than {MAX_PARAMETER:g}: corrupt or not a trained network)"
+        )
     if not all(float(state[k].min()) > 0 for k in ("in_std", "out_std")):
         raise ModelFormatError(f"{weights_path}: behaviour {name!r} has a zero or negative normalisation scale")
     net.load_state_dict(state)

@@ -95,8 +95,10 @@ class StackedForcing:
         for k in range(len(linears[0])):
             self.weights.append(np.stack([lin[k].weight.detach().numpy().T for lin in linears]))
             self.biases.append(np.stack([lin[k].bias.detach().numpy()[None, :] for lin in linears]))
+
         def buf(name: str) -> np.ndarray:
             return np.stack([getattr(n, name).detach().numpy()[None, :] for n in networks])
+
         self.in_mean, self.in_std = buf("in_mean"), buf("in_std")
         self.out_mean, self.out_std = buf("out_mean"), buf("out_std")
         # fold the input standardisation into the first layer: W' = W / std, b' = b - (mean / std) W

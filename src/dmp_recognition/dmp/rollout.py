@@ -17,8 +17,9 @@ import numpy as np
 from dmp_recognition.dmp.dynamics import DEFAULT_D, DEFAULT_K, dmp_acceleration
 
 
-def rk4_step(forcing, x: np.ndarray, u: np.ndarray, h, K: float = DEFAULT_K, D: float = DEFAULT_D
-             ) -> tuple[np.ndarray, np.ndarray]:
+def rk4_step(
+    forcing, x: np.ndarray, u: np.ndarray, h, K: float = DEFAULT_K, D: float = DEFAULT_D
+) -> tuple[np.ndarray, np.ndarray]:
     """One classical RK4 step of equation (1) (``h`` may be an array: per-hypothesis step).
 
     Parameters
@@ -37,6 +38,7 @@ def rk4_step(forcing, x: np.ndarray, u: np.ndarray, h, K: float = DEFAULT_K, D: 
     x, u : arrays, shape (m, N, D)
         State after the step.
     """
+
     def acc(xx, vv):
         return dmp_acceleration(xx, vv, forcing(np.concatenate([xx, vv], axis=-1)), K, D)
 
@@ -50,9 +52,16 @@ def rk4_step(forcing, x: np.ndarray, u: np.ndarray, h, K: float = DEFAULT_K, D: 
     return x + (h / 6.0) * (u + 2 * v2 + 2 * v3 + v4), u + (h / 6.0) * (a1 + 2 * a2 + 2 * a3 + a4)
 
 
-def rollout(forcing: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, v0: np.ndarray, steps: int,
-            dt: float, K: float = DEFAULT_K, D: float = DEFAULT_D, substeps: int = 1
-            ) -> tuple[np.ndarray, np.ndarray]:
+def rollout(
+    forcing: Callable[[np.ndarray], np.ndarray],
+    x0: np.ndarray,
+    v0: np.ndarray,
+    steps: int,
+    dt: float,
+    K: float = DEFAULT_K,
+    D: float = DEFAULT_D,
+    substeps: int = 1,
+) -> tuple[np.ndarray, np.ndarray]:
     """Integrate equation (1) for a batch of hypotheses.
 
     Parameters

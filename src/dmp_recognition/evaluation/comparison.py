@@ -110,8 +110,9 @@ class _Recorder:
         self.rec.stop()
 
 
-def mode_records(recognizer, trials: Sequence, onset_delay: int = 0, desc: str = "", progress: bool = False
-                 ) -> list[ModeRecord]:
+def mode_records(
+    recognizer, trials: Sequence, onset_delay: int = 0, desc: str = "", progress: bool = False
+) -> list[ModeRecord]:
     """Score histories of ``trials`` with ``recognizer`` (threshold inf), via ``recognize_trial``; with a rest
     check its threshold is applied (retracted decisions count as none)."""
     out = []
@@ -120,11 +121,20 @@ def mode_records(recognizer, trials: Sequence, onset_delay: int = 0, desc: str =
     rest_threshold = math.inf if rest is None else float(rest.threshold)
     for tr in tqdm(trials, desc=desc, disable=not progress, leave=False):
         res = recognize_trial(proxy, tr, onset_delay=onset_delay)  # type: ignore[arg-type]  # a duck-typed proxy
-        out.append(ModeRecord(trial_id=tr.trial_id, true_label=tuple(res.true_label or ()),
-                              labels=[tuple(x) for x in res.labels], t=res.t - res.t[0], errors=res.errors,
-                              observed=res.observed, motion_frames=res.motion_frames,
-                              fit=np.asarray(proxy.fits, dtype=float), rest_misfit=res.rest_misfit,
-                              rest_threshold=rest_threshold))
+        out.append(
+            ModeRecord(
+                trial_id=tr.trial_id,
+                true_label=tuple(res.true_label or ()),
+                labels=[tuple(x) for x in res.labels],
+                t=res.t - res.t[0],
+                errors=res.errors,
+                observed=res.observed,
+                motion_frames=res.motion_frames,
+                fit=np.asarray(proxy.fits, dtype=float),
+                rest_misfit=res.rest_misfit,
+                rest_threshold=rest_threshold,
+            )
+        )
     return out
 
 
@@ -188,12 +198,16 @@ def validation_split(library, train_trials: Sequence) -> tuple[list, list]:
     """
     val_ids = library.validation_ids()
     if val_ids is None:
-        raise SplitError("the model stores no validation split by trial id (trained before the split was stored, "
-                         "or on demonstrations without ids): retrain it")
+        raise SplitError(
+            "the model stores no validation split by trial id (trained before the split was stored, "
+            "or on demonstrations without ids): retrain it"
+        )
     missing = sorted(val_ids - {t.trial_id for t in train_trials})
     if missing:
-        raise SplitError(f"{len(missing)} validation trial(s) of the model are not among the training trials given "
-                         f"(e.g. {missing[0]!r}): evaluate on the data the model was trained on")
+        raise SplitError(
+            f"{len(missing)} validation trial(s) of the model are not among the training trials given "
+            f"(e.g. {missing[0]!r}): evaluate on the data the model was trained on"
+        )
     fit = [t for t in train_trials if t.trial_id not in val_ids]
     val = [t for t in train_trials if t.trial_id in val_ids]
     return fit, val
@@ -217,14 +231,20 @@ def choose_threshold(val_records: Sequence[TrialRecord], thresholds: Sequence[fl
 EARLINESS_BUDGET = 0.30  # the LASA target: decisions at <= 30 % of the motion on average
 
 
-def choose_threshold_within(val_records: Sequence[TrialRecord], max_earliness: float = EARLINESS_BUDGET,
-                            thresholds: Sequence[float] = THRESHOLDS) -> dict | None:
+def choose_threshold_within(
+    val_records: Sequence[TrialRecord],
+    max_earliness: float = EARLINESS_BUDGET,
+    thresholds: Sequence[float] = THRESHOLDS,
+) -> dict | None:
     """The validation sweep row with the highest accuracy among those whose mean decision time (E over all
     decisions) is at most ``max_earliness``; ties go to the latest such row (the budget is spent when spending it
     costs no validation accuracy: with a few dozen validation trials accuracy saturates early). None when no
     row qualifies."""
-    rows = [r for r in sweep(val_records, thresholds)
-            if math.isfinite(r["earliness_all"]) and r["earliness_all"] <= max_earliness]
+    rows = [
+        r
+        for r in sweep(val_records, thresholds)
+        if math.isfinite(r["earliness_all"]) and r["earliness_all"] <= max_earliness
+    ]
     if not rows:
         return None
     top = max(r["accuracy"] for r in rows)
@@ -235,22 +255,45 @@ def _slim(s: dict) -> dict:
     return {k: v for k, v in s.items() if k != "per_trial"}
 
 
-def method_result(name: str, val_records, test_records, threshold: float | None = None,
-                  thresholds: Sequence[float] = THRESHOLDS, params: dict | None = None) -> dict:
+def method_result(
+    name: str,
+    val_records,
+    test_records,
+    threshold: float | None = None,
+    thresholds: Sequence[float] = THRESHOLDS,
+    params: dict | None = None,
+) -> dict:
     """Operating point on validation (unless ``threshold`` is fixed), test summary, sweep and forced accuracy."""
-    val = _slim(summarise(val_records, threshold)) if threshold is not None and val_records else (
-        choose_threshold(val_records, thresholds) if val_records else None)
+    val = (
+        _slim(summarise(val_records, threshold))
+        if threshold is not None and val_records
+        else (choose_threshold(val_records, thresholds) if val_records else None)
+    )
     if threshold is None and val is None:
         raise ValueError("method_result: no threshold and no validation records to choose one")
     th = threshold if threshold is not None else val["threshold"]  # type: ignore[index]  # val set just above
     test_sweep = sweep(test_records, thresholds)
     within = choose_threshold_within(val_records, thresholds=thresholds) if val_records else None
-    budget = None if within is None else {"threshold": within["threshold"], "validation": within,
-                                          "test": _slim(summarise(test_records, within["threshold"]))}
-    return {"name": name, "params": params or {}, "threshold": th, "validation": val,
-            "test": _slim(summarise(test_records, th)), "test_sweep": test_sweep,
-            "oracle": best_operating_point(test_sweep), "forced": forced_accuracy(test_records),
-            "within_budget": budget}
+    budget = (
+        None
+        if within is None
+        else {
+            "threshold": within["threshold"],
+            "validation": within,
+            "test": _slim(summarise(test_records, within["threshold"])),
+        }
+    )
+    return {
+        "name": name,
+        "params": params or {},
+        "threshold": th,
+        "validation": val,
+        "test": _slim(summarise(test_records, th)),
+        "test_sweep": test_sweep,
+        "oracle": best_operating_point(test_sweep),
+        "forced": forced_accuracy(test_records),
+        "within_budget": budget,
+    }
 
 
 def reliability(records: Sequence[TrialRecord], bins: int = 10) -> dict:
@@ -269,8 +312,15 @@ def reliability(records: Sequence[TrialRecord], bins: int = 10) -> dict:
     for a, b in zip(edges[:-1], edges[1:]):
         sel = (conf > a) & (conf <= b) if a > 0 else (conf >= a) & (conf <= b)
         if sel.any():
-            rows.append({"lo": float(a), "hi": float(b), "confidence": float(conf[sel].mean()),
-                         "accuracy": float(hit[sel].mean()), "count": int(sel.sum())})
+            rows.append(
+                {
+                    "lo": float(a),
+                    "hi": float(b),
+                    "confidence": float(conf[sel].mean()),
+                    "accuracy": float(hit[sel].mean()),
+                    "count": int(sel.sum()),
+                }
+            )
             ece += sel.mean() * abs(conf[sel].mean() - hit[sel].mean())
     return {"bins": rows, "ece": float(ece), "frames": int(conf.size)}
 
@@ -312,9 +362,17 @@ def reject_outcome(records: Sequence[ModeRecord], threshold: float, early: float
         fr.append(frac)
         late += frac > early
         safe += frac > early or r.ended_rejected()
-    return {"trials": n, "rejected": rej / n, "decided": dec / n, "decided_early": (dec - late) / n, "flagged": flagged,
-            "ended_rejected": ended, "safe": safe / n, "undecided": (n - rej - dec) / n,
-            "mean_decision_fraction": float(np.mean(fr)) if fr else math.nan}
+    return {
+        "trials": n,
+        "rejected": rej / n,
+        "decided": dec / n,
+        "decided_early": (dec - late) / n,
+        "flagged": flagged,
+        "ended_rejected": ended,
+        "safe": safe / n,
+        "undecided": (n - rej - dec) / n,
+        "mean_decision_fraction": float(np.mean(fr)) if fr else math.nan,
+    }
 
 
 def paired_change(clean: Sequence[TrialRecord], stressed: Sequence[TrialRecord], threshold: float) -> dict:
@@ -335,8 +393,7 @@ def paired_change(clean: Sequence[TrialRecord], stressed: Sequence[TrialRecord],
     return {"change": (gained - lost) / len(a), "lost": int(lost), "gained": int(gained), "p_mcnemar": float(p)}
 
 
-def paired_change_draws(clean: Sequence[TrialRecord], draws: Sequence[Sequence[TrialRecord]], threshold: float
-                        ) -> dict:
+def paired_change_draws(clean: Sequence[TrialRecord], draws: Sequence[Sequence[TrialRecord]], threshold: float) -> dict:
     """Paired accuracy change of the same trials over several stress draws at ``threshold``.
 
     Returns the mean change over the draws (fraction) and its standard error, the mean number of trials lost and
@@ -348,9 +405,13 @@ def paired_change_draws(clean: Sequence[TrialRecord], draws: Sequence[Sequence[T
 
     per = [paired_change(clean, d, threshold) for d in draws]
     ch = np.array([p["change"] for p in per])
-    out = {"draws": len(per), "change": float(ch.mean()),
-           "change_se": float(ch.std(ddof=1) / math.sqrt(len(ch))) if len(ch) > 1 else 0.0,
-           "lost": float(np.mean([p["lost"] for p in per])), "gained": float(np.mean([p["gained"] for p in per]))}
+    out = {
+        "draws": len(per),
+        "change": float(ch.mean()),
+        "change_se": float(ch.std(ddof=1) / math.sqrt(len(ch))) if len(ch) > 1 else 0.0,
+        "lost": float(np.mean([p["lost"] for p in per])),
+        "gained": float(np.mean([p["gained"] for p in per])),
+    }
     if len(per) == 1:
         out["p"] = per[0]["p_mcnemar"]
         return out

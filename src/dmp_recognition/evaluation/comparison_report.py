@@ -230,14 +230,25 @@ Accuracy forced at a fraction of the motion (test):
 
 
 def _environment() -> jinja2.Environment:
-    env = jinja2.Environment(undefined=jinja2.StrictUndefined, trim_blocks=False, lstrip_blocks=False,
-                             keep_trailing_newline=True, autoescape=False)
-    env.filters.update(pct=pct, num=num, g4=g4, params=params_text,
-                       max_draws=lambda stress: max(v[m]["paired"]["draws"] for v in stress.values() for m in v))
+    env = jinja2.Environment(
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=False,
+        lstrip_blocks=False,
+        keep_trailing_newline=True,
+        autoescape=False,
+    )
+    env.filters.update(
+        pct=pct,
+        num=num,
+        g4=g4,
+        params=params_text,
+        max_draws=lambda stress: max(v[m]["paired"]["draws"] for v in stress.values() for m in v),
+    )
     env.globals.update(change_cell=change_cell, budget=EARLINESS_BUDGET, prior_min_gain=PRIOR_MIN_GAIN)
     env.globals["method_table"] = lambda methods: env.from_string(METHOD_TABLE).render(methods=methods)
     env.globals["forced_table"] = lambda methods: env.from_string(FORCED_TABLE).render(
-        methods=methods, fractions=list(next(iter(methods.values()))["forced"]))
+        methods=methods, fractions=list(next(iter(methods.values()))["forced"])
+    )
     return env
 
 

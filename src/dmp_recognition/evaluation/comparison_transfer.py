@@ -38,8 +38,9 @@ DYNAMICS: dict[str, Any] = {k: v for k, v in RECOMMENDED_PARAMETERS.items() if k
 
 
 def _fused_records(lib, templates, trials, rate: float, weight: float):
-    rec = make_recognizer(lib, "fused", rate_hz=rate, templates=templates, prefix_weight=weight, threshold=INF,
-                          **DYNAMICS)
+    rec = make_recognizer(
+        lib, "fused", rate_hz=rate, templates=templates, prefix_weight=weight, threshold=INF, **DYNAMICS
+    )
     return cmp.mode_records(rec, trials)
 
 
@@ -80,12 +81,14 @@ def methods(lib, train, test, rate: float) -> tuple[dict, FusedRun]:
     out = {"recommended": cmp.method_result("recommended", run.v0, run.e0, params=dict(DYNAMICS))}
     w_l = run.likelihood["weight"]
     rv, rt = run.at(w_l)
-    out["fused (likelihood weight)"] = cmp.method_result("fused (likelihood weight)", rv, rt,
-                                                         params={"prefix_weight": w_l, **run.likelihood})
+    out["fused (likelihood weight)"] = cmp.method_result(
+        "fused (likelihood weight)", rv, rt, params={"prefix_weight": w_l, **run.likelihood}
+    )
     w_hm, rows = fu.choose_prefix_weight(run.v0, run.v1)
     rv, rt = run.at(w_hm)
-    out["fused (weight by validation HM)"] = cmp.method_result("fused (weight by validation HM)", rv, rt,
-                                                               params={"prefix_weight": w_hm, "weights": rows})
+    out["fused (weight by validation HM)"] = cmp.method_result(
+        "fused (weight by validation HM)", rv, rt, params={"prefix_weight": w_hm, "weights": rows}
+    )
     pr = make_recognizer(lib, "paper", rate_hz=rate, threshold=INF)
     pv, pt = cmp.mode_records(pr, val), cmp.mode_records(pr, test)
     out["paper (Upsilon 1.9)"] = cmp.method_result("paper (Upsilon 1.9)", pv, pt, threshold=1.9)
@@ -117,11 +120,18 @@ def leave_one_out(lib, train, test, rate: float, behaviour: str) -> dict:
     known_plain = [r for r in rt if r.true_label[0] != behaviour]
     unknown_plain = cr.with_ratio([r for r in rt if r.true_label[0] == behaviour], curve)
     k_out = cmp.reject_outcome(known_r, th)
-    return {"left_out": behaviour, "prefix_weight": w, "threshold": th, "reject_threshold": c,
-            "unknown": cmp.reject_outcome(unknown, th), "unknown_without_reject": cmp.reject_outcome(unknown_plain, th),
-            "known_rejected_before_decision": k_out["rejected"], "known_flagged": k_out["flagged"],
-            "known_with_reject": cmp._slim(cmp.summarise(known_r, th)),
-            "known_without_reject": cmp._slim(cmp.summarise(known_plain, th))}
+    return {
+        "left_out": behaviour,
+        "prefix_weight": w,
+        "threshold": th,
+        "reject_threshold": c,
+        "unknown": cmp.reject_outcome(unknown, th),
+        "unknown_without_reject": cmp.reject_outcome(unknown_plain, th),
+        "known_rejected_before_decision": k_out["rejected"],
+        "known_flagged": k_out["flagged"],
+        "known_with_reject": cmp._slim(cmp.summarise(known_r, th)),
+        "known_without_reject": cmp._slim(cmp.summarise(known_plain, th)),
+    }
 
 
 def transfer_dataset(name: str, lib, train, test, rate: float, leave_out=None) -> dict:
@@ -132,8 +142,15 @@ def transfer_dataset(name: str, lib, train, test, rate: float, leave_out=None) -
     slim = {m: {k: v for k, v in r.items() if k != "test_sweep"} for m, r in res.items()}
     behaviours = list(lib.behaviours_ if leave_out is None else leave_out)
     lobo = [leave_one_out(lib, train, test, rate, b) for b in behaviours]
-    return {"name": name, "rate_hz": rate, "train": len(train), "test": len(test), "methods": slim,
-            "leave_one_out": lobo, "seconds": time.perf_counter() - t0}
+    return {
+        "name": name,
+        "rate_hz": rate,
+        "train": len(train),
+        "test": len(test),
+        "methods": slim,
+        "leave_one_out": lobo,
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 def stress(lib, train, test, rate: float, sec: dict, draws: int = 2) -> dict:
@@ -149,8 +166,11 @@ def stress(lib, train, test, rate: float, sec: dict, draws: int = 2) -> dict:
     th = {m: sec["methods"][m]["threshold"] for m in ("recommended", "fused (likelihood weight)", "1-NN DTW")}
     dtw = DTWNearestNeighbour(speed_threshold=speed).fit(train)
     clean0, clean1 = (_fused_records(lib, tt, test, rate, x) for x in (0.0, 1.0))
-    clean = {"recommended": clean0, "fused (likelihood weight)": fu.with_prefix_weight(
-        clean0, fu.prefix_components(clean0, clean1), w), "1-NN DTW": dtw.records(test)}
+    clean = {
+        "recommended": clean0,
+        "fused (likelihood weight)": fu.with_prefix_weight(clean0, fu.prefix_components(clean0, clean1), w),
+        "1-NN DTW": dtw.records(test),
+    }
     out: dict = {}
     sets = stress_draws(test, draws=draws)
     for name, runs in sets.items():
@@ -158,10 +178,16 @@ def stress(lib, train, test, rate: float, sec: dict, draws: int = 2) -> dict:
             continue
         per: dict = {m: [] for m in th}
         for trials, delay in runs:
-            r0 = cmp.mode_records(make_recognizer(lib, "fused", rate_hz=rate, templates=tt, prefix_weight=0.0,
-                                                  threshold=INF, **DYNAMICS), trials, onset_delay=delay)
-            r1 = cmp.mode_records(make_recognizer(lib, "fused", rate_hz=rate, templates=tt, prefix_weight=1.0,
-                                                  threshold=INF, **DYNAMICS), trials, onset_delay=delay)
+            r0 = cmp.mode_records(
+                make_recognizer(lib, "fused", rate_hz=rate, templates=tt, prefix_weight=0.0, threshold=INF, **DYNAMICS),
+                trials,
+                onset_delay=delay,
+            )
+            r1 = cmp.mode_records(
+                make_recognizer(lib, "fused", rate_hz=rate, templates=tt, prefix_weight=1.0, threshold=INF, **DYNAMICS),
+                trials,
+                onset_delay=delay,
+            )
             per["recommended"].append(r0)
             per["fused (likelihood weight)"].append(fu.with_prefix_weight(r0, fu.prefix_components(r0, r1), w))
             per["1-NN DTW"].append(dtw.records(trials, delay))
@@ -178,52 +204,70 @@ def markdown_stress(sections: list) -> str:
     lines = ["| data | variant | recommended | fused (likelihood weight) | 1-NN DTW |", "|---|---|---|---|---|"]
     for s in sections:
         for v, row in s.get("stress", {}).items():
-            cells = [f"{100 * row[m]['accuracy']:.1f} % ({100 * row[m]['change']:+.1f} ± "
-                     f"{100 * row[m]['change_se']:.1f})" for m in ("recommended", "fused (likelihood weight)",
-                                                                 "1-NN DTW")]
+            cells = [
+                f"{100 * row[m]['accuracy']:.1f} % ({100 * row[m]['change']:+.1f} ± {100 * row[m]['change_se']:.1f})"
+                for m in ("recommended", "fused (likelihood weight)", "1-NN DTW")
+            ]
             lines.append(f"| {s['name']} | {v} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
-HEADLINE = ("recommended", "fused (likelihood weight)", "fused (weight by validation HM)", "paper",
-            "paper (Upsilon 1.9)", "1-NN DTW", "k-NN Euclidean", "Gaussian prefix")
+HEADLINE = (
+    "recommended",
+    "fused (likelihood weight)",
+    "fused (weight by validation HM)",
+    "paper",
+    "paper (Upsilon 1.9)",
+    "1-NN DTW",
+    "k-NN Euclidean",
+    "Gaussian prefix",
+)
 
 
 def markdown_table(sections: list) -> str:
     """Method table of one data set over its seeds: A / E (all) / HM / forced at 100 % per seed, mean."""
-    head = ("| method | " + " | ".join(f"{s['name']}: A / E / HM / forced 100 %" for s in sections)
-            + " | mean HM | mean forced 100 % |")
+    head = (
+        "| method | "
+        + " | ".join(f"{s['name']}: A / E / HM / forced 100 %" for s in sections)
+        + " | mean HM | mean forced 100 % |"
+    )
     lines = [head, "|---|" + "---|" * (len(sections) + 2)]
     for m in HEADLINE:
         cells, hms, fs = [], [], []
         for s in sections:
             r = s["methods"][m]
             t, f = r["test"], r["forced"][1.0] if 1.0 in r["forced"] else r["forced"]["1.0"]
-            cells.append(f"{100 * t['accuracy']:.1f} / {100 * t['earliness_all']:.1f} / {t['hm']:.3f} / "
-                         f"{100 * f:.1f}")
+            cells.append(f"{100 * t['accuracy']:.1f} / {100 * t['earliness_all']:.1f} / {t['hm']:.3f} / {100 * f:.1f}")
             hms.append(t["hm"])
             fs.append(f)
         spread = (max(hms) - min(hms)) / 2
-        lines.append(f"| {m} | " + " | ".join(cells) + f" | {np.mean(hms):.3f} ± {spread:.3f} | "
-                     f"{100 * np.mean(fs):.1f} ± {100 * (max(fs) - min(fs)) / 2:.1f} |")
+        lines.append(
+            f"| {m} | " + " | ".join(cells) + f" | {np.mean(hms):.3f} ± {spread:.3f} | "
+            f"{100 * np.mean(fs):.1f} ± {100 * (max(fs) - min(fs)) / 2:.1f} |"
+        )
     return "\n".join(lines)
 
 
 def markdown_lobo(sections: list) -> str:
     """Leave-one-behaviour-out table: unknown trials rejected before a decision / decided; known trials wrongly
     rejected before a decision; known accuracy with and without the reject statistic."""
-    lines = ["| data | left out | unknown rejected before decision | unknown decided (without reject) | "
-             "unknown flagged at any frame | known rejected before decision | known flagged at any frame | "
-             "known A with / without reject |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| data | left out | unknown rejected before decision | unknown decided (without reject) | "
+        "unknown flagged at any frame | known rejected before decision | known flagged at any frame | "
+        "known A with / without reject |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for s in sections:
         for r in s["leave_one_out"]:
-            lines.append(f"| {s['name']} | {r['left_out']} | {100 * r['unknown']['rejected']:.1f} % | "
-                         f"{100 * r['unknown']['decided']:.1f} % ({100 * r['unknown_without_reject']['decided']:.1f} %)"
-                         f" | {100 * r['unknown']['flagged']:.1f} % | "
-                         f"{100 * r['known_rejected_before_decision']:.1f} % | "
-                         f"{100 * r['known_flagged']:.1f} % | "
-                         f"{100 * r['known_with_reject']['accuracy']:.1f} / "
-                         f"{100 * r['known_without_reject']['accuracy']:.1f} % |")
+            lines.append(
+                f"| {s['name']} | {r['left_out']} | {100 * r['unknown']['rejected']:.1f} % | "
+                f"{100 * r['unknown']['decided']:.1f} % ({100 * r['unknown_without_reject']['decided']:.1f} %)"
+                f" | {100 * r['unknown']['flagged']:.1f} % | "
+                f"{100 * r['known_rejected_before_decision']:.1f} % | "
+                f"{100 * r['known_flagged']:.1f} % | "
+                f"{100 * r['known_with_reject']['accuracy']:.1f} / "
+                f"{100 * r['known_without_reject']['accuracy']:.1f} % |"
+            )
     return "\n".join(lines)
 
 

@@ -71,12 +71,20 @@ class DatasetComparison:
         val_ids = {t.trial_id for t in self.val}
         for tag, lb in libs.items():  # same held-out demonstrations, or the protocol would leak
             if {t.trial_id for t in cmp.validation_split(lb, self.train)[1]} != val_ids:
-                raise cmp.SplitError(f"library {tag!r} holds out other validation demonstrations than the paper "
-                                     "library")
-        self.sec: dict = {"train": len(self.train), "validation": len(self.val), "test": len(self.test),
-                          "rate_hz": self.rate, "speed_threshold": self.speed, "methods": {}, "horizon": {},
-                          "progress_bins": {}, "libraries": {tag or "regression": lb.metadata()["hyperparameters"]
-                                                             for tag, lb in libs.items()}}
+                raise cmp.SplitError(
+                    f"library {tag!r} holds out other validation demonstrations than the paper library"
+                )
+        self.sec: dict = {
+            "train": len(self.train),
+            "validation": len(self.val),
+            "test": len(self.test),
+            "rate_hz": self.rate,
+            "speed_threshold": self.speed,
+            "methods": {},
+            "horizon": {},
+            "progress_bins": {},
+            "libraries": {tag or "regression": lb.metadata()["hyperparameters"] for tag, lb in libs.items()},
+        }
         self.records: dict = {}  # method -> (validation records, test records)
         self.facs: dict = {}  # method -> (library, factory of recognizers with threshold inf)
         self.best: dict = {}  # mode kind + tag -> (result, val records, test records, factory, extra)
@@ -110,13 +118,19 @@ class DatasetComparison:
         from dmp_recognition.recognition.reanchored import ReanchoredRollout
 
         window = self.make(lb, "paper").velocity_window
-        eps = [episode_from_trial(t, self.speed, velocity_window=window) for t in (self.val if trials is None
-                                                                                    else trials)]
-        res = collect_residuals(lb, eps, lambda: ReanchoredRollout(horizon=H, dt=1.0 / self.rate),
-                                velocity_window=window)
-        return ResidualNoiseModel.fit(res, dim=lb.dim_, progress_bins=bins, max_lead=H,
-                                      policy={"name": "reanchored", "horizon": H, "leads": "all",
-                                              "rate_hz": self.rate})
+        eps = [
+            episode_from_trial(t, self.speed, velocity_window=window) for t in (self.val if trials is None else trials)
+        ]
+        res = collect_residuals(
+            lb, eps, lambda: ReanchoredRollout(horizon=H, dt=1.0 / self.rate), velocity_window=window
+        )
+        return ResidualNoiseModel.fit(
+            res,
+            dim=lb.dim_,
+            progress_bins=bins,
+            max_lead=H,
+            policy={"name": "reanchored", "horizon": H, "leads": "all", "rate_hz": self.rate},
+        )
 
     def calibration(self, lb, H: int, bins: int = 1, tempos=(1.0,)):
         """(noise model with its temperature, scaled validation records, test records, factory)."""
@@ -125,8 +139,12 @@ class DatasetComparison:
         nm = self.noise_for(lb, H, bins)
 
         def fac(lb2):
-            return self.make(lb2, "tempo" if len(tempos) > 1 else "calibrated", calibration=nm,
-                             **({"tempos": tempos} if len(tempos) > 1 else {}))
+            return self.make(
+                lb2,
+                "tempo" if len(tempos) > 1 else "calibrated",
+                calibration=nm,
+                **({"tempos": tempos} if len(tempos) > 1 else {}),
+            )
 
         rv = cmp.mode_records(fac(lb), self.val)
         T = fit_temperature([r.errors for r in rv], [r.labels.index(tuple(r.true_label)) for r in rv])
@@ -138,6 +156,7 @@ class DatasetComparison:
     # ------------------------------------------------------------------ steps
     def paper(self) -> None:
         """Paper mode at the paper's 1.9 and at its own validation optimum (reproduction library)."""
+
         def fac(lb):
             return self.make(lb, "paper")
 
@@ -156,6 +175,7 @@ class DatasetComparison:
         rows = []
         for H in HORIZONS:
             if kind == "reanchored":
+
                 def fac(lb2, H=H):
                     return self.make(lb2, "reanchored", horizon=H)
 
@@ -166,9 +186,16 @@ class DatasetComparison:
                 extra = {"noise": nm}
             res = cmp.method_result(f"{kind}{tag} H={H}", rv, rt, params={"horizon": H})
             rows.append((res, rv, rt, fac, extra))
-        self.sec["horizon"][kind + tag] = [{"horizon": r[0]["params"]["horizon"],
-                                            "validation_hm": r[0]["validation"]["hm"], "threshold": r[0]["threshold"],
-                                            "test": r[0]["test"], "oracle_hm": r[0]["oracle"]["hm"]} for r in rows]
+        self.sec["horizon"][kind + tag] = [
+            {
+                "horizon": r[0]["params"]["horizon"],
+                "validation_hm": r[0]["validation"]["hm"],
+                "threshold": r[0]["threshold"],
+                "test": r[0]["test"],
+                "oracle_hm": r[0]["oracle"]["hm"],
+            }
+            for r in rows
+        ]
         chosen = max(rows, key=lambda r: r[0]["validation"]["hm"])
         chosen[0]["name"] = kind + tag
         self.sec["methods"][kind + tag] = chosen[0]
@@ -185,19 +212,29 @@ class DatasetComparison:
         rv0 = self.records[ra][0]
         rows = [{"weight": 0.0, "validation_hm": self.sec["methods"][ra]["validation"]["hm"]}]
         for w in PRIOR_WEIGHTS:
-            rows.append({"weight": w, "validation_hm": cmp.choose_threshold(
-                cmp.with_onset_prior(rv0, self.val, self.prior, w))["hm"]})
+            rows.append(
+                {
+                    "weight": w,
+                    "validation_hm": cmp.choose_threshold(cmp.with_onset_prior(rv0, self.val, self.prior, w))["hm"],
+                }
+            )
         top = max(rows, key=lambda r: r["validation_hm"])
         adopted = top["validation_hm"] >= rows[0]["validation_hm"] + PRIOR_MIN_GAIN
-        self.sec["onset_prior"]["libraries"][ra] = {"horizon": H_ra, "weights": rows, "adopted": adopted,
-                                                   "weight": top["weight"] if adopted else 0.0}
+        self.sec["onset_prior"]["libraries"][ra] = {
+            "horizon": H_ra,
+            "weights": rows,
+            "adopted": adopted,
+            "weight": top["weight"] if adopted else 0.0,
+        }
         if adopted:
+
             def fac_p(lb2, H=H_ra, w=top["weight"]):
                 return self.make(lb2, "reanchored", horizon=H, onset_prior=self.prior, onset_prior_weight=w)
 
             rvp, rtp = self.mode_run(lb, fac_p)
-            res = self.add(f"{ra} +prior", rvp, rtp, fac_p, lb,
-                           params={"horizon": H_ra, "onset_prior_weight": top["weight"]})
+            res = self.add(
+                f"{ra} +prior", rvp, rtp, fac_p, lb, params={"horizon": H_ra, "onset_prior_weight": top["weight"]}
+            )
             self.best[f"{ra} +prior"] = (res, rvp, rtp, fac_p, {})
 
     def variants(self, tag: str, lb) -> None:
@@ -206,17 +243,28 @@ class DatasetComparison:
         ra = "reanchored" + tag
         H_ra = self.best[ra][0]["params"]["horizon"]
         for integrator, tempos in (("midpoint", (1.0,)), ("rk4", SHARED_TEMPOS), ("midpoint", SHARED_TEMPOS)):
-            vname = ra + (" tempo-shared" if len(tempos) > 1 else "") + (
-                " midpoint" if integrator == "midpoint" else "")
+            vname = (
+                ra + (" tempo-shared" if len(tempos) > 1 else "") + (" midpoint" if integrator == "midpoint" else "")
+            )
 
             def fac_v(lb2, H=H_ra, integrator=integrator, tempos=tempos):
-                return self.make(lb2, "reanchored", horizon=H, integrator=integrator, tempos=tempos,
-                                 tempo_pooling="shared")
+                return self.make(
+                    lb2, "reanchored", horizon=H, integrator=integrator, tempos=tempos, tempo_pooling="shared"
+                )
 
             rvv, rtv = self.mode_run(lb, fac_v)
-            self.add(vname, rvv, rtv, fac_v, lb, params={
-                "horizon": H_ra, "integrator": integrator,
-                **({"tempos": list(tempos), "tempo_pooling": "shared"} if len(tempos) > 1 else {})})
+            self.add(
+                vname,
+                rvv,
+                rtv,
+                fac_v,
+                lb,
+                params={
+                    "horizon": H_ra,
+                    "integrator": integrator,
+                    **({"tempos": list(tempos), "tempo_pooling": "shared"} if len(tempos) > 1 else {}),
+                },
+            )
 
     def progress_bins(self, tag: str, lb) -> None:
         """Three progress bins of the noise model (calibrated, chosen horizon), kept only if validation HM gains."""
@@ -259,8 +307,11 @@ class DatasetComparison:
         """The best mode (every mode on every library within the cost target) by validation HM; with stress
         variants, by the validation HM averaged over the clean validation trials and their four stress variants
         (the same transformations, one draw, at the clean operating point)."""
-        mode_rows = [m for m in self.sec["methods"] if within_cost_target(m)
-                     and m.split(" ")[0].split("+")[0] in ("reanchored", "calibrated", "tempo")]
+        mode_rows = [
+            m
+            for m in self.sec["methods"]
+            if within_cost_target(m) and m.split(" ")[0].split("+")[0] in ("reanchored", "calibrated", "tempo")
+        ]
         clean = {m: self.sec["methods"][m]["validation"]["hm"] for m in mode_rows}
         score = dict(clean)
         if stress:
@@ -271,16 +322,22 @@ class DatasetComparison:
             for m in mode_rows:
                 lb_m, fac_m = self.facs[m]
                 th = self.sec["methods"][m]["threshold"]
-                hms = {v: cmp.summarise(cmp.mode_records(fac_m(lb_m), trials, onset_delay=delay), th)["hm"]
-                       for v, (trials, delay) in val_stress.items()}
+                hms = {
+                    v: cmp.summarise(cmp.mode_records(fac_m(lb_m), trials, onset_delay=delay), th)["hm"]
+                    for v, (trials, delay) in val_stress.items()
+                }
                 hms = {k: (0.0 if not math.isfinite(x) else x) for k, x in hms.items()}
                 score[m] = (clean[m] + sum(hms.values())) / (1 + len(hms))
                 sel[m] = {"clean": clean[m], **hms, "mean": score[m]}
-            self.sec["selection"] = {"rule": "validation HM averaged over the clean validation trials and their "
-                                             "stress variants", "modes": sel}
+            self.sec["selection"] = {
+                "rule": "validation HM averaged over the clean validation trials and their stress variants",
+                "modes": sel,
+            }
         else:
-            self.sec["selection"] = {"rule": "validation HM",
-                                     "modes": {m: {"clean": score[m], "mean": score[m]} for m in mode_rows}}
+            self.sec["selection"] = {
+                "rule": "validation HM",
+                "modes": {m: {"clean": score[m], "mean": score[m]} for m in mode_rows},
+            }
         self.sec["cost_excluded"] = [m for m in self.sec["methods"] if not within_cost_target(m)]
         self.best_mode = max(mode_rows, key=lambda m: score[m])
         best_lib = self.facs[self.best_mode][0]
@@ -290,17 +347,31 @@ class DatasetComparison:
         self.H_best = bp["horizon"]
         self.euclid = self.best_mode.startswith("reanchored")
         self.w_best = bp.get("onset_prior_weight", 0.0)
-        self.best_dyn = {"integrator": bp.get("integrator", "rk4"), "tempos": tuple(bp.get("tempos", (1.0,))),
-                         "tempo_pooling": bp.get("tempo_pooling", "hypothesis")}
+        self.best_dyn = {
+            "integrator": bp.get("integrator", "rk4"),
+            "tempos": tuple(bp.get("tempos", (1.0,))),
+            "tempo_pooling": bp.get("tempo_pooling", "hypothesis"),
+        }
 
     def reject_factory(self, nm, rest=None, horizon: int | None = None, score_horizon: int | None = None):
         """Factory of the reject mode on the best mode's configuration (the fit statistic of ``nm``; with a
         Euclidean best mode the noise model only gives the fit, the scores stay Euclidean)."""
+
         def fac(lb2):
-            return self.make(lb2, "reject", calibration=nm, reject_threshold=INF, horizon=horizon or self.H_best,
-                             score_horizon=score_horizon, score="euclidean" if self.euclid else "nll",
-                             onset_prior=self.prior if self.w_best else None, onset_prior_weight=self.w_best,
-                             rest_check=rest, **self.best_dyn)
+            return self.make(
+                lb2,
+                "reject",
+                calibration=nm,
+                reject_threshold=INF,
+                horizon=horizon or self.H_best,
+                score_horizon=score_horizon,
+                score="euclidean" if self.euclid else "nll",
+                onset_prior=self.prior if self.w_best else None,
+                onset_prior_weight=self.w_best,
+                rest_check=rest,
+                **self.best_dyn,
+            )
+
         return fac
 
     def reject(self) -> None:
@@ -308,17 +379,28 @@ class DatasetComparison:
         if self.euclid:
             self.nm_rej = self.noise_for(self.best_lib, self.H_best)
             fac = self.reject_factory(self.nm_rej)
-            rej_v, rej_t = cmp.mode_records(fac(self.best_lib), self.val), cmp.mode_records(fac(self.best_lib),
-                                                                                            self.test)
+            rej_v, rej_t = (
+                cmp.mode_records(fac(self.best_lib), self.val),
+                cmp.mode_records(fac(self.best_lib), self.test),
+            )
         else:
             self.nm_rej = self.best[self.best_mode][4]["noise"]
             rej_v, rej_t = self.records[self.best_mode]
         c = cmp.reject_threshold_from(rej_v)
         bp = self.sec["methods"][self.best_mode]["params"]
-        self.add("reject", cmp.with_reject(rej_v, c), cmp.with_reject(rej_t, c), params={
-            "on": self.best_mode, "reject_threshold": c, "horizon": self.H_best,
-            "score": "euclidean" if self.euclid else "nll",
-            **({"onset_prior_weight": self.w_best} if self.w_best else {}), **_strip(bp)})
+        self.add(
+            "reject",
+            cmp.with_reject(rej_v, c),
+            cmp.with_reject(rej_t, c),
+            params={
+                "on": self.best_mode,
+                "reject_threshold": c,
+                "horizon": self.H_best,
+                "score": "euclidean" if self.euclid else "nll",
+                **({"onset_prior_weight": self.w_best} if self.w_best else {}),
+                **_strip(bp),
+            },
+        )
         self.nm_rej.report["reject_threshold"] = c
         self.reject_c = c
 
@@ -341,9 +423,12 @@ class DatasetComparison:
         rest = RestCheck.fit(self.fit_trials, behaviours=self.lib.behaviours_, speed_threshold=self.speed)
         rest.calibrate(self.val)
         stats = [rest.statistic(t) for t in self.test]
-        self.sec["rest_check"] = {"model": rest.to_dict(), "threshold_m": rest.threshold,
-                                  "test_ended_rejected": sum(x > rest.threshold for x in stats) / len(stats),
-                                  "test_max_m": float(max(stats))}
+        self.sec["rest_check"] = {
+            "model": rest.to_dict(),
+            "threshold_m": rest.threshold,
+            "test_ended_rejected": sum(x > rest.threshold for x in stats) / len(stats),
+            "test_max_m": float(max(stats)),
+        }
         self.rest = rest
 
     def leave_one_out(self) -> None:
@@ -358,8 +443,9 @@ class DatasetComparison:
         sub = cmp.library_subset(self.best_lib, known_b)
         known_val = [t for t in self.val if t.behaviour != b]
         nm_sub = self.noise_for(sub, self.H_best, trials=known_val) if self.euclid else self.nm_rej
-        rc = RestCheck.fit([t for t in self.fit_trials if t.behaviour != b], behaviours=known_b,
-                           speed_threshold=self.speed)
+        rc = RestCheck.fit(
+            [t for t in self.fit_trials if t.behaviour != b], behaviours=known_b, speed_threshold=self.speed
+        )
         rc.calibrate(known_val)
         fac = self.reject_factory(nm_sub, rc)
         cb = cmp.reject_threshold_from(cmp.mode_records(fac(sub), known_val))
@@ -372,13 +458,17 @@ class DatasetComparison:
         row = {"left_out": b, "reject_threshold": cb, "rest_threshold": rc.threshold}
         if FIT_HORIZON > self.H_best:
             row["long_fit"] = self._long_fit(b, sub, known_val, nm_sub, th)
-        row.update({"known_ended_rejected": sum(r.ended_rejected() for r in known) / len(known),
-                    "known_flagged": cmp.reject_outcome(cmp.with_reject(known, cb), th)["flagged"],
-                    "unknown_with_reject": cmp.reject_outcome(cmp.with_reject(unknown, cb), th),
-                    "unknown_without_reject": cmp.reject_outcome(unknown, th),
-                    "unknown_paper_mode": cmp.reject_outcome(pv_sub, 1.9),
-                    "known_with_reject": cmp._slim(cmp.summarise(cmp.with_reject(known, cb), th)),
-                    "known_without_reject": cmp._slim(cmp.summarise(known, th))})
+        row.update(
+            {
+                "known_ended_rejected": sum(r.ended_rejected() for r in known) / len(known),
+                "known_flagged": cmp.reject_outcome(cmp.with_reject(known, cb), th)["flagged"],
+                "unknown_with_reject": cmp.reject_outcome(cmp.with_reject(unknown, cb), th),
+                "unknown_without_reject": cmp.reject_outcome(unknown, th),
+                "unknown_paper_mode": cmp.reject_outcome(pv_sub, 1.9),
+                "known_with_reject": cmp._slim(cmp.summarise(cmp.with_reject(known, cb), th)),
+                "known_without_reject": cmp._slim(cmp.summarise(known, th)),
+            }
+        )
         return row
 
     def _long_fit(self, b: str, sub, known_val, nm_sub, th: float) -> dict:
@@ -391,8 +481,13 @@ class DatasetComparison:
         cl = cmp.reject_threshold_from(rv_l)
         unknown = cmp.with_reject([r for r in rt_l if r.true_label[0] == b], cl)
         known = cmp.with_reject([r for r in rt_l if r.true_label[0] != b], cl)
-        return {"fit_horizon": FIT_HORIZON, "reject_threshold": cl, "unknown": cmp.reject_outcome(unknown, th),
-                "known": cmp._slim(cmp.summarise(known, th)), "known_flagged": cmp.reject_outcome(known, th)["flagged"]}
+        return {
+            "fit_horizon": FIT_HORIZON,
+            "reject_threshold": cl,
+            "unknown": cmp.reject_outcome(unknown, th),
+            "known": cmp._slim(cmp.summarise(known, th)),
+            "known_flagged": cmp.reject_outcome(known, th)["flagged"],
+        }
 
     def stress(self, stress_sets: dict) -> None:
         """Stress variants of the test trials at the unchanged operating points."""
@@ -405,12 +500,19 @@ class DatasetComparison:
                 if m == "paper":
                     self._put(row, "paper (Upsilon 1.9)", self.records[m][1], rts, 1.9)
             fac = self.reject_factory(self.nm_rej)
-            rts = [cmp.with_reject(cmp.mode_records(fac(self.best_lib), trials, onset_delay=delay), self.reject_c)
-                   for trials, delay in draws]
+            rts = [
+                cmp.with_reject(cmp.mode_records(fac(self.best_lib), trials, onset_delay=delay), self.reject_c)
+                for trials, delay in draws
+            ]
             self._put(row, "reject", self.records["reject"][1], rts, self.sec["methods"]["reject"]["threshold"])
             for bname, run in self.runs.items():
-                self._put(row, bname, self.records[bname][1], [run.records(trials, delay) for trials, delay in draws],
-                          self.sec["methods"][bname]["threshold"])
+                self._put(
+                    row,
+                    bname,
+                    self.records[bname][1],
+                    [run.records(trials, delay) for trials, delay in draws],
+                    self.sec["methods"][bname]["threshold"],
+                )
             self.sec["stress"][sname] = row
 
     @staticmethod
@@ -425,19 +527,25 @@ class DatasetComparison:
 
         sec, name, prefix = self.sec, self.name, f"{self.name}_"
         cal_best = "calibrated" + self.best_tag
-        sec["reliability"] = {"calibrated": cmp.reliability(self.records[cal_best][1]),
-                              "paper": cmp.reliability(self.records["paper"][1])}
+        sec["reliability"] = {
+            "calibrated": cmp.reliability(self.records[cal_best][1]),
+            "paper": cmp.reliability(self.records["paper"][1]),
+        }
         methods = {m: r for m, r in sec["methods"].items() if m != "paper (Upsilon 1.9)"}
-        files = {"forced": figures.forced_accuracy_figure({m: r["forced"] for m, r in methods.items()},
-                                                          self.out / f"{prefix}forced_accuracy.png",
-                                                          title=f"{name}: accuracy forced at a fraction of the motion"),
-                 "tradeoff": figures.tradeoff_figure({m: r["test_sweep"] for m, r in methods.items()},
-                                                     self.out / f"{prefix}tradeoff.png",
-                                                     title=f"{name}: accuracy vs earliness along each threshold "
-                                                           "sweep (test)"),
-                 "horizon": figures.horizon_figure(sec["horizon"], self.out / f"{prefix}horizon.png", name),
-                 "reliability": figures.reliability_figure(sec["reliability"], self.out / f"{prefix}reliability.png",
-                                                           name)}
+        files = {
+            "forced": figures.forced_accuracy_figure(
+                {m: r["forced"] for m, r in methods.items()},
+                self.out / f"{prefix}forced_accuracy.png",
+                title=f"{name}: accuracy forced at a fraction of the motion",
+            ),
+            "tradeoff": figures.tradeoff_figure(
+                {m: r["test_sweep"] for m, r in methods.items()},
+                self.out / f"{prefix}tradeoff.png",
+                title=f"{name}: accuracy vs earliness along each threshold sweep (test)",
+            ),
+            "horizon": figures.horizon_figure(sec["horizon"], self.out / f"{prefix}horizon.png", name),
+            "reliability": figures.reliability_figure(sec["reliability"], self.out / f"{prefix}reliability.png", name),
+        }
         sec["files"] = {k: v.name for k, v in files.items()}
 
     # ------------------------------------------------------------------ all
@@ -460,14 +568,25 @@ class DatasetComparison:
         if stress_sets:
             self.stress(stress_sets)
         self.figures()
-        self.sec.update({"noise": noise, "reject_noise": self.nm_rej, "prior": self.prior, "rest": self.rest,
-                         "best_library": self.best_tag.strip() or "regression",
-                         "seconds": time.perf_counter() - t_start})
+        self.sec.update(
+            {
+                "noise": noise,
+                "reject_noise": self.nm_rej,
+                "prior": self.prior,
+                "rest": self.rest,
+                "best_library": self.best_tag.strip() or "regression",
+                "seconds": time.perf_counter() - t_start,
+            }
+        )
         return self.sec
 
 
-MODEL_FILES = {"noise": "calibration", "reject_noise": "reject_calibration", "prior": "onset_prior",
-               "rest": "rest_check"}  # section key -> file stem: the JSON model files a data set's run writes
+MODEL_FILES = {
+    "noise": "calibration",
+    "reject_noise": "reject_calibration",
+    "prior": "onset_prior",
+    "rest": "rest_check",
+}  # section key -> file stem: the JSON model files a data set's run writes
 
 
 def save_model_files(sec: dict, out: Path, name: str) -> None:
@@ -476,8 +595,9 @@ def save_model_files(sec: dict, out: Path, name: str) -> None:
         sec.pop(key).save(Path(out) / f"{stem}_{name}.json")
 
 
-def own_data_comparison(library, train, test, modes: dict, rate_hz: float, out: Path, name: str,
-                        progress: bool = False) -> dict:
+def own_data_comparison(
+    library, train, test, modes: dict, rate_hz: float, out: Path, name: str, progress: bool = False
+) -> dict:
     """Chosen modes of one library against the baselines on a lab's own trials.
 
     Parameters
@@ -507,23 +627,31 @@ def own_data_comparison(library, train, test, modes: dict, rate_hz: float, out: 
     t_start = time.perf_counter()
     speed = model_speed_threshold(library)
     fit_trials, val = cmp.validation_split(library, train)
-    sec: dict = {"name": name, "train": len(train), "validation": len(val), "test": len(test), "rate_hz": rate_hz,
-                 "speed_threshold": speed, "methods": {}}
+    sec: dict = {
+        "name": name,
+        "train": len(train),
+        "validation": len(val),
+        "test": len(test),
+        "rate_hz": rate_hz,
+        "speed_threshold": speed,
+        "methods": {},
+    }
     for method, (mode, params, *lib) in modes.items():
         params = dict(params)
         fixed = params.pop("threshold", None)
         rec = make_recognizer(lib[0] if lib else library, mode, rate_hz=rate_hz, threshold=INF, **params)
         rv = cmp.mode_records(rec, val, progress=progress, desc=f"{method} (validation)")
         rt = cmp.mode_records(rec, test, progress=progress, desc=f"{method} (test)")
-        sec["methods"][method] = cmp.method_result(method, rv, rt, threshold=fixed,
-                                                   params={"mode": mode, **params})
+        sec["methods"][method] = cmp.method_result(method, rv, rt, threshold=fixed, params={"mode": mode, **params})
     for cls in (DTWNearestNeighbour, EuclideanKNN, GaussianPrefix):
         bv = cls(speed_threshold=speed).fit(fit_trials).records(val)
         bt = cls(speed_threshold=speed).fit(train).records(test)
         sec["methods"][cls.name] = cmp.method_result(cls.name, bv, bt)
-    path = figures.forced_accuracy_figure({m: r["forced"] for m, r in sec["methods"].items()},
-                                          Path(out) / "own_forced_accuracy.png",
-                                          title=f"{name}: accuracy forced at a fraction of the motion")
+    path = figures.forced_accuracy_figure(
+        {m: r["forced"] for m, r in sec["methods"].items()},
+        Path(out) / "own_forced_accuracy.png",
+        title=f"{name}: accuracy forced at a fraction of the motion",
+    )
     sec["files"] = {"forced": path.name}
     sec["seconds"] = time.perf_counter() - t_start
     return sec

@@ -52,8 +52,9 @@ def figure6_sweep(rows: Sequence[dict], path: str | Path, title: str = "", mark:
     th = [r["threshold"] for r in rows]
     fig, ax = plt.subplots(figsize=(7, 4.5))
     ax.semilogx(th, [100 * r["accuracy"] for r in rows], "o-", color="C0", label="recognition rate (%)")
-    ax.semilogx(th, [100 * r["earliness_correct"] for r in rows], "s-", color="C3",
-                label="decision time (% completed, correct)")
+    ax.semilogx(
+        th, [100 * r["earliness_correct"] for r in rows], "s-", color="C3", label="decision time (% completed, correct)"
+    )
     if mark is not None:
         ax.axvline(mark, color="k", ls=":", lw=0.8)
     ax.set_xlabel("Upsilon (ratio threshold)")
@@ -149,8 +150,7 @@ def horizon_figure(rows: dict, path: Path, name: str) -> Path:
         style = styles[k % len(styles)]
         H = [r["horizon"] for r in kind_rows]
         ax.plot(H, [100 * r["test"]["accuracy"] for r in kind_rows], "o" + style, color="C0", label=f"{kind} A")
-        ax.plot(H, [100 * r["test"]["earliness_all"] for r in kind_rows], "s" + style, color="C3",
-                label=f"{kind} E")
+        ax.plot(H, [100 * r["test"]["earliness_all"] for r in kind_rows], "s" + style, color="C3", label=f"{kind} E")
         ax.plot(H, [100 * r["test"]["hm"] for r in kind_rows], "^" + style, color="C2", label=f"{kind} HM x100")
     ax.set_xlabel("horizon H (frames predicted ahead)")
     ax.set_ylabel("%")
@@ -167,8 +167,12 @@ def reliability_figure(rel: dict, path: Path, name: str) -> Path:
     fig, ax = plt.subplots(figsize=(5.5, 5))
     ax.plot([0, 1], [0, 1], "k:", lw=0.8)
     for label, r in rel.items():
-        ax.plot([b["confidence"] for b in r["bins"]], [b["accuracy"] for b in r["bins"]], "o-",
-                label=f"{label} (ECE {r['ece']:.3f})")
+        ax.plot(
+            [b["confidence"] for b in r["bins"]],
+            [b["accuracy"] for b in r["bins"]],
+            "o-",
+            label=f"{label} (ECE {r['ece']:.3f})",
+        )
     ax.set_xlabel("top signal (posterior of the best hypothesis)")
     ax.set_ylabel("fraction of frames where it is the true one")
     ax.set_xlim(0, 1)

@@ -22,8 +22,28 @@ import numpy as np
 from dmp_recognition.recognition.signals import first_decision_frame
 
 DEFAULT_FRACTIONS = tuple(round(0.1 * k, 1) for k in range(1, 11))
-DEFAULT_THRESHOLDS = (1.01, 1.05, 1.1, 1.2, 1.3, 1.5, 1.7, 1.9, 2.2, 2.5, 3.0, 4.0, 5.0, 7.0, 10.0, 15.0, 20.0,
-                      30.0, 50.0, 100.0)
+DEFAULT_THRESHOLDS = (
+    1.01,
+    1.05,
+    1.1,
+    1.2,
+    1.3,
+    1.5,
+    1.7,
+    1.9,
+    2.2,
+    2.5,
+    3.0,
+    4.0,
+    5.0,
+    7.0,
+    10.0,
+    15.0,
+    20.0,
+    30.0,
+    50.0,
+    100.0,
+)
 
 
 @dataclass
@@ -68,9 +88,15 @@ class TrialRecord:
 
 def record_from_result(result, trial_id: str) -> TrialRecord:
     """A :class:`TrialRecord` from a :class:`~dmp_recognition.recognition.recognizer.RecognitionResult`."""
-    return TrialRecord(trial_id=trial_id, true_label=tuple(result.true_label), labels=[tuple(x) for x in result.labels],
-                       t=result.t - result.t[0], errors=result.errors, observed=result.observed,
-                       motion_frames=result.motion_frames)
+    return TrialRecord(
+        trial_id=trial_id,
+        true_label=tuple(result.true_label),
+        labels=[tuple(x) for x in result.labels],
+        t=result.t - result.t[0],
+        errors=result.errors,
+        observed=result.observed,
+        motion_frames=result.motion_frames,
+    )
 
 
 def harmonic_mean(accuracy: float, earliness: float) -> float:
@@ -96,13 +122,29 @@ def summarise(records: Sequence[TrialRecord], threshold: float) -> dict:
             frac_all.append(frac)
             if ok:
                 frac_correct.append(frac)
-        rows.append({"trial": r.trial_id, "true": list(r.true_label), "decided": None if label is None else list(label),
-                     "frame": frame, "fraction": frac, "correct": bool(ok)})
+        rows.append(
+            {
+                "trial": r.trial_id,
+                "true": list(r.true_label),
+                "decided": None if label is None else list(label),
+                "frame": frame,
+                "fraction": frac,
+                "correct": bool(ok),
+            }
+        )
     A = correct / n
     E_all = float(np.mean(frac_all)) if frac_all else math.nan
     E_correct = float(np.mean(frac_correct)) if frac_correct else math.nan
-    return {"threshold": threshold, "trials": n, "decided": len(frac_all), "accuracy": A,
-            "earliness_correct": E_correct, "earliness_all": E_all, "hm": harmonic_mean(A, E_all), "per_trial": rows}
+    return {
+        "threshold": threshold,
+        "trials": n,
+        "decided": len(frac_all),
+        "accuracy": A,
+        "earliness_correct": E_correct,
+        "earliness_all": E_all,
+        "hm": harmonic_mean(A, E_all),
+        "per_trial": rows,
+    }
 
 
 def sweep(records: Sequence[TrialRecord], thresholds: Sequence[float] = DEFAULT_THRESHOLDS) -> list[dict]:

@@ -29,8 +29,14 @@ from dmp_recognition.recognition.recognizer import OnlineRecognizer, recognize_t
 PAPER_THRESHOLD = 1.9
 
 
-def load_or_train(model_dir: str | Path, train_trials: Sequence, retrain: bool = False, progress: bool = True,
-                  require_split: bool = False, **library_kwargs) -> tuple[BehaviourLibrary, bool]:
+def load_or_train(
+    model_dir: str | Path,
+    train_trials: Sequence,
+    retrain: bool = False,
+    progress: bool = True,
+    require_split: bool = False,
+    **library_kwargs,
+) -> tuple[BehaviourLibrary, bool]:
     """Load the library at ``model_dir``, or train it on ``train_trials`` and save it there.
 
     With ``require_split`` a saved model that stores no validation split by trial id is trained again.
@@ -50,10 +56,15 @@ def load_or_train(model_dir: str | Path, train_trials: Sequence, retrain: bool =
     return lib, True
 
 
-def evaluate_trials(library: BehaviourLibrary, trials: Sequence,
-                    make_recognizer: Callable[[BehaviourLibrary], OnlineRecognizer] | None = None,
-                    onset_delay: int = 0, speed_threshold: float | None = None, progress: bool = True,
-                    desc: str = "recognizing") -> list[TrialRecord]:
+def evaluate_trials(
+    library: BehaviourLibrary,
+    trials: Sequence,
+    make_recognizer: Callable[[BehaviourLibrary], OnlineRecognizer] | None = None,
+    onset_delay: int = 0,
+    speed_threshold: float | None = None,
+    progress: bool = True,
+    desc: str = "recognizing",
+) -> list[TrialRecord]:
     """Error histories of ``trials`` (recognizer with Upsilon = inf, so any threshold can be applied later);
     episodes are trimmed with ``speed_threshold`` (m/s; default: the one the library was trained with)."""
     if make_recognizer is None:
@@ -71,8 +82,12 @@ def evaluate_trials(library: BehaviourLibrary, trials: Sequence,
     return out
 
 
-def evaluate_streaming(library: BehaviourLibrary, trials: Sequence, threshold: float = PAPER_THRESHOLD,
-                       speed_threshold: float | None = None) -> dict:
+def evaluate_streaming(
+    library: BehaviourLibrary,
+    trials: Sequence,
+    threshold: float = PAPER_THRESHOLD,
+    speed_threshold: float | None = None,
+) -> dict:
     """Paper mode as the ROS node runs it: every frame of each whole trial (rests included) goes through
     :class:`~dmp_recognition.recognition.episodes.EpisodeRunner` (causal onset and rest detection).
 
@@ -90,8 +105,10 @@ def evaluate_streaming(library: BehaviourLibrary, trials: Sequence, threshold: f
         speed_threshold = model_speed_threshold(library)
     correct, fr_all, fr_ok, onset_lag = 0, [], [], []
     for tr in trials:
-        run = EpisodeRunner(make_recognizer(library, "paper", threshold=threshold, rate_hz=pp.measured_rate(tr.t)),
-                            MotionSegmenter(speed_threshold))
+        run = EpisodeRunner(
+            make_recognizer(library, "paper", threshold=threshold, rate_hz=pp.measured_rate(tr.t)),
+            MotionSegmenter(speed_threshold),
+        )
         objects = {k: tr.object_position(k) for k in tr.objects}
         start, stop = pp.trim_by_speed(tr.t, tr.hand, speed_threshold)
         first = None
@@ -110,11 +127,17 @@ def evaluate_streaming(library: BehaviourLibrary, trials: Sequence, threshold: f
             fr_ok.append(frac)
     A = correct / len(trials)
     E_all = float(np.mean(fr_all)) if fr_all else math.nan
-    return {"threshold": threshold, "speed_threshold": speed_threshold, "trials": len(trials),
-            "decided": len(fr_all), "accuracy": A,
-            "earliness_correct": float(np.mean(fr_ok)) if fr_ok else math.nan, "earliness_all": E_all,
-            "hm": harmonic_mean(A, E_all),
-            "median_onset_lag_frames": float(np.median(onset_lag)) if onset_lag else math.nan}
+    return {
+        "threshold": threshold,
+        "speed_threshold": speed_threshold,
+        "trials": len(trials),
+        "decided": len(fr_all),
+        "accuracy": A,
+        "earliness_correct": float(np.mean(fr_ok)) if fr_ok else math.nan,
+        "earliness_all": E_all,
+        "hm": harmonic_mean(A, E_all),
+        "median_onset_lag_frames": float(np.median(onset_lag)) if onset_lag else math.nan,
+    }
 
 
 def pick_nine(records: Sequence[TrialRecord], classes: Sequence[tuple]) -> list[TrialRecord]:
@@ -138,8 +161,14 @@ def markdown_confusion(M: np.ndarray, classes: Sequence[tuple]) -> str:
     return "\n".join(lines)
 
 
-def reaching_section(records: Sequence[TrialRecord], classes: Sequence[tuple], out_dir: Path, prefix: str = "",
-                     threshold: float = PAPER_THRESHOLD, thresholds: Sequence[float] = DEFAULT_THRESHOLDS) -> dict:
+def reaching_section(
+    records: Sequence[TrialRecord],
+    classes: Sequence[tuple],
+    out_dir: Path,
+    prefix: str = "",
+    threshold: float = PAPER_THRESHOLD,
+    thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
+) -> dict:
     """Figures 5-7, table 1 and metrics for the reaching set; returns the JSON-able section."""
     summary = summarise(records, threshold)
     rows = sweep(records, thresholds)
@@ -147,34 +176,56 @@ def reaching_section(records: Sequence[TrialRecord], classes: Sequence[tuple], o
     forced = forced_accuracy(records)
     wrong_object = sum(1 for row in summary["per_trial"] if row["decided"] and row["decided"][1] != row["true"][1])
     files = {
-        "figure5": figures.figure5_signals(pick_nine(records, classes), threshold,
-                                           out_dir / f"{prefix}figure5_signals.png"),
+        "figure5": figures.figure5_signals(
+            pick_nine(records, classes), threshold, out_dir / f"{prefix}figure5_signals.png"
+        ),
         "figure6": figures.figure6_sweep(rows, out_dir / f"{prefix}figure6_sweep.png", mark=threshold),
         "figure7": figures.figure7_histogram(summary, out_dir / f"{prefix}figure7_histogram.png"),
-        "table1": figures.confusion_figure(M, classes, out_dir / f"{prefix}table1_confusion.png",
-                                           title=f"Confusion matrix at Upsilon = {threshold}"),
+        "table1": figures.confusion_figure(
+            M, classes, out_dir / f"{prefix}table1_confusion.png", title=f"Confusion matrix at Upsilon = {threshold}"
+        ),
         "forced": figures.forced_accuracy_figure({"paper mode": forced}, out_dir / f"{prefix}forced_accuracy.png"),
     }
-    return {"threshold": threshold, "summary": summary, "sweep": rows, "confusion": M.tolist(),
-            "classes": [list(c) for c in classes], "forced_accuracy": forced,
-            "wrong_object_decisions": wrong_object, "files": {k: v.name for k, v in files.items()}}
+    return {
+        "threshold": threshold,
+        "summary": summary,
+        "sweep": rows,
+        "confusion": M.tolist(),
+        "classes": [list(c) for c in classes],
+        "forced_accuracy": forced,
+        "wrong_object_decisions": wrong_object,
+        "files": {k: v.name for k, v in files.items()},
+    }
 
 
-def lasa_section(records: Sequence[TrialRecord], out_dir: Path, threshold: float = PAPER_THRESHOLD,
-                 thresholds: Sequence[float] = DEFAULT_THRESHOLDS) -> dict:
+def lasa_section(
+    records: Sequence[TrialRecord],
+    out_dir: Path,
+    threshold: float = PAPER_THRESHOLD,
+    thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
+) -> dict:
     """Forced accuracy at 10 %..100 % and the Upsilon sweep on LASA; returns the JSON-able section."""
     summary = summarise(records, threshold)
     summary.pop("per_trial")
     rows = sweep(records, thresholds)
     forced = forced_accuracy(records)
     files = {
-        "forced": figures.forced_accuracy_figure({"paper mode": forced}, out_dir / "lasa_forced_accuracy.png",
-                                                 title="LASA: accuracy forced at a fraction of the motion"),
-        "sweep": figures.figure6_sweep(rows, out_dir / "lasa_sweep.png", mark=threshold,
-                                       title="LASA: rate and decision time vs Upsilon"),
+        "forced": figures.forced_accuracy_figure(
+            {"paper mode": forced},
+            out_dir / "lasa_forced_accuracy.png",
+            title="LASA: accuracy forced at a fraction of the motion",
+        ),
+        "sweep": figures.figure6_sweep(
+            rows, out_dir / "lasa_sweep.png", mark=threshold, title="LASA: rate and decision time vs Upsilon"
+        ),
     }
-    return {"threshold": threshold, "summary": summary, "sweep": rows, "forced_accuracy": forced,
-            "files": {k: v.name for k, v in files.items()}}
+    return {
+        "threshold": threshold,
+        "summary": summary,
+        "sweep": rows,
+        "forced_accuracy": forced,
+        "files": {k: v.name for k, v in files.items()},
+    }
 
 
 def _fmt(x, pct=True) -> str:
@@ -221,42 +272,68 @@ def markdown_report(report: dict) -> str:
         "|---|---|---|---|---|---|",
     ]
     for row in r["sweep"]:
-        lines.append(f"| {row['threshold']} | {_fmt(row['accuracy'])} | {_fmt(row['earliness_correct'])} | "
-                     f"{_fmt(row['earliness_all'])} | {_fmt(row['hm'], False)} | {row['decided']} |")
-    lines += ["", f"### Figure 7: decision times at Upsilon = {r['threshold']}", "",
-              f"![figure 7]({r['files']['figure7']})", "", "### Accuracy forced at a fraction of the motion", "",
-              "| observed | " + " | ".join(f"{int(100 * f)} %" for f in r["forced_accuracy"]) + " |",
-              "|---|" + "---|" * len(r["forced_accuracy"]),
-              "| accuracy | " + " | ".join(_fmt(v) for v in r["forced_accuracy"].values()) + " |", ""]
+        lines.append(
+            f"| {row['threshold']} | {_fmt(row['accuracy'])} | {_fmt(row['earliness_correct'])} | "
+            f"{_fmt(row['earliness_all'])} | {_fmt(row['hm'], False)} | {row['decided']} |"
+        )
+    lines += [
+        "",
+        f"### Figure 7: decision times at Upsilon = {r['threshold']}",
+        "",
+        f"![figure 7]({r['files']['figure7']})",
+        "",
+        "### Accuracy forced at a fraction of the motion",
+        "",
+        "| observed | " + " | ".join(f"{int(100 * f)} %" for f in r["forced_accuracy"]) + " |",
+        "|---|" + "---|" * len(r["forced_accuracy"]),
+        "| accuracy | " + " | ".join(_fmt(v) for v in r["forced_accuracy"].values()) + " |",
+        "",
+    ]
     if "streaming" in r:
         st = r["streaming"]
         speed = st.get("speed_threshold", DEFAULT_SPEED_THRESHOLD)
-        lines += ["### Paper mode as the ROS node runs it (causal onset detection on the whole stream)", "",
-                  "The offline evaluation above starts each episode at the first frame of the motion trimmed "
-                  f"offline at {speed:g} m/s (as the paper does). The node detects the "
-                  f"onset causally (line-fit speed over 5 frames above {speed:g} m/s for 3 "
-                  "frames); that onset comes a median "
-                  f"{st['median_onset_lag_frames']:.1f} frames later, from a state whose velocity is larger and "
-                  "less noisy.", "",
-                  f"At Upsilon = {st['threshold']}: A = {_fmt(st['accuracy'])}, E (correct) = "
-                  f"{_fmt(st['earliness_correct'])}, E (all) = {_fmt(st['earliness_all'])}, HM = "
-                  f"{_fmt(st['hm'], False)}, {st['decided']} / {st['trials']} decided "
-                  "(times on the offline trimmed scale).", ""]
+        lines += [
+            "### Paper mode as the ROS node runs it (causal onset detection on the whole stream)",
+            "",
+            "The offline evaluation above starts each episode at the first frame of the motion trimmed "
+            f"offline at {speed:g} m/s (as the paper does). The node detects the "
+            f"onset causally (line-fit speed over 5 frames above {speed:g} m/s for 3 "
+            "frames); that onset comes a median "
+            f"{st['median_onset_lag_frames']:.1f} frames later, from a state whose velocity is larger and "
+            "less noisy.",
+            "",
+            f"At Upsilon = {st['threshold']}: A = {_fmt(st['accuracy'])}, E (correct) = "
+            f"{_fmt(st['earliness_correct'])}, E (all) = {_fmt(st['earliness_all'])}, HM = "
+            f"{_fmt(st['hm'], False)}, {st['decided']} / {st['trials']} decided "
+            "(times on the offline trimmed scale).",
+            "",
+        ]
     if "lasa" in report:
         la = report["lasa"]
         ls = la["summary"]
-        lines += ["## LASA handwriting (26 shapes, 4 demonstrations to train, 3 to test)", "",
-                  f"At Upsilon = {la['threshold']}: A = {_fmt(ls['accuracy'])}, E (correct) = "
-                  f"{_fmt(ls['earliness_correct'])}, E (all) = {_fmt(ls['earliness_all'])}, "
-                  f"HM = {_fmt(ls['hm'], False)}.",
-                  "", "| observed | " + " | ".join(f"{int(100 * f)} %" for f in la["forced_accuracy"]) + " |",
-                  "|---|" + "---|" * len(la["forced_accuracy"]),
-                  "| accuracy | " + " | ".join(_fmt(v) for v in la["forced_accuracy"].values()) + " |", "",
-                  f"![LASA forced]({la['files']['forced']})", "", f"![LASA sweep]({la['files']['sweep']})", "",
-                  "| Upsilon | A | E (correct) | E (all) | HM |", "|---|---|---|---|---|"]
+        lines += [
+            "## LASA handwriting (26 shapes, 4 demonstrations to train, 3 to test)",
+            "",
+            f"At Upsilon = {la['threshold']}: A = {_fmt(ls['accuracy'])}, E (correct) = "
+            f"{_fmt(ls['earliness_correct'])}, E (all) = {_fmt(ls['earliness_all'])}, "
+            f"HM = {_fmt(ls['hm'], False)}.",
+            "",
+            "| observed | " + " | ".join(f"{int(100 * f)} %" for f in la["forced_accuracy"]) + " |",
+            "|---|" + "---|" * len(la["forced_accuracy"]),
+            "| accuracy | " + " | ".join(_fmt(v) for v in la["forced_accuracy"].values()) + " |",
+            "",
+            f"![LASA forced]({la['files']['forced']})",
+            "",
+            f"![LASA sweep]({la['files']['sweep']})",
+            "",
+            "| Upsilon | A | E (correct) | E (all) | HM |",
+            "|---|---|---|---|---|",
+        ]
         for row in la["sweep"]:
-            lines.append(f"| {row['threshold']} | {_fmt(row['accuracy'])} | {_fmt(row['earliness_correct'])} | "
-                         f"{_fmt(row['earliness_all'])} | {_fmt(row['hm'], False)} |")
+            lines.append(
+                f"| {row['threshold']} | {_fmt(row['accuracy'])} | {_fmt(row['earliness_correct'])} | "
+                f"{_fmt(row['earliness_all'])} | {_fmt(row['hm'], False)} |"
+            )
         lines.append("")
     return "\n".join(lines)
 

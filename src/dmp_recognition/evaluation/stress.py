@@ -80,9 +80,16 @@ def resample_rate(trial, rate_hz: float):
     n = int(math.floor((t[-1] - t[0]) * rate + 1e-9)) + 1
     tn = t[0] + np.arange(n) / rate
     objects = {k: (_resample(t, v, tn) if np.ndim(v) == 2 else np.array(v)) for k, v in trial.objects.items()}
-    return type(trial)(t=tn, hand=_resample(t, trial.hand, tn), objects=objects, behaviour=trial.behaviour,
-                       object=trial.object, trial_id=trial.trial_id, split=trial.split,
-                       meta=dict(trial.meta or {}, resampled_hz=rate))
+    return type(trial)(
+        t=tn,
+        hand=_resample(t, trial.hand, tn),
+        objects=objects,
+        behaviour=trial.behaviour,
+        object=trial.object,
+        trial_id=trial.trial_id,
+        split=trial.split,
+        meta=dict(trial.meta or {}, resampled_hz=rate),
+    )
 
 
 def time_warp(trial, factor: float):
@@ -117,20 +124,34 @@ def time_warp(trial, factor: float):
     src = np.clip(src, t[0], t[-1])
     objects = {k: (_resample(t, v, src) if np.ndim(v) == 2 else np.array(v)) for k, v in trial.objects.items()}
     meta = dict(trial.meta or {}, speed_factor=factor, duration=d_new, motion_start_time=a, motion_end_time=a + d_new)
-    return type(trial)(t=tn, hand=_resample(t, trial.hand, src), objects=objects, behaviour=trial.behaviour,
-                       object=trial.object, trial_id=trial.trial_id, split=trial.split, meta=meta)
+    return type(trial)(
+        t=tn,
+        hand=_resample(t, trial.hand, src),
+        objects=objects,
+        behaviour=trial.behaviour,
+        object=trial.object,
+        trial_id=trial.trial_id,
+        split=trial.split,
+        meta=meta,
+    )
 
 
-def add_marker_noise(trial, rng: np.random.Generator, scale: float = NOISE_SCALE,
-                     base_sd: float = MARKER_NOISE_SD):
+def add_marker_noise(trial, rng: np.random.Generator, scale: float = NOISE_SCALE, base_sd: float = MARKER_NOISE_SD):
     """The trial with extra white noise so the total marker noise SD is ``scale`` x ``base_sd`` (m)."""
     if not (scale >= 1 and base_sd >= 0):
         raise StressError(f"noise scale must be >= 1 and base SD >= 0, got {scale}, {base_sd}")
-    extra = base_sd * math.sqrt(scale ** 2 - 1.0)
+    extra = base_sd * math.sqrt(scale**2 - 1.0)
     hand = trial.hand + rng.normal(0.0, extra, trial.hand.shape)
-    return type(trial)(t=trial.t.copy(), hand=hand, objects=trial.objects, behaviour=trial.behaviour,
-                       object=trial.object, trial_id=trial.trial_id, split=trial.split,
-                       meta=dict(trial.meta or {}, extra_noise_sd=extra))
+    return type(trial)(
+        t=trial.t.copy(),
+        hand=hand,
+        objects=trial.objects,
+        behaviour=trial.behaviour,
+        object=trial.object,
+        trial_id=trial.trial_id,
+        split=trial.split,
+        meta=dict(trial.meta or {}, extra_noise_sd=extra),
+    )
 
 
 def add_dropout_bursts(trial, rng: np.random.Generator, max_len: int = DROPOUT_MAX, prob: float = DROPOUT_PROB):
@@ -144,13 +165,20 @@ def add_dropout_bursts(trial, rng: np.random.Generator, max_len: int = DROPOUT_M
     while k < n:
         if rng.random() < prob:
             length = int(rng.integers(1, int(max_len) + 1))
-            hand[k:k + length] = np.nan
+            hand[k : k + length] = np.nan
             bursts.append((k, min(length, n - k)))
             k += length
         k += 1
-    return type(trial)(t=trial.t.copy(), hand=hand, objects=trial.objects, behaviour=trial.behaviour,
-                       object=trial.object, trial_id=trial.trial_id, split=trial.split,
-                       meta=dict(trial.meta or {}, stress_bursts=bursts))
+    return type(trial)(
+        t=trial.t.copy(),
+        hand=hand,
+        objects=trial.objects,
+        behaviour=trial.behaviour,
+        object=trial.object,
+        trial_id=trial.trial_id,
+        split=trial.split,
+        meta=dict(trial.meta or {}, stress_bursts=bursts),
+    )
 
 
 def stress_variants(trials: Sequence, seed: int = STRESS_SEED) -> dict:
@@ -158,10 +186,12 @@ def stress_variants(trials: Sequence, seed: int = STRESS_SEED) -> dict:
     speed = [time_warp(tr, trial_rng(seed, tr.trial_id).uniform(*SPEED_RANGE)) for tr in trials]
     noise = [add_marker_noise(tr, trial_rng(seed + 1, tr.trial_id)) for tr in trials]
     drop = [add_dropout_bursts(tr, trial_rng(seed + 2, tr.trial_id)) for tr in trials]
-    return {f"speed x{SPEED_RANGE[0]}-{SPEED_RANGE[1]}": (speed, 0),
-            f"marker noise x{NOISE_SCALE:g}": (noise, 0),
-            f"dropout bursts <= {DROPOUT_MAX} frames": (drop, 0),
-            f"onset {ONSET_DELAY} frames late": (list(trials), ONSET_DELAY)}
+    return {
+        f"speed x{SPEED_RANGE[0]}-{SPEED_RANGE[1]}": (speed, 0),
+        f"marker noise x{NOISE_SCALE:g}": (noise, 0),
+        f"dropout bursts <= {DROPOUT_MAX} frames": (drop, 0),
+        f"onset {ONSET_DELAY} frames late": (list(trials), ONSET_DELAY),
+    }
 
 
 DRAW_SEED_STEP = 10  # seed offset between draws (each draw uses seed, seed + 1, seed + 2 for its variants)

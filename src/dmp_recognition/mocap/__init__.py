@@ -24,5 +24,12 @@ from dmp_recognition.mocap.errors import (
     TransportError,
 )
 
-__all__ = ["ConfigError", "FramingError", "LcmOpenError", "LogToolError", "MocapError", "SimulatorError",
-           "TransportError"]
+__all__ = [
+    "ConfigError",
+    "FramingError",
+    "LcmOpenError",
+    "LogToolError",
+    "MocapError",
+    "SimulatorError",
+    "TransportError",
+]

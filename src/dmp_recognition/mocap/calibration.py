@@ -156,7 +156,7 @@ class RigidFit:
     @property
     def rms_m(self) -> float:
         """Root-mean-square residual, metres."""
-        return float(np.sqrt(np.mean(self.residuals_m ** 2)))
+        return float(np.sqrt(np.mean(self.residuals_m**2)))
 
     @property
     def max_m(self) -> float:
@@ -227,15 +227,15 @@ def fit_rigid(source, target, names: list | None = None, min_spread_m: float = 0
         if spread < min_spread_m:
             raise CalibrationError(
                 f"the {what} points are (nearly) on one line: {1000 * spread:.1f} mm RMS off their best line, "
-                f"need >= {1000 * min_spread_m:.0f} mm; place the markers as a wide triangle (or more points)")
+                f"need >= {1000 * min_spread_m:.0f} mm; place the markers as a wide triangle (or more points)"
+            )
     sc, tc = src.mean(axis=0), tgt.mean(axis=0)
     rot, _ = Rotation.align_vectors(tgt - tc, src - sc)
     R = rot.as_matrix()
     t = tc - R @ sc
     res = np.linalg.norm(src @ R.T + t - tgt, axis=1)
     ratio = float(np.linalg.norm(tgt - tc)) / max(float(np.linalg.norm(src - sc)), 1e-300)
-    return RigidFit(names=names, source=src, target=tgt, rotation=R, translation=t, residuals_m=res,
-                    scale_ratio=ratio)
+    return RigidFit(names=names, source=src, target=tgt, rotation=R, translation=t, residuals_m=res, scale_ratio=ratio)
 
 
 def suspect_point(fit: RigidFit, min_spread_m: float = 0.0) -> tuple | None:
@@ -261,16 +261,21 @@ def check_fit(fit: RigidFit, limits: CalibrationLimits) -> None:
     if rms_mm <= limits.max_rms_mm and max_mm <= limits.max_point_mm:
         return
     worst = fit.names[int(np.argmax(fit.residuals_m))]
-    msg = (f"fit refused: RMS residual {rms_mm:.1f} mm (limit {limits.max_rms_mm:g}), point {worst!r} "
-           f"{max_mm:.1f} mm off (limit {limits.max_point_mm:g})")
+    msg = (
+        f"fit refused: RMS residual {rms_mm:.1f} mm (limit {limits.max_rms_mm:g}), point {worst!r} "
+        f"{max_mm:.1f} mm off (limit {limits.max_point_mm:g})"
+    )
     if not 0.9 < fit.scale_ratio < 1.1:
-        msg += (f"; distances differ by a factor {fit.scale_ratio:.3g} between the frames: check the units "
-                f"(units.scale_to_m, metres in the points file)")
+        msg += (
+            f"; distances differ by a factor {fit.scale_ratio:.3g} between the frames: check the units "
+            f"(units.scale_to_m, metres in the points file)"
+        )
     else:
         sus = suspect_point(fit, limits.min_spread_mm / 1000)
         if sus is not None and 1000 * sus[1] <= limits.max_rms_mm:
-            msg += (f"; without {sus[0]!r} the RMS is {1000 * sus[1]:.1f} mm: check that point's marker id and "
-                    f"coordinates")
+            msg += (
+                f"; without {sus[0]!r} the RMS is {1000 * sus[1]:.1f} mm: check that point's marker id and coordinates"
+            )
         else:
             msg += "; check the marker ids (swapped markers?) and the known coordinates"
     raise CalibrationError(msg)
@@ -362,8 +367,10 @@ def frames_live(url: str | None, channel: str, seconds: float) -> list:
         time.sleep(seconds)
     frames = col.get(channel)
     if not frames:
-        raise CalibrationError(f"no marker frames on {channel!r} of {url or 'the default LCM URL'} within "
-                               f"{seconds:g} s: is the driver running (scripts/vz4000_driver) with this --lcm-url?")
+        raise CalibrationError(
+            f"no marker frames on {channel!r} of {url or 'the default LCM URL'} within "
+            f"{seconds:g} s: is the driver running (scripts/vz4000_driver) with this --lcm-url?"
+        )
     return frames
 
 
@@ -375,15 +382,21 @@ def select_readings(readings: dict, points: list, limits: CalibrationLimits) -> 
         if r is None or r.frames == 0:
             seen = sorted({f"{v.key}" + (f" ({v.name})" if v.name else "") for v in readings.values() if v.frames})
             why = "not in the stream" if r is None else "never visible"
-            raise CalibrationError(f"marker {p.marker!r} is {why} (markers seen: {', '.join(seen) or 'none'}); "
-                                   "unconfigured markers appear as TCM:LED when the driver runs with "
-                                   "publish_unconfigured: true")
+            raise CalibrationError(
+                f"marker {p.marker!r} is {why} (markers seen: {', '.join(seen) or 'none'}); "
+                "unconfigured markers appear as TCM:LED when the driver runs with "
+                "publish_unconfigured: true"
+            )
         if r.frames < limits.min_frames:
-            raise CalibrationError(f"marker {p.marker!r} visible in {r.frames} frames, need {limits.min_frames}: "
-                                   "record longer or clear its line of sight")
+            raise CalibrationError(
+                f"marker {p.marker!r} visible in {r.frames} frames, need {limits.min_frames}: "
+                "record longer or clear its line of sight"
+            )
         if 1000 * r.spread_m > limits.max_motion_mm:
-            raise CalibrationError(f"marker {p.marker!r} moved during the recording ({1000 * r.spread_m:.1f} mm "
-                                   f"spread, limit {limits.max_motion_mm:g}): fix it and record again")
+            raise CalibrationError(
+                f"marker {p.marker!r} moved during the recording ({1000 * r.spread_m:.1f} mm "
+                f"spread, limit {limits.max_motion_mm:g}): fix it and record again"
+            )
         out.append(r.position)
     return np.asarray(out, dtype=float).reshape(-1, 3)
 
@@ -396,8 +409,7 @@ def _fmt_vec(v, digits: int = 6) -> str:
 
 
 def _residual_comments(fit: RigidFit) -> list:
-    lines = [f"# residuals: RMS {1000 * fit.rms_m:.2f} mm, max {1000 * fit.max_m:.2f} mm over {len(fit.names)} "
-             "points"]
+    lines = [f"# residuals: RMS {1000 * fit.rms_m:.2f} mm, max {1000 * fit.max_m:.2f} mm over {len(fit.names)} points"]
     lines += [f"#   {n}: {1000 * r:.2f} mm" for n, r in zip(fit.names, fit.residuals_m)]
     return lines
 
@@ -406,18 +418,27 @@ def tracker_block(fit: RigidFit, frame_id: str = "world", source: str = "") -> s
     """The ``calibration:`` block of ``config/vz4000.yaml`` for ``fit`` (world <- device, metres)."""
     when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     head = [f"# measured by calibrate_vz4000 tracker, {when}" + (f", from {source}" if source else "")]
-    body = [f"{TRACKER_KEY}:", f"  frame_id: {frame_id}", f"  rotation_rpy_deg: {_fmt_vec(fit.rpy_deg())}",
-            f"  translation_m: {_fmt_vec(fit.translation)}"]
+    body = [
+        f"{TRACKER_KEY}:",
+        f"  frame_id: {frame_id}",
+        f"  rotation_rpy_deg: {_fmt_vec(fit.rpy_deg())}",
+        f"  translation_m: {_fmt_vec(fit.translation)}",
+    ]
     return "\n".join(head + _residual_comments(fit) + body) + "\n"
 
 
 def robot_block(fit: RigidFit, source: str = "") -> str:
     """The ``root_in_world:`` block of ``config/icub.yaml`` for ``fit`` (world <- robot root, metres)."""
     when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    head = [f"# measured by calibrate_vz4000 robot, {when}" + (f", from {source}" if source else ""),
-            "# pose of the robot root frame in the world frame: p_root = R^T (p_world - position)"]
-    body = [f"{ROBOT_KEY}:", f"  position: {_fmt_vec(fit.translation)}     # m",
-            f"  rpy_deg: {_fmt_vec(fit.rpy_deg())}     # extrinsic x-y-z, degrees"]
+    head = [
+        f"# measured by calibrate_vz4000 robot, {when}" + (f", from {source}" if source else ""),
+        "# pose of the robot root frame in the world frame: p_root = R^T (p_world - position)",
+    ]
+    body = [
+        f"{ROBOT_KEY}:",
+        f"  position: {_fmt_vec(fit.translation)}     # m",
+        f"  rpy_deg: {_fmt_vec(fit.rpy_deg())}     # extrinsic x-y-z, degrees",
+    ]
     return "\n".join(head + _residual_comments(fit) + body) + "\n"
 
 
@@ -493,13 +514,15 @@ def calibrate_tracker(pf: PointsFile, readings: dict | None, device_calibration=
     dev = {}
     if need:
         if readings is None:
-            raise CalibrationError(f"no device reading for {need[0].marker!r}: give --log or --live, or device_mm "
-                                   "in the points file")
+            raise CalibrationError(
+                f"no device reading for {need[0].marker!r}: give --log or --live, or device_mm in the points file"
+            )
         world = select_readings(readings, need, pf.limits)
         back = device_calibration.to_device(world) if device_calibration is not None else world
         dev = {p.marker: back[i] for i, p in enumerate(need)}
-    src = np.asarray([np.asarray(p.device_mm) / 1000.0 if p.device_mm is not None else dev[p.marker]
-                      for p in pts]).reshape(-1, 3)
+    src = np.asarray(
+        [np.asarray(p.device_mm) / 1000.0 if p.device_mm is not None else dev[p.marker] for p in pts]
+    ).reshape(-1, 3)
     tgt = np.asarray([p.position_m for p in pts], dtype=float).reshape(-1, 3)
     fit = fit_rigid(src, tgt, [p.marker for p in pts], pf.limits.min_spread_mm / 1000)
     check_fit(fit, pf.limits)
@@ -513,12 +536,12 @@ def calibrate_robot(pf: PointsFile, readings: dict | None) -> RigidFit:
     meas = {}
     if need:
         if readings is None:
-            raise CalibrationError(f"no world reading for {need[0].marker!r}: give --log or --live, or world_m "
-                                   "in the points file")
+            raise CalibrationError(
+                f"no world reading for {need[0].marker!r}: give --log or --live, or world_m in the points file"
+            )
         world = select_readings(readings, need, pf.limits)
         meas = {p.marker: world[i] for i, p in enumerate(need)}
-    tgt = np.asarray([p.world_m if p.world_m is not None else meas[p.marker] for p in pts],
-                     dtype=float).reshape(-1, 3)
+    tgt = np.asarray([p.world_m if p.world_m is not None else meas[p.marker] for p in pts], dtype=float).reshape(-1, 3)
     src = np.asarray([p.position_m for p in pts], dtype=float).reshape(-1, 3)
     fit = fit_rigid(src, tgt, [p.marker for p in pts], pf.limits.min_spread_mm / 1000)
     check_fit(fit, pf.limits)
@@ -537,14 +560,14 @@ class CheckResult:
     @property
     def rms_m(self) -> float:
         """Root-mean-square error, metres."""
-        return float(np.sqrt(np.mean(self.errors_m ** 2)))
+        return float(np.sqrt(np.mean(self.errors_m**2)))
 
 
 def check_points(names: list, measured: np.ndarray, known: np.ndarray, limits: CalibrationLimits) -> CheckResult:
     """Compare measured with known positions (both (N, 3), metres, the same frame)."""
     off = np.asarray(measured, dtype=float) - np.asarray(known, dtype=float)
     err = np.linalg.norm(off, axis=1)
-    ok = bool(1000 * np.sqrt(np.mean(err ** 2)) <= limits.max_rms_mm and 1000 * err.max() <= limits.max_point_mm)
+    ok = bool(1000 * np.sqrt(np.mean(err**2)) <= limits.max_rms_mm and 1000 * err.max() <= limits.max_point_mm)
     return CheckResult(names=list(names), errors_m=err, offsets_m=off, ok=ok)
 
 
@@ -556,45 +579,65 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="calibrate_vz4000",
         description="Calibrate the VZ4000 tracker to the world frame, or find the robot root in the world frame, "
-                    "from three or more markers at known points (rigid least-squares fit, residual per point), "
-                    "and check a calibration against known points.",
+        "from three or more markers at known points (rigid least-squares fit, residual per point), "
+        "and check a calibration against known points.",
         epilog="Points file (YAML): points: [{marker: NAME or TCM:LED, position_m: [x, y, z]}, ...] and optional "
-               "limits: {max_rms_mm, max_point_mm, min_spread_mm, max_motion_mm, min_frames}. Readings are the "
-               "median of each marker over a static recording (--log) or a live stream (--live SECONDS).")
+        "limits: {max_rms_mm, max_point_mm, min_spread_mm, max_motion_mm, min_frames}. Readings are the "
+        "median of each marker over a static recording (--log) or a live stream (--live SECONDS).",
+    )
     sub = p.add_subparsers(dest="mode", required=True, metavar="MODE")
-    helps = {"tracker": "fit the tracker calibration (world <- device) from markers at known world points",
-             "robot": "fit the robot root pose in the world from markers at known robot-frame points",
-             "check": "report the error of the running tracker calibration at known world points",
-             "check-robot": "report the error of root_in_world at known robot-frame points",
-             "list": "list the markers seen (TCM:LED, name, frames, median world position)"}
+    helps = {
+        "tracker": "fit the tracker calibration (world <- device) from markers at known world points",
+        "robot": "fit the robot root pose in the world from markers at known robot-frame points",
+        "check": "report the error of the running tracker calibration at known world points",
+        "check-robot": "report the error of root_in_world at known robot-frame points",
+        "list": "list the markers seen (TCM:LED, name, frames, median world position)",
+    }
     for mode, h in helps.items():
         s = sub.add_parser(mode, help=h, description=h)
         if mode != "list":
             s.add_argument("points", nargs="?", default=None, help="points file (YAML)")
-            s.add_argument("--point", nargs=4, action="append", default=[], metavar=("MARKER", "X", "Y", "Z"),
-                           help="a known point, metres (repeat; added to the points file)")
+            s.add_argument(
+                "--point",
+                nargs=4,
+                action="append",
+                default=[],
+                metavar=("MARKER", "X", "Y", "Z"),
+                help="a known point, metres (repeat; added to the points file)",
+            )
         src = s.add_argument_group("readings (one of)")
         src.add_argument("--log", default=None, help="recorded LCM log of the static markers")
         src.add_argument("--live", type=float, default=None, metavar="SECONDS", help="listen to the live stream")
         s.add_argument("--lcm-url", default=None, help="LCM URL for --live (default: the driver config's)")
         s.add_argument("--channel", default=None, help="marker frame channel (default: the driver config's)")
-        s.add_argument("--driver-config", default=None,
-                       help="the vz4000 YAML the driver ran with (default: the package's config/vz4000.yaml)")
+        s.add_argument(
+            "--driver-config",
+            default=None,
+            help="the vz4000 YAML the driver ran with (default: the package's config/vz4000.yaml)",
+        )
         if mode in ("robot", "check-robot", "tracker", "check"):
-            for opt, what in (("max-rms-mm", "RMS residual limit, mm (5)"), ("max-point-mm", "largest residual "
-                              "limit, mm (10)"), ("min-spread-mm", "smallest spread off a line, mm (50)"),
-                              ("max-motion-mm", "static marker spread limit, mm (3)")):
+            for opt, what in (
+                ("max-rms-mm", "RMS residual limit, mm (5)"),
+                ("max-point-mm", "largest residual limit, mm (10)"),
+                ("min-spread-mm", "smallest spread off a line, mm (50)"),
+                ("max-motion-mm", "static marker spread limit, mm (3)"),
+            ):
                 s.add_argument(f"--{opt}", type=float, default=None, help=what)
             s.add_argument("--min-frames", type=int, default=None, help="visible frames per marker (10)")
         if mode in ("tracker", "robot"):
             key = TRACKER_KEY if mode == "tracker" else ROBOT_KEY
-            s.add_argument("--out", default=None,
-                           help=f"write the {key!r} block to this YAML file (new file, or --force)")
-            s.add_argument("--force", action="store_true",
-                           help=f"replace the {key!r} block of an existing --out file (a backup is kept)")
+            s.add_argument(
+                "--out", default=None, help=f"write the {key!r} block to this YAML file (new file, or --force)"
+            )
+            s.add_argument(
+                "--force",
+                action="store_true",
+                help=f"replace the {key!r} block of an existing --out file (a backup is kept)",
+            )
         if mode == "check-robot":
-            s.add_argument("--robot-config", default=None,
-                           help="YAML with root_in_world (default: the package's config/icub.yaml)")
+            s.add_argument(
+                "--robot-config", default=None, help="YAML with root_in_world (default: the package's config/icub.yaml)"
+            )
     return p
 
 
@@ -627,13 +670,17 @@ def _print_check(res: CheckResult, frame: str) -> None:
     for n, e, o in zip(res.names, res.errors_m, res.offsets_m):
         print(f"  {n:>12s}: {1000 * e:7.2f} mm  (offset {_fmt_vec(1000 * o, 1)} mm, {frame} frame)")
     verdict = "OK" if res.ok else "FAILED (outside the limits: calibrate again)"
-    print(f"check {verdict}: RMS {1000 * res.rms_m:.2f} mm, max {1000 * res.errors_m.max():.2f} mm over "
-          f"{len(res.names)} points")
+    print(
+        f"check {verdict}: RMS {1000 * res.rms_m:.2f} mm, max {1000 * res.errors_m.max():.2f} mm over "
+        f"{len(res.names)} points"
+    )
 
 
 def _limits(args) -> dict:
-    return {k: getattr(args, k, None) for k in ("max_rms_mm", "max_point_mm", "min_spread_mm", "max_motion_mm",
-                                                 "min_frames")}
+    return {
+        k: getattr(args, k, None)
+        for k in ("max_rms_mm", "max_point_mm", "min_spread_mm", "max_motion_mm", "min_frames")
+    }
 
 
 def _run_list(readings: dict | None) -> int:
@@ -711,4 +758,3 @@ def main(argv: list | None = None) -> int:
     except (CalibrationError, schema.ConfigError, MocapConfigError, RobotConfigError, LcmOpenError, OSError) as exc:
         print(f"calibrate_vz4000: error: {exc}", file=sys.stderr)
         return 2
-

@@ -331,11 +331,14 @@ class FramingConfig:
     def make(self):
         """A fresh parser object for this framing."""
         if self.kind == "astrobee":
-            return AstrobeeFraming(byte_order=self.byte_order, max_markers=self.max_markers,
-                                   max_abs_mm=self.max_abs_mm)
-        return AsciiLineFraming(extra_token=self.extra_token, channel_tcm=self.channel_tcm,
-                                max_line_bytes=self.max_line_bytes, max_markers=self.max_markers,
-                                max_abs_mm=self.max_abs_mm)
+            return AstrobeeFraming(byte_order=self.byte_order, max_markers=self.max_markers, max_abs_mm=self.max_abs_mm)
+        return AsciiLineFraming(
+            extra_token=self.extra_token,
+            channel_tcm=self.channel_tcm,
+            max_line_bytes=self.max_line_bytes,
+            max_markers=self.max_markers,
+            max_abs_mm=self.max_abs_mm,
+        )
 
 
 @dataclass
@@ -482,16 +485,19 @@ def _rotation(c: CalibrationSection, form: str, where: str) -> np.ndarray:
 
 def calibration_from_section(c: CalibrationSection, where: str = "calibration") -> Calibration:
     """:class:`Calibration` of a validated section (one rotation form; see the module docstring)."""
-    forms = [k for k in ("matrix", "rotation_matrix", "quaternion_xyzw", "rotation_rpy_deg")
-             if getattr(c, k) is not None]
+    forms = [
+        k for k in ("matrix", "rotation_matrix", "quaternion_xyzw", "rotation_rpy_deg") if getattr(c, k) is not None
+    ]
     if len(forms) > 1:
-        raise ConfigError(where, f"give only one of matrix / rotation_matrix / quaternion_xyzw / rotation_rpy_deg "
-                                 f"(got {forms})")
+        raise ConfigError(
+            where, f"give only one of matrix / rotation_matrix / quaternion_xyzw / rotation_rpy_deg (got {forms})"
+        )
     M = np.eye(4)
     if forms == ["matrix"]:
         if c.translation_m is not None:
-            raise ConfigError(f"{where}.translation_m", "the matrix already holds the translation; remove "
-                                                        "translation_m")
+            raise ConfigError(
+                f"{where}.translation_m", "the matrix already holds the translation; remove translation_m"
+            )
         M = _finite_array(c.matrix, (4, 4), f"{where}.matrix")
         if np.abs(M[3] - [0, 0, 0, 1]).max() > ROTATION_TOLERANCE:
             raise ConfigError(f"{where}.matrix", "last row must be [0, 0, 0, 1]")
@@ -535,22 +541,43 @@ def _transport(t: TransportSection) -> TransportConfig:
     if r.max_s < r.initial_s:
         raise ConfigError("transport.reconnect.max_s", f"must be >= initial_s ({r.initial_s:g}), got {r.max_s:g}")
     return TransportConfig(
-        kind=t.kind, udp_host=t.udp.host, udp_port=t.udp.port, recv_buffer_bytes=t.udp.recv_buffer_bytes,
-        tcp_host=t.tcp.host, tcp_port=t.tcp.port, connect_timeout_s=t.tcp.connect_timeout_s,
-        idle_reconnect_s=t.tcp.idle_reconnect_s, serial_port=t.serial.port, baudrate=t.serial.baudrate,
-        poll_interval_s=t.serial.poll_interval_s, serial_reader=t.serial.reader,
-        serial_reader_nice=t.serial.reader_nice, read_timeout_s=t.read_timeout_s, max_read_bytes=t.max_read_bytes,
-        buffer_bytes=t.buffer_bytes, reconnect=copy.copy(r))
+        kind=t.kind,
+        udp_host=t.udp.host,
+        udp_port=t.udp.port,
+        recv_buffer_bytes=t.udp.recv_buffer_bytes,
+        tcp_host=t.tcp.host,
+        tcp_port=t.tcp.port,
+        connect_timeout_s=t.tcp.connect_timeout_s,
+        idle_reconnect_s=t.tcp.idle_reconnect_s,
+        serial_port=t.serial.port,
+        baudrate=t.serial.baudrate,
+        poll_interval_s=t.serial.poll_interval_s,
+        serial_reader=t.serial.reader,
+        serial_reader_nice=t.serial.reader_nice,
+        read_timeout_s=t.read_timeout_s,
+        max_read_bytes=t.max_read_bytes,
+        buffer_bytes=t.buffer_bytes,
+        reconnect=copy.copy(r),
+    )
 
 
 def _framing(f: FramingSection, transport_kind: str) -> FramingConfig:
     if f.kind == "astrobee" and transport_kind != "udp":
-        raise ConfigError("framing.kind", f"astrobee needs datagrams: use transport kind 'udp' (got "
-                                          f"{transport_kind!r}), or framing ascii")
-    return FramingConfig(kind=f.kind, max_abs_mm=f.max_abs_mm, byte_order=f.astrobee.byte_order,
-                         max_markers=f.astrobee.max_markers, extra_token=f.ascii.extra_token,
-                         channel_tcm=f.ascii.channel_tcm, max_line_bytes=f.ascii.max_line_bytes,
-                         time_scale_s=f.device_time.scale_s, time_wrap_period=f.device_time.wrap_period)
+        raise ConfigError(
+            "framing.kind",
+            f"astrobee needs datagrams: use transport kind 'udp' (got {transport_kind!r}), or framing ascii",
+        )
+    return FramingConfig(
+        kind=f.kind,
+        max_abs_mm=f.max_abs_mm,
+        byte_order=f.astrobee.byte_order,
+        max_markers=f.astrobee.max_markers,
+        extra_token=f.ascii.extra_token,
+        channel_tcm=f.ascii.channel_tcm,
+        max_line_bytes=f.ascii.max_line_bytes,
+        time_scale_s=f.device_time.scale_s,
+        time_wrap_period=f.device_time.wrap_period,
+    )
 
 
 def config_from_dict(d: dict | None, source_path: str | None = None) -> DriverConfig:
@@ -565,17 +592,36 @@ def config_from_dict(d: dict | None, source_path: str | None = None) -> DriverCo
     h, j, g, lc = f.hygiene, f.hygiene.jump_gate, f.hygiene.time_gate, f.lcm
     tc = _transport(f.transport)
     return DriverConfig(
-        transport=tc, framing=_framing(f.framing, tc.kind), expected_rate_hz=f.expected_rate_hz,
-        scale_to_m=f.units.scale_to_m, markers=markers_from_sections(f.markers),
-        publish_unconfigured=f.publish_unconfigured, calibration=calibration_from_section(f.calibration),
-        hygiene=HygieneConfig(drop_repeats=h.drop_repeats, half_updated=h.half_updated,
-                              zero_is_invisible=h.zero_is_invisible, jump_gate=j.enabled,
-                              max_speed_m_s=j.max_speed_m_s, jump_margin_m=j.margin_m,
-                              max_consecutive_rejects=j.max_consecutive_rejects, time_gate=g.enabled,
-                              time_max_jump_s=g.max_jump_s, time_confirm_frames=g.confirm_frames),
-        lcm=LcmConfig(url=lc.url, frames_channel=lc.frames_channel, status_channel=lc.status_channel,
-                      sim_events_channel=lc.sim_events_channel, status_rate_hz=lc.status_rate_hz),
-        stdout_interval_s=f.status.stdout_interval_s, source_path=source_path, file=f)
+        transport=tc,
+        framing=_framing(f.framing, tc.kind),
+        expected_rate_hz=f.expected_rate_hz,
+        scale_to_m=f.units.scale_to_m,
+        markers=markers_from_sections(f.markers),
+        publish_unconfigured=f.publish_unconfigured,
+        calibration=calibration_from_section(f.calibration),
+        hygiene=HygieneConfig(
+            drop_repeats=h.drop_repeats,
+            half_updated=h.half_updated,
+            zero_is_invisible=h.zero_is_invisible,
+            jump_gate=j.enabled,
+            max_speed_m_s=j.max_speed_m_s,
+            jump_margin_m=j.margin_m,
+            max_consecutive_rejects=j.max_consecutive_rejects,
+            time_gate=g.enabled,
+            time_max_jump_s=g.max_jump_s,
+            time_confirm_frames=g.confirm_frames,
+        ),
+        lcm=LcmConfig(
+            url=lc.url,
+            frames_channel=lc.frames_channel,
+            status_channel=lc.status_channel,
+            sim_events_channel=lc.sim_events_channel,
+            status_rate_hz=lc.status_rate_hz,
+        ),
+        stdout_interval_s=f.status.stdout_interval_s,
+        source_path=source_path,
+        file=f,
+    )
 
 
 def load_config(path: str | os.PathLike | None = None, overrides: dict | None = None) -> DriverConfig:
@@ -643,8 +689,9 @@ def parse_source_url(url: str) -> dict:
         return {"transport": {"kind": "serial", "serial": serial}}
     if scheme in PYSERIAL_URL_SCHEMES:
         return {"transport": {"kind": "serial", "serial": {"port": url}}}
-    raise ConfigError("--source", f"{url!r}: unknown scheme; use udp://, tcp://, serial://, a device path, "
-                                  f"socket:// or loop://")
+    raise ConfigError(
+        "--source", f"{url!r}: unknown scheme; use udp://, tcp://, serial://, a device path, socket:// or loop://"
+    )
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -668,9 +715,13 @@ def _allowed(tp) -> str:
         return "list of lists of numbers" if typing.get_origin(args[0]) is list else "list"
     if origin is typing.Annotated:
         base, meta = args[0], args[1:]
-        parts = [f"{sym} {getattr(m, name):g}" if isinstance(getattr(m, name), float) else
-                 f"{sym} {getattr(m, name)}" for info in meta for m in getattr(info, "metadata", [])
-                 for name, sym in _BOUNDS if hasattr(m, name)]
+        parts = [
+            f"{sym} {getattr(m, name):g}" if isinstance(getattr(m, name), float) else f"{sym} {getattr(m, name)}"
+            for info in meta
+            for m in getattr(info, "metadata", [])
+            for name, sym in _BOUNDS
+            if hasattr(m, name)
+        ]
         return f"{base.__name__}" + (f" ({', '.join(parts)})" if parts else "")
     return getattr(tp, "__name__", str(tp)).replace("list[", "list of ")
 
@@ -694,8 +745,11 @@ def config_reference() -> str:
                 default = f.default_factory()
             else:
                 default = "(required)"
-            shown = "null" if default is None else ("[]" if default == [] else str(default).lower()
-                                                    if isinstance(default, bool) else default)
+            shown = (
+                "null"
+                if default is None
+                else ("[]" if default == [] else str(default).lower() if isinstance(default, bool) else default)
+            )
             rows.append(f"| `{key}` | {shown} | {_allowed(tp)} |")
 
     walk(Vz4000File, "")

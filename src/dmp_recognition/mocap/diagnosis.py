@@ -24,12 +24,12 @@ from dataclasses import dataclass, field
 
 LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
 LEVEL_NAMES = {LEVEL_OK: "OK", LEVEL_WARN: "WARN", LEVEL_ERROR: "ERROR"}
-STALE_PERIODS = 10          # no frame for this many device periods (and at least STALE_MIN_S) is an outage
+STALE_PERIODS = 10  # no frame for this many device periods (and at least STALE_MIN_S) is an outage
 STALE_MIN_S = 2.0
-MARKER_CHECK_FRAMES = 30    # published frames before configured markers that never appeared are reported
+MARKER_CHECK_FRAMES = 30  # published frames before configured markers that never appeared are reported
 MALFORMED_WARN_FRACTION = 0.05
-RATE_WARN_FACTOR = 1.5      # input rate above factor x expected, or below expected / factor, is reported
-RATE_CHECK_S = 3.0          # only once the driver has been receiving this long
+RATE_WARN_FACTOR = 1.5  # input rate above factor x expected, or below expected / factor, is reported
+RATE_CHECK_S = 3.0  # only once the driver has been receiving this long
 MAX_IDS_SHOWN = 8
 
 
@@ -46,10 +46,10 @@ class Snapshot:
     last_error: str = ""
     seconds_since_last_frame: float = -1.0
     expected_rate_hz: float = 30.0
-    device_rate_hz: float = math.nan                      # from the device-time steps of published frames
-    markers: list = field(default_factory=list)          # (name, tcm, led, times present, times visible)
+    device_rate_hz: float = math.nan  # from the device-time steps of published frames
+    markers: list = field(default_factory=list)  # (name, tcm, led, times present, times visible)
     unconfigured_ids: list = field(default_factory=list)  # (tcm, led) seen in device frames, not configured
-    rejected_sample: bytes = b""                          # the start of the last input the framing rejected
+    rejected_sample: bytes = b""  # the start of the last input the framing rejected
     error_kinds: dict = field(default_factory=dict)
 
 
@@ -60,8 +60,10 @@ def guess_framing(sample: bytes) -> str | None:
     text = sum(1 for b in sample if 32 <= b < 127 or b in (9, 10, 13))
     if text >= 0.95 * len(sample):
         toks = sample.split()
-        if toks and (any(t.startswith(b"Channel") or b":" in t for t in toks) or
-                     sum(1 for t in toks if _is_number(t)) >= 0.5 * len(toks)):
+        if toks and (
+            any(t.startswith(b"Channel") or b":" in t for t in toks)
+            or sum(1 for t in toks if _is_number(t)) >= 0.5 * len(toks)
+        ):
             return "ascii"
         return None
     n = len(sample)
@@ -110,8 +112,10 @@ def _framing_advice(s: Snapshot) -> str:
             how += " over the udp transport"
         return f"check framing (astrobee/ascii): the input looks like {other} data, not {s.framing}; set {how}"
     if s.framing == "ascii" and set(s.error_kinds) <= {"bad_number", "bad_id"} and guess == "ascii":
-        return ("check framing.ascii.extra_token (time_leading / time_trailing / ignore_leading / "
-                "ignore_trailing): the lines have the right token count but not where the driver expects them")
+        return (
+            "check framing.ascii.extra_token (time_leading / time_trailing / ignore_leading / "
+            "ignore_trailing): the lines have the right token count but not where the driver expects them"
+        )
     return f"check framing (astrobee/ascii): the driver expects {s.framing}"
 
 
@@ -123,8 +127,9 @@ def _markers(s: Snapshot) -> list:
         sent = ", ".join(f"{tcm}:{led}" for tcm, led in ids[:MAX_IDS_SHOWN])
         more = "" if len(ids) <= MAX_IDS_SHOWN else f" and {len(ids) - MAX_IDS_SHOWN} more"
         tail = f"; the device sends unconfigured ids {sent}{more}" if sent else ""
-        out.append(f"configured markers never seen: {', '.join(never)} (tcm:led){tail}; check markers in the "
-                   f"configuration")
+        out.append(
+            f"configured markers never seen: {', '.join(never)} (tcm:led){tail}; check markers in the configuration"
+        )
     dark = [n for n, _, _, present, visible in s.markers if present > 0 and visible == 0]
     if dark:
         out.append(f"markers never visible (zero coordinates: occluded or a flat battery): {', '.join(dark)}")
@@ -140,20 +145,27 @@ def diagnose(now: Snapshot, before: Snapshot | None, started_s: float) -> tuple[
     stale_s = max(STALE_MIN_S, STALE_PERIODS / max(now.expected_rate_hz, 1e-9))
     if c["frames_published"] == 0:
         if c["frames_parsed"] == 0 and c["parse_errors"] > 0:
-            return LEVEL_ERROR, (f"no valid frame in {c['parse_errors']} inputs ({now.last_error}); "
-                                 f"{_framing_advice(now)}")
+            return LEVEL_ERROR, (
+                f"no valid frame in {c['parse_errors']} inputs ({now.last_error}); {_framing_advice(now)}"
+            )
         if c["frames_parsed"] > 0:
-            why = [f"{c[k]} {k.replace('_', ' ')}" for k in ("time_rejections", "frames_repeated",
-                                                              "frames_half_updated", "internal_errors") if c[k]]
+            why = [
+                f"{c[k]} {k.replace('_', ' ')}"
+                for k in ("time_rejections", "frames_repeated", "frames_half_updated", "internal_errors")
+                if c[k]
+            ]
             return LEVEL_ERROR, f"{c['frames_parsed']} frames parsed but none published ({', '.join(why) or '?'})"
         if now.time_s - started_s >= stale_s:
             where = "datagram on" if now.transport_kind == "udp" else "data from"
-            return LEVEL_ERROR, (f"connected, but no {where} {now.source} yet: is the relay running and sending "
-                                 f"to this host and port?")
+            return LEVEL_ERROR, (
+                f"connected, but no {where} {now.source} yet: is the relay running and sending to this host and port?"
+            )
         return LEVEL_WARN, "waiting for the first frame"
     if now.seconds_since_last_frame > stale_s:
-        return LEVEL_ERROR, (f"no frame for {now.seconds_since_last_frame:.1f} s from {now.source} (relay stopped, "
-                             f"tracker idle, or input rejected: {now.last_error or 'no error'})")
+        return LEVEL_ERROR, (
+            f"no frame for {now.seconds_since_last_frame:.1f} s from {now.source} (relay stopped, "
+            f"tracker idle, or input rejected: {now.last_error or 'no error'})"
+        )
     issues = _markers(now) if c["frames_published"] >= MARKER_CHECK_FRAMES else []
     if before is not None:
         d = {k: c[k] - before.counters.get(k, 0) for k in c}
@@ -161,17 +173,23 @@ def diagnose(now: Snapshot, before: Snapshot | None, started_s: float) -> tuple[
         if d["parse_errors"] and d["parse_errors"] >= MALFORMED_WARN_FRACTION * inputs:
             issues.append(f"{100.0 * d['parse_errors'] / inputs:.0f} % of the input malformed ({now.last_error})")
         if d["time_rejections"]:
-            issues.append(f"{d['time_rejections']} frames with an implausible device time dropped (clock jump "
-                          f"or corrupt data)")
+            issues.append(
+                f"{d['time_rejections']} frames with an implausible device time dropped (clock jump or corrupt data)"
+            )
         if d["bytes_overflowed"]:
             issues.append(f"the driver fell behind: {d['bytes_overflowed']} received bytes dropped")
         if d["internal_errors"]:
             issues.append(f"{d['internal_errors']} frames failed processing ({now.last_error})")
         r, e = now.device_rate_hz, now.expected_rate_hz
-        if math.isfinite(r) and now.time_s - started_s >= RATE_CHECK_S and (r > RATE_WARN_FACTOR * e or
-                                                                           r < e / RATE_WARN_FACTOR):
-            issues.append(f"the device sends {r:.3g} Hz but expected_rate_hz is {e:g}: the dropped-frame count "
-                          f"assumes the expected rate (set it, or --rate)")
+        if (
+            math.isfinite(r)
+            and now.time_s - started_s >= RATE_CHECK_S
+            and (r > RATE_WARN_FACTOR * e or r < e / RATE_WARN_FACTOR)
+        ):
+            issues.append(
+                f"the device sends {r:.3g} Hz but expected_rate_hz is {e:g}: the dropped-frame count "
+                f"assumes the expected rate (set it, or --rate)"
+            )
     if issues:
         return LEVEL_WARN, "; ".join(issues)
     return LEVEL_OK, ""

@@ -30,8 +30,11 @@ from dmp_recognition.mocap.transports import Backoff, make_transport
 from dmp_recognition.rate_meter import RateMeter
 from dmp_recognition_lcm import driver_status_t
 
-STATE_NAMES = {driver_status_t.STATE_DISCONNECTED: "disconnected", driver_status_t.STATE_CONNECTING: "connecting",
-               driver_status_t.STATE_CONNECTED: "connected"}
+STATE_NAMES = {
+    driver_status_t.STATE_DISCONNECTED: "disconnected",
+    driver_status_t.STATE_CONNECTING: "connecting",
+    driver_status_t.STATE_CONNECTED: "connected",
+}
 WAIT_SLICE_S = 0.05  # longest wait for input, so status keeps its rate
 EXIT_CONFIG = 2
 EXIT_LCM = 3
@@ -130,8 +133,13 @@ class Vz4000Driver:
         LCM cannot open ``config.lcm.url``.
     """
 
-    def __init__(self, config: DriverConfig, lcm_instance=None, print_fn: Callable | None = print_stdout,
-                 on_frame: Callable | None = None) -> None:
+    def __init__(
+        self,
+        config: DriverConfig,
+        lcm_instance=None,
+        print_fn: Callable | None = print_stdout,
+        on_frame: Callable | None = None,
+    ) -> None:
         self.config = config
         self.framing = config.framing.make()
         if self.framing.datagram_only and config.transport.kind != "udp":
@@ -150,14 +158,14 @@ class Vz4000Driver:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         window = max(1.0, 1.0 / config.lcm.status_rate_hz)
-        self._parsed_rate = RateMeter(window)      # device frames decoded
-        self._published_rate = RateMeter(window)   # frames published
+        self._parsed_rate = RateMeter(window)  # device frames decoded
+        self._published_rate = RateMeter(window)  # frames published
         self._input = InputQueue(config.transport.buffer_bytes)
         self._reported_error = ""
         self._rejected_sample = b""
         self._started = time.monotonic()
         self._diag_before: diagnosis.Snapshot | None = None
-        self._next_status = float("inf")   # monotonic time (s) of the next status message and stdout line (set by run)
+        self._next_status = float("inf")  # monotonic time (s) of the next status message and stdout line (set by run)
         self._next_print = float("inf")
         self.level, self.diagnosis = diagnosis.LEVEL_WARN, "starting"
 
@@ -170,12 +178,22 @@ class Vz4000Driver:
     def counters(self) -> dict:
         """All counters (totals) as a dict."""
         fs, ps = self.framing.stats, self.processor.stats
-        return {"frames_parsed": fs.frames, "frames_published": ps.published, "frames_repeated": ps.repeated,
-                "frames_half_updated": ps.half_updated, "frames_dropped": ps.dropped, "parse_errors": fs.errors,
-                "bytes_discarded": fs.bytes_discarded, "jump_rejections": ps.jump_rejections,
-                "time_wraps": ps.time_wraps, "reconnects": self.reconnects, "time_rejections": ps.time_rejections,
-                "time_resets": ps.time_resets, "internal_errors": self.internal_errors,
-                "bytes_overflowed": self._input.overflowed_bytes}
+        return {
+            "frames_parsed": fs.frames,
+            "frames_published": ps.published,
+            "frames_repeated": ps.repeated,
+            "frames_half_updated": ps.half_updated,
+            "frames_dropped": ps.dropped,
+            "parse_errors": fs.errors,
+            "bytes_discarded": fs.bytes_discarded,
+            "jump_rejections": ps.jump_rejections,
+            "time_wraps": ps.time_wraps,
+            "reconnects": self.reconnects,
+            "time_rejections": ps.time_rejections,
+            "time_resets": ps.time_resets,
+            "internal_errors": self.internal_errors,
+            "bytes_overflowed": self._input.overflowed_bytes,
+        }
 
     def status_message(self) -> driver_status_t:
         """Current ``driver_status_t`` (rates over the last max(1 s, status period))."""
@@ -198,16 +216,26 @@ class Vz4000Driver:
     def snapshot(self) -> diagnosis.Snapshot:
         """The driver's state for :func:`dmp_recognition.mocap.diagnosis.diagnose`."""
         p = self.processor
-        markers = [(m.name, m.tcm, m.led, int(p.marker_present[i]), int(p.marker_visible[i]))
-                   for i, m in enumerate(self.config.markers)]
+        markers = [
+            (m.name, m.tcm, m.led, int(p.marker_present[i]), int(p.marker_visible[i]))
+            for i, m in enumerate(self.config.markers)
+        ]
         return diagnosis.Snapshot(
-            time_s=time.monotonic(), connected=self.state == driver_status_t.STATE_CONNECTED, source=self.source,
-            transport_kind=self.config.transport.kind, framing=self.framing.name, counters=self.counters(),
+            time_s=time.monotonic(),
+            connected=self.state == driver_status_t.STATE_CONNECTED,
+            source=self.source,
+            transport_kind=self.config.transport.kind,
+            framing=self.framing.name,
+            counters=self.counters(),
             last_error=self.last_error or self.framing.stats.last_error,
             seconds_since_last_frame=_or_minus_one(self._published_rate.seconds_since_last()),
-            expected_rate_hz=float(self.config.expected_rate_hz), device_rate_hz=p.device_rate_hz,
-            markers=markers, unconfigured_ids=list(p.unconfigured_ids), rejected_sample=self._rejected_sample,
-            error_kinds=dict(self.framing.stats.error_kinds))
+            expected_rate_hz=float(self.config.expected_rate_hz),
+            device_rate_hz=p.device_rate_hz,
+            markers=markers,
+            unconfigured_ids=list(p.unconfigured_ids),
+            rejected_sample=self._rejected_sample,
+            error_kinds=dict(self.framing.stats.error_kinds),
+        )
 
     def update_diagnosis(self) -> tuple[int, str]:
         """Re-assess :attr:`level` / :attr:`diagnosis` (rates over the time since the last call); returns them."""
@@ -220,12 +248,14 @@ class Vz4000Driver:
         """One-line status for stdout."""
         m = self.status_message()
         ago = "never" if m.seconds_since_last_frame < 0 else f"{m.seconds_since_last_frame:.2f} s ago"
-        return (f"[vz4000] {m.source} {STATE_NAMES[m.connection_state]} | in {m.input_rate_hz:.1f} Hz "
-                f"out {m.publish_rate_hz:.1f} Hz (expected {m.expected_rate_hz:g}) | published {m.frames_published}"
-                f" repeats {m.frames_repeated} half-updated {m.frames_half_updated} dropped {m.frames_dropped} | "
-                f"parse errors {m.parse_errors} ({m.bytes_discarded} B discarded) | jumps {m.jump_rejections} "
-                f"wraps {m.time_wraps} reconnects {m.reconnects} | last frame {ago}"
-                + (f" | {diagnosis.LEVEL_NAMES[m.level]}: {m.diagnosis}" if m.level else ""))
+        return (
+            f"[vz4000] {m.source} {STATE_NAMES[m.connection_state]} | in {m.input_rate_hz:.1f} Hz "
+            f"out {m.publish_rate_hz:.1f} Hz (expected {m.expected_rate_hz:g}) | published {m.frames_published}"
+            f" repeats {m.frames_repeated} half-updated {m.frames_half_updated} dropped {m.frames_dropped} | "
+            f"parse errors {m.parse_errors} ({m.bytes_discarded} B discarded) | jumps {m.jump_rejections} "
+            f"wraps {m.time_wraps} reconnects {m.reconnects} | last frame {ago}"
+            + (f" | {diagnosis.LEVEL_NAMES[m.level]}: {m.diagnosis}" if m.level else "")
+        )
 
     def _say(self, text: str) -> None:
         if self._print is not None:
@@ -402,25 +432,32 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="vz4000_driver",
         description="VZ4000 motion-capture driver: reads marker frames from a VZ4000 relay (Astrobee UDP "
-                    "datagrams, KU ASCII over TCP, ASCII over serial) and publishes them on LCM "
-                    "(dmp_recognition_lcm.marker_frame_t, metres, calibrated world frame).")
+        "datagrams, KU ASCII over TCP, ASCII over serial) and publishes them on LCM "
+        "(dmp_recognition_lcm.marker_frame_t, metres, calibrated world frame).",
+    )
     p.add_argument("--config", default=None, help="YAML configuration (default: config/vz4000.yaml)")
-    p.add_argument("--source", default=None,
-                   help="override the transport: udp://HOST:PORT (listen), tcp://HOST:PORT (connect), "
-                        "/dev/ttyUSB0, serial:///dev/ttyS0?baudrate=115200, socket://HOST:PORT, loop://")
+    p.add_argument(
+        "--source",
+        default=None,
+        help="override the transport: udp://HOST:PORT (listen), tcp://HOST:PORT (connect), "
+        "/dev/ttyUSB0, serial:///dev/ttyS0?baudrate=115200, socket://HOST:PORT, loop://",
+    )
     p.add_argument("--baudrate", type=int, default=None, help="serial baud rate (bit/s)")
     p.add_argument("--framing", choices=("astrobee", "ascii"), default=None, help="override the framing")
-    p.add_argument("--lcm-url", default=None,
-                   help="LCM URL (default: config lcm.url, else $LCM_DEFAULT_URL / LCM's default)")
+    p.add_argument(
+        "--lcm-url", default=None, help="LCM URL (default: config lcm.url, else $LCM_DEFAULT_URL / LCM's default)"
+    )
     p.add_argument("--frames-channel", default=None, help="LCM channel of the marker frames")
     p.add_argument("--status-channel", default=None, help="LCM channel of the driver status")
-    p.add_argument("--status-interval", type=float, default=None,
-                   help="seconds between stdout status lines (0: none)")
+    p.add_argument("--status-interval", type=float, default=None, help="seconds between stdout status lines (0: none)")
     p.add_argument("--rate", type=float, default=None, help="expected device frame rate (Hz)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
     p.add_argument("--quiet", action="store_true", help="no stdout output except errors")
-    p.add_argument("--print-config", action="store_true",
-                   help="print the effective configuration (file, defaults and options) as YAML and exit")
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the effective configuration (file, defaults and options) as YAML and exit",
+    )
     return p
 
 
@@ -470,8 +507,11 @@ def main(argv: list | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _on_signal)
     if not args.quiet:
-        print(f"[vz4000] driver: {driver.source} -> LCM {cfg.lcm.url or '(default URL)'} "
-              f"{cfg.lcm.frames_channel} / {cfg.lcm.status_channel}", flush=True)
+        print(
+            f"[vz4000] driver: {driver.source} -> LCM {cfg.lcm.url or '(default URL)'} "
+            f"{cfg.lcm.frames_channel} / {cfg.lcm.status_channel}",
+            flush=True,
+        )
     driver.run(stop, duration_s=args.duration)
     if not args.quiet:
         print(driver.status_line(), flush=True)

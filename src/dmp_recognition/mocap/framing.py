@@ -118,8 +118,14 @@ def _error(kind: str, message: str) -> FramingError:
 _SMALL = 32  # frames up to this many markers are validated in plain Python (numpy overhead dominates)
 
 
-def _make_frame(device_time: float, tcm: np.ndarray, led: np.ndarray, xyz: np.ndarray, max_abs_mm: float,
-                signature: bytes | None = None) -> RawFrame:
+def _make_frame(
+    device_time: float,
+    tcm: np.ndarray,
+    led: np.ndarray,
+    xyz: np.ndarray,
+    max_abs_mm: float,
+    signature: bytes | None = None,
+) -> RawFrame:
     """Validate decoded arrays and build the frame (large frames)."""
     n = tcm.shape[0]
     if n:
@@ -130,12 +136,12 @@ def _make_frame(device_time: float, tcm: np.ndarray, led: np.ndarray, xyz: np.nd
     if n > 1 and np.unique(tcm.astype(np.int64) * (MAX_ID + 1) + led).shape[0] != n:
         raise _error("duplicate_marker", "duplicate (tcm, led) pair in one frame")
     visible = ~(xyz == 0.0).any(axis=1)
-    return RawFrame(device_time=device_time, tcm_id=tcm, led_id=led, xyz_mm=xyz, visible=visible,
-                    signature=signature)
+    return RawFrame(device_time=device_time, tcm_id=tcm, led_id=led, xyz_mm=xyz, visible=visible, signature=signature)
 
 
-def _make_frame_small(device_time: float, keys: list, coords: list, max_abs_mm: float,
-                      signature: bytes | None) -> RawFrame:
+def _make_frame_small(
+    device_time: float, keys: list, coords: list, max_abs_mm: float, signature: bytes | None
+) -> RawFrame:
     """Validate decoded Python values and build the frame; ``coords`` is x0, y0, z0, x1, ... (mm)."""
     lo = -max_abs_mm
     for v in coords:
@@ -148,10 +154,17 @@ def _make_frame_small(device_time: float, keys: list, coords: list, max_abs_mm: 
         raise _error("duplicate_marker", "duplicate (tcm, led) pair in one frame")
     ids = np.array(keys, dtype=np.int32).reshape(n, 2)
     xyz = np.array(coords, dtype=np.float64).reshape(n, 3)
-    visible = np.array([coords[i] != 0.0 and coords[i + 1] != 0.0 and coords[i + 2] != 0.0
-                        for i in range(0, 3 * n, 3)], dtype=bool)
-    return RawFrame(device_time=device_time, tcm_id=ids[:, 0].copy(), led_id=ids[:, 1].copy(), xyz_mm=xyz,
-                    visible=visible, signature=signature)
+    visible = np.array(
+        [coords[i] != 0.0 and coords[i + 1] != 0.0 and coords[i + 2] != 0.0 for i in range(0, 3 * n, 3)], dtype=bool
+    )
+    return RawFrame(
+        device_time=device_time,
+        tcm_id=ids[:, 0].copy(),
+        led_id=ids[:, 1].copy(),
+        xyz_mm=xyz,
+        visible=visible,
+        signature=signature,
+    )
 
 
 class AstrobeeFraming:
@@ -170,8 +183,12 @@ class AstrobeeFraming:
     name = "astrobee"
     datagram_only = True
 
-    def __init__(self, byte_order: str = "little", max_markers: int = ASTROBEE_MAX_MARKERS,
-                 max_abs_mm: float = DEFAULT_MAX_ABS_MM) -> None:
+    def __init__(
+        self,
+        byte_order: str = "little",
+        max_markers: int = ASTROBEE_MAX_MARKERS,
+        max_abs_mm: float = DEFAULT_MAX_ABS_MM,
+    ) -> None:
         if byte_order not in ("little", "big"):
             raise ValueError(f"byte_order must be 'little' or 'big', got {byte_order!r}")
         if not 0 < int(max_markers) <= ASTROBEE_MAX_MARKERS:
@@ -211,8 +228,14 @@ class AstrobeeFraming:
         else:
             ids_i = np.zeros((0, 2), dtype=np.int32)
         # the relay stamps its own poll time: the marker rows alone identify a tracker frame
-        return _make_frame(t, ids_i[:, 0].copy(), ids_i[:, 1].copy(), rows[:, 2:5].copy(), self.max_abs_mm,
-                           signature=data[ASTROBEE_HEADER_BYTES:])
+        return _make_frame(
+            t,
+            ids_i[:, 0].copy(),
+            ids_i[:, 1].copy(),
+            rows[:, 2:5].copy(),
+            self.max_abs_mm,
+            signature=data[ASTROBEE_HEADER_BYTES:],
+        )
 
     def _parse_small(self, data: bytes, n: int) -> RawFrame:
         values = struct.unpack(f"{self._struct_order}{1 + 5 * n}d", data)
@@ -228,7 +251,7 @@ class AstrobeeFraming:
                     raise _error("non_finite", "non-finite id")
                 raise _error("bad_id", "tcm / led ids must be integers in 0..65535")
             keys.append((int(a), int(b)))
-            coords.extend(values[i + 2:i + 5])
+            coords.extend(values[i + 2 : i + 5])
         return _make_frame_small(t, keys, coords, self.max_abs_mm, data[ASTROBEE_HEADER_BYTES:])
 
     def feed_datagram(self, data: bytes) -> list:
@@ -281,9 +304,14 @@ class AsciiLineFraming:
     name = "ascii"
     datagram_only = False
 
-    def __init__(self, extra_token: str = "time_leading", channel_tcm: int = 1,
-                 max_line_bytes: int = DEFAULT_MAX_LINE_BYTES, max_markers: int = ASTROBEE_MAX_MARKERS,
-                 max_abs_mm: float = DEFAULT_MAX_ABS_MM) -> None:
+    def __init__(
+        self,
+        extra_token: str = "time_leading",
+        channel_tcm: int = 1,
+        max_line_bytes: int = DEFAULT_MAX_LINE_BYTES,
+        max_markers: int = ASTROBEE_MAX_MARKERS,
+        max_abs_mm: float = DEFAULT_MAX_ABS_MM,
+    ) -> None:
         if extra_token not in EXTRA_TOKEN_MODES:
             raise ValueError(f"extra_token must be one of {EXTRA_TOKEN_MODES}, got {extra_token!r}")
         if not 0 <= int(channel_tcm) <= MAX_ID:
@@ -355,8 +383,9 @@ class AsciiLineFraming:
         if m <= _SMALL:
             return _make_frame_small(t, keys, coords, self.max_abs_mm, sig)
         ids = np.array(keys, dtype=np.int32)
-        return _make_frame(t, ids[:, 0].copy(), ids[:, 1].copy(), np.array(coords).reshape(m, 3), self.max_abs_mm,
-                           signature=sig)
+        return _make_frame(
+            t, ids[:, 0].copy(), ids[:, 1].copy(), np.array(coords).reshape(m, 3), self.max_abs_mm, signature=sig
+        )
 
     def _take_line(self, line: bytes, frames: list) -> None:
         if len(line) > self.max_line_bytes:
@@ -383,8 +412,9 @@ class AsciiLineFraming:
                 if self._discarding:
                     self.stats.bytes_discarded += rest
                 elif len(self._buf) + rest > self.max_line_bytes:
-                    self.stats.count_error(_error("line_too_long", "no newline within max_line_bytes"),
-                                           len(self._buf) + rest)
+                    self.stats.count_error(
+                        _error("line_too_long", "no newline within max_line_bytes"), len(self._buf) + rest
+                    )
                     self._buf.clear()
                     self._discarding = True
                 else:
@@ -429,8 +459,7 @@ class AsciiLineFraming:
         return len(self._buf)
 
     # -- encoding -------------------------------------------------------------------------------------------
-    def encode(self, device_time: float, tcm_id, led_id, xyz_mm, id_style: str = "channel",
-               decimals: int = 3) -> bytes:
+    def encode(self, device_time: float, tcm_id, led_id, xyz_mm, id_style: str = "channel", decimals: int = 3) -> bytes:
         """One line (with newline) for ids shape (N,) and ``xyz_mm`` shape (N, 3) in mm.
 
         ``id_style="channel"`` writes ``Channel<led>`` and requires every TCM id to equal ``channel_tcm``;

@@ -38,9 +38,11 @@ def open_lcm(url: str | None = None):
         shown = url or os.environ.get("LCM_DEFAULT_URL") or "LCM's default udpm://239.255.76.67:7667"
         msg = f"LCM cannot open {shown!r} ({exc})."
         if shown.startswith("udpm") or not url:
-            msg += (f" If this machine has no multicast route (offline or loopback only), add one with "
-                    f"'{MULTICAST_ROUTE_FIX}'; use ttl=0 to keep the traffic on this host, or choose another "
-                    f"URL (--lcm-url, e.g. memq:// inside one process or file:///path/log.lcm?mode=w).")
+            msg += (
+                f" If this machine has no multicast route (offline or loopback only), add one with "
+                f"'{MULTICAST_ROUTE_FIX}'; use ttl=0 to keep the traffic on this host, or choose another "
+                f"URL (--lcm-url, e.g. memq:// inside one process or file:///path/log.lcm?mode=w)."
+            )
         else:
             msg += " Check the provider and its options (udpm://GROUP:PORT?ttl=0, memq://, file://PATH?mode=w)."
         raise LcmOpenError(msg) from exc
@@ -75,10 +77,18 @@ def decode_marker_frame(data: bytes) -> MarkerFrame:
     """:class:`MarkerFrame` from encoded ``marker_frame_t`` bytes (raises ValueError on another type)."""
     msg = marker_frame_t.decode(data)
     n = msg.num_markers
-    return MarkerFrame(utime=msg.utime, device_time=msg.device_time, sequence=msg.sequence, frame_id=msg.frame_id,
-                       tcm_id=np.asarray(msg.tcm_id, dtype=np.int32), led_id=np.asarray(msg.led_id, dtype=np.int32),
-                       names=list(msg.name), position=np.asarray(msg.position, dtype=float).reshape(n, 3),
-                       visible=np.asarray(msg.visible, dtype=bool), status=np.asarray(msg.status, dtype=np.int8))
+    return MarkerFrame(
+        utime=msg.utime,
+        device_time=msg.device_time,
+        sequence=msg.sequence,
+        frame_id=msg.frame_id,
+        tcm_id=np.asarray(msg.tcm_id, dtype=np.int32),
+        led_id=np.asarray(msg.led_id, dtype=np.int32),
+        names=list(msg.name),
+        position=np.asarray(msg.position, dtype=float).reshape(n, 3),
+        visible=np.asarray(msg.visible, dtype=bool),
+        status=np.asarray(msg.status, dtype=np.int8),
+    )
 
 
 class LcmCollector:
@@ -99,8 +109,14 @@ class LcmCollector:
         as soon as this thread is held up for 30 ms).
     """
 
-    def __init__(self, url: str | None, channels: dict, maxlen: int = 100_000,
-                 on_message: Callable | None = None, queue_capacity: int = 10_000) -> None:
+    def __init__(
+        self,
+        url: str | None,
+        channels: dict,
+        maxlen: int = 100_000,
+        on_message: Callable | None = None,
+        queue_capacity: int = 10_000,
+    ) -> None:
         self.lc = open_lcm(url)
         self.messages: dict[str, deque[Any]] = {ch: deque(maxlen=maxlen) for ch in channels}
         self.receive_times: dict[str, deque[float]] = {ch: deque(maxlen=maxlen) for ch in channels}
@@ -147,8 +163,7 @@ class LcmCollector:
     def __exit__(self, *exc) -> None:
         self.stop()
 
-    def wait_for(self, channel: str, count: int = 1, timeout_s: float = 5.0,
-                 predicate: Callable | None = None) -> bool:
+    def wait_for(self, channel: str, count: int = 1, timeout_s: float = 5.0, predicate: Callable | None = None) -> bool:
         """Wait until ``count`` messages on ``channel`` (satisfying ``predicate`` if given) have arrived."""
         deadline = time.monotonic() + timeout_s
         with self._cond:
@@ -166,4 +181,3 @@ class LcmCollector:
         """Copy of the messages received on ``channel``."""
         with self._cond:
             return list(self.messages[channel])
-

@@ -170,9 +170,16 @@ def read_marker_log(path: str | os.PathLike, channel: str = DEFAULT_FRAMES_CHANN
         for name, p in frame.items():
             if p is not None:
                 positions[name][i] = p
-    return MarkerLog(utime=np.asarray(utime, dtype=np.int64), device_time=np.asarray(dev, dtype=float),
-                     sequence=np.asarray(seq, dtype=np.int64), names=names, positions=positions, path=path,
-                     channel=channel, undecodable=bad)
+    return MarkerLog(
+        utime=np.asarray(utime, dtype=np.int64),
+        device_time=np.asarray(dev, dtype=float),
+        sequence=np.asarray(seq, dtype=np.int64),
+        names=names,
+        positions=positions,
+        path=path,
+        channel=channel,
+        undecodable=bad,
+    )
 
 
 def read_sim_events(path: str | os.PathLike, channel: str = DEFAULT_SIM_EVENTS_CHANNEL) -> list:
@@ -188,9 +195,19 @@ def read_sim_events(path: str | os.PathLike, channel: str = DEFAULT_SIM_EVENTS_C
             if ev.channel != channel:
                 continue
             m = sim_trial_event_t.decode(ev.data)
-            out.append({"utime": m.utime, "event": m.event, "trial_index": m.trial_index,
-                        "num_trials": m.num_trials, "trial_id": m.trial_id, "behaviour": m.behaviour,
-                        "object": m.object, "device_time": m.device_time, "num_frames": m.num_frames})
+            out.append(
+                {
+                    "utime": m.utime,
+                    "event": m.event,
+                    "trial_index": m.trial_index,
+                    "num_trials": m.num_trials,
+                    "trial_id": m.trial_id,
+                    "behaviour": m.behaviour,
+                    "object": m.object,
+                    "device_time": m.device_time,
+                    "num_frames": m.num_frames,
+                }
+            )
     finally:
         log.close()
     return out
@@ -215,10 +232,17 @@ def to_grid(t: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
     return t[0] + np.arange(g) / rate_hz, k
 
 
-def segment_log(log: MarkerLog, wrist: str = "wrist", speed_threshold: float = DEFAULT_SPEED_THRESHOLD,
-                min_rest_s: float = DEFAULT_MIN_REST_S, min_motion_s: float = DEFAULT_MIN_MOTION_S,
-                pad_s: float = DEFAULT_PAD_S, min_visible_fraction: float = DEFAULT_MIN_VISIBLE_FRACTION,
-                rate_hz: float | None = None, time_source: str = "auto") -> tuple:
+def segment_log(
+    log: MarkerLog,
+    wrist: str = "wrist",
+    speed_threshold: float = DEFAULT_SPEED_THRESHOLD,
+    min_rest_s: float = DEFAULT_MIN_REST_S,
+    min_motion_s: float = DEFAULT_MIN_MOTION_S,
+    pad_s: float = DEFAULT_PAD_S,
+    min_visible_fraction: float = DEFAULT_MIN_VISIBLE_FRACTION,
+    rate_hz: float | None = None,
+    time_source: str = "auto",
+) -> tuple:
     """Motions of marker ``wrist`` in the log.
 
     Returns
@@ -248,8 +272,7 @@ def segment_log(log: MarkerLog, wrist: str = "wrist", speed_threshold: float = D
     if observed.sum() < 2:
         raise LogToolError(f"marker {wrist!r} is visible in fewer than two frames")
     try:
-        runs = segment_motions(tg, hand, threshold=speed_threshold, min_rest_s=min_rest_s,
-                               min_motion_s=min_motion_s)
+        runs = segment_motions(tg, hand, threshold=speed_threshold, min_rest_s=min_rest_s, min_motion_s=min_motion_s)
         wrist_speed = speed(tg, hand)
     except PreprocessingError as exc:
         raise LogToolError(f"cannot segment the wrist motion: {exc}") from exc
@@ -264,14 +287,43 @@ def segment_log(log: MarkerLog, wrist: str = "wrist", speed_threshold: float = D
         lo_limit = 0 if i == 0 else (kept[i - 1][1] + a) // 2
         hi_limit = tg.shape[0] if i == len(kept) - 1 else (b + kept[i + 1][0]) // 2
         s0, s1 = max(a - pad, lo_limit), min(b + pad, hi_limit)
-        segments.append(Segment(start=s0, stop=s1, motion_start=a, motion_stop=b, t_start=float(tg[s0]),
-                                t_stop=float(tg[s1 - 1]), utime_start=int(ut[s0]), utime_stop=int(ut[s1 - 1]),
-                                visible_fraction=frac))
-    skipped_segs = [Segment(start=a, stop=b, motion_start=a, motion_stop=b, t_start=float(tg[a]),
-                            t_stop=float(tg[b - 1]), utime_start=int(ut[a]), utime_stop=int(ut[b - 1]),
-                            visible_fraction=frac, reason="occluded") for a, b, frac in skipped]
-    grid = {"t": tg, "hand": hand, "utime": ut, "frame": frame, "rate_hz": rate, "speed": wrist_speed,
-            "observed": observed}
+        segments.append(
+            Segment(
+                start=s0,
+                stop=s1,
+                motion_start=a,
+                motion_stop=b,
+                t_start=float(tg[s0]),
+                t_stop=float(tg[s1 - 1]),
+                utime_start=int(ut[s0]),
+                utime_stop=int(ut[s1 - 1]),
+                visible_fraction=frac,
+            )
+        )
+    skipped_segs = [
+        Segment(
+            start=a,
+            stop=b,
+            motion_start=a,
+            motion_stop=b,
+            t_start=float(tg[a]),
+            t_stop=float(tg[b - 1]),
+            utime_start=int(ut[a]),
+            utime_stop=int(ut[b - 1]),
+            visible_fraction=frac,
+            reason="occluded",
+        )
+        for a, b, frac in skipped
+    ]
+    grid = {
+        "t": tg,
+        "hand": hand,
+        "utime": ut,
+        "frame": frame,
+        "rate_hz": rate,
+        "speed": wrist_speed,
+        "observed": observed,
+    }
     mark_truncated(segments, grid, speed_threshold)
     return segments, skipped_segs, grid
 
@@ -287,8 +339,11 @@ def mark_truncated(segments: list, grid: dict, speed_threshold: float = DEFAULT_
     rest = grid["observed"] & (grid["speed"] <= speed_threshold)
     out = []
     for s in segments:
-        where = [name for name, a, b in (("start", s.start, s.motion_start), ("end", s.motion_stop, s.stop))
-                 if not rest[a:b].any()]
+        where = [
+            name
+            for name, a, b in (("start", s.start, s.motion_start), ("end", s.motion_stop, s.stop))
+            if not rest[a:b].any()
+        ]
         s.truncated = " and ".join(where)
         if where:
             s.edge_speed = float(grid["speed"][s.stop - 1 if where == ["end"] else s.start])
@@ -315,8 +370,10 @@ class LogScan:
         """One line saying what is wrong (empty when :attr:`ok`)."""
         parts = []
         if self.tail_bytes:
-            parts.append(f"ends mid-event ({self.tail_bytes} bytes of an incomplete last event after "
-                         f"{self.events} complete events: the recording was cut)")
+            parts.append(
+                f"ends mid-event ({self.tail_bytes} bytes of an incomplete last event after "
+                f"{self.events} complete events: the recording was cut)"
+            )
         if self.skipped_bytes:
             parts.append(f"holds {self.skipped_bytes} bytes of damaged data between events")
         return f"{self.path} " + " and ".join(parts) if parts else ""
@@ -336,7 +393,7 @@ def scan_log(path: str | os.PathLike) -> LogScan:
     with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
         pos = 0
         while pos < size:
-            if mm[pos:pos + 4] != sync:
+            if mm[pos : pos + 4] != sync:
                 nxt = mm.find(sync, pos + 1)
                 skipped += (size if nxt < 0 else nxt) - pos
                 if nxt < 0:
@@ -404,10 +461,12 @@ def labels_from_sim_events(segments: list, events: list) -> list:
     ends = {e["trial_index"]: e for e in events if e["event"] == "end"}
     spans = [(i, starts[i]["utime"], ends[i]["utime"], starts[i]) for i in sorted(starts) if i in ends]
     if not spans:
-        raise LogToolError(f"the log holds no simulator trial events on {DEFAULT_SIM_EVENTS_CHANNEL!r} (or the "
-                           "channel given to --labels-from-sim): the simulator publishes them only when started "
-                           "with --events-lcm-url URL (the URL the logger records); label this log with "
-                           "--labels FILE or --behaviour/--object instead")
+        raise LogToolError(
+            f"the log holds no simulator trial events on {DEFAULT_SIM_EVENTS_CHANNEL!r} (or the "
+            "channel given to --labels-from-sim): the simulator publishes them only when started "
+            "with --events-lcm-url URL (the URL the logger records); label this log with "
+            "--labels FILE or --behaviour/--object instead"
+        )
     labels = []
     for s in segments:
         best, best_overlap = None, 0
@@ -424,7 +483,7 @@ def labels_from_sim_events(segments: list, events: list) -> list:
 
 def _object_positions(log: MarkerLog, objects: list, frame: np.ndarray, s: Segment) -> dict:
     """Mean position (m) of each object marker over the segment's frames (over the whole log if hidden there)."""
-    rows = frame[s.start:s.stop]
+    rows = frame[s.start : s.stop]
     out = {}
     for name in objects:
         vals = log.positions[name][rows[rows >= 0]]
@@ -454,7 +513,7 @@ def _split_returns(log: MarkerLog, objects: list, grid: dict, segments: list) ->
     keep, returns = [], []
     for s in segments:
         obj_pos = _object_positions(log, objects, grid["frame"], s)
-        if is_return(grid["hand"][s.motion_start:s.motion_stop], obj_pos):
+        if is_return(grid["hand"][s.motion_start : s.motion_stop], obj_pos):
             s.reason = "return"
             returns.append(s)
         else:
@@ -462,10 +521,19 @@ def _split_returns(log: MarkerLog, objects: list, grid: dict, segments: list) ->
     return keep, returns
 
 
-def log_to_trials(log: MarkerLog, wrist: str = "wrist", objects: list | None = None, labels: list | None = None,
-                  behaviour: str | None = None, obj: str | None = None, split: str | None = None,
-                  id_prefix: str = "log", sim_events: list | None = None, skip_returns: bool = False,
-                  **segment_kw) -> tuple:
+def log_to_trials(
+    log: MarkerLog,
+    wrist: str = "wrist",
+    objects: list | None = None,
+    labels: list | None = None,
+    behaviour: str | None = None,
+    obj: str | None = None,
+    split: str | None = None,
+    id_prefix: str = "log",
+    sim_events: list | None = None,
+    skip_returns: bool = False,
+    **segment_kw,
+) -> tuple:
     """Trials of the on-disk format from a marker log.
 
     Parameters
@@ -510,8 +578,10 @@ def log_to_trials(log: MarkerLog, wrist: str = "wrist", objects: list | None = N
         segments, returns = _split_returns(log, objects, grid, segments)
         skipped = sorted(skipped + returns, key=lambda seg: seg.start)
         if not segments:
-            raise LogToolError(f"every motion of {wrist!r} in the log ends farther from the objects than it starts "
-                               "(only returns?): check the object markers, or use --keep-returns")
+            raise LogToolError(
+                f"every motion of {wrist!r} in the log ends farther from the objects than it starts "
+                "(only returns?): check the object markers, or use --keep-returns"
+            )
     if labels is None and sim_events is not None:
         labels = labels_from_sim_events(segments, sim_events)
     if labels is None:
@@ -525,23 +595,49 @@ def log_to_trials(log: MarkerLog, wrist: str = "wrist", objects: list | None = N
         if o is not None and o not in objects:
             raise LogToolError(f"label object {o!r} of motion {k} is not among the object markers {objects}")
         obj_pos = _object_positions(log, objects, frame, s)
-        t = grid["t"][s.start:s.stop]
+        t = grid["t"][s.start : s.stop]
         tid = f"{id_prefix}_{k:03d}" + (f"_{b}_{o}" if b and o else "")
-        meta = {"source_log": os.path.basename(log.path), "channel": log.channel, "log_time_start": float(t[0]),
-                "utime_start": s.utime_start, "utime_stop": s.utime_stop,
-                "motion_start_time": float(grid["t"][s.motion_start] - t[0]),
-                "motion_end_time": float(grid["t"][s.motion_stop - 1] - t[0]),
-                "visible_fraction": s.visible_fraction, **s.meta}
+        meta = {
+            "source_log": os.path.basename(log.path),
+            "channel": log.channel,
+            "log_time_start": float(t[0]),
+            "utime_start": s.utime_start,
+            "utime_stop": s.utime_stop,
+            "motion_start_time": float(grid["t"][s.motion_start] - t[0]),
+            "motion_end_time": float(grid["t"][s.motion_stop - 1] - t[0]),
+            "visible_fraction": s.visible_fraction,
+            **s.meta,
+        }
         try:
-            trials.append(Trial(t=t - t[0], hand=grid["hand"][s.start:s.stop], objects=obj_pos, behaviour=b,
-                                object=o, trial_id=tid, split=split, meta=meta))
+            trials.append(
+                Trial(
+                    t=t - t[0],
+                    hand=grid["hand"][s.start : s.stop],
+                    objects=obj_pos,
+                    behaviour=b,
+                    object=o,
+                    trial_id=tid,
+                    split=split,
+                    meta=meta,
+                )
+            )
         except TrialFormatError as exc:
             raise LogToolError(str(exc)) from exc
     behaviours = sorted({b for b, _ in labels if b})
-    ts = TrialSet(trials=trials, objects=objects, behaviours=behaviours, rate_hz=float(grid["rate_hz"]), dim=3,
-                  description=f"segmented from LCM log {os.path.basename(log.path)}",
-                  generator={"name": "dmp_recognition.mocap.logtools.log_to_trials", "source_log": log.path,
-                             "wrist": wrist, **{k: v for k, v in segment_kw.items() if v is not None}})
+    ts = TrialSet(
+        trials=trials,
+        objects=objects,
+        behaviours=behaviours,
+        rate_hz=float(grid["rate_hz"]),
+        dim=3,
+        description=f"segmented from LCM log {os.path.basename(log.path)}",
+        generator={
+            "name": "dmp_recognition.mocap.logtools.log_to_trials",
+            "source_log": log.path,
+            "wrist": wrist,
+            **{k: v for k, v in segment_kw.items() if v is not None},
+        },
+    )
     return ts, segments, skipped
 
 
@@ -614,8 +710,10 @@ def check_labels(labels: list, known: list | None, source: str) -> None:
         return
     for k, (b, _) in enumerate(labels):
         if b is not None and b not in known:
-            raise LogToolError(f"label {b!r} of motion {k} is not a behaviour of {source} ({', '.join(known)}): "
-                               "a typo? use --allow-new-labels to add a new behaviour")
+            raise LogToolError(
+                f"label {b!r} of motion {k} is not a behaviour of {source} ({', '.join(known)}): "
+                "a typo? use --allow-new-labels to add a new behaviour"
+            )
 
 
 def split_quota(n: int, fractions: dict) -> dict:
@@ -718,6 +816,7 @@ class LcmLoggerProcess:
 # command line
 # -------------------------------------------------------------------------------------------------------------
 
+
 def merge_into_existing(folder, new, replace: bool = False, old: TrialSet | None = None):
     """``new`` trials appended to the trial set already in ``folder`` (nothing recorded before is lost).
 
@@ -728,17 +827,27 @@ def merge_into_existing(folder, new, replace: bool = False, old: TrialSet | None
 
     old = read_trials(folder) if old is None else old
     if old.dim != new.dim or set(old.objects) != set(new.objects):
-        raise LogToolError(f"{folder} holds {old.dim}-D trials with objects {old.objects}; the log gives "
-                           f"{new.dim}-D with {new.objects}")
+        raise LogToolError(
+            f"{folder} holds {old.dim}-D trials with objects {old.objects}; the log gives "
+            f"{new.dim}-D with {new.objects}"
+        )
     clash = {t.trial_id for t in old.trials} & {t.trial_id for t in new.trials}
     if clash and not replace:
-        raise LogToolError(f"trial ids {sorted(clash)[:3]} are already in {folder} (use --prefix, or --force to "
-                           "replace them)")
+        raise LogToolError(
+            f"trial ids {sorted(clash)[:3]} are already in {folder} (use --prefix, or --force to replace them)"
+        )
     keep = [t for t in old.trials if t.trial_id not in clash]
     behaviours = list(old.behaviours) + [b for b in new.behaviours if b not in old.behaviours]
-    return TrialSet(trials=keep + list(new.trials), objects=list(old.objects), behaviours=behaviours,
-                    rate_hz=old.rate_hz, dim=old.dim, units=old.units, description=old.description,
-                    generator=old.generator)
+    return TrialSet(
+        trials=keep + list(new.trials),
+        objects=list(old.objects),
+        behaviours=behaviours,
+        rate_hz=old.rate_hz,
+        dim=old.dim,
+        units=old.units,
+        description=old.description,
+        generator=old.generator,
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -746,11 +855,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="lcm_log_to_trials",
         description="Convert an LCM log of VZ4000 marker frames into trials of the on-disk trial format: the "
-                    "wrist motion is segmented by a speed threshold and each motion becomes one labelled trial. "
-                    "Motions cut by the start or end of the recording and duplicates of trials already converted "
-                    "are dropped with a warning; each new trial gets a train / validation / test split, "
-                    "stratified by class.",
-        epilog="Exit codes: 0 written (warnings on stderr), 2 refused (nothing written).")
+        "wrist motion is segmented by a speed threshold and each motion becomes one labelled trial. "
+        "Motions cut by the start or end of the recording and duplicates of trials already converted "
+        "are dropped with a warning; each new trial gets a train / validation / test split, "
+        "stratified by class.",
+        epilog="Exit codes: 0 written (warnings on stderr), 2 refused (nothing written).",
+    )
     p.add_argument("log", help="LCM log file (lcm-logger output)")
     p.add_argument("out", help="output trial folder (manifest.json + trials/); an existing one is appended to")
     p.add_argument("--channel", default=DEFAULT_FRAMES_CHANNEL, help="marker frame channel")
@@ -759,46 +869,86 @@ def build_parser() -> argparse.ArgumentParser:
     lab = p.add_argument_group("labels (one of)")
     lab.add_argument("--behaviour", default=None, help="behaviour label of every motion (e.g. R)")
     lab.add_argument("--object", dest="obj", default=None, help="object label of every motion (e.g. LO)")
-    lab.add_argument("--labels", default=None,
-                     help="labels file: JSON list / sidecar, or 'behaviour,object' lines, one per reach "
-                          "(returns of the hand are skipped first)")
-    lab.add_argument("--labels-from-sim", nargs="?", const=DEFAULT_SIM_EVENTS_CHANNEL, default=None,
-                     metavar="CHANNEL",
-                     help="label from the simulator's trial events recorded in the log (the simulator publishes "
-                          "them only with --events-lcm-url set to the URL the logger records)")
+    lab.add_argument(
+        "--labels",
+        default=None,
+        help="labels file: JSON list / sidecar, or 'behaviour,object' lines, one per reach "
+        "(returns of the hand are skipped first)",
+    )
+    lab.add_argument(
+        "--labels-from-sim",
+        nargs="?",
+        const=DEFAULT_SIM_EVENTS_CHANNEL,
+        default=None,
+        metavar="CHANNEL",
+        help="label from the simulator's trial events recorded in the log (the simulator publishes "
+        "them only with --events-lcm-url set to the URL the logger records)",
+    )
     chk = p.add_argument_group("hygiene")
-    chk.add_argument("--model", default=None,
-                     help="refuse behaviour labels this model folder does not know (default: those of the "
-                          "existing output folder, if any)")
+    chk.add_argument(
+        "--model",
+        default=None,
+        help="refuse behaviour labels this model folder does not know (default: those of the "
+        "existing output folder, if any)",
+    )
     chk.add_argument("--allow-new-labels", action="store_true", help="accept behaviours the model does not know")
-    chk.add_argument("--keep-truncated", action="store_true",
-                     help="keep motions that begin or end mid-motion (dropped by default)")
-    chk.add_argument("--keep-returns", action="store_true",
-                     help="keep motions that end farther from the objects than they start (the hand going "
-                          "back to its start between reaches; skipped by default)")
-    chk.add_argument("--keep-duplicates", action="store_true",
-                     help="keep trials that repeat an earlier one (dropped by default)")
-    chk.add_argument("--duplicate-tol-mm", type=float, default=1000 * DEFAULT_DUPLICATE_TOL_M,
-                     help="largest frame-to-frame distance of a near-identical trial, mm (2)")
-    chk.add_argument("--allow-truncated", action="store_true",
-                     help="convert the complete events of a log cut mid-event (refused by default)")
+    chk.add_argument(
+        "--keep-truncated", action="store_true", help="keep motions that begin or end mid-motion (dropped by default)"
+    )
+    chk.add_argument(
+        "--keep-returns",
+        action="store_true",
+        help="keep motions that end farther from the objects than they start (the hand going "
+        "back to its start between reaches; skipped by default)",
+    )
+    chk.add_argument(
+        "--keep-duplicates", action="store_true", help="keep trials that repeat an earlier one (dropped by default)"
+    )
+    chk.add_argument(
+        "--duplicate-tol-mm",
+        type=float,
+        default=1000 * DEFAULT_DUPLICATE_TOL_M,
+        help="largest frame-to-frame distance of a near-identical trial, mm (2)",
+    )
+    chk.add_argument(
+        "--allow-truncated",
+        action="store_true",
+        help="convert the complete events of a log cut mid-event (refused by default)",
+    )
     spl = p.add_argument_group("split")
-    spl.add_argument("--split", default="auto", choices=("auto",) + SPLITS + ("none",),
-                     help="auto (default): stratified by class over the folder; or one split for every new trial")
-    spl.add_argument("--fractions", type=float, nargs=3, default=list(DEFAULT_FRACTIONS),
-                     metavar=("TRAIN", "VALIDATION", "TEST"), help="split fractions for auto (0.6 0.2 0.2)")
+    spl.add_argument(
+        "--split",
+        default="auto",
+        choices=("auto",) + SPLITS + ("none",),
+        help="auto (default): stratified by class over the folder; or one split for every new trial",
+    )
+    spl.add_argument(
+        "--fractions",
+        type=float,
+        nargs=3,
+        default=list(DEFAULT_FRACTIONS),
+        metavar=("TRAIN", "VALIDATION", "TEST"),
+        help="split fractions for auto (0.6 0.2 0.2)",
+    )
     spl.add_argument("--seed", type=int, default=0, help="seed of the split draw (0)")
     p.add_argument("--speed-threshold", type=float, default=DEFAULT_SPEED_THRESHOLD, help="m/s (0.05)")
     p.add_argument("--min-rest", type=float, default=DEFAULT_MIN_REST_S, help="shortest rest between motions, s")
     p.add_argument("--min-motion", type=float, default=DEFAULT_MIN_MOTION_S, help="shortest motion, s")
     p.add_argument("--pad", type=float, default=DEFAULT_PAD_S, help="rest kept before / after each motion, s")
-    p.add_argument("--min-visible", type=float, default=DEFAULT_MIN_VISIBLE_FRACTION,
-                   help="skip motions with a smaller fraction of observed wrist frames")
+    p.add_argument(
+        "--min-visible",
+        type=float,
+        default=DEFAULT_MIN_VISIBLE_FRACTION,
+        help="skip motions with a smaller fraction of observed wrist frames",
+    )
     p.add_argument("--rate", type=float, default=None, help="frame rate, Hz (default: estimated)")
     p.add_argument("--time", choices=("auto", "device", "host"), default="auto", help="time base of the trials")
     p.add_argument("--prefix", default=None, help="trial id prefix (default: the log's file stem)")
-    p.add_argument("--force", action="store_true",
-                   help="replace trials whose ids are already in the folder / write into a non-trial folder")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace trials whose ids are already in the folder / write into a non-trial folder",
+    )
     return p
 
 
@@ -830,8 +980,11 @@ def _read_existing(args) -> TrialSet | None:
 
 
 def _labels(args, log: MarkerLog) -> tuple:
-    given = [args.labels is not None, args.labels_from_sim is not None,
-             args.behaviour is not None or args.obj is not None]
+    given = [
+        args.labels is not None,
+        args.labels_from_sim is not None,
+        args.behaviour is not None or args.obj is not None,
+    ]
     if sum(given) > 1:
         raise LogToolError("give only one of --labels, --labels-from-sim, --behaviour/--object")
     labels = read_labels_file(args.labels) if args.labels else None
@@ -855,8 +1008,10 @@ def _drop_truncated(args, ts: TrialSet, segments: list, grid_t0: float) -> tuple
         if s.truncated:
             what = {"start": "begins", "end": "ends", "start and end": "begins and ends"}[s.truncated]
             fate = "kept (--keep-truncated)" if args.keep_truncated else "dropped"
-            _warn(f"{tr.trial_id} ({s.t_start - grid_t0:.2f} .. {s.t_stop - grid_t0:.2f} s) {what} mid-motion "
-                  f"({s.edge_speed:.2f} m/s at its edge, no rest observed): {fate}")
+            _warn(
+                f"{tr.trial_id} ({s.t_start - grid_t0:.2f} .. {s.t_stop - grid_t0:.2f} s) {what} mid-motion "
+                f"({s.edge_speed:.2f} m/s at its edge, no rest observed): {fate}"
+            )
             if not args.keep_truncated:
                 continue
         keep_t.append(tr)
@@ -874,8 +1029,10 @@ def _drop_duplicates(args, ts: TrialSet, segments: list, existing: TrialSet | No
         if id(tr) in dups:
             other, d = dups[id(tr)]
             fate = "kept (--keep-duplicates)" if args.keep_duplicates else "dropped"
-            _warn(f"{tr.trial_id} repeats {other} (paths within {1000 * d:.2f} mm: the same motion recorded "
-                  f"twice?): {fate}")
+            _warn(
+                f"{tr.trial_id} repeats {other} (paths within {1000 * d:.2f} mm: the same motion recorded "
+                f"twice?): {fate}"
+            )
             if not args.keep_duplicates:
                 continue
         keep_t.append(tr)
@@ -890,19 +1047,37 @@ def _convert(args, existing: TrialSet | None) -> tuple:
         _warn(f"{log.undecodable} events on {args.channel!r} did not decode as marker frames (damaged): skipped")
     labels, events = _labels(args, log)
     ts, segments, skipped = log_to_trials(
-        log, wrist=args.wrist, objects=args.objects, labels=labels, behaviour=args.behaviour, obj=args.obj,
-        split=None, id_prefix=args.prefix or Path(args.log).stem, sim_events=events,
-        speed_threshold=args.speed_threshold, min_rest_s=args.min_rest, min_motion_s=args.min_motion,
-        pad_s=args.pad, min_visible_fraction=args.min_visible, rate_hz=args.rate, time_source=args.time,
-        skip_returns=not args.keep_returns)
+        log,
+        wrist=args.wrist,
+        objects=args.objects,
+        labels=labels,
+        behaviour=args.behaviour,
+        obj=args.obj,
+        split=None,
+        id_prefix=args.prefix or Path(args.log).stem,
+        sim_events=events,
+        speed_threshold=args.speed_threshold,
+        min_rest_s=args.min_rest,
+        min_motion_s=args.min_motion,
+        pad_s=args.pad,
+        min_visible_fraction=args.min_visible,
+        rate_hz=args.rate,
+        time_source=args.time,
+        skip_returns=not args.keep_returns,
+    )
     known, source = _known_behaviours(args, existing)
     check_labels([tr.label for tr in ts.trials], known, source)
     return ts, segments, skipped
 
 
 def _print_splits(table: dict, args) -> None:
-    how = ("stratified by class, seed {}, fractions train {:g} / validation {:g} / test {:g}".format(
-        args.seed, *args.fractions) if args.split == "auto" else f"every new trial: {args.split}")
+    how = (
+        "stratified by class, seed {}, fractions train {:g} / validation {:g} / test {:g}".format(
+            args.seed, *args.fractions
+        )
+        if args.split == "auto"
+        else f"every new trial: {args.split}"
+    )
     print(f"split ({how}):")
     for (b, o), row in sorted(table.items(), key=lambda kv: (str(kv[0][0]), str(kv[0][1]))):
         counts = "  ".join(f"{k} {row[k]:3d}" for k in SPLITS)
@@ -910,8 +1085,7 @@ def _print_splits(table: dict, args) -> None:
 
 
 def _split(args, ts: TrialSet, existing: TrialSet | None) -> dict:
-    old = [] if existing is None else [t for t in existing.trials if t.trial_id not in
-                                       {n.trial_id for n in ts.trials}]
+    old = [] if existing is None else [t for t in existing.trials if t.trial_id not in {n.trial_id for n in ts.trials}]
     if args.split == "auto":
         return assign_splits(ts.trials, old, args.fractions, args.seed)
     for tr in ts.trials:
@@ -942,11 +1116,16 @@ def main(argv: list | None = None) -> int:
         print(f"lcm_log_to_trials: {exc}", file=sys.stderr)
         return 2
     for tr, s in zip(ts.trials, segments):
-        print(f"{tr.trial_id}: {s.t_start - t0:7.2f} .. {s.t_stop - t0:7.2f} s  label {tr.behaviour} {tr.object}  "
-              f"{tr.split}")
+        print(
+            f"{tr.trial_id}: {s.t_start - t0:7.2f} .. {s.t_stop - t0:7.2f} s  label {tr.behaviour} {tr.object}  "
+            f"{tr.split}"
+        )
     for s in skipped:
-        why = ("it ends farther from the objects than it starts (the hand going back)" if s.reason == "return"
-               else f"only {100 * s.visible_fraction:.0f} % of the wrist frames observed")
+        why = (
+            "it ends farther from the objects than it starts (the hand going back)"
+            if s.reason == "return"
+            else f"only {100 * s.visible_fraction:.0f} % of the wrist frames observed"
+        )
         print(f"skipped motion at {s.t_start - t0:7.2f} s: {why}")
     _print_splits(table, args)
     print(f"wrote {len(ts.trials)} trials ({ts.rate_hz:.4g} Hz) to {args.out}")

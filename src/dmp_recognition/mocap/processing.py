@@ -248,8 +248,8 @@ class TimeGate:
         self.max_jump_s = float(max_jump_s)
         self.confirm_frames = int(confirm_frames)
         self.enabled = bool(enabled)
-        self._last: tuple | None = None   # (device s, host s) of the last accepted frame
-        self._candidates: list = []       # consecutive rejected frames consistent with each other
+        self._last: tuple | None = None  # (device s, host s) of the last accepted frame
+        self._candidates: list = []  # consecutive rejected frames consistent with each other
 
     def _plausible(self, prev: tuple, device_s: float, host_s: float) -> bool:
         d_dev = device_s - prev[0]
@@ -296,14 +296,14 @@ class _Layout:
     """How the markers of a device frame (one id list) map onto the published marker list."""
 
     keys: list
-    src: np.ndarray        # (m,) index into the raw frame per output row, -1: missing
-    present: np.ndarray    # (m,) bool
-    idx: np.ndarray        # raw indices of the present rows
-    rows: np.ndarray       # output rows that are present
+    src: np.ndarray  # (m,) index into the raw frame per output row, -1: missing
+    present: np.ndarray  # (m,) bool
+    idx: np.ndarray  # raw indices of the present rows
+    rows: np.ndarray  # output rows that are present
     tcm: np.ndarray
     led: np.ndarray
     names: list
-    slots: np.ndarray      # jump-gate slot per output row
+    slots: np.ndarray  # jump-gate slot per output row
 
 
 @dataclass
@@ -415,9 +415,17 @@ class FrameProcessor:
             slots.append(slot)
         self._gate.ensure(n_conf + len(self._extra_slots))
         present = src >= 0
-        lay = _Layout(keys=keys, src=src, present=present, idx=src[present], rows=np.flatnonzero(present), tcm=tcm,
-                      led=led, names=[m.name for m in self._configured] + [""] * len(extra),
-                      slots=np.asarray(slots, dtype=np.int64))
+        lay = _Layout(
+            keys=keys,
+            src=src,
+            present=present,
+            idx=src[present],
+            rows=np.flatnonzero(present),
+            tcm=tcm,
+            led=led,
+            names=[m.name for m in self._configured] + [""] * len(extra),
+            slots=np.asarray(slots, dtype=np.int64),
+        )
         if len(self._layouts) >= _LAYOUT_CACHE_LIMIT:
             self._layouts.clear()
         self._layouts[raw.ids] = lay
@@ -486,8 +494,7 @@ class FrameProcessor:
         self._ref = _Reference(ids=raw.ids, keys=raw.keys(), xyz=raw.xyz_mm, visible=visible, change_run=run)
         return self._publishable(raw, visible, device_time, host_time_s)
 
-    def _publishable(self, raw: RawFrame, visible: np.ndarray, device_time: float,
-                     host_time_s: float) -> MarkerFrame:
+    def _publishable(self, raw: RawFrame, visible: np.ndarray, device_time: float, host_time_s: float) -> MarkerFrame:
         st = self.stats
         lay = self._layout(raw)
         m = lay.src.shape[0]
@@ -511,9 +518,18 @@ class FrameProcessor:
         if n_conf:
             self.marker_present += lay.present[:n_conf]
             self.marker_visible += status[:n_conf] == STATUS_VISIBLE
-        frame = MarkerFrame(utime=int(round(host_time_s * 1e6)), device_time=device_time, sequence=self._sequence,
-                            frame_id=self._frame_id, tcm_id=lay.tcm, led_id=lay.led, names=lay.names, position=pos,
-                            visible=status == STATUS_VISIBLE, status=status)
+        frame = MarkerFrame(
+            utime=int(round(host_time_s * 1e6)),
+            device_time=device_time,
+            sequence=self._sequence,
+            frame_id=self._frame_id,
+            tcm_id=lay.tcm,
+            led_id=lay.led,
+            names=lay.names,
+            position=pos,
+            visible=status == STATUS_VISIBLE,
+            status=status,
+        )
         self._sequence += 1
         st.published += 1
         return frame

@@ -72,12 +72,13 @@ def pump(port: str, baudrate: int, out_fd: int = 1, nice: int = 0) -> int:
                 continue
             data = os.read(fd, CHUNK_BYTES)
             if not data:
-                print(f"serial port {port} reported data but returned none (disconnected?)", file=sys.stderr,
-                      flush=True)
+                print(
+                    f"serial port {port} reported data but returned none (disconnected?)", file=sys.stderr, flush=True
+                )
                 return 1
             view = memoryview(data)
             while view:
-                view = view[os.write(out_fd, view):]
+                view = view[os.write(out_fd, view) :]
     except BrokenPipeError:
         return 0
     except OSError as exc:

@@ -64,7 +64,7 @@ class FaultInjector:
                 return data[: max(1, len(data) - int(rng.integers(1, 8)))]  # truncated: wrong size
             b = bytearray(data)
             slot = 8 * int(rng.integers(1, len(data) // 8))
-            b[slot:slot + 8] = b"\xff" * 8  # NaN
+            b[slot : slot + 8] = b"\xff" * 8  # NaN
             return bytes(b)
         n = int(rng.integers(3, 12))
         garbage = bytes(rng.choice(np.frombuffer(GARBAGE, dtype=np.uint8), n).tolist())

@@ -99,8 +99,9 @@ def markers_for(config: DriverConfig, trials: Sequence[Trial]) -> list:
         try:
             specs.append(config.marker_by_name(name))
         except ConfigError:
-            raise SimulatorError(f"trial object {name!r} has no configured marker; configured: "
-                                 f"{[m.name for m in config.markers]}") from None
+            raise SimulatorError(
+                f"trial object {name!r} has no configured marker; configured: {[m.name for m in config.markers]}"
+            ) from None
     for tr in trials:
         missing = [n for n in names if n not in tr.objects]
         if missing:
@@ -130,9 +131,18 @@ class Timeline:
         ``stopped() -> bool`` ends a looping timeline after the current pass.
     """
 
-    def __init__(self, trials: list, marker_names: list, rate_hz: float, rest_s: float, transition_s: float,
-                 loop: bool, device_time_start: float = 0.0, device_time_wrap: float | None = None,
-                 stopped: Callable[[], bool] = lambda: False) -> None:
+    def __init__(
+        self,
+        trials: list,
+        marker_names: list,
+        rate_hz: float,
+        rest_s: float,
+        transition_s: float,
+        loop: bool,
+        device_time_start: float = 0.0,
+        device_time_wrap: float | None = None,
+        stopped: Callable[[], bool] = lambda: False,
+    ) -> None:
         if not trials:
             raise SimulatorError("no trials to stream")
         self.trials, self.marker_names, self.rate_hz = trials, marker_names, float(rate_hz)

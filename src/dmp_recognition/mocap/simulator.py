@@ -211,10 +211,20 @@ class Vz4000Simulator:
     events_channel : str, optional (default: config ``lcm.sim_events_channel``)
     """
 
-    def __init__(self, trials, config: DriverConfig | None = None, mode: str = "tcp", host: str | None = None,
-                 port: int | None = None, framing: str | None = None, link: str | None = None,
-                 options: SimOptions | None = None, on_event: Callable | None = None, events_lcm=None,
-                 events_channel: str | None = None) -> None:
+    def __init__(
+        self,
+        trials,
+        config: DriverConfig | None = None,
+        mode: str = "tcp",
+        host: str | None = None,
+        port: int | None = None,
+        framing: str | None = None,
+        link: str | None = None,
+        options: SimOptions | None = None,
+        on_event: Callable | None = None,
+        events_lcm=None,
+        events_channel: str | None = None,
+    ) -> None:
         if mode not in MODES:
             raise SimulatorError(f"mode must be one of {MODES}, got {mode!r}")
         self.config = config if config is not None else load_config()
@@ -252,8 +262,17 @@ class Vz4000Simulator:
         self._prev_mm: np.ndarray | None = None
         self._error: BaseException | None = None
         o = self.options
-        self._timeline = Timeline(self.trials, self.marker_names, self.rate_hz, o.rest_s, o.transition_s, o.loop,
-                                  o.device_time_start, o.device_time_wrap, stopped=self._stop.is_set)
+        self._timeline = Timeline(
+            self.trials,
+            self.marker_names,
+            self.rate_hz,
+            o.rest_s,
+            o.transition_s,
+            o.loop,
+            o.device_time_start,
+            o.device_time_wrap,
+            stopped=self._stop.is_set,
+        )
 
     # -- set-up ---------------------------------------------------------------------------------------------
     def _framing_for(self, framing: str | None) -> str:
@@ -269,8 +288,9 @@ class Vz4000Simulator:
         if self.framing_name == "astrobee":
             return AstrobeeFraming(byte_order=fc.byte_order)
         if self.options.ascii_id_style == "channel" and (self._tcm != fc.channel_tcm).any():
-            raise SimulatorError(f"ascii_id_style 'channel' needs every marker on TCM {fc.channel_tcm}; "
-                                 f"use ascii_id_style='pair'")
+            raise SimulatorError(
+                f"ascii_id_style 'channel' needs every marker on TCM {fc.channel_tcm}; use ascii_id_style='pair'"
+            )
         return AsciiLineFraming(extra_token=fc.extra_token, channel_tcm=fc.channel_tcm)
 
     def _make_output(self, host: str, port: int, link: str | None):
@@ -321,13 +341,22 @@ class Vz4000Simulator:
         return self._outages is not None and self._outages.down
 
     # -- events ---------------------------------------------------------------------------------------------
-    def _event(self, kind: str, trial_index: int = -1, device_time: float = math.nan, num_frames: int = 0,
-               **detail) -> None:
+    def _event(
+        self, kind: str, trial_index: int = -1, device_time: float = math.nan, num_frames: int = 0, **detail
+    ) -> None:
         tr = self.trials[trial_index] if 0 <= trial_index < len(self.trials) else None
-        ev = SimEvent(kind=kind, host_time=time.time(), trial_index=trial_index, num_trials=len(self.trials),
-                      trial_id=tr.trial_id if tr else "", behaviour=(tr.behaviour or "") if tr else "",
-                      object=(tr.object or "") if tr else "", device_time=device_time, num_frames=num_frames,
-                      detail=detail)
+        ev = SimEvent(
+            kind=kind,
+            host_time=time.time(),
+            trial_index=trial_index,
+            num_trials=len(self.trials),
+            trial_id=tr.trial_id if tr else "",
+            behaviour=(tr.behaviour or "") if tr else "",
+            object=(tr.object or "") if tr else "",
+            device_time=device_time,
+            num_frames=num_frames,
+            detail=detail,
+        )
         self.events.append(ev)
         if self._events_lc is not None and kind in ("start", "end", "done"):
             from dmp_recognition_lcm import sim_trial_event_t
@@ -368,8 +397,14 @@ class Vz4000Simulator:
         if self.framing_name == "astrobee":
             t = time.time() if self.options.astrobee_time == "host" else device_time
             return self._encoder.encode(t, self._tcm, self._led, mm)
-        return self._encoder.encode(device_time, self._tcm, self._led, mm, id_style=self.options.ascii_id_style,
-                                    decimals=self.options.ascii_decimals)
+        return self._encoder.encode(
+            device_time,
+            self._tcm,
+            self._led,
+            mm,
+            id_style=self.options.ascii_id_style,
+            decimals=self.options.ascii_decimals,
+        )
 
     # -- run ------------------------------------------------------------------------------------------------
     def _sleep_until(self, target: float) -> bool:
@@ -420,7 +455,7 @@ class Vz4000Simulator:
 
     def _step(self, k: int, fr: TimelineFrame, target: float, period: float) -> None:
         dev_t = self._device_time(k)
-        trial = -1 if fr.trial_index is None else fr.trial_index   # first and last frames belong to a trial
+        trial = -1 if fr.trial_index is None else fr.trial_index  # first and last frames belong to a trial
         if fr.first:
             self.current_trial = fr.trial_index
             self._event("start", trial, dev_t, fr.num_frames)
@@ -503,8 +538,10 @@ class Vz4000Simulator:
     def planned_frames(self) -> list:
         """The timeline without faults or noise: ``(k, device_time, world (M, 3) m, trial_index or None)`` per
         frame k (one pass over the trials; rest frames without their rest noise)."""
-        return [(k, self._device_time(k), fr.world, fr.trial_index)
-                for k, fr in enumerate(self._timeline.frames(one_pass=True))]
+        return [
+            (k, self._device_time(k), fr.world, fr.trial_index)
+            for k, fr in enumerate(self._timeline.frames(one_pass=True))
+        ]
 
     def expected_world(self) -> list:
         """Per trial, the world positions (m) it streams: arrays of shape (n, M, 3), markers :attr:`marker_names`."""
@@ -536,25 +573,37 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="vz4000_sim",
         description="VZ4000 device simulator: streams trials (on-disk trial format) as a VZ4000 relay would "
-                    "(Astrobee UDP datagrams, KU ASCII TCP server, or a pseudo-terminal serial line).")
-    p.add_argument("trials", nargs="?", default=None,
-                   help="trial folder (manifest.json + trials/); omit with --synthetic")
-    p.add_argument("--synthetic", type=int, default=None, metavar="N",
-                   help="stream N generated trials per class (dmp_recognition.testing.synthetic) instead")
+        "(Astrobee UDP datagrams, KU ASCII TCP server, or a pseudo-terminal serial line).",
+    )
+    p.add_argument(
+        "trials", nargs="?", default=None, help="trial folder (manifest.json + trials/); omit with --synthetic"
+    )
+    p.add_argument(
+        "--synthetic",
+        type=int,
+        default=None,
+        metavar="N",
+        help="stream N generated trials per class (dmp_recognition.testing.synthetic) instead",
+    )
     p.add_argument("--split", default=None, help="only trials of this split (train / test)")
     p.add_argument("--limit", type=int, default=None, help="only the first N trials")
     p.add_argument("--config", default=None, help="driver YAML (markers, calibration; default config/vz4000.yaml)")
     p.add_argument("--mode", choices=MODES, default="tcp", help="udp, tcp (server) or pty (serial line)")
-    p.add_argument("--framing", choices=("astrobee", "ascii"), default=None,
-                   help="default: astrobee for udp, ascii otherwise")
+    p.add_argument(
+        "--framing", choices=("astrobee", "ascii"), default=None, help="default: astrobee for udp, ascii otherwise"
+    )
     p.add_argument("--host", default=None, help="UDP target / TCP bind host (default 127.0.0.1)")
     p.add_argument("--port", type=_port, default=None, help="UDP target port (9090) / TCP port (12345; 0 = free)")
     p.add_argument("--link", default=None, help="pty mode: keep this symlink pointing at the slave device")
     p.add_argument("--rate", type=float, default=None, help="frame rate, Hz (default: the trial set's)")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed factor")
     p.add_argument("--noise-mm", type=float, default=0.0, help="white noise on device coordinates, mm")
-    p.add_argument("--rest-noise-mm", type=float, default=0.3,
-                   help="white noise on the wrist in the simulator's own rest frames, mm")
+    p.add_argument(
+        "--rest-noise-mm",
+        type=float,
+        default=0.3,
+        help="white noise on the wrist in the simulator's own rest frames, mm",
+    )
     p.add_argument("--drop-prob", type=float, default=0.0, help="probability that a frame is not sent")
     p.add_argument("--repeat-prob", type=float, default=0.0, help="probability that a frame is sent twice")
     p.add_argument("--half-prob", type=float, default=0.0, help="probability of a half-updated frame first")
@@ -568,8 +617,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the faults and noise")
     p.add_argument("--device-time-wrap", type=float, default=None, help="send device time modulo this (s)")
     p.add_argument("--ascii-ids", choices=ID_STYLES, default="channel", help="Channel<N> or <tcm>:<led> ids")
-    p.add_argument("--events-lcm-url", default=None,
-                   help="publish sim_trial_event_t on this LCM URL (channel --events-channel)")
+    p.add_argument(
+        "--events-lcm-url", default=None, help="publish sim_trial_event_t on this LCM URL (channel --events-channel)"
+    )
     p.add_argument("--events-channel", default=None, help="LCM channel of the trial events")
     p.add_argument("--events-jsonl", default=None, help="write events as JSON lines to this file ('-': stdout)")
     return p
@@ -592,16 +642,30 @@ def _trial_set(args: argparse.Namespace):
 
 def _options(args: argparse.Namespace) -> SimOptions:
     """:class:`SimOptions` of the command line."""
-    return SimOptions(rate_hz=args.rate, speed=args.speed, noise_mm=args.noise_mm, rest_noise_mm=args.rest_noise_mm,
-                      drop_prob=args.drop_prob, repeat_prob=args.repeat_prob, half_prob=args.half_prob,
-                      corrupt_prob=args.corrupt_prob, disconnect_every_s=args.disconnect_every,
-                      disconnect_for_s=args.disconnect_for, rest_s=args.rest, transition_s=args.transition,
-                      loop=args.loop, seed=args.seed, device_time_wrap=args.device_time_wrap,
-                      ascii_id_style=args.ascii_ids, wait_for_client=args.wait_for_client)
+    return SimOptions(
+        rate_hz=args.rate,
+        speed=args.speed,
+        noise_mm=args.noise_mm,
+        rest_noise_mm=args.rest_noise_mm,
+        drop_prob=args.drop_prob,
+        repeat_prob=args.repeat_prob,
+        half_prob=args.half_prob,
+        corrupt_prob=args.corrupt_prob,
+        disconnect_every_s=args.disconnect_every,
+        disconnect_for_s=args.disconnect_for,
+        rest_s=args.rest,
+        transition_s=args.transition,
+        loop=args.loop,
+        seed=args.seed,
+        device_time_wrap=args.device_time_wrap,
+        ascii_id_style=args.ascii_ids,
+        wait_for_client=args.wait_for_client,
+    )
 
 
 def _event_printer(out) -> Callable:
     """``on_event`` of the command line: JSON lines to ``out`` (if any), progress lines to stdout otherwise."""
+
     def on_event(ev: SimEvent) -> None:
         if out is not None:
             out.write(ev.to_json() + "\n")
@@ -629,9 +693,19 @@ def main(argv: list | None = None) -> int:
             out = sys.stdout
         elif args.events_jsonl:
             out = open(args.events_jsonl, "w", encoding="utf-8")  # noqa: SIM115 - closed below
-        sim = Vz4000Simulator(ts, config=cfg, mode=args.mode, host=args.host, port=args.port,
-                              framing=args.framing, link=args.link, options=opts, on_event=_event_printer(out),
-                              events_lcm=args.events_lcm_url, events_channel=args.events_channel)
+        sim = Vz4000Simulator(
+            ts,
+            config=cfg,
+            mode=args.mode,
+            host=args.host,
+            port=args.port,
+            framing=args.framing,
+            link=args.link,
+            options=opts,
+            on_event=_event_printer(out),
+            events_lcm=args.events_lcm_url,
+            events_channel=args.events_channel,
+        )
     except (ConfigError, SimulatorError, TrialFormatError, LcmOpenError, OSError) as exc:
         print(f"vz4000_sim: error: {exc}", file=sys.stderr)
         return 2

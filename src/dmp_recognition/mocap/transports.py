@@ -133,8 +133,14 @@ class TcpClient:
 
     datagram = False
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 12345, connect_timeout_s: float = 1.0,
-                 idle_reconnect_s: float | None = 5.0, max_read_bytes: int = 65536) -> None:
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 12345,
+        connect_timeout_s: float = 1.0,
+        idle_reconnect_s: float | None = 5.0,
+        max_read_bytes: int = 65536,
+    ) -> None:
         self.host, self.port = host, int(port)
         self.connect_timeout_s = float(connect_timeout_s)
         self.idle_reconnect_s = idle_reconnect_s
@@ -205,9 +211,16 @@ class SerialPort:
     joins_mid_stream = True  # opening the line while the relay sends: the first bytes are the end of a line
     READERS = ("process", "inline")
 
-    def __init__(self, port: str = "/dev/ttyUSB0", baudrate: int = 115200, poll_interval_s: float = 0.001,
-                 max_read_bytes: int = 65536, reader: str = "process", open_timeout_s: float = 5.0,
-                 reader_nice: int = -10) -> None:
+    def __init__(
+        self,
+        port: str = "/dev/ttyUSB0",
+        baudrate: int = 115200,
+        poll_interval_s: float = 0.001,
+        max_read_bytes: int = 65536,
+        reader: str = "process",
+        open_timeout_s: float = 5.0,
+        reader_nice: int = -10,
+    ) -> None:
         if reader not in self.READERS:
             raise ValueError(f"reader must be one of {self.READERS}, got {reader!r}")
         self.port, self.baudrate = port, int(baudrate)
@@ -411,6 +424,12 @@ def make_transport(tc: TransportConfig):
     if tc.kind == "tcp":
         return TcpClient(tc.tcp_host, tc.tcp_port, tc.connect_timeout_s, tc.idle_reconnect_s, tc.max_read_bytes)
     if tc.kind == "serial":
-        return SerialPort(tc.serial_port, tc.baudrate, tc.poll_interval_s, tc.max_read_bytes, tc.serial_reader,
-                          reader_nice=tc.serial_reader_nice)
+        return SerialPort(
+            tc.serial_port,
+            tc.baudrate,
+            tc.poll_interval_s,
+            tc.max_read_bytes,
+            tc.serial_reader,
+            reader_nice=tc.serial_reader_nice,
+        )
     raise TransportError(f"unknown transport kind {tc.kind!r}")

@@ -14,6 +14,19 @@ from dmp_recognition.recognition.recognizer import (
 from dmp_recognition.recognition.rollout_policies import OpenLoopFromOnset, RolloutPolicy
 from dmp_recognition.recognition.signals import first_decision_frame, recognition_signals, upsilon_rule
 
-__all__ = ["Decision", "ErrorModel", "EuclideanError", "FrameOrderError", "OnlineRecognizer", "OpenLoopFromOnset",
-           "RecognitionResult", "RecognitionState", "RecognizerInputError", "RolloutPolicy", "first_decision_frame",
-           "recognition_signals", "recognize_trial", "upsilon_rule"]
+__all__ = [
+    "Decision",
+    "ErrorModel",
+    "EuclideanError",
+    "FrameOrderError",
+    "OnlineRecognizer",
+    "OpenLoopFromOnset",
+    "RecognitionResult",
+    "RecognitionState",
+    "RecognizerInputError",
+    "RolloutPolicy",
+    "first_decision_frame",
+    "recognition_signals",
+    "recognize_trial",
+    "upsilon_rule",
+]

@@ -71,9 +71,15 @@ class RejectCurve:
 
     def to_dict(self) -> dict:
         """JSON-serialisable form."""
-        return {"format": CURVE_FORMAT, "version": CURVE_VERSION, "values_nats": self.values.tolist(),
-                "rate_hz": self.rate_hz, "residual_mean_m": self.residual_mean_m,
-                "reject_threshold": self.reject_threshold, "report": self.report}
+        return {
+            "format": CURVE_FORMAT,
+            "version": CURVE_VERSION,
+            "values_nats": self.values.tolist(),
+            "rate_hz": self.rate_hz,
+            "residual_mean_m": self.residual_mean_m,
+            "reject_threshold": self.reject_threshold,
+            "report": self.report,
+        }
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the curve as JSON to ``path``; returns the path."""
@@ -90,8 +96,9 @@ class RejectCurve:
             th = None if th is None else float(th)
         except (KeyError, TypeError, ValueError) as exc:
             raise RejectCurveError(f"{path}: missing or invalid field ({exc})") from None
-        curve = cls(values=values, rate_hz=rate, residual_mean_m=b, reject_threshold=th,
-                    report=dict(d.get("report", {})))
+        curve = cls(
+            values=values, rate_hz=rate, residual_mean_m=b, reject_threshold=th, report=dict(d.get("report", {}))
+        )
         try:
             curve.check()
         except RejectCurveError as exc:
@@ -118,8 +125,10 @@ def as_curve(value) -> RejectCurve:
         return value
     if isinstance(value, (str, os.PathLike)):
         return RejectCurve.load(value)
-    raise RejectCurveError("mode 'fused_reject' needs `reject_curve`: a RejectCurve or the path of its JSON file, "
-                           f"got {type(value).__name__}")
+    raise RejectCurveError(
+        "mode 'fused_reject' needs `reject_curve`: a RejectCurve or the path of its JSON file, "
+        f"got {type(value).__name__}"
+    )
 
 
 def per_frame_nll(errors: np.ndarray, t: np.ndarray, residual_mean_m: float, rate_hz: float) -> np.ndarray:
@@ -146,8 +155,12 @@ def fit_curve(records: Sequence, residual_mean_m: float, rate_hz: float) -> Reje
     K = max(len(s) for s in series)
     grid = np.array([np.concatenate([s, np.full(K - len(s), s[-1])]) for s in series])
     values = np.maximum(np.median(grid, axis=0), 1e-9)
-    return RejectCurve(values=values, rate_hz=float(rate_hz), residual_mean_m=float(residual_mean_m),
-                       report={"fitted_on": f"{len(records)} known validation trials", "statistic": "median"})
+    return RejectCurve(
+        values=values,
+        rate_hz=float(rate_hz),
+        residual_mean_m=float(residual_mean_m),
+        report={"fitted_on": f"{len(records)} known validation trials", "statistic": "median"},
+    )
 
 
 def fit_ratio(records: Sequence, curve: RejectCurve, min_frames: int = DEFAULT_MIN_FRAMES) -> list:
@@ -160,8 +173,9 @@ def fit_ratio(records: Sequence, curve: RejectCurve, min_frames: int = DEFAULT_M
     return out
 
 
-def with_ratio(records: Sequence, curve: RejectCurve, min_frames: int = DEFAULT_MIN_FRAMES,
-               reject_threshold: float = math.inf) -> list:
+def with_ratio(
+    records: Sequence, curve: RejectCurve, min_frames: int = DEFAULT_MIN_FRAMES, reject_threshold: float = math.inf
+) -> list:
     """Copies of :class:`~dmp_recognition.evaluation.comparison.ModeRecord` s of the fused mode with the ratio as
     their fit statistic and the reject option at ``reject_threshold`` (what mode ``fused_reject`` does online)."""
     import copy
@@ -188,8 +202,14 @@ class FusedRejectRecognizer(FusedRecognizer):
         Those of :class:`FusedRecognizer`.
     """
 
-    def __init__(self, library, reject_curve, reject_threshold: float | None = None,
-                 reject_min_frames: int = DEFAULT_MIN_FRAMES, **kwargs) -> None:
+    def __init__(
+        self,
+        library,
+        reject_curve,
+        reject_threshold: float | None = None,
+        reject_min_frames: int = DEFAULT_MIN_FRAMES,
+        **kwargs,
+    ) -> None:
         super().__init__(library, **kwargs)
         self.curve = as_curve(reject_curve)
         th = self.curve.reject_threshold if reject_threshold is None else reject_threshold
@@ -241,15 +261,28 @@ def build_fused_reject(library, p: dict, timing, frames, rollout_horizon) -> Fus
     if frames is None and rollout_horizon is None:
         frames = p["horizon"]
     H, H_model = timing.horizon(frames, rollout_horizon)
-    policy = ReanchoredRollout(horizon=H, leads=p["leads"], dt=1.0 / timing.rate, integrator=p["integrator"],
-                               tempos=p["tempos"])
+    policy = ReanchoredRollout(
+        horizon=H, leads=p["leads"], dt=1.0 / timing.rate, integrator=p["integrator"], tempos=p["tempos"]
+    )
     try:
         return FusedRejectRecognizer(
-            library, reject_curve=p["reject_curve"], reject_threshold=p["reject_threshold"],
-            reject_min_frames=p["reject_min_frames"], templates=p["templates"], prefix_weight=p["prefix_weight"],
-            prefix_tempos=p["prefix_tempos"], threshold=float(p["threshold"]), rollout_policy=policy,
-            error_model=EuclideanError(), score_scale=timing.score_scale(p["leads"], H, H_model), rate_hz=timing.rate,
-            onset_prior=p["onset_prior"], onset_prior_weight=float(p["onset_prior_weight"]),
-            rest_check=p["rest_check"], tempo_pooling=p["tempo_pooling"], velocity_window=timing.velocity_window())
+            library,
+            reject_curve=p["reject_curve"],
+            reject_threshold=p["reject_threshold"],
+            reject_min_frames=p["reject_min_frames"],
+            templates=p["templates"],
+            prefix_weight=p["prefix_weight"],
+            prefix_tempos=p["prefix_tempos"],
+            threshold=float(p["threshold"]),
+            rollout_policy=policy,
+            error_model=EuclideanError(),
+            score_scale=timing.score_scale(p["leads"], H, H_model),
+            rate_hz=timing.rate,
+            onset_prior=p["onset_prior"],
+            onset_prior_weight=float(p["onset_prior_weight"]),
+            rest_check=p["rest_check"],
+            tempo_pooling=p["tempo_pooling"],
+            velocity_window=timing.velocity_window(),
+        )
     except (RecognizerInputError, RejectCurveError) as exc:
         raise ModeError(f"mode 'fused_reject': {exc}") from None

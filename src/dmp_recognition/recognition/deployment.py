@@ -76,8 +76,10 @@ SHARED_TEMPOS = (0.75, 1.0, 1.33)
 #: CPU time of two (regression, 300 epochs on the 180 reaching demonstrations: 2.7 s vs 11.9 s of CPU)
 TRAIN_THREADS = 1
 SCORE = "hm_stressed_mean"  # what every choice maximises (see SELECTION_RULE)
-SELECTION_RULE = ("validation HM averaged over the clean validation trials and their four stress variants "
-                  "(speed, marker noise, dropout bursts, onset delay; dmp_recognition.evaluation.stress)")
+SELECTION_RULE = (
+    "validation HM averaged over the clean validation trials and their four stress variants "
+    "(speed, marker noise, dropout bursts, onset delay; dmp_recognition.evaluation.stress)"
+)
 
 #: candidate configurations (name, mode, parameters), cheapest first. Each costs at most about what the
 #: recommended configuration costs per frame (midpoint steps x tempos x horizon <= 20 network evaluations per
@@ -87,8 +89,11 @@ CANDIDATES: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("reanchored H=3 midpoint", "reanchored", {"horizon": 3, "integrator": "midpoint"}),
     ("reanchored H=5 midpoint", "reanchored", {"horizon": 5, "integrator": "midpoint"}),
     ("reanchored H=10 midpoint", "reanchored", {"horizon": 10, "integrator": "midpoint"}),
-    ("reanchored H=3 midpoint tempo-shared", "reanchored", {"horizon": 3, "integrator": "midpoint",
-                                                            "tempos": SHARED_TEMPOS, "tempo_pooling": "shared"}),
+    (
+        "reanchored H=3 midpoint tempo-shared",
+        "reanchored",
+        {"horizon": 3, "integrator": "midpoint", "tempos": SHARED_TEMPOS, "tempo_pooling": "shared"},
+    ),
     ("calibrated H=3 midpoint", "calibrated", {"horizon": 3, "integrator": "midpoint"}),
     ("calibrated H=5 midpoint", "calibrated", {"horizon": 5, "integrator": "midpoint"}),
     ("calibrated H=10 midpoint", "calibrated", {"horizon": 10, "integrator": "midpoint"}),
@@ -198,14 +203,18 @@ class Deployment:
         if not folder.is_dir():
             raise DeploymentError(f"model folder {folder} does not exist")
         if not path.is_file():
-            raise DeploymentError(f"{folder} is not a deployed model folder (no {DEPLOYMENT_FILE}): train one with "
-                                  "python -m dmp_recognition.cli.train --data DIR --out MODEL")
+            raise DeploymentError(
+                f"{folder} is not a deployed model folder (no {DEPLOYMENT_FILE}): train one with "
+                "python -m dmp_recognition.cli.train --data DIR --out MODEL"
+            )
         raw = read_json_checked(path, DeploymentError)
         if not isinstance(raw, dict) or raw.get("format") != DEPLOYMENT_FORMAT:
             raise DeploymentError(f"{path} is not a {DEPLOYMENT_FORMAT} file")
         if raw.get("version") != DEPLOYMENT_VERSION:
-            raise DeploymentError(f"{path}: version {raw.get('version')!r} is not supported (this code reads "
-                                  f"version {DEPLOYMENT_VERSION})")
+            raise DeploymentError(
+                f"{path}: version {raw.get('version')!r} is not supported (this code reads "
+                f"version {DEPLOYMENT_VERSION})"
+            )
         try:
             spec = schema.validate(DeploymentSpec, raw)
         except schema.ConfigError as exc:
@@ -222,8 +231,9 @@ class Deployment:
         for conf_name in ("deployed", "paper"):
             conf = getattr(spec, conf_name)
             if conf.library not in libraries:
-                raise DeploymentError(f"{path}: {conf_name}.library: {conf.library!r} is not in libraries "
-                                      f"{sorted(libraries)}")
+                raise DeploymentError(
+                    f"{path}: {conf_name}.library: {conf.library!r} is not in libraries {sorted(libraries)}"
+                )
             for key, name in conf.files.items():
                 if key not in parts:
                     parts[key] = _load_part(key, _safe_part(folder, name, f"{conf_name}.files.{key}"))
@@ -242,8 +252,10 @@ class Deployment:
             if lib.validation_ids() != ids:
                 raise DeploymentError(f"{path}: validation_ids do not match the {role} library's stored split")
             if list(lib.behaviours_) != list(self.spec.data.behaviours):
-                raise DeploymentError(f"{path}: data.behaviours {self.spec.data.behaviours} do not match the "
-                                      f"{role} library's {lib.behaviours_}")
+                raise DeploymentError(
+                    f"{path}: data.behaviours {self.spec.data.behaviours} do not match the "
+                    f"{role} library's {lib.behaviours_}"
+                )
         for conf_name in ("deployed", "paper"):
             conf = getattr(self.spec, conf_name)
             if conf.mode not in MODES:
@@ -261,8 +273,9 @@ class Deployment:
         ``paths`` as the paths of their files (for JSON reports)."""
         conf = getattr(self.spec, which)
         params = {**_plain_params(conf.params), "threshold": float(conf.threshold)}
-        params.update({key: (str(self.folder / name) if paths else self.parts[key])
-                       for key, name in conf.files.items()})
+        params.update(
+            {key: (str(self.folder / name) if paths else self.parts[key]) for key, name in conf.files.items()}
+        )
         return self.libraries[conf.library], conf.mode, params
 
     def resolve(self, mode: str | None = None, paths: bool = False) -> tuple:
@@ -286,17 +299,23 @@ class Deployment:
         conf = getattr(self.spec, which)
         mp = {k: (list(v) if isinstance(v, tuple) else v) for k, v in conf.params.items()}
         mp.update({key: str((self.folder / name).resolve()) for key, name in conf.files.items()})
-        return {"model_path": str(self.library_folder(which).resolve()), "mode": conf.mode,
-                "upsilon": float(conf.threshold), "mode_params": mp}
+        return {
+            "model_path": str(self.library_folder(which).resolve()),
+            "mode": conf.mode,
+            "upsilon": float(conf.threshold),
+            "mode_params": mp,
+        }
 
     def describe(self) -> str:
         """One line: the deployed configuration and its validation figures."""
         d, v = self.spec.deployed, self.spec.validation
         extra = ", ".join(sorted(d.files)) or "no model files"
         hm = v.get("hm")
-        return (f"{d.mode} on the {d.library} library, threshold {d.threshold:.4g}, {extra}"
-                + (f"; validation A {100 * v['accuracy']:.1f} %, E {100 * v['earliness_correct']:.1f} %, "
-                   f"HM {hm:.3f}" if hm is not None else ""))
+        return f"{d.mode} on the {d.library} library, threshold {d.threshold:.4g}, {extra}" + (
+            f"; validation A {100 * v['accuracy']:.1f} %, E {100 * v['earliness_correct']:.1f} %, HM {hm:.3f}"
+            if hm is not None
+            else ""
+        )
 
 
 def _load_part(key: str, path: Path):
@@ -340,8 +359,11 @@ class DeploySettings:
 
 
 def _summary(row: dict) -> dict:
-    return {k: row[k] for k in ("threshold", "accuracy", "earliness_correct", "earliness_all", "hm", "decided",
-                                SCORE) if k in row}
+    return {
+        k: row[k]
+        for k in ("threshold", "accuracy", "earliness_correct", "earliness_all", "hm", "decided", SCORE)
+        if k in row
+    }
 
 
 class _Selection:
@@ -375,8 +397,9 @@ class _Selection:
 
         from dmp_recognition.evaluation.metrics import summarise, sweep
 
-        curves = np.array([[r["hm"] if math.isfinite(r["hm"]) else 0.0 for r in sweep(rs, self.cmp.THRESHOLDS)]
-                           for rs in record_sets])
+        curves = np.array(
+            [[r["hm"] if math.isfinite(r["hm"]) else 0.0 for r in sweep(rs, self.cmp.THRESHOLDS)] for rs in record_sets]
+        )
         mean = curves.mean(axis=0)
         k = int(np.argmax(mean))
         th = float(self.cmp.THRESHOLDS[k])
@@ -402,14 +425,21 @@ class _Selection:
 
         window = self.make(lb, "paper").velocity_window
         eps = [episode_from_trial(t, self.speed, velocity_window=window) for t in self.val]
-        res = collect_residuals(lb, eps, lambda: ReanchoredRollout(horizon=H, dt=1.0 / self.rate,
-                                                                   integrator=integrator), velocity_window=window)
-        nm = ResidualNoiseModel.fit(res, dim=lb.dim_, max_lead=H, policy={
-            "name": "reanchored", "horizon": H, "leads": "all", "rate_hz": self.rate, "integrator": integrator})
+        res = collect_residuals(
+            lb,
+            eps,
+            lambda: ReanchoredRollout(horizon=H, dt=1.0 / self.rate, integrator=integrator),
+            velocity_window=window,
+        )
+        nm = ResidualNoiseModel.fit(
+            res,
+            dim=lb.dim_,
+            max_lead=H,
+            policy={"name": "reanchored", "horizon": H, "leads": "all", "rate_hz": self.rate, "integrator": integrator},
+        )
         rv = self.cmp.mode_records(self.make(lb, "calibrated", calibration=nm, integrator=integrator), self.val)
         nm.temperature = fit_temperature([r.errors for r in rv], [r.labels.index(tuple(r.true_label)) for r in rv])
-        nm.report = {"fitted_on": f"{len(self.val)} held-out training demonstrations",
-                     "temperature": nm.temperature}
+        nm.report = {"fitted_on": f"{len(self.val)} held-out training demonstrations", "temperature": nm.temperature}
         return nm
 
     def candidates(self) -> dict:
@@ -424,17 +454,31 @@ class _Selection:
                     params.pop("horizon")  # the calibration's
                 rv = self.records(lb, mode, params)
                 row = self.point(rv)
-                entry = {"name": name, "library": role, "mode": mode, "validation": _summary(row),
-                         "cpu_s": time.process_time() - t0}
+                entry = {
+                    "name": name,
+                    "library": role,
+                    "mode": mode,
+                    "validation": _summary(row),
+                    "cpu_s": time.process_time() - t0,
+                }
                 self.report["candidates"].append(entry)
                 if best is None or row[SCORE] > best["row"][SCORE] + 1e-12:
-                    best = {"entry": entry, "row": row, "records": rv, "mode": mode, "params": params, "lib": lb,
-                            "role": role}
+                    best = {
+                        "entry": entry,
+                        "row": row,
+                        "records": rv,
+                        "mode": mode,
+                        "params": params,
+                        "lib": lb,
+                        "role": role,
+                    }
         if best is None:
             raise RuntimeError("no candidate configuration could be scored on the validation split")
-        self.log(f"best of {len(self.report['candidates'])} candidates on validation: {best['entry']['name']} on "
-                 f"the {best['role']} library (HM {best['row']['hm']:.3f}; with the stress variants "
-                 f"{best['row'][SCORE]:.3f})")
+        self.log(
+            f"best of {len(self.report['candidates'])} candidates on validation: {best['entry']['name']} on "
+            f"the {best['role']} library (HM {best['row']['hm']:.3f}; with the stress variants "
+            f"{best['row'][SCORE]:.3f})"
+        )
         return best
 
     def onset_prior(self, best: dict) -> dict:
@@ -448,9 +492,17 @@ class _Selection:
             self.report["included"]["onset_prior"] = {"kept": False, "why": "paper mode takes no onset prior"}
             return best
         for w in PRIOR_WEIGHTS:
-            rows.append({"weight": w, "validation_hm": self.point([
-                self.cmp.with_onset_prior(rs, trials, prior, w) for rs, (trials, _) in zip(best["records"],
-                                                                                            self.sets)])[SCORE]})
+            rows.append(
+                {
+                    "weight": w,
+                    "validation_hm": self.point(
+                        [
+                            self.cmp.with_onset_prior(rs, trials, prior, w)
+                            for rs, (trials, _) in zip(best["records"], self.sets)
+                        ]
+                    )[SCORE],
+                }
+            )
         top = max(rows, key=lambda r: r["validation_hm"])
         kept, why = False, f"validation HM gains less than {PRIOR_MIN_GAIN} at every weight"
         if top["weight"] > 0 and top["validation_hm"] >= rows[0]["validation_hm"] + PRIOR_MIN_GAIN:
@@ -458,8 +510,10 @@ class _Selection:
             rv = self.records(best["lib"], best["mode"], params)
             row = self.point(rv)
             if row[SCORE] >= best["row"][SCORE] + PRIOR_MIN_GAIN:
-                kept, why = True, (f"validation HM {best['row'][SCORE]:.3f} -> {row[SCORE]:.3f} at weight "
-                                   f"{top['weight']:g}")
+                kept, why = (
+                    True,
+                    (f"validation HM {best['row'][SCORE]:.3f} -> {row[SCORE]:.3f} at weight {top['weight']:g}"),
+                )
                 best = {**best, "params": params, "records": rv, "row": row}
             else:
                 why = f"online validation HM {row[SCORE]:.3f} gains less than {PRIOR_MIN_GAIN}"
@@ -482,30 +536,42 @@ class _Selection:
         caught = {}
         for b in lb.behaviours_:
             known = [x for x in lb.behaviours_ if x != b]
-            rc = RestCheck.fit([t for t in self.fit_trials if t.behaviour != b], behaviours=known,
-                               speed_threshold=self.speed)
+            rc = RestCheck.fit(
+                [t for t in self.fit_trials if t.behaviour != b], behaviours=known, speed_threshold=self.speed
+            )
             rc.calibrate([t for t in self.val if t.behaviour != b])
             left = [t for t in self.val if t.behaviour == b]
             caught[b] = sum(rc.statistic(t) > rc.threshold for t in left) / len(left) if left else math.nan
         full = RestCheck.fit(self.fit_trials, behaviours=lb.behaviours_, speed_threshold=self.speed)
         stats = [full.statistic(t) for t in self.val]
-        false = (sum(s > max(stats[:i] + stats[i + 1:]) + DEFAULT_MARGIN for i, s in enumerate(stats)) / len(stats)
-                 if len(stats) > 1 else 1.0)
+        false = (
+            sum(s > max(stats[:i] + stats[i + 1 :]) + DEFAULT_MARGIN for i, s in enumerate(stats)) / len(stats)
+            if len(stats) > 1
+            else 1.0
+        )
         full.calibrate(self.val)
-        mean_caught = float(sum(v for v in caught.values() if not math.isnan(v)) / max(1, sum(
-            not math.isnan(v) for v in caught.values())))
-        info.update({"caught_left_out": caught, "mean_caught": mean_caught, "known_false": false,
-                     "threshold_m": full.threshold})
+        mean_caught = float(
+            sum(v for v in caught.values() if not math.isnan(v))
+            / max(1, sum(not math.isnan(v) for v in caught.values()))
+        )
+        info.update(
+            {"caught_left_out": caught, "mean_caught": mean_caught, "known_false": false, "threshold_m": full.threshold}
+        )
         if mean_caught >= REST_MIN_CAUGHT and false <= REST_MAX_FALSE:
-            info.update(kept=True, why=f"catches {100 * mean_caught:.0f} % of a left-out behaviour's validation "
-                                       f"trials, wrongly rejects {100 * false:.0f} % of known ones")
+            info.update(
+                kept=True,
+                why=f"catches {100 * mean_caught:.0f} % of a left-out behaviour's validation "
+                f"trials, wrongly rejects {100 * false:.0f} % of known ones",
+            )
             params = {**best["params"], "rest_check": full}
             rv = self.records(best["lib"], best["mode"], params)
             best = {**best, "params": params, "records": rv, "row": self.point(rv)}
         else:
-            info["why"] = (f"catches {100 * mean_caught:.0f} % of a left-out behaviour's validation trials "
-                           f"(needs {100 * REST_MIN_CAUGHT:.0f} %), wrongly rejects {100 * false:.0f} % of known "
-                           f"ones (at most {100 * REST_MAX_FALSE:.0f} %)")
+            info["why"] = (
+                f"catches {100 * mean_caught:.0f} % of a left-out behaviour's validation trials "
+                f"(needs {100 * REST_MIN_CAUGHT:.0f} %), wrongly rejects {100 * false:.0f} % of known "
+                f"ones (at most {100 * REST_MAX_FALSE:.0f} %)"
+            )
         return best
 
     def paper_point(self) -> dict:
@@ -540,9 +606,17 @@ def _json_params(params: dict) -> tuple[dict, dict]:
     return plain, objects
 
 
-def train_deployment(trials: Sequence, out: str | os.PathLike, settings: DeploySettings | None = None, *,
-                     data_name: str = "", source: str = "", rate_hz: float | None = None,
-                     log: Callable[[str], None] = print, before_write: Callable[[], None] | None = None) -> Deployment:
+def train_deployment(
+    trials: Sequence,
+    out: str | os.PathLike,
+    settings: DeploySettings | None = None,
+    *,
+    data_name: str = "",
+    source: str = "",
+    rate_hz: float | None = None,
+    log: Callable[[str], None] = print,
+    before_write: Callable[[], None] | None = None,
+) -> Deployment:
     """Train the libraries, choose the configuration on the validation split and write the deployed folder.
 
     Parameters
@@ -600,8 +674,9 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
     t0 = time.perf_counter()
     sel = _Selection(libs, trials, rate, log)
     if not sel.val:
-        raise DemonstrationError(f"no validation demonstrations: a behaviour needs {MIN_DEMONSTRATIONS} "
-                                 "demonstrations or more")
+        raise DemonstrationError(
+            f"no validation demonstrations: a behaviour needs {MIN_DEMONSTRATIONS} demonstrations or more"
+        )
     best = sel.rest_check(sel.onset_prior(sel.candidates()))
     paper_val = sel.paper_point()
     timing["selection_s"] = time.perf_counter() - t0
@@ -610,19 +685,32 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
     plain, objects = _json_params(best["params"])
     role = best["role"]
     used = {"regression"} | {role}
-    spec = {"format": DEPLOYMENT_FORMAT, "version": DEPLOYMENT_VERSION,
-            "created": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-            "data": {"name": data_name or "training trials", "source": source, "rate_hz": rate,
-                     "units": reg.units, "train_trials": len(trials), "behaviours": list(reg.behaviours_),
-                     "speed_threshold": reg.speed_threshold},
-            "validation_ids": sorted(reg.validation_ids() or ()),
-            "libraries": {r: ("." if r == "regression" else FINETUNED_FOLDER) for r in LIBRARIES if r in used},
-            "deployed": {"library": role, "mode": best["mode"], "threshold": float(best["row"]["threshold"]),
-                         "params": plain, "files": {k: PART_FILES[k] for k in objects}},
-            "paper": {"library": "regression", "mode": "paper", "threshold": PAPER_THRESHOLD, "params": {},
-                      "files": {}},
-            "validation": {**_summary(best["row"]), "trials": len(sel.val), "candidate": best["entry"]["name"]},
-            "report": {**sel.report, "paper_validation_at_1.9": paper_val, "timing": timing}}
+    spec = {
+        "format": DEPLOYMENT_FORMAT,
+        "version": DEPLOYMENT_VERSION,
+        "created": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "data": {
+            "name": data_name or "training trials",
+            "source": source,
+            "rate_hz": rate,
+            "units": reg.units,
+            "train_trials": len(trials),
+            "behaviours": list(reg.behaviours_),
+            "speed_threshold": reg.speed_threshold,
+        },
+        "validation_ids": sorted(reg.validation_ids() or ()),
+        "libraries": {r: ("." if r == "regression" else FINETUNED_FOLDER) for r in LIBRARIES if r in used},
+        "deployed": {
+            "library": role,
+            "mode": best["mode"],
+            "threshold": float(best["row"]["threshold"]),
+            "params": plain,
+            "files": {k: PART_FILES[k] for k in objects},
+        },
+        "paper": {"library": "regression", "mode": "paper", "threshold": PAPER_THRESHOLD, "params": {}, "files": {}},
+        "validation": {**_summary(best["row"]), "trials": len(sel.val), "candidate": best["entry"]["name"]},
+        "report": {**sel.report, "paper_validation_at_1.9": paper_val, "timing": timing},
+    }
     if before_write is not None:
         before_write()
     folder = write_deployment(out, spec, libs, objects)
@@ -664,18 +752,30 @@ def write_deployment(out: str | os.PathLike, spec: dict, libs: dict, objects: di
 
 def _print_report(dep: Deployment, timing: dict, log: Callable[[str], None]) -> None:
     s = dep.spec
-    log(f"{s.data.name}: {s.data.train_trials} training trials at {s.data.rate_hz:g} Hz, behaviours "
-        f"{', '.join(s.data.behaviours)}; validation split: {len(s.validation_ids)} held-out demonstrations")
+    log(
+        f"{s.data.name}: {s.data.train_trials} training trials at {s.data.rate_hz:g} Hz, behaviours "
+        f"{', '.join(s.data.behaviours)}; validation split: {len(s.validation_ids)} held-out demonstrations"
+    )
     log(f"deployed: {dep.describe()}")
     pv = s.report.get("paper_validation_at_1.9", {})
     if pv:
-        log(f"paper mode (regression library, Upsilon 1.9) on validation: A {100 * pv['accuracy']:.1f} %, "
-            f"E {100 * pv['earliness_correct']:.1f} %, HM {pv['hm']:.3f}")
+        log(
+            f"paper mode (regression library, Upsilon 1.9) on validation: A {100 * pv['accuracy']:.1f} %, "
+            f"E {100 * pv['earliness_correct']:.1f} %, HM {pv['hm']:.3f}"
+        )
     for key, info in s.report.get("included", {}).items():
         log(f"{key.replace('_', ' ')}: {'included' if info.get('kept') else 'left out'} ({info.get('why', '')})")
     lib_role = s.deployed.library
-    log(f"library: {lib_role}" + (" (trajectory fine-tuned copy of the regression library)"
-                                   if lib_role == "finetuned" else " (regression only)"))
-    log(f"time: {timing['total_s']:.0f} s (regression {timing['regression_s']:.0f} s, fine-tuning "
+    log(
+        f"library: {lib_role}"
+        + (
+            " (trajectory fine-tuned copy of the regression library)"
+            if lib_role == "finetuned"
+            else " (regression only)"
+        )
+    )
+    log(
+        f"time: {timing['total_s']:.0f} s (regression {timing['regression_s']:.0f} s, fine-tuning "
         f"{timing.get('finetune_s', 0):.0f} s, selection {timing['selection_s']:.0f} s; CPU {timing['cpu_s']:.0f} s)"
-        f" -> {dep.folder}")
+        f" -> {dep.folder}"
+    )

@@ -59,8 +59,13 @@ class MotionSegmenter:
         Frames of the causal velocity fit.
     """
 
-    def __init__(self, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD, confirm_frames: int = 3,
-                 rest_duration: float = 0.3, velocity_window: int = 5) -> None:
+    def __init__(
+        self,
+        speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD,
+        confirm_frames: int = 3,
+        rest_duration: float = 0.3,
+        velocity_window: int = 5,
+    ) -> None:
         if speed_threshold <= 0 or confirm_frames < 1 or rest_duration < 0 or velocity_window < 2:
             raise ValueError("need speed_threshold > 0, confirm_frames >= 1, rest_duration >= 0, velocity_window >= 2")
         self.speed_threshold = float(speed_threshold)
@@ -111,8 +116,7 @@ class MotionSegmenter:
                     self._rest_since, self._rest_positions = t, []
                 self._rest_positions.append(x.copy())
                 if t - self._rest_since >= self.rest_duration:
-                    events.append(SegmentEvent("end", t, position=np.mean(self._rest_positions, axis=0),
-                                               reason="rest"))
+                    events.append(SegmentEvent("end", t, position=np.mean(self._rest_positions, axis=0), reason="rest"))
                     self.moving, self._rest_since = False, None
             else:
                 self._rest_since = None
@@ -150,8 +154,9 @@ class EpisodeRunner:
         never extends a rollout.
     """
 
-    def __init__(self, recognizer: OnlineRecognizer, segmenter: MotionSegmenter | None = None,
-                 max_episode_duration: float = 5.0) -> None:
+    def __init__(
+        self, recognizer: OnlineRecognizer, segmenter: MotionSegmenter | None = None, max_episode_duration: float = 5.0
+    ) -> None:
         self.recognizer = recognizer
         self.segmenter = segmenter or MotionSegmenter()
         self.max_episode_duration = float(max_episode_duration)
@@ -199,8 +204,14 @@ class EpisodeRunner:
             new_decision = self._state.decision
         final = self._final
         self._final = None
-        return EpisodeUpdate(state=self._state if self.phase != IDLE else None, phase=self.phase, events=events,
-                             new_decision=new_decision, episode=self.episode, final_state=final)
+        return EpisodeUpdate(
+            state=self._state if self.phase != IDLE else None,
+            phase=self.phase,
+            events=events,
+            new_decision=new_decision,
+            episode=self.episode,
+            final_state=final,
+        )
 
     def _finish(self, t: float, hand) -> None:
         """End the episode: the recognizer's end-of-motion checks (rest check) on the current position, then stop;

@@ -141,19 +141,39 @@ class ExtendedRecognizer(OnlineRecognizer):
         a finite threshold); must cover the library's behaviours.
     """
 
-    def __init__(self, library, threshold: float = 1.9, rollout_policy: RolloutPolicy | None = None,
-                 error_model: ErrorModel | None = None, rate_hz: float = 30.0, reject_threshold: float = math.inf,
-                 reject_min_predictions: int = DEFAULT_REJECT_MIN_PREDICTIONS,
-                 reject_window: float = DEFAULT_REJECT_WINDOW, score_horizon: int | None = None,
-                 fit_min_lead: int = 1, retract: bool = False, onset_prior=None,
-                 onset_prior_weight: float = 1.0, rest_check=None, tempo_pooling: str = "hypothesis",
-                 score_scale: float = 1.0, velocity_window: int = pp.VELOCITY_WINDOW_FRAMES) -> None:
+    def __init__(
+        self,
+        library,
+        threshold: float = 1.9,
+        rollout_policy: RolloutPolicy | None = None,
+        error_model: ErrorModel | None = None,
+        rate_hz: float = 30.0,
+        reject_threshold: float = math.inf,
+        reject_min_predictions: int = DEFAULT_REJECT_MIN_PREDICTIONS,
+        reject_window: float = DEFAULT_REJECT_WINDOW,
+        score_horizon: int | None = None,
+        fit_min_lead: int = 1,
+        retract: bool = False,
+        onset_prior=None,
+        onset_prior_weight: float = 1.0,
+        rest_check=None,
+        tempo_pooling: str = "hypothesis",
+        score_scale: float = 1.0,
+        velocity_window: int = pp.VELOCITY_WINDOW_FRAMES,
+    ) -> None:
         if rollout_policy is None:
             from dmp_recognition.recognition.reanchored import ReanchoredRollout
 
             rollout_policy = ReanchoredRollout(dt=1.0 / rate_hz)
-        super().__init__(library, threshold=threshold, rollout_policy=rollout_policy, error_model=error_model,
-                         rate_hz=rate_hz, score_scale=score_scale, velocity_window=velocity_window)
+        super().__init__(
+            library,
+            threshold=threshold,
+            rollout_policy=rollout_policy,
+            error_model=error_model,
+            rate_hz=rate_hz,
+            score_scale=score_scale,
+            velocity_window=velocity_window,
+        )
         if not reject_threshold > 0:
             raise RecognizerInputError(f"reject_threshold must be > 0 (chi^2 per dof), got {reject_threshold}")
         if math.isfinite(reject_threshold) and not hasattr(self.error_model, "cost_grid"):
@@ -186,8 +206,10 @@ class ExtendedRecognizer(OnlineRecognizer):
         if self.rest_check is not None:
             self.rest_check.check_library(library)
             if not math.isfinite(self.rest_check.threshold):
-                raise RecognizerInputError("the rest check has no threshold: calibrate it (RestCheck.calibrate) "
-                                           "on known held-out demonstrations first")
+                raise RecognizerInputError(
+                    "the rest check has no threshold: calibrate it (RestCheck.calibrate) "
+                    "on known held-out demonstrations first"
+                )
 
     # ------------------------------------------------------------------ episode
     def start(self, t0, hand_position, objects, hand_velocity) -> RecognitionState:
@@ -198,8 +220,9 @@ class ExtendedRecognizer(OnlineRecognizer):
         self._comp = comp = np.zeros((H, S))
         if self.onset_prior is not None and self.onset_prior_weight > 0:
             n = len(self.object_names)
-            prior = self.onset_prior.cost(np.asarray(hand_position, float), self.goals,
-                                          [b for b, _ in self.labels], (np.arange(H) % n).tolist())
+            prior = self.onset_prior.cost(
+                np.asarray(hand_position, float), self.goals, [b for b, _ in self.labels], (np.arange(H) % n).tolist()
+            )
             comp += self.onset_prior_weight * prior[:, None]
             self._errors = self._pool()
         self._z2ew = np.zeros((H, S))
@@ -219,12 +242,22 @@ class ExtendedRecognizer(OnlineRecognizer):
     def _state(self, t: float, top: tuple | None = None) -> RecognitionState:
         best, e1, e2 = top if top is not None else top_two(self._errors)
         ratio = signal_ratio(e2 - e1)
-        return RecognitionState(t=t, elapsed=t - self.t0, frames=self._frames, labels=self.labels,
-                                errors=self._errors.copy(), signals=recognition_signals(self._errors), best=best,
-                                ratio=ratio, decision=self._decision, skipped=self._skipped,
-                                rejected=bool(getattr(self, "_rejected", False)),
-                                fit=float(getattr(self, "_fit", math.nan)), reject_reason=getattr(self, "_reason", ""),
-                                rest_misfit=float(getattr(self, "_rest_misfit", math.nan)))
+        return RecognitionState(
+            t=t,
+            elapsed=t - self.t0,
+            frames=self._frames,
+            labels=self.labels,
+            errors=self._errors.copy(),
+            signals=recognition_signals(self._errors),
+            best=best,
+            ratio=ratio,
+            decision=self._decision,
+            skipped=self._skipped,
+            rejected=bool(getattr(self, "_rejected", False)),
+            fit=float(getattr(self, "_fit", math.nan)),
+            reject_reason=getattr(self, "_reason", ""),
+            rest_misfit=float(getattr(self, "_rest_misfit", math.nan)),
+        )
 
     def _cost(self, pred: np.ndarray, x: np.ndarray, lead: np.ndarray) -> np.ndarray:
         if hasattr(self.error_model, "cost_grid"):
@@ -272,8 +305,11 @@ class ExtendedRecognizer(OnlineRecognizer):
         if self._decision is None and not self._rejected:
             if reject_on and self._fit > self.reject_threshold:
                 self._rejected, self._reason = True, "fit"
-            elif math.isfinite(self._log_threshold) and e2 - e1 > self._log_threshold and (
-                    not reject_on or math.isfinite(self._fit)):
+            elif (
+                math.isfinite(self._log_threshold)
+                and e2 - e1 > self._log_threshold
+                and (not reject_on or math.isfinite(self._fit))
+            ):
                 self._decision = self._make_decision(best, e2 - e1, t)
         return self._state(t, top)
 
@@ -291,8 +327,9 @@ class ExtendedRecognizer(OnlineRecognizer):
             if not np.all(np.isfinite(x)):
                 x = self._x_last
             n = len(self.object_names)
-            miss = self.rest_check.misfit(x, self.goals, [b for b, _ in self.labels],
-                                          (np.arange(len(self.labels)) % n).tolist())
+            miss = self.rest_check.misfit(
+                x, self.goals, [b for b, _ in self.labels], (np.arange(len(self.labels)) % n).tolist()
+            )
             self._rest_misfit = float(miss.min())
             if self._rest_misfit > self.rest_check.threshold and not self._rejected:
                 self._rejected, self._reason = True, "rest"

@@ -90,8 +90,10 @@ def _calibration(value):
     from dmp_recognition.recognition.likelihood import ResidualNoiseModel
 
     if value is None:
-        raise ModeError("this mode needs `calibration`: a ResidualNoiseModel or the path of its JSON file "
-                        "(written by python -m dmp_recognition.cli.compare)")
+        raise ModeError(
+            "this mode needs `calibration`: a ResidualNoiseModel or the path of its JSON file "
+            "(written by python -m dmp_recognition.cli.compare)"
+        )
     if isinstance(value, ResidualNoiseModel):
         return value
     if isinstance(value, (str, Path)):
@@ -111,8 +113,10 @@ class _Timing:
     def horizon(self, frames, seconds) -> tuple[int, float]:
         """(stream frames, the same horizon in model frames) from ``frames`` (model frames) or ``seconds``."""
         if frames is not None and seconds is not None:
-            raise ModeError(f"mode {self.mode!r}: give the horizon once, `horizon` (frames at the model's rate) "
-                            "or `rollout_horizon` (s)")
+            raise ModeError(
+                f"mode {self.mode!r}: give the horizon once, `horizon` (frames at the model's rate) "
+                "or `rollout_horizon` (s)"
+            )
         if seconds is not None:
             n = max(1, int(round(_positive("rollout_horizon", seconds, self.mode) * self.rate)))
             return n, n / self.ratio
@@ -135,28 +139,41 @@ class _Timing:
         """The noise model must have been fitted at the stream's rate (its leads are frames)."""
         fitted = float(noise.policy.get("rate_hz") or self.ref)
         if abs(fitted - self.rate) > pp.RATE_TOLERANCE * self.rate:
-            raise ModeError(f"mode {self.mode!r}: the calibration was fitted at {fitted:g} Hz but the stream runs at "
-                            f"{self.rate:g} Hz: fit the noise model on demonstrations at {self.rate:g} Hz")
+            raise ModeError(
+                f"mode {self.mode!r}: the calibration was fitted at {fitted:g} Hz but the stream runs at "
+                f"{self.rate:g} Hz: fit the noise model on demonstrations at {self.rate:g} Hz"
+            )
 
 
 def _paper(library, p: dict, timing: _Timing, rollout_horizon) -> OnlineRecognizer:
     from dmp_recognition.recognition.error_models import EuclideanError
     from dmp_recognition.recognition.rollout_policies import OpenLoopFromOnset
 
-    horizon_s = DEFAULT_ROLLOUT_HORIZON_S if rollout_horizon is None else _positive("rollout_horizon",
-                                                                                    rollout_horizon, "paper")
+    horizon_s = (
+        DEFAULT_ROLLOUT_HORIZON_S if rollout_horizon is None else _positive("rollout_horizon", rollout_horizon, "paper")
+    )
     policy = OpenLoopFromOnset(dt=1.0 / timing.rate, horizon=horizon_s)
-    return OnlineRecognizer(library, threshold=float(p["threshold"]), rollout_policy=policy,
-                            error_model=EuclideanError(), rate_hz=timing.rate,
-                            score_scale=timing.score_scale("last", 1, 1.0),
-                            velocity_window=timing.velocity_window())
+    return OnlineRecognizer(
+        library,
+        threshold=float(p["threshold"]),
+        rollout_policy=policy,
+        error_model=EuclideanError(),
+        rate_hz=timing.rate,
+        score_scale=timing.score_scale("last", 1, 1.0),
+        velocity_window=timing.velocity_window(),
+    )
 
 
 def _common(p: dict, timing: _Timing) -> dict:
     """Keyword arguments of :class:`ExtendedRecognizer` shared by the re-anchored modes."""
-    return {"rate_hz": timing.rate, "onset_prior": p["onset_prior"],
-            "onset_prior_weight": float(p["onset_prior_weight"]), "rest_check": p["rest_check"],
-            "tempo_pooling": p["tempo_pooling"], "velocity_window": timing.velocity_window()}
+    return {
+        "rate_hz": timing.rate,
+        "onset_prior": p["onset_prior"],
+        "onset_prior_weight": float(p["onset_prior_weight"]),
+        "rest_check": p["rest_check"],
+        "tempo_pooling": p["tempo_pooling"],
+        "velocity_window": timing.velocity_window(),
+    }
 
 
 def _reanchored(library, p: dict, timing: _Timing, frames, rollout_horizon):
@@ -167,11 +184,17 @@ def _reanchored(library, p: dict, timing: _Timing, frames, rollout_horizon):
     if frames is None and rollout_horizon is None:
         frames = p["horizon"]
     H, H_model = timing.horizon(frames, rollout_horizon)
-    policy = ReanchoredRollout(horizon=H, leads=p["leads"], dt=1.0 / timing.rate, integrator=p["integrator"],
-                               tempos=p["tempos"])
-    return ExtendedRecognizer(library, threshold=float(p["threshold"]), rollout_policy=policy,
-                              error_model=EuclideanError(), score_scale=timing.score_scale(p["leads"], H, H_model),
-                              **_common(p, timing))
+    policy = ReanchoredRollout(
+        horizon=H, leads=p["leads"], dt=1.0 / timing.rate, integrator=p["integrator"], tempos=p["tempos"]
+    )
+    return ExtendedRecognizer(
+        library,
+        threshold=float(p["threshold"]),
+        rollout_policy=policy,
+        error_model=EuclideanError(),
+        score_scale=timing.score_scale(p["leads"], H, H_model),
+        **_common(p, timing),
+    )
 
 
 def _calibrated(library, mode: str, p: dict, timing: _Timing, frames, rollout_horizon):
@@ -187,21 +210,33 @@ def _calibrated(library, mode: str, p: dict, timing: _Timing, frames, rollout_ho
         H = int(noise.policy.get("horizon") or noise.max_lead)
     else:
         H, _ = timing.horizon(frames, rollout_horizon)
-    policy = ReanchoredRollout(horizon=H, leads=p["leads"] or noise.policy.get("leads", "all"),
-                               dt=1.0 / timing.rate, tempos=p.get("tempos", (1.0,)), integrator=p["integrator"])
+    policy = ReanchoredRollout(
+        horizon=H,
+        leads=p["leads"] or noise.policy.get("leads", "all"),
+        dt=1.0 / timing.rate,
+        tempos=p.get("tempos", (1.0,)),
+        integrator=p["integrator"],
+    )
     reject = math.inf
     if mode == "reject":
         reject = p["reject_threshold"] or noise.report.get("reject_threshold")
         if reject is None:
-            raise ModeError("mode 'reject' needs `reject_threshold` (chi^2 per dof) or a calibration file "
-                            "that stores one")
-    return ExtendedRecognizer(library, threshold=float(p["threshold"]), rollout_policy=policy,
-                              error_model=CalibratedError(noise, score=p.get("score", "nll")),
-                              reject_threshold=float(reject),
-                              reject_min_predictions=int(p.get("reject_min_predictions", 20)),
-                              reject_window=float(p.get("reject_window", 10.0)),
-                              score_horizon=p.get("score_horizon"), fit_min_lead=int(p.get("fit_min_lead", 1)),
-                              retract=bool(p.get("retract", False)), **_common(p, timing))
+            raise ModeError(
+                "mode 'reject' needs `reject_threshold` (chi^2 per dof) or a calibration file that stores one"
+            )
+    return ExtendedRecognizer(
+        library,
+        threshold=float(p["threshold"]),
+        rollout_policy=policy,
+        error_model=CalibratedError(noise, score=p.get("score", "nll")),
+        reject_threshold=float(reject),
+        reject_min_predictions=int(p.get("reject_min_predictions", 20)),
+        reject_window=float(p.get("reject_window", 10.0)),
+        score_horizon=p.get("score_horizon"),
+        fit_min_lead=int(p.get("fit_min_lead", 1)),
+        retract=bool(p.get("retract", False)),
+        **_common(p, timing),
+    )
 
 
 def _fusion_errors():
@@ -210,8 +245,9 @@ def _fusion_errors():
     return PrefixTemplatesError
 
 
-def make_recognizer(library, mode: str = "paper", *, rate_hz: float | None = None,
-                    rollout_horizon: float | None = None, **params) -> OnlineRecognizer:
+def make_recognizer(
+    library, mode: str = "paper", *, rate_hz: float | None = None, rollout_horizon: float | None = None, **params
+) -> OnlineRecognizer:
     """Build the online recognizer of ``mode`` for a stream at ``rate_hz``.
 
     Parameters
@@ -266,8 +302,9 @@ def make_recognizer(library, mode: str = "paper", *, rate_hz: float | None = Non
         raise ModeError(f"mode {mode!r}: {exc}") from None
 
 
-def from_model_folder(path, *, rate_hz: float | None = None, mode: str | None = None,
-                      rollout_horizon: float | None = None, **params) -> OnlineRecognizer:
+def from_model_folder(
+    path, *, rate_hz: float | None = None, mode: str | None = None, rollout_horizon: float | None = None, **params
+) -> OnlineRecognizer:
     """Build the recognizer of a deployed model folder for a stream at ``rate_hz``.
 
     Parameters

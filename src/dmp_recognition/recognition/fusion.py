@@ -90,8 +90,13 @@ class PrefixTemplates:
         return int(next(iter(self.motions.values()))[0].shape[1])
 
     @classmethod
-    def fit(cls, trials: Sequence, behaviours: Sequence[str] | None = None, rate_hz: float = 30.0,
-            speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD) -> PrefixTemplates:
+    def fit(
+        cls,
+        trials: Sequence,
+        behaviours: Sequence[str] | None = None,
+        rate_hz: float = 30.0,
+        speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD,
+    ) -> PrefixTemplates:
         """Templates from labelled demonstrations (``rate_hz`` their frame rate, Hz; trimmed at
         ``speed_threshold``, m/s)."""
         names = list(behaviours) if behaviours is not None else sorted({t.behaviour for t in trials})
@@ -104,8 +109,13 @@ class PrefixTemplates:
             raise PrefixTemplatesError(f"no demonstration of behaviour(s) {empty}")
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise PrefixTemplatesError(f"rate_hz must be a positive number of Hz, got {rate_hz!r}")
-        return cls(behaviours=names, motions=motions, rate_hz=float(rate_hz), speed_threshold=float(speed_threshold),
-                   report={"fitted_on": f"{sum(len(v) for v in motions.values())} demonstrations"})
+        return cls(
+            behaviours=names,
+            motions=motions,
+            rate_hz=float(rate_hz),
+            speed_threshold=float(speed_threshold),
+            report={"fitted_on": f"{sum(len(v) for v in motions.values())} demonstrations"},
+        )
 
     def check_library(self, library) -> None:
         """Raise :class:`PrefixTemplatesError` unless the templates cover the library's behaviours."""
@@ -119,17 +129,23 @@ class PrefixTemplates:
         valid = np.zeros((len(behaviours), N), dtype=bool)
         for i, b in enumerate(behaviours):
             for n, m in enumerate(self.motions[b]):
-                out[i, n, :len(m)] = m
-                out[i, n, len(m):] = m[-1]
+                out[i, n, : len(m)] = m
+                out[i, n, len(m) :] = m[-1]
                 valid[i, n] = True
         return out, valid
 
     def to_dict(self) -> dict:
         """JSON-serialisable form (positions rounded to 0.01 mm)."""
-        return {"format": TEMPLATES_FORMAT, "version": TEMPLATES_VERSION, "behaviours": list(self.behaviours),
-                "rate_hz": self.rate_hz, "speed_threshold_m_s": self.speed_threshold, "units": "m",
-                "motions_m": {b: [np.round(m, 5).tolist() for m in self.motions[b]] for b in self.behaviours},
-                "report": self.report}
+        return {
+            "format": TEMPLATES_FORMAT,
+            "version": TEMPLATES_VERSION,
+            "behaviours": list(self.behaviours),
+            "rate_hz": self.rate_hz,
+            "speed_threshold_m_s": self.speed_threshold,
+            "units": "m",
+            "motions_m": {b: [np.round(m, 5).tolist() for m in self.motions[b]] for b in self.behaviours},
+            "report": self.report,
+        }
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the templates as JSON to ``path``; returns the path."""
@@ -148,13 +164,22 @@ class PrefixTemplates:
         if d.get("units", "m") != "m":
             raise PrefixTemplatesError(f"{path}: units must be 'm', got {d.get('units')!r}")
         dims = {m.shape[1] if m.ndim == 2 else -1 for v in motions.values() for m in v}
-        if (len(dims) != 1 or -1 in dims or any(not v for v in motions.values())
-                or not all(np.all(np.isfinite(m)) and len(m) for v in motions.values() for m in v)):
+        if (
+            len(dims) != 1
+            or -1 in dims
+            or any(not v for v in motions.values())
+            or not all(np.all(np.isfinite(m)) and len(m) for v in motions.values() for m in v)
+        ):
             raise PrefixTemplatesError(f"{path}: motions_m must hold finite (frames, dim) arrays for every behaviour")
         if not (math.isfinite(rate) and rate > 0 and math.isfinite(speed) and speed > 0):
             raise PrefixTemplatesError(f"{path}: rate_hz and speed_threshold_m_s must be positive")
-        return cls(behaviours=behaviours, motions=motions, rate_hz=rate, speed_threshold=speed,
-                   report=dict(d.get("report", {})))
+        return cls(
+            behaviours=behaviours,
+            motions=motions,
+            rate_hz=rate,
+            speed_threshold=speed,
+            report=dict(d.get("report", {})),
+        )
 
 
 def as_templates(value) -> PrefixTemplates:
@@ -163,8 +188,9 @@ def as_templates(value) -> PrefixTemplates:
         return value
     if isinstance(value, (str, os.PathLike)):
         return PrefixTemplates.load(value)
-    raise PrefixTemplatesError("mode 'fused' needs `templates`: PrefixTemplates or the path of their JSON file, "
-                               f"got {type(value).__name__}")
+    raise PrefixTemplatesError(
+        f"mode 'fused' needs `templates`: PrefixTemplates or the path of their JSON file, got {type(value).__name__}"
+    )
 
 
 class FusedRecognizer(ExtendedRecognizer):
@@ -184,8 +210,9 @@ class FusedRecognizer(ExtendedRecognizer):
         Those of :class:`ExtendedRecognizer` (``rate_hz`` in Hz is the stream's rate).
     """
 
-    def __init__(self, library, templates, prefix_weight: float = 0.0, prefix_tempos=DEFAULT_PREFIX_TEMPOS,
-                 **kwargs) -> None:
+    def __init__(
+        self, library, templates, prefix_weight: float = 0.0, prefix_tempos=DEFAULT_PREFIX_TEMPOS, **kwargs
+    ) -> None:
         super().__init__(library, **kwargs)
         self.templates = as_templates(templates)
         self.templates.check_library(library)
@@ -236,8 +263,13 @@ class FusedRecognizer(ExtendedRecognizer):
     def update(self, t, hand_position):
         """Add one observed frame (time s, hand position m; NaN = occluded, skipped) and return the new state."""
         x = np.asarray(hand_position, dtype=float)
-        if (self._active and x.shape == (self.library.dim_,) and np.all(np.isfinite(x))
-                and math.isfinite(float(t)) and float(t) > self._t_last):
+        if (
+            self._active
+            and x.shape == (self.library.dim_,)
+            and np.all(np.isfinite(x))
+            and math.isfinite(float(t))
+            and float(t) > self._t_last
+        ):
             self._add_prefix(float(t), x)
         return super().update(t, hand_position)
 
@@ -278,8 +310,14 @@ def choose_prefix_weight(val_w0, val_w1, weights: Sequence[float] = PREFIX_WEIGH
         rv = with_prefix_weight(val_w0, comps, w)
         op = cmp.choose_threshold(rv)
         forced = forced_accuracy(rv)
-        rows.append({"weight": float(w), "validation_hm": float(op["hm"]), "threshold": float(op["threshold"]),
-                     "validation_forced_100": float(_forced_at(forced, 1.0))})
+        rows.append(
+            {
+                "weight": float(w),
+                "validation_hm": float(op["hm"]),
+                "threshold": float(op["threshold"]),
+                "validation_forced_100": float(_forced_at(forced, 1.0)),
+            }
+        )
     best = max(rows, key=lambda r: (r["validation_hm"], r["validation_forced_100"]))
     return best["weight"], rows
 
@@ -321,8 +359,9 @@ def build_fused(library, p: dict, timing, frames, rollout_horizon) -> FusedRecog
     if frames is None and rollout_horizon is None:
         frames = p["horizon"]
     H, H_model = timing.horizon(frames, rollout_horizon)
-    policy = ReanchoredRollout(horizon=H, leads=p["leads"], dt=1.0 / timing.rate, integrator=p["integrator"],
-                               tempos=p["tempos"])
+    policy = ReanchoredRollout(
+        horizon=H, leads=p["leads"], dt=1.0 / timing.rate, integrator=p["integrator"], tempos=p["tempos"]
+    )
     try:
         return _fused(library, p, timing, policy, H, H_model)
     except RecognizerInputError as exc:
@@ -334,12 +373,22 @@ def build_fused(library, p: dict, timing, frames, rollout_horizon) -> FusedRecog
 def _fused(library, p: dict, timing, policy, H: int, H_model: float) -> FusedRecognizer:
     from dmp_recognition.recognition.error_models import EuclideanError
 
-    return FusedRecognizer(library, templates=p["templates"], prefix_weight=p["prefix_weight"],
-                           prefix_tempos=p["prefix_tempos"], threshold=float(p["threshold"]), rollout_policy=policy,
-                           error_model=EuclideanError(), score_scale=timing.score_scale(p["leads"], H, H_model),
-                           rate_hz=timing.rate, onset_prior=p["onset_prior"],
-                           onset_prior_weight=float(p["onset_prior_weight"]), rest_check=p["rest_check"],
-                           tempo_pooling=p["tempo_pooling"], velocity_window=timing.velocity_window())
+    return FusedRecognizer(
+        library,
+        templates=p["templates"],
+        prefix_weight=p["prefix_weight"],
+        prefix_tempos=p["prefix_tempos"],
+        threshold=float(p["threshold"]),
+        rollout_policy=policy,
+        error_model=EuclideanError(),
+        score_scale=timing.score_scale(p["leads"], H, H_model),
+        rate_hz=timing.rate,
+        onset_prior=p["onset_prior"],
+        onset_prior_weight=float(p["onset_prior_weight"]),
+        rest_check=p["rest_check"],
+        tempo_pooling=p["tempo_pooling"],
+        velocity_window=timing.velocity_window(),
+    )
 
 
 def calibrate_fused(library, train_trials: Sequence, rate_hz: float, dynamics: dict | None = None) -> dict:
@@ -362,8 +411,12 @@ def calibrate_fused(library, train_trials: Sequence, rate_hz: float, dynamics: d
     tv = PrefixTemplates.fit(fit, library.behaviours_, rate_hz, speed)
 
     def recs(w):
-        return cmp.mode_records(make_recognizer(library, "fused", rate_hz=rate_hz, templates=tv, prefix_weight=w,
-                                                threshold=math.inf, **dyn), val)
+        return cmp.mode_records(
+            make_recognizer(
+                library, "fused", rate_hz=rate_hz, templates=tv, prefix_weight=w, threshold=math.inf, **dyn
+            ),
+            val,
+        )
 
     v0, v1 = recs(0.0), recs(1.0)
     leads = int(dyn.get("horizon", 3)) if dyn.get("leads", "all") == "all" else 1
@@ -371,7 +424,15 @@ def calibrate_fused(library, train_trials: Sequence, rate_hz: float, dynamics: d
     op = cmp.choose_threshold(with_prefix_weight(v0, prefix_components(v0, v1), lw["weight"]))
     templates = PrefixTemplates.fit(train_trials, library.behaviours_, rate_hz, speed)
     params = {**dyn, "templates": templates, "prefix_weight": lw["weight"], "threshold": float(op["threshold"])}
-    report = {**lw, "validation": {k: op[k] for k in ("accuracy", "earliness_all", "hm") if k in op},
-              "validation_trials": len(val)}
-    return {"templates": templates, "prefix_weight": lw["weight"], "threshold": float(op["threshold"]),
-            "parameters": params, "report": report}
+    report = {
+        **lw,
+        "validation": {k: op[k] for k in ("accuracy", "earliness_all", "hm") if k in op},
+        "validation_trials": len(val),
+    }
+    return {
+        "templates": templates,
+        "prefix_weight": lw["weight"],
+        "threshold": float(op["threshold"]),
+        "parameters": params,
+        "report": report,
+    }

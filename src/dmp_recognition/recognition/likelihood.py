@@ -96,13 +96,21 @@ class ResidualNoiseModel:
         try:
             return self.behaviours.index(behaviour)
         except ValueError:
-            raise CalibrationError(f"the noise model has no residuals of behaviour {behaviour!r} "
-                                   f"(it knows {self.behaviours})") from None
+            raise CalibrationError(
+                f"the noise model has no residuals of behaviour {behaviour!r} (it knows {self.behaviours})"
+            ) from None
 
     @classmethod
-    def fit(cls, residuals: dict, dim: int, progress_bins: int = 1, max_lead: int | None = None,
-            sigma_floor: float = DEFAULT_SIGMA_FLOOR, prior_count: float = DEFAULT_PRIOR_COUNT,
-            policy: dict | None = None) -> ResidualNoiseModel:
+    def fit(
+        cls,
+        residuals: dict,
+        dim: int,
+        progress_bins: int = 1,
+        max_lead: int | None = None,
+        sigma_floor: float = DEFAULT_SIGMA_FLOOR,
+        prior_count: float = DEFAULT_PRIOR_COUNT,
+        policy: dict | None = None,
+    ) -> ResidualNoiseModel:
         """Maximum-likelihood isotropic variances from residuals.
 
         Parameters
@@ -130,7 +138,7 @@ class ResidualNoiseModel:
         L = int(max_lead or max(int(a[0].max()) for a in arrays.values()))
         var = np.zeros((len(behaviours), L, progress_bins))
         counts = np.zeros_like(var)
-        floor = sigma_floor ** 2
+        floor = sigma_floor**2
         for bi, b in enumerate(behaviours):
             lead, prog, r2 = arrays[b]
             li = np.clip(lead.astype(int), 1, L) - 1
@@ -148,17 +156,27 @@ class ResidualNoiseModel:
                     c = float(s2.sum())
                     counts[bi, k, p] = c
                     raw = float(r2[s2].sum()) / dim
-                    var[bi, k, p] = max((raw + prior_count * lead_var[k]) / (c + prior_count), floor) \
-                        if progress_bins > 1 else lead_var[k]
+                    var[bi, k, p] = (
+                        max((raw + prior_count * lead_var[k]) / (c + prior_count), floor)
+                        if progress_bins > 1
+                        else lead_var[k]
+                    )
         return cls(behaviours=behaviours, var=var, counts=counts, dim=int(dim), policy=dict(policy or {}))
 
     # ------------------------------------------------------------------ files
     def to_dict(self) -> dict:
         """JSON-serialisable form."""
-        return {"format": CALIBRATION_FORMAT, "version": CALIBRATION_VERSION, "behaviours": list(self.behaviours),
-                "dim": self.dim, "temperature": self.temperature, "policy": self.policy,
-                "sigma_m": np.sqrt(self.var).tolist(), "counts": self.counts.astype(int).tolist(),
-                "report": self.report}
+        return {
+            "format": CALIBRATION_FORMAT,
+            "version": CALIBRATION_VERSION,
+            "behaviours": list(self.behaviours),
+            "dim": self.dim,
+            "temperature": self.temperature,
+            "policy": self.policy,
+            "sigma_m": np.sqrt(self.var).tolist(),
+            "counts": self.counts.astype(int).tolist(),
+            "report": self.report,
+        }
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the model as JSON to ``path`` (a file); returns the path."""
@@ -179,8 +197,15 @@ class ResidualNoiseModel:
             raise CalibrationError(f"{path}: sigma_m must be a positive (behaviours, leads, bins) array")
         if not (temperature > 0 and math.isfinite(temperature)):
             raise CalibrationError(f"{path}: temperature must be a positive number")
-        return cls(behaviours=behaviours, var=sig ** 2, counts=counts, dim=dim, temperature=temperature,
-                   policy=dict(d.get("policy", {})), report=dict(d.get("report", {})))
+        return cls(
+            behaviours=behaviours,
+            var=sig**2,
+            counts=counts,
+            dim=dim,
+            temperature=temperature,
+            policy=dict(d.get("policy", {})),
+            report=dict(d.get("report", {})),
+        )
 
 
 class CalibratedError(ErrorModel):
@@ -237,8 +262,11 @@ class CalibratedError(ErrorModel):
         (chi^2 per degree of freedom; 1 on average when the model is right).
         """
         lead = np.asarray(lead, dtype=int)
-        lead_i = lead - 1 if 1 <= lead.min() and lead.max() <= self.noise.max_lead else \
-            np.clip(lead, 1, self.noise.max_lead) - 1
+        lead_i = (
+            lead - 1
+            if 1 <= lead.min() and lead.max() <= self.noise.max_lead
+            else np.clip(lead, 1, self.noise.max_lead) - 1
+        )
         if self.noise.progress_bins > 1:
             pb = progress_bin(self.progress(observed), self.noise.progress_bins)
             lv = self._log_var[self._b[None, :], lead_i[:, None], pb[None, :]]  # (L, H)
@@ -272,8 +300,12 @@ def normalise_prediction(out) -> tuple[np.ndarray, np.ndarray] | None:
     return pred, np.asarray(lead, dtype=int)
 
 
-def collect_residuals(library, episodes: Sequence[dict], policy_factory: Callable[[], RolloutPolicy],
-                      velocity_window: int = pp.VELOCITY_WINDOW_FRAMES) -> dict:
+def collect_residuals(
+    library,
+    episodes: Sequence[dict],
+    policy_factory: Callable[[], RolloutPolicy],
+    velocity_window: int = pp.VELOCITY_WINDOW_FRAMES,
+) -> dict:
     """Residuals of the true hypothesis' predictions on labelled episodes.
 
     Parameters
@@ -324,8 +356,12 @@ def collect_residuals(library, episodes: Sequence[dict], policy_factory: Callabl
     return {b: tuple(np.concatenate(a) if a else np.zeros(0) for a in v) for b, v in out.items()}
 
 
-def episode_from_trial(trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD, onset_delay: int = 0,
-                       velocity_window: int = pp.VELOCITY_WINDOW_FRAMES) -> dict:
+def episode_from_trial(
+    trial,
+    speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD,
+    onset_delay: int = 0,
+    velocity_window: int = pp.VELOCITY_WINDOW_FRAMES,
+) -> dict:
     """The episode :func:`~dmp_recognition.recognition.recognizer.recognize_trial` would run on ``trial``
     (same trimming (m/s) and onset state), as the dict :func:`collect_residuals` takes."""
     from dmp_recognition.recognition.recognizer import onset_state
@@ -338,8 +374,15 @@ def episode_from_trial(trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOL
     x0, v0 = onset_state(t, x, onset, window=velocity_window)
     names = list(trial.objects)
     goals = np.array([trial.object_position(n, onset) for n in names])
-    return {"t": t[onset:stop], "x": x[onset:stop], "x0": x0, "v0": v0, "goals": goals,
-            "behaviour": trial.behaviour, "object_index": names.index(trial.object)}
+    return {
+        "t": t[onset:stop],
+        "x": x[onset:stop],
+        "x0": x0,
+        "v0": v0,
+        "goals": goals,
+        "behaviour": trial.behaviour,
+        "object_index": names.index(trial.object),
+    }
 
 
 def fit_temperature(histories: Sequence[np.ndarray], true_index: Sequence[int], bounds=(1e-4, 10.0)) -> float:

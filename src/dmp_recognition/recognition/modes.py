@@ -74,8 +74,12 @@ from dmp_recognition.recognition.recognizer import RecognizerInputError
 
 PAPER_THRESHOLD = 1.9
 CALIBRATED_THRESHOLD = 19.0  # posterior odds 95 : 5
-COMMON_PARAMETERS = {"onset_prior": None, "onset_prior_weight": 1.0, "rest_check": None,  # every mode but paper
-                       "tempo_pooling": "hypothesis"}
+COMMON_PARAMETERS = {
+    "onset_prior": None,
+    "onset_prior_weight": 1.0,
+    "rest_check": None,  # every mode but paper
+    "tempo_pooling": "hypothesis",
+}
 
 
 class ModeError(RecognizerInputError):
@@ -92,41 +96,117 @@ class ModeInfo:
 
 
 MODES = {
-    "paper": ModeInfo("paper", "Akgun et al. 2010: open-loop from onset, summed Euclidean error, Upsilon rule",
-                      {"threshold": PAPER_THRESHOLD}),
-    "reanchored": ModeInfo("reanchored", "predict `horizon` frames ahead from every observed state, Euclidean error",
-                           {"threshold": PAPER_THRESHOLD, "horizon": 10, "leads": "all", "integrator": "rk4",
-                            "tempos": (1.0,), **COMMON_PARAMETERS}),
-    "calibrated": ModeInfo("calibrated", "re-anchored prediction, NLL under a fitted residual noise model; odds rule",
-                           {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
-                            "integrator": "rk4", **COMMON_PARAMETERS}),
-    "tempo": ModeInfo("tempo", "calibrated + a grid of time-scales per hypothesis",
-                      {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
-                       "integrator": "rk4", "tempos": (0.7, 0.85, 1.0, 1.2, 1.4),
-                       **COMMON_PARAMETERS}),
-    "reject": ModeInfo("reject", "calibrated (or tempo) + 'no known action' when the best fit is too poor",
-                       {"calibration": None, "threshold": CALIBRATED_THRESHOLD, "horizon": None, "leads": None,
-                        "integrator": "rk4", "tempos": (1.0,), "reject_threshold": None,
-                        "reject_min_predictions": 20, "reject_window": 10.0, "score": "nll",
-                        "score_horizon": None, "fit_min_lead": 1, "retract": False,
-                        **COMMON_PARAMETERS}),
-    "fused": ModeInfo("fused", "re-anchored (recommended dynamics) + prefix_weight x nearest-demonstration prefix "
-                      "score (recognition/fusion.py)",
-                      {"templates": None, "prefix_weight": 0.0, "prefix_tempos": (0.75, 1.0, 1.33),
-                       "threshold": PAPER_THRESHOLD, "horizon": 3, "leads": "all", "integrator": "midpoint",
-                       "tempos": (0.75, 1.0, 1.33), **COMMON_PARAMETERS, "tempo_pooling": "shared"}),
-    "fused_reject": ModeInfo("fused_reject", "fused + 'no known action' during the motion when the best hypothesis' "
-                             "per-frame NLL exceeds its validation curve (recognition/cumulative_reject.py)",
-                             {"templates": None, "prefix_weight": 0.0, "prefix_tempos": (0.75, 1.0, 1.33),
-                              "reject_curve": None, "reject_threshold": None, "reject_min_frames": 5,
-                              "threshold": PAPER_THRESHOLD, "horizon": 3, "leads": "all", "integrator": "midpoint",
-                              "tempos": (0.75, 1.0, 1.33), **COMMON_PARAMETERS, "tempo_pooling": "shared"}),
+    "paper": ModeInfo(
+        "paper",
+        "Akgun et al. 2010: open-loop from onset, summed Euclidean error, Upsilon rule",
+        {"threshold": PAPER_THRESHOLD},
+    ),
+    "reanchored": ModeInfo(
+        "reanchored",
+        "predict `horizon` frames ahead from every observed state, Euclidean error",
+        {
+            "threshold": PAPER_THRESHOLD,
+            "horizon": 10,
+            "leads": "all",
+            "integrator": "rk4",
+            "tempos": (1.0,),
+            **COMMON_PARAMETERS,
+        },
+    ),
+    "calibrated": ModeInfo(
+        "calibrated",
+        "re-anchored prediction, NLL under a fitted residual noise model; odds rule",
+        {
+            "calibration": None,
+            "threshold": CALIBRATED_THRESHOLD,
+            "horizon": None,
+            "leads": None,
+            "integrator": "rk4",
+            **COMMON_PARAMETERS,
+        },
+    ),
+    "tempo": ModeInfo(
+        "tempo",
+        "calibrated + a grid of time-scales per hypothesis",
+        {
+            "calibration": None,
+            "threshold": CALIBRATED_THRESHOLD,
+            "horizon": None,
+            "leads": None,
+            "integrator": "rk4",
+            "tempos": (0.7, 0.85, 1.0, 1.2, 1.4),
+            **COMMON_PARAMETERS,
+        },
+    ),
+    "reject": ModeInfo(
+        "reject",
+        "calibrated (or tempo) + 'no known action' when the best fit is too poor",
+        {
+            "calibration": None,
+            "threshold": CALIBRATED_THRESHOLD,
+            "horizon": None,
+            "leads": None,
+            "integrator": "rk4",
+            "tempos": (1.0,),
+            "reject_threshold": None,
+            "reject_min_predictions": 20,
+            "reject_window": 10.0,
+            "score": "nll",
+            "score_horizon": None,
+            "fit_min_lead": 1,
+            "retract": False,
+            **COMMON_PARAMETERS,
+        },
+    ),
+    "fused": ModeInfo(
+        "fused",
+        "re-anchored (recommended dynamics) + prefix_weight x nearest-demonstration prefix "
+        "score (recognition/fusion.py)",
+        {
+            "templates": None,
+            "prefix_weight": 0.0,
+            "prefix_tempos": (0.75, 1.0, 1.33),
+            "threshold": PAPER_THRESHOLD,
+            "horizon": 3,
+            "leads": "all",
+            "integrator": "midpoint",
+            "tempos": (0.75, 1.0, 1.33),
+            **COMMON_PARAMETERS,
+            "tempo_pooling": "shared",
+        },
+    ),
+    "fused_reject": ModeInfo(
+        "fused_reject",
+        "fused + 'no known action' during the motion when the best hypothesis' "
+        "per-frame NLL exceeds its validation curve (recognition/cumulative_reject.py)",
+        {
+            "templates": None,
+            "prefix_weight": 0.0,
+            "prefix_tempos": (0.75, 1.0, 1.33),
+            "reject_curve": None,
+            "reject_threshold": None,
+            "reject_min_frames": 5,
+            "threshold": PAPER_THRESHOLD,
+            "horizon": 3,
+            "leads": "all",
+            "integrator": "midpoint",
+            "tempos": (0.75, 1.0, 1.33),
+            **COMMON_PARAMETERS,
+            "tempo_pooling": "shared",
+        },
+    ),
 }
 
 
 RECOMMENDED_MODE = "reanchored"
-RECOMMENDED_PARAMETERS = {"threshold": 1.035, "horizon": 3, "leads": "all", "integrator": "midpoint",
-                          "tempos": (0.75, 1.0, 1.33), "tempo_pooling": "shared"}
+RECOMMENDED_PARAMETERS = {
+    "threshold": 1.035,
+    "horizon": 3,
+    "leads": "all",
+    "integrator": "midpoint",
+    "tempos": (0.75, 1.0, 1.33),
+    "tempo_pooling": "shared",
+}
 REST_CHECK_FILE = "rest_check.json"  # a model folder's rest check, used by the recommended configuration if present
 
 
@@ -148,8 +228,10 @@ def mode_names() -> list:
 
 def describe_modes() -> str:
     """Human-readable list of the modes and their parameters (for ``--help`` texts and logs)."""
-    return "\n".join(f"{m.name}: {m.description}; parameters "
-                     + ", ".join(f"{k}={v!r}" for k, v in m.parameters.items()) for m in MODES.values())
+    return "\n".join(
+        f"{m.name}: {m.description}; parameters " + ", ".join(f"{k}={v!r}" for k, v in m.parameters.items())
+        for m in MODES.values()
+    )
 
 
 def make_recognizer(library, mode: str = "paper", **params):
@@ -158,5 +240,6 @@ def make_recognizer(library, mode: str = "paper", **params):
     from dmp_recognition.recognition.factory import make_recognizer as build
 
     return build(library, mode, **params)
+
 
 __all__ = ["MODES", "ModeError", "ModeInfo", "describe_modes", "make_recognizer", "mode_names"]

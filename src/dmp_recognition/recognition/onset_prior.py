@@ -100,9 +100,13 @@ class OnsetPrior:
         return int(self.mean.shape[1])
 
     @classmethod
-    def fit(cls, trials: Sequence, behaviours: Sequence[str] | None = None,
-            speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD, sigma_floor: float = DEFAULT_SIGMA_FLOOR
-            ) -> OnsetPrior:
+    def fit(
+        cls,
+        trials: Sequence,
+        behaviours: Sequence[str] | None = None,
+        speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD,
+        sigma_floor: float = DEFAULT_SIGMA_FLOOR,
+    ) -> OnsetPrior:
         """Fit on labelled trials (behaviour and object set); ``behaviours`` fixes the order (default: sorted).
 
         Raises :class:`OnsetPriorError` when a behaviour has no trial or a trial lacks its object.
@@ -111,17 +115,24 @@ class OnsetPrior:
         rel = object_centred_positions(trials, names, lambda tr: trial_onset(tr, speed_threshold), OnsetPriorError)
         mean = np.array([np.mean(rel[b], axis=0) for b in names])
         resid = np.concatenate([np.asarray(rel[b]) - mean[i] for i, b in enumerate(names)])
-        sigma = np.maximum(np.sqrt(np.mean(resid ** 2, axis=0)), float(sigma_floor))
-        return cls(behaviours=names, mean=mean, sigma=sigma, counts=[len(rel[b]) for b in names],
-                   report={"fitted_on": f"{len(resid)} trials", "speed_threshold_m_s": float(speed_threshold),
-                           "sigma_floor_m": float(sigma_floor)})
+        sigma = np.maximum(np.sqrt(np.mean(resid**2, axis=0)), float(sigma_floor))
+        return cls(
+            behaviours=names,
+            mean=mean,
+            sigma=sigma,
+            counts=[len(rel[b]) for b in names],
+            report={
+                "fitted_on": f"{len(resid)} trials",
+                "speed_threshold_m_s": float(speed_threshold),
+                "sigma_floor_m": float(sigma_floor),
+            },
+        )
 
     def check_library(self, library) -> None:
         """Raise :class:`OnsetPriorError` unless the prior covers the library's behaviours in its dimension."""
         check_library_behaviours(self.behaviours, self.dim, library, "onset prior", OnsetPriorError)
 
-    def cost(self, x0: np.ndarray, goals: np.ndarray, behaviours: Sequence[str], objects: Sequence[int]
-             ) -> np.ndarray:
+    def cost(self, x0: np.ndarray, goals: np.ndarray, behaviours: Sequence[str], objects: Sequence[int]) -> np.ndarray:
         """Prior cost (nats) of each hypothesis for the onset position ``x0`` (m).
 
         ``goals`` (n, D) are the object positions (m); hypothesis h is behaviour ``behaviours[h]`` on object
@@ -135,9 +146,15 @@ class OnsetPrior:
     # ------------------------------------------------------------------ files
     def to_dict(self) -> dict:
         """JSON-serialisable form."""
-        return {"format": ONSET_PRIOR_FORMAT, "version": ONSET_PRIOR_VERSION, "behaviours": list(self.behaviours),
-                "mean_m": self.mean.tolist(), "sigma_m": self.sigma.tolist(), "counts": list(self.counts),
-                "report": self.report}
+        return {
+            "format": ONSET_PRIOR_FORMAT,
+            "version": ONSET_PRIOR_VERSION,
+            "behaviours": list(self.behaviours),
+            "mean_m": self.mean.tolist(),
+            "sigma_m": self.sigma.tolist(),
+            "counts": list(self.counts),
+            "report": self.report,
+        }
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the prior as JSON to ``path``; returns the path."""
@@ -167,9 +184,15 @@ def as_onset_prior(value) -> OnsetPrior | None:
         return value
     if isinstance(value, (str, os.PathLike)):
         return OnsetPrior.load(value)
-    raise OnsetPriorError(f"onset_prior must be an OnsetPrior or the path of its JSON file, got "
-                          f"{type(value).__name__}")
+    raise OnsetPriorError(f"onset_prior must be an OnsetPrior or the path of its JSON file, got {type(value).__name__}")
 
 
-__all__ = ["OnsetPrior", "OnsetPriorError", "as_onset_prior", "trial_onset", "object_centred_positions",
-           "check_library_behaviours", "ONSET_PRIOR_FORMAT"]
+__all__ = [
+    "OnsetPrior",
+    "OnsetPriorError",
+    "as_onset_prior",
+    "trial_onset",
+    "object_centred_positions",
+    "check_library_behaviours",
+    "ONSET_PRIOR_FORMAT",
+]

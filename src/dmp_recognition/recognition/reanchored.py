@@ -53,8 +53,9 @@ class ReanchoredRollout(RolloutPolicy):
 
     name = "reanchored"
 
-    def __init__(self, horizon: int = 10, leads: str = "all", dt: float = 1.0 / 30.0, tempos=(1.0,),
-                 integrator: str = "rk4") -> None:
+    def __init__(
+        self, horizon: int = 10, leads: str = "all", dt: float = 1.0 / 30.0, tempos=(1.0,), integrator: str = "rk4"
+    ) -> None:
         if int(horizon) != horizon or horizon < 1:
             raise ReanchoredError(f"horizon must be a positive whole number of frames, got {horizon!r}")
         if leads not in ("all", "last"):
@@ -82,10 +83,12 @@ class ReanchoredRollout(RolloutPolicy):
         self._y = np.zeros((m, H, n, S, 2 * dim))
         self._x, self._u = self._y[..., :dim], self._y[..., dim:]
         self._age = np.full(H, -1, dtype=int)  # frames since each slot was started; -1 = free
-        self._h = np.broadcast_to((self.tempos * self.dt)[None, None, None, :, None], (1, H, n, S, 1)
-                                  ).reshape(1, H * n * S, 1).copy()
-        self._stepper = FusedStepper(self.forcing, m, H * n * S, dim, self._h, library.K, library.D,
-                                     self.integrator)
+        self._h = (
+            np.broadcast_to((self.tempos * self.dt)[None, None, None, :, None], (1, H, n, S, 1))
+            .reshape(1, H * n * S, 1)
+            .copy()
+        )
+        self._stepper = FusedStepper(self.forcing, m, H * n * S, dim, self._h, library.K, library.D, self.integrator)
         self._goals_b = self.goals[None, None, :, None, :]  # (1, 1, n, 1, D) for the world-frame output
         self._inv_tempo = (1.0 / self.tempos)[:, None]
         self._t = float(t0)

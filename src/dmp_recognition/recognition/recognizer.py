@@ -123,9 +123,16 @@ class OnlineRecognizer:
         Frames of the causal velocity fit (5 frames = 0.17 s at 30 Hz; the factory keeps that duration).
     """
 
-    def __init__(self, library, threshold: float = 1.9, rollout_policy: RolloutPolicy | None = None,
-                 error_model: ErrorModel | None = None, rate_hz: float = 30.0, score_scale: float = 1.0,
-                 velocity_window: int = pp.VELOCITY_WINDOW_FRAMES) -> None:
+    def __init__(
+        self,
+        library,
+        threshold: float = 1.9,
+        rollout_policy: RolloutPolicy | None = None,
+        error_model: ErrorModel | None = None,
+        rate_hz: float = 30.0,
+        score_scale: float = 1.0,
+        velocity_window: int = pp.VELOCITY_WINDOW_FRAMES,
+    ) -> None:
         if threshold is None or not threshold >= 1.0:
             raise RecognizerInputError(f"threshold (Upsilon) must be >= 1, got {threshold}")
         library._check_fitted()
@@ -212,9 +219,18 @@ class OnlineRecognizer:
     def _state(self, t: float, top: tuple | None = None) -> RecognitionState:
         best, e1, e2 = top if top is not None else top_two(self._errors)
         ratio = signal_ratio(e2 - e1)
-        return RecognitionState(t=t, elapsed=t - self.t0, frames=self._frames, labels=self.labels,
-                                errors=self._errors.copy(), signals=recognition_signals(self._errors), best=best,
-                                ratio=ratio, decision=self._decision, skipped=self._skipped)
+        return RecognitionState(
+            t=t,
+            elapsed=t - self.t0,
+            frames=self._frames,
+            labels=self.labels,
+            errors=self._errors.copy(),
+            signals=recognition_signals(self._errors),
+            best=best,
+            ratio=ratio,
+            decision=self._decision,
+            skipped=self._skipped,
+        )
 
     def _accept_frame(self, t: float, hand_position) -> tuple[float, np.ndarray] | None:
         """Check a frame (time s, position m): raises on bad input, returns None for a frame to skip (same time
@@ -261,9 +277,17 @@ class OnlineRecognizer:
     def _make_decision(self, best: int, gap: float, t: float) -> Decision:
         """The decision for hypothesis ``best`` with score gap ``gap`` at frame time ``t`` (the current frame)."""
         b, o = self.labels[best]
-        return Decision(behaviour=b, object=o, hypothesis=best, t=t, elapsed=t - self.t0, frame=self._frames - 1,
-                        ratio=signal_ratio(gap), threshold=self.threshold,
-                        object_position=self.goals[self.object_names.index(o)].copy())
+        return Decision(
+            behaviour=b,
+            object=o,
+            hypothesis=best,
+            t=t,
+            elapsed=t - self.t0,
+            frame=self._frames - 1,
+            ratio=signal_ratio(gap),
+            threshold=self.threshold,
+            object_position=self.goals[self.object_names.index(o)].copy(),
+        )
 
     def finish(self, t: float, hand_position=None) -> RecognitionState:
         """End-of-motion checks at time ``t`` (s) with the hand's rest position (m; None or NaN: the last observed
@@ -348,8 +372,7 @@ def signal_ratio(gap: float) -> float:
     return math.exp(gap) if gap < 700 else math.inf
 
 
-def episode_bounds(trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD, onset_delay: int = 0
-                   ) -> tuple[int, int]:
+def episode_bounds(trial, speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD, onset_delay: int = 0) -> tuple[int, int]:
     """(onset, stop) frame indices of a trial's episode as :func:`recognize_trial` runs it: the speed-trimmed
     motion, started ``onset_delay`` frames late and at its first observed frame."""
     x = trial.hand
@@ -369,8 +392,9 @@ def onset_state(t: np.ndarray, x: np.ndarray, onset: int, window: int = 5) -> tu
     return np.asarray(x[onset], dtype=float), (np.zeros(x.shape[1]) if v is None else v)
 
 
-def recognize_trial(recognizer: OnlineRecognizer, trial, speed_threshold: float | None = None,
-                    onset_delay: int = 0) -> RecognitionResult:
+def recognize_trial(
+    recognizer: OnlineRecognizer, trial, speed_threshold: float | None = None, onset_delay: int = 0
+) -> RecognitionResult:
     """Run the streaming recognizer over one trial's trimmed motion (batch API).
 
     The motion is trimmed with ``speed_threshold`` (m/s; default: the recognizer's, i.e. the one its library
@@ -402,7 +426,16 @@ def recognize_trial(recognizer: OnlineRecognizer, trial, speed_threshold: float 
         # the recognizer counts observed frames; report the decision frame as an index into the motion
         decision.frame = int(np.searchsorted(t[onset:stop], decision.t))
     recognizer.stop()
-    return RecognitionResult(labels=list(state.labels), t=t[onset:stop].copy(), errors=errors, signals=signals,
-                             observed=observed, decision=decision, onset=onset, stop=stop,
-                             true_label=trial.label if trial.behaviour is not None else None,
-                             rejected=bool(state.rejected), rest_misfit=float(state.rest_misfit))
+    return RecognitionResult(
+        labels=list(state.labels),
+        t=t[onset:stop].copy(),
+        errors=errors,
+        signals=signals,
+        observed=observed,
+        decision=decision,
+        onset=onset,
+        stop=stop,
+        true_label=trial.label if trial.behaviour is not None else None,
+        rejected=bool(state.rejected),
+        rest_misfit=float(state.rest_misfit),
+    )

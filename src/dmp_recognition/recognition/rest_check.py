@@ -84,24 +84,36 @@ class RestCheck:
         return int(self.rest.shape[1])
 
     @classmethod
-    def fit(cls, trials: Sequence, behaviours: Sequence[str] | None = None,
-            speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD) -> RestCheck:
+    def fit(
+        cls,
+        trials: Sequence,
+        behaviours: Sequence[str] | None = None,
+        speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD,
+    ) -> RestCheck:
         """Rest points from labelled demonstrations (threshold still inf: call :meth:`calibrate`)."""
         names = list(behaviours) if behaviours is not None else sorted({t.behaviour for t in trials})
         # the object position is taken at onset, as the recognizer holds the objects from the episode start
         rel = object_centred_positions(trials, names, lambda tr: trial_rest(tr, speed_threshold), RestCheckError)
         spread = np.concatenate([rel[b] - rel[b].mean(axis=0) for b in names])
-        return cls(behaviours=names, rest=np.array([rel[b].mean(axis=0) for b in names]),
-                   counts=[len(rel[b]) for b in names], speed_threshold=float(speed_threshold),
-                   report={"fitted_on": f"{len(spread)} trials", "speed_threshold_m_s": float(speed_threshold),
-                           "rest_sd_m": np.sqrt(np.mean(spread ** 2, axis=0)).tolist()})
+        return cls(
+            behaviours=names,
+            rest=np.array([rel[b].mean(axis=0) for b in names]),
+            counts=[len(rel[b]) for b in names],
+            speed_threshold=float(speed_threshold),
+            report={
+                "fitted_on": f"{len(spread)} trials",
+                "speed_threshold_m_s": float(speed_threshold),
+                "rest_sd_m": np.sqrt(np.mean(spread**2, axis=0)).tolist(),
+            },
+        )
 
     def check_library(self, library) -> None:
         """Raise :class:`RestCheckError` unless the check covers the library's behaviours in its dimension."""
         check_library_behaviours(self.behaviours, self.dim, library, "rest check", RestCheckError)
 
-    def misfit(self, x_rest: np.ndarray, goals: np.ndarray, behaviours: Sequence[str], objects: Sequence[int]
-               ) -> np.ndarray:
+    def misfit(
+        self, x_rest: np.ndarray, goals: np.ndarray, behaviours: Sequence[str], objects: Sequence[int]
+    ) -> np.ndarray:
         """Rest misfit (m) of each hypothesis: behaviour ``behaviours[h]`` on object ``goals[objects[h]]``."""
         idx = [self.behaviours.index(b) for b in behaviours]
         expected = np.asarray(goals, float)[np.asarray(objects, int)] + self.rest[idx]
@@ -116,24 +128,36 @@ class RestCheck:
         labels = [(b, j) for b in bs for j in range(len(names))]
         return float(self.misfit(x_rest, goals, [b for b, _ in labels], [j for _, j in labels]).min())
 
-    def calibrate(self, known_trials: Sequence, margin: float = DEFAULT_MARGIN,
-                  behaviours: Sequence[str] | None = None) -> float:
+    def calibrate(
+        self, known_trials: Sequence, margin: float = DEFAULT_MARGIN, behaviours: Sequence[str] | None = None
+    ) -> float:
         """Set ``threshold`` = the largest statistic over ``known_trials`` (held-out demonstrations of known
         behaviours) + ``margin`` (m); returns it."""
         if not known_trials:
             raise RestCheckError("calibrate needs at least one known held-out trial")
         stats = [self.statistic(t, behaviours) for t in known_trials]
         self.threshold = float(max(stats) + margin)
-        self.report.update({"threshold_rule": f"max over {len(stats)} known held-out trials + {margin} m",
-                            "known_max_m": float(max(stats))})
+        self.report.update(
+            {
+                "threshold_rule": f"max over {len(stats)} known held-out trials + {margin} m",
+                "known_max_m": float(max(stats)),
+            }
+        )
         return self.threshold
 
     # ------------------------------------------------------------------ files
     def to_dict(self) -> dict:
         """JSON-serialisable form."""
-        return {"format": REST_CHECK_FORMAT, "version": REST_CHECK_VERSION, "behaviours": list(self.behaviours),
-                "rest_m": self.rest.tolist(), "threshold_m": self.threshold if math.isfinite(self.threshold) else None,
-                "counts": list(self.counts), "report": self.report, "speed_threshold_m_s": self.speed_threshold}
+        return {
+            "format": REST_CHECK_FORMAT,
+            "version": REST_CHECK_VERSION,
+            "behaviours": list(self.behaviours),
+            "rest_m": self.rest.tolist(),
+            "threshold_m": self.threshold if math.isfinite(self.threshold) else None,
+            "counts": list(self.counts),
+            "report": self.report,
+            "speed_threshold_m_s": self.speed_threshold,
+        }
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the check as JSON to ``path``; returns the path."""
@@ -147,8 +171,9 @@ class RestCheck:
             behaviours = [str(b) for b in d["behaviours"]]
             rest = np.asarray(d["rest_m"], dtype=float)
             threshold = math.inf if d.get("threshold_m") is None else float(d["threshold_m"])
-            speed = float(d.get("speed_threshold_m_s", d.get("report", {}).get("speed_threshold_m_s",
-                                                                               pp.DEFAULT_SPEED_THRESHOLD)))
+            speed = float(
+                d.get("speed_threshold_m_s", d.get("report", {}).get("speed_threshold_m_s", pp.DEFAULT_SPEED_THRESHOLD))
+            )
         except (KeyError, TypeError, ValueError) as exc:
             raise RestCheckError(f"{path}: missing or invalid field ({exc})") from None
         if rest.ndim != 2 or rest.shape[0] != len(behaviours) or not np.all(np.isfinite(rest)):
@@ -157,9 +182,14 @@ class RestCheck:
             raise RestCheckError(f"{path}: threshold_m must be a positive distance in metres")
         if not (math.isfinite(speed) and speed > 0):
             raise RestCheckError(f"{path}: speed_threshold_m_s must be a positive speed in m/s")
-        return cls(behaviours=behaviours, rest=rest, threshold=threshold,
-                   counts=[int(c) for c in d.get("counts", [])], report=dict(d.get("report", {})),
-                   speed_threshold=speed)
+        return cls(
+            behaviours=behaviours,
+            rest=rest,
+            threshold=threshold,
+            counts=[int(c) for c in d.get("counts", [])],
+            report=dict(d.get("report", {})),
+            speed_threshold=speed,
+        )
 
 
 def as_rest_check(value) -> RestCheck | None:

@@ -65,16 +65,29 @@ class OpenLoopFromOnset(RolloutPolicy):
     name = "open_loop"
     uses_velocity = False
 
-    def __init__(self, dt: float = 1.0 / 30.0, horizon: float = 3.0, substeps: int = 1,
-                 max_duration: float = DEFAULT_MAX_DURATION) -> None:
+    def __init__(
+        self,
+        dt: float = 1.0 / 30.0,
+        horizon: float = 3.0,
+        substeps: int = 1,
+        max_duration: float = DEFAULT_MAX_DURATION,
+    ) -> None:
         self.dt = float(dt)
         self.horizon = float(horizon)
         self.substeps = int(substeps)
         self.max_duration = float(max_duration)
-        if not (self.dt > 0 and np.isfinite(self.dt) and self.horizon > 0 and self.max_duration > 0
-                and np.isfinite(self.max_duration) and self.substeps >= 1):
-            raise ValueError(f"need dt > 0, horizon > 0, finite max_duration > 0 and substeps >= 1 (got dt={dt}, "
-                             f"horizon={horizon}, max_duration={max_duration}, substeps={substeps})")
+        if not (
+            self.dt > 0
+            and np.isfinite(self.dt)
+            and self.horizon > 0
+            and self.max_duration > 0
+            and np.isfinite(self.max_duration)
+            and self.substeps >= 1
+        ):
+            raise ValueError(
+                f"need dt > 0, horizon > 0, finite max_duration > 0 and substeps >= 1 (got dt={dt}, "
+                f"horizon={horizon}, max_duration={max_duration}, substeps={substeps})"
+            )
         #: most samples a rollout holds (onset sample included)
         self.max_samples = int(np.ceil(self.max_duration / self.dt)) + 2
 
@@ -100,8 +113,9 @@ class OpenLoopFromOnset(RolloutPolicy):
         steps = min(steps, self.max_samples - have)
         if steps <= 0:
             return
-        xs, vs = self._rollout(lib.stacked, self._xs_rel[-1], self._vs_rel[-1], steps, self.dt, lib.K, lib.D,
-                               self.substeps)
+        xs, vs = self._rollout(
+            lib.stacked, self._xs_rel[-1], self._vs_rel[-1], steps, self.dt, lib.K, lib.D, self.substeps
+        )
         self._xs_rel = np.concatenate([self._xs_rel, xs[1:]])
         self._vs_rel = np.concatenate([self._vs_rel, vs[1:]])
         m, n, dim = self._xs_rel.shape[1:]
@@ -114,8 +128,10 @@ class OpenLoopFromOnset(RolloutPolicy):
         """
         elapsed = float(t) - self.t0
         if not (0.0 <= elapsed <= self.max_duration):
-            raise RolloutLimitError(f"frame at {elapsed:.6g} s after onset is outside the rollout "
-                                    f"(0 to {self.max_duration:g} s): a time jump, not simulated")
+            raise RolloutLimitError(
+                f"frame at {elapsed:.6g} s after onset is outside the rollout "
+                f"(0 to {self.max_duration:g} s): a time jump, not simulated"
+            )
         k = elapsed / self.dt
         i = int(k)
         w = k - i

@@ -36,8 +36,9 @@ def check_tempos(tempos) -> np.ndarray:
     return s
 
 
-def midpoint_step(forcing, x: np.ndarray, u: np.ndarray, h, K: float = DEFAULT_K, D: float = DEFAULT_D
-                  ) -> tuple[np.ndarray, np.ndarray]:
+def midpoint_step(
+    forcing, x: np.ndarray, u: np.ndarray, h, K: float = DEFAULT_K, D: float = DEFAULT_D
+) -> tuple[np.ndarray, np.ndarray]:
     """One explicit midpoint (RK2) step: half the forcing evaluations of :func:`rk4_step` (same arguments)."""
     a1 = dmp_acceleration(x, u, forcing(np.concatenate([x, u], axis=-1)), K, D)
     xm, vm = x + 0.5 * h * u, u + 0.5 * h * a1

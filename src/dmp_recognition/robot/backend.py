@@ -101,8 +101,9 @@ class CommandLog:
         """Snapshot of the entries, optionally filtered by direction and target."""
         with self._lock:
             out = list(self._entries)
-        return [e for e in out if (direction is None or e.direction == direction)
-                and (target is None or e.target == target)]
+        return [
+            e for e in out if (direction is None or e.direction == direction) and (target is None or e.target == target)
+        ]
 
     def clear(self) -> None:
         """Drop every entry kept in memory."""

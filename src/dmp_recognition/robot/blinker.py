@@ -28,8 +28,16 @@ class Blinker:
 
     owner = "blinker"
 
-    def __init__(self, send_raw, closed: str, opened: str, closed_time: float, min_interval: float,
-                 max_interval: float, seed: int | None = None):
+    def __init__(
+        self,
+        send_raw,
+        closed: str,
+        opened: str,
+        closed_time: float,
+        min_interval: float,
+        max_interval: float,
+        seed: int | None = None,
+    ):
         if not 0 < min_interval <= max_interval:
             raise ValueError("blinker: need 0 < min_interval <= max_interval (seconds)")
         self.send_raw = send_raw

@@ -83,7 +83,7 @@ def _tokens(text: str):
             j = text.find("]", i)
             if j < 0:
                 raise YarpProtocolError(f"unclosed '[' in {text!r}")
-            yield Vocab(text[i + 1:j])
+            yield Vocab(text[i + 1 : j])
             i = j + 1
         elif c == '"':
             j, buf = i + 1, []
@@ -187,9 +187,9 @@ def parse_reply(text: str, echo: tuple = ()) -> Reply:
     stamp = None
     for k, it in enumerate(items):
         if isinstance(it, str) and it == "tsta":
-            rest = items[k + 1:k + 3]
+            rest = items[k + 1 : k + 3]
             stamp = tuple(rest) if len(rest) == 2 else None
-            items = items[:k] + items[k + 3:]
+            items = items[:k] + items[k + 3 :]
             break
     if items and isinstance(items[0], str) and items[0] == "is":
         items = items[1:]

@@ -120,8 +120,15 @@ def build_backend(cfg, clock: Clock, ros_io=None, reactions: ReactionsConfig | N
         from dmp_recognition.robot.mock import MockICub
 
         blink = reactions.blink if reactions is not None else None
-        return MockICub(specs, clock, home_postures(rc, specs), rc.mock.stop_deceleration,
-                        blink.closed if blink else "S24", blink.open if blink else "S48", clog)
+        return MockICub(
+            specs,
+            clock,
+            home_postures(rc, specs),
+            rc.mock.stop_deceleration,
+            blink.closed if blink else "S24",
+            blink.open if blink else "S48",
+            clog,
+        )
     if rc.backend == "yarp":
         from dmp_recognition.robot.yarp_backend import YarpBackend
 
@@ -137,10 +144,17 @@ def controller_params(cfg) -> ControllerParams:
     """ControllerParams from ``controller:``, ``world_frames:`` and ``blinker:``."""
     rc = robot_config(cfg)
     c = rc.controller
-    return ControllerParams(tick_rate=c.tick_rate, state_rate=c.state_rate, watchdog_timeout=c.watchdog_timeout,
-                            start_armed=c.start_armed, manual_min_speed=c.manual_min_speed,
-                            manual_timeout_margin=c.manual_timeout_margin, world_frames=tuple(rc.world_frames),
-                            blinker=schema.to_dict(rc.blinker), input_timeout=c.input_timeout)
+    return ControllerParams(
+        tick_rate=c.tick_rate,
+        state_rate=c.state_rate,
+        watchdog_timeout=c.watchdog_timeout,
+        start_armed=c.start_armed,
+        manual_min_speed=c.manual_min_speed,
+        manual_timeout_margin=c.manual_timeout_margin,
+        world_frames=tuple(rc.world_frames),
+        blinker=schema.to_dict(rc.blinker),
+        input_timeout=c.input_timeout,
+    )
 
 
 def load_config(robot_file=None, reactions_file=None, overrides: dict | None = None) -> dict:

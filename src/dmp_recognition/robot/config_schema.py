@@ -102,11 +102,24 @@ class HomeSection:
     """``home:`` start posture of the mock per part (deg; unlisted joints 0 clipped into the limits)."""
 
     head: dict[str, Degrees] = field(default_factory=lambda: {"eyes_vergence": 10.0})
-    right_arm: dict[str, Degrees] = field(default_factory=lambda: {
-        "r_shoulder_pitch": -30.0, "r_shoulder_roll": 30.0, "r_shoulder_yaw": 0.0, "r_elbow": 45.0,
-        "r_wrist_pitch": -5.0, "r_hand_finger": 15.0, "r_thumb_oppose": 20.0, "r_thumb_proximal": 10.0,
-        "r_thumb_distal": 10.0, "r_index_proximal": 10.0, "r_index_distal": 10.0, "r_middle_proximal": 10.0,
-        "r_middle_distal": 10.0, "r_pinky": 10.0})
+    right_arm: dict[str, Degrees] = field(
+        default_factory=lambda: {
+            "r_shoulder_pitch": -30.0,
+            "r_shoulder_roll": 30.0,
+            "r_shoulder_yaw": 0.0,
+            "r_elbow": 45.0,
+            "r_wrist_pitch": -5.0,
+            "r_hand_finger": 15.0,
+            "r_thumb_oppose": 20.0,
+            "r_thumb_proximal": 10.0,
+            "r_thumb_distal": 10.0,
+            "r_index_proximal": 10.0,
+            "r_index_distal": 10.0,
+            "r_middle_proximal": 10.0,
+            "r_middle_distal": 10.0,
+            "r_pinky": 10.0,
+        }
+    )
 
 
 @schema.section
@@ -114,11 +127,17 @@ class HomeSection:
 class EnvelopeSection:
     """``safety.envelope:`` allowed joint ranges per part (deg), intersected with the robot limits."""
 
-    head: dict[str, Range] = field(default_factory=lambda: {
-        "neck_pitch": (-30.0, 20.0), "neck_roll": (-10.0, 10.0), "neck_yaw": (-45.0, 45.0)})
-    right_arm: dict[str, Range] = field(default_factory=lambda: {
-        "r_shoulder_pitch": (-80.0, 0.0), "r_shoulder_roll": (10.0, 100.0), "r_shoulder_yaw": (-20.0, 75.0),
-        "r_elbow": (20.0, 100.0)})
+    head: dict[str, Range] = field(
+        default_factory=lambda: {"neck_pitch": (-30.0, 20.0), "neck_roll": (-10.0, 10.0), "neck_yaw": (-45.0, 45.0)}
+    )
+    right_arm: dict[str, Range] = field(
+        default_factory=lambda: {
+            "r_shoulder_pitch": (-80.0, 0.0),
+            "r_shoulder_roll": (10.0, 100.0),
+            "r_shoulder_yaw": (-20.0, 75.0),
+            "r_elbow": (20.0, 100.0),
+        }
+    )
 
 
 @schema.section
@@ -135,7 +154,7 @@ class SafetySection:
 class MockSection:
     """``mock:`` simulated iCub."""
 
-    stop_deceleration: Annotated[float, Field(gt=0, le=100000)] = 2000.0   # deg/s^2
+    stop_deceleration: Annotated[float, Field(gt=0, le=100000)] = 2000.0  # deg/s^2
 
 
 @schema.section
@@ -230,10 +249,12 @@ class GazeSection:
     neck_origin: Point = (-0.03, 0.0, 0.25)
     yaw_sign: Sign = 1.0
     pitch_sign: Sign = 1.0
-    fixed: dict[str, Degrees] = field(default_factory=lambda: {
-        "neck_roll": 0.0, "eyes_tilt": 0.0, "eyes_version": 0.0, "eyes_vergence": 10.0})
-    fallback_targets: dict[str, Point] = field(default_factory=lambda: {
-        "LO": (-0.50, 0.17, 0.30), "RO": (-0.50, -0.17, 0.30)})
+    fixed: dict[str, Degrees] = field(
+        default_factory=lambda: {"neck_roll": 0.0, "eyes_tilt": 0.0, "eyes_version": 0.0, "eyes_vergence": 10.0}
+    )
+    fallback_targets: dict[str, Point] = field(
+        default_factory=lambda: {"LO": (-0.50, 0.17, 0.30), "RO": (-0.50, -0.17, 0.30)}
+    )
     workspace: WorkspaceSection = field(default_factory=WorkspaceSection)
 
 
@@ -292,8 +313,9 @@ class ReactionsConfig:
     counter_action: CounterActionSection
     sequence: list[SequenceStep]
     preemption: Literal["ignore", "preempt"] = "preempt"
-    expressions: dict[str, dict[FacePart, Emotion]] = field(default_factory=lambda: {
-        "surprise": {"leb": "sur", "reb": "sur"}, "neutral": {"leb": "neu", "reb": "neu"}})
+    expressions: dict[str, dict[FacePart, Emotion]] = field(
+        default_factory=lambda: {"surprise": {"leb": "sur", "reb": "sur"}, "neutral": {"leb": "neu", "reb": "neu"}}
+    )
     blink: BlinkSection = field(default_factory=BlinkSection)
     gaze: GazeSection = field(default_factory=GazeSection)
     motion: MotionSection = field(default_factory=MotionSection)
@@ -307,7 +329,7 @@ def validate_robot(data, where: str = "") -> RobotConfig:
     _check(bool(cfg.world_frames), "world_frames", "must list at least one frame")
     for part in ("head", "right_arm"):
         pc = getattr(cfg.parts, part)
-        for j, (lo, hi) in (pc.limits.items() if pc else ()):
+        for j, (lo, hi) in pc.limits.items() if pc else ():
             _check(lo < hi, f"parts.{part}.limits.{j}", f"lower {lo} must be below upper {hi}")
         for j, (lo, hi) in getattr(cfg.safety.envelope, part).items():
             _check(lo <= hi, f"safety.envelope.{part}.{j}", f"lower {lo} must not exceed upper {hi}")
@@ -319,8 +341,9 @@ def validate_reactions(data, where: str = "reactions") -> ReactionsConfig:
     cfg = schema.validate(ReactionsConfig, data, where=where)
     ws = cfg.gaze.workspace
     for i, axis in enumerate("xyz"):
-        _check(ws.min[i] < ws.max[i], f"{where}.gaze.workspace.min", f"{axis} {ws.min[i]} must be below max "
-                                                                      f"{ws.max[i]}")
+        _check(
+            ws.min[i] < ws.max[i], f"{where}.gaze.workspace.min", f"{axis} {ws.min[i]} must be below max {ws.max[i]}"
+        )
     _check(bool(cfg.sequence), f"{where}.sequence", "must list at least one step")
     for i, s in enumerate(cfg.sequence):
         if s.do == "hold":

@@ -62,8 +62,13 @@ from dmp_recognition.robot.safety import ActuatorOwnership, EStop, SafetyLimits,
 log = logging.getLogger("dmp_recognition.robot.controller")
 MANUAL = "manual"
 _RAW_ACTUATOR = {"S": "eyelids", "L": "eyebrows", "R": "eyebrows", "M": "mouth"}
-_FACE_ACTUATORS = {"leb": ("eyebrows",), "reb": ("eyebrows",), "mou": ("mouth",), "eli": ("eyelids",),
-                   "all": ("eyebrows", "mouth", "eyelids")}
+_FACE_ACTUATORS = {
+    "leb": ("eyebrows",),
+    "reb": ("eyebrows",),
+    "mou": ("mouth",),
+    "eli": ("eyelids",),
+    "all": ("eyebrows", "mouth", "eyelids"),
+}
 
 
 @dataclass
@@ -128,8 +133,15 @@ class RobotController:
     params : ControllerParams, optional
     """
 
-    def __init__(self, backend: RobotBackend, reactions: ReactionLibrary, envelope: dict | None = None,
-                 margin_deg: float = 0.0, clock: Clock | None = None, params: ControllerParams | None = None):
+    def __init__(
+        self,
+        backend: RobotBackend,
+        reactions: ReactionLibrary,
+        envelope: dict | None = None,
+        margin_deg: float = 0.0,
+        clock: Clock | None = None,
+        params: ControllerParams | None = None,
+    ):
         self.backend = backend
         self.reactions = reactions
         self.clock = clock or WallClock()
@@ -184,14 +196,20 @@ class RobotController:
             self.limits = SafetyLimits(self.backend.specs, self.envelope, hw, self.margin_deg)
             b = self.params.blinker or {}
             if b.get("enabled", False):
-                self.blinker = Blinker(lambda code: self.face_raw(code, Blinker.owner), self.reactions.blink_closed,
-                                       self.reactions.blink_open, self.reactions.blink_closed_time,
-                                       float(b.get("min_interval", 3.0)), float(b.get("max_interval", 8.0)),
-                                       b.get("seed"))
+                self.blinker = Blinker(
+                    lambda code: self.face_raw(code, Blinker.owner),
+                    self.reactions.blink_closed,
+                    self.reactions.blink_open,
+                    self.reactions.blink_closed_time,
+                    float(b.get("min_interval", 3.0)),
+                    float(b.get("max_interval", 8.0)),
+                    b.get("seed"),
+                )
                 self.ownership.register_pausable("eyelids", Blinker.owner, self.blinker.pause, self.blinker.resume)
             elif self.backend.has_external_blinker():
-                self.ownership.register_pausable("eyelids", "external_blinker", self.backend.pause_blinker,
-                                                 self.backend.resume_blinker)
+                self.ownership.register_pausable(
+                    "eyelids", "external_blinker", self.backend.pause_blinker, self.backend.resume_blinker
+                )
             now = self.clock.now()
             self.watchdog.feed(now)
             self._next_state = now
@@ -215,19 +233,39 @@ class RobotController:
             self.backend.close()
 
     # ------------------------------------------------------------------ events
-    def emit(self, kind: int, run=None, step=None, reason: str = "", detail: str = "", joint_names=None,
-             targets_deg=None, target_point=None, decision: DecisionInput | None = None, part: str = "",
-             step_kind: str = "") -> ReactionEvent:
+    def emit(
+        self,
+        kind: int,
+        run=None,
+        step=None,
+        reason: str = "",
+        detail: str = "",
+        joint_names=None,
+        targets_deg=None,
+        target_point=None,
+        decision: DecisionInput | None = None,
+        part: str = "",
+        step_kind: str = "",
+    ) -> ReactionEvent:
         """Build, record and publish one ReactionEvent."""
         d = run.plan.decision if run is not None else decision
         ev = ReactionEvent(
-            kind=kind, stamp=self.clock.now(), reaction_id=run.id if run is not None else 0,
-            behaviour=d.behaviour if d else "", object=d.object if d else "", episode=d.episode if d else 0,
-            step=step.name if step is not None else "", step_kind=step.kind if step is not None else step_kind,
-            step_index=step.index if step is not None else -1, part=step.part if step is not None else part,
-            joint_names=list(joint_names or []), targets_deg=[float(v) for v in (targets_deg or [])],
+            kind=kind,
+            stamp=self.clock.now(),
+            reaction_id=run.id if run is not None else 0,
+            behaviour=d.behaviour if d else "",
+            object=d.object if d else "",
+            episode=d.episode if d else 0,
+            step=step.name if step is not None else "",
+            step_kind=step.kind if step is not None else step_kind,
+            step_index=step.index if step is not None else -1,
+            part=step.part if step is not None else part,
+            joint_names=list(joint_names or []),
+            targets_deg=[float(v) for v in (targets_deg or [])],
             target_point=tuple(float(v) for v in target_point) if target_point is not None else None,
-            detail=detail, reason=reason)
+            detail=detail,
+            reason=reason,
+        )
         self.events.append(ev)
         if kind in (EVENT_REFUSED, EVENT_ABORTED):
             log.warning("reaction %s %s: %s", ev.reaction_id, ev.kind_name, reason)
@@ -318,8 +356,11 @@ class RobotController:
         ws = self.reactions.gaze_workspace
         if ws is not None and (np.any(p < ws[0]) or np.any(p > ws[1])):
             shown = [float(f"{v:.4g}") for v in p]
-            raise LimitViolation(f"target {shown} m outside the workspace {ws[0].tolist()}..{ws[1].tolist()} m "
-                                 f"(root frame, reactions.gaze.workspace)", "gaze")
+            raise LimitViolation(
+                f"target {shown} m outside the workspace {ws[0].tolist()}..{ws[1].tolist()} m "
+                f"(root frame, reactions.gaze.workspace)",
+                "gaze",
+            )
 
     def look_at(self, point, owner: str) -> None:
         """Guarded gaze-controller fixation of a root-frame point (metres)."""
@@ -377,11 +418,16 @@ class RobotController:
             used = self.reactions.joints_used(part)
             for i in np.nonzero((enc < lo - 1e-9) | (enc > hi + 1e-9))[0]:
                 j = spec.joints[i]
-                what = ("moved by the reactions" if j in used else
-                        "not moved by any reaction, but commanded at its position")
-                out.append(f"{part}.{j} rests at {enc[i]:.2f} deg outside its allowed [{lo[i]:.2f}, {hi[i]:.2f}] "
-                           f"deg ({what}): every reaction moving {part} will be refused until it is homed inside "
-                           f"its limits")
+                what = (
+                    "moved by the reactions"
+                    if j in used
+                    else "not moved by any reaction, but commanded at its position"
+                )
+                out.append(
+                    f"{part}.{j} rests at {enc[i]:.2f} deg outside its allowed [{lo[i]:.2f}, {hi[i]:.2f}] "
+                    f"deg ({what}): every reaction moving {part} will be refused until it is homed inside "
+                    f"its limits"
+                )
         return out
 
     def disarm(self, reason: str = "disarm requested") -> str:
@@ -425,8 +471,9 @@ class RobotController:
             self.last_target.clear()
             self.arm_message = f"disarmed by e-stop: {reason}"
         if failed:
-            msg = (f"e-stop latched: {self.estop_state.reason}; STOP NOT DELIVERED to "
-                   + "; ".join(f"{p} ({e})" for p, e in failed.items()))
+            msg = f"e-stop latched: {self.estop_state.reason}; STOP NOT DELIVERED to " + "; ".join(
+                f"{p} ({e})" for p, e in failed.items()
+            )
             log.error(msg)
             return msg
         log.error("E-STOP latched: %s", reason)
@@ -452,8 +499,9 @@ class RobotController:
         if silent > timeout:
             self.input_watchdog_trips += 1
             self._last_input = None
-            reason = (f"input watchdog: recognizer silent for {silent:.2f} s (> {timeout:.2f} s, "
-                      f"controller.input_timeout)")
+            reason = (
+                f"input watchdog: recognizer silent for {silent:.2f} s (> {timeout:.2f} s, controller.input_timeout)"
+            )
             log.error(reason)
             self.disarm(reason)
 
@@ -472,8 +520,8 @@ class RobotController:
         if d.position is not None:
             try:
                 ok = len(d.position) == 3 and all(
-                    isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool)
-                    for v in d.position)
+                    isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) for v in d.position
+                )
             except TypeError:
                 ok = False
             if not ok:
@@ -492,8 +540,9 @@ class RobotController:
                 return self._refused(f"malformed decision: {bad}")
             self.feed_input(now)
             if d.frame_id and d.frame_id not in self.params.world_frames:
-                return self._refused(f"decision position in frame {d.frame_id!r}, expected one of "
-                                     f"{list(self.params.world_frames)}", d)
+                return self._refused(
+                    f"decision position in frame {d.frame_id!r}, expected one of {list(self.params.world_frames)}", d
+                )
             if self.estop_state.active:
                 return self._refused(f"e-stop latched ({self.estop_state.reason})", d)
             if not self.armed:
@@ -502,13 +551,21 @@ class RobotController:
             if run is not None:
                 cur = run.plan.decision
                 if self.reactions.preemption == "ignore":
-                    return self._refused(f"busy: reaction {run.id} ({cur.behaviour}/{cur.object}) is running "
-                                         f"(preemption policy: ignore)", d)
+                    return self._refused(
+                        f"busy: reaction {run.id} ({cur.behaviour}/{cur.object}) is running "
+                        f"(preemption policy: ignore)",
+                        d,
+                    )
                 if (cur.behaviour, cur.object) == (d.behaviour, d.object):
-                    return self._refused(f"duplicate: reaction {run.id} for {d.behaviour}/{d.object} is already "
-                                         f"running", d)
-                self.executor.cancel(EVENT_PREEMPTED, f"preempted by decision {d.behaviour}/{d.object} "
-                                                      f"(episode {d.episode})", now, open_eyes=True)
+                    return self._refused(
+                        f"duplicate: reaction {run.id} for {d.behaviour}/{d.object} is already running", d
+                    )
+                self.executor.cancel(
+                    EVENT_PREEMPTED,
+                    f"preempted by decision {d.behaviour}/{d.object} (episode {d.episode})",
+                    now,
+                    open_eyes=True,
+                )
             try:
                 plan = self.reactions.plan(d, self.backend.has_gaze_controller)
                 self.executor.precheck(plan)
@@ -534,8 +591,9 @@ class RobotController:
             run = self.executor.run
             if run is None or int(run.plan.decision.episode) != int(episode):
                 return False
-            self.executor.cancel(EVENT_ABORTED, f"retracted: {reason} (episode {episode})", self.clock.now(),
-                                 open_eyes=True)
+            self.executor.cancel(
+                EVENT_ABORTED, f"retracted: {reason} (episode {episode})", self.clock.now(), open_eyes=True
+            )
             return True
 
     # ------------------------------------------------------------------ manual trajectories
@@ -567,8 +625,7 @@ class RobotController:
                 prev, prev_t, segs = enc, 0.0, []
                 for k, (pos, t) in enumerate(points):
                     if len(pos) != len(idx):
-                        raise CommandRefused(f"{part}: point {k} has {len(pos)} positions for {len(idx)} joints",
-                                             part)
+                        raise CommandRefused(f"{part}: point {k} has {len(pos)} positions for {len(idx)} joints", part)
                     if not (math.isfinite(t) and t > prev_t):
                         raise CommandRefused(f"{part}: point {k} time_from_start {t} s must be > {prev_t} s", part)
                     target = base.copy()
@@ -585,8 +642,14 @@ class RobotController:
                 self._refused(e.reason, part=part, step_kind=MANUAL)
                 raise
             self._manual[part] = _Manual(part, segs, now)
-            self.emit(EVENT_STEP, part=part, step_kind=MANUAL, joint_names=list(spec.joints),
-                      targets_deg=segs[-1][0].tolist(), detail=f"{len(segs)} point(s), {segs[-1][2]:.3f} s")
+            self.emit(
+                EVENT_STEP,
+                part=part,
+                step_kind=MANUAL,
+                joint_names=list(spec.joints),
+                targets_deg=segs[-1][0].tolist(),
+                detail=f"{len(segs)} point(s), {segs[-1][2]:.3f} s",
+            )
             self._manual_tick(part, now)
 
     def _manual_tick(self, part: str, now: float) -> None:
@@ -607,8 +670,7 @@ class RobotController:
                 self.ownership.release(part, MANUAL)
                 self.emit(EVENT_DONE, part=part, step_kind=MANUAL, detail="manual trajectory done")
             elif now > t_end + self.params.manual_timeout_margin:
-                self._cancel_manual_part(part, f"manual trajectory on {part} overran by "
-                                               f"{now - t_end:.2f} s")
+                self._cancel_manual_part(part, f"manual trajectory on {part} overran by {now - t_end:.2f} s")
         except RobotError as e:
             self._cancel_manual_part(part, f"manual trajectory on {part}: {getattr(e, 'reason', e)}")
 
@@ -640,8 +702,10 @@ class RobotController:
                 out_state, out_face = self._read_state(now)
             self._check_input_watchdog(now)
             if self.watchdog.expired(now) and not self.estop_state.active:
-                self.estop(f"watchdog: backend silent for {self.watchdog.silent_for(now):.2f} s "
-                           f"(> {self.watchdog.timeout:.2f} s): {self.watchdog.last_error}")
+                self.estop(
+                    f"watchdog: backend silent for {self.watchdog.silent_for(now):.2f} s "
+                    f"(> {self.watchdog.timeout:.2f} s): {self.watchdog.last_error}"
+                )
             self.executor.tick(now)
             for part in list(self._manual):
                 self._manual_tick(part, now)
@@ -701,8 +765,9 @@ class RobotController:
                 "arm_warnings": list(self.arm_warnings),
                 "watchdog_silent_s": round(self.watchdog.silent_for(now), 3),
                 "watchdog_last_error": self.watchdog.last_error,
-                "reaction": "" if run is None else f"{run.id} {run.plan.decision.behaviour}/"
-                                                   f"{run.plan.decision.object} step {run.index}",
+                "reaction": ""
+                if run is None
+                else f"{run.id} {run.plan.decision.behaviour}/{run.plan.decision.object} step {run.index}",
                 "owners": self.ownership.snapshot(),
                 "manual": sorted(self._manual),
                 "refusals": self.refusals,

@@ -22,8 +22,13 @@ from dmp_recognition.robot.model import (
 from dmp_recognition.robot.reactions import PlannedStep, ReactionPlan
 
 OWNER = "reaction"
-_FACE_ACTUATOR = {"leb": ("eyebrows",), "reb": ("eyebrows",), "mou": ("mouth",), "eli": ("eyelids",),
-                  "all": ("eyebrows", "mouth", "eyelids")}
+_FACE_ACTUATOR = {
+    "leb": ("eyebrows",),
+    "reb": ("eyebrows",),
+    "mou": ("mouth",),
+    "eli": ("eyelids",),
+    "all": ("eyebrows", "mouth", "eyelids"),
+}
 
 
 @dataclass
@@ -115,9 +120,12 @@ class ReactionExecutor:
             self._release(run)
             raise
         self.run = run
-        self.ctl.emit(EVENT_STARTED, run=run, detail=f"side {plan.side}, gesture {' '.join(plan.gesture)}, "
-                                                        f"target from {plan.target_source}",
-                      target_point=plan.target_root)
+        self.ctl.emit(
+            EVENT_STARTED,
+            run=run,
+            detail=f"side {plan.side}, gesture {' '.join(plan.gesture)}, target from {plan.target_source}",
+            target_point=plan.target_root,
+        )
         self._advance(now)
         return run.id
 
@@ -161,8 +169,13 @@ class ReactionExecutor:
                 if not self._complete(run, run.waiting, now):
                     if now > run.deadline:
                         s = run.waiting
-                        self.cancel(EVENT_ABORTED, f"step {s.name}: {s.part or s.kind} not done within "
-                                                   f"{run.deadline - run.step_started:.2f} s", now, open_eyes=True)
+                        self.cancel(
+                            EVENT_ABORTED,
+                            f"step {s.name}: {s.part or s.kind} not done within "
+                            f"{run.deadline - run.step_started:.2f} s",
+                            now,
+                            open_eyes=True,
+                        )
                     return
                 run.waiting = None
                 run.index += 1
@@ -193,14 +206,12 @@ class ReactionExecutor:
                 run.deadline = now + expected * lib.timeout_factor + lib.timeout_margin
             else:
                 run.index += 1
-        if run is not None and run.waiting is None and run.index >= len(run.plan.steps) \
-                and run.blink_open_at is None:
+        if run is not None and run.waiting is None and run.index >= len(run.plan.steps) and run.blink_open_at is None:
             # every part this reaction moved must have arrived before it is done
             for part, deadline in run.part_deadline.items():
                 if not self.ctl.backend.motion_done(part):
                     if now > deadline:
-                        self.cancel(EVENT_ABORTED, f"{part} did not finish its last move in time", now,
-                                    open_eyes=True)
+                        self.cancel(EVENT_ABORTED, f"{part} did not finish its last move in time", now, open_eyes=True)
                     return
             self.run = None
             self._release(run)
@@ -226,8 +237,9 @@ class ReactionExecutor:
             ctl.face_raw(s.face[0], OWNER)
             run.blink_open_at = now + s.duration
             run.blink_code_open = s.face[1]
-            ctl.emit(EVENT_STEP, run=run, step=s, detail=f"eyelids {s.face[0]} for {s.duration:.3f} s, then "
-                                                           f"{s.face[1]}")
+            ctl.emit(
+                EVENT_STEP, run=run, step=s, detail=f"eyelids {s.face[0]} for {s.duration:.3f} s, then {s.face[1]}"
+            )
             return s.duration
         if s.kind == "posture":
             names, targets, duration = ctl.move_posture(s.part, s.joints, s.duration, OWNER, ctl.reactions.min_speed)

@@ -94,9 +94,16 @@ class MockICub(RobotBackend):
     is_real = False
     has_gaze_controller = False
 
-    def __init__(self, specs: dict, clock: Clock | None = None, home: dict | None = None,
-                 stop_deceleration: float = 2000.0, eyelids_closed: str = "S24", eyelids_open: str = "S48",
-                 command_log: CommandLog | None = None):
+    def __init__(
+        self,
+        specs: dict,
+        clock: Clock | None = None,
+        home: dict | None = None,
+        stop_deceleration: float = 2000.0,
+        eyelids_closed: str = "S24",
+        eyelids_open: str = "S48",
+        command_log: CommandLog | None = None,
+    ):
         self.clock = clock or WallClock()
         super().__init__(specs, command_log or CommandLog(clock=self.clock.now))
         if stop_deceleration <= 0:

@@ -19,9 +19,22 @@ FACE = "face"
 HEAD_JOINTS = ("neck_pitch", "neck_roll", "neck_yaw", "eyes_tilt", "eyes_version", "eyes_vergence")
 #: Right arm joints in controlboard order (7 arm + 9 hand, iCub names).
 RIGHT_ARM_JOINTS = (
-    "r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow", "r_wrist_prosup", "r_wrist_pitch",
-    "r_wrist_yaw", "r_hand_finger", "r_thumb_oppose", "r_thumb_proximal", "r_thumb_distal",
-    "r_index_proximal", "r_index_distal", "r_middle_proximal", "r_middle_distal", "r_pinky",
+    "r_shoulder_pitch",
+    "r_shoulder_roll",
+    "r_shoulder_yaw",
+    "r_elbow",
+    "r_wrist_prosup",
+    "r_wrist_pitch",
+    "r_wrist_yaw",
+    "r_hand_finger",
+    "r_thumb_oppose",
+    "r_thumb_proximal",
+    "r_thumb_distal",
+    "r_index_proximal",
+    "r_index_distal",
+    "r_middle_proximal",
+    "r_middle_distal",
+    "r_pinky",
 )
 #: Joint names per part.
 PART_JOINTS = {HEAD: HEAD_JOINTS, RIGHT_ARM: RIGHT_ARM_JOINTS}
@@ -30,9 +43,22 @@ PART_JOINTS = {HEAD: HEAD_JOINTS, RIGHT_ARM: RIGHT_ARM_JOINTS}
 DEFAULT_LIMITS_DEG = {
     HEAD: ((-40.0, 30.0), (-70.0, 60.0), (-55.0, 55.0), (-35.0, 15.0), (-50.0, 52.0), (0.0, 90.0)),
     RIGHT_ARM: (
-        (-95.0, 10.0), (0.0, 160.8), (-37.0, 80.0), (15.5, 106.0), (-90.0, 90.0), (-90.0, 0.0), (-20.0, 40.0),
-        (0.0, 60.0), (10.0, 90.0), (0.0, 90.0), (0.0, 180.0), (0.0, 90.0), (0.0, 180.0), (0.0, 90.0),
-        (0.0, 180.0), (0.0, 270.0),
+        (-95.0, 10.0),
+        (0.0, 160.8),
+        (-37.0, 80.0),
+        (15.5, 106.0),
+        (-90.0, 90.0),
+        (-90.0, 0.0),
+        (-20.0, 40.0),
+        (0.0, 60.0),
+        (10.0, 90.0),
+        (0.0, 90.0),
+        (0.0, 180.0),
+        (0.0, 90.0),
+        (0.0, 180.0),
+        (0.0, 90.0),
+        (0.0, 180.0),
+        (0.0, 270.0),
     ),
 }
 

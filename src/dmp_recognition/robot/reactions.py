@@ -162,14 +162,17 @@ class ReactionLibrary:
             for side, names in sides.items():
                 for n in names:
                     if n not in self.postures:
-                        raise RobotConfigError(f"reactions.counter_action.gestures.{obj}.{side}",
-                                               f"unknown posture {n!r}")
+                        raise RobotConfigError(
+                            f"reactions.counter_action.gestures.{obj}.{side}", f"unknown posture {n!r}"
+                        )
                 self.gestures[obj][side] = list(names)
         for beh, side in self.side_of_behaviour.items():
             for obj, sides in self.gestures.items():
                 if side not in sides:
-                    raise RobotConfigError(f"reactions.counter_action.side.{beh}",
-                                           f"maps to side {side!r} but object {obj} has no gesture for it")
+                    raise RobotConfigError(
+                        f"reactions.counter_action.side.{beh}",
+                        f"maps to side {side!r} but object {obj} has no gesture for it",
+                    )
 
     def _load_sequence(self, seq: list) -> list:
         out = []
@@ -233,29 +236,47 @@ class ReactionLibrary:
         for s in self.sequence:
             kind, name, wait = s["do"], s["name"], bool(s.get("wait", True))
             if kind == "expression":
-                add(name=name, kind="expression", part="face", face=list(self.expressions[s["expression"]]),
-                    wait=wait)
+                add(name=name, kind="expression", part="face", face=list(self.expressions[s["expression"]]), wait=wait)
             elif kind == "face_raw":
                 add(name=name, kind="face_raw", part="face", face=[str(c) for c in s.get("codes", [])], wait=wait)
             elif kind == "blink":
-                add(name=name, kind="blink", part="face", duration=self.blink_closed_time,
-                    face=[self.blink_closed, self.blink_open], wait=bool(s.get("wait", False)))
+                add(
+                    name=name,
+                    kind="blink",
+                    part="face",
+                    duration=self.blink_closed_time,
+                    face=[self.blink_closed, self.blink_open],
+                    wait=bool(s.get("wait", False)),
+                )
             elif kind == "gaze":
                 if s.get("target", "object") != "object":
                     raise ValueError(f"gaze step {name}: only target 'object' is supported")
                 if controller:
                     add(name=name, kind="gaze", part="gaze", point=target, duration=self.gaze_settle, wait=wait)
                 else:
-                    add(name=name, kind="posture", part=HEAD, joints=self.head_joints_for(target),
-                        duration=self.gaze_duration, point=target, wait=wait)
+                    add(
+                        name=name,
+                        kind="posture",
+                        part=HEAD,
+                        joints=self.head_joints_for(target),
+                        duration=self.gaze_duration,
+                        point=target,
+                        wait=wait,
+                    )
             elif kind in ("posture", "counter_action"):
                 names = [s["posture"]] if kind == "posture" else gesture
                 for k, pname in enumerate(names):
                     p = self.postures[pname]
                     label = name if kind == "posture" else f"{name}:{pname}"
                     last = k == len(names) - 1
-                    add(name=label, kind="posture", part=p.part, joints=dict(p.joints), duration=p.duration,
-                        wait=wait if last else True)
+                    add(
+                        name=label,
+                        kind="posture",
+                        part=p.part,
+                        joints=dict(p.joints),
+                        duration=p.duration,
+                        wait=wait if last else True,
+                    )
             elif kind == "hold":
                 add(name=name, kind="hold", duration=float(s["duration"]), wait=True)
         return ReactionPlan(d, steps, side, list(gesture), target, source)

@@ -63,8 +63,17 @@ class RosTrajectoryBackend(RobotBackend):
     kind = "ros"
     is_real = True
 
-    def __init__(self, specs: dict, clock, io, feedback: bool = False, feedback_timeout: float = 0.5,
-                 stop_duration: float = 0.1, home: dict | None = None, command_log: CommandLog | None = None):
+    def __init__(
+        self,
+        specs: dict,
+        clock,
+        io,
+        feedback: bool = False,
+        feedback_timeout: float = 0.5,
+        stop_duration: float = 0.1,
+        home: dict | None = None,
+        command_log: CommandLog | None = None,
+    ):
         super().__init__(specs, command_log)
         self.clock, self.io = clock, io
         self.model = MockICub(specs, clock, home)
@@ -77,8 +86,7 @@ class RosTrajectoryBackend(RobotBackend):
     @classmethod
     def from_config(cls, specs, r, clock, io, command_log, home) -> RosTrajectoryBackend:
         """Build from the validated ``ros:`` section of config/icub.yaml (config_schema.RosSection)."""
-        return cls(specs, clock, io, bool(r.feedback_topic), r.feedback_timeout, r.stop_duration, home,
-                   command_log)
+        return cls(specs, clock, io, bool(r.feedback_topic), r.feedback_timeout, r.stop_duration, home, command_log)
 
     def update_feedback(self, names, positions_rad) -> None:
         """Joint state of the robot (iCub names, radians); unknown names are ignored."""
@@ -107,8 +115,7 @@ class RosTrajectoryBackend(RobotBackend):
     def _publish(self, part: str, targets: np.ndarray, duration: float) -> None:
         spec = self.spec(part)
         cmd = TrajectoryCommand(part, list(spec.joints), np.radians(targets).tolist(), float(duration))
-        self.command_log.add("sent", part, f"trajectory {duration:.3f} s " +
-                             " ".join(f"{v:.2f}" for v in targets))
+        self.command_log.add("sent", part, f"trajectory {duration:.3f} s " + " ".join(f"{v:.2f}" for v in targets))
         self.io.publish_trajectory(cmd)
 
     def move(self, part: str, targets, speeds) -> None:

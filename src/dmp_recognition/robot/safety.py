@@ -32,8 +32,9 @@ class SafetyLimits:
         Distance kept from the robot limits, degrees.
     """
 
-    def __init__(self, specs: dict, envelope: dict | None = None, hardware: dict | None = None,
-                 margin_deg: float = 0.0):
+    def __init__(
+        self, specs: dict, envelope: dict | None = None, hardware: dict | None = None, margin_deg: float = 0.0
+    ):
         self.specs = specs
         self.margin_deg = float(margin_deg)
         self._lower: dict = {}
@@ -67,8 +68,10 @@ class SafetyLimits:
             bad = np.nonzero(lo > hi)[0]
             if bad.size:
                 j = spec.joints[bad[0]]
-                raise RobotConfigError(f"safety: empty allowed range for {part}.{j} "
-                                       f"(robot limits and envelope do not overlap: [{lo[bad[0]]}, {hi[bad[0]]}])")
+                raise RobotConfigError(
+                    f"safety: empty allowed range for {part}.{j} "
+                    f"(robot limits and envelope do not overlap: [{lo[bad[0]]}, {hi[bad[0]]}])"
+                )
             self._lower[part], self._upper[part] = lo, hi
             self._speed[part] = spec.max_speed.copy()
 
@@ -107,16 +110,20 @@ class SafetyLimits:
         lo, hi = self._lower[part], self._upper[part]
         tol = 1e-9
         for i in np.nonzero((t < lo - tol) | (t > hi + tol))[0]:
-            raise LimitViolation(f"{part}.{spec.joints[i]}: target {t[i]:.2f} deg outside allowed "
-                                 f"[{lo[i]:.2f}, {hi[i]:.2f}] deg ({self.source[part]} limits and envelope)", part)
+            raise LimitViolation(
+                f"{part}.{spec.joints[i]}: target {t[i]:.2f} deg outside allowed "
+                f"[{lo[i]:.2f}, {hi[i]:.2f}] deg ({self.source[part]} limits and envelope)",
+                part,
+            )
         if speeds is not None:
             v = np.abs(np.asarray(speeds, dtype=float))
             if v.shape != (spec.n,) or not np.all(np.isfinite(v)):
                 raise LimitViolation(f"{part}: reference speeds must be {spec.n} finite numbers", part)
             vmax = self._speed[part]
             for i in np.nonzero(v > vmax + tol)[0]:
-                raise LimitViolation(f"{part}.{spec.joints[i]}: speed {v[i]:.2f} deg/s above limit "
-                                     f"{vmax[i]:.2f} deg/s", part)
+                raise LimitViolation(
+                    f"{part}.{spec.joints[i]}: speed {v[i]:.2f} deg/s above limit {vmax[i]:.2f} deg/s", part
+                )
 
 
 class EStop:
@@ -127,7 +134,7 @@ class EStop:
         self.active = False
         self.reason = ""
         self.count = 0
-        self.delivered = True      # the last e-stop's stop reached every part
+        self.delivered = True  # the last e-stop's stop reached every part
         self.undelivered: dict = {}  # part -> why the stop could not be delivered (last e-stop)
 
     def trigger(self, reason: str) -> bool:
@@ -189,8 +196,8 @@ class ActuatorOwnership:
     def __init__(self) -> None:
         self._lock = threading.RLock()
         self._owner: dict = {}
-        self._pausable: dict = {}   # actuator -> (owner, pause_fn, resume_fn)
-        self._paused: dict = {}     # actuator -> (owner, resume_fn) of a paused pausable owner
+        self._pausable: dict = {}  # actuator -> (owner, pause_fn, resume_fn)
+        self._paused: dict = {}  # actuator -> (owner, resume_fn) of a paused pausable owner
 
     def register_pausable(self, actuator: str, owner: str, pause, resume) -> None:
         """Make ``owner`` the default, pausable owner of ``actuator`` (pause()/resume() called around claims)."""

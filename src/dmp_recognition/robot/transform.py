@@ -55,8 +55,7 @@ class RootTransform:
         return self.rotation @ np.asarray(p_root, dtype=float).reshape(3) + self.position
 
 
-def head_angles_for_point(p_root, neck_origin=(0.0, 0.0, 0.0), yaw_sign: float = 1.0,
-                          pitch_sign: float = 1.0) -> tuple:
+def head_angles_for_point(p_root, neck_origin=(0.0, 0.0, 0.0), yaw_sign: float = 1.0, pitch_sign: float = 1.0) -> tuple:
     """Neck yaw and pitch (degrees) that point the head at a root-frame point.
 
     Parameters

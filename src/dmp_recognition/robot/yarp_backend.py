@@ -137,9 +137,11 @@ class ControlBoardClient:
         line = port.rpc(text, retry=read)
         r = parse_reply(line, echo)
         if r.status == "nak":
-            raise YarpNak(f"{port.name} answered [nak] to '{text}': it does not understand the classic "
-                          f"controlboard text vocabulary (YARP 4 serves it elsewhere, e.g. <part>/nws/rpc:i? "
-                          f"set yarp.ports)")
+            raise YarpNak(
+                f"{port.name} answered [nak] to '{text}': it does not understand the classic "
+                f"controlboard text vocabulary (YARP 4 serves it elsewhere, e.g. <part>/nws/rpc:i? "
+                f"set yarp.ports)"
+            )
         if not r.ok:
             raise YarpCommandFailed(f"{port.name}: '{text}' answered {line!r}")
         return r
@@ -175,11 +177,12 @@ class ControlBoardClient:
         answers another joint's limits for an index out of range."""
         n = self.n if self.n is not None else self.axes()
         if not 0 <= int(j) < n:
-            raise YarpCommandFailed(f"{self.port.name}: joint {j} out of range (the part has {n} joints); "
-                                    f"'get llim {j}' not sent")
+            raise YarpCommandFailed(
+                f"{self.port.name}: joint {j} out of range (the part has {n} joints); 'get llim {j}' not sent"
+            )
         r = self._rpc([V("get"), V("llim"), int(j)], ("llim",), read=True)
         nums = [v for v in r.values if isinstance(v, (int, float))]
-        if len(nums) == 3 and int(nums[0]) == j:   # some servers echo the joint index
+        if len(nums) == 3 and int(nums[0]) == j:  # some servers echo the joint index
             nums = nums[1:]
         if len(nums) != 2:
             raise YarpProtocolError(f"{self.port.name}: cannot read limits of joint {j} from {r.text!r}")
@@ -257,13 +260,29 @@ class YarpBackend(RobotBackend):
     kind = "yarp"
     is_real = True
 
-    def __init__(self, specs: dict, resolver: NameServerClient, ports: dict, robot: str = "/icub",
-                 client_name: str = "/dmp_recognition/icub_controller", timeout: float = 0.5,
-                 connect_timeout: float = 1.0, reconnect_attempts: int = 2, reconnect_backoff: float = 0.2,
-                 emotions_reply="auto", blinker_pause: str = "stop", blinker_resume: str = "start",
-                 set_position_mode: bool = True, stop_connection: bool = True, vocab_style: str = "bare",
-                 command_log: CommandLog | None = None, stop_attempts: int = 1, done_tolerance_deg: float = 0.5,
-                 done_samples: int = 3, emotions_detect_timeout: float = 0.3):
+    def __init__(
+        self,
+        specs: dict,
+        resolver: NameServerClient,
+        ports: dict,
+        robot: str = "/icub",
+        client_name: str = "/dmp_recognition/icub_controller",
+        timeout: float = 0.5,
+        connect_timeout: float = 1.0,
+        reconnect_attempts: int = 2,
+        reconnect_backoff: float = 0.2,
+        emotions_reply="auto",
+        blinker_pause: str = "stop",
+        blinker_resume: str = "start",
+        set_position_mode: bool = True,
+        stop_connection: bool = True,
+        vocab_style: str = "bare",
+        command_log: CommandLog | None = None,
+        stop_attempts: int = 1,
+        done_tolerance_deg: float = 0.5,
+        done_samples: int = 3,
+        emotions_detect_timeout: float = 0.3,
+    ):
         super().__init__(specs, command_log)
         if emotions_reply not in ("auto", True, False):
             raise RobotConfigError(f"yarp.emotions_reply: {emotions_reply!r} not in (auto, true, false)")
@@ -275,9 +294,15 @@ class YarpBackend(RobotBackend):
                 raise RobotConfigError(f"yarp.ports.{part}: no controlboard port configured")
         self.client_name = client_name
         self.instance = instance_name(client_name)
-        self._new_port = functools.partial(YarpPort, resolver=resolver, timeout=timeout,
-                                           connect_timeout=connect_timeout, attempts=reconnect_attempts,
-                                           backoff=reconnect_backoff, log=self.command_log)
+        self._new_port = functools.partial(
+            YarpPort,
+            resolver=resolver,
+            timeout=timeout,
+            connect_timeout=connect_timeout,
+            attempts=reconnect_attempts,
+            backoff=reconnect_backoff,
+            log=self.command_log,
+        )
         self.emotions_reply = emotions_reply
         self.emotions_detect_timeout = float(emotions_detect_timeout)
         self._face_replies: bool | None = None if emotions_reply == "auto" else bool(emotions_reply)
@@ -291,20 +316,24 @@ class YarpBackend(RobotBackend):
         for part in specs:
             name = self.port_names[part]
             cmd = self._new_port(name, client_name=connection_name(self.instance, part, "cmd"))
-            stop = (self._new_port(name, client_name=connection_name(self.instance, part, "stop"))
-                    if stop_connection else None)
+            stop = (
+                self._new_port(name, client_name=connection_name(self.instance, part, "stop"))
+                if stop_connection
+                else None
+            )
             self.boards[part] = ControlBoardClient(cmd, stop, vocab_style)
         self._ports: dict = {}
         for key in ("emotions", "face_raw", "gaze", "blinker"):
             if self.port_names.get(key):
-                self._ports[key] = self._new_port(self.port_names[key],
-                                                  client_name=connection_name(self.instance, key, "cmd"))
+                self._ports[key] = self._new_port(
+                    self.port_names[key], client_name=connection_name(self.instance, key, "cmd")
+                )
         gaze = self.port_names.get("gaze", "")
         self.has_gaze_controller = bool(gaze)
         self.gaze_stream = gaze.endswith(":i") or gaze.endswith("xd")
         self._hw_limits: dict = {}
-        self._targets: dict = {}   # part -> last commanded targets (deg), for encoder-based done detection
-        self._settled: dict = {}   # part -> consecutive encoder reads within tolerance
+        self._targets: dict = {}  # part -> last commanded targets (deg), for encoder-based done detection
+        self._settled: dict = {}  # part -> consecutive encoder reads within tolerance
         self._face = FaceState()
         self._face_lock = threading.Lock()
         self.connected = False
@@ -320,15 +349,34 @@ class YarpBackend(RobotBackend):
             resolver = NameServerClient(ns.host, ns.port, client, y.connect_timeout, ns.protocol, command_log)
         else:
             try:
-                resolver = NameServerClient.from_conf(ns.conf_file or None, ns.namespace or None, client,
-                                                      y.connect_timeout, ns.protocol, command_log)
+                resolver = NameServerClient.from_conf(
+                    ns.conf_file or None, ns.namespace or None, client, y.connect_timeout, ns.protocol, command_log
+                )
             except YarpError as e:
                 raise RobotConfigError(f"yarp.name_server: {e}") from None
         ports = schema.to_dict(y.ports)
-        return cls(specs, resolver, ports, y.robot, client, y.timeout, y.connect_timeout, y.reconnect_attempts,
-                   y.reconnect_backoff, y.emotions_reply, y.blinker_pause, y.blinker_resume, y.set_position_mode,
-                   y.stop_connection, y.vocab_style, command_log, y.stop_attempts, y.done_tolerance_deg,
-                   y.done_samples, y.emotions_detect_timeout)
+        return cls(
+            specs,
+            resolver,
+            ports,
+            y.robot,
+            client,
+            y.timeout,
+            y.connect_timeout,
+            y.reconnect_attempts,
+            y.reconnect_backoff,
+            y.emotions_reply,
+            y.blinker_pause,
+            y.blinker_resume,
+            y.set_position_mode,
+            y.stop_connection,
+            y.vocab_style,
+            command_log,
+            y.stop_attempts,
+            y.done_tolerance_deg,
+            y.done_samples,
+            y.emotions_detect_timeout,
+        )
 
     def connection_names(self) -> dict:
         """Sender name of every connection, ``{(key, role): name}``."""
@@ -414,13 +462,16 @@ class YarpBackend(RobotBackend):
             if mode == "pos":
                 continue
             if not self.set_position_mode:
-                raise ControlModeError(f"{part} joint {j} ({self.spec(part).joints[j]}) is in mode {mode!r}, "
-                                       f"not position")
+                raise ControlModeError(
+                    f"{part} joint {j} ({self.spec(part).joints[j]}) is in mode {mode!r}, not position"
+                )
             cb.set_control_mode(j, "pos")
             mode = cb.control_mode(j)
             if mode != "pos":
-                raise ControlModeError(f"{part} joint {j} ({self.spec(part).joints[j]}) stays in mode {mode!r} "
-                                       f"after set icmd cmod {j} pos (hardware fault? idle?)")
+                raise ControlModeError(
+                    f"{part} joint {j} ({self.spec(part).joints[j]}) stays in mode {mode!r} "
+                    f"after set icmd cmod {j} pos (hardware fault? idle?)"
+                )
 
     def move(self, part: str, targets, speeds) -> None:
         """``set vels`` then ``set poss`` (ctpService pattern)."""
@@ -505,8 +556,10 @@ class YarpBackend(RobotBackend):
                 line = port.rpc(text, timeout=self.emotions_detect_timeout)
             except YarpTimeout:
                 self._face_replies = False
-                msg = (f"no reply within {self.emotions_detect_timeout} s: a plain reader; face commands are sent "
-                       f"without waiting from now on (yarp.emotions_reply: auto)")
+                msg = (
+                    f"no reply within {self.emotions_detect_timeout} s: a plain reader; face commands are sent "
+                    f"without waiting from now on (yarp.emotions_reply: auto)"
+                )
                 self.command_log.add("note", port.name, msg)
                 log.warning("%s: %s", port.name, msg)
                 return
@@ -521,8 +574,11 @@ class YarpBackend(RobotBackend):
         self._face_send(port, format_bottle([V("set"), V(part), V(emotion)], self.vocab_style))
         with self._face_lock:
             for p in ("leb", "reb", "mou", "eli") if part == "all" else (part,):
-                setattr(self._face, {"leb": "left_eyebrow", "reb": "right_eyebrow", "mou": "mouth",
-                                     "eli": "eyelids"}[p], emotion)
+                setattr(
+                    self._face,
+                    {"leb": "left_eyebrow", "reb": "right_eyebrow", "mou": "mouth", "eli": "eyelids"}[p],
+                    emotion,
+                )
 
     def set_face_raw(self, code: str) -> None:
         """Raw code: alone with ``do`` to the raw port when configured, else ``set raw <code>`` to emotions."""

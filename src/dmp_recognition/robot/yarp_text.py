@@ -101,8 +101,7 @@ def read_yarp_conf(path=None, namespace: str | None = None) -> tuple:
     p = Path(os.path.expanduser(str(path))) if path else yarp_conf_path(namespace or None)
     if not p.is_file():
         ns = "" if path else f" (namespace {namespace or yarp_namespace()})"
-        raise YarpError(f"no YARP conf file {p}{ns}; run 'yarp conf <ip> <port>' or set "
-                        f"yarp.name_server.host/port")
+        raise YarpError(f"no YARP conf file {p}{ns}; run 'yarp conf <ip> <port>' or set yarp.name_server.host/port")
     words = p.read_text(encoding="utf-8", errors="replace").split()
     try:
         port = int(words[1])
@@ -146,8 +145,15 @@ class TextConnection:
     log : CommandLog, optional
     """
 
-    def __init__(self, contact: Contact, client_name: str, timeout: float, connect_timeout: float,
-                 ack: bool = False, log: CommandLog | None = None):
+    def __init__(
+        self,
+        contact: Contact,
+        client_name: str,
+        timeout: float,
+        connect_timeout: float,
+        ack: bool = False,
+        log: CommandLog | None = None,
+    ):
         self.contact = contact
         self.client_name = client_name
         self.timeout = float(timeout)
@@ -174,8 +180,10 @@ class TextConnection:
         line = self.readline()
         if not line.startswith("Welcome"):
             self.close(send_quit=False)
-            raise YarpProtocolError(f"{self.label} answered {line!r} to CONNECT (expected 'Welcome ...'): "
-                                    f"not a YARP port speaking the text carrier?")
+            raise YarpProtocolError(
+                f"{self.label} answered {line!r} to CONNECT (expected 'Welcome ...'): "
+                f"not a YARP port speaking the text carrier?"
+            )
         self._sock.settimeout(self.timeout)
         return self
 
@@ -321,8 +329,15 @@ class NameServerClient:
     log : CommandLog, optional
     """
 
-    def __init__(self, host: str, port: int, client_name: str, timeout: float, protocol: str = "connect",
-                 log: CommandLog | None = None):
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        client_name: str,
+        timeout: float,
+        protocol: str = "connect",
+        log: CommandLog | None = None,
+    ):
         if protocol not in ("connect", "legacy"):
             raise YarpError(f"name server protocol {protocol!r} not in ('connect', 'legacy')")
         self.host, self.port = host, int(port)
@@ -331,8 +346,15 @@ class NameServerClient:
         self.conf_lookup: tuple | None = None  # (path or None, namespace or None) when the address came from a conf
 
     @classmethod
-    def from_conf(cls, path, namespace: str | None, client_name: str, timeout: float, protocol: str = "connect",
-                  log: CommandLog | None = None) -> NameServerClient:
+    def from_conf(
+        cls,
+        path,
+        namespace: str | None,
+        client_name: str,
+        timeout: float,
+        protocol: str = "connect",
+        log: CommandLog | None = None,
+    ) -> NameServerClient:
         """Address from the YARP conf file (re-read before every query, so a name server that came back on
         another address after a restart is found)."""
         host, port = read_yarp_conf(path, namespace)
@@ -355,8 +377,13 @@ class NameServerClient:
         queries need distinct names (YARP closes an older connection with the same name).
         """
         self._refresh()
-        conn = TextConnection(Contact("/root", self.host, self.port), client_name or self.client_name,
-                              self.timeout, self.timeout, log=self.log)
+        conn = TextConnection(
+            Contact("/root", self.host, self.port),
+            client_name or self.client_name,
+            self.timeout,
+            self.timeout,
+            log=self.log,
+        )
         try:
             if self.protocol == "connect":
                 conn.open()
@@ -366,8 +393,9 @@ class NameServerClient:
                 try:
                     conn._sock = socket.create_connection((self.host, self.port), self.timeout)
                 except OSError as e:
-                    raise YarpConnectionClosed(f"cannot connect to the name server at {self.host}:{self.port}: "
-                                               f"{e}") from None
+                    raise YarpConnectionClosed(
+                        f"cannot connect to the name server at {self.host}:{self.port}: {e}"
+                    ) from None
                 conn._sock.settimeout(self.timeout)
                 conn._send(f"NAME_SERVER query {name}\n", log=True)
             lines = []
@@ -393,8 +421,10 @@ class NameServerClient:
                     return Contact(name, kv["ip"], int(kv["port"]), kv.get("type", "tcp"))
                 except (KeyError, ValueError):
                     raise YarpProtocolError(f"name server: cannot parse registration {line!r}") from None
-        raise YarpPortNotFound(f"port {name} is not registered on the name server {self.host}:{self.port} "
-                               f"(is the module running? is the robot prefix right?)")
+        raise YarpPortNotFound(
+            f"port {name} is not registered on the name server {self.host}:{self.port} "
+            f"(is the module running? is the robot prefix right?)"
+        )
 
 
 class YarpPort:
@@ -416,9 +446,18 @@ class YarpPort:
     ack : bool, optional (default: False)
     """
 
-    def __init__(self, name: str, resolver: NameServerClient, client_name: str, timeout: float,
-                 connect_timeout: float, attempts: int = 2, backoff: float = 0.2, log: CommandLog | None = None,
-                 ack: bool = False):
+    def __init__(
+        self,
+        name: str,
+        resolver: NameServerClient,
+        client_name: str,
+        timeout: float,
+        connect_timeout: float,
+        attempts: int = 2,
+        backoff: float = 0.2,
+        log: CommandLog | None = None,
+        ack: bool = False,
+    ):
         self.name, self.resolver, self.client_name = name, resolver, client_name
         self.timeout, self.connect_timeout = timeout, connect_timeout
         self.attempts, self.backoff = max(1, int(attempts)), float(backoff)
@@ -437,8 +476,9 @@ class YarpPort:
                 time.sleep(self.backoff)
             try:
                 contact = self.resolver.query(self.name, self.client_name)
-                self._conn = TextConnection(contact, self.client_name, self.timeout, self.connect_timeout,
-                                            self.ack, self.log).open()
+                self._conn = TextConnection(
+                    contact, self.client_name, self.timeout, self.connect_timeout, self.ack, self.log
+                ).open()
                 self.reconnects += 1
                 return self._conn
             except BackendUnavailable as e:  # incl. not registered (yet again, after a name-server restart)

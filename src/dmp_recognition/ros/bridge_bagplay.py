@@ -51,8 +51,7 @@ def main(argv: list | None = None) -> int:
         print(f"bridge_bagplay: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     if shutil.which(cmd[0]) is None:
-        print("bridge_bagplay: error: rosbag not found (install python3-rosbag / ros-<distro>-rosbag)",
-              file=sys.stderr)
+        print("bridge_bagplay: error: rosbag not found (install python3-rosbag / ros-<distro>-rosbag)", file=sys.stderr)
         return EXIT_USAGE
     if a.wait_for:
         from dmp_recognition.ros.bridge_demo import wait_for_services_xmlrpc

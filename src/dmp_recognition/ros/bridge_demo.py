@@ -48,8 +48,14 @@ def reaching_test_folder(seed: int = 2010, root: Path | None = None) -> Path:
         return folder
     folder.parent.mkdir(parents=True, exist_ok=True)
     ts = generate_reaching(seed=seed)
-    test = TrialSet(trials=interleave(ts.test), objects=ts.objects, behaviours=ts.behaviours, rate_hz=ts.rate_hz,
-                    dim=ts.dim, description=f"test split of the generated reaching set (seed {seed}), interleaved")
+    test = TrialSet(
+        trials=interleave(ts.test),
+        objects=ts.objects,
+        behaviours=ts.behaviours,
+        rate_hz=ts.rate_hz,
+        dim=ts.dim,
+        description=f"test split of the generated reaching set (seed {seed}), interleaved",
+    )
     tmp = Path(tempfile.mkdtemp(prefix=folder.name + ".", dir=folder.parent))
     try:
         write_trials(tmp / "set", test)
@@ -92,8 +98,12 @@ def main(argv: list | None = None) -> int:
     p = argparse.ArgumentParser(prog="bridge_demo", description=__doc__.split("\n\n")[0])
     p.add_argument("--trials", default="", help="trial folder to stream (default: the generated reaching test split)")
     p.add_argument("--seed", type=int, default=2010, help="seed of the generated reaching set")
-    p.add_argument("--wait-for", action="append", default=[],
-                   help="ROS service to wait for before streaming (repeatable), e.g. /recognizer/reset")
+    p.add_argument(
+        "--wait-for",
+        action="append",
+        default=[],
+        help="ROS service to wait for before streaming (repeatable), e.g. /recognizer/reset",
+    )
     p.add_argument("--wait-timeout", type=float, default=60.0, help="seconds to wait for those services")
     args, rest = p.parse_known_args(list(sys.argv[1:] if argv is None else argv))
     from dmp_recognition.mocap import simulator

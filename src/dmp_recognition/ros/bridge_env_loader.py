@@ -42,13 +42,17 @@ def main(argv=None) -> int:
     script = find_env_script()
     name = Path(__file__).name
     if not args:
-        print(f"usage: {name} COMMAND [ARGS...]  (sources {script or 'the package environment'}, then execs "
-              f"COMMAND)", file=sys.stderr)
+        print(
+            f"usage: {name} COMMAND [ARGS...]  (sources {script or 'the package environment'}, then execs COMMAND)",
+            file=sys.stderr,
+        )
         return 2
     if script is None or not script.is_file():
-        print(f"{name}: no environment script found ({script or 'no tools/env.sh or setup.bash above ' + __file__}"
-              f"; run tools/bootstrap.sh or install the workspace on this machine, or set {ENV_OVERRIDE})",
-              file=sys.stderr)
+        print(
+            f"{name}: no environment script found ({script or 'no tools/env.sh or setup.bash above ' + __file__}"
+            f"; run tools/bootstrap.sh or install the workspace on this machine, or set {ENV_OVERRIDE})",
+            file=sys.stderr,
+        )
         return 2
     os.execvp("bash", ["bash", "-c", 'source "$0" && exec "$@"', str(script), *args])
     return 127  # not reached

@@ -65,7 +65,11 @@ def main(argv: list | None = None) -> int:
         return 0
     name = Path(a.launch_file).name
     parts = [f"{n}" + (f" (did you mean {' or '.join(s)}?)" if s else "") for n, s in bad]
-    print(f"{name}: error: unknown launch argument(s): {', '.join(parts)}; declared: "
-          f"{', '.join(sorted(declared_args(a.launch_file)))}", file=sys.stderr, flush=True)
+    print(
+        f"{name}: error: unknown launch argument(s): {', '.join(parts)}; declared: "
+        f"{', '.join(sorted(declared_args(a.launch_file)))}",
+        file=sys.stderr,
+        flush=True,
+    )
     os.kill(os.getppid(), signal.SIGINT)
     return 2

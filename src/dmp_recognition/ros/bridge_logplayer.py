@@ -16,8 +16,12 @@ import sys
 import threading
 import time
 
-DEFAULT_LCM_URLS = ("", "udpm://239.255.76.67:7667", "udpm://239.255.76.67:7667?ttl=0",
-                    "udpm://239.255.76.67:7667?ttl=1")
+DEFAULT_LCM_URLS = (
+    "",
+    "udpm://239.255.76.67:7667",
+    "udpm://239.255.76.67:7667?ttl=0",
+    "udpm://239.255.76.67:7667?ttl=1",
+)
 EXIT_USAGE = 2
 STOP_GRACE_S = 2.0
 
@@ -51,8 +55,10 @@ def player_command(log: str, lcm_url: str, speed: float = 1.0, channels: str | N
         GLib regular expression of the channels to play (default: all).
     """
     if lcm_url.strip() in DEFAULT_LCM_URLS or lcm_url.strip().startswith("udpm://239.255.76.67:7667"):
-        raise ReplayError(f"refusing LCM URL {lcm_url!r}: replay on a private URL such as "
-                          f"udpm://239.255.76.67:<port>?ttl=0 (other programs use LCM's default group)")
+        raise ReplayError(
+            f"refusing LCM URL {lcm_url!r}: replay on a private URL such as "
+            f"udpm://239.255.76.67:<port>?ttl=0 (other programs use LCM's default group)"
+        )
     if not os.path.isfile(log):
         raise ReplayError(f"no LCM log at {log}")
     if not speed > 0:
@@ -80,15 +86,19 @@ def wait_for_services(names: list, timeout_s: float) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """Command line of the replay (``bridge_run.py dmp_recognition.ros.bridge_logplayer ...``)."""
-    p = argparse.ArgumentParser(prog="bridge_logplayer",
-                                description="Replay an LCM log with lcm-logplayer once the recognizer is up.")
+    p = argparse.ArgumentParser(
+        prog="bridge_logplayer", description="Replay an LCM log with lcm-logplayer once the recognizer is up."
+    )
     p.add_argument("log", help="LCM log file (lcm-logger output)")
     p.add_argument("--lcm-url", required=True, help="private LCM URL, e.g. udpm://239.255.76.67:7711?ttl=0")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1)")
     p.add_argument("--channels", default=None, help="regular expression of the channels to play (default: all)")
-    p.add_argument("--wait-for", action="append", default=None,
-                   help="ROS service to wait for before playing (repeatable; default /recognizer/reset; "
-                        "'none' to start at once)")
+    p.add_argument(
+        "--wait-for",
+        action="append",
+        default=None,
+        help="ROS service to wait for before playing (repeatable; default /recognizer/reset; 'none' to start at once)",
+    )
     p.add_argument("--wait-timeout", type=float, default=60.0, help="seconds to wait for the services")
     p.add_argument("--delay", type=float, default=0.0, help="seconds to wait after the services appeared")
     return p

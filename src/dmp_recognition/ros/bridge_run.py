@@ -34,8 +34,11 @@ def main(argv: list | None = None) -> int:
 
     args = strip_ros_args(list(sys.argv[1:] if argv is None else argv))
     if not args or args[0] in ("-h", "--help"):
-        print("usage: bridge_run.py MODULE [ARGS...]  (MODULE: dmp_recognition.<...> with main(argv))\n"
-              "Runs MODULE.main(ARGS) with ROS arguments (name:=value) removed, for roslaunch.", file=sys.stderr)
+        print(
+            "usage: bridge_run.py MODULE [ARGS...]  (MODULE: dmp_recognition.<...> with main(argv))\n"
+            "Runs MODULE.main(ARGS) with ROS arguments (name:=value) removed, for roslaunch.",
+            file=sys.stderr,
+        )
         return 0 if args else EXIT_USAGE
     name, rest = args[0], args[1:]
     if not name.startswith(PACKAGE_PREFIX):

@@ -32,8 +32,9 @@ def root_transform(config_path: str, parent: str = "world", child: str = "robot_
     t = TransformStamped()
     t.header.frame_id, t.child_frame_id = parent, child
     t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = pos
-    (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
-     t.transform.rotation.w) = (float(v) for v in q)
+    (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w) = (
+        float(v) for v in q
+    )
     return t
 
 

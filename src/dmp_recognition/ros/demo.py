@@ -105,7 +105,7 @@ def _proc_table() -> dict:
                 raw = f.read()
         except OSError:
             continue
-        fields = raw[raw.rfind(")") + 2:].split()  # after "pid (comm) ": state, ppid, ..., starttime at [19]
+        fields = raw[raw.rfind(")") + 2 :].split()  # after "pid (comm) ": state, ppid, ..., starttime at [19]
         table[int(name)] = (int(fields[1]), int(fields[19]), fields[0])
     return table
 
@@ -202,8 +202,15 @@ class DemoMonitor:
     the maximum duration.
     """
 
-    def __init__(self, trials_by_id: dict, speed: float = 1.0, printer=print, live: bool = False,
-                 rest_duration: float = 0.3, max_episode_duration: float = 5.0) -> None:
+    def __init__(
+        self,
+        trials_by_id: dict,
+        speed: float = 1.0,
+        printer=print,
+        live: bool = False,
+        rest_duration: float = 0.3,
+        max_episode_duration: float = 5.0,
+    ) -> None:
         self.trials_by_id = trials_by_id
         self.speed = float(speed)
         self.print = printer
@@ -237,8 +244,11 @@ class DemoMonitor:
             self.num_trials = ev.num_trials
             previous = self.outcomes[-1] if self.outcomes else None
             if ev.event == "start":
-                self.outcomes.append(TrialOutcome(ev.trial_index, ev.trial_id, (ev.behaviour, ev.object),
-                                                  ev.utime * 1e-6, ev.device_time))
+                self.outcomes.append(
+                    TrialOutcome(
+                        ev.trial_index, ev.trial_id, (ev.behaviour, ev.object), ev.utime * 1e-6, ev.device_time
+                    )
+                )
             elif ev.event == "end" and previous is not None:
                 previous.ended = True
         if ev.event == "start" and previous is not None:
@@ -394,8 +404,9 @@ class DemoMonitor:
         with self.lock:
             if o.reported:
                 return
-            earlier = [e for e in self.outcomes[:self.outcomes.index(o)] if not e.reported] if o in self.outcomes \
-                else []
+            earlier = (
+                [e for e in self.outcomes[: self.outcomes.index(o)] if not e.reported] if o in self.outcomes else []
+            )
         for e in earlier:
             self._report(e)
         settled = self._settled(o)
@@ -415,8 +426,7 @@ class DemoMonitor:
             dec = f"{o.decision[0]}({o.decision[1]})"
             pct = "n/a" if not math.isfinite(o.fraction) else f"{100 * o.fraction:5.1f} %"
             verdict = "" if o.true is None else ("ok    " if o.correct else "WRONG ")
-            line = (f"{head} decided {dec:6s} {verdict}after {o.latency:.2f} s from onset, at {pct} of the "
-                    "motion")
+            line = f"{head} decided {dec:6s} {verdict}after {o.latency:.2f} s from onset, at {pct} of the motion"
             if o.rejected:
                 line += ", then RETRACTED at its end (no known action)"
         steps = [r.split(" ", 1)[1] for r in o.reaction if r.startswith("step ")]
@@ -450,29 +460,50 @@ class DemoMonitor:
         def mean(v: list) -> float:
             return sum(v) / len(v) if v else math.nan
 
-        return {"trials": n, "decided": len(dec), "correct": len(ok),
-                "accuracy": len(ok) / n if n and not self.live else math.nan,
-                "earliness_correct": mean(fr_ok), "earliness_all": mean(fr_all), "reactions_done": reacted,
-                "rejected": rejected}
+        return {
+            "trials": n,
+            "decided": len(dec),
+            "correct": len(ok),
+            "accuracy": len(ok) / n if n and not self.live else math.nan,
+            "earliness_correct": mean(fr_ok),
+            "earliness_all": mean(fr_all),
+            "reactions_done": reacted,
+            "rejected": rejected,
+        }
 
     def summary_line(self) -> str:
         """The summary as printed at the end of the demo."""
         s = self.summary()
         tail = f"robot reactions completed: {s['reactions_done']}"
         if self.live:
-            return (f"summary: {s['trials']} episodes, {s['decided']} decided, {s['rejected']} rejected (no known "
-                    f"action); no ground truth on live input; mean decision at {_pct(s['earliness_all'])} of the "
-                    f"motion (episode scale); {tail}")
-        return (f"summary: {s['correct']}/{s['trials']} correct (accuracy {100 * s['accuracy']:.1f} %), "
-                f"{s['decided']} decided; mean decision at {_pct(s['earliness_correct'])} of the motion (correct "
-                f"decisions), {_pct(s['earliness_all'])} (all decisions); {tail}"
-                + (f"; rejected (no known action): {s['rejected']}" if s["rejected"] else ""))
+            return (
+                f"summary: {s['trials']} episodes, {s['decided']} decided, {s['rejected']} rejected (no known "
+                f"action); no ground truth on live input; mean decision at {_pct(s['earliness_all'])} of the "
+                f"motion (episode scale); {tail}"
+            )
+        return (
+            f"summary: {s['correct']}/{s['trials']} correct (accuracy {100 * s['accuracy']:.1f} %), "
+            f"{s['decided']} decided; mean decision at {_pct(s['earliness_correct'])} of the motion (correct "
+            f"decisions), {_pct(s['earliness_all'])} (all decisions); {tail}"
+            + (f"; rejected (no known action): {s['rejected']}" if s["rejected"] else "")
+        )
 
 
-def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = None, mode: str = "paper",
-             upsilon: float = 1.9, speed: float = 1.0, console: bool = False, log: str | None = None,
-             hardware: dict | None = None, timeout: float | None = None, extra_args: list | None = None,
-             rest: float = 4.0, mode_params: str | None = None) -> int:
+def run_demo(
+    trials: int = 12,
+    all_trials: bool = False,
+    model: str | None = None,
+    mode: str = "paper",
+    upsilon: float = 1.9,
+    speed: float = 1.0,
+    console: bool = False,
+    log: str | None = None,
+    hardware: dict | None = None,
+    timeout: float | None = None,
+    extra_args: list | None = None,
+    rest: float = 4.0,
+    mode_params: str | None = None,
+) -> int:
     """Run the demo; returns a process exit code.
 
     0 when every simulated trial was followed to its end (live input: when the user stopped it or ``timeout``
@@ -485,21 +516,51 @@ def run_demo(trials: int = 12, all_trials: bool = False, model: str | None = Non
     procs: list = []
     with stop_on_signals():
         try:
-            return _run(procs, trials, all_trials, model, mode, upsilon, speed, console, log, hardware, timeout,
-                        extra_args or [], rest, mode_params)
+            return _run(
+                procs,
+                trials,
+                all_trials,
+                model,
+                mode,
+                upsilon,
+                speed,
+                console,
+                log,
+                hardware,
+                timeout,
+                extra_args or [],
+                rest,
+                mode_params,
+            )
         except StopRequested as exc:  # raised before the monitor ran (start-up)
             _say(f"demo stopped by {exc} during start-up")
             return 128 + exc.signum
         finally:
             if procs:
                 left = stop_stack(procs)
-                _say("demo stopped: roslaunch and roscore shut down" if not left else
-                     f"demo stopped; processes that did not stop: {sorted(left)}")
+                _say(
+                    "demo stopped: roslaunch and roscore shut down"
+                    if not left
+                    else f"demo stopped; processes that did not stop: {sorted(left)}"
+                )
 
 
-def _run(procs: list, trials: int, all_trials: bool, model: str | None, mode: str, upsilon: float, speed: float,
-         console: bool, log: str | None, hardware: dict | None, timeout: float | None, extra_args: list,
-         rest: float, mode_params: str | None) -> int:
+def _run(
+    procs: list,
+    trials: int,
+    all_trials: bool,
+    model: str | None,
+    mode: str,
+    upsilon: float,
+    speed: float,
+    console: bool,
+    log: str | None,
+    hardware: dict | None,
+    timeout: float | None,
+    extra_args: list,
+    rest: float,
+    mode_params: str | None,
+) -> int:
     import lcm
     import rospy
 
@@ -528,22 +589,42 @@ def _run(procs: list, trials: int, all_trials: bool, model: str | None, mode: st
     if log:
         launch = ["demo_replay.launch", f"log:={Path(log).resolve()}", f"speed:={speed}"]
     elif live and hardware is not None:
-        launch = ["recognition.launch", f"source:={hardware['source']}", f"framing:={hardware['framing']}",
-                  f"robot_backend:={hardware.get('robot_backend', 'mock')}"]
+        launch = [
+            "recognition.launch",
+            f"source:={hardware['source']}",
+            f"framing:={hardware['framing']}",
+            f"robot_backend:={hardware.get('robot_backend', 'mock')}",
+        ]
     else:
         # with the console the trials loop until the operator quits; printed mode streams them once
-        launch = ["demo.launch", f"limit:={limit}", f"loop:={'true' if console else 'false'}", f"speed:={speed}",
-                  f"trials:={folder}", f"rest:={rest}", "wait:=true", "sim_required:=false"]
+        launch = [
+            "demo.launch",
+            f"limit:={limit}",
+            f"loop:={'true' if console else 'false'}",
+            f"speed:={speed}",
+            f"trials:={folder}",
+            f"rest:={rest}",
+            "wait:=true",
+            "sim_required:=false",
+        ]
     cmd = ["roslaunch", "-p", str(port), "--wait", "dmp_recognition", *launch, *common, *extra_args]
     _say(f"ROS master: {env['ROS_MASTER_URI']} (free port), LCM: {lcm_url}")
     _say(f"starting: {' '.join(cmd)}")
     launch_log_path = ros_home / "demo_roslaunch.log"
     with open(launch_log_path, "w") as launch_log:
-        procs.append(subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.STDOUT, start_new_session=True))
+        procs.append(
+            subprocess.Popen(
+                ["roscore", "-p", str(port)],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
+        )
         core = procs[-1]
-        procs.append(subprocess.Popen(cmd, env=env, stdout=launch_log, stderr=subprocess.STDOUT,
-                                      start_new_session=True))
+        procs.append(
+            subprocess.Popen(cmd, env=env, stdout=launch_log, stderr=subprocess.STDOUT, start_new_session=True)
+        )
         proc = procs[-1]
         # the console owns the terminal: the per-trial lines then go to the launch log instead
         printer = (lambda line: print(line, file=launch_log, flush=True)) if console else _say
@@ -578,8 +659,18 @@ def _run(procs: list, trials: int, all_trials: bool, model: str | None, mode: st
             stop.set()
 
 
-def _follow(monitor: DemoMonitor, proc: subprocess.Popen, live: bool, limit: int, rest: float, speed: float,
-            timeout: float | None, hardware: dict | None, log: str | None, launch_log: Path) -> int:
+def _follow(
+    monitor: DemoMonitor,
+    proc: subprocess.Popen,
+    live: bool,
+    limit: int,
+    rest: float,
+    speed: float,
+    timeout: float | None,
+    hardware: dict | None,
+    log: str | None,
+    launch_log: Path,
+) -> int:
     """Print the trials as they end, then the summary; returns the exit code (see :func:`run_demo`)."""
     import rospy
 
@@ -595,8 +686,10 @@ def _follow(monitor: DemoMonitor, proc: subprocess.Popen, live: bool, limit: int
         _say(f"replaying {log} at speed {speed:g}: its recorded trials, with the rests they were recorded with\n")
     else:
         budget = timeout or (60.0 + limit * (3.0 + rest) * 1.5 / max(speed, 1e-3))
-        _say(f"streaming {limit} held-out test trials with {rest:g} s rests "
-             f"(about {limit * (2.6 + rest) / speed:.0f} s)\n")
+        _say(
+            f"streaming {limit} held-out test trials with {rest:g} s rests "
+            f"(about {limit * (2.6 + rest) / speed:.0f} s)\n"
+        )
     t_end = time.monotonic() + budget
     try:
         while not monitor.done.wait(0.5):

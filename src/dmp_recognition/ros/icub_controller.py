@@ -72,8 +72,15 @@ class _RosIO:
 
 def face_msg(f, frame_id: str = "head") -> FaceState:
     """dmp_recognition/FaceState from a robot.model.FaceState (header: now, ``frame_id``)."""
-    m = FaceState(left_eyebrow=f.left_eyebrow, right_eyebrow=f.right_eyebrow, mouth=f.mouth, eyelids=f.eyelids,
-                  eyelids_open=f.eyelids_open, blinks=f.blinks, eyelids_owner=f.eyelids_owner)
+    m = FaceState(
+        left_eyebrow=f.left_eyebrow,
+        right_eyebrow=f.right_eyebrow,
+        mouth=f.mouth,
+        eyelids=f.eyelids,
+        eyelids_open=f.eyelids_open,
+        blinks=f.blinks,
+        eyelids_owner=f.eyelids_owner,
+    )
     m.header.stamp = rospy.Time.now()
     m.header.frame_id = frame_id
     return m
@@ -82,10 +89,21 @@ def face_msg(f, frame_id: str = "head") -> FaceState:
 def event_msg(e, frame_id: str = "root_link") -> ReactionEvent:
     """dmp_recognition/ReactionEvent (radians) from a robot.model.ReactionEvent (degrees); the header's
     ``frame_id`` is the robot root frame ``target_point`` is expressed in."""
-    m = ReactionEvent(kind=e.kind, reaction_id=e.reaction_id, episode=e.episode, behaviour=e.behaviour,
-                      object=e.object, step=e.step, step_kind=e.step_kind, step_index=e.step_index, part=e.part,
-                      joint_names=list(e.joint_names), targets=[math.radians(v) for v in e.targets_deg],
-                      detail=e.detail, reason=e.reason)
+    m = ReactionEvent(
+        kind=e.kind,
+        reaction_id=e.reaction_id,
+        episode=e.episode,
+        behaviour=e.behaviour,
+        object=e.object,
+        step=e.step,
+        step_kind=e.step_kind,
+        step_index=e.step_index,
+        part=e.part,
+        joint_names=list(e.joint_names),
+        targets=[math.radians(v) for v in e.targets_deg],
+        detail=e.detail,
+        reason=e.reason,
+    )
     m.header.stamp = rospy.Time.now()
     m.header.frame_id = frame_id
     if e.target_point is not None:
@@ -150,12 +168,14 @@ class IcubControllerNode:
         self.updater.period = 1.0 / rc.diagnostics_rate
         self.updater.add("safety", lambda stat: fill_safety(stat, self.ctl.status()))
         sr, tr = self.ctl.params.state_rate, self.ctl.params.tick_rate
-        self._js_bounds = {"min": sr, "max": sr}      # kept alive: the frequency checks read them
+        self._js_bounds = {"min": sr, "max": sr}  # kept alive: the frequency checks read them
         self._loop_bounds = {"min": tr, "max": tr}
         self.js_freq = diagnostic_updater.HeaderlessTopicDiagnostic(
-            "joint_states", self.updater, diagnostic_updater.FrequencyStatusParam(self._js_bounds, 0.1, 10))
+            "joint_states", self.updater, diagnostic_updater.FrequencyStatusParam(self._js_bounds, 0.1, 10)
+        )
         self.loop_freq = diagnostic_updater.FrequencyStatus(
-            diagnostic_updater.FrequencyStatusParam(self._loop_bounds, 0.1, 10), "controller loop")
+            diagnostic_updater.FrequencyStatusParam(self._loop_bounds, 0.1, 10), "controller loop"
+        )
         self.updater.add(self.loop_freq)
         self.pub_armed = rospy.Publisher("~armed", Bool, queue_size=1, latch=True)
         self.pub_estop = rospy.Publisher("~estopped", Bool, queue_size=1, latch=True)
@@ -164,14 +184,13 @@ class IcubControllerNode:
             rospy.Subscriber(rc.ros.feedback_topic, JointState, self._on_feedback, queue_size=10)
         self._last_flags = None
         self._publish_flags()
-        rospy.Subscriber(rc.decision_topic, Decision, self._on_decision,
-                         queue_size=10)
+        rospy.Subscriber(rc.decision_topic, Decision, self._on_decision, queue_size=10)
         self._retracted = set()
-        rospy.Subscriber(rc.signals_topic, RecognitionSignals, self._on_signals,
-                         queue_size=100)
+        rospy.Subscriber(rc.signals_topic, RecognitionSignals, self._on_signals, queue_size=100)
         for part in self.ctl.backend.parts():
-            rospy.Subscriber(f"~{part}/command", JointTrajectory, self._on_trajectory, callback_args=part,
-                             queue_size=10)
+            rospy.Subscriber(
+                f"~{part}/command", JointTrajectory, self._on_trajectory, callback_args=part, queue_size=10
+            )
         rospy.Subscriber("~cmd/arm", Bool, lambda m: self._arm(m.data))
         rospy.Subscriber("~cmd/estop", Bool, lambda m: self._estop("e-stop topic") if m.data else None)
         rospy.Subscriber("~cmd/reset", Empty, lambda m: self._reset())
@@ -180,8 +199,12 @@ class IcubControllerNode:
         rospy.Service("~reset", Trigger, lambda req: TriggerResponse(*self._reset()))
         self._thread = threading.Thread(target=self._loop, name="icub_controller loop", daemon=True)
         rospy.on_shutdown(self.ctl.close)
-        rospy.loginfo("icub_controller: %s backend, %s, decisions on %s", self.ctl.backend.kind,
-                      "armed" if self.ctl.armed else "disarmed", rc.decision_topic)
+        rospy.loginfo(
+            "icub_controller: %s backend, %s, decisions on %s",
+            self.ctl.backend.kind,
+            "armed" if self.ctl.armed else "disarmed",
+            rc.decision_topic,
+        )
 
     # ------------------------------------------------------------------ callbacks
     def _on_feedback(self, m: JointState) -> None:
@@ -192,8 +215,9 @@ class IcubControllerNode:
 
     def _on_decision(self, m: Decision) -> None:
         p = m.object_position
-        self.ctl.on_decision(DecisionInput(m.behaviour, m.object, (p.x, p.y, p.z), m.header.frame_id, m.episode,
-                                           m.header.stamp.to_sec()))
+        self.ctl.on_decision(
+            DecisionInput(m.behaviour, m.object, (p.x, p.y, p.z), m.header.frame_id, m.episode, m.header.stamp.to_sec())
+        )
 
     def _on_signals(self, m: RecognitionSignals) -> None:
         """Feeds the input watchdog; REJECTED after a decision ("no known action"): cancel that episode's reaction
@@ -203,8 +227,10 @@ class IcubControllerNode:
             return
         self._retracted.add(m.episode)
         if self.ctl.on_retraction(m.episode):
-            rospy.logwarn("icub_controller: episode %d rejected by the recognizer (no known action): reaction "
-                          "cancelled", m.episode)
+            rospy.logwarn(
+                "icub_controller: episode %d rejected by the recognizer (no known action): reaction cancelled",
+                m.episode,
+            )
 
     def _on_trajectory(self, m: JointTrajectory, part: str) -> None:
         pts = [([math.degrees(v) for v in pt.positions], pt.time_from_start.to_sec()) for pt in m.points]

@@ -42,24 +42,36 @@ def msg_to_frame(msg) -> MarkerFrame:
     """
     n = len(msg.names)
     status = list(getattr(msg, "status", []) or [])
-    lengths = {"tcm_ids": len(msg.tcm_ids), "led_ids": len(msg.led_ids), "positions": len(msg.positions),
-               "visible": len(msg.visible)}
+    lengths = {
+        "tcm_ids": len(msg.tcm_ids),
+        "led_ids": len(msg.led_ids),
+        "positions": len(msg.positions),
+        "visible": len(msg.visible),
+    }
     if status:
         lengths["status"] = len(status)
     bad = {k: v for k, v in lengths.items() if v != n}
     if bad:
-        raise MarkerMessageError(f"MarkerFrame seq {msg.sequence}: {n} names but "
-                                 + ", ".join(f"{v} {k}" for k, v in bad.items()))
+        raise MarkerMessageError(
+            f"MarkerFrame seq {msg.sequence}: {n} names but " + ", ".join(f"{v} {k}" for k, v in bad.items())
+        )
     visible = np.asarray(msg.visible, dtype=bool).reshape(n)
     pos = np.array([[p.x, p.y, p.z] for p in msg.positions], dtype=float).reshape(n, 3)
     pos[~visible] = math.nan
     if not status:
         status = [STATUS_VISIBLE if v else STATUS_OCCLUDED for v in visible]
-    return MarkerFrame(utime=int(msg.header.stamp.to_nsec() // 1000), device_time=float(msg.device_time),
-                       sequence=int(msg.sequence), frame_id=str(msg.header.frame_id),
-                       tcm_id=np.asarray(msg.tcm_ids, dtype=np.int32).reshape(n),
-                       led_id=np.asarray(msg.led_ids, dtype=np.int32).reshape(n), names=list(msg.names),
-                       position=pos, visible=visible, status=np.asarray(status, dtype=np.int8).reshape(n))
+    return MarkerFrame(
+        utime=int(msg.header.stamp.to_nsec() // 1000),
+        device_time=float(msg.device_time),
+        sequence=int(msg.sequence),
+        frame_id=str(msg.header.frame_id),
+        tcm_id=np.asarray(msg.tcm_ids, dtype=np.int32).reshape(n),
+        led_id=np.asarray(msg.led_ids, dtype=np.int32).reshape(n),
+        names=list(msg.names),
+        position=pos,
+        visible=visible,
+        status=np.asarray(status, dtype=np.int8).reshape(n),
+    )
 
 
 def frame_to_msg(frame: MarkerFrame, stamp_us: int | None = None, frame_id: str | None = None):
@@ -120,8 +132,9 @@ class RosMarkerInput:
             if log:
                 import rospy
 
-                rospy.logerr(f"recognizer: dropped {self.invalid} malformed MarkerFrame message(s) on {self.topic}: "
-                             f"{exc}")
+                rospy.logerr(
+                    f"recognizer: dropped {self.invalid} malformed MarkerFrame message(s) on {self.topic}: {exc}"
+                )
             return
         with self._lock:
             self.received[self.channel] += 1
@@ -133,8 +146,7 @@ class RosMarkerInput:
 
         from dmp_recognition.msg import MarkerFrame as MarkerFrameMsg
 
-        sub = rospy.Subscriber(self.topic, MarkerFrameMsg, self._on_msg, queue_size=self.queue_size,
-                               tcp_nodelay=True)
+        sub = rospy.Subscriber(self.topic, MarkerFrameMsg, self._on_msg, queue_size=self.queue_size, tcp_nodelay=True)
         self._sub = sub
         self.topic = sub.resolved_name
         return self
@@ -162,8 +174,9 @@ def open_input(params, channels, queue: FrameQueue):
     ip = params.input
     source = getattr(ip, "source", "lcm")
     if source == "ros":
-        return RosMarkerInput(getattr(ip, "topic", DEFAULT_TOPIC) or DEFAULT_TOPIC, ip.channel, queue,
-                              queue_size=ip.queue_size)
+        return RosMarkerInput(
+            getattr(ip, "topic", DEFAULT_TOPIC) or DEFAULT_TOPIC, ip.channel, queue, queue_size=ip.queue_size
+        )
     if source != "lcm":
         raise ValueError(f"~input/source must be one of {', '.join(SOURCES)}, got {source!r}")
     return LcmReceiver(ip.lcm_url, channels, queue)

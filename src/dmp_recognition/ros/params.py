@@ -28,8 +28,8 @@ from dmp_recognition.preprocessing import DEFAULT_SPEED_THRESHOLD
 
 TIME_SOURCES = ("auto", "device", "host")
 STAMP_SOURCES = ("host", "receive")
-DEFAULT_FRAMES_CHANNEL = "VZ4000_FRAMES"   # config/vz4000.yaml lcm.frames_channel
-DEFAULT_STATUS_CHANNEL = "VZ4000_STATUS"   # config/vz4000.yaml lcm.status_channel
+DEFAULT_FRAMES_CHANNEL = "VZ4000_FRAMES"  # config/vz4000.yaml lcm.frames_channel
+DEFAULT_STATUS_CHANNEL = "VZ4000_STATUS"  # config/vz4000.yaml lcm.status_channel
 #: longest episode / rollout the node accepts, s (also the rollout policy's hard bound)
 MAX_EPISODE_S = 60.0
 #: highest rate of a timer of the node (rviz markers), Hz: rospy timers at higher rates only burn the CPU
@@ -369,14 +369,16 @@ def _error(dotted: str, reason: str) -> ParameterError:
     return ParameterError(ros_key(dotted), reason)
 
 
-_TERSE = ((r"^Input should be greater than or equal to ", "must be >= "),
-          (r"^Input should be greater than ", "must be > "),
-          (r"^Input should be less than or equal to ", "must be <= "),
-          (r"^Input should be less than ", "must be < "),
-          (r"^Input should be a finite number", "must be finite"),
-          (r"^String should have at least 1 character", "must not be empty"),
-          (r"^String should match pattern '\^\\S\+\$'", "must be a name without spaces"),
-          (r"^Input should be ", "must be "))
+_TERSE = (
+    (r"^Input should be greater than or equal to ", "must be >= "),
+    (r"^Input should be greater than ", "must be > "),
+    (r"^Input should be less than or equal to ", "must be <= "),
+    (r"^Input should be less than ", "must be < "),
+    (r"^Input should be a finite number", "must be finite"),
+    (r"^String should have at least 1 character", "must not be empty"),
+    (r"^String should match pattern '\^\\S\+\$'", "must be a name without spaces"),
+    (r"^Input should be ", "must be "),
+)
 
 
 def _terse(reason: str) -> str:
@@ -440,8 +442,7 @@ def _deployed(tree: _Tree, raw: Mapping) -> tuple[str, float, dict, str]:
 def _mode_params(mode: str, given: dict) -> dict:
     mp = dict(given)
     if mode == "paper" and mp:
-        raise _error("mode_params", f"{sorted(mp)} given, but mode 'paper' takes none (its only parameter is "
-                                    "~upsilon)")
+        raise _error("mode_params", f"{sorted(mp)} given, but mode 'paper' takes none (its only parameter is ~upsilon)")
     if "threshold" in mp:
         raise _error("mode_params.threshold", "set the threshold with ~upsilon")
     for key in ("calibration", "onset_prior", "rest_check"):  # model files: relative to the package root
@@ -459,13 +460,17 @@ def _check_consistency(p: RecognizerParams) -> None:
         raise _error("input.status_channel", f"must differ from ~input/channel ({ip.channel!r})")
     for obj in p.objects:
         if fp.object_prefix + obj in (fp.wrist, fp.world):
-            raise _error("frames.object_prefix", f"TF frame {fp.object_prefix + obj!r} of object {obj!r} clashes "
-                                                 "with ~frames/wrist or ~frames/world")
+            raise _error(
+                "frames.object_prefix",
+                f"TF frame {fp.object_prefix + obj!r} of object {obj!r} clashes with ~frames/wrist or ~frames/world",
+            )
     if fp.world and fp.world == fp.wrist:
         raise _error("frames.world", "must differ from ~frames/wrist")
     if not all(lo < hi for lo, hi in zip(g.workspace_min, g.workspace_max)):
-        raise _error("gates.workspace_max", f"must exceed ~gates/workspace_min on every axis (got "
-                                            f"{list(g.workspace_min)} .. {list(g.workspace_max)})")
+        raise _error(
+            "gates.workspace_max",
+            f"must exceed ~gates/workspace_min on every axis (got {list(g.workspace_min)} .. {list(g.workspace_max)})",
+        )
 
 
 def load_params(raw: Mapping | None) -> RecognizerParams:
@@ -493,20 +498,35 @@ def load_params(raw: Mapping | None) -> RecognizerParams:
             reason = err.reason
         reason = _terse(reason)
         if reason.startswith("unknown key"):
-            reason = ("unknown parameter (a typo? the keys are documented in config/recognizer.yaml; if an earlier "
-                      f"run left it on the master: rosparam delete <node>/{err.key.replace('.', '/')})")
+            reason = (
+                "unknown parameter (a typo? the keys are documented in config/recognizer.yaml; if an earlier "
+                f"run left it on the master: rosparam delete <node>/{err.key.replace('.', '/')})"
+            )
         raise _error(err.key, reason) from None
     if not tree.model_path:
-        raise ParameterError("~model_path is required: the folder of a trained behaviour library (metadata.json + "
-                                   "weights.pt), e.g. $(find dmp_recognition)/test/data/model_reaching; train one "
-                                   "with 'python -m dmp_recognition.cli.train --generate --out <folder>'")
+        raise ParameterError(
+            "~model_path is required: the folder of a trained behaviour library (metadata.json + "
+            "weights.pt), e.g. $(find dmp_recognition)/test/data/model_reaching; train one "
+            "with 'python -m dmp_recognition.cli.train --generate --out <folder>'"
+        )
     mode, upsilon, given, library_path = _deployed(tree, raw or {})
-    p = RecognizerParams(model_path=tree.model_path, mode=mode, upsilon=upsilon,
-                         rollout_rate_hz=float(tree.rollout_rate_hz), rollout_horizon=float(tree.rollout_horizon),
-                         mode_params=_mode_params(mode, given), library_path=library_path,
-                         wrist_marker=tree.markers.wrist,
-                         objects=_objects(tree.markers.objects), segmentation=tree.segmentation, input=tree.input,
-                         gates=tree.gates, frames=tree.frames, output=tree.output, diagnostics=tree.diagnostics)
+    p = RecognizerParams(
+        model_path=tree.model_path,
+        mode=mode,
+        upsilon=upsilon,
+        rollout_rate_hz=float(tree.rollout_rate_hz),
+        rollout_horizon=float(tree.rollout_horizon),
+        mode_params=_mode_params(mode, given),
+        library_path=library_path,
+        wrist_marker=tree.markers.wrist,
+        objects=_objects(tree.markers.objects),
+        segmentation=tree.segmentation,
+        input=tree.input,
+        gates=tree.gates,
+        frames=tree.frames,
+        output=tree.output,
+        diagnostics=tree.diagnostics,
+    )
     _check_consistency(p)
     return p
 
@@ -533,9 +553,15 @@ def effective_tree(p: RecognizerParams) -> dict:
             return [plain(x) for x in v]
         return v
 
-    tree = {"model_path": p.model_path, "mode": p.mode, "upsilon": p.upsilon, "rollout_rate_hz": p.rollout_rate_hz,
-            "rollout_horizon": p.rollout_horizon, "mode_params": dict(p.mode_params),
-            "markers": {"wrist": p.wrist_marker, "objects": dict(p.objects)}}
+    tree = {
+        "model_path": p.model_path,
+        "mode": p.mode,
+        "upsilon": p.upsilon,
+        "rollout_rate_hz": p.rollout_rate_hz,
+        "rollout_horizon": p.rollout_horizon,
+        "mode_params": dict(p.mode_params),
+        "markers": {"wrist": p.wrist_marker, "objects": dict(p.objects)},
+    }
     for name in ("segmentation", "input", "gates", "frames", "output", "diagnostics"):
         tree[name] = schema.to_dict(getattr(p, name))
     return plain(tree)
@@ -546,6 +572,21 @@ def default_tree() -> dict:
     return schema.to_dict(_Tree())
 
 
-__all__ = ["DiagnosticsParams", "FrameParams", "GateParams", "InputParams", "MarkerParams", "OutputParams",
-           "ParameterError", "RecognizerParams", "SegmentationParams", "check_model_folder", "default_tree",
-           "effective_tree", "load_params", "package_root", "resolve_path", "ros_key"]
+__all__ = [
+    "DiagnosticsParams",
+    "FrameParams",
+    "GateParams",
+    "InputParams",
+    "MarkerParams",
+    "OutputParams",
+    "ParameterError",
+    "RecognizerParams",
+    "SegmentationParams",
+    "check_model_folder",
+    "default_tree",
+    "effective_tree",
+    "load_params",
+    "package_root",
+    "resolve_path",
+    "ros_key",
+]

@@ -35,10 +35,12 @@ DRIVER_STATE_NAMES = {0: "disconnected", 1: "connecting", 2: "connected"}
 DRIVER_STATUS_TIMEOUT_FACTOR = 3.0  # driver status older than this many stale timeouts (>= 3 s) -> warning
 MS = 1e3
 #: counters of the plausibility gates (recognizer_pipeline) -> how the diagnostics name them
-GATE_COUNTERS = {"outside_workspace": "wrist outside the workspace",
-                 "object_outside_workspace": "objects outside the workspace",
-                 "implausible_speed": "wrist speed above the gate",
-                 "implausible_acceleration": "wrist acceleration above the gate"}
+GATE_COUNTERS = {
+    "outside_workspace": "wrist outside the workspace",
+    "object_outside_workspace": "objects outside the workspace",
+    "implausible_speed": "wrist speed above the gate",
+    "implausible_acceleration": "wrist acceleration above the gate",
+}
 
 
 @dataclass
@@ -155,8 +157,10 @@ def fill_input(stat, snap: dict, monitor: Monitor, queue_info: dict, deltas: dic
     if lost:
         levels.append(WARN)
         msgs.append(f"{lost} frames dropped in the last {monitor.window:g} s")
-    bad = {k: deltas.get(k, 0) for k in ("undecodable", "out_of_order", "invalid_time", "time_jumps",
-                                         "implausible_interval")}
+    bad = {
+        k: deltas.get(k, 0)
+        for k in ("undecodable", "out_of_order", "invalid_time", "time_jumps", "implausible_interval")
+    }
     if any(bad.values()):
         levels.append(WARN)
         msgs.append(", ".join(f"{v} {k.replace('_', ' ')}" for k, v in bad.items() if v))
@@ -195,8 +199,10 @@ def fill_latency(stat, monitor: Monitor, queue_info: dict, deltas: dict):
     if late:
         levels.append(WARN)
         msgs.append(f"{late} late frames (input latency > {p.diagnostics.late_threshold * MS:g} ms)")
-    stat.summary(_worst(levels), "; ".join(msgs) if msgs else (
-        f"processing median {pmed:.2f} ms" if math.isfinite(pmed) else "no frames"))
+    stat.summary(
+        _worst(levels),
+        "; ".join(msgs) if msgs else (f"processing median {pmed:.2f} ms" if math.isfinite(pmed) else "no frames"),
+    )
     if p.diagnostics.check_input_latency:
         stat.add("Input latency median (ms)", f"{imed:.3f}")
         stat.add("Input latency p99 (ms)", f"{ip99:.3f}")
@@ -235,8 +241,9 @@ def fill_markers(stat, snap: dict, monitor: Monitor, deltas: dict):
     gated = {k: deltas.get(k, 0) for k in GATE_COUNTERS}
     if any(gated.values()):
         levels.append(WARN)
-        msgs.append("implausible positions ignored: " + ", ".join(
-            f"{v} {GATE_COUNTERS[k]}" for k, v in gated.items() if v))
+        msgs.append(
+            "implausible positions ignored: " + ", ".join(f"{v} {GATE_COUNTERS[k]}" for k, v in gated.items() if v)
+        )
     if snap["unknown_markers"]:
         msgs.append(f"unknown markers: {', '.join(snap['unknown_markers'])}")
     stat.summary(_worst(levels), "; ".join(msgs) if msgs else "wrist and objects tracked")
@@ -248,8 +255,10 @@ def fill_markers(stat, snap: dict, monitor: Monitor, deltas: dict):
     stat.add("Frames with unknown markers", c.unknown_marker_frames)
     stat.add("Unknown markers", ", ".join(snap["unknown_markers"]) or "-")
     for obj, marker in p.objects.items():
-        stat.add(f"Object {obj} (marker {marker}) occluded / missing frames",
-                 f"{c.object_occluded.get(obj, 0)} / {c.object_missing.get(obj, 0)}")
+        stat.add(
+            f"Object {obj} (marker {marker}) occluded / missing frames",
+            f"{c.object_occluded.get(obj, 0)} / {c.object_missing.get(obj, 0)}",
+        )
     stat.add("Objects with a known position", ", ".join(snap["held_objects"]) or "-")
     stat.add("Track-loss resets", c.track_loss_resets)
     g = p.gates
@@ -330,9 +339,20 @@ def fill_driver(stat, monitor: Monitor):
     stat.add("Device input rate (Hz)", f"{s.input_rate_hz:.2f}")
     stat.add("Publish rate (Hz)", f"{s.publish_rate_hz:.2f}")
     stat.add("Driver diagnosis", diagnosis or "-")
-    for key in ("frames_parsed", "frames_published", "frames_repeated", "frames_half_updated", "frames_dropped",
-                "parse_errors", "jump_rejections", "reconnects", "time_rejections", "time_resets",
-                "internal_errors", "bytes_overflowed"):
+    for key in (
+        "frames_parsed",
+        "frames_published",
+        "frames_repeated",
+        "frames_half_updated",
+        "frames_dropped",
+        "parse_errors",
+        "jump_rejections",
+        "reconnects",
+        "time_rejections",
+        "time_resets",
+        "internal_errors",
+        "bytes_overflowed",
+    ):
         stat.add(key.replace("_", " ").capitalize(), int(getattr(s, key)))
     stat.add("Last error", s.last_error or "-")
     stat.add("Undecodable status messages", monitor.status_errors)

@@ -28,18 +28,21 @@ from dmp_recognition.recognition.episodes import DECIDED, IDLE, OBSERVING
 from dmp_recognition.ros.params import RecognizerParams
 from dmp_recognition.ros.recognizer_pipeline import FrameOutput
 
-PHASE_CODES = {IDLE: RecognitionSignals.IDLE, OBSERVING: RecognitionSignals.OBSERVING,
-               DECIDED: RecognitionSignals.DECIDED}
+PHASE_CODES = {
+    IDLE: RecognitionSignals.IDLE,
+    OBSERVING: RecognitionSignals.OBSERVING,
+    DECIDED: RecognitionSignals.DECIDED,
+}
 US_PER_S = 1_000_000
 MAX_STAMP_US = (2**32 - 1) * US_PER_S
 MAX_ID = 2**16 - 1  # MarkerFrame tcm_ids / led_ids are uint16
 OBSERVED_COLOUR = (1.0, 1.0, 1.0, 0.9)
 OBJECT_COLOUR = (0.6, 0.6, 0.6, 0.8)
 DECIDED_OBJECT_COLOUR = (0.1, 0.9, 0.2, 0.9)
-TEXT_HEIGHT_FACTOR = 0.6      # text height = object_scale * factor
-DECIDED_WIDTH_FACTOR = 3.0    # line width of the decided hypothesis = line_width * factor
-LABEL_LIFT_FACTOR = 4.0       # hypothesis labels float line_width * factor above their path's end
-LABEL_SIZE_FACTOR = 0.5       # hypothesis label height relative to an object label
+TEXT_HEIGHT_FACTOR = 0.6  # text height = object_scale * factor
+DECIDED_WIDTH_FACTOR = 3.0  # line width of the decided hypothesis = line_width * factor
+LABEL_LIFT_FACTOR = 4.0  # hypothesis labels float line_width * factor above their path's end
+LABEL_SIZE_FACTOR = 0.5  # hypothesis label height relative to an object label
 
 
 def stamp(us: int) -> rospy.Time:

@@ -49,15 +49,15 @@ from dmp_recognition.ros.recognizer_reconfigure import attach as attach_reconfig
 from dmp_recognition.srv import LoadModel, LoadModelResponse, SetThreshold, SetThresholdResponse
 
 DEFAULT_NODE_NAME = "recognizer"
-QUEUE_WAIT_S = 0.1         # longest wait of the recognizer thread on an empty queue (bounds the stop latency)
-DIAGNOSTICS_TICK_S = 0.1   # how often the updater checks whether ~diagnostic_period has passed
+QUEUE_WAIT_S = 0.1  # longest wait of the recognizer thread on an empty queue (bounds the stop latency)
+DIAGNOSTICS_TICK_S = 0.1  # how often the updater checks whether ~diagnostic_period has passed
 EXIT_STARTUP = 2
 # Python's default 5 ms GIL switch interval would let the recognizer thread delay rospy's writer threads by up
 # to 5 ms; 0.5 ms keeps the hand-over below the latency goal (1-2 ms) at a negligible cost.
 GIL_SWITCH_INTERVAL_S = 0.0005
-VIZ_QUEUE_SIZE = 2         # rviz markers: only the newest matter
-WORKER_JOIN_S = 1.0        # longest wait for the recognizer thread at shutdown
-LOG_THROTTLE_S = 5.0       # at most one error log line per this many seconds for repeated failures
+VIZ_QUEUE_SIZE = 2  # rviz markers: only the newest matter
+WORKER_JOIN_S = 1.0  # longest wait for the recognizer thread at shutdown
+LOG_THROTTLE_S = 5.0  # at most one error log line per this many seconds for repeated failures
 
 
 class UnknownModeError(ParameterError):
@@ -68,8 +68,15 @@ class StartupError(RuntimeError):
     """The node cannot start (model, LCM); the message says why and what to do."""
 
 
-def make_recognizer(mode: str, library, *, threshold: float = 1.9, rate_hz: float = 30.0,
-                    rollout_horizon: float = 1.0, mode_params: dict | None = None) -> OnlineRecognizer:
+def make_recognizer(
+    mode: str,
+    library,
+    *,
+    threshold: float = 1.9,
+    rate_hz: float = 30.0,
+    rollout_horizon: float = 1.0,
+    mode_params: dict | None = None,
+) -> OnlineRecognizer:
     """The recognizer of ``mode`` from the node's parameters, built by the one factory
     (:func:`dmp_recognition.recognition.factory.make_recognizer`).
 
@@ -99,19 +106,21 @@ def make_recognizer(mode: str, library, *, threshold: float = 1.9, rate_hz: floa
 
     params = dict(mode_params or {})
     if "rate_hz" in params:
-        raise UnknownModeError(f"~mode_params has rate_hz {params['rate_hz']!r}: the stream's rate is "
-                               "~rollout_rate_hz")
+        raise UnknownModeError(f"~mode_params has rate_hz {params['rate_hz']!r}: the stream's rate is ~rollout_rate_hz")
     default_horizon = RecognizerParams.__dataclass_fields__["rollout_horizon"].default
     # the default ~rollout_horizon leaves a re-anchored mode's own horizon (frames) in place
     horizon = None if mode != "paper" and rollout_horizon == default_horizon else rollout_horizon
     if mode not in modes.MODES:
         raise UnknownModeError(f"~mode {mode!r} is not a recognizer mode; available: {', '.join(modes.mode_names())}")
     try:
-        return modes.make_recognizer(library, mode, threshold=threshold, rate_hz=rate_hz, rollout_horizon=horizon,
-                                     **params)
+        return modes.make_recognizer(
+            library, mode, threshold=threshold, rate_hz=rate_hz, rollout_horizon=horizon, **params
+        )
     except (modes.ModeError, OSError, ValueError) as exc:
-        raise UnknownModeError(f"~mode {mode!r} with ~mode_params {params}, ~rollout_rate_hz {rate_hz}, "
-                               f"~rollout_horizon {rollout_horizon}: {exc}") from exc
+        raise UnknownModeError(
+            f"~mode {mode!r} with ~mode_params {params}, ~rollout_rate_hz {rate_hz}, "
+            f"~rollout_horizon {rollout_horizon}: {exc}"
+        ) from exc
 
 
 def load_library(path):
@@ -147,8 +156,9 @@ def load_model_request(pipeline: RecognizerPipeline, model_path: str) -> tuple[b
 
         folder = resolve_path(model_path)
         if dp.is_deployment(folder):  # a deployed folder: the library of the mode the node runs
-            folder = dp.Deployment.load(folder).library_folder("paper" if pipeline.params.mode == "paper" else
-                                                                 "deployed")
+            folder = dp.Deployment.load(folder).library_folder(
+                "paper" if pipeline.params.mode == "paper" else "deployed"
+            )
         lib = load_library(folder)
         applied = pipeline.set_library(lib, str(folder))
     except (StartupError, RecognizerInputError, ParameterError, ValueError) as exc:
@@ -166,8 +176,14 @@ def build_pipeline(params: RecognizerParams) -> RecognizerPipeline:
     except ParameterError as exc:
         raise StartupError(str(exc)) from exc
     library = load_library(folder)
-    make_recognizer(params.mode, library, threshold=params.upsilon, rate_hz=params.rollout_rate_hz,
-                    rollout_horizon=params.rollout_horizon, mode_params=params.mode_params)
+    make_recognizer(
+        params.mode,
+        library,
+        threshold=params.upsilon,
+        rate_hz=params.rollout_rate_hz,
+        rollout_horizon=params.rollout_horizon,
+        mode_params=params.mode_params,
+    )
     return RecognizerPipeline(params, library, make_recognizer)
 
 
@@ -187,10 +203,12 @@ class RecognizerNode:
         op = params.output
         self.pub_signals = rospy.Publisher("~signals", RecognitionSignals, queue_size=op.queue_size)
         self.pub_decision = rospy.Publisher("~decision", DecisionMsg, queue_size=op.queue_size)
-        self.pub_frames = (rospy.Publisher("~marker_frames", MarkerFrameMsg, queue_size=op.queue_size)
-                           if op.marker_frames else None)
-        self.pub_viz = (rospy.Publisher("~visualization", MarkerArray, queue_size=VIZ_QUEUE_SIZE)
-                        if op.visualization else None)
+        self.pub_frames = (
+            rospy.Publisher("~marker_frames", MarkerFrameMsg, queue_size=op.queue_size) if op.marker_frames else None
+        )
+        self.pub_viz = (
+            rospy.Publisher("~visualization", MarkerArray, queue_size=VIZ_QUEUE_SIZE) if op.visualization else None
+        )
         self.tf = tf2_ros.TransformBroadcaster() if op.tf else None
         self._last_out: FrameOutput | None = None
         self._viz_dirty = False
@@ -198,9 +216,11 @@ class RecognizerNode:
         channels = [params.input.channel] + ([params.input.status_channel] if params.input.status_channel else [])
         self.queue = FrameQueue(params.input.queue_size)
         self.receiver = open_input(params, channels, self.queue)
-        self.services = [rospy.Service("~reset", Trigger, self._on_reset),
-                         rospy.Service("~set_threshold", SetThreshold, self._on_set_threshold),
-                         rospy.Service("~load_model", LoadModel, self._on_load_model)]
+        self.services = [
+            rospy.Service("~reset", Trigger, self._on_reset),
+            rospy.Service("~set_threshold", SetThreshold, self._on_set_threshold),
+            rospy.Service("~load_model", LoadModel, self._on_load_model),
+        ]
         self.reconfigure = attach_reconfigure(pipeline)
         self.updater = Updater()
         self.updater.setHardwareID(params.diagnostics.hardware_id)
@@ -221,10 +241,12 @@ class RecognizerNode:
         """Start the LCM receive and recognizer threads."""
         self._worker.start()
         self.receiver.start()
-        rospy.loginfo(f"recognizer: mode {self.params.mode}, Upsilon {self.pipeline.threshold:g}, model "
-                      f"{self.pipeline.model_path} ({', '.join(self.pipeline.library.behaviours_)}), objects "
-                      f"{self.params.objects}, wrist {self.params.wrist_marker!r}; LCM "
-                      f"{self.params.input.lcm_url or '(default URL)'} channel {self.params.input.channel}")
+        rospy.loginfo(
+            f"recognizer: mode {self.params.mode}, Upsilon {self.pipeline.threshold:g}, model "
+            f"{self.pipeline.model_path} ({', '.join(self.pipeline.library.behaviours_)}), objects "
+            f"{self.params.objects}, wrist {self.params.wrist_marker!r}; LCM "
+            f"{self.params.input.lcm_url or '(default URL)'} channel {self.params.input.channel}"
+        )
         return self
 
     def shutdown(self) -> None:
@@ -284,15 +306,20 @@ class RecognizerNode:
             self._viz_dirty = True
         if out.decision is not None:
             d = out.decision
-            rospy.loginfo(f"recognizer: episode {out.episode}: {d.behaviour} on {d.object} (ratio {d.ratio:.3g}, "
-                          f"{d.elapsed * 1e3:.0f} ms after onset, {d.frame + 1} frames)")
+            rospy.loginfo(
+                f"recognizer: episode {out.episode}: {d.behaviour} on {d.object} (ratio {d.ratio:.3g}, "
+                f"{d.elapsed * 1e3:.0f} ms after onset, {d.frame + 1} frames)"
+            )
         if out.ended_rejected and out.final_state is not None:
             st = out.final_state
             why = st.reject_reason or "reject option"
             if st.reject_reason == "rest":
                 why += f", rest misfit {100 * st.rest_misfit:.1f} cm"
-            retracted = "" if st.decision is None else (
-                f"; its decision {st.decision.behaviour} on {st.decision.object} is retracted")
+            retracted = (
+                ""
+                if st.decision is None
+                else (f"; its decision {st.decision.behaviour} on {st.decision.object} is retracted")
+            )
             rospy.logwarn(f"recognizer: episode {out.episode} ended rejected: no known action ({why}){retracted}")
 
     def _publish_viz(self, _event=None) -> None:
@@ -332,11 +359,16 @@ class RecognizerNode:
         now = time.monotonic()
         if self._diag_cache is None or now - self._diag_cache[0] > DIAGNOSTICS_TICK_S:
             snap = self.pipeline.snapshot()
-            qi = {"depth": len(self.queue), "high_water": self.queue.high_water, "overflows": self.queue.overflows,
-                  "receiver_alive": self.receiver.alive or self._stop.is_set(),
-                  "receiver_error": self.receiver.error}
-            deltas = self.monitor.deltas(snap["counters"], {"queue_overflows": self.queue.overflows,
-                                                            "late": self.monitor.late})
+            qi = {
+                "depth": len(self.queue),
+                "high_water": self.queue.high_water,
+                "overflows": self.queue.overflows,
+                "receiver_alive": self.receiver.alive or self._stop.is_set(),
+                "receiver_error": self.receiver.error,
+            }
+            deltas = self.monitor.deltas(
+                snap["counters"], {"queue_overflows": self.queue.overflows, "late": self.monitor.late}
+            )
             self._diag_cache = (now, snap, qi, deltas)
         return self._diag_cache[1:]
 
@@ -362,11 +394,12 @@ def build_parser() -> argparse.ArgumentParser:
     return argparse.ArgumentParser(
         prog="recognizer_node",
         description="Online action recognizer (Akgun, Tunaoglu & Sahin 2010) as a ROS node: subscribes to the "
-                    "VZ4000 driver's LCM marker frames, runs the episode logic and the recognizer and publishes "
-                    "~signals, ~decision, ~marker_frames, ~visualization, /tf and /diagnostics; services ~reset, "
-                    "~set_threshold, ~load_model. Parameters (private namespace) are documented in "
-                    "config/recognizer.yaml; ~model_path is required. Start it with roslaunch "
-                    "(launch/recognition.launch, demo.launch, replay.launch).")
+        "VZ4000 driver's LCM marker frames, runs the episode logic and the recognizer and publishes "
+        "~signals, ~decision, ~marker_frames, ~visualization, /tf and /diagnostics; services ~reset, "
+        "~set_threshold, ~load_model. Parameters (private namespace) are documented in "
+        "config/recognizer.yaml; ~model_path is required. Start it with roslaunch "
+        "(launch/recognition.launch, demo.launch, replay.launch).",
+    )
 
 
 def main(argv: list | None = None) -> int:

@@ -96,14 +96,14 @@ class PipelineCounters:
     ended_rejected: int = 0  # episodes the recognizer rejected when they ended (rest check)
     resets: int = 0
     internal_errors: int = 0
-    time_jumps: int = 0               # frames that jumped forward by more than input.max_frame_gap
+    time_jumps: int = 0  # frames that jumped forward by more than input.max_frame_gap
     episodes_ended_by_time_jump: int = 0
-    implausible_interval: int = 0     # frames closer than gates.min_frame_interval to the previous one (dropped)
-    outside_workspace: int = 0        # wrist positions outside the workspace box (ignored)
+    implausible_interval: int = 0  # frames closer than gates.min_frame_interval to the previous one (dropped)
+    outside_workspace: int = 0  # wrist positions outside the workspace box (ignored)
     object_outside_workspace: int = 0  # object positions outside the workspace box (ignored)
-    implausible_speed: int = 0        # wrist positions implying a speed above gates.max_speed (ignored)
+    implausible_speed: int = 0  # wrist positions implying a speed above gates.max_speed (ignored)
     implausible_acceleration: int = 0  # wrist positions implying an acceleration above gates.max_acceleration
-    decisions_refused: int = 0        # decisions not published: object position outside the workspace
+    decisions_refused: int = 0  # decisions not published: object position outside the workspace
 
     def copy(self) -> PipelineCounters:
         """A snapshot (dicts copied)."""
@@ -198,12 +198,19 @@ class RecognizerPipeline:
         self.library = library
         self.threshold = params.upsilon
         s = params.segmentation
-        self.runner = EpisodeRunner(self._build(library, self.threshold),
-                                    MotionSegmenter(speed_threshold=s.speed_threshold, confirm_frames=s.confirm_frames,
-                                                    rest_duration=s.rest_duration, velocity_window=s.velocity_window),
-                                    max_episode_duration=s.max_episode_duration)
-        self.counters = PipelineCounters(object_occluded={o: 0 for o in params.objects},
-                                         object_missing={o: 0 for o in params.objects})
+        self.runner = EpisodeRunner(
+            self._build(library, self.threshold),
+            MotionSegmenter(
+                speed_threshold=s.speed_threshold,
+                confirm_frames=s.confirm_frames,
+                rest_duration=s.rest_duration,
+                velocity_window=s.velocity_window,
+            ),
+            max_episode_duration=s.max_episode_duration,
+        )
+        self.counters = PipelineCounters(
+            object_occluded={o: 0 for o in params.objects}, object_missing={o: 0 for o in params.objects}
+        )
         self.unknown_markers: list = []
         self.last_error = ""
         self.last_decision: Decision | None = None
@@ -218,8 +225,14 @@ class RecognizerPipeline:
 
     # ------------------------------------------------------------------ configuration
     def _build(self, library, threshold: float):
-        return self.factory(self.params.mode, library, threshold=threshold, rate_hz=self.params.rollout_rate_hz,
-                            rollout_horizon=self.params.rollout_horizon, mode_params=self.params.mode_params)
+        return self.factory(
+            self.params.mode,
+            library,
+            threshold=threshold,
+            rate_hz=self.params.rollout_rate_hz,
+            rollout_horizon=self.params.rollout_horizon,
+            mode_params=self.params.mode_params,
+        )
 
     def _clear_stream(self) -> None:
         self._last_t: float | None = None
@@ -259,8 +272,7 @@ class RecognizerPipeline:
         Raises RecognizerInputError when the library is not 3-D (the mocap frames are).
         """
         if getattr(library, "dim_", None) != 3:
-            raise RecognizerInputError(f"model {path} is {getattr(library, 'dim_', '?')}-D; the marker frames "
-                                       f"are 3-D")
+            raise RecognizerInputError(f"model {path} is {getattr(library, 'dim_', '?')}-D; the marker frames are 3-D")
         with self._lock:
             thr = self._pending[1] if self._pending is not None else self.threshold
             # build now: an invalid combination fails in the caller's thread, not in the recognizer thread
@@ -348,8 +360,12 @@ class RecognizerPipeline:
     def _process_frame(self, frame: MarkerFrame, rt: float) -> FrameOutput:
         c = self.counters
         c.frames += 1
-        out = FrameOutput(frame=frame, receive_time=rt, stamp_us=self._stamp_us(frame, rt),
-                          world_frame=self.params.frames.world or frame.frame_id or "world")
+        out = FrameOutput(
+            frame=frame,
+            receive_time=rt,
+            stamp_us=self._stamp_us(frame, rt),
+            world_frame=self.params.frames.world or frame.frame_id or "world",
+        )
         out.episode = self.runner.episode
         # 2. sequence
         seq = int(frame.sequence)
@@ -366,8 +382,12 @@ class RecognizerPipeline:
         # 5. track loss
         if wrist is not None:
             tl = self.params.segmentation.track_loss_reset
-            if (tl is not None and self._last_visible_t is not None and t - self._last_visible_t > tl
-                    and self.runner.phase == IDLE):
+            if (
+                tl is not None
+                and self._last_visible_t is not None
+                and t - self._last_visible_t > tl
+                and self.runner.phase == IDLE
+            ):
                 self.runner.reset()
                 c.track_loss_resets += 1
                 self._wrist_ref = self._wrist_ref[-1:]
@@ -429,8 +449,10 @@ class RecognizerPipeline:
         out.events.append("time_jump")
         if self.runner.phase != IDLE:
             c.episodes_ended_by_time_jump += 1
-            self.last_error = (f"episode {self.runner.episode} ended by a jump of {t - last:.6g} s "
-                               f"forward in time (more than ~input/max_frame_gap {gap:g} s)")
+            self.last_error = (
+                f"episode {self.runner.episode} ended by a jump of {t - last:.6g} s "
+                f"forward in time (more than ~input/max_frame_gap {gap:g} s)"
+            )
             if self.runner.phase == OBSERVING:
                 c.undecided += 1
                 out.ended_undecided, out.final_state = True, self._episode_state
@@ -499,8 +521,11 @@ class RecognizerPipeline:
             else:
                 self._held[obj] = (t, pos.copy())
         known = {p.wrist_marker, *p.objects.values()}
-        unknown = [name or f"{int(frame.tcm_id[k])}:{int(frame.led_id[k])}"
-                   for k, name in enumerate(frame.names) if name not in known]
+        unknown = [
+            name or f"{int(frame.tcm_id[k])}:{int(frame.led_id[k])}"
+            for k, name in enumerate(frame.names)
+            if name not in known
+        ]
         if unknown:
             c.unknown_marker_frames += 1
             for name in unknown:
@@ -551,16 +576,20 @@ class RecognizerPipeline:
             if upd.ended_rejected:
                 c.ended_rejected += 1
                 out.ended_rejected = True
-                self.last_error = (f"episode {upd.episode} ended rejected: no known action "
-                                   f"({upd.final_state.reject_reason or 'reject option'})")
+                self.last_error = (
+                    f"episode {upd.episode} ended rejected: no known action "
+                    f"({upd.final_state.reject_reason or 'reject option'})"
+                )
         if ended and prev_phase == OBSERVING and upd.new_decision is None and not onset:
             c.undecided += 1
             out.ended_undecided, out.final_state = True, self._episode_state
         out.phase, out.state = upd.phase, upd.state
         if upd.new_decision is not None and not self.inside_workspace(upd.new_decision.object_position):
             c.decisions_refused += 1
-            self.last_error = (f"episode {upd.episode}: decision on {upd.new_decision.object} refused, its position "
-                               f"{upd.new_decision.object_position} is outside the workspace")
+            self.last_error = (
+                f"episode {upd.episode}: decision on {upd.new_decision.object} refused, its position "
+                f"{upd.new_decision.object_position} is outside the workspace"
+            )
         elif upd.new_decision is not None:
             c.decisions += 1
             d = upd.new_decision
@@ -591,7 +620,7 @@ class RecognizerPipeline:
             n = min(traj.shape[0], int(math.ceil((st.elapsed + lookahead) / dt)) + 1)
             if traj.shape[1] != len(st.labels):
                 return None
-            return list(st.labels), np.array(traj[:max(n, 2)])
+            return list(st.labels), np.array(traj[: max(n, 2)])
 
     def observed(self) -> list:
         """Copy of the observed wrist positions of the current / last episode (metres), safe from any thread."""
@@ -602,10 +631,19 @@ class RecognizerPipeline:
         """Consistent copy of the counters and status for the diagnostics."""
         with self._lock:
             d = self.last_decision
-            return {"counters": self.counters.copy(), "phase": self.runner.phase, "episode": self.runner.episode,
-                    "threshold": self.threshold, "mode": self.params.mode, "model_path": self.model_path,
-                    "behaviours": list(self.library.behaviours_), "pending_change": self._pending is not None,
-                    "unknown_markers": list(self.unknown_markers), "last_error": self.last_error,
-                    "held_objects": sorted(self._held),
-                    "last_decision": None if d is None else f"{d.behaviour} {d.object} (ratio {d.ratio:.3g}, "
-                                                            f"{d.elapsed * 1e3:.0f} ms after onset)"}
+            return {
+                "counters": self.counters.copy(),
+                "phase": self.runner.phase,
+                "episode": self.runner.episode,
+                "threshold": self.threshold,
+                "mode": self.params.mode,
+                "model_path": self.model_path,
+                "behaviours": list(self.library.behaviours_),
+                "pending_change": self._pending is not None,
+                "unknown_markers": list(self.unknown_markers),
+                "last_error": self.last_error,
+                "held_objects": sorted(self._held),
+                "last_decision": None
+                if d is None
+                else f"{d.behaviour} {d.object} (ratio {d.ratio:.3g}, {d.elapsed * 1e3:.0f} ms after onset)",
+            }

@@ -25,9 +25,15 @@ from dataclasses import replace
 from typing import Any
 
 NAMESPACE = "reconfigure"
-UPSILON_MAX = 1000.0      # cfg range of upsilon; larger values are shown as never_decide
-SEGMENTATION_KEYS = ("speed_threshold", "confirm_frames", "rest_duration", "velocity_window",
-                     "max_episode_duration", "track_loss_reset")
+UPSILON_MAX = 1000.0  # cfg range of upsilon; larger values are shown as never_decide
+SEGMENTATION_KEYS = (
+    "speed_threshold",
+    "confirm_frames",
+    "rest_duration",
+    "velocity_window",
+    "max_episode_duration",
+    "track_loss_reset",
+)
 
 
 class ReconfigureError(ValueError):
@@ -79,13 +85,17 @@ class Reconfigurer:
         s = p.segmentation
         thr = self._target_threshold()
         shown = thr if math.isfinite(thr) else (p.upsilon if math.isfinite(p.upsilon) else UPSILON_MAX)
-        return {"upsilon": min(shown, UPSILON_MAX),
-                "never_decide": not math.isfinite(thr),
-                "mode_params": self._mode_params_text,
-                "speed_threshold": s.speed_threshold, "confirm_frames": s.confirm_frames,
-                "rest_duration": s.rest_duration, "velocity_window": s.velocity_window,
-                "max_episode_duration": s.max_episode_duration,
-                "track_loss_reset": 0.0 if s.track_loss_reset is None else s.track_loss_reset}
+        return {
+            "upsilon": min(shown, UPSILON_MAX),
+            "never_decide": not math.isfinite(thr),
+            "mode_params": self._mode_params_text,
+            "speed_threshold": s.speed_threshold,
+            "confirm_frames": s.confirm_frames,
+            "rest_duration": s.rest_duration,
+            "velocity_window": s.velocity_window,
+            "max_episode_duration": s.max_episode_duration,
+            "track_loss_reset": 0.0 if s.track_loss_reset is None else s.track_loss_reset,
+        }
 
     def _target_threshold(self) -> float:
         pending = getattr(self.pipeline, "_pending", None)
@@ -101,8 +111,10 @@ class Reconfigurer:
         # the pipeline defers it to the end of a running episode itself
         thr = math.inf if config.get("never_decide") else float(config.get("upsilon", cur["upsilon"]))
         asked = (config.get("upsilon"), bool(config.get("never_decide")))
-        if asked != (self.shown.get("upsilon"), bool(self.shown.get("never_decide"))) and \
-                thr != self._target_threshold():
+        if (
+            asked != (self.shown.get("upsilon"), bool(self.shown.get("never_decide")))
+            and thr != self._target_threshold()
+        ):
             try:
                 applied = self.pipeline.set_threshold(thr)
                 self.log(f"reconfigure: Upsilon {thr:g} ({'now' if applied else 'when the episode ends'})")
@@ -134,8 +146,14 @@ class Reconfigurer:
 
     def _check_mode_params(self, mode_params: dict) -> None:
         p, pipe = self.pipeline.params, self.pipeline
-        pipe.factory(p.mode, pipe.library, threshold=pipe.threshold, rate_hz=p.rollout_rate_hz,
-                     rollout_horizon=p.rollout_horizon, mode_params=mode_params)
+        pipe.factory(
+            p.mode,
+            pipe.library,
+            threshold=pipe.threshold,
+            rate_hz=p.rollout_rate_hz,
+            rollout_horizon=p.rollout_horizon,
+            mode_params=mode_params,
+        )
 
     @property
     def pending(self) -> dict:
@@ -162,10 +180,12 @@ class Reconfigurer:
                 s = p.segmentation = replace(p.segmentation, **seg)
                 runner = pipe.runner
                 if "velocity_window" in seg:  # new estimators: a fresh motion history
-                    runner.segmenter = MotionSegmenter(speed_threshold=s.speed_threshold,
-                                                       confirm_frames=s.confirm_frames,
-                                                       rest_duration=s.rest_duration,
-                                                       velocity_window=s.velocity_window)
+                    runner.segmenter = MotionSegmenter(
+                        speed_threshold=s.speed_threshold,
+                        confirm_frames=s.confirm_frames,
+                        rest_duration=s.rest_duration,
+                        velocity_window=s.velocity_window,
+                    )
                 else:
                     runner.segmenter.speed_threshold = float(s.speed_threshold)
                     runner.segmenter.confirm_frames = int(s.confirm_frames)

@@ -26,45 +26,105 @@ SIM_START = (0.10, -0.25, 0.95)
 SIM_BEHAVIOURS = ("R", "D", "L")
 SIM_REST_S = 1.5
 SIM_MOTION_S = 1.2
-SIM_JOINTS = ("neck_pitch", "neck_roll", "neck_yaw", "eyes_tilt", "eyes_version", "eyes_vergence",
-              "r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow")
+SIM_JOINTS = (
+    "neck_pitch",
+    "neck_roll",
+    "neck_yaw",
+    "eyes_tilt",
+    "eyes_version",
+    "eyes_vergence",
+    "r_shoulder_pitch",
+    "r_shoulder_roll",
+    "r_shoulder_yaw",
+    "r_elbow",
+)
 
 
 def _header(frame_id: str = "world") -> SimpleNamespace:
     return SimpleNamespace(stamp=time.time(), frame_id=frame_id, seq=0)
 
 
-def signals_message(episode: int, state: int, behaviours=(), objects=(), signals=(), elapsed: float = 0.0,
-                    frames: int = 0, mode: str = "paper", errors=None) -> SimpleNamespace:
+def signals_message(
+    episode: int,
+    state: int,
+    behaviours=(),
+    objects=(),
+    signals=(),
+    elapsed: float = 0.0,
+    frames: int = 0,
+    mode: str = "paper",
+    errors=None,
+) -> SimpleNamespace:
     """Fields of ``dmp_recognition/RecognitionSignals`` (state: 0 IDLE, 1 OBSERVING, 2 DECIDED, 3 REJECTED)."""
-    return SimpleNamespace(header=_header(), episode=episode, state=state, mode=mode, behaviours=list(behaviours),
-                           objects=list(objects), signals=[float(s) for s in signals],
-                           cumulative_errors=list(errors) if errors is not None else [0.0] * len(signals),
-                           elapsed=float(elapsed), frames=int(frames))
+    return SimpleNamespace(
+        header=_header(),
+        episode=episode,
+        state=state,
+        mode=mode,
+        behaviours=list(behaviours),
+        objects=list(objects),
+        signals=[float(s) for s in signals],
+        cumulative_errors=list(errors) if errors is not None else [0.0] * len(signals),
+        elapsed=float(elapsed),
+        frames=int(frames),
+    )
 
 
-def decision_message(episode: int, behaviour: str, obj: str, latency: float, ratio: float = 2.0,
-                     threshold: float = 1.9, frames: int = 10, mode: str = "paper") -> SimpleNamespace:
+def decision_message(
+    episode: int,
+    behaviour: str,
+    obj: str,
+    latency: float,
+    ratio: float = 2.0,
+    threshold: float = 1.9,
+    frames: int = 10,
+    mode: str = "paper",
+) -> SimpleNamespace:
     """Fields of ``dmp_recognition/Decision``."""
-    return SimpleNamespace(header=_header(), episode=episode, behaviour=behaviour, object=obj,
-                           object_position=SimpleNamespace(x=0.0, y=0.0, z=0.0), ratio=float(ratio),
-                           threshold=float(threshold), latency=float(latency), frames=int(frames), mode=mode)
+    return SimpleNamespace(
+        header=_header(),
+        episode=episode,
+        behaviour=behaviour,
+        object=obj,
+        object_position=SimpleNamespace(x=0.0, y=0.0, z=0.0),
+        ratio=float(ratio),
+        threshold=float(threshold),
+        latency=float(latency),
+        frames=int(frames),
+        mode=mode,
+    )
 
 
 def marker_frame_message(sequence: int, markers: dict, device_time: float = math.nan) -> SimpleNamespace:
     """Fields of ``dmp_recognition/MarkerFrame`` from ``{name: (x, y, z) or None (not visible)}``."""
     names = list(markers)
-    pos = [SimpleNamespace(x=float(p[0]), y=float(p[1]), z=float(p[2])) if p is not None else
-           SimpleNamespace(x=math.nan, y=math.nan, z=math.nan) for p in markers.values()]
-    return SimpleNamespace(header=_header(), sequence=int(sequence), device_time=float(device_time),
-                           tcm_ids=[1] * len(names), led_ids=list(range(1, len(names) + 1)), names=names,
-                           positions=pos, visible=[p is not None for p in markers.values()])
+    pos = [
+        SimpleNamespace(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+        if p is not None
+        else SimpleNamespace(x=math.nan, y=math.nan, z=math.nan)
+        for p in markers.values()
+    ]
+    return SimpleNamespace(
+        header=_header(),
+        sequence=int(sequence),
+        device_time=float(device_time),
+        tcm_ids=[1] * len(names),
+        led_ids=list(range(1, len(names) + 1)),
+        names=names,
+        positions=pos,
+        visible=[p is not None for p in markers.values()],
+    )
 
 
 def joint_state_message(names, positions, velocities=()) -> SimpleNamespace:
     """Fields of ``sensor_msgs/JointState`` (radians, rad/s)."""
-    return SimpleNamespace(header=_header(""), name=list(names), position=[float(p) for p in positions],
-                           velocity=[float(v) for v in velocities], effort=[])
+    return SimpleNamespace(
+        header=_header(""),
+        name=list(names),
+        position=[float(p) for p in positions],
+        velocity=[float(v) for v in velocities],
+        effort=[],
+    )
 
 
 def bool_message(value: bool) -> SimpleNamespace:
@@ -72,22 +132,55 @@ def bool_message(value: bool) -> SimpleNamespace:
     return SimpleNamespace(data=bool(value))
 
 
-def reaction_event_message(kind: int, reaction_id: int, episode: int, behaviour: str, obj: str, step: str = "",
-                           step_kind: str = "", step_index: int = -1, part: str = "", detail: str = "",
-                           reason: str = "") -> SimpleNamespace:
+def reaction_event_message(
+    kind: int,
+    reaction_id: int,
+    episode: int,
+    behaviour: str,
+    obj: str,
+    step: str = "",
+    step_kind: str = "",
+    step_index: int = -1,
+    part: str = "",
+    detail: str = "",
+    reason: str = "",
+) -> SimpleNamespace:
     """Fields of ``dmp_recognition/ReactionEvent`` (kind: 0 STARTED, 1 STEP, 2 DONE, 3 REFUSED, ...)."""
-    return SimpleNamespace(header=_header(""), kind=kind, reaction_id=reaction_id, episode=episode,
-                           behaviour=behaviour, object=obj, step=step, step_kind=step_kind, step_index=step_index,
-                           part=part, joint_names=[], targets=[], has_target_point=False,
-                           target_point=SimpleNamespace(x=0.0, y=0.0, z=0.0), detail=detail, reason=reason)
+    return SimpleNamespace(
+        header=_header(""),
+        kind=kind,
+        reaction_id=reaction_id,
+        episode=episode,
+        behaviour=behaviour,
+        object=obj,
+        step=step,
+        step_kind=step_kind,
+        step_index=step_index,
+        part=part,
+        joint_names=[],
+        targets=[],
+        has_target_point=False,
+        target_point=SimpleNamespace(x=0.0, y=0.0, z=0.0),
+        detail=detail,
+        reason=reason,
+    )
 
 
 def diagnostics_message(statuses) -> SimpleNamespace:
     """Fields of ``diagnostic_msgs/DiagnosticArray`` from ``[(name, level, message, {key: value}), ...]``."""
-    return SimpleNamespace(header=_header(""), status=[
-        SimpleNamespace(name=n, level=lv, message=m, hardware_id="",
-                        values=[SimpleNamespace(key=k, value=str(v)) for k, v in vals.items()])
-        for n, lv, m, vals in statuses])
+    return SimpleNamespace(
+        header=_header(""),
+        status=[
+            SimpleNamespace(
+                name=n,
+                level=lv,
+                message=m,
+                hardware_id="",
+                values=[SimpleNamespace(key=k, value=str(v)) for k, v in vals.items()],
+            )
+            for n, lv, m, vals in statuses
+        ],
+    )
 
 
 class FakeStackClient(StackClient):
@@ -109,8 +202,15 @@ class FakeStackClient(StackClient):
         With ``simulate``: the actor stands still (rest frames, IDLE signals, joint states; no episode).
     """
 
-    def __init__(self, stack_up: bool = True, simulate: bool = False, timeout_s: float = 1.0,
-                 responses: dict | None = None, hang=(), idle: bool = False) -> None:
+    def __init__(
+        self,
+        stack_up: bool = True,
+        simulate: bool = False,
+        timeout_s: float = 1.0,
+        responses: dict | None = None,
+        hang=(),
+        idle: bool = False,
+    ) -> None:
         self.stack_up = stack_up
         self.simulate = simulate
         self.idle = bool(idle)
@@ -122,9 +222,14 @@ class FakeStackClient(StackClient):
         self.sim: SimulatedStack | None = None
         self._lock = threading.Lock()
         self._release = threading.Event()
-        self.services = {"arm": "/icub_controller/arm", "estop": "/icub_controller/estop",
-                         "reset_estop": "/icub_controller/reset", "reset_episode": "/recognizer/reset",
-                         "set_threshold": "/recognizer/set_threshold", "load_model": "/recognizer/load_model"}
+        self.services = {
+            "arm": "/icub_controller/arm",
+            "estop": "/icub_controller/estop",
+            "reset_estop": "/icub_controller/reset",
+            "reset_episode": "/recognizer/reset",
+            "set_threshold": "/recognizer/set_threshold",
+            "load_model": "/recognizer/load_model",
+        }
 
     def describe(self) -> str:
         """``fake stack``."""
@@ -158,8 +263,11 @@ class FakeStackClient(StackClient):
             return
         self.state.set_master("fake://", True, "fake master")
         for role in ("recognizer", "controller"):
-            self.state.set_node(role, "up" if nodes_running else "missing",
-                                "fake" if nodes_running else "not registered with the new master")
+            self.state.set_node(
+                role,
+                "up" if nodes_running else "missing",
+                "fake" if nodes_running else "not registered with the new master",
+            )
         if nodes_running and self.sim is not None:
             self.sim.silent.clear()
 
@@ -180,8 +288,7 @@ class FakeStackClient(StackClient):
         service = self.services[command]
         if not self.stack_up:
             fut: Future = Future()
-            fut.set_result(CallResult(False, f"service {service} is not available: the stack is not running",
-                                      service))
+            fut.set_result(CallResult(False, f"service {service} is not available: the stack is not running", service))
             return fut
 
         def fn():
@@ -243,7 +350,7 @@ class SimulatedStack:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="simulated stack", daemon=True)
         self._reset = threading.Event()
-        self.silent = threading.Event()   # set: nothing reaches the console (master gone, nodes dead)
+        self.silent = threading.Event()  # set: nothing reaches the console (master gone, nodes dead)
         self.episode = 0
         self.reaction = 0
 
@@ -311,18 +418,21 @@ class SimulatedStack:
             for k in range(n_rest + n_move + n_rest):
                 if self._stop.is_set():
                     return
-                if self.silent.is_set():          # the console's subscriptions deliver nothing
+                if self.silent.is_set():  # the console's subscriptions deliver nothing
                     next_tick += dt
                     self._stop.wait(max(0.0, next_tick - time.monotonic()))
                     continue
                 moving = n_rest <= k < n_rest + n_move
                 s = min(max((k - n_rest) / n_move, 0.0), 1.0)
-                u = s ** 3 * (10 - 15 * s + 6 * s ** 2)
+                u = s**3 * (10 - 15 * s + 6 * s**2)
                 hand = start + (goal - start) * u + self.rng.normal(0, 0.0003, 3)
                 seq += 1
                 self.state.on_marker_frame(marker_frame_message(seq, self._markers(hand), seq * dt))
-                in_episode = (not self.idle and n_rest <= k < n_rest + n_move + int(0.3 * self.rate_hz)
-                              and not self._reset.is_set())
+                in_episode = (
+                    not self.idle
+                    and n_rest <= k < n_rest + n_move + int(0.3 * self.rate_hz)
+                    and not self._reset.is_set()
+                )
                 if in_episode:
                     elapsed = (k - n_rest) * dt
                     dist = np.array([1.0 if j == target_k else 2.0 + j % 3 for j in range(len(labels))])
@@ -333,33 +443,80 @@ class SimulatedStack:
                     state = 2 if decided else 1
                     if not decided and top[0] / top[1] >= self.threshold:
                         decided, state = True, 2
-                        self.state.on_decision(decision_message(self.episode, b, o, elapsed, float(top[0] / top[1]),
-                                                                self.threshold, k - n_rest + 1))
+                        self.state.on_decision(
+                            decision_message(
+                                self.episode, b, o, elapsed, float(top[0] / top[1]), self.threshold, k - n_rest + 1
+                            )
+                        )
                         self._react(b, o)
-                    self.state.on_signals(signals_message(self.episode, state, [lb for lb, _ in labels],
-                                                          [lo for _, lo in labels], sig, elapsed, k - n_rest + 1))
+                    self.state.on_signals(
+                        signals_message(
+                            self.episode,
+                            state,
+                            [lb for lb, _ in labels],
+                            [lo for _, lo in labels],
+                            sig,
+                            elapsed,
+                            k - n_rest + 1,
+                        )
+                    )
                 else:
                     self.state.on_signals(signals_message(self.episode, 0))
                 if (self.idle or not moving) and k % 3 == 0:
-                    self.state.on_joint_states(joint_state_message(
-                        SIM_JOINTS, [0.1 * math.sin((0.0 if self.idle else 0.3 * seq * dt) + j)
-                                     for j in range(len(SIM_JOINTS))],
-                        [0.0] * len(SIM_JOINTS)))
+                    self.state.on_joint_states(
+                        joint_state_message(
+                            SIM_JOINTS,
+                            [
+                                0.1 * math.sin((0.0 if self.idle else 0.3 * seq * dt) + j)
+                                for j in range(len(SIM_JOINTS))
+                            ],
+                            [0.0] * len(SIM_JOINTS),
+                        )
+                    )
                 if seq * dt - t_diag >= 1.0:
                     t_diag = seq * dt
-                    self.state.on_diagnostics(diagnostics_message([
-                        ("recognizer: input", 0, f"receiving at {self.rate_hz:.1f} Hz", {"Input rate (Hz)": "30.0"}),
-                        ("recognizer: driver", 0, "driver connected (simulated)",
-                         {"Connection": "connected", "Device input rate (Hz)": "30.0", "Frames dropped": 0}),
-                        ("recognizer: episodes", 0, f"episode {self.episode}",
-                         {"Threshold (Upsilon)": self.threshold, "Model": self.model,
-                          "Behaviours": ", ".join(SIM_BEHAVIOURS), "Mode": "paper",
-                          "Change pending (applies at episode end)": False}),
-                        ("icub_controller: safety", 2 if self.estopped else (0 if self.armed else 1),
-                         "E-STOP" if self.estopped else ("armed" if self.armed else "disarmed"),
-                         {"backend": "mock (simulated)", "armed": self.armed, "estop": self.estopped,
-                          "estop_reason": "console" if self.estopped else "", "arm_message": ""}),
-                    ]))
+                    self.state.on_diagnostics(
+                        diagnostics_message(
+                            [
+                                (
+                                    "recognizer: input",
+                                    0,
+                                    f"receiving at {self.rate_hz:.1f} Hz",
+                                    {"Input rate (Hz)": "30.0"},
+                                ),
+                                (
+                                    "recognizer: driver",
+                                    0,
+                                    "driver connected (simulated)",
+                                    {"Connection": "connected", "Device input rate (Hz)": "30.0", "Frames dropped": 0},
+                                ),
+                                (
+                                    "recognizer: episodes",
+                                    0,
+                                    f"episode {self.episode}",
+                                    {
+                                        "Threshold (Upsilon)": self.threshold,
+                                        "Model": self.model,
+                                        "Behaviours": ", ".join(SIM_BEHAVIOURS),
+                                        "Mode": "paper",
+                                        "Change pending (applies at episode end)": False,
+                                    },
+                                ),
+                                (
+                                    "icub_controller: safety",
+                                    2 if self.estopped else (0 if self.armed else 1),
+                                    "E-STOP" if self.estopped else ("armed" if self.armed else "disarmed"),
+                                    {
+                                        "backend": "mock (simulated)",
+                                        "armed": self.armed,
+                                        "estop": self.estopped,
+                                        "estop_reason": "console" if self.estopped else "",
+                                        "arm_message": "",
+                                    },
+                                ),
+                            ]
+                        )
+                    )
                 next_tick += dt
                 self._stop.wait(max(0.0, next_tick - time.monotonic()))
 
@@ -369,5 +526,6 @@ class SimulatedStack:
             return
         self.reaction += 1
         self.state.on_reaction_event(reaction_event_message(0, self.reaction, self.episode, b, o))
-        self.state.on_reaction_event(reaction_event_message(1, self.reaction, self.episode, b, o, "look", "gaze", 0,
-                                                            "head", f"look at {o}"))
+        self.state.on_reaction_event(
+            reaction_event_message(1, self.reaction, self.episode, b, o, "look", "gaze", 0, "head", f"look at {o}")
+        )

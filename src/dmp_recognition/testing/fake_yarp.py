@@ -68,8 +68,9 @@ class _LineServer:
         self.host, self.port = self._srv.getsockname()
 
     def _start_accepting(self) -> None:
-        self._accept_thread = threading.Thread(target=self._accept, args=(self._srv,), name=f"fake-yarp {self.name}",
-                                               daemon=True)
+        self._accept_thread = threading.Thread(
+            target=self._accept, args=(self._srv,), name=f"fake-yarp {self.name}", daemon=True
+        )
         self._accept_thread.start()
 
     def _accept(self, srv: socket.socket) -> None:
@@ -197,7 +198,7 @@ class FakeYarpNameServer(_LineServer):
         if first is None:
             return
         if first.startswith("NAME_SERVER "):
-            self._answer(c, first[len("NAME_SERVER "):])
+            self._answer(c, first[len("NAME_SERVER ") :])
             return
         if not first.startswith(("CONNECT ", "CONNACK ")):
             return
@@ -347,8 +348,16 @@ class FakeControlBoard(FakeTextPort):
         ``get dons`` / ``get don`` answer 0 forever (fakeMotionControl never reports done).
     """
 
-    def __init__(self, name: str, limits, home=None, stamp: bool = True, classic: bool = True, ramp: bool = False,
-                 dons_always_zero: bool = False):
+    def __init__(
+        self,
+        name: str,
+        limits,
+        home=None,
+        stamp: bool = True,
+        classic: bool = True,
+        ramp: bool = False,
+        dons_always_zero: bool = False,
+    ):
         super().__init__(name)
         self.lo = np.array([a for a, _ in limits], dtype=float)
         self.hi = np.array([b for _, b in limits], dtype=float)
@@ -365,7 +374,7 @@ class FakeControlBoard(FakeTextPort):
         self._seq = 0
         self.stops = 0
         self.stop_times: list = []  # time.perf_counter() of every set stos / set sto
-        self.max_abs_target = 0.0   # largest |target| ever commanded, degrees (unclipped, like the device)
+        self.max_abs_target = 0.0  # largest |target| ever commanded, degrees (unclipped, like the device)
 
     def _update(self) -> None:
         now = time.monotonic()
@@ -587,16 +596,36 @@ class FakeICub:
         False: the emotions port is a plain reader that never answers.
     """
 
-    def __init__(self, robot: str = "/icub", gaze: bool = True, blinker: bool = True, stamp: bool = True,
-                 home: dict | None = None, ramp: bool = False, dons_always_zero: bool = False,
-                 face_replies: bool = True):
+    def __init__(
+        self,
+        robot: str = "/icub",
+        gaze: bool = True,
+        blinker: bool = True,
+        stamp: bool = True,
+        home: dict | None = None,
+        ramp: bool = False,
+        dons_always_zero: bool = False,
+        face_replies: bool = True,
+    ):
         home = home or {}
         self.robot = robot
         self.name_server = FakeYarpNameServer()
-        self.head = FakeControlBoard(f"{robot}/head/rpc:i", DEFAULT_LIMITS_DEG["head"], home.get("head"), stamp,
-                                     ramp=ramp, dons_always_zero=dons_always_zero)
-        self.right_arm = FakeControlBoard(f"{robot}/right_arm/rpc:i", DEFAULT_LIMITS_DEG["right_arm"],
-                                          home.get("right_arm"), stamp, ramp=ramp, dons_always_zero=dons_always_zero)
+        self.head = FakeControlBoard(
+            f"{robot}/head/rpc:i",
+            DEFAULT_LIMITS_DEG["head"],
+            home.get("head"),
+            stamp,
+            ramp=ramp,
+            dons_always_zero=dons_always_zero,
+        )
+        self.right_arm = FakeControlBoard(
+            f"{robot}/right_arm/rpc:i",
+            DEFAULT_LIMITS_DEG["right_arm"],
+            home.get("right_arm"),
+            stamp,
+            ramp=ramp,
+            dons_always_zero=dons_always_zero,
+        )
         self.emotions = FakeEmotionInterface(f"{robot}/face/emotions/in", replies=face_replies)
         self.face_raw = FakeRawFacePort(f"{robot}/face/raw/in")
         self.ports = [self.head, self.right_arm, self.emotions, self.face_raw]
@@ -629,10 +658,21 @@ class FakeICub:
     def yarp_config(self, **overrides) -> dict:
         """``yarp:`` section of config/icub.yaml pointing at this fake robot (overrides merged on top)."""
         cfg: dict[str, Any] = {
-            "robot": self.robot, "name_server": {"host": self.name_server.host, "port": self.name_server.port},
-            "timeout": 1.0, "connect_timeout": 1.0, "reconnect_attempts": 1, "reconnect_backoff": 0.05,
-            "ports": {"head": "{robot}/head/rpc:i", "right_arm": "{robot}/right_arm/rpc:i",
-                      "emotions": "{robot}/face/emotions/in", "face_raw": "", "gaze": "", "blinker": ""}}
+            "robot": self.robot,
+            "name_server": {"host": self.name_server.host, "port": self.name_server.port},
+            "timeout": 1.0,
+            "connect_timeout": 1.0,
+            "reconnect_attempts": 1,
+            "reconnect_backoff": 0.05,
+            "ports": {
+                "head": "{robot}/head/rpc:i",
+                "right_arm": "{robot}/right_arm/rpc:i",
+                "emotions": "{robot}/face/emotions/in",
+                "face_raw": "",
+                "gaze": "",
+                "blinker": "",
+            },
+        }
         for k, v in overrides.items():
             if isinstance(v, dict) and isinstance(cfg.get(k), dict):
                 cfg[k] = {**cfg[k], **v}
@@ -664,8 +704,15 @@ def main(argv=None) -> int:
     ap.add_argument("--dons-zero", action="store_true", help="get dons always answers 0")
     ap.add_argument("--silent-face", action="store_true", help="the emotions port never replies (plain reader)")
     args = ap.parse_args(argv)
-    fake = FakeICub(args.robot, not args.no_gaze, not args.no_blinker, not args.no_stamp, ramp=args.ramp,
-                    dons_always_zero=args.dons_zero, face_replies=not args.silent_face)
+    fake = FakeICub(
+        args.robot,
+        not args.no_gaze,
+        not args.no_blinker,
+        not args.no_stamp,
+        ramp=args.ramp,
+        dons_always_zero=args.dons_zero,
+        face_replies=not args.silent_face,
+    )
     ns = fake.name_server
     print(f"fake YARP name server at {ns.host} {ns.port}  (yarp.conf line: '{ns.host} {ns.port} yarp')", flush=True)
     for p in fake.ports:

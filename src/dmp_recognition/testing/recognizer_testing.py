@@ -36,8 +36,9 @@ def unique_lcm_url() -> str:
     return f"udpm://{LCM_GROUP}:{free_port()}?ttl=0"
 
 
-def frame_message(sequence: int, utime: int, device_time: float, markers: dict, frame_id: str = "world",
-                  ids: dict | None = None):
+def frame_message(
+    sequence: int, utime: int, device_time: float, markers: dict, frame_id: str = "world", ids: dict | None = None
+):
     """``marker_frame_t`` with the named markers (name -> position (3,) m; NaN = not visible)."""
     from dmp_recognition_lcm import marker_frame_t
 
@@ -66,8 +67,9 @@ class StreamFrame:
     trial_index: int | None
 
 
-def stream_frames(trials, rate_hz: float = 30.0, rest_s: float = 1.0, transition_s: float = 0.2,
-                  wrist: str = "wrist") -> list:
+def stream_frames(
+    trials, rate_hz: float = 30.0, rest_s: float = 1.0, transition_s: float = 0.2, wrist: str = "wrist"
+) -> list:
     """Trials one after another as a live stream: half a rest before the first, then between trials the last
     pose held, the wrist hidden for ``transition_s`` and the next start pose held (``rest_s`` in all), half a
     rest after the last (the layout of the VZ4000 simulator). Trials must be sampled at ``rate_hz``."""
@@ -106,21 +108,41 @@ def offline_decisions(frames, library, factory, **kw) -> list:
     return offline_episodes(frames, library, factory, **kw)[0]
 
 
-def offline_episodes(frames, library, factory, mode: str = "paper", threshold: float = 1.9,
-                     rollout_rate_hz: float = 30.0, rollout_horizon: float = 1.0, speed_threshold: float = 0.05,
-                     confirm_frames: int = 3, rest_duration: float = 0.3, velocity_window: int = 5,
-                     max_episode_duration: float = 5.0, track_loss_reset: float | None = 0.15,
-                     wrist: str = "wrist", objects: dict | None = None, mode_params: dict | None = None) -> tuple:
+def offline_episodes(
+    frames,
+    library,
+    factory,
+    mode: str = "paper",
+    threshold: float = 1.9,
+    rollout_rate_hz: float = 30.0,
+    rollout_horizon: float = 1.0,
+    speed_threshold: float = 0.05,
+    confirm_frames: int = 3,
+    rest_duration: float = 0.3,
+    velocity_window: int = 5,
+    max_episode_duration: float = 5.0,
+    track_loss_reset: float | None = 0.15,
+    wrist: str = "wrist",
+    objects: dict | None = None,
+    mode_params: dict | None = None,
+) -> tuple:
     """What the node does on ``frames``, predicted offline with ``EpisodeRunner`` (see
     :func:`offline_decisions`): ``(decisions, ended_rejected)``, the second the episode numbers that ended
     rejected (rest check)."""
     from dmp_recognition.recognition.episodes import IDLE, EpisodeRunner, MotionSegmenter
 
     objects = objects or {"LO": "LO", "RO": "RO"}
-    rec = factory(mode, library, threshold=threshold, rate_hz=rollout_rate_hz, rollout_horizon=rollout_horizon,
-                  mode_params=mode_params)
-    runner = EpisodeRunner(rec, MotionSegmenter(speed_threshold, confirm_frames, rest_duration, velocity_window),
-                           max_episode_duration)
+    rec = factory(
+        mode,
+        library,
+        threshold=threshold,
+        rate_hz=rollout_rate_hz,
+        rollout_horizon=rollout_horizon,
+        mode_params=mode_params,
+    )
+    runner = EpisodeRunner(
+        rec, MotionSegmenter(speed_threshold, confirm_frames, rest_duration, velocity_window), max_episode_duration
+    )
     held: dict = {}
     last_visible = None
     out, rejected = [], []
@@ -131,8 +153,12 @@ def offline_episodes(frames, library, factory, mode: str = "paper", threshold: f
             if p is not None and np.all(np.isfinite(p)):
                 held[obj] = np.asarray(p, dtype=float)
         if np.all(np.isfinite(hand)):
-            if (track_loss_reset is not None and last_visible is not None and t - last_visible > track_loss_reset
-                    and runner.phase == IDLE):
+            if (
+                track_loss_reset is not None
+                and last_visible is not None
+                and t - last_visible > track_loss_reset
+                and runner.phase == IDLE
+            ):
                 runner.reset()
             last_visible = t
         upd = runner.push(t, hand, dict(held))
@@ -161,8 +187,12 @@ class RosMaster:
         self._old_uri = os.environ.get("ROS_MASTER_URI")
 
     def __enter__(self) -> RosMaster:
-        self.proc = subprocess.Popen(["rosmaster", "--core", "-p", str(self.port)], stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.DEVNULL, start_new_session=True)
+        self.proc = subprocess.Popen(
+            ["rosmaster", "--core", "-p", str(self.port)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
         os.environ["ROS_MASTER_URI"] = self.uri
         import xmlrpc.client
 
