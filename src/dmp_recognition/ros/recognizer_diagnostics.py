@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 
+from dmp_recognition.rate_meter import RateMeter
 from dmp_recognition.ros.params import RecognizerParams
 from dmp_recognition.ros.recognizer_pipeline import PipelineCounters
 
@@ -61,7 +62,8 @@ def _stats_ms(values) -> tuple:
 
 
 class Monitor:
-    """Sliding-window measurements for the diagnostics (thread-safe).
+    """Sliding-window measurements for the diagnostics (thread-safe): the input rate from a
+    :class:`~dmp_recognition.rate_meter.RateMeter`, per-frame records for latency and occlusion.
 
     Parameters
     ----------
@@ -77,7 +79,7 @@ class Monitor:
         self._history: deque = deque()
         self._lock = threading.Lock()
         self.started = clock()
-        self.last_frame_mono: float | None = None
+        self._rate = RateMeter(window_s=self.window, clock=clock)
         self.late = 0
         self.driver_status = None
         self.driver_status_mono: float | None = None
@@ -90,8 +92,18 @@ class Monitor:
             if math.isfinite(lat) and lat > self.params.diagnostics.late_threshold:
                 self.late += 1
             self._frames.append(FrameRecord(receive_mono, bool(wrist_visible), lat, done_mono - receive_mono))
-            self.last_frame_mono = receive_mono
+            self._rate.tick(now=max(receive_mono, self._rate.last_time or receive_mono))
             self._trim(done_mono)
+
+    @property
+    def last_frame_mono(self) -> float | None:
+        """Monotonic receive time of the last frame, s (None before the first)."""
+        return self._rate.last_time
+
+    def input_rate(self, now: float | None = None) -> float:
+        """Frames per second received over the window (over the monitor's age while it is younger), Hz."""
+        with self._lock:
+            return self._rate.rate(now=self.clock() if now is None else now)
 
     def record_driver_status(self, status, mono: float) -> None:
         """Keep the last decoded ``driver_status_t``."""
@@ -134,9 +146,7 @@ def fill_input(stat, snap: dict, monitor: Monitor, queue_info: dict, deltas: dic
     p = monitor.params
     c: PipelineCounters = snap["counters"]
     now = monitor.clock()
-    frames = monitor.frames()
-    span = min(monitor.window, max(now - monitor.started, 1e-9))
-    rate = len(frames) / span if frames else 0.0
+    rate = monitor.input_rate(now)
     exp = p.input.expected_rate_hz
     tol = p.diagnostics.rate_tolerance
     levels, msgs = [], []
