@@ -96,12 +96,22 @@ class DemoLaunchCheck(unittest.TestCase):
     def test_signals_and_frames(self):
         sig = self.items("signals")
         self.assertGreater(len(sig), 100)
-        recv = [t for _, t in sig]
-        rate = (len(recv) - 1) / (recv[-1] - recv[0])
-        self.assertLess(abs(rate - 30.0 * self.speed) / (30.0 * self.speed), 0.2, f"signals at {rate:.1f} Hz")
         self.assertTrue(any(m.state == RecognitionSignals.OBSERVING for m, _ in sig))
         frames = self.items("frames")
         self.assertGreater(len(frames), 100)
+        # one signal per bridged frame, stamped with its frame's time: checked on the stamps (the stream's own
+        # clock), not on arrival times, so a loaded machine delays the messages but cannot fail the test
+        sig_stamps = {m.header.stamp.to_nsec() for m, _ in sig}
+        frame_stamps = [f.header.stamp.to_nsec() for f in frames]
+        lo, hi = max(min(sig_stamps), frame_stamps[0]), min(max(sig_stamps), frame_stamps[-1])
+        window = [s for s in frame_stamps if lo <= s <= hi]
+        self.assertGreater(len(window), 100)
+        missing = [s for s in window if s not in sig_stamps]
+        self.assertLessEqual(
+            len(missing), 0.02 * len(window), f"{len(missing)} of {len(window)} frames without signals"
+        )
+        intervals = np.diff(sorted(sig_stamps)) * 1e-9
+        self.assertAlmostEqual(float(np.median(intervals)), float(np.median(np.diff(window) * 1e-9)), delta=1e-3)
         self.assertEqual(list(frames[-1].names), ["wrist", "LO", "RO"])
         self.assertEqual(len(frames[-1].positions), 3)
 

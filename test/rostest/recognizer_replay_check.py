@@ -39,7 +39,7 @@ from dmp_recognition_lcm import marker_frame_t
 
 NODE = "/recognizer"
 MIN_OFFLINE_CORRECT = 0.75  # the check is only meaningful if the paper mode gets most trials right offline
-RATE_TOLERANCE = 0.15  # relative, measured signal rate vs the replay's input rate
+RATE_TOLERANCE = 0.15  # relative, signal arrival rate vs the replayed frames' arrival rate
 QUIET_S = 3.0  # no new signal for this long after the expected count: the replay is over
 
 
@@ -133,6 +133,21 @@ class RecognizerReplayCheck(unittest.TestCase):
         deadline = time.monotonic() + 20.0
         while any(sb.get_num_connections() < 1 for sb in subs) and time.monotonic() < deadline:
             time.sleep(0.05)
+        cls.input_arrivals = []  # arrival times (s) of the replayed frames, seen here as the node sees them
+        cls.lcm_stop = threading.Event()
+        cls.lcm_thread = threading.Thread(target=cls._listen_lcm, daemon=True)
+        if cls.params.input.source == "ros":  # a bag played into the node's (remapped) input topic
+            subs.append(
+                rospy.Subscriber(
+                    rospy.get_param("~input_topic", "/recorded/marker_frames"),
+                    rospy.AnyMsg,
+                    cls._on_input,
+                    queue_size=10000,
+                    tcp_nodelay=True,
+                )
+            )
+        else:
+            cls.lcm_thread.start()
         cls.ready = rospy.Service("~ready", Trigger, lambda _r: TriggerResponse(success=True, message="ready"))
         # wait for the replay: every frame answered, then quiet
         t0 = time.monotonic()
@@ -145,6 +160,25 @@ class RecognizerReplayCheck(unittest.TestCase):
             if n and last is not None and time.time() - last > QUIET_S:
                 break
             time.sleep(0.1)
+
+    @classmethod
+    def _listen_lcm(cls):
+        lc = lcm.LCM(cls.params.input.lcm_url) if cls.params.input.lcm_url else lcm.LCM()
+
+        lc.subscribe(cls.params.input.channel, lambda _channel, _data: cls._on_input(None))
+        while not cls.lcm_stop.is_set():
+            lc.handle_timeout(100)
+
+    @classmethod
+    def _on_input(cls, _m):
+        with cls.lock:
+            cls.input_arrivals.append(time.time())
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.lcm_stop.set()
+        if cls.lcm_thread.is_alive():
+            cls.lcm_thread.join(timeout=2.0)
 
     @classmethod
     def _on_signals(cls, m):
@@ -175,9 +209,12 @@ class RecognizerReplayCheck(unittest.TestCase):
     def test_signals_at_input_rate(self):
         with self.lock:
             recv = [t for _, t in self.signals]
+            sent = list(self.input_arrivals)
         self.assertGreater(len(recv), 100)
+        # against the input as it arrived (the player slows down with the machine, the node must keep up with it)
+        self.assertGreater(len(sent), 100)
         rate = (len(recv) - 1) / (recv[-1] - recv[0])
-        input_rate = self.sidecar["simulator"]["rate_hz"] * self.speed
+        input_rate = (len(sent) - 1) / (sent[-1] - sent[0])
         self.assertLess(
             abs(rate - input_rate) / input_rate,
             RATE_TOLERANCE,
