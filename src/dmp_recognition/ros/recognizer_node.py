@@ -238,16 +238,22 @@ class RecognizerNode:
 
     # ------------------------------------------------------------------ run
     def start(self) -> RecognizerNode:
-        """Start the LCM receive and recognizer threads."""
+        """Start the input (LCM or ROS topic) receive and recognizer threads."""
         self._worker.start()
         self.receiver.start()
         rospy.loginfo(
             f"recognizer: mode {self.params.mode}, Upsilon {self.pipeline.threshold:g}, model "
             f"{self.pipeline.model_path} ({', '.join(self.pipeline.library.behaviours_)}), objects "
-            f"{self.params.objects}, wrist {self.params.wrist_marker!r}; LCM "
-            f"{self.params.input.lcm_url or '(default URL)'} channel {self.params.input.channel}"
+            f"{self.params.objects}, wrist {self.params.wrist_marker!r}; input {self.input_description()}"
         )
         return self
+
+    def input_description(self) -> str:
+        """Where the marker frames come from, for the start-up log: the LCM URL and channel, or the ROS topic."""
+        inp = self.params.input
+        if inp.source == "ros":
+            return f"ROS topic {rospy.resolve_name(inp.topic)}"
+        return f"LCM {inp.lcm_url or '(default URL)'} channel {inp.channel}"
 
     def shutdown(self) -> None:
         """Stop the threads and timers."""
