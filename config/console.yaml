@@ -58,8 +58,8 @@
 #   max_motion: 10.0                    # s: a longer motion is abandoned
 #   no_frames_timeout: 2.0              # s without any marker frame -> "is the driver running?"
 #   keep_raw_log: true                  # also keep the recorded frames as an LCM log under <folder>/raw/
-#   min_per_class: 30                   # demonstrations recommended per behaviour and object (shown in the
-#                                       # recording panel; the paper trained on 30)
+#   min_per_class: 20                   # demonstrations recommended per behaviour and object (shown in the
+#                                       # recording panel; docs/lab_setup.md: 15-20; the paper trained on 30)
 
 # training:                             # retrain the behaviour library from the trial folder
 #   models_folder: build/models/console # every run writes <models_folder>/<timestamp>/

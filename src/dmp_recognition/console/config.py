@@ -148,7 +148,9 @@ class RecordingSection(RecordingParameters):
     wrist: Name | None = None
     objects: list[Name] | None = None
     behaviours: list[Name] = field(default_factory=lambda: ["R", "D", "L"])
-    min_per_class: Annotated[int, Field(gt=0, le=100_000)] = 30
+    #: demonstrations recommended per behaviour and object: the top of docs/lab_setup.md's 15-20 (the learning
+    #: curve there is flat from 4 on; the margin is for a real actor's variability)
+    min_per_class: Annotated[int, Field(gt=0, le=100_000)] = 20
 
 
 @schema.section
