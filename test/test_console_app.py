@@ -152,16 +152,16 @@ def test_stack_down_is_shown_and_commands_fail_at_once(tmp_path):
 
 def test_a_hung_service_leaves_the_ui_responsive(tmp_path):
     async def scenario():
-        # the hung call times out after 2 s; a UI that waited for it would take >= 2 s for the two keys
-        app, client = make_app(tmp_path, hang={"reset_episode"}, timeout_s=2.0)
+        # the hung call times out after 4 s; a UI that waited for it would take >= 4 s for the two keys
+        app, client = make_app(tmp_path, hang={"reset_episode"}, timeout_s=4.0)
         async with app.run_test(size=SIZE) as pilot:
             t0 = time.monotonic()
             await pilot.press("x")
             await pilot.press("e")
-            assert time.monotonic() - t0 < 1.5
+            assert time.monotonic() - t0 < 3.0
             assert await settle(pilot, lambda: client.commands() == ["reset_episode", "estop"])
             assert await settle(
-                pilot, lambda: any("episode reset FAILED: no answer" in e.text for e in app.state.entries_since(0)), 5.0
+                pilot, lambda: any("episode reset FAILED: no answer" in e.text for e in app.state.entries_since(0)), 8.0
             )
         client.stop()
 

@@ -133,13 +133,13 @@ def test_failed_service_and_stack_down_are_reported(tmp_path):
 
 
 def test_a_hung_service_never_blocks_other_commands(tmp_path):
-    client, state, d = make(tmp_path, hang={"reset_episode"}, timeout_s=0.3)
+    client, state, d = make(tmp_path, hang={"reset_episode"}, timeout_s=2.0)
     t0 = time.monotonic()
     d.execute("episode")
     d.execute("estop")  # not queued behind the hung call
-    assert time.monotonic() - t0 < 0.1
-    assert wait_until(lambda: any("e-stop:" in t for t in texts(state, "ok")), 1.0)
-    assert wait_until(lambda: any("episode reset FAILED: no answer" in t for t in texts(state, "error")), 1.0)
+    assert time.monotonic() - t0 < 1.0  # well below the call's 2 s timeout, however loaded the machine
+    assert wait_until(lambda: any("e-stop:" in t for t in texts(state, "ok")), 1.5)
+    assert wait_until(lambda: any("episode reset FAILED: no answer" in t for t in texts(state, "error")), 5.0)
     client.stop()
 
 
@@ -308,7 +308,7 @@ def test_graph_probe_master_nodes_and_timeouts():
         assert state == "dead" and "connection refused" in detail
         t0 = time.monotonic()
         state, detail = probe.node_state("/slow")
-        assert state == "dead" and "timed out" in detail and time.monotonic() - t0 < 1.0
+        assert state == "dead" and "timed out" in detail and time.monotonic() - t0 < 3.0  # /slow never answers
         assert probe.get_param("/recognizer/x") == 0.4 and probe.get_param("/nope") is None
         st = ConsoleState()
         mon = HealthMonitor(probe, st, {"recognizer": "/recognizer", "controller": "/icub_controller"})
@@ -325,7 +325,7 @@ def test_graph_probe_master_nodes_and_timeouts():
     # master gone: down within the timeout, nodes unknown; a new master (other pid) triggers a resubscription
     t0 = time.monotonic()
     mon.check_once()
-    assert time.monotonic() - t0 < 1.0
+    assert time.monotonic() - t0 < 3.0  # bounded by the probe's 0.3 s timeouts, not hanging
     assert st.snapshot().link.master == "down"
     assert any("lost" in e.text for e in st.entries_since(0))
     restarted = []

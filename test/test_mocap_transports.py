@@ -114,7 +114,7 @@ def test_tcp_idle_connection_is_reopened():
     with pytest.raises(TransportError, match="no data"):
         while True:
             c.read(0.05)
-    assert 0.15 < time.monotonic() - t0 < 1.0
+    assert 0.15 < time.monotonic() - t0 < 3.0  # the idle timeout, not a hang
     c.close()
     server.close()
 

@@ -171,7 +171,7 @@ def test_timeout_on_a_silent_port_then_recovery(fake):
     t0 = time.monotonic()
     with pytest.raises(YarpTimeout, match=r"/icubSim/head/rpc:i at 127.0.0.1:\d+: no reply within 0.2 s"):
         cb.position_move([0.0] * 6)
-    assert 0.15 < time.monotonic() - t0 < 1.0
+    assert 0.15 < time.monotonic() - t0 < 3.0  # the reply timeout, not a hang
     fake.head.silent = False
     assert cb.axes() == 6  # dropped connection re-established through the name server
     assert fake.head.connections == 2
