@@ -35,7 +35,7 @@ typecheck: setup
 
 pytest: setup
 	$(ENV)
-	python -m pytest -q test
+	python -m pytest -q --durations=10 test
 
 rostest: setup
 	$(ENV)
@@ -46,7 +46,7 @@ test: setup
 	ruff check . scripts/*
 	ruff format --check . scripts/*
 	mypy
-	python -m pytest -q test
+	python -m pytest -q --durations=10 test
 	bash tools/run_rostests.sh
 
 bench: setup

@@ -34,6 +34,7 @@ def test_corrupt_model_is_a_one_line_error(tmp_path):
     assert "error:" in out.stderr and "not valid JSON" in out.stderr and "Traceback" not in out.stderr
 
 
+@pytest.mark.training
 def test_generate_then_train_then_evaluate(tmp_path):
     data, model, rep = tmp_path / "data", tmp_path / "model", tmp_path / "report"
     assert run(str(ROOT / "scripts" / "generate_reaching"), "--out", str(data), "--repetitions", "5").returncode == 0

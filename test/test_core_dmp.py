@@ -72,6 +72,7 @@ def synthetic_demos(n=8, seed=0):
     return demos
 
 
+@pytest.mark.training
 def test_learned_behaviour_reproduces_its_demonstrations():
     demos = synthetic_demos()
     lib = BehaviourLibrary(max_epochs=1500, patience=200, progress=False).fit(demos)
@@ -85,6 +86,7 @@ def test_learned_behaviour_reproduces_its_demonstrations():
     assert np.median(errs) < 0.02, errs
 
 
+@pytest.mark.training
 def test_trajectory_finetuning_does_not_worsen_rollouts():
     demos = synthetic_demos(6, seed=3)
     lib = BehaviourLibrary(max_epochs=300, patience=50, rollout_epochs=30, progress=False).fit(demos)
