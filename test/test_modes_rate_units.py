@@ -110,3 +110,26 @@ def test_retracted_decisions_are_not_counted(reaching_model, reaching_set):
     assert all(r.raw_decision(1.01)[0] is not None for r in records)  # decided during the motion ...
     s = summarise(records, 1.01)
     assert s["decided"] == 0 and s["accuracy"] == 0.0  # ... and retracted at its end
+
+
+def test_evaluate_counts_retracted_decisions_as_none(reaching_model, reaching_set):
+    """``evaluate`` (evaluate_trials) applies the rest check as the comparison and the node do."""
+    from dmp_recognition.evaluation.reproduction import evaluate_trials
+    from dmp_recognition.recognition.rest_check import RestCheck
+
+    fit, val = cmp.validation_split(reaching_model, reaching_set.train)
+    check = RestCheck.fit(fit)
+    check.calibrate(val)
+    trials = reaching_set.test[:6]
+
+    def with_check(threshold):
+        check.threshold = threshold
+
+        def build(lb):
+            return make_recognizer(lb, "reanchored", horizon=3, threshold=math.inf, rest_check=check)
+
+        return summarise(evaluate_trials(reaching_model, trials, make_recognizer=build, progress=False), 1.01)
+
+    assert with_check(1e6)["decided"] == len(trials)  # the check never fires (1,000 km): every trial decided
+    retracted = with_check(1e-4)  # every motion ends "rejected"
+    assert retracted["decided"] == 0 and retracted["accuracy"] == 0.0

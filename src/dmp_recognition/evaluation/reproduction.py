@@ -66,7 +66,10 @@ def evaluate_trials(
     desc: str = "recognizing",
 ) -> list[TrialRecord]:
     """Error histories of ``trials`` (recognizer with Upsilon = inf, so any threshold can be applied later);
-    episodes are trimmed with ``speed_threshold`` (m/s; default: the one the library was trained with)."""
+    episodes are trimmed with ``speed_threshold`` (m/s; default: the one the library was trained with). With a
+    recognizer that has a rest check the records are those of the comparison
+    (:func:`dmp_recognition.evaluation.comparison.mode_records`): a decision the rest check retracts at the end of
+    the motion counts as none, as the node publishes it."""
     if make_recognizer is None:
         from dmp_recognition import preprocessing as pp
         from dmp_recognition.recognition.factory import make_recognizer as factory
@@ -75,6 +78,14 @@ def evaluate_trials(
         rec = factory(library, "paper", threshold=math.inf, rate_hz=rate)
     else:
         rec = make_recognizer(library)
+        if getattr(rec, "rest_check", None) is not None:
+            from dmp_recognition.evaluation.comparison import mode_records
+
+            if speed_threshold is not None and float(speed_threshold) != float(rec.speed_threshold):
+                raise ValueError(
+                    f"speed_threshold {speed_threshold} m/s differs from the recognizer's {rec.speed_threshold} m/s"
+                )
+            return list(mode_records(rec, trials, onset_delay=onset_delay, desc=desc, progress=progress))
     out = []
     for tr in tqdm(trials, desc=desc, disable=not progress, leave=False):
         res = recognize_trial(rec, tr, speed_threshold=speed_threshold, onset_delay=onset_delay)
