@@ -4,6 +4,7 @@ start-up is a one-line start-up error (dmp_recognition.ros.recognizer_node, with
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -62,3 +63,47 @@ def test_a_bad_model_at_start_up_is_a_startup_error(reaching_model, tmp_path):
     with pytest.raises(StartupError, match=r"cannot load the model .*K: ") as info:
         build_pipeline(load_params({"model_path": str(folder)}))
     assert "\n" not in str(info.value)
+
+
+DEPLOYED = "models/reaching_deployed"
+
+
+def test_load_model_of_a_deployed_folder_brings_its_configuration():
+    """A deployed folder through ~load_model runs its own configuration (mode, Upsilon, parameters, model files),
+    as it does at start-up; a node in paper mode takes the folder's paper library only."""
+    from dmp_recognition.recognition.deployment import Deployment
+
+    conf = Deployment.load(DEPLOYED).node_parameters("deployed")
+    pipe = build_pipeline(load_params({"model_path": MODEL, "mode": "reanchored", "mode_params": {"horizon": 5}}))
+    ok, applied, message, behaviours = load_model_request(pipe, DEPLOYED)
+    assert ok and applied, message
+    assert f"mode {conf['mode']}" in message and behaviours == ["R", "D", "L"]
+    assert pipe.params.mode == conf["mode"] and pipe.threshold == conf["upsilon"]
+    assert pipe.params.mode_params == conf["mode_params"] and pipe.model_path == conf["model_path"]
+    assert (
+        type(pipe.runner.recognizer).__name__
+        == type(build_pipeline(load_params({"model_path": DEPLOYED})).runner.recognizer).__name__
+    )
+
+    paper = build_pipeline(load_params({"model_path": MODEL}))
+    ok, applied, message, _b = load_model_request(paper, DEPLOYED)
+    paper_conf = Deployment.load(DEPLOYED).node_parameters("paper")
+    assert ok and paper.params.mode == "paper" and paper.threshold == 1.9
+    assert paper.model_path == paper_conf["model_path"]
+
+
+def test_a_deployed_configuration_waits_for_the_episode_end(reaching_set):
+    """Loaded during an episode, the deployed configuration applies when the episode ends, never half-way."""
+    pipe = build_pipeline(load_params({"model_path": MODEL, "mode": "reanchored"}))
+    frames = rt.stream_frames(reaching_set.test[:1])
+    k = 0
+    while pipe.phase == "idle":
+        pipe.process(rt.frame_message(k, T0_US + k * 33_333, frames[k].device_time, frames[k].markers).encode())
+        k += 1
+    ok, applied, _message, _b = load_model_request(pipe, DEPLOYED)
+    assert ok and not applied and pipe.params.mode == "reanchored" and pipe.pending_change
+    for j in range(k, len(frames)):
+        f = frames[j]
+        pipe.process(rt.frame_message(j, T0_US + j * 33_333, f.device_time, f.markers).encode())
+    assert pipe.phase == "idle" and not pipe.pending_change
+    assert pipe.model_path.startswith(str(Path(DEPLOYED).resolve())) and pipe.threshold != 1.9

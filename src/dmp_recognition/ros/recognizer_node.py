@@ -148,6 +148,10 @@ def load_library(path):
 def load_model_request(pipeline: RecognizerPipeline, model_path: str) -> tuple[bool, bool, str, list]:
     """What ``~load_model`` does: load and check the model at ``model_path`` and hand it to the pipeline.
 
+    A behaviour library folder replaces the library (mode, Upsilon and mode parameters stay). A deployed model
+    folder (``deployment.json``) brings its whole configuration — library, mode, Upsilon, mode parameters and
+    model files — unless the node runs paper mode, which then takes the folder's regression-trained library.
+
     Returns ``(success, applied now, message, behaviours)``. On any failure (missing, corrupt or out-of-range model,
     wrong dimension, a recognizer that cannot be built on it) the message says why and the pipeline keeps its model.
     """
@@ -155,18 +159,27 @@ def load_model_request(pipeline: RecognizerPipeline, model_path: str) -> tuple[b
         from dmp_recognition.recognition import deployment as dp
 
         folder = resolve_path(model_path)
-        if dp.is_deployment(folder):  # a deployed folder: the library of the mode the node runs
-            folder = dp.Deployment.load(folder).library_folder(
-                "paper" if pipeline.params.mode == "paper" else "deployed"
+        what = ""
+        if dp.is_deployment(folder) and pipeline.params.mode == "paper":
+            folder = dp.Deployment.load(folder).library_folder("paper")
+            lib = load_library(folder)
+            applied = pipeline.set_library(lib, str(folder))
+        elif dp.is_deployment(folder):
+            conf = dp.Deployment.load(folder).node_parameters("deployed")
+            lib = load_library(conf["model_path"])
+            applied = pipeline.set_configuration(
+                lib, conf["model_path"], conf["mode"], conf["upsilon"], conf["mode_params"]
             )
-        lib = load_library(folder)
-        applied = pipeline.set_library(lib, str(folder))
+            what = f" (its deployed configuration: mode {conf['mode']}, Upsilon {conf['upsilon']:g})"
+        else:
+            lib = load_library(folder)
+            applied = pipeline.set_library(lib, str(folder))
     except (StartupError, RecognizerInputError, ParameterError, ValueError) as exc:
         return False, False, str(exc), []
     except Exception as exc:  # noqa: BLE001 - the service answers every request; the node keeps its model
         return False, False, f"cannot use the model {model_path}: {type(exc).__name__}: {exc}", []
     when = "now" if applied else "when the current episode ends"
-    return True, applied, f"model {model_path} applies {when}", list(lib.behaviours_)
+    return True, applied, f"model {model_path}{what} applies {when}", list(lib.behaviours_)
 
 
 def build_pipeline(params: RecognizerParams) -> RecognizerPipeline:

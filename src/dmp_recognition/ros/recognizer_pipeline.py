@@ -224,14 +224,16 @@ class RecognizerPipeline:
         self._clear_stream()
 
     # ------------------------------------------------------------------ configuration
-    def _build(self, library, threshold: float):
+    def _build(self, library, threshold: float, configuration: tuple | None = None):
+        """The recognizer of the node's mode (or of ``configuration`` = (mode, mode_params)) on ``library``."""
+        mode, mode_params = configuration or (self.params.mode, self.params.mode_params)
         return self.factory(
-            self.params.mode,
+            mode,
             library,
             threshold=threshold,
             rate_hz=self.params.rollout_rate_hz,
             rollout_horizon=self.params.rollout_horizon,
-            mode_params=self.params.mode_params,
+            mode_params=mode_params,
         )
 
     def _clear_stream(self) -> None:
@@ -262,9 +264,11 @@ class RecognizerPipeline:
         if math.isnan(threshold) or threshold < 1.0:
             raise RecognizerInputError(f"threshold (Upsilon) must be >= 1, got {threshold}")
         with self._lock:
-            lib = self._pending[0] if self._pending is not None else self.library
-            path = self._pending[2] if self._pending is not None else self.model_path
-            return self._request(lib, threshold, path)
+            if self._pending is not None:
+                lib, _thr, path, conf = self._pending
+                self._build(lib, threshold, conf)
+                return self._request(lib, threshold, path, conf)
+            return self._request(self.library, threshold, self.model_path)
 
     def set_library(self, library, path: str) -> bool:
         """Swap the behaviour library (already loaded from ``path``); applied now when idle, else at episode end.
@@ -274,13 +278,30 @@ class RecognizerPipeline:
         if getattr(library, "dim_", None) != 3:
             raise RecognizerInputError(f"model {path} is {getattr(library, 'dim_', '?')}-D; the marker frames are 3-D")
         with self._lock:
-            thr = self._pending[1] if self._pending is not None else self.threshold
+            thr, conf = (self._pending[1], self._pending[3]) if self._pending is not None else (self.threshold, None)
             # build now: an invalid combination fails in the caller's thread, not in the recognizer thread
-            self._build(library, thr)
-            return self._request(library, thr, path)
+            self._build(library, thr, conf)
+            return self._request(library, thr, path, conf)
 
-    def _request(self, library, threshold: float, path: str) -> bool:
-        self._pending = (library, threshold, path)
+    def set_configuration(self, library, path: str, mode: str, threshold: float, mode_params: dict) -> bool:
+        """Swap library, mode, Upsilon and mode parameters together (a deployed model folder's configuration);
+        applied now when idle, else when the episode ends. Returns True when applied at once.
+
+        Raises RecognizerInputError (library not 3-D, Upsilon < 1) or the factory's error for a configuration
+        that cannot be built; the configuration in force is then kept.
+        """
+        if getattr(library, "dim_", None) != 3:
+            raise RecognizerInputError(f"model {path} is {getattr(library, 'dim_', '?')}-D; the marker frames are 3-D")
+        threshold = float(threshold)
+        if math.isnan(threshold) or threshold < 1.0:
+            raise RecognizerInputError(f"threshold (Upsilon) must be >= 1, got {threshold}")
+        conf = (str(mode), dict(mode_params))
+        with self._lock:
+            self._build(library, threshold, conf)
+            return self._request(library, threshold, path, conf)
+
+    def _request(self, library, threshold: float, path: str, configuration: tuple | None = None) -> bool:
+        self._pending = (library, threshold, path, configuration)
         if self.runner.phase == IDLE:
             self._apply_pending()
             return True
@@ -289,9 +310,11 @@ class RecognizerPipeline:
     def _apply_pending(self) -> None:
         if self._pending is None:
             return
-        library, threshold, path = self._pending
+        library, threshold, path, conf = self._pending
         self._pending = None
-        self.runner.recognizer = self._build(library, threshold)
+        self.runner.recognizer = self._build(library, threshold, conf)
+        if conf is not None:
+            self.params.mode, self.params.mode_params = conf
         self.library, self.threshold, self.model_path = library, threshold, path
 
     @property
