@@ -175,13 +175,15 @@ class DemoLaunchCheck(unittest.TestCase):
         deadline = time.monotonic() + 10.0
         vals = {}
         while time.monotonic() < deadline:
-            vals = {kv.key: kv.value for s in self.latest_diagnostics().values() for kv in s.values}
+            # each task's own values: the driver task has keys of the same name ("Time resets") for the driver
+            tasks = self.latest_diagnostics()
+            vals = {kv.key: kv.value for name in ("input", "markers") for kv in tasks[f"recognizer: {name}"].values}
             jumps = sum(int(v) for k, v in vals.items() if k.startswith("Time jumps"))
-            jumped = int(vals.get("Time resets", 0)) + jumps
             if (
                 int(vals.get("Undecodable messages", 0)) >= 5
                 and int(vals.get("Out-of-order frames", 0)) >= 1
-                and jumped >= 1
+                and jumps >= 1
+                and int(vals.get("Time resets", 0)) >= 1
                 and "ghost" in vals.get("Unknown markers", "")
             ):
                 break
