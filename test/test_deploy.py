@@ -20,6 +20,7 @@ from dmp_recognition.dmp.library import BehaviourLibrary, demonstrations_from_tr
 from dmp_recognition.evaluation import comparison as cmp
 from dmp_recognition.recognition import deployment as dp
 from dmp_recognition.recognition.factory import from_model_folder, make_recognizer
+from dmp_recognition.recognition.fusion import FusedRecognizer, PrefixTemplates, PrefixTemplatesError
 from dmp_recognition.recognition.recognizer import recognize_trial
 from dmp_recognition.ros.params import ParameterError, load_params
 
@@ -94,11 +95,11 @@ def test_stored_operating_point_is_the_validation_optimum_of_the_deployed_config
     lib, mode, params = deployment.configuration()
     threshold = params.pop("threshold")
     assert threshold == deployment.spec.deployed.threshold
-    val = [
-        t
-        for t in generate_reaching(ReachingParameters(repetitions=3), seed=7).train
-        if t.trial_id in set(deployment.spec.validation_ids)
-    ]
+    train_trials = generate_reaching(ReachingParameters(repetitions=3), seed=7).train
+    val = [t for t in train_trials if t.trial_id in set(deployment.spec.validation_ids)]
+    if "templates" in params:  # validation is scored against the gradient-training demonstrations only
+        fit = [t for t in train_trials if t.trial_id not in set(deployment.spec.validation_ids)]
+        params["templates"] = PrefixTemplates.fit(fit, lib.behaviours_, 30.0, lib.speed_threshold)
     rec = make_recognizer(lib, mode, rate_hz=30.0, threshold=math.inf, **params)
     sets = [cmp.mode_records(rec, val)] + [
         cmp.mode_records(rec, trials, onset_delay=delay) for trials, delay in stress_variants(val).values()
@@ -120,6 +121,9 @@ def test_report_is_printed(data, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "deployed: " in text and "validation A " in text and " HM " in text
     assert "onset prior: " in text and "rest check: " in text and "paper mode" in text
+    for name, _, _ in dp.CANDIDATES:  # every candidate's validation score, on both libraries
+        assert f"candidate {name} on the regression library: validation HM " in text
+        assert f"candidate {name} on the finetuned library: validation HM " in text
     assert str(out) in text
 
 
@@ -354,3 +358,140 @@ def test_compare_measures_the_deployed_configuration_against_the_baselines(folde
     assert own["methods"][name]["threshold"] == pytest.approx(deployment.spec.deployed.threshold)
     assert own["validation"] == len(deployment.spec.validation_ids)
     assert {"paper", "1-NN DTW"} <= set(own["methods"])
+
+
+# ------------------------------------------------------------------------------------------ fused folders
+FUSED = next(c for c in dp.CANDIDATES if c[1] == "fused")
+
+
+@pytest.fixture(scope="module")
+def fused_folder(data, tmp_path_factory):
+    """A deployed folder whose configuration is the fused candidate (the only one offered to the selection)."""
+    out = tmp_path_factory.mktemp("deploy") / "fused"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(dp, "CANDIDATES", (FUSED,))
+        assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY]) == 0
+    return out
+
+
+def test_fused_is_a_candidate_on_both_libraries(deployment):
+    names = [(c["name"], c["library"]) for c in deployment.spec.report["candidates"]]
+    assert (FUSED[0], "regression") in names and (FUSED[0], "finetuned") in names
+    for c in deployment.spec.report["candidates"]:
+        if c["mode"] == "fused":
+            assert c["prefix_weight"]["weight"] > 0 and c["prefix_weight"]["trials"] == 3
+
+
+def test_fused_folder_round_trips_with_its_templates(fused_folder, data):
+    dep = dp.Deployment.load(fused_folder)
+    d = dep.spec.deployed
+    assert d.mode == "fused" and d.files["templates"] == "prefix_templates.json"
+    assert (fused_folder / "prefix_templates.json").is_file()
+    tpl = dep.parts["templates"]
+    assert isinstance(tpl, PrefixTemplates) and tpl.rate_hz == pytest.approx(30.0)
+    train_trials = read_trials(data).train
+    assert sum(len(v) for v in tpl.motions.values()) == len(train_trials)  # deployed: every training trial
+    # the weight is the likelihood weight measured on validation, stored as a parameter of the configuration
+    entry = next(c for c in dep.spec.report["candidates"] if c["library"] == d.library)
+    assert (
+        d.params["prefix_weight"] == pytest.approx(entry["prefix_weight"]["weight"]) and d.params["prefix_weight"] > 0
+    )
+    assert d.params["horizon"] == 3 and d.params["tempo_pooling"] == "shared"
+    # the onset prior and the rest check were tried on the fused configuration (not skipped as for paper mode)
+    assert "weights" in dep.spec.report["included"]["onset_prior"]
+    assert "mean_caught" in dep.spec.report["included"]["rest_check"]
+    assert "templates" in dep.describe()
+
+
+def test_fused_validation_never_meets_its_own_trials(fused_folder, data):
+    """Re-scoring the validation trials against templates of the gradient-training demonstrations reproduces the
+    stored likelihood weight; the deployed templates (which hold the validation trials) would leave no prefix
+    evidence to measure."""
+    from dmp_recognition.recognition.fusion import fused_validation
+
+    dep = dp.Deployment.load(fused_folder)
+    lib = dep.libraries[dep.spec.deployed.library]
+    ids = set(dep.spec.validation_ids)
+    train_trials = read_trials(data).train
+    fit = [t for t in train_trials if t.trial_id not in ids]
+    val = [t for t in train_trials if t.trial_id in ids]
+    dyn = {k: v for k, v in dp._plain_params(FUSED[2]).items()}
+    got = fused_validation(lib, fit, [(val, 0)], 30.0, dyn, lib.speed_threshold)
+    assert got["weight"]["weight"] == pytest.approx(dep.spec.deployed.params["prefix_weight"], rel=1e-9)
+    assert got["weight"]["prefix_variance_m2"] > 0
+    # against templates that hold them, the validation trials find themselves: no prefix evidence is left
+    with pytest.raises(PrefixTemplatesError, match="no generative or prefix score"):
+        fused_validation(lib, train_trials, [(val, 0)], 30.0, dyn, lib.speed_threshold)
+
+
+def test_factory_and_node_build_the_fused_recognizer_from_its_parts(fused_folder):
+    from dmp_recognition.recognition.recognizer import recognize_trial as run
+    from dmp_recognition.ros.recognizer_node import build_pipeline
+
+    dep = dp.Deployment.load(fused_folder)
+    d = dep.spec.deployed
+    rec = from_model_folder(fused_folder, rate_hz=30.0)
+    assert isinstance(rec, FusedRecognizer) and rec.prefix_weight == pytest.approx(d.params["prefix_weight"])
+    # by hand: the library folder, the templates file and the parameters of deployment.json
+    lib = BehaviourLibrary.load(dep.library_folder())
+    parts = {k: dp._load_part(k, fused_folder / name) for k, name in d.files.items()}
+    assert isinstance(parts["templates"], PrefixTemplates)
+    hand = make_recognizer(lib, "fused", rate_hz=30.0, threshold=d.threshold, **dp._plain_params(d.params), **parts)
+    node = load_params({"model_path": str(fused_folder)})
+    tpl_path = str((fused_folder / "prefix_templates.json").resolve())
+    assert dep.node_parameters()["mode_params"]["templates"] == tpl_path
+    assert node.mode == "fused" and node.mode_params["templates"] == tpl_path
+    pipe = build_pipeline(node)
+    assert isinstance(pipe.runner.recognizer, FusedRecognizer)
+    decided = 0
+    for trial in generate_reaching(ReachingParameters(repetitions=3), seed=7).test[:6]:
+        a, b, c = run(rec, trial), run(hand, trial), run(pipe.runner.recognizer, trial)
+        assert decision_of(a) == decision_of(b) == decision_of(c)
+        np.testing.assert_allclose(a.errors, b.errors)
+        np.testing.assert_allclose(c.errors, b.errors)
+        decided += a.decision is not None
+    assert decided > 0  # the comparison covers decisions, not only undecided trials
+
+
+def decision_of(result) -> tuple | None:
+    """(behaviour, object, frame) of a recognition result's decision, None when undecided."""
+    d = result.decision
+    return None if d is None else (d.behaviour, d.object, d.frame)
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        ("missing", r"'prefix_templates\.json' is missing from the folder"),
+        ("garbage", r"prefix_templates\.json: .*"),
+        ("truncated", r"prefix_templates\.json: .*"),
+        ("behaviour", r"deployed: .*"),
+        ("rate", r"templates: fitted at 60 Hz but data\.rate_hz is 30 Hz"),
+        ("nan", r"prefix_templates\.json: "),
+    ],
+)
+def test_missing_corrupt_or_mismatched_templates_are_one_clear_error(fused_folder, tmp_path, damage, message):
+    copy = corrupt_copy(fused_folder, tmp_path)
+    path = copy / "prefix_templates.json"
+    d = json.loads(path.read_text())
+    if damage == "missing":
+        path.unlink()
+    elif damage == "garbage":
+        path.write_text('{"format": "something else", "version": 1}')
+    elif damage == "truncated":
+        path.write_text(path.read_text()[:200])
+    elif damage == "behaviour":  # templates of another library: one behaviour missing
+        gone = d["behaviours"].pop()
+        d["motions_m"].pop(gone)
+        path.write_text(json.dumps(d))
+    elif damage == "rate":
+        d["rate_hz"] = 60.0
+        path.write_text(json.dumps(d))
+    else:
+        d["motions_m"][d["behaviours"][0]][0][0][0] = float("nan")
+        path.write_text(json.dumps(d))
+    with pytest.raises(dp.DeploymentError, match=message) as info:
+        dp.Deployment.load(copy)
+    assert "\n" not in str(info.value)
+    with pytest.raises(ParameterError, match=r"^~model_path: "):  # the node says the same in one line
+        load_params({"model_path": str(copy)})

@@ -10,6 +10,7 @@
       calibration.json         residual noise model (when the chosen mode is calibrated)
       onset_prior.json         onset prior (when it helps on validation)
       rest_check.json          rest check (when it helps: see below)
+      prefix_templates.json    object-centred demonstrations of every training trial (when the mode is fused)
 
 Every choice is made on the *validation split*: the demonstrations the library held out from gradient training
 (its early-stopping split, stored by trial id in the model and in ``deployment.json``); no other trial is used:
@@ -21,7 +22,12 @@ Every choice is made on the *validation split*: the demonstrations the library h
    the five sets is highest. The clean validation trials alone put the threshold where they are easy: the
    libraries were early-stopped on them, so held-out motions look better there than new ones (on the generated
    reaching set the clean optimum lost 3 points of test HM). The noise model of a calibrated candidate and its
-   temperature are fitted on the clean validation trials (the protocol of the comparison);
+   temperature are fitted on the clean validation trials (the protocol of the comparison). The fused candidate
+   (re-anchored score + prefix weight x nearest-demonstration prefix score, :mod:`~dmp_recognition.recognition.
+   fusion`) scores the validation trials against templates of the gradient-training demonstrations only (a
+   validation trial never meets itself); its prefix weight is :func:`~dmp_recognition.recognition.fusion.
+   likelihood_weight` on the clean validation trials, its threshold the same stress-averaged optimum. The
+   deployed templates are fitted on every training trial;
 2. the candidate with the highest such HM is kept (ties: the earlier, cheaper one);
 3. the onset prior (fitted on the gradient-training demonstrations) is tried at :data:`PRIOR_WEIGHTS` on it and
    kept when that HM gains at least :data:`PRIOR_MIN_GAIN` (measured online, as deployed);
@@ -62,7 +68,12 @@ DEPLOYMENT_FILE = "deployment.json"
 DEPLOYMENT_FORMAT = "dmp_recognition.deployment"
 DEPLOYMENT_VERSION = 1
 FINETUNED_FOLDER = "finetuned"
-PART_FILES = {"calibration": "calibration.json", "onset_prior": "onset_prior.json", "rest_check": "rest_check.json"}
+PART_FILES = {
+    "calibration": "calibration.json",
+    "onset_prior": "onset_prior.json",
+    "rest_check": "rest_check.json",
+    "templates": "prefix_templates.json",
+}
 LIBRARIES = ("regression", "finetuned")
 DEPLOYED = "deployed"  # the mode name that means "the folder's configuration" (CLIs: --mode deployed)
 
@@ -83,7 +94,9 @@ SELECTION_RULE = (
 
 #: candidate configurations (name, mode, parameters), cheapest first. Each costs at most about what the
 #: recommended configuration costs per frame (midpoint steps x tempos x horizon <= 20 network evaluations per
-#: hypothesis and frame; ``python bench/bench_modes_update.py --horizons 3 5 10 --only midpoint --clock cpu``).
+#: hypothesis and frame; ``python bench/bench_modes_update.py --horizons 3 5 10 --only midpoint --clock cpu``);
+#: the fused candidate adds the prefix sums (one squared distance per template, tempo and hypothesis and frame;
+#: ``python bench/bench_modes_update.py --horizons 3 --only fused --clock cpu``).
 CANDIDATES: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("paper", "paper", {}),
     ("reanchored H=3 midpoint", "reanchored", {"horizon": 3, "integrator": "midpoint"}),
@@ -97,6 +110,11 @@ CANDIDATES: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("calibrated H=3 midpoint", "calibrated", {"horizon": 3, "integrator": "midpoint"}),
     ("calibrated H=5 midpoint", "calibrated", {"horizon": 5, "integrator": "midpoint"}),
     ("calibrated H=10 midpoint", "calibrated", {"horizon": 10, "integrator": "midpoint"}),
+    (
+        "fused H=3 midpoint tempo-shared",
+        "fused",
+        {"horizon": 3, "integrator": "midpoint", "tempos": SHARED_TEMPOS, "tempo_pooling": "shared"},
+    ),
 )
 
 
@@ -136,7 +154,9 @@ class Configuration:
     mode: Label
     threshold: Annotated[float, Field(ge=1, le=1e6)]
     params: dict[str, Any] = field(default_factory=dict)
-    files: dict[Literal["calibration", "onset_prior", "rest_check"], RelativeName] = field(default_factory=dict)
+    files: dict[Literal["calibration", "onset_prior", "rest_check", "templates"], RelativeName] = field(
+        default_factory=dict
+    )
 
 
 @schema.section
@@ -256,6 +276,11 @@ class Deployment:
                     f"{path}: data.behaviours {self.spec.data.behaviours} do not match the "
                     f"{role} library's {lib.behaviours_}"
                 )
+        tpl = self.parts.get("templates")
+        if tpl is not None and abs(tpl.rate_hz - self.spec.data.rate_hz) > 1e-6 * self.spec.data.rate_hz:
+            raise DeploymentError(
+                f"{path}: templates: fitted at {tpl.rate_hz:g} Hz but data.rate_hz is {self.spec.data.rate_hz:g} Hz"
+            )
         for conf_name in ("deployed", "paper"):
             conf = getattr(self.spec, conf_name)
             if conf.mode not in MODES:
@@ -319,14 +344,28 @@ class Deployment:
 
 
 def _load_part(key: str, path: Path):
+    from dmp_recognition.recognition.fusion import PrefixTemplates, PrefixTemplatesError
     from dmp_recognition.recognition.likelihood import CalibrationError, ResidualNoiseModel
     from dmp_recognition.recognition.onset_prior import OnsetPrior, OnsetPriorError
     from dmp_recognition.recognition.rest_check import RestCheck, RestCheckError
 
-    loader = {"calibration": ResidualNoiseModel.load, "onset_prior": OnsetPrior.load, "rest_check": RestCheck.load}
+    loader = {
+        "calibration": ResidualNoiseModel.load,
+        "onset_prior": OnsetPrior.load,
+        "rest_check": RestCheck.load,
+        "templates": PrefixTemplates.load,
+    }
     try:
         return loader[key](path)
-    except (CalibrationError, OnsetPriorError, RestCheckError, ValueError, KeyError, TypeError) as exc:
+    except (
+        CalibrationError,
+        OnsetPriorError,
+        RestCheckError,
+        PrefixTemplatesError,
+        ValueError,
+        KeyError,
+        TypeError,
+    ) as exc:
         raise DeploymentError(f"{path}: {exc}") from None
 
 
@@ -442,6 +481,24 @@ class _Selection:
         nm.report = {"fitted_on": f"{len(self.val)} held-out training demonstrations", "temperature": nm.temperature}
         return nm
 
+    def fused(self, lb, params: dict) -> tuple[dict, list, dict]:
+        """The fused candidate on ``lb``: (factory parameters with the validation templates and the likelihood
+        prefix weight, its records on every set of :attr:`sets`, report entries). The templates come from the
+        gradient-training demonstrations only (:func:`~dmp_recognition.recognition.fusion.fused_validation`)."""
+        from dmp_recognition.recognition.fusion import fused_validation
+
+        fv = fused_validation(lb, self.fit_trials, self.sets, self.rate, params, self.speed)
+        params = {**params, "templates": fv["templates"], "prefix_weight": float(fv["weight"]["weight"])}
+        return params, fv["records"], {"prefix_weight": fv["weight"]}
+
+    def deployed_templates(self, lb):
+        """The templates the folder ships: every training trial's demonstration (Hz and m/s of the library)."""
+        from dmp_recognition.recognition.fusion import PrefixTemplates
+
+        tpl = PrefixTemplates.fit(self.train, lb.behaviours_, self.rate, self.speed)
+        tpl.report = {"fitted_on": f"{len(self.train)} training trials (every training demonstration)"}
+        return tpl
+
     def candidates(self) -> dict:
         """Every candidate on every library; returns the best (by validation HM, ties to the earlier)."""
         best: dict[str, Any] | None = None
@@ -449,10 +506,14 @@ class _Selection:
             for name, mode, params in CANDIDATES:
                 params = dict(params)
                 t0 = time.process_time()
+                extra: dict = {}
                 if mode == "calibrated":
                     params["calibration"] = self.noise_model(lb, int(params["horizon"]), str(params["integrator"]))
                     params.pop("horizon")  # the calibration's
-                rv = self.records(lb, mode, params)
+                if mode == "fused":
+                    params, rv, extra = self.fused(lb, params)
+                else:
+                    rv = self.records(lb, mode, params)
                 row = self.point(rv)
                 entry = {
                     "name": name,
@@ -460,8 +521,13 @@ class _Selection:
                     "mode": mode,
                     "validation": _summary(row),
                     "cpu_s": time.process_time() - t0,
+                    **extra,
                 }
                 self.report["candidates"].append(entry)
+                self.log(
+                    f"candidate {name} on the {role} library: validation HM {row['hm']:.3f} (with the stress "
+                    f"variants {row[SCORE]:.3f}) at threshold {row['threshold']:.4g}"
+                )
                 if best is None or row[SCORE] > best["row"][SCORE] + 1e-12:
                     best = {
                         "entry": entry,
@@ -682,7 +748,10 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
     timing["selection_s"] = time.perf_counter() - t0
     timing["total_s"] = time.perf_counter() - t_start
     timing["cpu_s"] = time.process_time() - c_start
-    plain, objects = _json_params(best["params"])
+    params = dict(best["params"])
+    if "templates" in params:  # chosen with the gradient-training templates; the folder ships every trial's
+        params["templates"] = sel.deployed_templates(best["lib"])
+    plain, objects = _json_params(params)
     role = best["role"]
     used = {"regression"} | {role}
     spec = {

@@ -391,37 +391,63 @@ def _fused(library, p: dict, timing, policy, H: int, H_model: float) -> FusedRec
     )
 
 
+def fused_leads_per_frame(dynamics: dict) -> int:
+    """Euclidean prediction errors the generative score adds per frame with the re-anchored ``dynamics``
+    (``horizon`` when every lead is scored, else 1)."""
+    return int(dynamics.get("horizon", 3)) if dynamics.get("leads", "all") == "all" else 1
+
+
+def fused_validation(
+    library, fit_trials: Sequence, trial_sets: Sequence, rate_hz: float, dynamics: dict, speed_threshold: float
+) -> dict:
+    """Mode ``fused`` scored on validation trials against templates of the gradient-training demonstrations only.
+
+    ``fit_trials`` give the templates (never a validation trial: it would find itself); ``trial_sets`` are
+    ``(trials, onset delay in frames)`` pairs, the first the clean validation trials, on which
+    :func:`likelihood_weight` measures the prefix weight (1/m). ``dynamics`` are the re-anchored factory
+    parameters (``rate_hz`` in Hz, ``speed_threshold`` in m/s). Returns ``{"templates", "weight" (the
+    :func:`likelihood_weight` dict), "records"}``: the records of every set at that weight (threshold inf).
+    """
+    from dmp_recognition.evaluation import comparison as cmp
+    from dmp_recognition.recognition.factory import make_recognizer
+
+    templates = PrefixTemplates.fit(fit_trials, library.behaviours_, rate_hz, speed_threshold)
+
+    def recs(w: float) -> list:
+        rec = make_recognizer(
+            library,
+            "fused",
+            rate_hz=rate_hz,
+            **{**dynamics, "templates": templates, "prefix_weight": w, "threshold": math.inf},
+        )
+        return [cmp.mode_records(rec, trials, onset_delay=delay) for trials, delay in trial_sets]
+
+    r0, r1 = recs(0.0), recs(1.0)
+    lw = likelihood_weight(r0[0], r1[0], fused_leads_per_frame(dynamics), library.dim_)
+    records = [with_prefix_weight(a, prefix_components(a, b), lw["weight"]) for a, b in zip(r0, r1)]
+    return {"templates": templates, "weight": lw, "records": records}
+
+
 def calibrate_fused(library, train_trials: Sequence, rate_hz: float, dynamics: dict | None = None) -> dict:
     """Everything mode ``fused`` needs, chosen on the library's stored validation split only.
 
     Templates from the gradient-training demonstrations score the validation demonstrations at weights 0 and 1;
-    :func:`likelihood_weight` gives the prefix weight and the validation HM the threshold; the deployed templates
-    are then fitted on every training trial. ``dynamics``: the re-anchored parameters (default: the recommended
-    ones). Returns ``{"templates", "prefix_weight", "threshold", "parameters", "report"}``; ``parameters`` are the
-    factory's for ``make_recognizer(library, "fused", rate_hz=rate_hz, **parameters)``.
+    :func:`likelihood_weight` gives the prefix weight and the validation HM the threshold (see
+    :func:`fused_validation`); the deployed templates are then fitted on every training trial. ``dynamics``: the
+    re-anchored parameters (default: the recommended ones). Returns ``{"templates", "prefix_weight",
+    "threshold", "parameters", "report"}``; ``parameters`` are the factory's for
+    ``make_recognizer(library, "fused", rate_hz=rate_hz, **parameters)``.
     """
     from dmp_recognition.evaluation import comparison as cmp
-    from dmp_recognition.recognition.factory import make_recognizer
     from dmp_recognition.recognition.modes import RECOMMENDED_PARAMETERS
     from dmp_recognition.recognition.recognizer import model_speed_threshold
 
     dyn = dict(dynamics or {k: v for k, v in RECOMMENDED_PARAMETERS.items() if k != "threshold"})
     speed = model_speed_threshold(library)
     fit, val = cmp.validation_split(library, train_trials)
-    tv = PrefixTemplates.fit(fit, library.behaviours_, rate_hz, speed)
-
-    def recs(w):
-        return cmp.mode_records(
-            make_recognizer(
-                library, "fused", rate_hz=rate_hz, templates=tv, prefix_weight=w, threshold=math.inf, **dyn
-            ),
-            val,
-        )
-
-    v0, v1 = recs(0.0), recs(1.0)
-    leads = int(dyn.get("horizon", 3)) if dyn.get("leads", "all") == "all" else 1
-    lw = likelihood_weight(v0, v1, leads, library.dim_)
-    op = cmp.choose_threshold(with_prefix_weight(v0, prefix_components(v0, v1), lw["weight"]))
+    fv = fused_validation(library, fit, [(val, 0)], rate_hz, dyn, speed)
+    lw = fv["weight"]
+    op = cmp.choose_threshold(fv["records"][0])
     templates = PrefixTemplates.fit(train_trials, library.behaviours_, rate_hz, speed)
     params = {**dyn, "templates": templates, "prefix_weight": lw["weight"], "threshold": float(op["threshold"])}
     report = {

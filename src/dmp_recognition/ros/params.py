@@ -445,7 +445,7 @@ def _mode_params(mode: str, given: dict) -> dict:
         raise _error("mode_params", f"{sorted(mp)} given, but mode 'paper' takes none (its only parameter is ~upsilon)")
     if "threshold" in mp:
         raise _error("mode_params.threshold", "set the threshold with ~upsilon")
-    for key in ("calibration", "onset_prior", "rest_check"):  # model files: relative to the package root
+    for key in ("calibration", "onset_prior", "rest_check", "templates"):  # model files: relative to the package root
         if isinstance(mp.get(key), str):
             mp[key] = str(resolve_path(mp[key]))
     return mp
