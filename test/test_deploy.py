@@ -495,3 +495,18 @@ def test_missing_corrupt_or_mismatched_templates_are_one_clear_error(fused_folde
     assert "\n" not in str(info.value)
     with pytest.raises(ParameterError, match=r"^~model_path: "):  # the node says the same in one line
         load_params({"model_path": str(copy)})
+
+
+def test_compare_scores_the_fused_validation_against_gradient_training_templates(fused_folder, tmp_path):
+    """compare's validation figures of a deployed fused folder are the ones train chose with (the deployed
+    templates hold the validation trials: scored against them each would find itself)."""
+    from dmp_recognition.cli import compare
+
+    out = tmp_path / "cmp"
+    assert (
+        run_cli(compare.main, ["--model", str(fused_folder), "--mode", "deployed", "--out", str(out), "--quiet"]) == 0
+    )
+    got = json.loads((out / "report.json").read_text())["own"]["methods"]["deployed (fused)"]["validation"]
+    stored = dp.Deployment.load(fused_folder).spec.validation
+    assert got["threshold"] == pytest.approx(stored["threshold"])
+    assert got["accuracy"] == pytest.approx(stored["accuracy"]) and got["hm"] == pytest.approx(stored["hm"])

@@ -623,6 +623,7 @@ def own_data_comparison(
     """
     from dmp_recognition.baselines import DTWNearestNeighbour, EuclideanKNN, GaussianPrefix
     from dmp_recognition.evaluation import figures
+    from dmp_recognition.recognition.fusion import validation_parameters
 
     t_start = time.perf_counter()
     speed = model_speed_threshold(library)
@@ -639,8 +640,11 @@ def own_data_comparison(
     for method, (mode, params, *lib) in modes.items():
         params = dict(params)
         fixed = params.pop("threshold", None)
-        rec = make_recognizer(lib[0] if lib else library, mode, rate_hz=rate_hz, threshold=INF, **params)
-        rv = cmp.mode_records(rec, val, progress=progress, desc=f"{method} (validation)")
+        mlib = lib[0] if lib else library
+        rec = make_recognizer(mlib, mode, rate_hz=rate_hz, threshold=INF, **params)
+        vparams = validation_parameters(params, mlib, fit_trials, rate_hz, speed)  # templates: never a trial itself
+        vrec = rec if vparams is params else make_recognizer(mlib, mode, rate_hz=rate_hz, threshold=INF, **vparams)
+        rv = cmp.mode_records(vrec, val, progress=progress, desc=f"{method} (validation)")
         rt = cmp.mode_records(rec, test, progress=progress, desc=f"{method} (test)")
         sec["methods"][method] = cmp.method_result(method, rv, rt, threshold=fixed, params={"mode": mode, **params})
     for cls in (DTWNearestNeighbour, EuclideanKNN, GaussianPrefix):

@@ -428,6 +428,15 @@ def fused_validation(
     return {"templates": templates, "weight": lw, "records": records}
 
 
+def validation_parameters(params: dict, library, fit_trials: Sequence, rate_hz: float, speed_threshold: float) -> dict:
+    """Factory parameters for scoring validation trials: prefix ``templates`` (which, deployed, hold every
+    training trial, the validation ones too) replaced by templates of the gradient-training demonstrations
+    ``fit_trials`` (``rate_hz`` in Hz, ``speed_threshold`` in m/s); other parameters unchanged."""
+    if params.get("templates") is None:
+        return params
+    return {**params, "templates": PrefixTemplates.fit(fit_trials, library.behaviours_, rate_hz, speed_threshold)}
+
+
 def calibrate_fused(library, train_trials: Sequence, rate_hz: float, dynamics: dict | None = None) -> dict:
     """Everything mode ``fused`` needs, chosen on the library's stored validation split only.
 
