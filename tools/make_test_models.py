@@ -8,7 +8,7 @@
 With ``--deployed`` it writes instead the deployed recognizer the demo runs by default, ``models/reaching_deployed``
 (``python -m dmp_recognition.cli.train --generate --seed 2010 --out models/reaching_deployed --force``: the
 behaviour library, its fine-tuned variant if chosen, the model files and the operating point chosen on the
-library's validation split; about 70 kB).
+library's validation split; about 420 kB, most of it the fused mode's prefix templates).
 
 Rest points come from the gradient-training demonstrations of the generated reaching set (seed 2010) and the
 threshold from the library's held-out demonstrations (the protocol of ``python -m dmp_recognition.cli.compare``);
