@@ -510,3 +510,18 @@ def test_compare_scores_the_fused_validation_against_gradient_training_templates
     stored = dp.Deployment.load(fused_folder).spec.validation
     assert got["threshold"] == pytest.approx(stored["threshold"])
     assert got["accuracy"] == pytest.approx(stored["accuracy"]) and got["hm"] == pytest.approx(stored["hm"])
+
+
+def test_the_shipped_deployed_folder_runs_fused_with_every_training_trial_as_template():
+    from dmp_recognition import paths
+    from dmp_recognition.cli import demo
+
+    dep = dp.Deployment.load(paths.share_path(demo.DEPLOYED))
+    d = dep.spec.deployed
+    assert d.mode == "fused" and d.library == "finetuned" and set(d.files) == {"templates", "rest_check"}
+    assert d.params["prefix_weight"] > 0 and dep.spec.validation["candidate"] == FUSED[0]
+    tpl = dep.parts["templates"]
+    assert sum(len(v) for v in tpl.motions.values()) == dep.spec.data.train_trials == 180
+    assert dep.node_parameters()["mode_params"]["templates"].endswith("prefix_templates.json")
+    best = max(dep.spec.report["candidates"], key=lambda c: c["validation"]["hm_stressed_mean"])
+    assert best["name"] == FUSED[0] and best["library"] == "finetuned"

@@ -26,8 +26,9 @@ Deployed model folders
 ----------------------
 :func:`from_model_folder` builds the recognizer of a deployed model folder (written by
 ``python -m dmp_recognition.cli.train``; :mod:`dmp_recognition.recognition.deployment`): its mode, parameters,
-threshold, library and model files as chosen on its validation split, unless ``mode`` says otherwise
-(``mode="paper"``: the paper's method on the regression-trained library).
+threshold, library and model files as chosen on its validation split (for a ``fused`` configuration its
+prefix templates, ``prefix_templates.json``), unless ``mode`` says otherwise (``mode="paper"``: the paper's
+method on the regression-trained library).
 
 Horizon
 -------
