@@ -69,3 +69,5 @@
 #   hidden: [32, 32]                    # hidden layer sizes of the behaviour networks
 #   seed: 0
 #   switch: true                        # call the recognizer's ~load_model with the new model on success
+#   deploy: true                        # a deployed model folder, as `train --data --out` (false: the library only)
+#   finetune_epochs: 200                # trajectory fine-tuning of the deployed folder's second library (0: none)

@@ -218,6 +218,7 @@ def test_status_mode_and_cli_errors(tmp_path, capsys):
     assert "Recording / training" in capsys.readouterr().out
 
 
+@pytest.mark.training
 def test_train_from_the_ui_shows_progress_and_switches_the_recognizer(tmp_path):
     """``t`` + Enter inside the running app: TrainingJob starts its child process despite textual's captured
     stderr, the library's progress reaches the workflow panel, the model loads, ~load_model gets its path."""
@@ -231,7 +232,12 @@ def test_train_from_the_ui_shows_progress_and_switches_the_recognizer(tmp_path):
     cfg = config_from_dict(
         {
             "recording": {"folder": str(folder)},
-            "training": {"models_folder": str(tmp_path / "models"), "max_epochs": epochs, "hidden": [8]},
+            "training": {
+                "models_folder": str(tmp_path / "models"),
+                "max_epochs": epochs,
+                "hidden": [8],
+                "deploy": False,
+            },
             "display": {"refresh_rate": 50.0},
         }
     )

@@ -78,3 +78,38 @@ def test_real_stderr_gives_multiprocessing_a_descriptor(monkeypatch):
     with real_stderr():
         assert sys.stderr is sys.__stderr__ and sys.stderr.fileno() >= 0
     assert sys.stderr is cap
+
+
+@pytest.mark.training
+def test_retraining_writes_a_deployed_folder_like_train(trial_folder, tmp_path):
+    """With enough demonstrations the console's retrain writes what ``train --data --out`` writes: a deployed
+    folder (libraries, the configuration chosen on their validation split); its report reaches the console log."""
+    from dmp_recognition.recognition.deployment import Deployment, is_deployment
+
+    state = ConsoleState()
+    settings = TrainingSettings(max_epochs=EPOCHS, hidden=[8], finetune_epochs=5)
+    job = TrainingJob(trial_folder, tmp_path / "model", settings, state=state).start()
+    assert job.wait(240.0)
+    assert job.outcome == "done", job.error
+    assert is_deployment(job.model_path)
+    dep = Deployment.load(job.model_path)  # every part checked
+    assert sorted(dep.spec.data.behaviours) == ["D", "L", "R"] and dep.spec.data.train_trials == 12
+    assert job.summary["configuration"] == dep.describe() and job.summary["trials"] == 12
+    texts = [e.text for e in state.entries_since(0)]
+    assert any("candidates on validation" in t for t in texts), texts
+    assert any(dep.spec.deployed.mode in t for t in texts if t.startswith("training done"))
+
+
+@pytest.mark.training
+def test_retraining_with_too_few_demonstrations_writes_the_library_alone(tmp_path):
+    """Two demonstrations per behaviour cannot hold out a validation split: the library alone (paper mode)."""
+    from dmp_recognition.dmp.library import BehaviourLibrary
+    from dmp_recognition.recognition.deployment import is_deployment
+
+    folder = tmp_path / "few"
+    write_trials(folder, synthetic_trials(n_per_class=1, split="train"))
+    job = TrainingJob(folder, tmp_path / "model", TrainingSettings(max_epochs=EPOCHS, hidden=[8])).start()
+    assert job.wait(120.0)
+    assert job.outcome == "done", job.error
+    assert not is_deployment(job.model_path) and BehaviourLibrary.load(job.model_path).dim_ == 3
+    assert job.summary["configuration"] == "behaviour library (paper mode)"

@@ -156,7 +156,7 @@ class RecordingSection(RecordingParameters):
 @schema.section
 @dataclass
 class TrainingSection:
-    """Retraining of the behaviour library (hyper-parameters of
+    """Retraining from the trial folder: a deployed model folder or the library alone (hyper-parameters of
     :class:`~dmp_recognition.dmp.library.BehaviourLibrary`)."""
 
     models_folder: Name = "build/models/console"
@@ -168,6 +168,10 @@ class TrainingSection:
     )
     seed: int = 0
     switch: bool = True
+    #: write a deployed model folder (as ``train --data --out``: configuration chosen on validation); false, or too
+    #: few demonstrations to hold out a validation split: the behaviour library alone (paper mode)
+    deploy: bool = True
+    finetune_epochs: Annotated[int, Field(ge=0, le=10_000_000)] = 200  # the deployed folder's fine-tuned library
 
 
 @schema.section

@@ -1,12 +1,15 @@
-"""Retraining the behaviour library from a trial folder in a background process, with progress.
+"""Retraining from a trial folder in a background process, with progress: a deployed model folder, as ``train``.
 
 :class:`TrainingJob` starts :func:`train_worker` in a separate process (``spawn``: no fork of a process that
 runs rospy and LCM threads; training competes with neither the UI nor the GIL, and it can be cancelled). The
-worker reads the trials (:func:`~dmp_recognition.datasets.trials.read_trials`), fits
-``BehaviourLibrary(...).fit(demonstrations_from_trials(trials))`` and saves the model folder. Progress is the
-library's own progress bar (epochs over all behaviours): in the worker, the ``tqdm`` the library module uses is
-replaced by :class:`QueueProgress`, which sends ``(done, total)`` to the console through a queue. The worker's
-stdout and stderr go to ``<model folder>.log`` (the terminal belongs to the UI).
+worker reads the trials (:func:`~dmp_recognition.datasets.trials.read_trials`) and writes what
+``python -m dmp_recognition.cli.train --data FOLDER --out MODEL`` writes: a deployed model folder
+(:func:`dmp_recognition.recognition.deployment.train_deployment`: the libraries, the configuration chosen on their
+validation split and its model files), or, with too few demonstrations to hold out a validation split or with
+``training.deploy: false``, the behaviour library alone. Progress is the library's own progress bar (epochs over
+all behaviours): in the worker, the ``tqdm`` the library module uses is replaced by :class:`QueueProgress`, which
+sends ``(done, total)`` to the console through a queue; the deployment's report lines go to the console's log.
+The worker's stdout and stderr go to ``<model folder>.log`` (the terminal belongs to the UI).
 """
 
 from __future__ import annotations
@@ -45,6 +48,8 @@ class TrainingSettings:
     rollout_epochs: int = 0
     hidden: list = field(default_factory=lambda: [32, 32])
     seed: int = 0
+    deploy: bool = True
+    finetune_epochs: int = 200
 
     @classmethod
     def from_config(cls, tr) -> TrainingSettings:
@@ -55,6 +60,8 @@ class TrainingSettings:
             rollout_epochs=tr.rollout_epochs,
             hidden=list(tr.hidden),
             seed=tr.seed,
+            deploy=tr.deploy,
+            finetune_epochs=tr.finetune_epochs,
         )
 
 
@@ -144,30 +151,65 @@ def train_worker(folder: str, out: str, settings: dict, queue, log_path: str = "
         import functools
 
         import dmp_recognition.dmp.library as library
-        from dmp_recognition.dmp.library import BehaviourLibrary, DemonstrationError, demonstrations_from_trials
+        from dmp_recognition.recognition.deployment import can_hold_out
 
         library.tqdm = functools.partial(QueueProgress, queue)
         s = TrainingSettings(**settings)
         trials = select_trials(folder, s.split)
         queue.put(("started", len(trials), sorted({t.behaviour for t in trials})))
-        lib = BehaviourLibrary(
-            hidden=tuple(s.hidden), max_epochs=s.max_epochs, rollout_epochs=s.rollout_epochs, seed=s.seed, progress=True
-        )
-        try:
-            lib.fit(demonstrations_from_trials(trials))
-        except DemonstrationError as exc:
-            raise TrainingError(str(exc)) from exc
-        path = lib.save(out)
-        summary = {
-            "behaviours": list(lib.behaviours_),
-            "trials": len(trials),
-            "seconds": round(float(lib.training_report_.get("seconds", 0.0)), 2),
-        }
+        t0 = time.monotonic()
+        if s.deploy and can_hold_out(trials):
+            path, summary = _train_deployed(folder, out, s, trials, queue)
+        else:
+            path, summary = _train_library(out, s, trials)
+        summary.update(trials=len(trials), seconds=round(time.monotonic() - t0, 2))
         queue.put(("done", str(path), summary))
     except TrainingError as exc:
         queue.put(("error", str(exc)))
     except Exception as exc:  # noqa: BLE001 - every failure goes back to the console as a message
         queue.put(("error", f"{type(exc).__name__}: {exc}"))
+
+
+def _train_library(out: str, s: TrainingSettings, trials: list) -> tuple:
+    """The behaviour library alone (paper mode); returns (folder, summary)."""
+    from dmp_recognition.dmp.library import BehaviourLibrary, DemonstrationError, demonstrations_from_trials
+
+    lib = BehaviourLibrary(
+        hidden=tuple(s.hidden), max_epochs=s.max_epochs, rollout_epochs=s.rollout_epochs, seed=s.seed, progress=True
+    )
+    try:
+        lib.fit(demonstrations_from_trials(trials))
+    except DemonstrationError as exc:
+        raise TrainingError(str(exc)) from exc
+    return lib.save(out), {"behaviours": list(lib.behaviours_), "configuration": "behaviour library (paper mode)"}
+
+
+def _train_deployed(folder: str, out: str, s: TrainingSettings, trials: list, queue) -> tuple:
+    """A deployed model folder, as ``train --data folder --out out``; returns (folder, summary)."""
+    from dmp_recognition.datasets.trials import read_trials
+    from dmp_recognition.dmp.library import DemonstrationError
+    from dmp_recognition.recognition.deployment import DeploySettings, train_deployment
+
+    settings = DeploySettings(
+        hidden=tuple(s.hidden),
+        max_epochs=s.max_epochs,
+        finetune_epochs=s.finetune_epochs,
+        seed=s.seed,
+        progress=True,
+    )
+    name = read_trials(folder).description or Path(folder).name
+    try:
+        dep = train_deployment(
+            trials,
+            out,
+            settings,
+            data_name=name,
+            source=str(Path(folder).resolve()),
+            log=lambda line: queue.put(("log", str(line))),
+        )
+    except DemonstrationError as exc:
+        raise TrainingError(str(exc)) from exc
+    return dep.folder, {"behaviours": list(dep.spec.data.behaviours), "configuration": dep.describe()}
 
 
 class TrainingJob:
@@ -298,6 +340,8 @@ class TrainingJob:
                         progress=done / total if total else 0.0,
                         elapsed=time.monotonic() - self._started,
                     )
+                elif kind == "log":
+                    self._log("info", msg[1])
                 elif kind == "done":
                     self.outcome, self.model_path, self.summary = "done", msg[1], msg[2]
                     break
@@ -317,7 +361,11 @@ class TrainingJob:
                     message=f"model {self.model_path} ({', '.join(self.summary.get('behaviours', []))}) "
                     f"in {elapsed:.1f} s",
                 )
-                self._log("ok", f"training done in {elapsed:.1f} s: {self.model_path}")
+                self._log(
+                    "ok",
+                    f"training done in {elapsed:.1f} s: {self.model_path} "
+                    f"({self.summary.get('configuration', 'behaviour library')})",
+                )
             elif self.outcome == "cancelled":
                 self._update(phase="cancelled", message="training cancelled", elapsed=elapsed)
                 self._log("warn", "training cancelled")
