@@ -39,8 +39,9 @@ def data(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def folder(data, tmp_path_factory):
+    """A deployed folder chosen among every candidate (``--candidates all``)."""
     out = tmp_path_factory.mktemp("deploy") / "model"
-    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY]) == 0
+    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, "--candidates", "all"]) == 0
     return out
 
 
@@ -117,7 +118,7 @@ def test_stored_operating_point_is_the_validation_optimum_of_the_deployed_config
 
 def test_report_is_printed(data, tmp_path, capsys):
     out = tmp_path / "m"
-    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY]) == 0
+    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, "--candidates", "all"]) == 0
     text = capsys.readouterr().out
     assert "deployed: " in text and "validation A " in text and " HM " in text
     assert "onset prior: " in text and "rest check: " in text and "paper mode" in text
@@ -525,3 +526,21 @@ def test_the_shipped_deployed_folder_runs_fused_with_every_training_trial_as_tem
     assert dep.node_parameters()["mode_params"]["templates"].endswith("prefix_templates.json")
     best = max(dep.spec.report["candidates"], key=lambda c: c["validation"]["hm_stressed_mean"])
     assert best["name"] == FUSED[0] and best["library"] == "finetuned"
+
+
+def test_default_selection_deploys_fused_on_the_finetuned_library(data, tmp_path):
+    """By default train scores only the default configuration (fused, fine-tuned library; without a fine-tuned
+    library the regression one) and deploys it with the weight and threshold chosen on validation."""
+    out = tmp_path / "default"
+    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY]) == 0
+    dep = dp.Deployment.load(out)
+    assert [(c["name"], c["library"]) for c in dep.spec.report["candidates"]] == [(dp.DEFAULT_CANDIDATE, "finetuned")]
+    assert dep.spec.deployed.mode == "fused" and dep.spec.deployed.library == "finetuned"
+    assert dep.spec.deployed.threshold == pytest.approx(dep.spec.report["candidates"][0]["validation"]["threshold"])
+    plain = tmp_path / "plain"
+    assert (
+        run_cli(train.main, ["--data", str(data), "--out", str(plain), *TINY[:2], "--rollout-epochs", "0", "--quiet"])
+        == 0
+    )
+    d = dp.Deployment.load(plain).spec
+    assert d.deployed.mode == "fused" and d.deployed.library == "regression" and "finetuned" not in d.libraries

@@ -59,6 +59,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="write the behaviour library alone (no fine-tuned variant, no operating point)",
     )
     p.add_argument(
+        "--candidates",
+        choices=("default", "all"),
+        default="default",
+        help="default: deploy mode fused on the fine-tuned library, its prefix weight and threshold chosen on the "
+        "validation split; all: choose among every candidate mode and library on the validation split (noisier "
+        "on a few dozen validation trials; the report lists every candidate)",
+    )
+    p.add_argument(
         "--speed-threshold",
         type=float,
         default=None,
@@ -146,6 +154,7 @@ def deploy(a, trials: list, name: str, source: str, rate: float) -> int:
         finetune_epochs=DEFAULT_FINETUNE_EPOCHS if a.rollout_epochs is None else a.rollout_epochs,
         speed_threshold=speed_threshold(a),
         progress=not a.quiet,
+        selection=a.candidates,
     )
 
     def before_write() -> None:
