@@ -54,6 +54,13 @@ def build_parser() -> argparse.ArgumentParser:
         "the regression (default: 0 = the paper's training)",
     )
     p.add_argument(
+        "--multistep-epochs",
+        type=int,
+        default=0,
+        help="with --library-only: epochs of multi-step fine-tuning after the other training "
+        "(dmp_recognition.dmp.multistep: horizon 3, midpoint; default 0 = none)",
+    )
+    p.add_argument(
         "--library-only",
         action="store_true",
         help="write the behaviour library alone (no fine-tuned variant, no operating point)",
@@ -164,6 +171,8 @@ def main(argv: list | None = None) -> int:
     check_out(a.out, a.force)
     if a.rollout_epochs is not None and a.rollout_epochs < 0:
         raise common.OptionError(f"--rollout-epochs must be >= 0, got {a.rollout_epochs}")
+    if a.multistep_epochs < 0 or (a.multistep_epochs and not a.library_only):
+        raise common.OptionError(f"--multistep-epochs needs --library-only and must be >= 0, got {a.multistep_epochs}")
     trials, name, source, rate = load_training_data(a)
     if not a.library_only:
         from dmp_recognition.recognition.deployment import MIN_DEMONSTRATIONS, can_hold_out
@@ -186,6 +195,10 @@ def main(argv: list | None = None) -> int:
     )
     t0 = time.perf_counter()
     lib.fit(demonstrations_from_trials(trials))
+    if a.multistep_epochs:
+        from dmp_recognition.dmp.multistep import multistep_finetuned
+
+        lib = multistep_finetuned(lib, demonstrations_from_trials(trials), epochs=a.multistep_epochs)
     check_out(a.out, a.force)  # nothing appeared there while training
     backup = keep_backup(a.out)
     if backup is not None:
