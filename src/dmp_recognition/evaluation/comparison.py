@@ -214,10 +214,13 @@ def validation_split(library, train_trials: Sequence) -> tuple[list, list]:
 
 
 def library_subset(library, behaviours: Sequence[str]):
-    """A library with only ``behaviours`` (same networks: they are trained independently per behaviour)."""
+    """A library with only ``behaviours`` (same networks: they are trained independently per behaviour); its
+    training report, hence its validation split, names only those behaviours."""
     sub = copy.copy(library)
     sub.behaviours_ = [b for b in library.behaviours_ if b in set(behaviours)]
     sub.networks_ = {b: library.networks_[b] for b in sub.behaviours_}
+    per = library.training_report_.get("behaviours", {})
+    sub.training_report_ = {**library.training_report_, "behaviours": {b: per[b] for b in sub.behaviours_ if b in per}}
     sub._stacked = None
     return sub
 

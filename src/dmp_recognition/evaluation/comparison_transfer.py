@@ -71,66 +71,96 @@ class FusedRun:
         return fu.with_prefix_weight(self.v0, self.cv, weight), fu.with_prefix_weight(self.e0, self.ct, weight)
 
 
-def methods(lib, train, test, rate: float) -> tuple[dict, FusedRun]:
-    """Every method on one data set: ``{name: method_result}`` and the fused run."""
+def method_records(lib, train, test, rate: float) -> tuple[dict, FusedRun]:
+    """Validation and test records of every method: ``{name: (val, test, fixed threshold or None, params)}``
+    (thresholds otherwise chosen on validation) and the fused run."""
     from dmp_recognition.baselines import DTWNearestNeighbour, EuclideanKNN, GaussianPrefix
 
     speed = model_speed_threshold(lib)
     fit_trials, val = cmp.validation_split(lib, train)
     run = FusedRun(lib, fit_trials, val, train, test, rate)
-    out = {"recommended": cmp.method_result("recommended", run.v0, run.e0, params=dict(DYNAMICS))}
+    out: dict = {"recommended": (run.v0, run.e0, None, dict(DYNAMICS))}
     w_l = run.likelihood["weight"]
-    rv, rt = run.at(w_l)
-    out["fused (likelihood weight)"] = cmp.method_result(
-        "fused (likelihood weight)", rv, rt, params={"prefix_weight": w_l, **run.likelihood}
-    )
+    out["fused (likelihood weight)"] = (*run.at(w_l), None, {"prefix_weight": w_l, **run.likelihood})
     w_hm, rows = fu.choose_prefix_weight(run.v0, run.v1)
-    rv, rt = run.at(w_hm)
-    out["fused (weight by validation HM)"] = cmp.method_result(
-        "fused (weight by validation HM)", rv, rt, params={"prefix_weight": w_hm, "weights": rows}
-    )
+    out["fused (weight by validation HM)"] = (*run.at(w_hm), None, {"prefix_weight": w_hm, "weights": rows})
     pr = make_recognizer(lib, "paper", rate_hz=rate, threshold=INF)
     pv, pt = cmp.mode_records(pr, val), cmp.mode_records(pr, test)
-    out["paper (Upsilon 1.9)"] = cmp.method_result("paper (Upsilon 1.9)", pv, pt, threshold=1.9)
-    out["paper"] = cmp.method_result("paper", pv, pt)
+    out["paper (Upsilon 1.9)"] = (pv, pt, 1.9, {})
+    out["paper"] = (pv, pt, None, {})
     for cls in (DTWNearestNeighbour, EuclideanKNN, GaussianPrefix):
         bv = cls(speed_threshold=speed).fit(fit_trials).records(val)
         bt = cls(speed_threshold=speed).fit(train).records(test)
-        out[cls.name] = cmp.method_result(cls.name, bv, bt)
+        out[cls.name] = (bv, bt, None, {})
     return out, run
 
 
+def methods(lib, train, test, rate: float) -> tuple[dict, FusedRun]:
+    """Every method on one data set: ``{name: method_result}`` and the fused run."""
+    recs, run = method_records(lib, train, test, rate)
+    out = {
+        name: cmp.method_result(name, v, t, threshold=th, params=params) for name, (v, t, th, params) in recs.items()
+    }
+    return out, run
+
+
+def decided_outcome(records, threshold: float) -> dict:
+    """Shares of ``records`` decided (necessarily wrongly, for a behaviour the method does not know) and
+    undecided at ``threshold``; ``rejected`` is 0 (the method has no reject option)."""
+    n = len(records)
+    dec = sum(r.decision(threshold)[0] is not None for r in records)
+    return {"trials": n, "rejected": 0.0, "decided": dec / n, "undecided": (n - dec) / n}
+
+
+def _lobo_row(known_records, unknown, threshold: float, unknown_outcome: dict) -> dict:
+    return {
+        "threshold": threshold,
+        "known": cmp._slim(cmp.summarise(known_records, threshold)),
+        "unknown": {k: unknown_outcome[k] for k in ("trials", "rejected", "decided", "undecided")},
+    }
+
+
 def leave_one_out(lib, train, test, rate: float, behaviour: str) -> dict:
-    """``behaviour`` left out of the library, templates and validation: the fused mode with the reject statistic
-    of ``fused_reject`` (curve and threshold from the known validation trials), its test outcome on the unknown
-    and on the known trials."""
+    """``behaviour`` left out of the library, templates, baselines and validation: every method (operating
+    points from the known validation trials) and the fused mode with the reject statistic of ``fused_reject``
+    (curve and threshold from the known validation trials), their test outcome on the unknown and on the known
+    trials (``methods``: per method, the known trials' summary and the unknown trials' decided / rejected /
+    undecided shares)."""
     known_b = [b for b in lib.behaviours_ if b != behaviour]
     sub = cmp.library_subset(lib, known_b)
-    fit_trials, val = cmp.validation_split(lib, train)
     known = lambda ts: [t for t in ts if t.behaviour != behaviour]  # noqa: E731
-    run = FusedRun(sub, known(fit_trials), known(val), known(train), test, rate)
+    recs, run = method_records(sub, known(train), test, rate)
+    is_unknown = lambda r: r.true_label[0] == behaviour  # noqa: E731
+    per: dict = {}
+    for name, (v, t, fixed, _) in recs.items():
+        th_m = fixed if fixed is not None else cmp.choose_threshold(v)["threshold"]
+        unk = [r for r in t if is_unknown(r)]
+        per[name] = _lobo_row([r for r in t if not is_unknown(r)], unk, th_m, decided_outcome(unk, th_m))
     w = run.likelihood["weight"]
     rv, rt = run.at(w)
     th = cmp.choose_threshold(rv)["threshold"]
     curve = cr.fit_curve(rv, run.likelihood["residual_mean_m"], model_rate(lib))
     c = cmp.reject_threshold_from(cr.with_ratio(rv, curve))
     rt_rej = cr.with_ratio(rt, curve, reject_threshold=c)
-    unknown = [r for r in rt_rej if r.true_label[0] == behaviour]
-    known_r = [r for r in rt_rej if r.true_label[0] != behaviour]
-    known_plain = [r for r in rt if r.true_label[0] != behaviour]
-    unknown_plain = cr.with_ratio([r for r in rt if r.true_label[0] == behaviour], curve)
+    unknown = [r for r in rt_rej if is_unknown(r)]
+    known_r = [r for r in rt_rej if not is_unknown(r)]
+    known_plain = [r for r in rt if not is_unknown(r)]
+    unknown_plain = cr.with_ratio([r for r in rt if is_unknown(r)], curve)
     k_out = cmp.reject_outcome(known_r, th)
+    u_out = cmp.reject_outcome(unknown, th)
+    per["fused_reject"] = _lobo_row(known_r, unknown, th, u_out)
     return {
         "left_out": behaviour,
         "prefix_weight": w,
         "threshold": th,
         "reject_threshold": c,
-        "unknown": cmp.reject_outcome(unknown, th),
+        "unknown": u_out,
         "unknown_without_reject": cmp.reject_outcome(unknown_plain, th),
         "known_rejected_before_decision": k_out["rejected"],
         "known_flagged": k_out["flagged"],
         "known_with_reject": cmp._slim(cmp.summarise(known_r, th)),
         "known_without_reject": cmp._slim(cmp.summarise(known_plain, th)),
+        "methods": per,
     }
 
 
@@ -271,6 +301,46 @@ def markdown_lobo(sections: list) -> str:
     return "\n".join(lines)
 
 
+LOBO_METHODS = HEADLINE + ("fused_reject",)
+
+
+def _spread(values) -> str:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    if not v:
+        return "-"
+    return f"{np.mean(v):.3f} ({min(v):.3f}-{max(v):.3f})"
+
+
+def _pct_spread(values) -> str:
+    v = [100 * x for x in values]
+    return f"{np.mean(v):.1f} ({min(v):.1f}-{max(v):.1f})"
+
+
+def markdown_lobo_methods(sections: list) -> str:
+    """Leave-one-behaviour-out table of every method over the runs of ``sections`` (every left-out behaviour and
+    seed): known-trial A (%) and HM, unknown trials decided / rejected before a decision / undecided (%); mean
+    (min-max over the runs)."""
+    runs = [r for s in sections for r in s["leave_one_out"] if "methods" in r]
+    lines = [
+        f"| method ({len(runs)} runs) | known A | known HM | unknown decided | unknown rejected before decision | "
+        "unknown undecided |",
+        "|---|---|---|---|---|---|",
+    ]
+    if not runs:
+        return ""
+    for m in LOBO_METHODS:
+        rows = [r["methods"][m] for r in runs if m in r["methods"]]
+        if not rows:
+            continue
+        lines.append(
+            f"| {m} | {_pct_spread([x['known']['accuracy'] for x in rows])} | "
+            f"{_spread([x['known']['hm'] for x in rows])} | {_pct_spread([x['unknown']['decided'] for x in rows])}"
+            f" | {_pct_spread([x['unknown']['rejected'] for x in rows])} | "
+            f"{_pct_spread([x['unknown']['undecided'] for x in rows])} |"
+        )
+    return "\n".join(lines)
+
+
 def tables(folder) -> str:
     """Markdown tables of every section in ``folder`` (``<name>.json``), one per data set family (the name
     without its trailing ``_<seed>``): methods over the seeds, then the leave-one-behaviour-out runs."""
@@ -282,6 +352,9 @@ def tables(folder) -> str:
     out = []
     for fam, group in families.items():
         out += [f"### {fam}", "", markdown_table(group), "", markdown_lobo(group), ""]
+        lobo = markdown_lobo_methods(group)
+        if lobo:
+            out += [lobo, ""]
         if any("stress" in g for g in group):
             out += [markdown_stress(group), ""]
     return "\n".join(out)
@@ -332,6 +405,7 @@ def main(argv: list | None = None) -> int:
     (out / f"{a.name}.json").write_text(json.dumps(sec, indent=1, default=float), encoding="utf-8")
     print(markdown_table([sec]))
     print(markdown_lobo([sec]))
+    print(markdown_lobo_methods([sec]))
     print(f"{a.name}: {sec['seconds']:.0f} s")
     return 0
 
