@@ -34,7 +34,7 @@ from dmp_recognition.dmp.library import BehaviourLibrary, Demonstration, Demonst
 
 INTEGRATORS = ("midpoint", "rk4")
 DEFAULT_EPOCHS = 400  # early stopping ends most behaviours well before (docs/comparison/transfer.md)
-DEFAULT_LEARNING_RATE = 3e-4  # 1e-3 stopped at epoch 0 on two of three behaviours of the second generator
+DEFAULT_LEARNING_RATE = 1e-3  # chosen over 3e-4 by the fused mode's validation HM on all five transfer sets
 
 
 def multistep_windows(
