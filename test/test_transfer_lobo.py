@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from dmp_recognition.datasets.reaching import ReachingParameters, generate_reaching
@@ -59,3 +60,27 @@ def test_lobo_table_spans_every_method_and_run(setup, tmp_path):
     assert "| method (2 runs) | known A | known HM |" in md
     for m in ct.LOBO_METHODS:
         assert f"| {m} | " in md
+
+
+class _Rec:
+    def __init__(self, errors, t):
+        self.errors, self.t = errors, t
+
+
+def _record(slope_after_10: float, frames: int = 30) -> _Rec:
+    """Best score growing 1 nat per frame, then ``slope_after_10`` nats per frame after frame 10 (b = 1)."""
+    inc = np.where(np.arange(frames) < 10, 1.0, slope_after_10)
+    best = np.cumsum(inc)
+    return _Rec(np.stack([best, best + 5.0], axis=1), np.arange(frames) / 30.0)
+
+
+@pytest.mark.parametrize("kind", ["window 5", "cusum 0.5"])
+def test_alternative_reject_statistics_rise_only_for_a_worse_fit(kind):
+    known = [_record(1.0) for _ in range(3)]
+    same, worse = ct.reject_statistic(kind, [_record(1.0), _record(4.0)], known, b=1.0, rate=30.0)
+    assert np.all(np.isnan(same[:5])) and np.all(np.isnan(worse[:5]))  # not judged before min_frames
+    assert np.nanmax(same) <= 1.0 + 1e-9
+    assert np.nanmax(worse[15:]) > 2.0
+    if kind.startswith("window"):
+        np.testing.assert_allclose(same[5:], 1.0)
+        np.testing.assert_allclose(worse[15:], 4.0)

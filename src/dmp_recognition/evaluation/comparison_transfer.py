@@ -12,6 +12,9 @@ Run::
     python -m dmp_recognition.evaluation.comparison_transfer --data DIR --model MODEL --name NAME --out FOLDER
     python -m dmp_recognition.evaluation.comparison_transfer --lasa --model MODEL --name lasa --out FOLDER
     python -m dmp_recognition.evaluation.comparison_transfer --tables FOLDER     # markdown of every section
+    python -m dmp_recognition.evaluation.comparison_transfer --data DIR --model MODEL --name NAME --out FOLDER \
+        --reject-variants                           # alternative reject statistics on the leave-out runs
+    python -m dmp_recognition.evaluation.comparison_transfer --reject-tables FOLDER  # pooled over the data sets
 """
 
 from __future__ import annotations
@@ -162,6 +165,121 @@ def leave_one_out(lib, train, test, rate: float, behaviour: str) -> dict:
         "known_without_reject": cmp._slim(cmp.summarise(known_plain, th)),
         "methods": per,
     }
+
+
+# ------------------------------------------------------------------ alternative reject statistics (measured, dropped)
+def _increments(r, b: float, rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per-model-frame increase of the best hypothesis' fused score in nats (>= 0) and the model frame index."""
+    best = r.errors.min(axis=1) / b
+    k = np.rint(np.asarray(r.t) * rate).astype(int)
+    return np.maximum(np.diff(best, prepend=0.0) / np.maximum(np.diff(k, prepend=-1), 1), 0.0), k
+
+
+def _median_curve(series) -> np.ndarray:
+    K = max(int(k.max()) for _, k in series) + 1
+    grid = np.full((len(series), K), np.nan)
+    for row, (d, k) in zip(grid, series):
+        row[k] = d
+        for i in range(1, K):  # frames without a record and ended trials hold the previous value
+            if not np.isfinite(row[i]):
+                row[i] = row[i - 1]
+    return np.maximum(np.nanmedian(grid, axis=0), 1e-9)
+
+
+def _window(d: np.ndarray, W: int) -> np.ndarray:
+    c = np.cumsum(d)
+    out = c.copy()
+    out[W:] = c[W:] - c[:-W]
+    return out / np.minimum(np.arange(1, len(d) + 1), W)
+
+
+def reject_statistic(kind: str, records, known_val, b: float, rate: float, min_frames: int = cr.DEFAULT_MIN_FRAMES):
+    """Alternative fit statistics of fused-mode records, calibrated on ``known_val`` (b: residual scale, m; rate:
+    model rate, Hz): ``"window W"`` (mean per-frame excess NLL over the last W model frames over its median on
+    known validation) or ``"cusum K"`` (CUSUM of that ratio minus 1 + K, clipped at 0)."""
+    name, arg = kind.split()
+    if name == "window":
+        c = _median_curve([(_window(d, int(arg)), k) for d, k in (_increments(r, b, rate) for r in known_val)])
+    else:
+        c = _median_curve([_increments(r, b, rate) for r in known_val])
+    out = []
+    for r in records:
+        d, k = _increments(r, b, rate)
+        ck = c[np.clip(k, 0, len(c) - 1)]
+        if name == "window":
+            s = _window(d, int(arg)) / ck
+        else:
+            s = np.zeros(len(d))
+            acc = 0.0
+            for i, x in enumerate(d / ck - 1.0 - float(arg)):
+                acc = max(0.0, acc + x)
+                s[i] = acc
+        out.append(np.where(k >= int(min_frames), s, np.nan))
+    return out
+
+
+REJECT_VARIANTS = ("cumulative ratio", "window 5", "window 10", "cusum 0.5", "cusum 1")
+
+
+def reject_variants(lib, train, test, rate: float, behaviours) -> list:
+    """Per left-out behaviour and statistic (:data:`REJECT_VARIANTS`, the first the kept one of ``fused_reject``):
+    unknown trials rejected before a decision and flagged at any frame, known trials rejected before a decision
+    and their accuracy, each statistic's threshold from known validation trials as for ``fused_reject``."""
+    import copy
+
+    def armed(recs, fits, c=INF):
+        out = []
+        for r, f in zip(recs, fits):
+            x = copy.copy(r)
+            x.fit, x.reject_threshold = f, float(c)
+            out.append(x)
+        return out
+
+    rows = []
+    for beh in behaviours:
+        sub = cmp.library_subset(lib, [x for x in lib.behaviours_ if x != beh])
+        known = [t for t in train if t.behaviour != beh]
+        fit_trials, val = cmp.validation_split(sub, known)
+        run = FusedRun(sub, fit_trials, val, known, test, rate)
+        rv, rt = run.at(run.likelihood["weight"])
+        th = cmp.choose_threshold(rv)["threshold"]
+        b, mrate = run.likelihood["residual_mean_m"], model_rate(lib)
+        curve = cr.fit_curve(rv, b, mrate)
+        for kind in REJECT_VARIANTS:
+            if kind == "cumulative ratio":
+                fv, ft = cr.fit_ratio(rv, curve), cr.fit_ratio(rt, curve)
+            else:
+                fv, ft = reject_statistic(kind, rv, rv, b, mrate), reject_statistic(kind, rt, rv, b, mrate)
+            rej = armed(rt, ft, cmp.reject_threshold_from(armed(rv, fv)))
+            u = cmp.reject_outcome([r for r in rej if r.true_label[0] == beh], th)
+            kn = [r for r in rej if r.true_label[0] != beh]
+            k = cmp.reject_outcome(kn, th)
+            rows.append({
+                "left_out": beh, "statistic": kind, "unknown_rejected": u["rejected"], "unknown_flagged": u["flagged"],
+                "known_rejected": k["rejected"], "known_accuracy": cmp.summarise(kn, th)["accuracy"],
+            })  # fmt: skip
+    return rows
+
+
+def _mean_max(rows: list, key: str) -> str:
+    return f"{100 * np.mean([r[key] for r in rows]):.1f} (max {100 * max(r[key] for r in rows):.1f})"
+
+
+def markdown_reject_variants(rows: list) -> str:
+    """Mean (max) over the runs of each statistic's outcome, %."""
+    lines = [
+        f"| statistic ({len(rows) // len(REJECT_VARIANTS)} runs) | unknown rejected before decision | "
+        "unknown flagged at any frame | known rejected before decision | known A |",
+        "|---|---|---|---|---|",
+    ]
+    for kind in REJECT_VARIANTS:
+        rs = [r for r in rows if r["statistic"] == kind]
+        lines.append(
+            f"| {kind} | {_mean_max(rs, 'unknown_rejected')} | {_mean_max(rs, 'unknown_flagged')} | "
+            f"{_mean_max(rs, 'known_rejected')} | "
+            f"{100 * np.mean([r['known_accuracy'] for r in rs]):.1f} |"
+        )
+    return "\n".join(lines)
 
 
 def transfer_dataset(name: str, lib, train, test, rate: float, leave_out=None) -> dict:
@@ -369,6 +487,10 @@ def main(argv: list | None = None) -> int:
     if argv[:1] == ["--tables"] and len(argv) == 2:
         print(tables(argv[1]))
         return 0
+    if argv[:1] == ["--reject-tables"] and len(argv) == 2:  # every --reject-variants file of a folder, pooled
+        files = sorted(Path(argv[1]).glob("*.json"))
+        print(markdown_reject_variants([r for f in files for r in json.loads(f.read_text(encoding="utf-8"))]))
+        return 0
     if argv[:1] == ["--stress"] and len(argv) == 4:  # --stress DATA MODEL SECTION.json: adds the stress rows
         from dmp_recognition.datasets.trials import read_trials
 
@@ -388,7 +510,13 @@ def main(argv: list | None = None) -> int:
     p.add_argument("--name", required=True, help="data set name (file name of the section)")
     p.add_argument("--out", required=True, help="folder of the JSON sections")
     p.add_argument("--leave-out", nargs="*", default=None, help="behaviours to leave out (default: all)")
+    p.add_argument("--prefix-tempos", type=float, nargs="+", default=None, help="prefix tempo grid of the fused mode")
+    p.add_argument(
+        "--reject-variants", action="store_true", help="only the reject statistics on the leave-out runs (JSON)"
+    )
     a = p.parse_args(argv)
+    if a.prefix_tempos:
+        DYNAMICS["prefix_tempos"] = tuple(a.prefix_tempos)
     lib = BehaviourLibrary.load(a.model)
     if a.lasa:
         from dmp_recognition.datasets.lasa import load_lasa
@@ -398,9 +526,14 @@ def main(argv: list | None = None) -> int:
         from dmp_recognition.datasets.trials import read_trials
 
         ts = read_trials(a.data)
-    sec = transfer_dataset(a.name, lib, ts.split("train"), ts.split("test"), ts.rate_hz, a.leave_out)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.reject_variants:
+        rows = reject_variants(lib, ts.split("train"), ts.split("test"), ts.rate_hz, a.leave_out or lib.behaviours_)
+        (out / f"{a.name}.json").write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
+        print(markdown_reject_variants(rows))
+        return 0
+    sec = transfer_dataset(a.name, lib, ts.split("train"), ts.split("test"), ts.rate_hz, a.leave_out)
     sec["command"] = "python -m dmp_recognition.evaluation.comparison_transfer " + " ".join(argv)
     (out / f"{a.name}.json").write_text(json.dumps(sec, indent=1, default=float), encoding="utf-8")
     print(markdown_table([sec]))
