@@ -3,12 +3,15 @@
 The re-anchored recognizer (:mod:`~dmp_recognition.recognition.reanchored`) starts every hypothesis at every
 observed frame k from the observed position and the causal velocity estimate, integrates equation (1) ``H``
 steps of the stream's period and compares the predictions of frames k + 1 ... k + H with the observations.
-:func:`multistep_finetuned` trains each behaviour's network on exactly that: from every state of every
+:func:`multistep_finetuned` trains each behaviour's network on that error: from every state of every
 training demonstration (trimmed motion, object-centred), a differentiable rollout in torch with the
 recognizer's integrator (midpoint or RK4) at the demonstration's rate, loss = squared position error summed
 over the leads 1 ... H (mean over states, normalised by its value before training), plus the equation (5)
-regression loss as a regulariser. Early stopping on the library's stored validation split (by trial id), as
-for the trajectory fine-tuning of :meth:`~dmp_recognition.dmp.library.BehaviourLibrary.finetuned`.
+regression loss as a regulariser. The velocity at each state is the causal estimate over the last 5 frames of
+the demonstration (frames before the trimmed onset included); the recognizer restarts its estimator at the
+onset, so its first few velocities after the onset use fewer frames. Early stopping on the library's stored
+validation split (by trial id), as for the trajectory fine-tuning of
+:meth:`~dmp_recognition.dmp.library.BehaviourLibrary.finetuned`.
 
 It starts from any fitted library (regression-trained or trajectory fine-tuned), so an existing model is
 fine-tuned in seconds::
