@@ -12,6 +12,9 @@ Run::
     python -m dmp_recognition.evaluation.comparison_transfer --data DIR --model MODEL --name NAME --out FOLDER
     python -m dmp_recognition.evaluation.comparison_transfer --lasa --model MODEL --name lasa --out FOLDER
     python -m dmp_recognition.evaluation.comparison_transfer --tables FOLDER     # markdown of every section
+    python -m dmp_recognition.evaluation.comparison_transfer --data DIR --model MODEL --name NAME --out FOLDER \
+        --reject-variants                           # alternative reject statistics on the leave-out runs
+    python -m dmp_recognition.evaluation.comparison_transfer --reject-tables FOLDER  # pooled over the data sets
 """
 
 from __future__ import annotations
@@ -71,67 +74,212 @@ class FusedRun:
         return fu.with_prefix_weight(self.v0, self.cv, weight), fu.with_prefix_weight(self.e0, self.ct, weight)
 
 
-def methods(lib, train, test, rate: float) -> tuple[dict, FusedRun]:
-    """Every method on one data set: ``{name: method_result}`` and the fused run."""
+def method_records(lib, train, test, rate: float) -> tuple[dict, FusedRun]:
+    """Validation and test records of every method: ``{name: (val, test, fixed threshold or None, params)}``
+    (thresholds otherwise chosen on validation) and the fused run."""
     from dmp_recognition.baselines import DTWNearestNeighbour, EuclideanKNN, GaussianPrefix
 
     speed = model_speed_threshold(lib)
     fit_trials, val = cmp.validation_split(lib, train)
     run = FusedRun(lib, fit_trials, val, train, test, rate)
-    out = {"recommended": cmp.method_result("recommended", run.v0, run.e0, params=dict(DYNAMICS))}
+    out: dict = {"recommended": (run.v0, run.e0, None, dict(DYNAMICS))}
     w_l = run.likelihood["weight"]
-    rv, rt = run.at(w_l)
-    out["fused (likelihood weight)"] = cmp.method_result(
-        "fused (likelihood weight)", rv, rt, params={"prefix_weight": w_l, **run.likelihood}
-    )
+    out["fused (likelihood weight)"] = (*run.at(w_l), None, {"prefix_weight": w_l, **run.likelihood})
     w_hm, rows = fu.choose_prefix_weight(run.v0, run.v1)
-    rv, rt = run.at(w_hm)
-    out["fused (weight by validation HM)"] = cmp.method_result(
-        "fused (weight by validation HM)", rv, rt, params={"prefix_weight": w_hm, "weights": rows}
-    )
+    out["fused (weight by validation HM)"] = (*run.at(w_hm), None, {"prefix_weight": w_hm, "weights": rows})
     pr = make_recognizer(lib, "paper", rate_hz=rate, threshold=INF)
     pv, pt = cmp.mode_records(pr, val), cmp.mode_records(pr, test)
-    out["paper (Upsilon 1.9)"] = cmp.method_result("paper (Upsilon 1.9)", pv, pt, threshold=1.9)
-    out["paper"] = cmp.method_result("paper", pv, pt)
+    out["paper (Upsilon 1.9)"] = (pv, pt, 1.9, {})
+    out["paper"] = (pv, pt, None, {})
     for cls in (DTWNearestNeighbour, EuclideanKNN, GaussianPrefix):
         bv = cls(speed_threshold=speed).fit(fit_trials).records(val)
         bt = cls(speed_threshold=speed).fit(train).records(test)
-        out[cls.name] = cmp.method_result(cls.name, bv, bt)
+        out[cls.name] = (bv, bt, None, {})
     return out, run
 
 
+def methods(lib, train, test, rate: float) -> tuple[dict, FusedRun]:
+    """Every method on one data set: ``{name: method_result}`` and the fused run."""
+    recs, run = method_records(lib, train, test, rate)
+    out = {
+        name: cmp.method_result(name, v, t, threshold=th, params=params) for name, (v, t, th, params) in recs.items()
+    }
+    return out, run
+
+
+def decided_outcome(records, threshold: float) -> dict:
+    """Shares of ``records`` decided (necessarily wrongly, for a behaviour the method does not know) and
+    undecided at ``threshold``; ``rejected`` is 0 (the method has no reject option)."""
+    n = len(records)
+    dec = sum(r.decision(threshold)[0] is not None for r in records)
+    return {"trials": n, "rejected": 0.0, "decided": dec / n, "undecided": (n - dec) / n}
+
+
+def _lobo_row(known_records, unknown, threshold: float, unknown_outcome: dict) -> dict:
+    return {
+        "threshold": threshold,
+        "known": cmp._slim(cmp.summarise(known_records, threshold)),
+        "unknown": {k: unknown_outcome[k] for k in ("trials", "rejected", "decided", "undecided")},
+    }
+
+
 def leave_one_out(lib, train, test, rate: float, behaviour: str) -> dict:
-    """``behaviour`` left out of the library, templates and validation: the fused mode with the reject statistic
-    of ``fused_reject`` (curve and threshold from the known validation trials), its test outcome on the unknown
-    and on the known trials."""
+    """``behaviour`` left out of the library, templates, baselines and validation: every method (operating
+    points from the known validation trials) and the fused mode with the reject statistic of ``fused_reject``
+    (curve and threshold from the known validation trials), their test outcome on the unknown and on the known
+    trials (``methods``: per method, the known trials' summary and the unknown trials' decided / rejected /
+    undecided shares)."""
     known_b = [b for b in lib.behaviours_ if b != behaviour]
     sub = cmp.library_subset(lib, known_b)
-    fit_trials, val = cmp.validation_split(lib, train)
     known = lambda ts: [t for t in ts if t.behaviour != behaviour]  # noqa: E731
-    run = FusedRun(sub, known(fit_trials), known(val), known(train), test, rate)
+    recs, run = method_records(sub, known(train), test, rate)
+    is_unknown = lambda r: r.true_label[0] == behaviour  # noqa: E731
+    per: dict = {}
+    for name, (v, t, fixed, _) in recs.items():
+        th_m = fixed if fixed is not None else cmp.choose_threshold(v)["threshold"]
+        unk = [r for r in t if is_unknown(r)]
+        per[name] = _lobo_row([r for r in t if not is_unknown(r)], unk, th_m, decided_outcome(unk, th_m))
     w = run.likelihood["weight"]
     rv, rt = run.at(w)
     th = cmp.choose_threshold(rv)["threshold"]
     curve = cr.fit_curve(rv, run.likelihood["residual_mean_m"], model_rate(lib))
     c = cmp.reject_threshold_from(cr.with_ratio(rv, curve))
     rt_rej = cr.with_ratio(rt, curve, reject_threshold=c)
-    unknown = [r for r in rt_rej if r.true_label[0] == behaviour]
-    known_r = [r for r in rt_rej if r.true_label[0] != behaviour]
-    known_plain = [r for r in rt if r.true_label[0] != behaviour]
-    unknown_plain = cr.with_ratio([r for r in rt if r.true_label[0] == behaviour], curve)
+    unknown = [r for r in rt_rej if is_unknown(r)]
+    known_r = [r for r in rt_rej if not is_unknown(r)]
+    known_plain = [r for r in rt if not is_unknown(r)]
+    unknown_plain = cr.with_ratio([r for r in rt if is_unknown(r)], curve)
     k_out = cmp.reject_outcome(known_r, th)
+    u_out = cmp.reject_outcome(unknown, th)
+    per["fused_reject"] = _lobo_row(known_r, unknown, th, u_out)
     return {
         "left_out": behaviour,
         "prefix_weight": w,
         "threshold": th,
         "reject_threshold": c,
-        "unknown": cmp.reject_outcome(unknown, th),
+        "unknown": u_out,
         "unknown_without_reject": cmp.reject_outcome(unknown_plain, th),
         "known_rejected_before_decision": k_out["rejected"],
         "known_flagged": k_out["flagged"],
         "known_with_reject": cmp._slim(cmp.summarise(known_r, th)),
         "known_without_reject": cmp._slim(cmp.summarise(known_plain, th)),
+        "methods": per,
     }
+
+
+# ------------------------------------------------------------------ alternative reject statistics (measured, dropped)
+def _increments(r, b: float, rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per-model-frame increase of the best hypothesis' fused score in nats (>= 0) and the model frame index."""
+    best = r.errors.min(axis=1) / b
+    k = np.rint(np.asarray(r.t) * rate).astype(int)
+    return np.maximum(np.diff(best, prepend=0.0) / np.maximum(np.diff(k, prepend=-1), 1), 0.0), k
+
+
+def _median_curve(series) -> np.ndarray:
+    K = max(int(k.max()) for _, k in series) + 1
+    grid = np.full((len(series), K), np.nan)
+    for row, (d, k) in zip(grid, series):
+        row[k] = d
+        for i in range(1, K):  # frames without a record and ended trials hold the previous value
+            if not np.isfinite(row[i]):
+                row[i] = row[i - 1]
+    return np.maximum(np.nanmedian(grid, axis=0), 1e-9)
+
+
+def _window(d: np.ndarray, W: int) -> np.ndarray:
+    c = np.cumsum(d)
+    out = c.copy()
+    out[W:] = c[W:] - c[:-W]
+    return out / np.minimum(np.arange(1, len(d) + 1), W)
+
+
+def reject_statistic(kind: str, records, known_val, b: float, rate: float, min_frames: int = cr.DEFAULT_MIN_FRAMES):
+    """Alternative fit statistics of fused-mode records, calibrated on ``known_val`` (b: residual scale, m; rate:
+    model rate, Hz): ``"window W"`` (mean per-frame excess NLL over the last W model frames over its median on
+    known validation) or ``"cusum K"`` (CUSUM of that ratio minus 1 + K, clipped at 0)."""
+    name, arg = kind.split()
+    if name == "window":
+        c = _median_curve([(_window(d, int(arg)), k) for d, k in (_increments(r, b, rate) for r in known_val)])
+    else:
+        c = _median_curve([_increments(r, b, rate) for r in known_val])
+    out = []
+    for r in records:
+        d, k = _increments(r, b, rate)
+        ck = c[np.clip(k, 0, len(c) - 1)]
+        if name == "window":
+            s = _window(d, int(arg)) / ck
+        else:
+            s = np.zeros(len(d))
+            acc = 0.0
+            for i, x in enumerate(d / ck - 1.0 - float(arg)):
+                acc = max(0.0, acc + x)
+                s[i] = acc
+        out.append(np.where(k >= int(min_frames), s, np.nan))
+    return out
+
+
+REJECT_VARIANTS = ("cumulative ratio", "window 5", "window 10", "cusum 0.5", "cusum 1")
+
+
+def reject_variants(lib, train, test, rate: float, behaviours) -> list:
+    """Per left-out behaviour and statistic (:data:`REJECT_VARIANTS`, the first the kept one of ``fused_reject``):
+    unknown trials rejected before a decision and flagged at any frame, known trials rejected before a decision
+    and their accuracy, each statistic's threshold from known validation trials as for ``fused_reject``."""
+    import copy
+
+    def armed(recs, fits, c=INF):
+        out = []
+        for r, f in zip(recs, fits):
+            x = copy.copy(r)
+            x.fit, x.reject_threshold = f, float(c)
+            out.append(x)
+        return out
+
+    rows = []
+    for beh in behaviours:
+        sub = cmp.library_subset(lib, [x for x in lib.behaviours_ if x != beh])
+        known = [t for t in train if t.behaviour != beh]
+        fit_trials, val = cmp.validation_split(sub, known)
+        run = FusedRun(sub, fit_trials, val, known, test, rate)
+        rv, rt = run.at(run.likelihood["weight"])
+        th = cmp.choose_threshold(rv)["threshold"]
+        b, mrate = run.likelihood["residual_mean_m"], model_rate(lib)
+        curve = cr.fit_curve(rv, b, mrate)
+        for kind in REJECT_VARIANTS:
+            if kind == "cumulative ratio":
+                fv, ft = cr.fit_ratio(rv, curve), cr.fit_ratio(rt, curve)
+            else:
+                fv, ft = reject_statistic(kind, rv, rv, b, mrate), reject_statistic(kind, rt, rv, b, mrate)
+            rej = armed(rt, ft, cmp.reject_threshold_from(armed(rv, fv)))
+            u = cmp.reject_outcome([r for r in rej if r.true_label[0] == beh], th)
+            kn = [r for r in rej if r.true_label[0] != beh]
+            k = cmp.reject_outcome(kn, th)
+            rows.append({
+                "left_out": beh, "statistic": kind, "unknown_rejected": u["rejected"], "unknown_flagged": u["flagged"],
+                "known_rejected": k["rejected"], "known_accuracy": cmp.summarise(kn, th)["accuracy"],
+            })  # fmt: skip
+    return rows
+
+
+def _mean_max(rows: list, key: str) -> str:
+    return f"{100 * np.mean([r[key] for r in rows]):.1f} (max {100 * max(r[key] for r in rows):.1f})"
+
+
+def markdown_reject_variants(rows: list) -> str:
+    """Mean (max) over the runs of each statistic's outcome, %."""
+    lines = [
+        f"| statistic ({len(rows) // len(REJECT_VARIANTS)} runs) | unknown rejected before decision | "
+        "unknown flagged at any frame | known rejected before decision | known A |",
+        "|---|---|---|---|---|",
+    ]
+    for kind in REJECT_VARIANTS:
+        rs = [r for r in rows if r["statistic"] == kind]
+        lines.append(
+            f"| {kind} | {_mean_max(rs, 'unknown_rejected')} | {_mean_max(rs, 'unknown_flagged')} | "
+            f"{_mean_max(rs, 'known_rejected')} | "
+            f"{100 * np.mean([r['known_accuracy'] for r in rs]):.1f} |"
+        )
+    return "\n".join(lines)
 
 
 def transfer_dataset(name: str, lib, train, test, rate: float, leave_out=None) -> dict:
@@ -271,6 +419,46 @@ def markdown_lobo(sections: list) -> str:
     return "\n".join(lines)
 
 
+LOBO_METHODS = HEADLINE + ("fused_reject",)
+
+
+def _spread(values) -> str:
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    if not v:
+        return "-"
+    return f"{np.mean(v):.3f} ({min(v):.3f}-{max(v):.3f})"
+
+
+def _pct_spread(values) -> str:
+    v = [100 * x for x in values]
+    return f"{np.mean(v):.1f} ({min(v):.1f}-{max(v):.1f})"
+
+
+def markdown_lobo_methods(sections: list) -> str:
+    """Leave-one-behaviour-out table of every method over the runs of ``sections`` (every left-out behaviour and
+    seed): known-trial A (%) and HM, unknown trials decided / rejected before a decision / undecided (%); mean
+    (min-max over the runs)."""
+    runs = [r for s in sections for r in s["leave_one_out"] if "methods" in r]
+    lines = [
+        f"| method ({len(runs)} runs) | known A | known HM | unknown decided | unknown rejected before decision | "
+        "unknown undecided |",
+        "|---|---|---|---|---|---|",
+    ]
+    if not runs:
+        return ""
+    for m in LOBO_METHODS:
+        rows = [r["methods"][m] for r in runs if m in r["methods"]]
+        if not rows:
+            continue
+        lines.append(
+            f"| {m} | {_pct_spread([x['known']['accuracy'] for x in rows])} | "
+            f"{_spread([x['known']['hm'] for x in rows])} | {_pct_spread([x['unknown']['decided'] for x in rows])}"
+            f" | {_pct_spread([x['unknown']['rejected'] for x in rows])} | "
+            f"{_pct_spread([x['unknown']['undecided'] for x in rows])} |"
+        )
+    return "\n".join(lines)
+
+
 def tables(folder) -> str:
     """Markdown tables of every section in ``folder`` (``<name>.json``), one per data set family (the name
     without its trailing ``_<seed>``): methods over the seeds, then the leave-one-behaviour-out runs."""
@@ -282,6 +470,9 @@ def tables(folder) -> str:
     out = []
     for fam, group in families.items():
         out += [f"### {fam}", "", markdown_table(group), "", markdown_lobo(group), ""]
+        lobo = markdown_lobo_methods(group)
+        if lobo:
+            out += [lobo, ""]
         if any("stress" in g for g in group):
             out += [markdown_stress(group), ""]
     return "\n".join(out)
@@ -295,6 +486,10 @@ def main(argv: list | None = None) -> int:
         argv = sys.argv[1:]
     if argv[:1] == ["--tables"] and len(argv) == 2:
         print(tables(argv[1]))
+        return 0
+    if argv[:1] == ["--reject-tables"] and len(argv) == 2:  # every --reject-variants file of a folder, pooled
+        files = sorted(Path(argv[1]).glob("*.json"))
+        print(markdown_reject_variants([r for f in files for r in json.loads(f.read_text(encoding="utf-8"))]))
         return 0
     if argv[:1] == ["--stress"] and len(argv) == 4:  # --stress DATA MODEL SECTION.json: adds the stress rows
         from dmp_recognition.datasets.trials import read_trials
@@ -315,7 +510,13 @@ def main(argv: list | None = None) -> int:
     p.add_argument("--name", required=True, help="data set name (file name of the section)")
     p.add_argument("--out", required=True, help="folder of the JSON sections")
     p.add_argument("--leave-out", nargs="*", default=None, help="behaviours to leave out (default: all)")
+    p.add_argument("--prefix-tempos", type=float, nargs="+", default=None, help="prefix tempo grid of the fused mode")
+    p.add_argument(
+        "--reject-variants", action="store_true", help="only the reject statistics on the leave-out runs (JSON)"
+    )
     a = p.parse_args(argv)
+    if a.prefix_tempos:
+        DYNAMICS["prefix_tempos"] = tuple(a.prefix_tempos)
     lib = BehaviourLibrary.load(a.model)
     if a.lasa:
         from dmp_recognition.datasets.lasa import load_lasa
@@ -325,13 +526,19 @@ def main(argv: list | None = None) -> int:
         from dmp_recognition.datasets.trials import read_trials
 
         ts = read_trials(a.data)
-    sec = transfer_dataset(a.name, lib, ts.split("train"), ts.split("test"), ts.rate_hz, a.leave_out)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.reject_variants:
+        rows = reject_variants(lib, ts.split("train"), ts.split("test"), ts.rate_hz, a.leave_out or lib.behaviours_)
+        (out / f"{a.name}.json").write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
+        print(markdown_reject_variants(rows))
+        return 0
+    sec = transfer_dataset(a.name, lib, ts.split("train"), ts.split("test"), ts.rate_hz, a.leave_out)
     sec["command"] = "python -m dmp_recognition.evaluation.comparison_transfer " + " ".join(argv)
     (out / f"{a.name}.json").write_text(json.dumps(sec, indent=1, default=float), encoding="utf-8")
     print(markdown_table([sec]))
     print(markdown_lobo([sec]))
+    print(markdown_lobo_methods([sec]))
     print(f"{a.name}: {sec['seconds']:.0f} s")
     return 0
 
