@@ -87,7 +87,7 @@ def test_retraining_writes_a_deployed_folder_like_train(trial_folder, tmp_path):
     from dmp_recognition.recognition.deployment import Deployment, is_deployment
 
     state = ConsoleState()
-    settings = TrainingSettings(max_epochs=EPOCHS, hidden=[8], finetune_epochs=5)
+    settings = TrainingSettings(max_epochs=EPOCHS, hidden=[8], finetune_epochs=5, multistep_epochs=5)
     job = TrainingJob(trial_folder, tmp_path / "model", settings, state=state).start()
     assert job.wait(240.0)
     assert job.outcome == "done", job.error

@@ -24,7 +24,7 @@ from dmp_recognition.recognition.fusion import FusedRecognizer, PrefixTemplates,
 from dmp_recognition.recognition.recognizer import recognize_trial
 from dmp_recognition.ros.params import ParameterError, load_params
 
-TINY = ["--max-epochs", "30", "--rollout-epochs", "3", "--quiet"]
+TINY = ["--max-epochs", "30", "--rollout-epochs", "3", "--multistep-epochs", "3", "--quiet"]
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +83,7 @@ def test_train_writes_one_folder_with_every_part_it_names(folder, deployment, da
     assert set(spec.validation_ids) == deployment.libraries["regression"].validation_ids()
     assert len(spec.validation_ids) == 3  # one per behaviour
     # every candidate was measured, on validation only
-    assert len(spec.report["candidates"]) == len(dp.CANDIDATES) * 2  # on the regression and fine-tuned libraries
+    assert len(spec.report["candidates"]) == len(dp.CANDIDATES) * 3  # on the regression, fine-tuned, multi-step
     assert {"onset_prior", "rest_check"} <= set(spec.report["included"])
 
 
@@ -122,9 +122,9 @@ def test_report_is_printed(data, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "deployed: " in text and "validation A " in text and " HM " in text
     assert "onset prior: " in text and "rest check: " in text and "paper mode" in text
-    for name, _, _ in dp.CANDIDATES:  # every candidate's validation score, on both libraries
-        assert f"candidate {name} on the regression library: validation HM " in text
-        assert f"candidate {name} on the finetuned library: validation HM " in text
+    for name, _, _ in dp.CANDIDATES:  # every candidate's validation score, on every library
+        for role in ("regression", "finetuned", "multistep"):
+            assert f"candidate {name} on the {role} library: validation HM " in text
     assert str(out) in text
 
 
@@ -375,9 +375,9 @@ def fused_folder(data, tmp_path_factory):
     return out
 
 
-def test_fused_is_a_candidate_on_both_libraries(deployment):
+def test_fused_is_a_candidate_on_every_library(deployment):
     names = [(c["name"], c["library"]) for c in deployment.spec.report["candidates"]]
-    assert (FUSED[0], "regression") in names and (FUSED[0], "finetuned") in names
+    assert {(FUSED[0], r) for r in ("regression", "finetuned", "multistep")} <= set(names)
     for c in deployment.spec.report["candidates"]:
         if c["mode"] == "fused":
             assert c["prefix_weight"]["weight"] > 0 and c["prefix_weight"]["trials"] == 3
@@ -519,28 +519,34 @@ def test_the_shipped_deployed_folder_runs_fused_with_every_training_trial_as_tem
 
     dep = dp.Deployment.load(paths.share_path(demo.DEPLOYED))
     d = dep.spec.deployed
-    assert d.mode == "fused" and d.library == "finetuned" and set(d.files) == {"templates", "rest_check"}
+    assert d.mode == "fused" and d.library in ("finetuned", "multistep") and set(d.files) <= {"templates", "rest_check"}
+    assert "templates" in d.files
     assert d.params["prefix_weight"] > 0 and dep.spec.validation["candidate"] == FUSED[0]
     tpl = dep.parts["templates"]
     assert sum(len(v) for v in tpl.motions.values()) == dep.spec.data.train_trials == 180
     assert dep.node_parameters()["mode_params"]["templates"].endswith("prefix_templates.json")
     best = max(dep.spec.report["candidates"], key=lambda c: c["validation"]["hm_stressed_mean"])
-    assert best["name"] == FUSED[0] and best["library"] == "finetuned"
+    assert best["name"] == FUSED[0] and best["library"] == d.library
 
 
-def test_default_selection_deploys_fused_on_the_finetuned_library(data, tmp_path):
-    """By default train scores only the default configuration (fused, fine-tuned library; without a fine-tuned
-    library the regression one) and deploys it with the weight and threshold chosen on validation."""
+def test_default_selection_deploys_fused_on_the_better_fine_tuned_library(data, tmp_path):
+    """By default train scores only the default configuration (fused) on the fine-tuned and the multi-step library
+    (without either, the regression one) and deploys the better on validation, with the weight and threshold
+    chosen there."""
     out = tmp_path / "default"
     assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY]) == 0
     dep = dp.Deployment.load(out)
-    assert [(c["name"], c["library"]) for c in dep.spec.report["candidates"]] == [(dp.DEFAULT_CANDIDATE, "finetuned")]
-    assert dep.spec.deployed.mode == "fused" and dep.spec.deployed.library == "finetuned"
-    assert dep.spec.deployed.threshold == pytest.approx(dep.spec.report["candidates"][0]["validation"]["threshold"])
+    runs = dep.spec.report["candidates"]
+    assert [(c["name"], c["library"]) for c in runs] == [
+        (dp.DEFAULT_CANDIDATE, "finetuned"),
+        (dp.DEFAULT_CANDIDATE, "multistep"),
+    ]
+    best = max(runs, key=lambda c: c["validation"]["hm_stressed_mean"])
+    assert dep.spec.deployed.mode == "fused" and dep.spec.deployed.library == best["library"]
+    assert dep.spec.deployed.threshold == pytest.approx(best["validation"]["threshold"])
+    assert set(dep.spec.libraries) == {"regression", best["library"]}
     plain = tmp_path / "plain"
-    assert (
-        run_cli(train.main, ["--data", str(data), "--out", str(plain), *TINY[:2], "--rollout-epochs", "0", "--quiet"])
-        == 0
-    )
+    args = ["--data", str(data), "--out", str(plain), "--max-epochs", "30", "--rollout-epochs", "0"]
+    assert run_cli(train.main, [*args, "--multistep-epochs", "0", "--quiet"]) == 0
     d = dp.Deployment.load(plain).spec
     assert d.deployed.mode == "fused" and d.deployed.library == "regression" and "finetuned" not in d.libraries

@@ -129,9 +129,9 @@ def test_train_flag_and_module_command(tmp_path, capsys):
     assert run_cli(train.main, [*args, "--multistep-epochs", "4"]) == 0
     lib = BehaviourLibrary.load(out)
     assert lib.training_report_["multistep"]["epochs"] == 4
-    # without --library-only the flag is refused before any training
-    assert run_cli(train.main, ["--data", str(data), "--out", str(tmp_path / "d"), "--multistep-epochs", "4"]) == 2
-    assert "--multistep-epochs needs --library-only" in capsys.readouterr().err
+    # a negative count is refused before any training
+    assert run_cli(train.main, ["--data", str(data), "--out", str(tmp_path / "d"), "--multistep-epochs", "-1"]) == 2
+    assert "--multistep-epochs must be >= 0" in capsys.readouterr().err
     assert not (tmp_path / "d").exists()
     assert main(["--data", str(data), "--model", str(out), "--out", str(tmp_path / "ms"), "--epochs", "3"]) == 0
     assert "validation rms" in capsys.readouterr().out

@@ -1,6 +1,7 @@
-"""Train a deployed recognizer from labelled demonstrations: one model folder holding the behaviour library, its
-trajectory fine-tuned variant, the model files the chosen configuration uses and the operating point (mode,
-parameters, threshold) chosen on the library's validation split, named in ``deployment.json``; prints a report.
+"""Train a deployed recognizer from labelled demonstrations: one model folder holding the behaviour library, the
+variant the configuration runs on (trajectory or multi-step fine-tuned), the model files it uses and the operating
+point (parameters, threshold) chosen on the library's validation split, named in ``deployment.json``; prints a
+report.
 
 Examples::
 
@@ -29,7 +30,7 @@ from dmp_recognition.cli import common
 from dmp_recognition.cli.common import run_cli
 from dmp_recognition.datasets.trials import backup_name
 from dmp_recognition.dmp.library import BehaviourLibrary, demonstrations_from_trials
-from dmp_recognition.recognition.deployment import DEFAULT_FINETUNE_EPOCHS
+from dmp_recognition.recognition.deployment import DEFAULT_FINETUNE_EPOCHS, DEFAULT_MULTISTEP_EPOCHS
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,9 +57,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--multistep-epochs",
         type=int,
-        default=0,
-        help="with --library-only: epochs of multi-step fine-tuning after the other training "
-        "(dmp_recognition.dmp.multistep: horizon 3, midpoint; default 0 = none)",
+        default=None,
+        help="epochs of multi-step fine-tuning (dmp_recognition.dmp.multistep: horizon 3, midpoint) of the "
+        f"deployed folder's third library (default {DEFAULT_MULTISTEP_EPOCHS}; 0 = none); with --library-only, "
+        "after the other training (default 0 = none)",
     )
     p.add_argument(
         "--library-only",
@@ -159,6 +161,7 @@ def deploy(a, trials: list, name: str, source: str, rate: float) -> int:
         max_epochs=a.max_epochs,
         seed=a.train_seed,
         finetune_epochs=DEFAULT_FINETUNE_EPOCHS if a.rollout_epochs is None else a.rollout_epochs,
+        multistep_epochs=DEFAULT_MULTISTEP_EPOCHS if a.multistep_epochs is None else a.multistep_epochs,
         speed_threshold=speed_threshold(a),
         progress=not a.quiet,
         selection=a.candidates,
@@ -180,8 +183,8 @@ def main(argv: list | None = None) -> int:
     check_out(a.out, a.force)
     if a.rollout_epochs is not None and a.rollout_epochs < 0:
         raise common.OptionError(f"--rollout-epochs must be >= 0, got {a.rollout_epochs}")
-    if a.multistep_epochs < 0 or (a.multistep_epochs and not a.library_only):
-        raise common.OptionError(f"--multistep-epochs needs --library-only and must be >= 0, got {a.multistep_epochs}")
+    if a.multistep_epochs is not None and a.multistep_epochs < 0:
+        raise common.OptionError(f"--multistep-epochs must be >= 0, got {a.multistep_epochs}")
     trials, name, source, rate = load_training_data(a)
     if not a.library_only:
         from dmp_recognition.recognition.deployment import MIN_DEMONSTRATIONS, can_hold_out

@@ -172,6 +172,7 @@ class TrainingSection:
     #: few demonstrations to hold out a validation split: the behaviour library alone (paper mode)
     deploy: bool = True
     finetune_epochs: Annotated[int, Field(ge=0, le=10_000_000)] = 200  # the deployed folder's fine-tuned library
+    multistep_epochs: Annotated[int, Field(ge=0, le=10_000_000)] = 400  # ... and its multi-step library
 
 
 @schema.section

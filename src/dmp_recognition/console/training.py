@@ -50,6 +50,7 @@ class TrainingSettings:
     seed: int = 0
     deploy: bool = True
     finetune_epochs: int = 200
+    multistep_epochs: int = 400
 
     @classmethod
     def from_config(cls, tr) -> TrainingSettings:
@@ -62,6 +63,7 @@ class TrainingSettings:
             seed=tr.seed,
             deploy=tr.deploy,
             finetune_epochs=tr.finetune_epochs,
+            multistep_epochs=tr.multistep_epochs,
         )
 
 
@@ -194,6 +196,7 @@ def _train_deployed(folder: str, out: str, s: TrainingSettings, trials: list, qu
         hidden=tuple(s.hidden),
         max_epochs=s.max_epochs,
         finetune_epochs=s.finetune_epochs,
+        multistep_epochs=s.multistep_epochs,
         seed=s.seed,
         progress=True,
     )

@@ -7,6 +7,7 @@
       deployment.json          what is in the folder and the configuration to run (checked on load, no pickle)
       metadata.json, weights.pt  the behaviour library, regression-trained (the paper's training; paper mode)
       finetuned/               the same library after trajectory fine-tuning (when the chosen configuration uses it)
+      multistep/               the fine-tuned library after multi-step training (dmp.multistep; when chosen)
       calibration.json         residual noise model (when the chosen mode is calibrated)
       onset_prior.json         onset prior (when it helps on validation)
       rest_check.json          rest check (when it helps: see below)
@@ -15,8 +16,9 @@
 Every choice is made on the *validation split*: the demonstrations the library held out from gradient training
 (its early-stopping split, stored by trial id in the model and in ``deployment.json``); no other trial is used:
 
-1. the default configuration — :data:`DEFAULT_CANDIDATE` (mode ``fused``) on the fine-tuned library (the
-   regression library when there is no fine-tuned one) — or, with ``selection="all"``, every candidate of
+1. the default configuration — :data:`DEFAULT_CANDIDATE` (mode ``fused``) on the fine-tuned and the multi-step
+   library, the better of the two kept (the regression library when there is neither) — or, with
+   ``selection="all"``, every candidate of
    :data:`CANDIDATES` (modes within the per-frame cost of the recommended configuration) on both libraries, runs
    over the validation trials and their four stress variants (the same
    trials faster or slower, with more marker noise, with dropout bursts, with a late onset:
@@ -73,16 +75,20 @@ DEPLOYMENT_FILE = "deployment.json"
 DEPLOYMENT_FORMAT = "dmp_recognition.deployment"
 DEPLOYMENT_VERSION = 1
 FINETUNED_FOLDER = "finetuned"
+MULTISTEP_FOLDER = "multistep"
+LIBRARY_FOLDERS = {"regression": ".", "finetuned": FINETUNED_FOLDER, "multistep": MULTISTEP_FOLDER}
 PART_FILES = {
     "calibration": "calibration.json",
     "onset_prior": "onset_prior.json",
     "rest_check": "rest_check.json",
     "templates": "prefix_templates.json",
 }
-LIBRARIES = ("regression", "finetuned")
+LIBRARIES = ("regression", "finetuned", "multistep")
+LibraryRole = Literal["regression", "finetuned", "multistep"]
 DEPLOYED = "deployed"  # the mode name that means "the folder's configuration" (CLIs: --mode deployed)
 
 DEFAULT_FINETUNE_EPOCHS = 200  # trajectory fine-tuning of the second library (the comparison's "+ft" library)
+DEFAULT_MULTISTEP_EPOCHS = 400  # multi-step fine-tuning of the third (dmp.multistep; early stopping ends it sooner)
 PRIOR_WEIGHTS = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0)  # onset-prior weights tried (as in the comparison)
 PRIOR_MIN_GAIN = 0.01  # validation HM the onset prior must add to be kept
 REST_MIN_CAUGHT = 0.5  # the rest check must catch this share of a left-out behaviour's validation trials ...
@@ -159,7 +165,7 @@ class Configuration:
     """A recognizer configuration: which library, mode, threshold, factory parameters and the folder's model
     files it passes to the factory (parameter name -> file name in the folder)."""
 
-    library: Literal["regression", "finetuned"]
+    library: LibraryRole
     mode: Label
     threshold: Annotated[float, Field(ge=1, le=1e6)]
     params: dict[str, Any] = field(default_factory=dict)
@@ -177,7 +183,7 @@ class DeploymentSpec:
     version: int
     data: DataInfo
     validation_ids: Annotated[list[Label], Field(min_length=1)]
-    libraries: dict[Literal["regression", "finetuned"], RelativeName]
+    libraries: dict[LibraryRole, RelativeName]
     deployed: Configuration
     paper: Configuration
     created: str = ""
@@ -213,7 +219,7 @@ class Deployment:
     folder : Path
     spec : DeploymentSpec
     libraries : dict
-        ``"regression"`` (always) and ``"finetuned"`` (when present) -> BehaviourLibrary.
+        ``"regression"`` (always), ``"finetuned"`` and ``"multistep"`` (when present) -> BehaviourLibrary.
     parts : dict
         ``"calibration"``, ``"onset_prior"``, ``"rest_check"`` -> the loaded model (those present).
     """
@@ -391,6 +397,9 @@ class DeploySettings:
         Regression epochs (early stopping on the validation split).
     finetune_epochs : int (default: 200)
         Trajectory fine-tuning epochs of the second library (0: no fine-tuned library).
+    multistep_epochs : int (default: 400)
+        Multi-step fine-tuning epochs (:mod:`dmp_recognition.dmp.multistep`) of the third library, started from
+        the fine-tuned one (from the regression one without it; 0: no multi-step library).
     seed : int (default: 0)
         Network initialisation and validation split.
     speed_threshold : float or None (default: None = the library's 0.05 m/s)
@@ -401,6 +410,7 @@ class DeploySettings:
     hidden: tuple = (32, 32)
     max_epochs: int = 3000
     finetune_epochs: int = DEFAULT_FINETUNE_EPOCHS
+    multistep_epochs: int = DEFAULT_MULTISTEP_EPOCHS
     seed: int = 0
     speed_threshold: float | None = None
     progress: bool = False
@@ -520,8 +530,8 @@ class _Selection:
         ``selection="all"`` every candidate on every library."""
         if self.selection == "all":
             return [(role, *c) for role in self.libs for c in CANDIDATES]
-        role = "finetuned" if "finetuned" in self.libs else "regression"
-        return [(role, *c) for c in CANDIDATES if c[0] == DEFAULT_CANDIDATE]
+        roles = [r for r in self.libs if r != "regression"] or ["regression"]
+        return [(role, *c) for role in roles for c in CANDIDATES if c[0] == DEFAULT_CANDIDATE]
 
     def candidates(self) -> dict:
         """The candidates of :meth:`runs`; returns the best (by validation HM, ties to the earlier)."""
@@ -761,6 +771,12 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
         t0 = time.perf_counter()
         libs["finetuned"] = reg.finetuned(demos, rollout_epochs=s.finetune_epochs)
         timing["finetune_s"] = time.perf_counter() - t0
+    if s.multistep_epochs > 0:
+        from dmp_recognition.dmp.multistep import multistep_finetuned
+
+        t0 = time.perf_counter()
+        libs["multistep"] = multistep_finetuned(libs.get("finetuned", reg), demos, epochs=s.multistep_epochs)
+        timing["multistep_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     sel = _Selection(libs, trials, rate, log, s.selection)
     if not sel.val:
@@ -792,7 +808,7 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
             "speed_threshold": reg.speed_threshold,
         },
         "validation_ids": sorted(reg.validation_ids() or ()),
-        "libraries": {r: ("." if r == "regression" else FINETUNED_FOLDER) for r in LIBRARIES if r in used},
+        "libraries": {r: LIBRARY_FOLDERS[r] for r in LIBRARIES if r in used},
         "deployed": {
             "library": role,
             "mode": best["mode"],
@@ -859,16 +875,13 @@ def _print_report(dep: Deployment, timing: dict, log: Callable[[str], None]) -> 
     for key, info in s.report.get("included", {}).items():
         log(f"{key.replace('_', ' ')}: {'included' if info.get('kept') else 'left out'} ({info.get('why', '')})")
     lib_role = s.deployed.library
-    log(
-        f"library: {lib_role}"
-        + (
-            " (trajectory fine-tuned copy of the regression library)"
-            if lib_role == "finetuned"
-            else " (regression only)"
-        )
-    )
+    about = {
+        "finetuned": " (trajectory fine-tuned copy of the regression library)",
+        "multistep": " (multi-step fine-tuned copy of the trajectory fine-tuned library)",
+    }
+    log(f"library: {lib_role}{about.get(lib_role, ' (regression only)')}")
     log(
         f"time: {timing['total_s']:.0f} s (regression {timing['regression_s']:.0f} s, fine-tuning "
-        f"{timing.get('finetune_s', 0):.0f} s, selection {timing['selection_s']:.0f} s; CPU {timing['cpu_s']:.0f} s)"
-        f" -> {dep.folder}"
+        f"{timing.get('finetune_s', 0):.0f} s, multi-step {timing.get('multistep_s', 0):.0f} s, selection "
+        f"{timing['selection_s']:.0f} s; CPU {timing['cpu_s']:.0f} s) -> {dep.folder}"
     )
