@@ -1,8 +1,8 @@
 """The learned forcing term f(z; w): one feed-forward torch network per behaviour (paper section 3.3).
 
-Training uses torch; online rollouts use :class:`StackedForcing`, the same networks' weights stacked over
-behaviours and evaluated with batched numpy matrix products, so all m behaviours x n objects are evaluated in
-one call without per-call torch overhead.
+Training uses torch modules; online rollouts use :class:`StackedForcing`, the same networks' weights stacked over
+behaviours (float32) and evaluated with batched torch matrix products on preallocated buffers shared with numpy,
+so all m behaviours x n objects are evaluated in one call without per-module overhead.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import numpy as np
 import torch
 from torch import nn
 
-ACTIVATIONS = {"tanh": (nn.Tanh, lambda a: np.tanh(a, out=a)), "relu": (nn.ReLU, lambda a: np.maximum(a, 0.0, out=a))}
+ACTIVATIONS = {"tanh": (nn.Tanh, torch.Tensor.tanh_), "relu": (nn.ReLU, torch.Tensor.relu_)}  # module, in place
 
 
 class ForcingNetwork(nn.Module):
@@ -73,12 +73,14 @@ class ForcingNetwork(nn.Module):
 
 
 class StackedForcing:
-    """Numpy evaluation of m same-shaped :class:`ForcingNetwork` s at once.
+    """Batched evaluation of m same-shaped :class:`ForcingNetwork` s at once.
 
     ``__call__(z)`` takes z of shape (m, N, 2D) (row i is evaluated by network i) and returns (m, N, D).
     The layers are evaluated in ``dtype`` (default float32: 4-5x faster batched matrix products and tanh
     than float64; the forcing term is ~0.1-1 m, so float32's 1e-7 relative precision is ~1e-8 m); inputs
-    and outputs are float64.
+    and outputs are float64. The evaluation itself is :meth:`forward_components` on component-major states
+    (m, 2D, N), which the rollout steppers call on their own preallocated buffers (:meth:`buffers`): the same
+    operations on the same shapes, so both give bit-identical results.
     """
 
     def __init__(self, networks: list, dtype=np.float32) -> None:
@@ -108,18 +110,40 @@ class StackedForcing:
         # fold the output de-standardisation into the last layer
         self.weights[-1] = self.weights[-1] * self.out_std
         self.biases[-1] = self.biases[-1] * self.out_std + self.out_mean
-        self.weights = [w.astype(dtype) for w in self.weights]
-        self.biases = [b.astype(dtype) for b in self.biases]
+        self.weights = [np.ascontiguousarray(w, dtype=dtype) for w in self.weights]
+        self.biases = [np.ascontiguousarray(b, dtype=dtype) for b in self.biases]
         self.dtype = dtype
         self.m = len(networks)
+        # torch views: hidden layers (m, in, out) and (m, 1, out); the last layer transposed, (m, D, in), (m, D, 1),
+        # so that its output comes out component-major
+        self._w = [torch.from_numpy(w) for w in self.weights[:-1]]
+        self._b = [torch.from_numpy(b) for b in self.biases[:-1]]
+        self._w_last = torch.from_numpy(np.ascontiguousarray(np.swapaxes(self.weights[-1], 1, 2)))
+        self._b_last = torch.from_numpy(np.ascontiguousarray(np.swapaxes(self.biases[-1], 1, 2)))
+
+    def buffers(self, N: int) -> list[np.ndarray]:
+        """Preallocated layer outputs for N states per network: hidden (m, N, width) ..., output (m, D, N)."""
+        return [np.empty((self.m, N, w), dtype=self.dtype) for w in self.hidden] + [
+            np.empty((self.m, self.dim, N), dtype=self.dtype)
+        ]
+
+    def forward_components(self, zc: np.ndarray, bufs: list[np.ndarray]) -> np.ndarray:
+        """f (m, D, N), m, for component-major float32 states ``zc`` (m, 2D, N) = [x; xdot] (object-centred m,
+        m/s), into ``bufs`` (from :meth:`buffers`; the returned array is its last entry)."""
+        h = torch.from_numpy(zc).transpose(1, 2)  # (m, N, 2D) view: the product reads it transposed
+        for w, b, o in zip(self._w, self._b, bufs):
+            out = torch.from_numpy(o)
+            torch.bmm(h, w, out=out)
+            self._act(out.add_(b))
+            h = out
+        f = torch.from_numpy(bufs[-1])
+        torch.bmm(self._w_last, h.transpose(1, 2), out=f)
+        f.add_(self._b_last)
+        return bufs[-1]
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         """Forcing term f (m) for states z of shape (m, N, 2D)."""
-        h = np.asarray(z, dtype=self.dtype)
-        last = len(self.weights) - 1
-        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
-            h = np.matmul(h, w)
-            h += b
-            if k < last:
-                h = self._act(h)
-        return h.astype(np.float64)
+        z = np.asarray(z)
+        zc = np.ascontiguousarray(np.swapaxes(z, 1, 2), dtype=self.dtype)
+        f = self.forward_components(zc, self.buffers(z.shape[1]))
+        return np.ascontiguousarray(np.swapaxes(f, 1, 2), dtype=np.float64)

@@ -223,42 +223,49 @@ class FusedRecognizer(ExtendedRecognizer):
         if tempos.ndim != 1 or not tempos.size or not np.all(np.isfinite(tempos) & (tempos > 0)):
             raise RecognizerInputError(f"prefix_tempos must be positive time-scales, got {prefix_tempos!r}")
         self.prefix_weight, self.prefix_tempos = w, tempos
-        self._tpl, self._valid = self.templates.stacked(library.behaviours_)
-        self._frame_scale = self.templates.rate_hz / float(self.rate_hz)  # template frames per stream frame
+        tpl, self._valid = self.templates.stacked(library.behaviours_)  # (B, N, L, D), (B, N)
+        self._frame_scale = c = self.templates.rate_hz / float(self.rate_hz)  # template frames per stream frame
+        self._tpl = np.ascontiguousarray(np.swapaxes(tpl, 1, 2))  # (B, L, N, D): one gather per frame
+        # |m - r|^2 = |m|^2 - 2 m.r + |r|^2: the template terms of every time index as one (D + 1)-row matrix,
+        # frame scale folded in, so that [r, 1] @ it is a frame's cost less c |r|^2, for every template at once
+        self._aug = np.concatenate([-2.0 * c * self._tpl, c * (self._tpl**2).sum(-1, keepdims=True)], axis=-1)
+        self._aug = np.ascontiguousarray(np.moveaxis(self._aug, 3, 1))  # (B, D + 1, L, N)
 
     def start(self, t0, hand_position, objects, hand_velocity):
         self._prefix = None
         super().start(t0, hand_position, objects, hand_velocity)
         n = len(self.object_names)
-        self._beh = np.array([self.library.behaviours_.index(b) for b, _ in self.labels])
-        self._goal = self.goals[np.arange(len(self.labels)) % n]  # (H, D)
-        B, N, L, D = self._tpl.shape
-        self._prefix = np.zeros((len(self.labels), N, self.prefix_tempos.size))
-        self._mask = np.where(self._valid[self._beh], 0.0, np.inf)[:, :, None]  # (H, N, 1)
-        self._groups = [(b, np.flatnonzero(self._beh == b)) for b in np.unique(self._beh)]
+        self._goal = self.goals[np.arange(len(self.labels)) % n]  # (H, D); hypotheses are behaviour-major
+        B, L, N, D = self._tpl.shape
+        S = self.prefix_tempos.size
+        # prefix sums (B, n, S * N), column s * N + template; templates padding a behaviour's list are inf
+        invalid = np.broadcast_to(~self._valid[:, None, None, :], (B, n, S, N)).reshape(B, n, S * N)
+        self._prefix = np.where(invalid, np.inf, 0.0)
+        self._rel_sq = np.zeros(B * n)  # frame-scaled sum of |x - g|^2 per hypothesis (large-batch form)
+        self._rel = np.ones((B, n, D + 1))  # [x - g, 1] per hypothesis
+        self._buf = np.empty_like(self._prefix) if B * n > SMALL_HYPOTHESES else None
         self._add_prefix(float(t0), np.asarray(hand_position, dtype=float))
         self._errors = self._pool()
         return self._state(float(t0))
 
     def _add_prefix(self, t: float, x: np.ndarray) -> None:
         """Add one observed frame (time s, position m) to every hypothesis' prefix sums."""
-        B, N, L, D = self._tpl.shape
+        B, L, N, D = self._tpl.shape
         k = np.minimum(np.rint(self.prefix_tempos * (t - self.t0) * self.templates.rate_hz).astype(int), L - 1)
-        tk = self._tpl[:, :, k].reshape(B, -1, D)  # (B, N * S, D): every template at every tempo's time
-        rel = x[None, :] - self._goal  # (H, D)
-        if len(rel) <= SMALL_HYPOTHESES:  # a few hypotheses: one gather, one product, fewer numpy calls
-            T = tk[self._beh]  # (H, N * S, D)
-            d = T - rel[:, None, :]
-            self._prefix += self._frame_scale * np.einsum("hnd,hnd->hn", d, d).reshape(self._prefix.shape)
+        P = self._prefix
+        rel = self._rel[..., :D]
+        np.subtract(x, self._goal.reshape(rel.shape), out=rel)
+        if P.shape[0] * P.shape[1] <= SMALL_HYPOTHESES:  # a few hypotheses: direct differences (exact, >= 0)
+            d = self._tpl[:, k].reshape(B, 1, -1, D) - rel[:, :, None, :]  # (B, n, S * N, D)
+            P += self._frame_scale * np.einsum("bhnd,bhnd->bhn", d, d)
             return
-        for b, idx in self._groups:  # |m - r|^2 = |m|^2 - 2 m.r + |r|^2, one matrix product per behaviour
-            T, r = tk[b], rel[idx]
-            d2 = (T * T).sum(1)[None, :] - 2.0 * (r @ T.T) + (r * r).sum(1)[:, None]
-            self._prefix[idx] += self._frame_scale * np.maximum(d2, 0.0).reshape(len(idx), N, -1)
+        # many hypotheses: one batched product per frame; c |r|^2 (common to a hypothesis' templates) apart
+        P += np.matmul(self._rel, self._aug[:, :, k].reshape(B, D + 1, -1), out=self._buf)
+        self._rel_sq += self._frame_scale * np.einsum("bhd,bhd->bh", rel, rel).reshape(-1)
 
     def prefix_scores(self) -> np.ndarray:
         """Nearest-demonstration prefix score of every hypothesis, m^2 (shape (H,))."""
-        return (self._prefix + self._mask).min(axis=(1, 2))
+        return np.maximum(self._prefix.min(axis=2).reshape(-1) + self._rel_sq, 0.0)
 
     def update(self, t, hand_position):
         """Add one observed frame (time s, hand position m; NaN = occluded, skipped) and return the new state."""

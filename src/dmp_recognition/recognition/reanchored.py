@@ -8,9 +8,11 @@ compared with the observation when frame k + l arrives, for the leads l = 1..H (
 l = H (``leads="last"``). Several predictions therefore mature at each frame.
 
 Implementation: a pipeline of H in-flight predictions per hypothesis. Each frame advances all of them by one
-step in a single batched evaluation of the m forcing networks (``m x (H n S)`` states), compares the matured
-ones, frees those of lead H and starts a new one from the observed state. The per-frame cost is one RK4 step
-(4 network evaluations) of ``H n S`` states per behaviour, independent of the elapsed time.
+step in a single batched evaluation of the m forcing networks (``m x (H n S)`` states, component-major so that
+the arithmetic runs over contiguous rows; :class:`FusedStepper`), compares the matured ones, frees those of
+lead H and starts a new one from the observed state: the predictions continue, they are not recomputed. The
+per-frame cost is one integration step (4 network evaluations with RK4, 2 with the midpoint rule) of ``H n S``
+states per behaviour, independent of the elapsed time.
 
 Occluded frames: the pipeline advances by ``round((t - t_prev) / dt)`` steps, so predictions keep their time
 grid; predictions that would pass lead H during a gap expire unscored.
@@ -78,9 +80,10 @@ class ReanchoredRollout(RolloutPolicy):
         m, n, dim = len(library.behaviours_), self.goals.shape[0], self.goals.shape[1]
         H, S = self.horizon, self.tempos.size
         self.m, self.n, self.dim = m, n, dim
-        # joint state of the in-flight predictions: object-centred positions (m) and nominal velocities
-        # (velocity / tempo, m/s) in the last axis
-        self._y = np.zeros((m, H, n, S, 2 * dim))
+        # joint state of the in-flight predictions, component-major (m, 2D, H, n, S): object-centred positions (m)
+        # and nominal velocities (velocity / tempo, m/s); ``_y`` (m, H, n, S, 2D), ``_x`` and ``_u`` are views
+        self._yc = np.zeros((m, 2 * dim, H, n, S))
+        self._y = np.moveaxis(self._yc, 1, -1)
         self._x, self._u = self._y[..., :dim], self._y[..., dim:]
         self._age = np.full(H, -1, dtype=int)  # frames since each slot was started; -1 = free
         self._h = (
@@ -110,9 +113,9 @@ class ReanchoredRollout(RolloutPolicy):
         if steps > H:
             age[:] = -1
             return
-        y = self._y.reshape(m, H * n * S, dim2)
+        y = self._yc.reshape(m, dim2, H * n * S)
         for _ in range(steps):
-            self._stepper.step(y)  # in place
+            self._stepper.step_components(y)  # in place
             age[age >= 0] += 1
             age[age > H] = -1
 
@@ -140,8 +143,11 @@ class FusedStepper:
     Computes exactly what :func:`~dmp_recognition.recognition.tempo.rk4_step` (or ``midpoint_step``) with
     ``forcing`` = a :class:`~dmp_recognition.dmp.network.StackedForcing` computes (the same floating-point
     operations in the same order: bit-identical results), on the joint state ``y = [x, u]`` with
-    preallocated buffers, no concatenation of the network input and no temporaries: the per-frame cost of the
-    re-anchored modes.
+    preallocated buffers and no temporaries: the per-frame cost of the re-anchored modes. The work is done on
+    component-major states (m, 2D, N) (:meth:`step_components`), where every arithmetic operation runs over
+    contiguous rows of N states and the network is evaluated by
+    :meth:`~dmp_recognition.dmp.network.StackedForcing.forward_components`; :meth:`step` takes the
+    state-major (m, N, 2D) layout of ``rk4_step``.
 
     Parameters
     ----------
@@ -159,36 +165,29 @@ class FusedStepper:
         self.K, self.D = float(K), float(D)
         self.dim = dim
         self.integrator = integrator
-        self.h = np.asarray(h, dtype=float)
+        self.forcing = forcing
+        hc = np.swapaxes(np.broadcast_to(np.asarray(h, dtype=float), (m, N, 1)), 1, 2)  # (m, 1, N)
+        self.h = np.ascontiguousarray(hc[:1] if np.all(hc == hc[:1]) else hc)
         self.h_half = 0.5 * self.h
         self.h_sixth = self.h / 6.0
-        self.w, self.b, self.act = forcing.weights, forcing.biases, forcing._act
-        self.last = len(self.w) - 1
-        self.z = np.empty((m, N, 2 * dim), dtype=forcing.dtype)
-        self.hid = [np.empty((m, N, w.shape[2]), dtype=forcing.dtype) for w in self.w]
-        self.f = np.empty((m, N, dim))
-        self.tmp = np.empty((m, N, dim))
-        self.tmp2 = np.empty((m, N, 2 * dim))
-        self.k = [np.empty((m, N, 2 * dim)) for _ in range(4)]  # stage derivatives [u, a]
-        self.y = [np.empty((m, N, 2 * dim)) for _ in range(3)]  # stage states
+        self.z = np.empty((m, 2 * dim, N), dtype=forcing.dtype)
+        self.bufs = forcing.buffers(N)
+        self.f = np.empty((m, dim, N))
+        self.tmp = np.empty((m, dim, N))
+        self.tmp2 = np.empty((m, 2 * dim, N))
+        self.k = [np.empty((m, 2 * dim, N)) for _ in range(4)]  # stage derivatives [u; a]
+        self.y = [np.empty((m, 2 * dim, N)) for _ in range(3)]  # stage states
+        self.yc = np.empty((m, 2 * dim, N))  # component-major copy for :meth:`step`
 
     def _deriv(self, y: np.ndarray, out: np.ndarray) -> None:
-        """out = [v, K (0 - x) - D v + K f([x, v])] for y = [x, v] (dmp_acceleration's operations)."""
+        """out = [v; K (0 - x) - D v + K f([x, v])] for y = [x; v] (m, 2D, N) (dmp_acceleration's operations)."""
         d = self.dim
-        h = self.z
-        h[...] = y  # float64 -> float32, as StackedForcing's asarray
-        for k, (w, b) in enumerate(zip(self.w, self.b)):
-            o = self.hid[k]
-            np.matmul(h, w, out=o)
-            o += b
-            if k < self.last:
-                self.act(o)
-            h = o
+        self.z[...] = y  # float64 -> float32, as StackedForcing's conversion
         f = self.f
-        f[...] = h  # float32 -> float64, as StackedForcing's astype
-        x, v = y[..., :d], y[..., d:]
-        out[..., :d] = v
-        a = out[..., d:]
+        f[...] = self.forcing.forward_components(self.z, self.bufs)  # float32 -> float64
+        x, v = y[:, :d], y[:, d:]
+        out[:, :d] = v
+        a = out[:, d:]
         np.multiply(x, -self.K, out=a)  # == K * (0 - x) bit for bit (negation is exact)
         np.multiply(self.D, v, out=self.tmp)
         a -= self.tmp
@@ -203,6 +202,14 @@ class FusedStepper:
 
     def step(self, y: np.ndarray) -> None:
         """Advance the joint states ``y = [x, u]`` (m, N, 2D; object-centred m, nominal m/s) one step, in place."""
+        yc = self.yc
+        yc[...] = np.swapaxes(y, 1, 2)
+        self.step_components(yc)
+        y[...] = np.swapaxes(yc, 1, 2)
+
+    def step_components(self, y: np.ndarray) -> None:
+        """Advance component-major joint states ``y = [x; u]`` (m, 2D, N; object-centred m, nominal m/s) one
+        step, in place."""
         k1, k2, k3, k4 = self.k
         y2, y3, y4 = self.y
         self._deriv(y, k1)
