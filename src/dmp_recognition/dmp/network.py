@@ -11,7 +11,12 @@ import numpy as np
 import torch
 from torch import nn
 
-ACTIVATIONS = {"tanh": (nn.Tanh, torch.Tensor.tanh_), "relu": (nn.ReLU, torch.Tensor.relu_)}  # module, in place
+# activation: (torch module, in place on a tensor, in place on a numpy array)
+ACTIVATIONS = {
+    "tanh": (nn.Tanh, torch.Tensor.tanh_, lambda a: np.tanh(a, out=a)),
+    "relu": (nn.ReLU, torch.Tensor.relu_, lambda a: np.maximum(a, 0.0, out=a)),
+}
+TORCH_MIN_STATES = 128  # states per network from which StackedForcing evaluates with torch
 
 
 class ForcingNetwork(nn.Module):
@@ -114,36 +119,77 @@ class StackedForcing:
         self.biases = [np.ascontiguousarray(b, dtype=dtype) for b in self.biases]
         self.dtype = dtype
         self.m = len(networks)
-        # torch views: hidden layers (m, in, out) and (m, 1, out); the last layer transposed, (m, D, in), (m, D, 1),
-        # so that its output comes out component-major
-        self._w = [torch.from_numpy(w) for w in self.weights[:-1]]
-        self._b = [torch.from_numpy(b) for b in self.biases[:-1]]
-        self._w_last = torch.from_numpy(np.ascontiguousarray(np.swapaxes(self.weights[-1], 1, 2)))
-        self._b_last = torch.from_numpy(np.ascontiguousarray(np.swapaxes(self.biases[-1], 1, 2)))
+        # the evaluated layers: the first takes [x; xdot; 1] (its bias is its last input row), the hidden ones
+        # (m, in, out) with biases (m, 1, out), the last transposed, (m, D, in) and (m, D, 1), so that its output
+        # comes out component-major
+        w_first = np.concatenate([self.weights[0], self.biases[0]], axis=1)  # (m, 2D + 1, out)
+        hidden = [(w_first, None)] + list(zip(self.weights[1:-1], self.biases[1:-1]))
+        if len(self.weights) == 1:  # no hidden layer: the first layer is the last
+            hidden, last = [], (np.swapaxes(w_first, 1, 2), None)
+        else:
+            last = (np.swapaxes(self.weights[-1], 1, 2), np.swapaxes(self.biases[-1], 1, 2))
+        self._np_layers = [tuple(None if a is None else np.ascontiguousarray(a) for a in wb) for wb in hidden]
+        self._np_last = tuple(None if a is None else np.ascontiguousarray(a) for a in last)
+        self._t_layers = [tuple(None if a is None else torch.from_numpy(a) for a in wb) for wb in self._np_layers]
+        self._t_last = tuple(None if a is None else torch.from_numpy(a) for a in self._np_last)
+        self._act_np = ACTIVATIONS[activation][2]
 
-    def buffers(self, N: int) -> list[np.ndarray]:
-        """Preallocated layer outputs for N states per network: hidden (m, N, width) ..., output (m, D, N)."""
-        return [np.empty((self.m, N, w), dtype=self.dtype) for w in self.hidden] + [
-            np.empty((self.m, self.dim, N), dtype=self.dtype)
-        ]
+    def buffers(self, N: int) -> LayerBuffers:
+        """Preallocated float32 buffers for N states per network (see :class:`LayerBuffers`)."""
+        shapes = [(self.m, 2 * self.dim + 1, N)] + [(self.m, N, w) for w in self.hidden] + [(self.m, self.dim, N)]
+        arrays = [np.empty(s, dtype=self.dtype) for s in shapes]
+        arrays[0][:, -1] = 1.0
+        return LayerBuffers(arrays, [torch.from_numpy(a) for a in arrays])
 
-    def forward_components(self, zc: np.ndarray, bufs: list[np.ndarray]) -> np.ndarray:
-        """f (m, D, N), m, for component-major float32 states ``zc`` (m, 2D, N) = [x; xdot] (object-centred m,
-        m/s), into ``bufs`` (from :meth:`buffers`; the returned array is its last entry)."""
-        h = torch.from_numpy(zc).transpose(1, 2)  # (m, N, 2D) view: the product reads it transposed
-        for w, b, o in zip(self._w, self._b, bufs):
-            out = torch.from_numpy(o)
-            torch.bmm(h, w, out=out)
-            self._act(out.add_(b))
-            h = out
-        f = torch.from_numpy(bufs[-1])
-        torch.bmm(self._w_last, h.transpose(1, 2), out=f)
-        f.add_(self._b_last)
-        return bufs[-1]
+    def forward_components(self, bufs: LayerBuffers) -> np.ndarray:
+        """f (m, D, N), m, for the component-major states [x; xdot] (object-centred m, m/s) in ``bufs.input``
+        (m, 2D, N), with ``bufs`` from :meth:`buffers`; the result is ``bufs.arrays[-1]``.
+
+        Batched torch products from ``TORCH_MIN_STATES`` states per network (~1.3x faster than numpy's there),
+        numpy's below (fewer microseconds of per-call overhead)."""
+        a = bufs.arrays
+        if a[0].shape[2] < TORCH_MIN_STATES:
+            h = a[0].transpose(0, 2, 1)  # (m, N, 2D + 1) view: the product reads it transposed
+            for (w, b), out in zip(self._np_layers, a[1:-1]):
+                np.matmul(h, w, out=out)
+                if b is not None:
+                    out += b
+                self._act_np(out)
+                h = out
+            w, b = self._np_last
+            np.matmul(w, h.transpose(0, 2, 1), out=a[-1])
+            if b is not None:
+                a[-1] += b
+            return a[-1]
+        t = bufs.tensors
+        ht = t[0].transpose(1, 2)
+        for (wt, bt), out_t in zip(self._t_layers, t[1:-1]):
+            torch.bmm(ht, wt, out=out_t)
+            if bt is not None:
+                out_t.add_(bt)
+            self._act(out_t)
+            ht = out_t
+        wt, bt = self._t_last
+        torch.bmm(wt, ht.transpose(1, 2), out=t[-1])
+        if bt is not None:
+            t[-1].add_(bt)
+        return a[-1]
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         """Forcing term f (m) for states z of shape (m, N, 2D)."""
         z = np.asarray(z)
-        zc = np.ascontiguousarray(np.swapaxes(z, 1, 2), dtype=self.dtype)
-        f = self.forward_components(zc, self.buffers(z.shape[1]))
+        bufs = self.buffers(z.shape[1])
+        bufs.input[...] = np.swapaxes(z, 1, 2)  # float64 -> float32
+        f = self.forward_components(bufs)
         return np.ascontiguousarray(np.swapaxes(f, 1, 2), dtype=np.float64)
+
+
+class LayerBuffers:
+    """Layer buffers of :meth:`StackedForcing.forward_components` for N states per network: ``arrays`` (float32
+    numpy: the input (m, 2D + 1, N) whose last row is 1, the hidden layers' outputs (m, N, width), the output
+    (m, D, N)), ``tensors`` (torch views of the same memory) and ``input``, the view (m, 2D, N) to write the
+    states into."""
+
+    def __init__(self, arrays: list[np.ndarray], tensors: list[torch.Tensor]) -> None:
+        self.arrays, self.tensors = arrays, tensors
+        self.input = arrays[0][:, :-1]

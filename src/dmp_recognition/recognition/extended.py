@@ -36,7 +36,7 @@ import math
 import numpy as np
 
 from dmp_recognition import preprocessing as pp
-from dmp_recognition.recognition.error_models import ErrorModel
+from dmp_recognition.recognition.error_models import ErrorModel, EuclideanError
 from dmp_recognition.recognition.likelihood import normalise_prediction
 from dmp_recognition.recognition.onset_prior import as_onset_prior
 from dmp_recognition.recognition.recognizer import (
@@ -266,6 +266,20 @@ class ExtendedRecognizer(OnlineRecognizer):
         flat_lead = np.broadcast_to(np.asarray(lead)[:, None, None], (L, H, S)).reshape(-1)
         return self.error_model.cost(pred.reshape(-1, D), x, flat_lead).reshape(L, H, S)
 
+    def _frame_cost(self, t: float, x: np.ndarray, v) -> tuple[np.ndarray, np.ndarray] | None:
+        """(cost (L, H, S), lead (L,)) of the predictions due at this frame (time s, position m, velocity m/s or
+        None), or None; the Euclidean error straight from a policy that computes it (``predict_distances``)."""
+        policy = self.rollout_policy
+        if type(self.error_model) is EuclideanError and hasattr(policy, "predict_distances"):
+            return policy.predict_distances(t, x, v)
+        out = policy.predict(t, x, v)
+        if out is None:
+            return None
+        if np.ndim(out[0]) != 4:
+            out = normalise_prediction(out)
+        pred, lead = out
+        return self._cost(pred, x, lead), lead
+
     def update(self, t: float, hand_position) -> RecognitionState:
         """Add one observed frame (time s, hand position m; NaN = occluded) and return the new state."""
         frame = self._accept_frame(t, hand_position)
@@ -275,12 +289,9 @@ class ExtendedRecognizer(OnlineRecognizer):
         self._x_last = x
         self._velocity.push(t, x)
         v = self._velocity.velocity()
-        out = self.rollout_policy.predict(t, x, v)
-        if out is not None and np.ndim(out[0]) != 4:
-            out = normalise_prediction(out)
+        out = self._frame_cost(t, x, v)
         if out is not None:
-            pred, lead = out
-            cost = self._cost(pred, x, lead)
+            cost, lead = out
             if self.score_horizon is not None:
                 cost = cost[np.asarray(lead) <= self.score_horizon]
             comp = self._grid

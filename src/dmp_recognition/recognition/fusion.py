@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from dmp_recognition import preprocessing as pp
 from dmp_recognition.recognition.extended import ExtendedRecognizer
@@ -243,7 +244,8 @@ class FusedRecognizer(ExtendedRecognizer):
         self._prefix = np.where(invalid, np.inf, 0.0)
         self._rel_sq = np.zeros(B * n)  # frame-scaled sum of |x - g|^2 per hypothesis (large-batch form)
         self._rel = np.ones((B, n, D + 1))  # [x - g, 1] per hypothesis
-        self._buf = np.empty_like(self._prefix) if B * n > SMALL_HYPOTHESES else None
+        self._prefix_t = torch.from_numpy(self._prefix)  # torch views: P += [r, 1] @ A in one pass (baddbmm)
+        self._rel_t = torch.from_numpy(self._rel)
         self._add_prefix(float(t0), np.asarray(hand_position, dtype=float))
         self._errors = self._pool()
         return self._state(float(t0))
@@ -260,7 +262,8 @@ class FusedRecognizer(ExtendedRecognizer):
             P += self._frame_scale * np.einsum("bhnd,bhnd->bhn", d, d)
             return
         # many hypotheses: one batched product per frame; c |r|^2 (common to a hypothesis' templates) apart
-        P += np.matmul(self._rel, self._aug[:, :, k].reshape(B, D + 1, -1), out=self._buf)
+        A = np.ascontiguousarray(self._aug[:, :, k]).reshape(B, D + 1, -1)  # (B, D + 1, S * N)
+        self._prefix_t.baddbmm_(self._rel_t, torch.from_numpy(A))
         self._rel_sq += self._frame_scale * np.einsum("bhd,bhd->bh", rel, rel).reshape(-1)
 
     def prefix_scores(self) -> np.ndarray:

@@ -119,19 +119,43 @@ class ReanchoredRollout(RolloutPolicy):
             age[age >= 0] += 1
             age[age > H] = -1
 
-    def predict(self, t, x, v):
+    def _mature(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance the pipeline to time ``t`` (s); the slots whose predictions are due now and their leads
+        (frames), and free the slots of lead H."""
         steps = max(1, int(round((float(t) - self._t) / self.dt)))
         self._advance(steps)
         self._t = float(t)
         age = self._age
-        due = age >= 1 if self.leads == "all" else age == self.horizon
+        idx = np.flatnonzero(age >= 1 if self.leads == "all" else age == self.horizon)
+        lead = age[idx]
+        age[age >= self.horizon] = -1
+        return idx, lead
+
+    def predict(self, t, x, v):
+        idx, lead = self._mature(t)
         out = None
-        if due.any():
-            idx = np.flatnonzero(due)
+        if idx.size:
             world = self._x[:, idx] + self._goals_b  # (m, L, n, S, D)
             pred = np.moveaxis(world, 1, 0).reshape(idx.size, self.m * self.n, self.tempos.size, self.dim)
-            out = (pred, age[idx].copy())
-        age[age >= self.horizon] = -1
+            out = (pred, lead)
+        if v is not None:
+            self._spawn(np.asarray(x, float), np.asarray(v, float))
+        return out
+
+    def predict_distances(self, t, x, v):
+        """:meth:`predict` followed by the Euclidean error of paper equation (6): ``(distance (L, m n, S), lead
+        (L,))`` with the distances (m) between the L predictions due now and the observed position ``x``, or
+        None; computed on the component-major state (no world-frame copy of the predictions)."""
+        idx, lead = self._mature(t)
+        out = None
+        if idx.size:
+            X = self._yc[:, : self.dim]  # (m, D, H, n, S), object-centred
+            d = (X if idx.size == self.horizon else X[:, :, idx]) - (np.asarray(x, float) - self.goals).T[
+                None, :, None, :, None
+            ]
+            d *= d
+            dist = np.sqrt(d.sum(axis=1))  # (m, L, n, S)
+            out = (np.moveaxis(dist, 1, 0).reshape(idx.size, self.m * self.n, self.tempos.size), lead)
         if v is not None:
             self._spawn(np.asarray(x, float), np.asarray(v, float))
         return out
@@ -170,8 +194,8 @@ class FusedStepper:
         self.h = np.ascontiguousarray(hc[:1] if np.all(hc == hc[:1]) else hc)
         self.h_half = 0.5 * self.h
         self.h_sixth = self.h / 6.0
-        self.z = np.empty((m, 2 * dim, N), dtype=forcing.dtype)
         self.bufs = forcing.buffers(N)
+        self.z, self.f32 = self.bufs.input, self.bufs.arrays[-1]  # network input and output, float32
         self.f = np.empty((m, dim, N))
         self.tmp = np.empty((m, dim, N))
         self.tmp2 = np.empty((m, 2 * dim, N))
@@ -183,8 +207,9 @@ class FusedStepper:
         """out = [v; K (0 - x) - D v + K f([x, v])] for y = [x; v] (m, 2D, N) (dmp_acceleration's operations)."""
         d = self.dim
         self.z[...] = y  # float64 -> float32, as StackedForcing's conversion
+        self.forcing.forward_components(self.bufs)
         f = self.f
-        f[...] = self.forcing.forward_components(self.z, self.bufs)  # float32 -> float64
+        f[...] = self.f32  # float32 -> float64
         x, v = y[:, :d], y[:, d:]
         out[:, :d] = v
         a = out[:, d:]
