@@ -62,3 +62,70 @@ def test_reference_has_decisions_and_a_reject():
     assert sum(r["decision"] is not None for r in rows) >= 6
     assert any(r["rejected"] for r in rows)
     assert len({r["decision"][2] for r in rows if r["decision"]}) >= 4
+
+
+@pytest.mark.parametrize("hidden", [(), (16,), (32, 32), (8, 8, 8)])
+@pytest.mark.parametrize("N", [10, 300])  # below and above TORCH_MIN_STATES: numpy and torch products
+def test_stacked_forcing_equals_the_torch_modules(hidden, N):
+    import torch
+
+    from dmp_recognition.dmp.network import TORCH_MIN_STATES, ForcingNetwork, StackedForcing
+
+    assert 10 < TORCH_MIN_STATES <= 300
+    torch.manual_seed(len(hidden))
+    nets = [ForcingNetwork(3, hidden) for _ in range(3)]
+    rng = np.random.default_rng(0)
+    for net in nets:
+        net.set_normalisation(rng.normal(0, 0.3, (50, 6)), rng.normal(0, 0.2, (50, 3)))
+    z = rng.normal(0, 0.3, (3, N, 6))
+    with torch.no_grad():
+        want = np.stack([net(torch.as_tensor(z[i])).numpy() for i, net in enumerate(nets)])
+    got = StackedForcing(nets)(z)
+    assert got.shape == (3, N, 3)
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-5)  # float32 layers
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "midpoint"])
+def test_stepper_is_bit_identical_with_torch_products(integrator):
+    """As test_modes_fastpath's bit-identity test, with enough states per network for the torch products."""
+    from dmp_recognition.dmp.library import BehaviourLibrary
+    from dmp_recognition.dmp.network import TORCH_MIN_STATES
+    from dmp_recognition.recognition.reanchored import FusedStepper
+    from dmp_recognition.recognition.tempo import INTEGRATORS
+
+    lib = BehaviourLibrary.load(DATA / "model_reaching")
+    rng = np.random.default_rng(1)
+    m, N, dim = 3, TORCH_MIN_STATES + 37, 3
+    x, u = rng.normal(0, 0.2, (m, N, dim)), rng.normal(0, 0.4, (m, N, dim))
+    h = np.linspace(0.7, 1.4, N)[None, :, None] / 30.0
+    st = FusedStepper(lib.stacked, m, N, dim, h, lib.K, lib.D, integrator)
+    y = np.concatenate([x, u], axis=-1)
+    for _ in range(4):
+        st.step(y)
+        x, u = INTEGRATORS[integrator](lib.stacked, x, u, h, lib.K, lib.D)
+        np.testing.assert_array_equal(y[..., :dim], x)
+        np.testing.assert_array_equal(y[..., dim:], u)
+
+
+def test_euclidean_distances_equal_the_generic_error_path(setup):
+    """The recognizer's shortcut (``predict_distances`` for the Euclidean error) gives the scores of the generic
+    path (world-frame predictions through ``EuclideanError.cost``), here forced by a subclass of the error."""
+    from dmp_recognition.recognition.error_models import EuclideanError
+    from dmp_recognition.recognition.extended import ExtendedRecognizer
+    from dmp_recognition.recognition.reanchored import ReanchoredRollout
+    from dmp_recognition.recognition.recognizer import recognize_trial
+
+    class GenericEuclidean(EuclideanError):
+        pass
+
+    _, configs, trials = setup
+    lib = configs["deployed"][0]
+    for leads in ("all", "last"):
+        runs = []
+        for err in (EuclideanError, GenericEuclidean):
+            pol = ReanchoredRollout(horizon=4, leads=leads, tempos=(0.8, 1.0, 1.25), integrator="midpoint")
+            rec = ExtendedRecognizer(lib, threshold=np.inf, rollout_policy=pol, error_model=err())
+            runs.append([recognize_trial(rec, tr).errors for tr in trials])
+        for a, b in zip(*runs):
+            assert a.shape == b.shape and np.all(a[-1] > 0)
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)

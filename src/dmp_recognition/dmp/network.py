@@ -123,15 +123,16 @@ class StackedForcing:
         # (m, in, out) with biases (m, 1, out), the last transposed, (m, D, in) and (m, D, 1), so that its output
         # comes out component-major
         w_first = np.concatenate([self.weights[0], self.biases[0]], axis=1)  # (m, 2D + 1, out)
-        hidden = [(w_first, None)] + list(zip(self.weights[1:-1], self.biases[1:-1]))
+        ws = [w_first] + self.weights[1:-1]
+        bs: list[np.ndarray | None] = [None] + list(self.biases[1:-1])
         if len(self.weights) == 1:  # no hidden layer: the first layer is the last
-            hidden, last = [], (np.swapaxes(w_first, 1, 2), None)
+            ws, bs, w_last, b_last = [], [], np.swapaxes(w_first, 1, 2), None
         else:
-            last = (np.swapaxes(self.weights[-1], 1, 2), np.swapaxes(self.biases[-1], 1, 2))
-        self._np_layers = [tuple(None if a is None else np.ascontiguousarray(a) for a in wb) for wb in hidden]
-        self._np_last = tuple(None if a is None else np.ascontiguousarray(a) for a in last)
-        self._t_layers = [tuple(None if a is None else torch.from_numpy(a) for a in wb) for wb in self._np_layers]
-        self._t_last = tuple(None if a is None else torch.from_numpy(a) for a in self._np_last)
+            w_last, b_last = np.swapaxes(self.weights[-1], 1, 2), np.swapaxes(self.biases[-1], 1, 2)
+        self._np_w = [np.ascontiguousarray(w) for w in ws + [w_last]]  # hidden layers, then the last
+        self._np_b = [None if b is None else np.ascontiguousarray(b) for b in bs + [b_last]]
+        self._t_w = [torch.from_numpy(w) for w in self._np_w]
+        self._t_b = [None if b is None else torch.from_numpy(b) for b in self._np_b]
         self._act_np = ACTIVATIONS[activation][2]
 
     def buffers(self, N: int) -> LayerBuffers:
@@ -150,27 +151,27 @@ class StackedForcing:
         a = bufs.arrays
         if a[0].shape[2] < TORCH_MIN_STATES:
             h = a[0].transpose(0, 2, 1)  # (m, N, 2D + 1) view: the product reads it transposed
-            for (w, b), out in zip(self._np_layers, a[1:-1]):
+            for w, b, out in zip(self._np_w[:-1], self._np_b, a[1:-1]):
                 np.matmul(h, w, out=out)
                 if b is not None:
                     out += b
                 self._act_np(out)
                 h = out
-            w, b = self._np_last
-            np.matmul(w, h.transpose(0, 2, 1), out=a[-1])
+            np.matmul(self._np_w[-1], h.transpose(0, 2, 1), out=a[-1])
+            b = self._np_b[-1]
             if b is not None:
                 a[-1] += b
             return a[-1]
         t = bufs.tensors
         ht = t[0].transpose(1, 2)
-        for (wt, bt), out_t in zip(self._t_layers, t[1:-1]):
+        for wt, bt, out_t in zip(self._t_w[:-1], self._t_b, t[1:-1]):
             torch.bmm(ht, wt, out=out_t)
             if bt is not None:
                 out_t.add_(bt)
             self._act(out_t)
             ht = out_t
-        wt, bt = self._t_last
-        torch.bmm(wt, ht.transpose(1, 2), out=t[-1])
+        torch.bmm(self._t_w[-1], ht.transpose(1, 2), out=t[-1])
+        bt = self._t_b[-1]
         if bt is not None:
             t[-1].add_(bt)
         return a[-1]
