@@ -236,8 +236,10 @@ class FusedRecognizer(ExtendedRecognizer):
         self._prefix = None
         super().start(t0, hand_position, objects, hand_velocity)
         n = len(self.object_names)
-        self._goal = self.goals[np.arange(len(self.labels)) % n]  # (H, D); hypotheses are behaviour-major
         B, L, N, D = self._tpl.shape
+        # object of every hypothesis (behaviour-major), (B, n, 1, D)
+        self._goal4 = np.broadcast_to(self.goals[None, :, None, :], (B, n, 1, D)).copy()
+        self._prefix_tempo_list = [float(s) for s in self.prefix_tempos]
         S = self.prefix_tempos.size
         # prefix sums (B, n, S * N), column s * N + template; templates padding a behaviour's list are inf
         invalid = np.broadcast_to(~self._valid[:, None, None, :], (B, n, S, N)).reshape(B, n, S * N)
@@ -253,15 +255,17 @@ class FusedRecognizer(ExtendedRecognizer):
     def _add_prefix(self, t: float, x: np.ndarray) -> None:
         """Add one observed frame (time s, position m) to every hypothesis' prefix sums."""
         B, L, N, D = self._tpl.shape
-        k = np.minimum(np.rint(self.prefix_tempos * (t - self.t0) * self.templates.rate_hz).astype(int), L - 1)
+        el = t - self.t0
+        rate = self.templates.rate_hz
+        k = [min(int(round(s * el * rate)), L - 1) for s in self._prefix_tempo_list]  # template frame per tempo
         P = self._prefix
-        rel = self._rel[..., :D]
-        np.subtract(x, self._goal.reshape(rel.shape), out=rel)
         if P.shape[0] * P.shape[1] <= SMALL_HYPOTHESES:  # a few hypotheses: direct differences (exact, >= 0)
-            d = self._tpl[:, k].reshape(B, 1, -1, D) - rel[:, :, None, :]  # (B, n, S * N, D)
+            d = self._tpl[:, k].reshape(B, 1, -1, D) - (x - self._goal4)  # (B, n, S * N, D)
             P += self._frame_scale * np.einsum("bhnd,bhnd->bhn", d, d)
             return
         # many hypotheses: one batched product per frame; c |r|^2 (common to a hypothesis' templates) apart
+        rel = self._rel[..., :D]
+        np.subtract(x, self._goal4[:, :, 0], out=rel)
         A = np.ascontiguousarray(self._aug[:, :, k]).reshape(B, D + 1, -1)  # (B, D + 1, S * N)
         self._prefix_t.baddbmm_(self._rel_t, torch.from_numpy(A))
         self._rel_sq += self._frame_scale * np.einsum("bhd,bhd->bh", rel, rel).reshape(-1)

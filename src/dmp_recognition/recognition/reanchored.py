@@ -93,16 +93,21 @@ class ReanchoredRollout(RolloutPolicy):
         )
         self._stepper = FusedStepper(self.forcing, m, H * n * S, dim, self._h, library.K, library.D, self.integrator)
         self._goals_b = self.goals[None, None, :, None, :]  # (1, 1, n, 1, D) for the world-frame output
-        self._inv_tempo = (1.0 / self.tempos)[:, None]
+        self._goals_c = self.goals.T[None, :, :, None].copy()  # (1, D, n, 1), component-major
+        self._tempos_c = self.tempos[None, None, None, :].copy()  # (1, 1, 1, S)
         self._t = float(t0)
         self._spawn(np.asarray(x0, float), np.asarray(v0, float))
 
     def _spawn(self, x: np.ndarray, v: np.ndarray) -> None:
+        """Start a prediction from the observed position ``x`` (m) and velocity ``v`` (m/s) in a free slot (the
+        oldest one when none is free)."""
         age = self._age
         free = np.flatnonzero(age < 0)
         k = int(free[0]) if free.size else int(np.argmax(age))
-        self._x[:, k] = (x[None, :] - self.goals)[None, :, None, :]
-        self._u[:, k] = (v[None, None, :] / self.tempos[:, None])[None, None]
+        d = self.dim
+        slot = self._yc[:, :, k]  # (m, 2D, n, S)
+        np.subtract(x[None, :, None, None], self._goals_c, out=slot[:, :d])
+        np.divide(v[None, :, None, None], self._tempos_c, out=slot[:, d:])
         age[k] = 0
 
     def _advance(self, steps: int) -> None:
@@ -187,6 +192,7 @@ class FusedStepper:
 
     def __init__(self, forcing, m: int, N: int, dim: int, h, K: float, D: float, integrator: str = "rk4") -> None:
         self.K, self.D = float(K), float(D)
+        self._K64 = np.float64(K)  # a float64 scalar: K f is computed in float64 from the float32 network output
         self.dim = dim
         self.integrator = integrator
         self.forcing = forcing
@@ -208,16 +214,14 @@ class FusedStepper:
         d = self.dim
         self.z[...] = y  # float64 -> float32, as StackedForcing's conversion
         self.forcing.forward_components(self.bufs)
-        f = self.f
-        f[...] = self.f32  # float32 -> float64
         x, v = y[:, :d], y[:, d:]
         out[:, :d] = v
         a = out[:, d:]
         np.multiply(x, -self.K, out=a)  # == K * (0 - x) bit for bit (negation is exact)
         np.multiply(self.D, v, out=self.tmp)
         a -= self.tmp
-        f *= self.K
-        a += f
+        np.multiply(self.f32, self._K64, out=self.f)  # exact float32 -> float64, then K f in float64
+        a += self.f
 
     def _axpy(self, base: np.ndarray, hh: np.ndarray, k: np.ndarray, out: np.ndarray) -> np.ndarray:
         """out = base + hh * k."""
