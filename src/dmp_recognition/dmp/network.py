@@ -119,51 +119,43 @@ class StackedForcing:
         self.biases = [np.ascontiguousarray(b, dtype=dtype) for b in self.biases]
         self.dtype = dtype
         self.m = len(networks)
-        # the evaluated layers: the first takes [x; xdot; 1] (its bias is its last input row), the hidden ones
-        # (m, in, out) with biases (m, 1, out), the last transposed, (m, D, in) and (m, D, 1), so that its output
-        # comes out component-major
+        # the evaluated layers: the first takes [x, xdot, 1] (its bias is its last input row), the others
+        # (m, in, out) with biases (m, 1, out); the torch path takes its last layer transposed, (m, D, in) and
+        # (m, D, 1), so that its output comes out component-major
         w_first = np.concatenate([self.weights[0], self.biases[0]], axis=1)  # (m, 2D + 1, out)
-        ws = [w_first] + self.weights[1:-1]
-        bs: list[np.ndarray | None] = [None] + list(self.biases[1:-1])
-        if len(self.weights) == 1:  # no hidden layer: the first layer is the last
-            ws, bs, w_last, b_last = [], [], np.swapaxes(w_first, 1, 2), None
-        else:
-            w_last, b_last = np.swapaxes(self.weights[-1], 1, 2), np.swapaxes(self.biases[-1], 1, 2)
-        self._np_w = [np.ascontiguousarray(w) for w in ws + [w_last]]  # hidden layers, then the last
-        self._np_b = [None if b is None else np.ascontiguousarray(b) for b in bs + [b_last]]
-        self._t_w = [torch.from_numpy(w) for w in self._np_w]
-        self._t_b = [None if b is None else torch.from_numpy(b) for b in self._np_b]
+        self._np_w = [w_first] + self.weights[1:]
+        self._np_b: list[np.ndarray | None] = [None] + self.biases[1:]
+        self._t_w = [torch.from_numpy(w) for w in self._np_w[:-1]]
+        self._t_b = [None if b is None else torch.from_numpy(b) for b in self._np_b[:-1]]
+        self._t_w.append(torch.from_numpy(np.ascontiguousarray(np.swapaxes(self._np_w[-1], 1, 2))))
+        b_last = self._np_b[-1]
+        self._t_b.append(None if b_last is None else torch.from_numpy(np.ascontiguousarray(np.swapaxes(b_last, 1, 2))))
         self._act_np = ACTIVATIONS[activation][2]
 
     def buffers(self, N: int) -> LayerBuffers:
         """Preallocated float32 buffers for N states per network (see :class:`LayerBuffers`)."""
-        shapes = [(self.m, 2 * self.dim + 1, N)] + [(self.m, N, w) for w in self.hidden] + [(self.m, self.dim, N)]
-        arrays = [np.empty(s, dtype=self.dtype) for s in shapes]
-        arrays[0][:, -1] = 1.0
-        return LayerBuffers(arrays, [torch.from_numpy(a) for a in arrays])
+        m, d = self.m, self.dim
+        hidden = [np.empty((m, N, w), dtype=self.dtype) for w in self.hidden]
+        if N < TORCH_MIN_STATES:  # numpy products, state-major input (m, N, 2D + 1) and output (m, N, D)
+            zin, out = np.empty((m, N, 2 * d + 1), dtype=self.dtype), np.empty((m, N, d), dtype=self.dtype)
+            zin[..., -1] = 1.0
+            return LayerBuffers([zin] + hidden + [out], [], zin.transpose(0, 2, 1)[:, :-1], out.transpose(0, 2, 1))
+        zin, out = np.empty((m, 2 * d + 1, N), dtype=self.dtype), np.empty((m, d, N), dtype=self.dtype)
+        zin[:, -1] = 1.0
+        arrays = [zin] + hidden + [out]
+        return LayerBuffers(arrays, [torch.from_numpy(a) for a in arrays], zin[:, :-1], out)
 
     def forward_components(self, bufs: LayerBuffers) -> np.ndarray:
-        """f (m, D, N), m, for the component-major states [x; xdot] (object-centred m, m/s) in ``bufs.input``
-        (m, 2D, N), with ``bufs`` from :meth:`buffers`; the result is ``bufs.arrays[-1]``.
+        """f (m, D, N), m, for the states [x; xdot] (object-centred m, m/s) written into ``bufs.input`` (m, 2D, N),
+        with ``bufs`` from :meth:`buffers`; the result is the view ``bufs.output``.
 
-        Batched torch products from ``TORCH_MIN_STATES`` states per network (~1.3x faster than numpy's there),
-        numpy's below (fewer microseconds of per-call overhead)."""
-        a = bufs.arrays
-        if a[0].shape[2] < TORCH_MIN_STATES:
-            h = a[0].transpose(0, 2, 1)  # (m, N, 2D + 1) view: the product reads it transposed
-            for w, b, out in zip(self._np_w[:-1], self._np_b, a[1:-1]):
-                np.matmul(h, w, out=out)
-                if b is not None:
-                    out += b
-                self._act_np(out)
-                h = out
-            np.matmul(self._np_w[-1], h.transpose(0, 2, 1), out=a[-1])
-            b = self._np_b[-1]
-            if b is not None:
-                a[-1] += b
-            return a[-1]
+        Batched torch products from ``TORCH_MIN_STATES`` states per network (~1.3x faster than numpy's there,
+        on component-major buffers), numpy's below (fewer microseconds of per-call overhead)."""
+        if not bufs.tensors:
+            self._numpy_layers(bufs.arrays[0], bufs.arrays[1:])
+            return bufs.output
         t = bufs.tensors
-        ht = t[0].transpose(1, 2)
+        ht = t[0].transpose(1, 2)  # (m, N, 2D + 1) view: the product reads it transposed
         for wt, bt, out_t in zip(self._t_w[:-1], self._t_b, t[1:-1]):
             torch.bmm(ht, wt, out=out_t)
             if bt is not None:
@@ -174,11 +166,28 @@ class StackedForcing:
         bt = self._t_b[-1]
         if bt is not None:
             t[-1].add_(bt)
-        return a[-1]
+        return bufs.output
+
+    def _numpy_layers(self, h: np.ndarray, outs: list) -> np.ndarray:
+        """The layers on state-major inputs ``h`` (m, N, 2D + 1) with numpy products, into ``outs`` (arrays or
+        None: new arrays); the output (m, N, D)."""
+        last = len(self._np_w) - 1
+        for k, (w, b, out) in enumerate(zip(self._np_w, self._np_b, outs)):
+            h = np.matmul(h, w, out=out)
+            if b is not None:
+                h += b
+            if k < last:
+                self._act_np(h)
+        return h
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         """Forcing term f (m) for states z of shape (m, N, 2D)."""
         z = np.asarray(z)
+        if z.shape[1] < TORCH_MIN_STATES:  # as forward_components, without the buffers (fewer microseconds)
+            h = np.empty(z.shape[:2] + (z.shape[2] + 1,), dtype=self.dtype)
+            h[..., :-1] = z  # float64 -> float32
+            h[..., -1] = 1.0
+            return self._numpy_layers(h, [None] * len(self._np_w)).astype(np.float64)
         bufs = self.buffers(z.shape[1])
         bufs.input[...] = np.swapaxes(z, 1, 2)  # float64 -> float32
         f = self.forward_components(bufs)
@@ -187,10 +196,10 @@ class StackedForcing:
 
 class LayerBuffers:
     """Layer buffers of :meth:`StackedForcing.forward_components` for N states per network: ``arrays`` (float32
-    numpy: the input (m, 2D + 1, N) whose last row is 1, the hidden layers' outputs (m, N, width), the output
-    (m, D, N)), ``tensors`` (torch views of the same memory) and ``input``, the view (m, 2D, N) to write the
-    states into."""
+    numpy: the input with a last component of 1, the hidden layers' outputs (m, N, width), the output), ``tensors``
+    (torch views of them when the torch products are used: input and output are then component-major, else
+    state-major), ``input`` the view (m, 2D, N) to write the states into and ``output`` the view (m, D, N) of the
+    result."""
 
-    def __init__(self, arrays: list[np.ndarray], tensors: list[torch.Tensor]) -> None:
-        self.arrays, self.tensors = arrays, tensors
-        self.input = arrays[0][:, :-1]
+    def __init__(self, arrays: list[np.ndarray], tensors: list, input: np.ndarray, output: np.ndarray) -> None:
+        self.arrays, self.tensors, self.input, self.output = arrays, tensors, input, output

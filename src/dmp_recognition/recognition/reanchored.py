@@ -201,7 +201,7 @@ class FusedStepper:
         self.h_half = 0.5 * self.h
         self.h_sixth = self.h / 6.0
         self.bufs = forcing.buffers(N)
-        self.z, self.f32 = self.bufs.input, self.bufs.arrays[-1]  # network input and output, float32
+        self.z, self.f32 = self.bufs.input, self.bufs.output  # network input and output, float32
         self.f = np.empty((m, dim, N))
         self.tmp = np.empty((m, dim, N))
         self.tmp2 = np.empty((m, 2 * dim, N))
