@@ -211,6 +211,8 @@ class FusedRecognizer(ExtendedRecognizer):
         Those of :class:`ExtendedRecognizer` (``rate_hz`` in Hz is the stream's rate).
     """
 
+    PADDING_COST = 1e300  # m^2: prefix cost of the templates that pad a behaviour's list (never the nearest)
+
     def __init__(
         self, library, templates, prefix_weight: float = 0.0, prefix_tempos=DEFAULT_PREFIX_TEMPOS, **kwargs
     ) -> None:
@@ -225,32 +227,46 @@ class FusedRecognizer(ExtendedRecognizer):
             raise RecognizerInputError(f"prefix_tempos must be positive time-scales, got {prefix_tempos!r}")
         self.prefix_weight, self.prefix_tempos = w, tempos
         tpl, self._valid = self.templates.stacked(library.behaviours_)  # (B, N, L, D), (B, N)
-        self._frame_scale = c = self.templates.rate_hz / float(self.rate_hz)  # template frames per stream frame
+        self._frame_scale = self.templates.rate_hz / float(self.rate_hz)  # template frames per stream frame
         self._tpl = np.ascontiguousarray(np.swapaxes(tpl, 1, 2))  # (B, L, N, D): one gather per frame
-        # |m - r|^2 = |m|^2 - 2 m.r + |r|^2: the template terms of every time index as one (D + 1)-row matrix,
-        # frame scale folded in, so that [r, 1] @ it is a frame's cost less c |r|^2, for every template at once
-        self._aug = np.concatenate([-2.0 * c * self._tpl, c * (self._tpl**2).sum(-1, keepdims=True)], axis=-1)
-        self._aug = np.ascontiguousarray(np.moveaxis(self._aug, 3, 1))  # (B, D + 1, L, N)
+        self._tpl_c = np.ascontiguousarray(np.transpose(tpl, (0, 3, 2, 1)))  # (B, D, L, N), component-major
 
     def start(self, t0, hand_position, objects, hand_velocity):
         self._prefix = None
         super().start(t0, hand_position, objects, hand_velocity)
-        n = len(self.object_names)
-        B, L, N, D = self._tpl.shape
-        # object of every hypothesis (behaviour-major), (B, n, 1, D)
-        self._goal4 = np.broadcast_to(self.goals[None, :, None, :], (B, n, 1, D)).copy()
-        self._prefix_tempo_list = [float(s) for s in self.prefix_tempos]
-        S = self.prefix_tempos.size
-        # prefix sums (B, n, S * N), column s * N + template; templates padding a behaviour's list are inf
-        invalid = np.broadcast_to(~self._valid[:, None, None, :], (B, n, S, N)).reshape(B, n, S * N)
-        self._prefix = np.where(invalid, np.inf, 0.0)
-        self._rel_sq = np.zeros(B * n)  # frame-scaled sum of |x - g|^2 per hypothesis (large-batch form)
-        self._rel = np.ones((B, n, D + 1))  # [x - g, 1] per hypothesis
-        self._prefix_t = torch.from_numpy(self._prefix)  # torch views: P += [r, 1] @ A in one pass (baddbmm)
-        self._rel_t = torch.from_numpy(self._rel)
+        self._start_prefix()
         self._add_prefix(float(t0), np.asarray(hand_position, dtype=float))
         self._errors = self._pool()
         return self._state(float(t0))
+
+    def _start_prefix(self) -> None:
+        """Empty prefix sums for the episode's objects (``self.goals``, m).
+
+        A few hypotheses: the sums P (B, n, S * N) themselves, column s * N + template. Many: per behaviour and
+        (tempo, template), with u_k = x_k - g0 - m(s t_k) (g0 the objects' mean) and c the frame scale, the sums
+        W = [sum c u_k; sum c |u_k|^2] (B, D + 1, S * N) and C = sum c, so that with g' = g_o - g0
+        P = sum c |u_k - g'|^2 = [-2 g', 1] . W + C |g'|^2: a frame costs O(S N), not O(n S N), and the scores
+        are one product per behaviour (:meth:`prefix_scores`). Templates that pad a behaviour's list never win.
+        """
+        n = len(self.object_names)
+        B, L, N, D = self._tpl.shape
+        S = self.prefix_tempos.size
+        self._prefix_tempo_list = [float(s) for s in self.prefix_tempos]
+        invalid = np.broadcast_to(~self._valid[:, None, :], (B, S, N)).reshape(B, 1, S * N)
+        self._many = B * n > SMALL_HYPOTHESES
+        if not self._many:
+            self._goal4 = np.broadcast_to(self.goals[None, :, None, :], (B, n, 1, D)).copy()  # (B, n, 1, D)
+            self._prefix = np.where(np.broadcast_to(invalid, (B, n, S * N)), np.inf, 0.0)
+            return
+        self._g0 = self.goals.mean(axis=0)
+        gp = self.goals - self._g0
+        self._gsq = np.tile((gp * gp).sum(axis=1), B)  # |g'|^2 per hypothesis
+        self._G = torch.from_numpy(np.concatenate([-2.0 * gp, np.ones((n, 1))], axis=1))  # (n, D + 1)
+        self._prefix = np.zeros((B, D + 1, S * N))
+        self._prefix[:, D:] = np.where(invalid, self.PADDING_COST, 0.0)
+        self._W = torch.from_numpy(self._prefix)
+        self._C = 0.0
+        self._score_buf = torch.empty((n, S * N), dtype=torch.float64)
 
     def _add_prefix(self, t: float, x: np.ndarray) -> None:
         """Add one observed frame (time s, position m) to every hypothesis' prefix sums."""
@@ -258,21 +274,29 @@ class FusedRecognizer(ExtendedRecognizer):
         el = t - self.t0
         rate = self.templates.rate_hz
         k = [min(int(round(s * el * rate)), L - 1) for s in self._prefix_tempo_list]  # template frame per tempo
-        P = self._prefix
-        if P.shape[0] * P.shape[1] <= SMALL_HYPOTHESES:  # a few hypotheses: direct differences (exact, >= 0)
+        c = self._frame_scale
+        if not self._many:  # direct differences (exact, >= 0)
             d = self._tpl[:, k].reshape(B, 1, -1, D) - (x - self._goal4)  # (B, n, S * N, D)
-            P += self._frame_scale * np.einsum("bhnd,bhnd->bhn", d, d)
+            self._prefix += c * np.einsum("bhnd,bhnd->bhn", d, d)
             return
-        # many hypotheses: one batched product per frame; c |r|^2 (common to a hypothesis' templates) apart
-        rel = self._rel[..., :D]
-        np.subtract(x, self._goal4[:, :, 0], out=rel)
-        A = np.ascontiguousarray(self._aug[:, :, k]).reshape(B, D + 1, -1)  # (B, D + 1, S * N)
-        self._prefix_t.baddbmm_(self._rel_t, torch.from_numpy(A))
-        self._rel_sq += self._frame_scale * np.einsum("bhd,bhd->bh", rel, rel).reshape(-1)
+        u = (x - self._g0)[None, :, None] - self._tpl_c[:, :, k].reshape(B, D, -1)  # (B, D, S * N)
+        W = self._prefix
+        W[:, :D] += c * u
+        W[:, D] += c * np.einsum("bdj,bdj->bj", u, u)
+        self._C += c
 
     def prefix_scores(self) -> np.ndarray:
         """Nearest-demonstration prefix score of every hypothesis, m^2 (shape (H,))."""
-        return np.maximum(self._prefix.min(axis=2).reshape(-1) + self._rel_sq, 0.0)
+        if not self._many:
+            return self._prefix.min(axis=2).reshape(-1)
+        n = self._G.shape[0]
+        out = np.empty(self._W.shape[0] * n)
+        buf = self._score_buf
+        for b in range(self._W.shape[0]):  # one behaviour at a time: the (n, S N) products stay in the cache
+            torch.mm(self._G, self._W[b], out=buf)
+            torch.amin(buf, dim=1, out=torch.from_numpy(out[b * n : (b + 1) * n]))
+        out += self._C * self._gsq
+        return np.maximum(out, 0.0)
 
     def update(self, t, hand_position):
         """Add one observed frame (time s, hand position m; NaN = occluded, skipped) and return the new state."""

@@ -93,8 +93,7 @@ class ReanchoredRollout(RolloutPolicy):
         )
         self._stepper = FusedStepper(self.forcing, m, H * n * S, dim, self._h, library.K, library.D, self.integrator)
         self._goals_b = self.goals[None, None, :, None, :]  # (1, 1, n, 1, D) for the world-frame output
-        self._goals_c = self.goals.T[None, :, :, None].copy()  # (1, D, n, 1), component-major
-        self._tempos_c = self.tempos[None, None, None, :].copy()  # (1, 1, 1, S)
+        self._goals_t = self.goals.T.copy()  # (D, n)
         self._t = float(t0)
         self._spawn(np.asarray(x0, float), np.asarray(v0, float))
 
@@ -106,8 +105,8 @@ class ReanchoredRollout(RolloutPolicy):
         k = int(free[0]) if free.size else int(np.argmax(age))
         d = self.dim
         slot = self._yc[:, :, k]  # (m, 2D, n, S)
-        np.subtract(x[None, :, None, None], self._goals_c, out=slot[:, :d])
-        np.divide(v[None, :, None, None], self._tempos_c, out=slot[:, d:])
+        slot[:, :d] = (x[:, None] - self._goals_t)[None, :, :, None]
+        slot[:, d:] = (v[:, None] / self.tempos)[None, :, None, :]
         age[k] = 0
 
     def _advance(self, steps: int) -> None:
