@@ -83,7 +83,7 @@ class ReanchoredRollout(RolloutPolicy):
         # joint state of the in-flight predictions, component-major (m, 2D, H, n, S): object-centred positions (m)
         # and nominal velocities (velocity / tempo, m/s); ``_y`` (m, H, n, S, 2D), ``_x`` and ``_u`` are views
         self._yc = np.zeros((m, 2 * dim, H, n, S))
-        self._y = np.moveaxis(self._yc, 1, -1)
+        self._y = self._yc.transpose(0, 2, 3, 4, 1)
         self._x, self._u = self._y[..., :dim], self._y[..., dim:]
         self._age = np.full(H, -1, dtype=int)  # frames since each slot was started; -1 = free
         self._h = (
@@ -140,7 +140,7 @@ class ReanchoredRollout(RolloutPolicy):
         out = None
         if idx.size:
             world = self._x[:, idx] + self._goals_b  # (m, L, n, S, D)
-            pred = np.moveaxis(world, 1, 0).reshape(idx.size, self.m * self.n, self.tempos.size, self.dim)
+            pred = world.transpose(1, 0, 2, 3, 4).reshape(idx.size, self.m * self.n, self.tempos.size, self.dim)
             out = (pred, lead)
         if v is not None:
             self._spawn(np.asarray(x, float), np.asarray(v, float))
@@ -159,7 +159,7 @@ class ReanchoredRollout(RolloutPolicy):
             ]
             d *= d
             dist = np.sqrt(d.sum(axis=1))  # (m, L, n, S)
-            out = (np.moveaxis(dist, 1, 0).reshape(idx.size, self.m * self.n, self.tempos.size), lead)
+            out = (dist.transpose(1, 0, 2, 3).reshape(idx.size, self.m * self.n, self.tempos.size), lead)
         if v is not None:
             self._spawn(np.asarray(x, float), np.asarray(v, float))
         return out
@@ -195,8 +195,9 @@ class FusedStepper:
         self.dim = dim
         self.integrator = integrator
         self.forcing = forcing
-        hc = np.swapaxes(np.broadcast_to(np.asarray(h, dtype=float), (m, N, 1)), 1, 2)  # (m, 1, N)
-        self.h = np.ascontiguousarray(hc[:1] if np.all(hc == hc[:1]) else hc)
+        h = np.asarray(h, dtype=float)
+        per_behaviour = h.ndim == 3 and h.shape[0] > 1
+        self.h = np.broadcast_to(h, (m if per_behaviour else 1, N, 1)).transpose(0, 2, 1).copy()  # (m or 1, 1, N)
         self.h_half = 0.5 * self.h
         self.h_sixth = self.h / 6.0
         self.bufs = forcing.buffers(N)
@@ -204,9 +205,10 @@ class FusedStepper:
         self.f = np.empty((m, dim, N))
         self.tmp = np.empty((m, dim, N))
         self.tmp2 = np.empty((m, 2 * dim, N))
-        self.k = [np.empty((m, 2 * dim, N)) for _ in range(4)]  # stage derivatives [u; a]
-        self.y = [np.empty((m, 2 * dim, N)) for _ in range(3)]  # stage states
-        self.yc = np.empty((m, 2 * dim, N))  # component-major copy for :meth:`step`
+        stages = 2 if integrator == "midpoint" else 4
+        self.k = [np.empty((m, 2 * dim, N)) for _ in range(stages)]  # stage derivatives [u; a]
+        self.y = [np.empty((m, 2 * dim, N)) for _ in range(stages - 1)]  # stage states
+        self.yc: np.ndarray | None = None  # component-major copy for :meth:`step`
 
     def _deriv(self, y: np.ndarray, out: np.ndarray) -> None:
         """out = [v; K (0 - x) - D v + K f([x, v])] for y = [x; v] (m, 2D, N) (dmp_acceleration's operations)."""
@@ -230,6 +232,8 @@ class FusedStepper:
 
     def step(self, y: np.ndarray) -> None:
         """Advance the joint states ``y = [x, u]`` (m, N, 2D; object-centred m, nominal m/s) one step, in place."""
+        if self.yc is None:
+            self.yc = np.empty(self.tmp2.shape)
         yc = self.yc
         yc[...] = np.swapaxes(y, 1, 2)
         self.step_components(yc)
@@ -238,14 +242,16 @@ class FusedStepper:
     def step_components(self, y: np.ndarray) -> None:
         """Advance component-major joint states ``y = [x; u]`` (m, 2D, N; object-centred m, nominal m/s) one
         step, in place."""
-        k1, k2, k3, k4 = self.k
-        y2, y3, y4 = self.y
+        k1, k2 = self.k[:2]
+        y2 = self.y[0]
         self._deriv(y, k1)
         if self.integrator == "midpoint":
             self._deriv(self._axpy(y, self.h_half, k1, y2), k2)
             np.multiply(self.h, k2, out=self.tmp2)
             y += self.tmp2
             return
+        k3, k4 = self.k[2:]
+        y3, y4 = self.y[1:]
         self._deriv(self._axpy(y, self.h_half, k1, y2), k2)
         self._deriv(self._axpy(y, self.h_half, k2, y3), k3)
         self._deriv(self._axpy(y, self.h, k3, y4), k4)
