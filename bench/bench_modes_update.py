@@ -8,10 +8,11 @@ same library on 334 objects). Prints microseconds per update (median of ``--repe
 ``--rates``: the stream's frame rate; every mode is built for it by the factory (a horizon of H frames at the
 model's 30 Hz becomes H x rate / 30 frames), so the per-frame cost grows with the rate.
 
-The network products are small (at most ~1,000 x 32 x 32 per behaviour): multi-threaded OpenBLAS only adds
-synchronisation, and on a loaded 2-core machine its spinning threads make the batched products 10-30x slower.
-The bench therefore sets OPENBLAS_NUM_THREADS=1 (and OMP_NUM_THREADS=1) before numpy is imported unless told
-otherwise; the recognizer node should run with the same environment.
+The network products are small (at most ~3,000 x 32 x 32 per behaviour): multi-threaded OpenBLAS (numpy) or
+OpenMP (torch, which evaluates the forcing networks from 128 states per behaviour) only adds synchronisation,
+and on a loaded 2-core machine spinning threads make the batched products 3-30x slower. The bench therefore
+sets OPENBLAS_NUM_THREADS=1 and OMP_NUM_THREADS=1 before numpy and torch are imported unless told otherwise;
+the recognizer node runs with the same environment (scripts/recognizer_node).
 """
 
 import argparse
@@ -81,9 +82,13 @@ def main() -> None:
     rng = np.random.default_rng(0)
     small = {"LO": np.array([0.45, 0.17, 1.15]), "RO": np.array([0.45, -0.17, 1.15])}
     big = {f"o{k}": np.array([0.45, 0.0, 1.15]) + rng.normal(0, 0.1, 3) for k in range(334)}
+    import torch
+
     print(
-        f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS', 'library default')}; median of {args.repeats} "
-        f"runs; {args.clock} clock; python {sys.version.split()[0]}, numpy {np.__version__}"
+        f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS', 'library default')}, torch threads: "
+        f"{torch.get_num_threads()}; median of {args.repeats} runs; {args.clock} clock; python "
+        f"{sys.version.split()[0]}, numpy {np.__version__}, torch {torch.__version__}; load average "
+        + " ".join(f"{v:.2f}" for v in os.getloadavg())
     )
     templates = synthetic_templates(lib, rng)
     curve = RejectCurve(values=np.full(60, 4.5), rate_hz=30.0, residual_mean_m=0.004, reject_threshold=2.0)

@@ -24,8 +24,9 @@ def recognition_signals(errors: np.ndarray) -> np.ndarray:
         Cumulative errors of H hypotheses (paper mode: metres summed over frames).
     """
     e = np.asarray(errors, dtype=float)
-    z = np.exp(-(e - e.min(axis=-1, keepdims=True)))
-    return z / z.sum(axis=-1, keepdims=True)
+    z = np.exp(e.min(axis=-1, keepdims=True) - e)  # == exp(-(e - min)) bit for bit (negation is exact)
+    z /= z.sum(axis=-1, keepdims=True)
+    return z
 
 
 def top_two(errors: np.ndarray) -> tuple[int, float, float]:
