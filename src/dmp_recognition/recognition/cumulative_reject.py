@@ -226,8 +226,8 @@ class FusedRejectRecognizer(FusedRecognizer):
         k = int(round((t - self.t0) * self.curve.rate_hz))
         if k < self.reject_min_frames:
             return math.nan
-        m = float(np.min(self._errors)) / (self.curve.residual_mean_m * (1.0 + (t - self.t0) * self.curve.rate_hz))
-        return m / float(self.curve.at(k))
+        m = float(self._errors.min()) / (self.curve.residual_mean_m * (1.0 + (t - self.t0) * self.curve.rate_hz))
+        return m / float(self.curve.values[min(k, len(self.curve.values) - 1)])  # k >= 0 here: c(k) held at the end
 
     def start(self, t0, hand_position, objects, hand_velocity):
         super().start(t0, hand_position, objects, hand_velocity)
@@ -240,13 +240,19 @@ class FusedRejectRecognizer(FusedRecognizer):
         state = super().update(t, hand_position)
         if state.t != float(t) or not undecided:  # skipped frame, or already decided / rejected
             self._fit = self._ratio(self._t_last) if self._active else math.nan
-            return self._state(self._t_last)
+            return self._with_reject(state)
         self._fit = self._ratio(float(t))
         if self._fit > self.cum_reject_threshold:
             self._decision, self._rejected, self._reason = None, True, "fit"
         elif not math.isfinite(self._fit):
             self._decision = None  # no decision before the statistic is known
-        return self._state(float(t))
+        return self._with_reject(state)
+
+    def _with_reject(self, state):
+        """``state`` (this frame's, scores and signals unchanged) with the fit, reject and decision of now."""
+        state.fit, state.decision = float(self._fit), self._decision
+        state.rejected, state.reject_reason = bool(self._rejected), self._reason
+        return state
 
 
 def build_fused_reject(library, p: dict, timing, frames, rollout_horizon) -> FusedRejectRecognizer:
