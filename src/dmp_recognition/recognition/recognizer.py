@@ -169,9 +169,11 @@ class OnlineRecognizer:
         for name, p in zip(names, pos):
             if p.shape != (dim,):
                 raise RecognizerInputError(f"object {name!r} must have shape ({dim},), got {p.shape}")
-            if not np.all(np.isfinite(p)):
-                raise RecognizerInputError(f"object {name!r} position is NaN/inf: {p}")
-        return names, np.vstack(pos)
+        arr = np.array(pos)
+        bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
+        if bad.size:
+            raise RecognizerInputError(f"object {names[bad[0]]!r} position is NaN/inf: {arr[bad[0]]}")
+        return names, arr
 
     def _vector(self, x, what: str) -> np.ndarray:
         a = np.asarray(x, dtype=float)
