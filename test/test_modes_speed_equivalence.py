@@ -109,7 +109,8 @@ def test_stepper_is_bit_identical_with_torch_products(integrator):
 
 def test_euclidean_distances_equal_the_generic_error_path(setup):
     """The recognizer's shortcut (``predict_distances`` for the Euclidean error) gives the scores of the generic
-    path (world-frame predictions through ``EuclideanError.cost``), here forced by a subclass of the error."""
+    path (world-frame predictions through ``EuclideanError.cost``, here forced by a subclass of the error) bit for
+    bit, as the calibrated error's Euclidean score does (test_modes_registry)."""
     from dmp_recognition.recognition.error_models import EuclideanError
     from dmp_recognition.recognition.extended import ExtendedRecognizer
     from dmp_recognition.recognition.reanchored import ReanchoredRollout
@@ -128,4 +129,4 @@ def test_euclidean_distances_equal_the_generic_error_path(setup):
             runs.append([recognize_trial(rec, tr).errors for tr in trials])
         for a, b in zip(*runs):
             assert a.shape == b.shape and np.all(a[-1] > 0)
-            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+            np.testing.assert_array_equal(a, b)

@@ -1,8 +1,10 @@
 """The learned forcing term f(z; w): one feed-forward torch network per behaviour (paper section 3.3).
 
 Training uses torch modules; online rollouts use :class:`StackedForcing`, the same networks' weights stacked over
-behaviours (float32) and evaluated with batched torch matrix products on preallocated buffers shared with numpy,
-so all m behaviours x n objects are evaluated in one call without per-module overhead.
+behaviours (float32) and evaluated with batched matrix products on preallocated buffers (torch's from
+``TORCH_MIN_STATES`` states per network, numpy's below), so all m behaviours x n objects are evaluated in one call
+without per-module overhead. The products use torch's intra-op threads (``OMP_NUM_THREADS``): on a shared machine
+one thread is fastest, as the recognizer node sets.
 """
 
 from __future__ import annotations
@@ -83,9 +85,9 @@ class StackedForcing:
     ``__call__(z)`` takes z of shape (m, N, 2D) (row i is evaluated by network i) and returns (m, N, D).
     The layers are evaluated in ``dtype`` (default float32: 4-5x faster batched matrix products and tanh
     than float64; the forcing term is ~0.1-1 m, so float32's 1e-7 relative precision is ~1e-8 m); inputs
-    and outputs are float64. The evaluation itself is :meth:`forward_components` on component-major states
-    (m, 2D, N), which the rollout steppers call on their own preallocated buffers (:meth:`buffers`): the same
-    operations on the same shapes, so both give bit-identical results.
+    and outputs are float64. The evaluation itself is :meth:`forward_components` on states written
+    component-major (m, 2D, N), which the rollout steppers call on their own preallocated buffers
+    (:meth:`buffers`): the same operations on the same shapes, so both give bit-identical results.
     """
 
     def __init__(self, networks: list, dtype=np.float32) -> None:

@@ -149,17 +149,19 @@ class ReanchoredRollout(RolloutPolicy):
     def predict_distances(self, t, x, v):
         """:meth:`predict` followed by the Euclidean error of paper equation (6): ``(distance (L, m n, S), lead
         (L,))`` with the distances (m) between the L predictions due now and the observed position ``x``, or
-        None; computed on the component-major state (no world-frame copy of the predictions)."""
+        None. The same operations as :class:`~dmp_recognition.recognition.error_models.EuclideanError` on the
+        output of :meth:`predict` (bit-identical), without its intermediate arrays."""
         idx, lead = self._mature(t)
         out = None
         if idx.size:
-            X = self._yc[:, : self.dim]  # (m, D, H, n, S), object-centred
-            d = (X if idx.size == self.horizon else X[:, :, idx]) - (np.asarray(x, float) - self.goals).T[
-                None, :, None, :, None
-            ]
-            d *= d
-            dist = np.sqrt(d.sum(axis=1))  # (m, L, n, S)
-            out = (dist.transpose(1, 0, 2, 3).reshape(idx.size, self.m * self.n, self.tempos.size), lead)
+            L, m, n, S, D = idx.size, self.m, self.n, self.tempos.size, self.dim
+            X = self._yc[:, :D]  # (m, D, H, n, S), object-centred
+            X = X if L == self.horizon else X[:, :, idx]
+            d = np.empty((L, m, n, S, D))
+            np.add(X.transpose(2, 0, 3, 4, 1), self._goals_b, out=d)  # world frame, as predict
+            d -= x
+            d = d.reshape(L, m * n, S, D)
+            out = (np.sqrt(np.einsum("lhsd,lhsd->lhs", d, d)), lead)
         if v is not None:
             self._spawn(np.asarray(x, float), np.asarray(v, float))
         return out
