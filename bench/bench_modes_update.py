@@ -4,6 +4,7 @@ same library on 334 objects). Prints microseconds per update (median of ``--repe
     python bench/bench_modes_update.py                 # single-threaded BLAS (the default here, see below)
     python bench/bench_modes_update.py --blas-threads 0  # BLAS's own default thread count
     python bench/bench_modes_update.py --horizons 3 --rates 30 120 --only "tempo-shared midpoint" --clock cpu
+    python bench/bench_modes_update.py --horizons 3 --only "fused" --profile  # where the time goes
 
 ``--rates``: the stream's frame rate; every mode is built for it by the factory (a horizon of H frames at the
 model's 30 Hz becomes H x rate / 30 frames), so the per-frame cost grows with the rate.
@@ -35,6 +36,11 @@ def _args():
         choices=("wall", "cpu"),
         default="wall",
         help="wall: perf_counter; cpu: process CPU time (robust on a machine shared with other jobs)",
+    )
+    p.add_argument(
+        "--profile",
+        action="store_true",
+        help="instead of timing, profile the update loop of each configuration (cProfile, functions by own time)",
     )
     return p.parse_args()
 
@@ -75,7 +81,7 @@ def per_update(rec, objects, frames=60) -> float:
 def main() -> None:
     global CLOCK
     args = ARGS or argparse.Namespace(
-        blas_threads=1, repeats=5, horizons=[3, 5, 10], clock="wall", rates=[30.0], only=""
+        blas_threads=1, repeats=5, horizons=[3, 5, 10], clock="wall", rates=[30.0], only="", profile=False
     )
     CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     lib = BehaviourLibrary.load(MODEL)
@@ -121,6 +127,10 @@ def main() -> None:
             if args.only not in name:
                 continue
             mode = name.split()[0]
+            if getattr(args, "profile", False):
+                for objects, frames in ((small, 300), (big, 30)):
+                    profile(make_recognizer(lib, mode, threshold=math.inf, rate_hz=rate, **kw), objects, frames, name)
+                continue
             r6 = np.median(
                 [
                     per_update(make_recognizer(lib, mode, threshold=math.inf, rate_hz=rate, **kw), small)
@@ -139,7 +149,28 @@ def main() -> None:
                 flush=True,
             )
         print()
-    boundary_costs(lib, small, big, args.repeats)
+    if not getattr(args, "profile", False):
+        boundary_costs(lib, small, big, args.repeats)
+
+
+def profile(rec, objects, frames: int, name: str, top: int = 12) -> None:
+    """Print the functions taking the most own time (s, and % of the loop) in ``frames`` updates."""
+    import cProfile
+    import pstats
+
+    per_update(rec, objects, frames=5)
+    prof = cProfile.Profile()
+    prof.enable()
+    per_update(rec, objects, frames=frames)
+    prof.disable()
+    stats = pstats.Stats(prof)
+    rows = sorted(stats.stats.items(), key=lambda kv: -kv[1][2])  # type: ignore[attr-defined]
+    total = sum(v[2] for _, v in rows)
+    print(f"{name}, {len(rec.labels)} hypotheses, {frames} frames: {total / frames * 1e6:.0f} us/update profiled")
+    for (file, line, func), v in rows[:top]:
+        where = f"{Path(file).name}:{line}({func})" if line else func
+        print(f"  {v[2] / frames * 1e6:8.1f} us {100 * v[2] / total:5.1f} %  {where}")
+    print(flush=True)
 
 
 def synthetic_templates(lib, rng, per_behaviour: int = 60, frames: int = 60):

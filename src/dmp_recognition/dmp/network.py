@@ -157,14 +157,14 @@ class StackedForcing:
             self._numpy_layers(bufs.arrays[0], bufs.arrays[1:])
             return bufs.output
         t = bufs.tensors
-        ht = t[0].transpose(1, 2)  # (m, N, 2D + 1) view: the product reads it transposed
+        ht = bufs.transposed[0]  # (m, N, 2D + 1) view: the product reads it transposed
         for wt, bt, out_t in zip(self._t_w[:-1], self._t_b, t[1:-1]):
             torch.bmm(ht, wt, out=out_t)
             if bt is not None:
                 out_t.add_(bt)
             self._act(out_t)
             ht = out_t
-        torch.bmm(self._t_w[-1], ht.transpose(1, 2), out=t[-1])
+        torch.bmm(self._t_w[-1], bufs.transposed[1] if len(t) > 2 else t[0], out=t[-1])
         bt = self._t_b[-1]
         if bt is not None:
             t[-1].add_(bt)
@@ -205,3 +205,5 @@ class LayerBuffers:
 
     def __init__(self, arrays: list[np.ndarray], tensors: list, input: np.ndarray, output: np.ndarray) -> None:
         self.arrays, self.tensors, self.input, self.output = arrays, tensors, input, output
+        # transposed views the torch products read: the input, and the last hidden layer's output
+        self.transposed = [tensors[0].transpose(1, 2), tensors[-2].transpose(1, 2)] if tensors else []
