@@ -4,14 +4,16 @@ same library on 334 objects). Prints microseconds per update (median of ``--repe
     python bench/bench_modes_update.py                 # single-threaded BLAS (the default here, see below)
     python bench/bench_modes_update.py --blas-threads 0  # BLAS's own default thread count
     python bench/bench_modes_update.py --horizons 3 --rates 30 120 --only "tempo-shared midpoint" --clock cpu
+    python bench/bench_modes_update.py --horizons 3 --only "fused" --profile  # where the time goes
 
 ``--rates``: the stream's frame rate; every mode is built for it by the factory (a horizon of H frames at the
 model's 30 Hz becomes H x rate / 30 frames), so the per-frame cost grows with the rate.
 
-The network products are small (at most ~1,000 x 32 x 32 per behaviour): multi-threaded OpenBLAS only adds
-synchronisation, and on a loaded 2-core machine its spinning threads make the batched products 10-30x slower.
-The bench therefore sets OPENBLAS_NUM_THREADS=1 (and OMP_NUM_THREADS=1) before numpy is imported unless told
-otherwise; the recognizer node should run with the same environment.
+The network products are small (at most ~3,000 x 32 x 32 per behaviour): multi-threaded OpenBLAS (numpy) or
+OpenMP (torch, which evaluates the forcing networks from 128 states per behaviour) only adds synchronisation,
+and on a loaded 2-core machine spinning threads make the batched products 3-30x slower. The bench therefore
+sets OPENBLAS_NUM_THREADS=1 and OMP_NUM_THREADS=1 before numpy and torch are imported unless told otherwise;
+the recognizer node runs with the same environment (scripts/recognizer_node).
 """
 
 import argparse
@@ -34,6 +36,11 @@ def _args():
         choices=("wall", "cpu"),
         default="wall",
         help="wall: perf_counter; cpu: process CPU time (robust on a machine shared with other jobs)",
+    )
+    p.add_argument(
+        "--profile",
+        action="store_true",
+        help="instead of timing, profile the update loop of each configuration (cProfile, functions by own time)",
     )
     return p.parse_args()
 
@@ -74,16 +81,20 @@ def per_update(rec, objects, frames=60) -> float:
 def main() -> None:
     global CLOCK
     args = ARGS or argparse.Namespace(
-        blas_threads=1, repeats=5, horizons=[3, 5, 10], clock="wall", rates=[30.0], only=""
+        blas_threads=1, repeats=5, horizons=[3, 5, 10], clock="wall", rates=[30.0], only="", profile=False
     )
     CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
     lib = BehaviourLibrary.load(MODEL)
     rng = np.random.default_rng(0)
     small = {"LO": np.array([0.45, 0.17, 1.15]), "RO": np.array([0.45, -0.17, 1.15])}
     big = {f"o{k}": np.array([0.45, 0.0, 1.15]) + rng.normal(0, 0.1, 3) for k in range(334)}
+    import torch
+
     print(
-        f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS', 'library default')}; median of {args.repeats} "
-        f"runs; {args.clock} clock; python {sys.version.split()[0]}, numpy {np.__version__}"
+        f"BLAS threads: {os.environ.get('OPENBLAS_NUM_THREADS', 'library default')}, torch threads: "
+        f"{torch.get_num_threads()}; median of {args.repeats} runs; {args.clock} clock; python "
+        f"{sys.version.split()[0]}, numpy {np.__version__}, torch {torch.__version__}; load average "
+        + " ".join(f"{v:.2f}" for v in os.getloadavg())
     )
     templates = synthetic_templates(lib, rng)
     curve = RejectCurve(values=np.full(60, 4.5), rate_hz=30.0, residual_mean_m=0.004, reject_threshold=2.0)
@@ -116,6 +127,10 @@ def main() -> None:
             if args.only not in name:
                 continue
             mode = name.split()[0]
+            if getattr(args, "profile", False):
+                for objects, frames in ((small, 300), (big, 30)):
+                    profile(make_recognizer(lib, mode, threshold=math.inf, rate_hz=rate, **kw), objects, frames, name)
+                continue
             r6 = np.median(
                 [
                     per_update(make_recognizer(lib, mode, threshold=math.inf, rate_hz=rate, **kw), small)
@@ -134,7 +149,28 @@ def main() -> None:
                 flush=True,
             )
         print()
-    boundary_costs(lib, small, big, args.repeats)
+    if not getattr(args, "profile", False):
+        boundary_costs(lib, small, big, args.repeats)
+
+
+def profile(rec, objects, frames: int, name: str, top: int = 12) -> None:
+    """Print the functions taking the most own time (s, and % of the loop) in ``frames`` updates."""
+    import cProfile
+    import pstats
+
+    per_update(rec, objects, frames=5)
+    prof = cProfile.Profile()
+    prof.enable()
+    per_update(rec, objects, frames=frames)
+    prof.disable()
+    stats = pstats.Stats(prof)
+    rows = sorted(stats.stats.items(), key=lambda kv: -kv[1][2])  # type: ignore[attr-defined]
+    total = sum(v[2] for _, v in rows)
+    print(f"{name}, {len(rec.labels)} hypotheses, {frames} frames: {total / frames * 1e6:.0f} us/update profiled")
+    for (file, line, func), v in rows[:top]:
+        where = f"{Path(file).name}:{line}({func})" if line else func
+        print(f"  {v[2] / frames * 1e6:8.1f} us {100 * v[2] / total:5.1f} %  {where}")
+    print(flush=True)
 
 
 def synthetic_templates(lib, rng, per_behaviour: int = 60, frames: int = 60):

@@ -1,8 +1,10 @@
 """The learned forcing term f(z; w): one feed-forward torch network per behaviour (paper section 3.3).
 
-Training uses torch; online rollouts use :class:`StackedForcing`, the same networks' weights stacked over
-behaviours and evaluated with batched numpy matrix products, so all m behaviours x n objects are evaluated in
-one call without per-call torch overhead.
+Training uses torch modules; online rollouts use :class:`StackedForcing`, the same networks' weights stacked over
+behaviours (float32) and evaluated with batched matrix products on preallocated buffers (torch's from
+``TORCH_MIN_STATES`` states per network, numpy's below), so all m behaviours x n objects are evaluated in one call
+without per-module overhead. The products use torch's intra-op threads (``OMP_NUM_THREADS``): on a shared machine
+one thread is fastest, as the recognizer node sets.
 """
 
 from __future__ import annotations
@@ -11,7 +13,12 @@ import numpy as np
 import torch
 from torch import nn
 
-ACTIVATIONS = {"tanh": (nn.Tanh, lambda a: np.tanh(a, out=a)), "relu": (nn.ReLU, lambda a: np.maximum(a, 0.0, out=a))}
+# activation: (torch module, in place on a tensor, in place on a numpy array)
+ACTIVATIONS = {
+    "tanh": (nn.Tanh, torch.Tensor.tanh_, lambda a: np.tanh(a, out=a)),
+    "relu": (nn.ReLU, torch.Tensor.relu_, lambda a: np.maximum(a, 0.0, out=a)),
+}
+TORCH_MIN_STATES = 128  # states per network from which StackedForcing evaluates with torch
 
 
 class ForcingNetwork(nn.Module):
@@ -73,12 +80,14 @@ class ForcingNetwork(nn.Module):
 
 
 class StackedForcing:
-    """Numpy evaluation of m same-shaped :class:`ForcingNetwork` s at once.
+    """Batched evaluation of m same-shaped :class:`ForcingNetwork` s at once.
 
     ``__call__(z)`` takes z of shape (m, N, 2D) (row i is evaluated by network i) and returns (m, N, D).
     The layers are evaluated in ``dtype`` (default float32: 4-5x faster batched matrix products and tanh
     than float64; the forcing term is ~0.1-1 m, so float32's 1e-7 relative precision is ~1e-8 m); inputs
-    and outputs are float64.
+    and outputs are float64. The evaluation itself is :meth:`forward_components` on states written
+    component-major (m, 2D, N), which the rollout steppers call on their own preallocated buffers
+    (:meth:`buffers`): the same operations on the same shapes, so both give bit-identical results.
     """
 
     def __init__(self, networks: list, dtype=np.float32) -> None:
@@ -108,18 +117,93 @@ class StackedForcing:
         # fold the output de-standardisation into the last layer
         self.weights[-1] = self.weights[-1] * self.out_std
         self.biases[-1] = self.biases[-1] * self.out_std + self.out_mean
-        self.weights = [w.astype(dtype) for w in self.weights]
-        self.biases = [b.astype(dtype) for b in self.biases]
+        self.weights = [np.ascontiguousarray(w, dtype=dtype) for w in self.weights]
+        self.biases = [np.ascontiguousarray(b, dtype=dtype) for b in self.biases]
         self.dtype = dtype
         self.m = len(networks)
+        # the evaluated layers: the first takes [x, xdot, 1] (its bias is its last input row), the others
+        # (m, in, out) with biases (m, 1, out); the torch path takes its last layer transposed, (m, D, in) and
+        # (m, D, 1), so that its output comes out component-major
+        w_first = np.concatenate([self.weights[0], self.biases[0]], axis=1)  # (m, 2D + 1, out)
+        self._np_w = [w_first] + self.weights[1:]
+        self._np_b: list[np.ndarray | None] = [None] + self.biases[1:]
+        self._t_w = [torch.from_numpy(w) for w in self._np_w[:-1]]
+        self._t_b = [None if b is None else torch.from_numpy(b) for b in self._np_b[:-1]]
+        self._t_w.append(torch.from_numpy(np.ascontiguousarray(np.swapaxes(self._np_w[-1], 1, 2))))
+        b_last = self._np_b[-1]
+        self._t_b.append(None if b_last is None else torch.from_numpy(np.ascontiguousarray(np.swapaxes(b_last, 1, 2))))
+        self._act_np = ACTIVATIONS[activation][2]
+
+    def buffers(self, N: int) -> LayerBuffers:
+        """Preallocated float32 buffers for N states per network (see :class:`LayerBuffers`)."""
+        m, d = self.m, self.dim
+        hidden = [np.empty((m, N, w), dtype=self.dtype) for w in self.hidden]
+        if N < TORCH_MIN_STATES:  # numpy products, state-major input (m, N, 2D + 1) and output (m, N, D)
+            zin, out = np.empty((m, N, 2 * d + 1), dtype=self.dtype), np.empty((m, N, d), dtype=self.dtype)
+            zin[..., -1] = 1.0
+            return LayerBuffers([zin] + hidden + [out], [], zin.transpose(0, 2, 1)[:, :-1], out.transpose(0, 2, 1))
+        zin, out = np.empty((m, 2 * d + 1, N), dtype=self.dtype), np.empty((m, d, N), dtype=self.dtype)
+        zin[:, -1] = 1.0
+        arrays = [zin] + hidden + [out]
+        return LayerBuffers(arrays, [torch.from_numpy(a) for a in arrays], zin[:, :-1], out)
+
+    def forward_components(self, bufs: LayerBuffers) -> np.ndarray:
+        """f (m, D, N), m, for the states [x; xdot] (object-centred m, m/s) written into ``bufs.input`` (m, 2D, N),
+        with ``bufs`` from :meth:`buffers`; the result is the view ``bufs.output``.
+
+        Batched torch products from ``TORCH_MIN_STATES`` states per network (~1.3x faster than numpy's there,
+        on component-major buffers), numpy's below (fewer microseconds of per-call overhead)."""
+        if not bufs.tensors:
+            self._numpy_layers(bufs.arrays[0], bufs.arrays[1:])
+            return bufs.output
+        t = bufs.tensors
+        ht = bufs.transposed[0]  # (m, N, 2D + 1) view: the product reads it transposed
+        for wt, bt, out_t in zip(self._t_w[:-1], self._t_b, t[1:-1]):
+            torch.bmm(ht, wt, out=out_t)
+            if bt is not None:
+                out_t.add_(bt)
+            self._act(out_t)
+            ht = out_t
+        torch.bmm(self._t_w[-1], bufs.transposed[1] if len(t) > 2 else t[0], out=t[-1])
+        bt = self._t_b[-1]
+        if bt is not None:
+            t[-1].add_(bt)
+        return bufs.output
+
+    def _numpy_layers(self, h: np.ndarray, outs: list) -> np.ndarray:
+        """The layers on state-major inputs ``h`` (m, N, 2D + 1) with numpy products, into ``outs`` (arrays or
+        None: new arrays); the output (m, N, D)."""
+        last = len(self._np_w) - 1
+        for k, (w, b, out) in enumerate(zip(self._np_w, self._np_b, outs)):
+            h = np.matmul(h, w, out=out)
+            if b is not None:
+                h += b
+            if k < last:
+                self._act_np(h)
+        return h
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         """Forcing term f (m) for states z of shape (m, N, 2D)."""
-        h = np.asarray(z, dtype=self.dtype)
-        last = len(self.weights) - 1
-        for k, (w, b) in enumerate(zip(self.weights, self.biases)):
-            h = np.matmul(h, w)
-            h += b
-            if k < last:
-                h = self._act(h)
-        return h.astype(np.float64)
+        z = np.asarray(z)
+        if z.shape[1] < TORCH_MIN_STATES:  # as forward_components, without the buffers (fewer microseconds)
+            h = np.empty(z.shape[:2] + (z.shape[2] + 1,), dtype=self.dtype)
+            h[..., :-1] = z  # float64 -> float32
+            h[..., -1] = 1.0
+            return self._numpy_layers(h, [None] * len(self._np_w)).astype(np.float64)
+        bufs = self.buffers(z.shape[1])
+        bufs.input[...] = np.swapaxes(z, 1, 2)  # float64 -> float32
+        f = self.forward_components(bufs)
+        return np.ascontiguousarray(np.swapaxes(f, 1, 2), dtype=np.float64)
+
+
+class LayerBuffers:
+    """Layer buffers of :meth:`StackedForcing.forward_components` for N states per network: ``arrays`` (float32
+    numpy: the input with a last component of 1, the hidden layers' outputs (m, N, width), the output), ``tensors``
+    (torch views of them when the torch products are used: input and output are then component-major, else
+    state-major), ``input`` the view (m, 2D, N) to write the states into and ``output`` the view (m, D, N) of the
+    result."""
+
+    def __init__(self, arrays: list[np.ndarray], tensors: list, input: np.ndarray, output: np.ndarray) -> None:
+        self.arrays, self.tensors, self.input, self.output = arrays, tensors, input, output
+        # transposed views the torch products read: the input, and the last hidden layer's output
+        self.transposed = [tensors[0].transpose(1, 2), tensors[-2].transpose(1, 2)] if tensors else []

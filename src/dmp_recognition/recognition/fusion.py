@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from dmp_recognition import preprocessing as pp
 from dmp_recognition.recognition.extended import ExtendedRecognizer
@@ -210,6 +211,8 @@ class FusedRecognizer(ExtendedRecognizer):
         Those of :class:`ExtendedRecognizer` (``rate_hz`` in Hz is the stream's rate).
     """
 
+    PADDING_COST = 1e300  # m^2: prefix cost of the templates that pad a behaviour's list (never the nearest)
+
     def __init__(
         self, library, templates, prefix_weight: float = 0.0, prefix_tempos=DEFAULT_PREFIX_TEMPOS, **kwargs
     ) -> None:
@@ -223,42 +226,77 @@ class FusedRecognizer(ExtendedRecognizer):
         if tempos.ndim != 1 or not tempos.size or not np.all(np.isfinite(tempos) & (tempos > 0)):
             raise RecognizerInputError(f"prefix_tempos must be positive time-scales, got {prefix_tempos!r}")
         self.prefix_weight, self.prefix_tempos = w, tempos
-        self._tpl, self._valid = self.templates.stacked(library.behaviours_)
+        tpl, self._valid = self.templates.stacked(library.behaviours_)  # (B, N, L, D), (B, N)
         self._frame_scale = self.templates.rate_hz / float(self.rate_hz)  # template frames per stream frame
+        self._tpl = np.ascontiguousarray(np.swapaxes(tpl, 1, 2))  # (B, L, N, D): one gather per frame
+        self._tpl_c = np.ascontiguousarray(np.transpose(tpl, (0, 3, 2, 1)))  # (B, D, L, N), component-major
 
     def start(self, t0, hand_position, objects, hand_velocity):
         self._prefix = None
         super().start(t0, hand_position, objects, hand_velocity)
-        n = len(self.object_names)
-        self._beh = np.array([self.library.behaviours_.index(b) for b, _ in self.labels])
-        self._goal = self.goals[np.arange(len(self.labels)) % n]  # (H, D)
-        B, N, L, D = self._tpl.shape
-        self._prefix = np.zeros((len(self.labels), N, self.prefix_tempos.size))
-        self._mask = np.where(self._valid[self._beh], 0.0, np.inf)[:, :, None]  # (H, N, 1)
-        self._groups = [(b, np.flatnonzero(self._beh == b)) for b in np.unique(self._beh)]
+        self._start_prefix()
         self._add_prefix(float(t0), np.asarray(hand_position, dtype=float))
         self._errors = self._pool()
         return self._state(float(t0))
 
+    def _start_prefix(self) -> None:
+        """Empty prefix sums for the episode's objects (``self.goals``, m).
+
+        A few hypotheses: the sums P (B, n, S * N) themselves, column s * N + template. Many: per behaviour and
+        (tempo, template), with u_k = x_k - g0 - m(s t_k) (g0 the objects' mean) and c the frame scale, the sums
+        W = [sum c u_k; sum c |u_k|^2] (B, D + 1, S * N) and C = sum c, so that with g' = g_o - g0
+        P = sum c |u_k - g'|^2 = [-2 g', 1] . W + C |g'|^2: a frame costs O(S N), not O(n S N), and the scores
+        are one product per behaviour (:meth:`prefix_scores`). Templates that pad a behaviour's list never win.
+        """
+        n = len(self.object_names)
+        B, L, N, D = self._tpl.shape
+        S = self.prefix_tempos.size
+        self._prefix_tempo_list = [float(s) for s in self.prefix_tempos]
+        invalid = np.broadcast_to(~self._valid[:, None, :], (B, S, N)).reshape(B, 1, S * N)
+        self._many = B * n > SMALL_HYPOTHESES
+        if not self._many:
+            self._goal4 = np.broadcast_to(self.goals[None, :, None, :], (B, n, 1, D)).copy()  # (B, n, 1, D)
+            self._prefix = np.where(np.broadcast_to(invalid, (B, n, S * N)), np.inf, 0.0)
+            return
+        self._g0 = self.goals.mean(axis=0)
+        gp = self.goals - self._g0
+        self._gsq = np.tile((gp * gp).sum(axis=1), B)  # |g'|^2 per hypothesis
+        self._G = torch.from_numpy(np.concatenate([-2.0 * gp, np.ones((n, 1))], axis=1))  # (n, D + 1)
+        self._prefix = np.zeros((B, D + 1, S * N))
+        self._prefix[:, D:] = np.where(invalid, self.PADDING_COST, 0.0)
+        self._W = torch.from_numpy(self._prefix)
+        self._C = 0.0
+        self._score_buf = torch.empty((n, S * N), dtype=torch.float64)
+
     def _add_prefix(self, t: float, x: np.ndarray) -> None:
         """Add one observed frame (time s, position m) to every hypothesis' prefix sums."""
-        B, N, L, D = self._tpl.shape
-        k = np.minimum(np.rint(self.prefix_tempos * (t - self.t0) * self.templates.rate_hz).astype(int), L - 1)
-        tk = self._tpl[:, :, k].reshape(B, -1, D)  # (B, N * S, D): every template at every tempo's time
-        rel = x[None, :] - self._goal  # (H, D)
-        if len(rel) <= SMALL_HYPOTHESES:  # a few hypotheses: one gather, one product, fewer numpy calls
-            T = tk[self._beh]  # (H, N * S, D)
-            d = T - rel[:, None, :]
-            self._prefix += self._frame_scale * np.einsum("hnd,hnd->hn", d, d).reshape(self._prefix.shape)
+        B, L, N, D = self._tpl.shape
+        el = t - self.t0
+        rate = self.templates.rate_hz
+        k = [min(int(round(s * el * rate)), L - 1) for s in self._prefix_tempo_list]  # template frame per tempo
+        c = self._frame_scale
+        if not self._many:  # direct differences (exact, >= 0)
+            d = self._tpl[:, k].reshape(B, 1, -1, D) - (x - self._goal4)  # (B, n, S * N, D)
+            self._prefix += c * np.einsum("bhnd,bhnd->bhn", d, d)
             return
-        for b, idx in self._groups:  # |m - r|^2 = |m|^2 - 2 m.r + |r|^2, one matrix product per behaviour
-            T, r = tk[b], rel[idx]
-            d2 = (T * T).sum(1)[None, :] - 2.0 * (r @ T.T) + (r * r).sum(1)[:, None]
-            self._prefix[idx] += self._frame_scale * np.maximum(d2, 0.0).reshape(len(idx), N, -1)
+        u = (x - self._g0)[None, :, None] - self._tpl_c[:, :, k].reshape(B, D, -1)  # (B, D, S * N)
+        W = self._prefix
+        W[:, :D] += c * u
+        W[:, D] += c * np.einsum("bdj,bdj->bj", u, u)
+        self._C += c
 
     def prefix_scores(self) -> np.ndarray:
         """Nearest-demonstration prefix score of every hypothesis, m^2 (shape (H,))."""
-        return (self._prefix + self._mask).min(axis=(1, 2))
+        if not self._many:
+            return self._prefix.min(axis=2).reshape(-1)
+        n = self._G.shape[0]
+        out = np.empty(self._W.shape[0] * n)
+        buf = self._score_buf
+        for b in range(self._W.shape[0]):  # one behaviour at a time: the (n, S N) products stay in the cache
+            torch.mm(self._G, self._W[b], out=buf)
+            torch.amin(buf, dim=1, out=torch.from_numpy(out[b * n : (b + 1) * n]))
+        out += self._C * self._gsq
+        return np.maximum(out, 0.0)
 
     def update(self, t, hand_position):
         """Add one observed frame (time s, hand position m; NaN = occluded, skipped) and return the new state."""

@@ -8,9 +8,11 @@ compared with the observation when frame k + l arrives, for the leads l = 1..H (
 l = H (``leads="last"``). Several predictions therefore mature at each frame.
 
 Implementation: a pipeline of H in-flight predictions per hypothesis. Each frame advances all of them by one
-step in a single batched evaluation of the m forcing networks (``m x (H n S)`` states), compares the matured
-ones, frees those of lead H and starts a new one from the observed state. The per-frame cost is one RK4 step
-(4 network evaluations) of ``H n S`` states per behaviour, independent of the elapsed time.
+step in a single batched evaluation of the m forcing networks (``m x (H n S)`` states, component-major so that
+the arithmetic runs over contiguous rows; :class:`FusedStepper`), compares the matured ones, frees those of
+lead H and starts a new one from the observed state: the predictions continue, they are not recomputed. The
+per-frame cost is one integration step (4 network evaluations with RK4, 2 with the midpoint rule) of ``H n S``
+states per behaviour, independent of the elapsed time.
 
 Occluded frames: the pipeline advances by ``round((t - t_prev) / dt)`` steps, so predictions keep their time
 grid; predictions that would pass lead H during a gap expire unscored.
@@ -78,9 +80,10 @@ class ReanchoredRollout(RolloutPolicy):
         m, n, dim = len(library.behaviours_), self.goals.shape[0], self.goals.shape[1]
         H, S = self.horizon, self.tempos.size
         self.m, self.n, self.dim = m, n, dim
-        # joint state of the in-flight predictions: object-centred positions (m) and nominal velocities
-        # (velocity / tempo, m/s) in the last axis
-        self._y = np.zeros((m, H, n, S, 2 * dim))
+        # joint state of the in-flight predictions, component-major (m, 2D, H, n, S): object-centred positions (m)
+        # and nominal velocities (velocity / tempo, m/s); ``_y`` (m, H, n, S, 2D), ``_x`` and ``_u`` are views
+        self._yc = np.zeros((m, 2 * dim, H, n, S))
+        self._y = self._yc.transpose(0, 2, 3, 4, 1)
         self._x, self._u = self._y[..., :dim], self._y[..., dim:]
         self._age = np.full(H, -1, dtype=int)  # frames since each slot was started; -1 = free
         self._h = (
@@ -90,16 +93,20 @@ class ReanchoredRollout(RolloutPolicy):
         )
         self._stepper = FusedStepper(self.forcing, m, H * n * S, dim, self._h, library.K, library.D, self.integrator)
         self._goals_b = self.goals[None, None, :, None, :]  # (1, 1, n, 1, D) for the world-frame output
-        self._inv_tempo = (1.0 / self.tempos)[:, None]
+        self._goals_t = self.goals.T.copy()  # (D, n)
         self._t = float(t0)
         self._spawn(np.asarray(x0, float), np.asarray(v0, float))
 
     def _spawn(self, x: np.ndarray, v: np.ndarray) -> None:
+        """Start a prediction from the observed position ``x`` (m) and velocity ``v`` (m/s) in a free slot (the
+        oldest one when none is free)."""
         age = self._age
         free = np.flatnonzero(age < 0)
         k = int(free[0]) if free.size else int(np.argmax(age))
-        self._x[:, k] = (x[None, :] - self.goals)[None, :, None, :]
-        self._u[:, k] = (v[None, None, :] / self.tempos[:, None])[None, None]
+        d = self.dim
+        slot = self._yc[:, :, k]  # (m, 2D, n, S)
+        slot[:, :d] = (x[:, None] - self._goals_t)[None, :, :, None]
+        slot[:, d:] = (v[:, None] / self.tempos)[None, :, None, :]
         age[k] = 0
 
     def _advance(self, steps: int) -> None:
@@ -110,25 +117,51 @@ class ReanchoredRollout(RolloutPolicy):
         if steps > H:
             age[:] = -1
             return
-        y = self._y.reshape(m, H * n * S, dim2)
+        y = self._yc.reshape(m, dim2, H * n * S)
         for _ in range(steps):
-            self._stepper.step(y)  # in place
+            self._stepper.step_components(y)  # in place
             age[age >= 0] += 1
             age[age > H] = -1
 
-    def predict(self, t, x, v):
+    def _mature(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance the pipeline to time ``t`` (s); the slots whose predictions are due now and their leads
+        (frames), and free the slots of lead H."""
         steps = max(1, int(round((float(t) - self._t) / self.dt)))
         self._advance(steps)
         self._t = float(t)
         age = self._age
-        due = age >= 1 if self.leads == "all" else age == self.horizon
-        out = None
-        if due.any():
-            idx = np.flatnonzero(due)
-            world = self._x[:, idx] + self._goals_b  # (m, L, n, S, D)
-            pred = np.moveaxis(world, 1, 0).reshape(idx.size, self.m * self.n, self.tempos.size, self.dim)
-            out = (pred, age[idx].copy())
+        idx = np.flatnonzero(age >= 1 if self.leads == "all" else age == self.horizon)
+        lead = age[idx]
         age[age >= self.horizon] = -1
+        return idx, lead
+
+    def predict(self, t, x, v):
+        idx, lead = self._mature(t)
+        out = None
+        if idx.size:
+            world = self._x[:, idx] + self._goals_b  # (m, L, n, S, D)
+            pred = world.transpose(1, 0, 2, 3, 4).reshape(idx.size, self.m * self.n, self.tempos.size, self.dim)
+            out = (pred, lead)
+        if v is not None:
+            self._spawn(np.asarray(x, float), np.asarray(v, float))
+        return out
+
+    def predict_distances(self, t, x, v):
+        """:meth:`predict` followed by the Euclidean error of paper equation (6): ``(distance (L, m n, S), lead
+        (L,))`` with the distances (m) between the L predictions due now and the observed position ``x``, or
+        None. The same operations as :class:`~dmp_recognition.recognition.error_models.EuclideanError` on the
+        output of :meth:`predict` (bit-identical), without its intermediate arrays."""
+        idx, lead = self._mature(t)
+        out = None
+        if idx.size:
+            L, m, n, S, D = idx.size, self.m, self.n, self.tempos.size, self.dim
+            X = self._yc[:, :D]  # (m, D, H, n, S), object-centred
+            X = X if L == self.horizon else X[:, :, idx]
+            d = np.empty((L, m, n, S, D))
+            np.add(X.transpose(2, 0, 3, 4, 1), self._goals_b, out=d)  # world frame, as predict
+            d -= x
+            d = d.reshape(L, m * n, S, D)
+            out = (np.sqrt(np.einsum("lhsd,lhsd->lhs", d, d)), lead)
         if v is not None:
             self._spawn(np.asarray(x, float), np.asarray(v, float))
         return out
@@ -140,8 +173,11 @@ class FusedStepper:
     Computes exactly what :func:`~dmp_recognition.recognition.tempo.rk4_step` (or ``midpoint_step``) with
     ``forcing`` = a :class:`~dmp_recognition.dmp.network.StackedForcing` computes (the same floating-point
     operations in the same order: bit-identical results), on the joint state ``y = [x, u]`` with
-    preallocated buffers, no concatenation of the network input and no temporaries: the per-frame cost of the
-    re-anchored modes.
+    preallocated buffers and no temporaries: the per-frame cost of the re-anchored modes. The work is done on
+    component-major states (m, 2D, N) (:meth:`step_components`), where every arithmetic operation runs over
+    contiguous rows of N states and the network is evaluated by
+    :meth:`~dmp_recognition.dmp.network.StackedForcing.forward_components`; :meth:`step` takes the
+    state-major (m, N, 2D) layout of ``rk4_step``.
 
     Parameters
     ----------
@@ -157,43 +193,38 @@ class FusedStepper:
 
     def __init__(self, forcing, m: int, N: int, dim: int, h, K: float, D: float, integrator: str = "rk4") -> None:
         self.K, self.D = float(K), float(D)
+        self._K64 = np.float64(K)  # a float64 scalar: K f is computed in float64 from the float32 network output
         self.dim = dim
         self.integrator = integrator
-        self.h = np.asarray(h, dtype=float)
+        self.forcing = forcing
+        h = np.asarray(h, dtype=float)
+        per_behaviour = h.ndim == 3 and h.shape[0] > 1
+        self.h = np.broadcast_to(h, (m if per_behaviour else 1, N, 1)).transpose(0, 2, 1).copy()  # (m or 1, 1, N)
         self.h_half = 0.5 * self.h
         self.h_sixth = self.h / 6.0
-        self.w, self.b, self.act = forcing.weights, forcing.biases, forcing._act
-        self.last = len(self.w) - 1
-        self.z = np.empty((m, N, 2 * dim), dtype=forcing.dtype)
-        self.hid = [np.empty((m, N, w.shape[2]), dtype=forcing.dtype) for w in self.w]
-        self.f = np.empty((m, N, dim))
-        self.tmp = np.empty((m, N, dim))
-        self.tmp2 = np.empty((m, N, 2 * dim))
-        self.k = [np.empty((m, N, 2 * dim)) for _ in range(4)]  # stage derivatives [u, a]
-        self.y = [np.empty((m, N, 2 * dim)) for _ in range(3)]  # stage states
+        self.bufs = forcing.buffers(N)
+        self.z, self.f32 = self.bufs.input, self.bufs.output  # network input and output, float32
+        self.f = np.empty((m, dim, N))
+        self.tmp = np.empty((m, dim, N))
+        self.tmp2 = np.empty((m, 2 * dim, N))
+        stages = 2 if integrator == "midpoint" else 4
+        self.k = [np.empty((m, 2 * dim, N)) for _ in range(stages)]  # stage derivatives [u; a]
+        self.y = [np.empty((m, 2 * dim, N)) for _ in range(stages - 1)]  # stage states
+        self.yc: np.ndarray | None = None  # component-major copy for :meth:`step`
 
     def _deriv(self, y: np.ndarray, out: np.ndarray) -> None:
-        """out = [v, K (0 - x) - D v + K f([x, v])] for y = [x, v] (dmp_acceleration's operations)."""
+        """out = [v; K (0 - x) - D v + K f([x, v])] for y = [x; v] (m, 2D, N) (dmp_acceleration's operations)."""
         d = self.dim
-        h = self.z
-        h[...] = y  # float64 -> float32, as StackedForcing's asarray
-        for k, (w, b) in enumerate(zip(self.w, self.b)):
-            o = self.hid[k]
-            np.matmul(h, w, out=o)
-            o += b
-            if k < self.last:
-                self.act(o)
-            h = o
-        f = self.f
-        f[...] = h  # float32 -> float64, as StackedForcing's astype
-        x, v = y[..., :d], y[..., d:]
-        out[..., :d] = v
-        a = out[..., d:]
+        self.z[...] = y  # float64 -> float32, as StackedForcing's conversion
+        self.forcing.forward_components(self.bufs)
+        x, v = y[:, :d], y[:, d:]
+        out[:, :d] = v
+        a = out[:, d:]
         np.multiply(x, -self.K, out=a)  # == K * (0 - x) bit for bit (negation is exact)
         np.multiply(self.D, v, out=self.tmp)
         a -= self.tmp
-        f *= self.K
-        a += f
+        np.multiply(self.f32, self._K64, out=self.f)  # exact float32 -> float64, then K f in float64
+        a += self.f
 
     def _axpy(self, base: np.ndarray, hh: np.ndarray, k: np.ndarray, out: np.ndarray) -> np.ndarray:
         """out = base + hh * k."""
@@ -203,14 +234,26 @@ class FusedStepper:
 
     def step(self, y: np.ndarray) -> None:
         """Advance the joint states ``y = [x, u]`` (m, N, 2D; object-centred m, nominal m/s) one step, in place."""
-        k1, k2, k3, k4 = self.k
-        y2, y3, y4 = self.y
+        if self.yc is None:
+            self.yc = np.empty(self.tmp2.shape)
+        yc = self.yc
+        yc[...] = np.swapaxes(y, 1, 2)
+        self.step_components(yc)
+        y[...] = np.swapaxes(yc, 1, 2)
+
+    def step_components(self, y: np.ndarray) -> None:
+        """Advance component-major joint states ``y = [x; u]`` (m, 2D, N; object-centred m, nominal m/s) one
+        step, in place."""
+        k1, k2 = self.k[:2]
+        y2 = self.y[0]
         self._deriv(y, k1)
         if self.integrator == "midpoint":
             self._deriv(self._axpy(y, self.h_half, k1, y2), k2)
             np.multiply(self.h, k2, out=self.tmp2)
             y += self.tmp2
             return
+        k3, k4 = self.k[2:]
+        y3, y4 = self.y[1:]
         self._deriv(self._axpy(y, self.h_half, k1, y2), k2)
         self._deriv(self._axpy(y, self.h_half, k2, y3), k3)
         self._deriv(self._axpy(y, self.h, k3, y4), k4)
