@@ -24,6 +24,8 @@ from dmp_recognition.recognition.fusion import FusedRecognizer, PrefixTemplates,
 from dmp_recognition.recognition.recognizer import recognize_trial
 from dmp_recognition.ros.params import ParameterError, load_params
 
+pytestmark = pytest.mark.training  # every test here trains networks (or uses a fixture that does)
+
 TINY = ["--max-epochs", "30", "--rollout-epochs", "3", "--multistep-epochs", "3", "--quiet"]
 
 

@@ -22,6 +22,8 @@ from dmp_recognition.dmp.multistep import (
 )
 from dmp_recognition.recognition.tempo import INTEGRATORS
 
+pytestmark = pytest.mark.training  # every test here trains networks (or uses a fixture that does)
+
 
 @pytest.fixture(scope="module")
 def demos():

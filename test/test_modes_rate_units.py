@@ -59,6 +59,7 @@ def test_validation_split_is_stored_by_trial_id(reaching_model, reaching_set):
         cmp.validation_split(legacy, reaching_set.train)
 
 
+@pytest.mark.training
 def test_training_stores_rate_units_and_split(reaching_set, tmp_path):
     train = [t for t in reaching_set.train if t.behaviour in ("R", "D")][:12]
     lib = BehaviourLibrary(max_epochs=20, val_fraction=0.25, progress=False).fit(demonstrations_from_trials(train))

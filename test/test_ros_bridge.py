@@ -142,6 +142,7 @@ def test_node_startup_checks(tmp_path):
     assert pipe.threshold == 2.2 and pipe.library.behaviours_ == ["R", "D", "L"]
 
 
+@pytest.mark.training
 def test_load_library_refuses_a_2d_model(tmp_path):
     import numpy as np
 

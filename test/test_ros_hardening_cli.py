@@ -36,6 +36,7 @@ def test_generate_over_an_existing_trial_folder_needs_force_and_keeps_a_backup(t
     assert run_cli(generate.main, ["--out", str(tmp_path / "empty"), "--repetitions", "1"]) == 0
 
 
+@pytest.mark.training
 def test_train_never_replaces_a_model_without_force(small_data, tmp_path, capsys):
     out = tmp_path / "model"
     args = ["--data", str(small_data), "--out", str(out), "--max-epochs", "20", "--quiet"]

@@ -14,6 +14,8 @@ from dmp_recognition.dmp.library import BehaviourLibrary, demonstrations_from_tr
 from dmp_recognition.evaluation import comparison as cmp
 from dmp_recognition.evaluation import comparison_transfer as ct
 
+pytestmark = pytest.mark.training  # every test here trains networks (or uses a fixture that does)
+
 
 @pytest.fixture(scope="module")
 def setup():
