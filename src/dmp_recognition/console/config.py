@@ -16,6 +16,8 @@ from pydantic import AfterValidator, Field
 from pydantic_core import PydanticCustomError
 
 from dmp_recognition import schema
+from dmp_recognition.preprocessing import DEFAULT_SPEED_THRESHOLD, VELOCITY_WINDOW_FRAMES
+from dmp_recognition.recognition import episodes as ep
 
 
 class ConsoleConfigError(schema.ConfigError):
@@ -106,8 +108,8 @@ class DisplaySection:
 class EpisodeSection:
     """Fallbacks for the recognizer's segmentation parameters (s)."""
 
-    rest_duration: Seconds = 0.3
-    max_episode_duration: Seconds = 5.0
+    rest_duration: Seconds = ep.REST_DURATION_S
+    max_episode_duration: Seconds = ep.MAX_EPISODE_DURATION_S
 
 
 @schema.section
@@ -122,10 +124,10 @@ class RecordingParameters:
         Annotated[float, Field(ge=0, le=1)], Annotated[float, Field(ge=0, le=1)], Annotated[float, Field(ge=0, le=1)]
     ] = (0.6, 0.2, 0.2)
     split_seed: Annotated[int, Field(ge=0)] = 0
-    speed_threshold: Annotated[float, Field(gt=0, le=10)] = 0.05
-    confirm_frames: Annotated[int, Field(gt=0, le=1000)] = 3
-    rest_duration: Seconds = 0.3
-    velocity_window: Annotated[int, Field(ge=2, le=1000)] = 5
+    speed_threshold: Annotated[float, Field(gt=0, le=10)] = DEFAULT_SPEED_THRESHOLD
+    confirm_frames: Annotated[int, Field(gt=0, le=1000)] = ep.CONFIRM_FRAMES
+    rest_duration: Seconds = ep.REST_DURATION_S
+    velocity_window: Annotated[int, Field(ge=2, le=1000)] = VELOCITY_WINDOW_FRAMES
     pre_roll: NonNegSeconds = 1.0
     post_roll: NonNegSeconds = 0.3
     pad: NonNegSeconds = 0.5

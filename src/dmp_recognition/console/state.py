@@ -41,6 +41,7 @@ from dmp_recognition.console.views import (
     _values,
 )
 from dmp_recognition.rate_meter import RateMeter
+from dmp_recognition.recognition import episodes as ep
 
 
 class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, WorkflowPanel):
@@ -76,8 +77,8 @@ class ConsoleState(LinkPanel, MocapPanel, RecognitionPanel, RobotPanel, Workflow
         controller_node: str = "/icub_controller",
         rate_window: float = 2.0,
         stale_after: float = 1.0,
-        rest_duration: float = 0.3,
-        max_episode_duration: float = 5.0,
+        rest_duration: float = ep.REST_DURATION_S,
+        max_episode_duration: float = ep.MAX_EPISODE_DURATION_S,
         log_lines: int = 2000,
         expected_rate: float = 30.0,
         diagnostics_timeout: float = 3.0,

@@ -39,8 +39,8 @@ import numpy as np
 from dmp_recognition.datasets.trials import Trial, TrialFormatError, TrialSet, write_trials
 from dmp_recognition.mocap.config import DEFAULT_FRAMES_CHANNEL, DEFAULT_SIM_EVENTS_CHANNEL
 from dmp_recognition.mocap.errors import LogToolError
+from dmp_recognition.preprocessing import DEFAULT_SPEED_THRESHOLD
 
-DEFAULT_SPEED_THRESHOLD = 0.05  # m/s, the paper's trimming threshold
 DEFAULT_MIN_REST_S = 0.3
 DEFAULT_MIN_MOTION_S = 0.3
 DEFAULT_PAD_S = 0.5
@@ -566,8 +566,6 @@ def log_to_trials(
     """
     segments, skipped, grid = segment_log(log, wrist=wrist, **segment_kw)
     if not segments:
-        from dmp_recognition.preprocessing import DEFAULT_SPEED_THRESHOLD
-
         threshold = segment_kw.get("speed_threshold", DEFAULT_SPEED_THRESHOLD)
         raise LogToolError(f"no motion of {wrist!r} above {threshold} m/s in the log")
     objects = [n for n in log.names if n != wrist] if objects is None else list(objects)

@@ -20,6 +20,11 @@ import numpy as np
 from dmp_recognition import preprocessing as pp
 from dmp_recognition.recognition.recognizer import Decision, FrameOrderError, OnlineRecognizer, RecognitionState
 
+# segmentation defaults, defined once (the node's ~segmentation/*, the console, the log tools use these)
+CONFIRM_FRAMES = 3  # frames above / below the speed threshold that confirm an onset / a rest
+REST_DURATION_S = 0.3  # s of rest that end an episode
+MAX_EPISODE_DURATION_S = 5.0  # s: a longer episode is ended undecided
+
 IDLE, OBSERVING, DECIDED = "idle", "observing", "decided"
 
 
@@ -62,9 +67,9 @@ class MotionSegmenter:
     def __init__(
         self,
         speed_threshold: float = pp.DEFAULT_SPEED_THRESHOLD,
-        confirm_frames: int = 3,
-        rest_duration: float = 0.3,
-        velocity_window: int = 5,
+        confirm_frames: int = CONFIRM_FRAMES,
+        rest_duration: float = REST_DURATION_S,
+        velocity_window: int = pp.VELOCITY_WINDOW_FRAMES,
     ) -> None:
         if speed_threshold <= 0 or confirm_frames < 1 or rest_duration < 0 or velocity_window < 2:
             raise ValueError("need speed_threshold > 0, confirm_frames >= 1, rest_duration >= 0, velocity_window >= 2")
@@ -155,7 +160,10 @@ class EpisodeRunner:
     """
 
     def __init__(
-        self, recognizer: OnlineRecognizer, segmenter: MotionSegmenter | None = None, max_episode_duration: float = 5.0
+        self,
+        recognizer: OnlineRecognizer,
+        segmenter: MotionSegmenter | None = None,
+        max_episode_duration: float = MAX_EPISODE_DURATION_S,
     ) -> None:
         self.recognizer = recognizer
         self.segmenter = segmenter or MotionSegmenter()

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from dmp_recognition import paths
+from dmp_recognition.recognition import episodes as ep
 
 SIM_CHANNEL = "VZ4000_SIM_TRIALS"
 REPORT_DELAY_S = 3.0  # after the last trial, wait this long for its reaction events
@@ -208,8 +209,8 @@ class DemoMonitor:
         speed: float = 1.0,
         printer=print,
         live: bool = False,
-        rest_duration: float = 0.3,
-        max_episode_duration: float = 5.0,
+        rest_duration: float = ep.REST_DURATION_S,
+        max_episode_duration: float = ep.MAX_EPISODE_DURATION_S,
     ) -> None:
         self.trials_by_id = trials_by_id
         self.speed = float(speed)

@@ -24,7 +24,8 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, StringConstraints
 
 from dmp_recognition import paths, schema
-from dmp_recognition.preprocessing import DEFAULT_SPEED_THRESHOLD
+from dmp_recognition.preprocessing import DEFAULT_SPEED_THRESHOLD, VELOCITY_WINDOW_FRAMES
+from dmp_recognition.recognition import episodes as ep
 
 TIME_SOURCES = ("auto", "device", "host")
 STAMP_SOURCES = ("host", "receive")
@@ -87,10 +88,10 @@ class SegmentationParams:
     """
 
     speed_threshold: Annotated[float, Field(gt=0, le=10)] = DEFAULT_SPEED_THRESHOLD
-    confirm_frames: Annotated[int, Field(ge=1, le=100)] = 3
-    rest_duration: Annotated[float, Field(ge=0, le=MAX_EPISODE_S)] = 0.3
-    velocity_window: Annotated[int, Field(ge=2, le=1000)] = 5
-    max_episode_duration: Annotated[float, Field(gt=0, le=MAX_EPISODE_S)] = 5.0
+    confirm_frames: Annotated[int, Field(ge=1, le=100)] = ep.CONFIRM_FRAMES
+    rest_duration: Annotated[float, Field(ge=0, le=MAX_EPISODE_S)] = ep.REST_DURATION_S
+    velocity_window: Annotated[int, Field(ge=2, le=1000)] = VELOCITY_WINDOW_FRAMES
+    max_episode_duration: Annotated[float, Field(gt=0, le=MAX_EPISODE_S)] = ep.MAX_EPISODE_DURATION_S
     track_loss_reset: Seconds | None = 0.15
 
 
