@@ -357,25 +357,11 @@ class BehaviourLibrary:
     def _torch_rollout(
         self, net: ForcingNetwork, x0: torch.Tensor, v0: torch.Tensor, steps: int, dt: float
     ) -> torch.Tensor:
-        """Differentiable RK4 integration of eq. (1), same scheme as :func:`~dmp_recognition.dmp.rollout.rollout`."""
-        K, D = self.K, self.D
+        """Differentiable RK4 integration of eq. (1), same scheme as :func:`~dmp_recognition.dmp.rollout.rollout`:
+        positions (N, steps + 1, D), m, the start included."""
+        from dmp_recognition.dmp.multistep import torch_predictions  # the one torch integrator (imports this module)
 
-        def acc(x, v):
-            return -K * x - D * v + K * net(torch.cat([x, v], dim=-1))
-
-        x, v, out = x0, v0, [x0]
-        for _ in range(steps):
-            a1 = acc(x, v)
-            x2, v2 = x + 0.5 * dt * v, v + 0.5 * dt * a1
-            a2 = acc(x2, v2)
-            x3, v3 = x + 0.5 * dt * v2, v + 0.5 * dt * a2
-            a3 = acc(x3, v3)
-            x4, v4 = x + dt * v3, v + dt * a3
-            a4 = acc(x4, v4)
-            x = x + (dt / 6.0) * (v + 2 * v2 + 2 * v3 + v4)
-            v = v + (dt / 6.0) * (a1 + 2 * a2 + 2 * a3 + a4)
-            out.append(x)
-        return torch.stack(out, dim=1)
+        return torch.cat([x0[:, None], torch_predictions(net, x0, v0, steps, dt, self.K, self.D, "rk4")], dim=1)
 
     def _finetune_rollouts(
         self, net: ForcingNetwork, train: list, val: list, zt: torch.Tensor, ft: torch.Tensor, bar
