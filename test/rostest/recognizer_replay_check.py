@@ -146,7 +146,9 @@ class RecognizerReplayCheck(unittest.TestCase):
                     tcp_nodelay=True,
                 )
             )
-        else:
+        else:  # replay.launch gives the node a private URL; never listen on the shared default group
+            if not cls.params.input.lcm_url:
+                raise RuntimeError("the recognizer has no ~input/lcm_url: the replay must run on a private LCM URL")
             cls.lcm_thread.start()
         cls.ready = rospy.Service("~ready", Trigger, lambda _r: TriggerResponse(success=True, message="ready"))
         # wait for the replay: every frame answered, then quiet
@@ -163,7 +165,7 @@ class RecognizerReplayCheck(unittest.TestCase):
 
     @classmethod
     def _listen_lcm(cls):
-        lc = lcm.LCM(cls.params.input.lcm_url) if cls.params.input.lcm_url else lcm.LCM()
+        lc = lcm.LCM(cls.params.input.lcm_url)  # a private URL, checked in setUpClass
 
         lc.subscribe(cls.params.input.channel, lambda _channel, _data: cls._on_input(None))
         while not cls.lcm_stop.is_set():
