@@ -257,38 +257,17 @@ class FusedRejectRecognizer(FusedRecognizer):
 
 def build_fused_reject(library, p: dict, timing, frames, rollout_horizon) -> FusedRejectRecognizer:
     """The factory's builder of mode ``fused_reject`` (the fused mode's parameters plus the reject curve)."""
-    from dmp_recognition.recognition.error_models import EuclideanError
-    from dmp_recognition.recognition.fusion import PrefixTemplatesError
+    from dmp_recognition.recognition.fusion import fused_arguments
     from dmp_recognition.recognition.modes import ModeError
-    from dmp_recognition.recognition.reanchored import ReanchoredRollout
 
-    if p["templates"] is None:
-        raise PrefixTemplatesError("mode 'fused_reject' needs `templates`: PrefixTemplates or their JSON file")
-    if frames is None and rollout_horizon is None:
-        frames = p["horizon"]
-    H, H_model = timing.horizon(frames, rollout_horizon)
-    policy = ReanchoredRollout(
-        horizon=H, leads=p["leads"], dt=1.0 / timing.rate, integrator=p["integrator"], tempos=p["tempos"]
-    )
+    kwargs = fused_arguments(p, timing, frames, rollout_horizon, mode="fused_reject")
     try:
         return FusedRejectRecognizer(
             library,
             reject_curve=p["reject_curve"],
             reject_threshold=p["reject_threshold"],
             reject_min_frames=p["reject_min_frames"],
-            templates=p["templates"],
-            prefix_weight=p["prefix_weight"],
-            prefix_tempos=p["prefix_tempos"],
-            threshold=float(p["threshold"]),
-            rollout_policy=policy,
-            error_model=EuclideanError(),
-            score_scale=timing.score_scale(p["leads"], H, H_model),
-            rate_hz=timing.rate,
-            onset_prior=p["onset_prior"],
-            onset_prior_weight=float(p["onset_prior_weight"]),
-            rest_check=p["rest_check"],
-            tempo_pooling=p["tempo_pooling"],
-            velocity_window=timing.velocity_window(),
+            **kwargs,
         )
     except (RecognizerInputError, RejectCurveError) as exc:
         raise ModeError(f"mode 'fused_reject': {exc}") from None

@@ -387,46 +387,47 @@ def _forced_at(forced: dict, fraction: float) -> float:
     return float(forced[min(forced, key=lambda k: abs(float(k) - fraction))])
 
 
-def build_fused(library, p: dict, timing, frames, rollout_horizon) -> FusedRecognizer:
-    """The factory's builder of mode ``fused``: the re-anchored generative scores (Euclidean) of ``p`` plus the
-    prefix score; ``timing`` converts frames between the model's rate and the stream's (see the factory)."""
+def fused_arguments(p: dict, timing, frames, rollout_horizon, mode: str = "fused") -> dict:
+    """Keyword arguments of :class:`FusedRecognizer` (and of its reject variant) from the factory's parameters
+    ``p``: the re-anchored generative scores (Euclidean) plus the prefix score; ``timing`` converts frames between
+    the model's rate and the stream's (see the factory)."""
+    from dmp_recognition.recognition.error_models import EuclideanError
     from dmp_recognition.recognition.reanchored import ReanchoredRollout
 
     if p["templates"] is None:
-        raise PrefixTemplatesError("mode 'fused' needs `templates`: PrefixTemplates or the path of their JSON file")
+        raise PrefixTemplatesError(f"mode {mode!r} needs `templates`: PrefixTemplates or the path of their JSON file")
     if frames is None and rollout_horizon is None:
         frames = p["horizon"]
     H, H_model = timing.horizon(frames, rollout_horizon)
     policy = ReanchoredRollout(
         horizon=H, leads=p["leads"], dt=1.0 / timing.rate, integrator=p["integrator"], tempos=p["tempos"]
     )
+    return {
+        "templates": p["templates"],
+        "prefix_weight": p["prefix_weight"],
+        "prefix_tempos": p["prefix_tempos"],
+        "threshold": float(p["threshold"]),
+        "rollout_policy": policy,
+        "error_model": EuclideanError(),
+        "score_scale": timing.score_scale(p["leads"], H, H_model),
+        "rate_hz": timing.rate,
+        "onset_prior": p["onset_prior"],
+        "onset_prior_weight": float(p["onset_prior_weight"]),
+        "rest_check": p["rest_check"],
+        "tempo_pooling": p["tempo_pooling"],
+        "velocity_window": timing.velocity_window(),
+    }
+
+
+def build_fused(library, p: dict, timing, frames, rollout_horizon) -> FusedRecognizer:
+    """The factory's builder of mode ``fused`` (:func:`fused_arguments`)."""
+    kwargs = fused_arguments(p, timing, frames, rollout_horizon)
     try:
-        return _fused(library, p, timing, policy, H, H_model)
+        return FusedRecognizer(library, **kwargs)
     except RecognizerInputError as exc:
         from dmp_recognition.recognition.modes import ModeError
 
         raise ModeError(f"mode 'fused': {exc}") from None
-
-
-def _fused(library, p: dict, timing, policy, H: int, H_model: float) -> FusedRecognizer:
-    from dmp_recognition.recognition.error_models import EuclideanError
-
-    return FusedRecognizer(
-        library,
-        templates=p["templates"],
-        prefix_weight=p["prefix_weight"],
-        prefix_tempos=p["prefix_tempos"],
-        threshold=float(p["threshold"]),
-        rollout_policy=policy,
-        error_model=EuclideanError(),
-        score_scale=timing.score_scale(p["leads"], H, H_model),
-        rate_hz=timing.rate,
-        onset_prior=p["onset_prior"],
-        onset_prior_weight=float(p["onset_prior_weight"]),
-        rest_check=p["rest_check"],
-        tempo_pooling=p["tempo_pooling"],
-        velocity_window=timing.velocity_window(),
-    )
 
 
 def fused_leads_per_frame(dynamics: dict) -> int:
