@@ -96,6 +96,7 @@ def main() -> None:
         f"{sys.version.split()[0]}, numpy {np.__version__}, torch {torch.__version__}; load average "
         + " ".join(f"{v:.2f}" for v in os.getloadavg())
     )
+    print(machine_figures(), flush=True)
     templates = synthetic_templates(lib, rng)
     curve = RejectCurve(values=np.full(60, 4.5), rate_hz=30.0, residual_mean_m=0.004, reject_threshold=2.0)
     for rate, H in ((r, h) for r in args.rates for h in args.horizons):
@@ -151,6 +152,47 @@ def main() -> None:
         print()
     if not getattr(args, "profile", False):
         boundary_costs(lib, small, big, args.repeats)
+
+
+def machine_figures() -> str:
+    """What sets the per-frame cost on this machine, to compare figures taken on different CPUs: the CPU, the
+    cost of one small numpy call (us; the few-hypothesis cost is made of them), float32 batched-product throughput
+    at the shape of the forcing networks' hidden layer (GFLOP/s), and torch's tanh and logistic function per
+    element (ns)."""
+    import platform
+
+    import torch
+
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+
+    def best(f, n: int) -> float:
+        f()
+        runs = []
+        for _ in range(5):
+            t = time.perf_counter()
+            for _ in range(n):
+                f()
+            runs.append((time.perf_counter() - t) / n)
+        return min(runs)
+
+    a = np.zeros(3)
+    call_us = best(lambda: np.add(a, a, out=a), 20000) * 1e6
+    h = torch.rand(3, 3006, 32)
+    w, out = torch.rand(3, 32, 32), torch.empty(3, 3006, 32)
+    gflops = 2 * h.numel() * 32 / best(lambda: torch.bmm(h, w, out=out), 50) / 1e9
+    tanh_ns = best(lambda: torch.tanh(h, out=out), 20) / h.numel() * 1e9
+    sigm_ns = best(lambda: torch.sigmoid(h, out=out), 20) / h.numel() * 1e9
+    return (
+        f"machine: {model}, {os.cpu_count()} CPUs; numpy call {call_us:.2f} us, float32 products "
+        f"{gflops:.1f} GFLOP/s, torch tanh {tanh_ns:.2f} ns and logistic {sigm_ns:.2f} ns per element"
+    )
 
 
 def profile(rec, objects, frames: int, name: str, top: int = 12) -> None:

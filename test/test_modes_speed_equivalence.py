@@ -85,6 +85,37 @@ def test_stacked_forcing_equals_the_torch_modules(hidden, N):
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-5)  # float32 layers
 
 
+@pytest.mark.parametrize("hidden", [(16,), (32, 32), (8, 8, 8)])
+def test_logistic_form_is_the_same_function(hidden):
+    """The torch path's logistic layers (tanh(a) = 2 sigma(2 a) - 1 folded into the weights) compute the tanh
+    network's function: in float64 the two agree to rounding, and with no hidden layer nothing changes."""
+    from dmp_recognition.dmp.network import logistic_form
+
+    rng = np.random.default_rng(len(hidden))
+    widths = [7, *hidden, 3]
+    ws = [rng.normal(0, 1.0, (2, a, b)) for a, b in zip(widths[:-1], widths[1:])]
+    bs = [rng.normal(0, 1.0, (2, 1, b)) for b in widths[1:]]
+    z = rng.normal(0, 2.0, (2, 50, 7))
+
+    def run(weights, biases, act):
+        h = z
+        for k, (w, b) in enumerate(zip(weights, biases)):
+            h = h @ w + b
+            if k < len(weights) - 1:
+                h = act(h)
+        return h
+
+    want = run(ws, bs, np.tanh)
+    lw, lb = logistic_form(ws, bs)
+    got = run(lw, lb, lambda a: 1.0 / (1.0 + np.exp(-a)))
+    assert np.abs(want).max() > 1.0  # a non-trivial function
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+    assert not np.allclose(lw[0], ws[0])  # the weights did change
+    w1, b1 = logistic_form(ws[:1], bs[:1])
+    np.testing.assert_array_equal(w1[0], ws[0])
+    np.testing.assert_array_equal(b1[0], bs[0])
+
+
 @pytest.mark.parametrize("integrator", ["rk4", "midpoint"])
 def test_stepper_is_bit_identical_with_torch_products(integrator):
     """As test_modes_fastpath's bit-identity test, with enough states per network for the torch products."""

@@ -3,8 +3,10 @@
 Training uses torch modules; online rollouts use :class:`StackedForcing`, the same networks' weights stacked over
 behaviours (float32) and evaluated with batched matrix products on preallocated buffers (torch's from
 ``TORCH_MIN_STATES`` states per network, numpy's below), so all m behaviours x n objects are evaluated in one call
-without per-module overhead. The products use torch's intra-op threads (``OMP_NUM_THREADS``): on a shared machine
-one thread is fastest, as the recognizer node sets.
+without per-module overhead. The torch path evaluates tanh hidden layers in their logistic form
+(:func:`logistic_form`: the same function, and the logistic function costs torch half of what its tanh does on
+CPUs where tanh is not vectorised). The products use torch's intra-op threads (``OMP_NUM_THREADS``): on a shared
+machine one thread is fastest, as the recognizer node sets.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ ACTIVATIONS = {
     "tanh": (nn.Tanh, torch.Tensor.tanh_, lambda a: np.tanh(a, out=a)),
     "relu": (nn.ReLU, torch.Tensor.relu_, lambda a: np.maximum(a, 0.0, out=a)),
 }
-TORCH_MIN_STATES = 128  # states per network from which StackedForcing evaluates with torch
+TORCH_MIN_STATES = 16  # states per network from which StackedForcing evaluates with torch
 
 
 class ForcingNetwork(nn.Module):
@@ -97,7 +99,6 @@ class StackedForcing:
         if len(shapes) != 1:
             raise ValueError(f"networks must share dim, hidden widths and activation, got {shapes}")
         self.dim, self.hidden, activation = shapes.pop()
-        self._act = ACTIVATIONS[activation][1]
         self.weights: list[np.ndarray] = []
         self.biases: list[np.ndarray] = []
         linears = [[m for m in net.net if isinstance(m, nn.Linear)] for net in networks]
@@ -117,6 +118,11 @@ class StackedForcing:
         # fold the output de-standardisation into the last layer
         self.weights[-1] = self.weights[-1] * self.out_std
         self.biases[-1] = self.biases[-1] * self.out_std + self.out_mean
+        # the torch path evaluates tanh layers as logistic ones (:func:`logistic_form`, folded in float64)
+        t_weights, t_biases, self._act = self.weights, self.biases, ACTIVATIONS[activation][1]
+        if activation == "tanh" and len(self.weights) > 1:
+            t_weights, t_biases = logistic_form(self.weights, self.biases)
+            self._act = torch.Tensor.sigmoid_
         self.weights = [np.ascontiguousarray(w, dtype=dtype) for w in self.weights]
         self.biases = [np.ascontiguousarray(b, dtype=dtype) for b in self.biases]
         self.dtype = dtype
@@ -124,13 +130,15 @@ class StackedForcing:
         # the evaluated layers: the first takes [x, xdot, 1] (its bias is its last input row), the others
         # (m, in, out) with biases (m, 1, out); the torch path takes its last layer transposed, (m, D, in) and
         # (m, D, 1), so that its output comes out component-major
-        w_first = np.concatenate([self.weights[0], self.biases[0]], axis=1)  # (m, 2D + 1, out)
-        self._np_w = [w_first] + self.weights[1:]
-        self._np_b: list[np.ndarray | None] = [None] + self.biases[1:]
-        self._t_w = [torch.from_numpy(w) for w in self._np_w[:-1]]
-        self._t_b = [None if b is None else torch.from_numpy(b) for b in self._np_b[:-1]]
-        self._t_w.append(torch.from_numpy(np.ascontiguousarray(np.swapaxes(self._np_w[-1], 1, 2))))
-        b_last = self._np_b[-1]
+        self._np_w, self._np_b = _evaluated_layers(self.weights, self.biases)
+        t_w, t_b = _evaluated_layers(
+            [np.ascontiguousarray(w, dtype=dtype) for w in t_weights],
+            [np.ascontiguousarray(b, dtype=dtype) for b in t_biases],
+        )
+        self._t_w = [torch.from_numpy(w) for w in t_w[:-1]]
+        self._t_b = [None if b is None else torch.from_numpy(b) for b in t_b[:-1]]
+        self._t_w.append(torch.from_numpy(np.ascontiguousarray(np.swapaxes(t_w[-1], 1, 2))))
+        b_last = t_b[-1]
         self._t_b.append(None if b_last is None else torch.from_numpy(np.ascontiguousarray(np.swapaxes(b_last, 1, 2))))
         self._act_np = ACTIVATIONS[activation][2]
 
@@ -151,8 +159,9 @@ class StackedForcing:
         """f (m, D, N), m, for the states [x; xdot] (object-centred m, m/s) written into ``bufs.input`` (m, 2D, N),
         with ``bufs`` from :meth:`buffers`; the result is the view ``bufs.output``.
 
-        Batched torch products from ``TORCH_MIN_STATES`` states per network (~1.3x faster than numpy's there,
-        on component-major buffers), numpy's below (fewer microseconds of per-call overhead)."""
+        Batched torch products and logistic layers from ``TORCH_MIN_STATES`` states per network (on component-major
+        buffers; on the 2-core test machine numpy's batched 32 x 32 products and its tanh already cost 2x torch's
+        at 18 states), numpy's below (fewer microseconds of per-call overhead)."""
         if not bufs.tensors:
             self._numpy_layers(bufs.arrays[0], bufs.arrays[1:])
             return bufs.output
@@ -194,6 +203,32 @@ class StackedForcing:
         bufs.input[...] = np.swapaxes(z, 1, 2)  # float64 -> float32
         f = self.forward_components(bufs)
         return np.ascontiguousarray(np.swapaxes(f, 1, 2), dtype=np.float64)
+
+
+def _evaluated_layers(weights: list, biases: list) -> tuple[list, list]:
+    """The layers as evaluated: the first with its bias as the last row of its weights (it takes [z, 1]), the
+    others (m, in, out) with biases (m, 1, out)."""
+    w_first = np.concatenate([weights[0], biases[0]], axis=1)  # (m, 2D + 1, out)
+    return [w_first] + list(weights[1:]), [None] + list(biases[1:])
+
+
+def logistic_form(weights: list, biases: list) -> tuple[list, list]:
+    """Weights and biases (m, in, out) and (m, 1, out) of the same network with every tanh hidden layer written
+    as a logistic one: with tanh(a) = 2 sigma(2 a) - 1, each hidden output h = 2 s - 1 where s = sigma(2 a),
+    so a layer reading h reads s through 2 W and the bias b - W 1, and a hidden layer's own pre-activation is
+    doubled. The same function in exact arithmetic; the logistic function is the cheaper one (torch evaluates
+    tanh per element without vector instructions on some CPUs, 2-3x the cost of its logistic function)."""
+    last = len(weights) - 1
+    out_w, out_b = [], []
+    for k, (w, b) in enumerate(zip(weights, biases)):
+        w, b = np.asarray(w, dtype=np.float64), np.asarray(b, dtype=np.float64)
+        if k > 0:  # reads s = (h + 1) / 2 of the layer before
+            w, b = 2.0 * w, b - w.sum(axis=1, keepdims=True)
+        if k < last:  # its own tanh becomes sigma of twice the pre-activation
+            w, b = 2.0 * w, 2.0 * b
+        out_w.append(w)
+        out_b.append(b)
+    return out_w, out_b
 
 
 class LayerBuffers:
