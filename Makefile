@@ -6,8 +6,10 @@ SHELL := /bin/bash
 .SHELLFLAGS := -eo pipefail -c
 ENV := source tools/env.sh
 DEMO_ARGS ?=
+# pytest-xdist workers for make test / make pytest (auto: one per CPU; 0: the tests run in make's own process)
+PYTEST_WORKERS ?= auto
 
-.PHONY: setup demo test lint typecheck pytest rostest reproduce compare bench fuzz fault soak install lcm-spy clean
+.PHONY: setup demo test test-real-yarp lint typecheck pytest rostest reproduce compare bench fuzz fault soak install lcm-spy clean
 
 setup:
 	bash tools/bootstrap.sh
@@ -35,7 +37,12 @@ typecheck: setup
 
 pytest: setup
 	$(ENV)
-	python -m pytest -q --durations=10 test
+	python -m pytest -q -n $(PYTEST_WORKERS) --durations=10 test
+
+# make test-real-yarp: the YARP backend and the fake against real YARP programs (needs YARP; see docs/icub.md)
+test-real-yarp: setup
+	$(ENV)
+	DMP_REQUIRE_REAL_YARP=1 python -m pytest -q test/test_robot_yarp_likeness.py
 
 rostest: setup
 	$(ENV)
@@ -46,7 +53,7 @@ test: setup
 	ruff check . scripts/*
 	ruff format --check . scripts/*
 	mypy
-	python -m pytest -q --durations=10 test
+	python -m pytest -q -n $(PYTEST_WORKERS) --durations=10 test
 	bash tools/run_rostests.sh
 
 bench: setup

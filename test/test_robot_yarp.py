@@ -126,6 +126,7 @@ def test_controlboard_client_sends_exactly_the_expected_lines(fake):
     np.testing.assert_allclose(enc, [0, 0, 0, 0, 0, 10.0])
     cb.set_ref_speeds([10.0, 10.0, 20.0, 10.0, 10.0, 10.0])
     cb.position_move([0.0, 0.0, 2.0, 0.0, 0.0, 10.0])
+    time.sleep(0.04)  # the device takes the command at its next 20 ms update
     assert cb.motion_done() is False
     time.sleep(0.15)
     assert cb.motion_done() is True

@@ -103,6 +103,7 @@ def test_fake_answers_do_like_d_stamps_from_seq_0_and_acks_q(fake):
     assert f.readline().strip() == b"<ACK>"
     s.sendall(b"d\nset pos 2 200.0\n")  # no limits, no ramp
     assert f.readline().strip() == b"[ok]" and f.readline().strip() == b"<ACK>"
+    time.sleep(0.05)  # taken at the device's next 20 ms update
     s.sendall(b"d\nget enc 2\n")
     assert f.readline().split()[2] == b"200.0"
     f.readline()

@@ -173,8 +173,10 @@ def test_a_launch_argument_typo_stops_roslaunch(tmp_path):
         timeout=120,
     )
     out = r.stdout + r.stderr
+    # run() returning (not its timeout) is roslaunch stopping; its own shutdown message is not checked: roslaunch
+    # 1.16 sometimes dies in its signal handling on the way out (KeyError in pmon's reacquire_signals)
     assert "replay_bag.launch: error: unknown launch argument(s): upsilom (did you mean upsilon?)" in out
-    assert "shutting down" in out.lower() or "shutdown" in out.lower()
+    assert r.returncode != 0 or "shutting down" in out.lower()
 
 
 def test_inspection_nodes_rviz_and_aggregator():

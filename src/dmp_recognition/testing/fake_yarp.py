@@ -14,7 +14,10 @@ What it does like real YARP (by default):
   plain readers (raw face port, gaze ``xd:i`` stream) answer neither;
 - replies ``[is] <vocab> <values> [tsta] <seq> <time> [ok]`` (seq from 0, time with ~20 digits), ``[ok]`` for
   ``set``, ``[fail]`` for a bad joint index on ``set`` / unknown ``get`` vocab, ``[nak]`` for unknown commands;
-  with ``CONNACK`` every reply is followed by ``<ACK>`` and ``q`` is answered by ``<ACK>`` before closing;
+  with ``CONNACK`` every reply is followed by ``<ACK>``, a plain reader answers each message with ``<ACK>`` alone,
+  and ``q`` is answered by ``<ACK>`` before closing;
+- the name server registers itself as ``/root``;
+- ``set icmd cmod <j> <vocab>`` takes any vocab (``[ok]``) and keeps its first 4 characters (``bogus`` -> ``bogu``);
 - no limits and no ramp: targets are applied unclipped and at once; ``set poss`` answers ``[ok]`` in any control
   mode (joints not in position mode do not move); ``get llim`` does not check the joint index;
 - ``dons_always_zero``: ``get dons`` / ``get don`` stay 0 forever (fakeMotionControl);
@@ -25,13 +28,15 @@ Options beyond real YARP: ``ramp=True`` moves joints at their reference speeds (
 injection per port (``fail_next``, ``reply_delay``, ``silent``, ``close_next``, ``classic = False`` for a YARP 4
 style port answering ``[nak]`` to the classic vocabulary). Not modelled: carriers other than text (tcp/fast_tcp
 binary bottles, udp, mcast), port registration by clients, ``state:o`` streaming, real controlboard dynamics
-(acceleration, tracking error, interaction/compliance modes), per-joint ``posd``/``vel`` control, the device's
-~20 ms update lag on encoder reads, and a LAN address in registrations.
+(acceleration, tracking error, interaction/compliance modes), per-joint ``posd``/``vel`` control, and a LAN
+address in registrations. Position commands take effect at the device's next 20 ms update (``update_period``), so
+an encoder read right after one shows the old position, as on YARP 3.12.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import socket
 import threading
 import time
@@ -155,6 +160,11 @@ class FakeYarpNameServer(_LineServer):
     def __init__(self, host: str = HOST, port: int = 0):
         super().__init__("/root", host, port)
         self.registry: dict = {}
+        self._register_self()
+
+    def _register_self(self) -> None:
+        """yarpserver registers itself as ``/root`` (it answers ``query /root`` with its own address)."""
+        self.register("/root", self.host, self.port)
 
     def register(self, name: str, host: str, port: int, carrier: str = "tcp") -> None:
         """Register (or replace) a port."""
@@ -176,6 +186,7 @@ class FakeYarpNameServer(_LineServer):
     def start(self) -> None:
         """Come back on the same address with an empty registry (ports must register again)."""
         self._listen(self.host, self.port)
+        self._register_self()
         self._start_accepting()
 
     def restart(self) -> None:
@@ -306,7 +317,9 @@ class FakeTextPort(_LineServer):
                 return
             if line == "do":
                 self.handle_stream(body)
-            if not self.replier:
+            if not self.replier:  # a plain reader answers nothing; under CONNACK it still acknowledges
+                if ack:
+                    self._send(c, "<ACK>")
                 continue
             if self.reply_delay > 0:
                 time.sleep(self.reply_delay)
@@ -346,6 +359,10 @@ class FakeControlBoard(FakeTextPort):
         False (fakeMotionControl): targets are reached at once. True: joints move at their reference speeds.
     dons_always_zero : bool, optional (default: False)
         ``get dons`` / ``get don`` answer 0 forever (fakeMotionControl never reports done).
+    update_period : float, optional (default: 0.02)
+        Seconds between the device thread's updates: a position command (``set pos``/``poss``/``sto``/``stos``)
+        takes effect at the next update, so an encoder read right after it still shows the old position (as
+        fakeMotionControl behind controlBoard_nws_yarp does). 0: at once.
     """
 
     def __init__(
@@ -357,6 +374,7 @@ class FakeControlBoard(FakeTextPort):
         classic: bool = True,
         ramp: bool = False,
         dons_always_zero: bool = False,
+        update_period: float = 0.02,
     ):
         super().__init__(name)
         self.lo = np.array([a for a, _ in limits], dtype=float)
@@ -375,16 +393,34 @@ class FakeControlBoard(FakeTextPort):
         self.stops = 0
         self.stop_times: list = []  # time.perf_counter() of every set stos / set sto
         self.max_abs_target = 0.0  # largest |target| ever commanded, degrees (unclipped, like the device)
+        self.update_period = float(update_period)
+        self._pending: list = []  # (monotonic time it takes effect, function applying it) of position commands
 
-    def _update(self) -> None:
-        now = time.monotonic()
-        dt, self._t = now - self._t, now
+    def _advance(self, t: float) -> None:
+        """Move the joints from the last update to time ``t`` (monotonic s)."""
+        dt, self._t = t - self._t, t
         if not self.ramp:
             self._pos = self._target.copy()
             return
         d = self._target - self._pos
         step = self._speed * dt
         self._pos = np.where(np.abs(d) <= step, self._target, self._pos + np.sign(d) * step)
+
+    def _update(self) -> None:
+        now = time.monotonic()
+        while self._pending and self._pending[0][0] <= now:
+            t_apply, apply = self._pending.pop(0)
+            self._advance(max(t_apply, self._t))
+            apply()
+        self._advance(now)
+
+    def _command(self, apply) -> None:
+        """Apply a position command at the device's next update (at once with ``update_period`` 0)."""
+        if self.update_period <= 0:
+            apply()
+            return
+        now = time.monotonic()
+        self._pending.append(((math.floor(now / self.update_period) + 1) * self.update_period, apply))
 
     def positions(self) -> np.ndarray:
         """Current joint positions, degrees."""
@@ -450,13 +486,22 @@ class FakeControlBoard(FakeTextPort):
         if what == "poss":  # [ok] in any mode; joints not in position mode do not move; no clipping
             v = self._values(b[2])
             inpos = np.array([m == "pos" for m in self.modes])
-            self._target = np.where(inpos, v, self._target)
+
+            def poss():
+                self._target = np.where(inpos, v, self._target)
+
+            self._command(poss)
             self.max_abs_target = max(self.max_abs_target, float(np.max(np.abs(v))))
         elif what == "pos":
             j = self._joint(b[2])
             if self.modes[j] == "pos":
-                self._target[j] = float(b[3])
-                self.max_abs_target = max(self.max_abs_target, abs(float(b[3])))
+                value = float(b[3])
+
+                def pos():
+                    self._target[j] = value
+
+                self._command(pos)
+                self.max_abs_target = max(self.max_abs_target, abs(value))
         elif what == "vels":
             self._speed = np.abs(self._values(b[2]))
         elif what == "vel":
@@ -464,18 +509,24 @@ class FakeControlBoard(FakeTextPort):
         elif what in ("accs", "acc"):
             pass
         elif what == "stos":
-            self._target = self._pos.copy()
+
+            def stos():
+                self._target = self._pos.copy()
+
+            self._command(stos)
             self.stops += 1
             self.stop_times.append(time.perf_counter())
         elif what == "sto":
             j = self._joint(b[2])
-            self._target[j] = self._pos[j]
+
+            def sto():
+                self._target[j] = self._pos[j]
+
+            self._command(sto)
             self.stop_times.append(time.perf_counter())
-        elif what == "icmd" and b[2] == "cmod":
+        elif what == "icmd" and b[2] == "cmod":  # any vocab is taken ([ok]) and kept as 4 characters
             j = self._joint(b[3])
-            if str(b[4]) not in ("idl", "pos", "posd", "vel", "torq"):
-                raise ValueError(b[4])
-            self.modes[j] = str(b[4])
+            self.modes[j] = str(b[4])[:4]
         else:
             raise ValueError(what)
         return "[ok]"
