@@ -9,7 +9,7 @@ model_path: ""                 # REQUIRED: behaviour library folder (metadata.js
 # mode: paper                  # recognizer mode (paper: open-loop rollouts from onset, eq. 6-7, ratio rule)
 # upsilon: 1.9                 # decision threshold of the ratio rule rs_1 / rs_2 (>= 1; .inf never decides)
 # rollout_rate_hz: 30.0        # sampling rate of the simulated behaviours (paper mode: the mocap rate), <= 1000
-# rollout_horizon: 1.0         # s simulated at onset (<= 60), extended on demand (latency knob only)
+# rollout_horizon: 0.2         # s simulated at onset and per extension (<= 60; latency knob only)
 # mode_params: {}              # parameters of a mode other than paper, e.g. {horizon: 3}
 # diagnostic_period: 1.0       # s between /diagnostics updates (diagnostic_updater), 0.01 .. 3600
 
@@ -44,7 +44,8 @@ model_path: ""                 # REQUIRED: behaviour library folder (metadata.js
 #   workspace_max: [2.0, 1.5, 2.5]     # m, the opposite corner (set both from your calibration)
 #   max_speed: 10.0            # m/s between two accepted wrist positions
 #   max_acceleration: 500.0    # m/s^2 over three accepted wrist positions
-#   min_frame_interval: 0.005  # s; frames closer than this to the previous one are dropped (0: off)
+#   min_frame_interval: null   # s; frames closer than this to the previous one are dropped (0: off; null: half
+#                              # the period of input/expected_rate_hz, at most 0.005)
 #   reference_timeout: 0.25    # s an accepted wrist position stays the reference of the speed gates
 
 # frames:                      # TF

@@ -11,6 +11,9 @@ from dmp_recognition.dmp.library import BehaviourLibrary
 from dmp_recognition.recognition.factory import make_recognizer, model_rate
 from dmp_recognition.recognition.likelihood import ResidualNoiseModel
 from dmp_recognition.recognition.modes import ModeError
+from dmp_recognition.ros.params import RecognizerParams
+
+DEFAULT_HORIZON_S = RecognizerParams.__dataclass_fields__["rollout_horizon"].default  # ~rollout_horizon
 
 DATA = Path(__file__).parent / "data"
 
@@ -40,7 +43,7 @@ def test_node_factory_runs_every_mode_at_the_node_rate(lib, mode):
         params["calibration"] = noise_model(lib, H=6, rate_hz=60.0)
     if mode == "reject":
         params["reject_threshold"] = 5.0
-    rec = node_factory(mode, lib, threshold=1.5, rate_hz=60.0, rollout_horizon=1.0, mode_params=params)
+    rec = node_factory(mode, lib, threshold=1.5, rate_hz=60.0, rollout_horizon=DEFAULT_HORIZON_S, mode_params=params)
     assert rec.rate_hz == 60.0
     assert rec.rollout_policy.dt == pytest.approx(1 / 60)
     assert rec.rollout_policy.horizon == 6  # 3 frames at the model's 30 Hz = 0.1 s = 6 frames at 60 Hz
@@ -52,15 +55,17 @@ def test_node_rollout_horizon_sets_the_prediction_horizon(lib):
     from dmp_recognition.ros.recognizer_node import UnknownModeError
     from dmp_recognition.ros.recognizer_node import make_recognizer as node_factory
 
-    rec = node_factory("reanchored", lib, threshold=1.5, rate_hz=30.0, rollout_horizon=0.2, mode_params={})
-    assert rec.rollout_policy.horizon == 6
-    rec = node_factory("reanchored", lib, threshold=1.5, rate_hz=100.0, rollout_horizon=0.2, mode_params={})
-    assert rec.rollout_policy.horizon == 20
+    rec = node_factory("reanchored", lib, threshold=1.5, rate_hz=30.0, rollout_horizon=0.3, mode_params={})
+    assert rec.rollout_policy.horizon == 9
+    rec = node_factory("reanchored", lib, threshold=1.5, rate_hz=100.0, rollout_horizon=0.3, mode_params={})
+    assert rec.rollout_policy.horizon == 30
     # at its default the mode's own horizon applies
-    rec = node_factory("reanchored", lib, threshold=1.5, rate_hz=30.0, rollout_horizon=1.0, mode_params={"horizon": 3})
+    rec = node_factory(
+        "reanchored", lib, threshold=1.5, rate_hz=30.0, rollout_horizon=DEFAULT_HORIZON_S, mode_params={"horizon": 3}
+    )
     assert rec.rollout_policy.horizon == 3
     with pytest.raises(UnknownModeError, match="horizon once"):
-        node_factory("reanchored", lib, threshold=1.5, rate_hz=30.0, rollout_horizon=0.2, mode_params={"horizon": 3})
+        node_factory("reanchored", lib, threshold=1.5, rate_hz=30.0, rollout_horizon=0.3, mode_params={"horizon": 3})
     paper = node_factory("paper", lib, threshold=1.9, rate_hz=60.0, rollout_horizon=0.5)
     assert paper.rollout_policy.dt == pytest.approx(1 / 60) and paper.rollout_policy.horizon == 0.5
 

@@ -105,6 +105,25 @@ def test_rollout_policy_refuses_frames_beyond_its_bound(reaching_model):
         OpenLoopFromOnset(horizon=1.0, max_duration=math.inf)
 
 
+def test_rollout_simulated_in_short_chunks_equals_one_long_rollout(reaching_model):
+    """The horizon only spreads the simulation over the episode: chunks of 1 or 6 samples give the samples of one
+    4 s rollout bit for bit, up to the bound, and the same positions between samples."""
+    goals = np.vstack([LO, RO])
+    pols = []
+    for horizon in (4.0, 0.2, 1 / 30):
+        pol = OpenLoopFromOnset(dt=1 / 30, horizon=horizon, max_duration=6.0)
+        pol.start(reaching_model, 0.0, REST, np.array([0.2, 0.1, 0.05]), goals)
+        pols.append(pol)
+    for t in np.arange(0.0, 5.95, 0.021):  # frames off the sample grid: interpolated
+        ref = pols[0].positions_at(t)
+        for pol in pols[1:]:
+            np.testing.assert_array_equal(pol.positions_at(t), ref)
+    n = min(p.trajectories.shape[0] for p in pols)
+    assert n >= 178 and pols[2].trajectories.shape[0] <= 181  # the short chunks never ran far ahead
+    for pol in pols[1:]:
+        np.testing.assert_array_equal(pol.trajectories[:n], pols[0].trajectories[:n])
+
+
 # ---------------------------------------------------------------------------------------------------------------
 # plausibility gates
 # ---------------------------------------------------------------------------------------------------------------
@@ -165,6 +184,41 @@ def test_rest_noise_stamped_at_5_khz_is_dropped(reaching_model):
     assert c.episodes == 0 and c.implausible_interval == 4999
     ungated = feed(pipeline(reaching_model, gates={"min_frame_interval": 0.0}))
     assert ungated.episodes > 0  # without the gate the noise fakes motion
+
+
+def test_fast_streams_pass_the_frame_interval_gate_and_noise_at_5_khz_still_does_not(reaching_model):
+    """The gate follows ~input/expected_rate_hz: a 300 Hz recording (one generated test trial per behaviour and
+    object) is processed frame by frame and decided, as at 30 Hz; noise stamped at 5 kHz is still dropped."""
+    from dmp_recognition.datasets.reaching import ReachingParameters, generate_reaching
+
+    trials = generate_reaching(ReachingParameters(rate_hz=300.0), seed=2010).test[::10][:3]
+    frames = rt.stream_frames(trials, rate_hz=300.0)
+    seg = {"confirm_frames": 30, "velocity_window": 50}  # the 30 Hz time constants at 300 Hz
+    pipe = pipeline(reaching_model, input={"expected_rate_hz": 300.0}, segmentation=seg)
+    for k, f in enumerate(frames):
+        pipe.process(encode(k, f.device_time, f.markers))
+    c = pipe.counters
+    assert c.implausible_interval == 0 and c.processed == len(frames)
+    assert c.episodes >= len(trials) and c.decisions >= 2
+    old_default = pipeline(reaching_model, gates={"min_frame_interval": 0.005})  # the former fixed default
+    for k, f in enumerate(frames[:100]):
+        old_default.process(encode(k, f.device_time, f.markers))
+    assert old_default.counters.implausible_interval == 99  # dropped every frame of a 300 Hz stream but the first
+    rng = np.random.default_rng(0)
+    noisy = pipeline(reaching_model, input={"expected_rate_hz": 300.0})
+    for k in range(2000):
+        noisy.process(encode(k, k / 5000.0, {"wrist": REST + rng.normal(0.0, 0.001, 3), "LO": LO, "RO": RO}))
+    assert noisy.counters.episodes == 0 and noisy.counters.implausible_interval > 1900
+
+
+def test_a_frame_interval_floor_that_drops_the_expected_stream_is_refused():
+    from dmp_recognition.ros.params import ParameterError
+
+    with pytest.raises(ParameterError, match=r"gates/min_frame_interval.*0.005 s would drop every frame of the 300 Hz"):
+        load_params({"model_path": MODEL, "input": {"expected_rate_hz": 300.0}, "gates": {"min_frame_interval": 0.005}})
+    p = load_params({"model_path": MODEL, "input": {"expected_rate_hz": 1000.0}})
+    assert p.gates.frame_interval_floor(p.input.expected_rate_hz) == pytest.approx(0.0005)
+    assert load_params({"model_path": MODEL}).gates.frame_interval_floor(30.0) == 0.005
 
 
 def test_acceleration_gate(reaching_model):

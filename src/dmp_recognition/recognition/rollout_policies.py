@@ -54,7 +54,8 @@ class OpenLoopFromOnset(RolloutPolicy):
     dt : float, optional (default: 1/30)
         Rollout sampling period, s (the mocap period; frames between samples are linearly interpolated).
     horizon : float, optional (default: 3.0)
-        Initial rollout length, s; extended by ``horizon`` whenever a frame arrives beyond it.
+        Seconds simulated at onset and at each extension, whenever a frame arrives beyond the samples so far
+        (a latency knob: a short one spreads the simulation over the episode; the samples are the same).
     substeps : int, optional (default: 1)
         RK4 steps per sample (see :mod:`dmp_recognition.dmp.rollout`).
     max_duration : float, optional (default: 60.0)
@@ -99,27 +100,55 @@ class OpenLoopFromOnset(RolloutPolicy):
         self.t0 = float(t0)
         self.goals = np.asarray(goals, dtype=float)
         m, n, dim = len(library.behaviours_), self.goals.shape[0], self.goals.shape[1]
-        steps = max(1, min(int(np.ceil(min(self.horizon, self.max_duration) / self.dt)), self.max_samples - 1))
-        xr = np.broadcast_to(np.asarray(x0, float) - self.goals, (m, n, dim))
-        vr = np.broadcast_to(np.asarray(v0, float), (m, n, dim))
-        xs, vs = rollout(library.stacked, xr, vr, steps, self.dt, library.K, library.D, self.substeps)
-        self._xs_rel, self._vs_rel = xs, vs
-        self._flat = (xs + self.goals[None, None]).reshape(xs.shape[0], m * n, dim)
+        # samples so far in buffers that double when full, so that an extension costs its own steps only
+        cap = min(self._chunk_steps() + 1, self.max_samples)
+        self._bx, self._bv = np.empty((cap, m, n, dim)), np.empty((cap, m, n, dim))
+        self._bflat = np.empty((cap, m * n, dim))
+        self._n = 1
+        self._bx[0] = np.asarray(x0, float) - self.goals
+        self._bv[0] = np.asarray(v0, float)
+        self._bflat[0] = (self._bx[0] + self.goals[None]).reshape(m * n, dim)
+        self._extend(1 + self._chunk_steps())
+
+    def _chunk_steps(self) -> int:
+        """Samples simulated per extension: ``horizon`` seconds, at least one."""
+        return max(1, int(np.ceil(min(self.horizon, self.max_duration) / self.dt)))
+
+    @property
+    def _xs_rel(self) -> np.ndarray:
+        return self._bx[: self._n]
+
+    @property
+    def _vs_rel(self) -> np.ndarray:
+        return self._bv[: self._n]
+
+    @property
+    def _flat(self) -> np.ndarray:
+        return self._bflat[: self._n]
 
     def _extend(self, needed: int) -> None:
+        """Simulate until at least ``needed`` samples exist (by ``horizon`` seconds at a time, at most
+        ``max_samples``), continuing from the last sample: the same steps as one long rollout."""
         lib = self.library
-        have = self._xs_rel.shape[0]
-        steps = max(needed - (have - 1), int(np.ceil(min(self.horizon, self.max_duration) / self.dt)))
-        steps = min(steps, self.max_samples - have)
+        have = self._n
+        steps = min(max(needed - have, self._chunk_steps()), self.max_samples - have)
         if steps <= 0:
             return
+        if have + steps > self._bx.shape[0]:
+            cap = min(max(2 * self._bx.shape[0], have + steps), self.max_samples)
+            for name in ("_bx", "_bv", "_bflat"):
+                old = getattr(self, name)
+                new = np.empty((cap,) + old.shape[1:])
+                new[:have] = old[:have]
+                setattr(self, name, new)
         xs, vs = self._rollout(
-            lib.stacked, self._xs_rel[-1], self._vs_rel[-1], steps, self.dt, lib.K, lib.D, self.substeps
+            lib.stacked, self._bx[have - 1], self._bv[have - 1], steps, self.dt, lib.K, lib.D, self.substeps
         )
-        self._xs_rel = np.concatenate([self._xs_rel, xs[1:]])
-        self._vs_rel = np.concatenate([self._vs_rel, vs[1:]])
-        m, n, dim = self._xs_rel.shape[1:]
-        self._flat = (self._xs_rel + self.goals[None, None]).reshape(self._xs_rel.shape[0], m * n, dim)
+        self._bx[have : have + steps] = xs[1:]
+        self._bv[have : have + steps] = vs[1:]
+        m, n, dim = self._bx.shape[1:]
+        self._bflat[have : have + steps] = (xs[1:] + self.goals[None, None]).reshape(steps, m * n, dim)
+        self._n = have + steps
 
     def positions_at(self, t: float) -> np.ndarray:
         """Simulated positions of all hypotheses at time ``t`` (s), shape (H, D), metres.

@@ -36,6 +36,7 @@ MAX_EPISODE_S = 60.0
 #: highest rate of a timer of the node (rviz markers), Hz: rospy timers at higher rates only burn the CPU
 MAX_TIMER_HZ = 100.0
 HOUR_S = 3600.0
+AUTO_MIN_FRAME_INTERVAL_S = 0.005  # the automatic gates.min_frame_interval's ceiling, s (see GateParams)
 
 Name = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, pattern=r"^\S+$")]
 Text = Annotated[str, StringConstraints(strip_whitespace=True)]
@@ -162,10 +163,12 @@ class GateParams:
     max_acceleration : float (default: 500.0)
         Highest plausible wrist acceleration over three accepted frames (finite differences, so marker noise
         counts too), m/s^2.
-    min_frame_interval : float (default: 0.005)
-        Frames closer in time than this to the previous frame (s; 0.005 = a 200 Hz stream, twice the VZ4000
-        relay's rate) are implausible and dropped (counted ``implausible_interval``): noise stamped at kHz rates
-        would otherwise fake motion. 0 disables the gate.
+    min_frame_interval : float or None (default: None = auto)
+        Frames closer in time than this to the previous frame (s) are implausible and dropped (counted
+        ``implausible_interval``): noise stamped at kHz rates would otherwise fake motion. None: half the frame
+        period of ``input.expected_rate_hz``, at most 0.005 s (5 ms up to 100 Hz, 1.7 ms at 300 Hz, 0.5 ms at
+        1 kHz), see :meth:`frame_interval_floor`. A value that would drop every frame of the expected stream
+        (>= its frame period) is refused. 0 disables the gate.
     reference_timeout : float (default: 0.25)
         Seconds an accepted wrist position stays the reference of the speed and acceleration gates; after a
         longer gap the next position is accepted as a new reference.
@@ -175,8 +178,14 @@ class GateParams:
     workspace_max: Point3 = (2.0, 1.5, 2.5)
     max_speed: Annotated[float, Field(gt=0, le=1000)] = 10.0
     max_acceleration: Annotated[float, Field(gt=0, le=1e6)] = 500.0
-    min_frame_interval: Annotated[float, Field(ge=0, le=1)] = 0.005
+    min_frame_interval: Annotated[float, Field(ge=0, le=1)] | None = None
     reference_timeout: Annotated[float, Field(gt=0, le=60)] = 0.25
+
+    def frame_interval_floor(self, expected_rate_hz: float) -> float:
+        """The ``min_frame_interval`` in force (s) for a stream expected at ``expected_rate_hz`` (Hz)."""
+        if self.min_frame_interval is not None:
+            return float(self.min_frame_interval)
+        return min(AUTO_MIN_FRAME_INTERVAL_S, 0.5 / float(expected_rate_hz))
 
 
 @schema.section
@@ -289,7 +298,7 @@ class _Tree:
     mode: NonEmpty = "paper"
     upsilon: Annotated[float, Field(ge=1, allow_inf_nan=True)] = 1.9
     rollout_rate_hz: Annotated[float, Field(gt=0, le=1000)] = 30.0
-    rollout_horizon: Annotated[float, Field(gt=0, le=MAX_EPISODE_S)] = 1.0
+    rollout_horizon: Annotated[float, Field(gt=0, le=MAX_EPISODE_S)] = 0.2
     mode_params: dict[str, Any] = field(default_factory=dict)
     markers: MarkerParams = field(default_factory=MarkerParams)
     segmentation: SegmentationParams = field(default_factory=SegmentationParams)
@@ -317,9 +326,10 @@ class RecognizerParams:
         Decision threshold of the ratio rule (>= 1; .inf never decides).
     rollout_rate_hz : float (default: 30.0)
         Sampling rate of the simulated behaviours, Hz (paper mode: the mocap rate).
-    rollout_horizon : float (default: 1.0)
-        Seconds simulated at onset (at most 60); extended on demand up to the episode limit. A latency knob only:
-        results do not depend on it.
+    rollout_horizon : float (default: 0.2)
+        Paper mode: seconds simulated at onset and at each extension (at most 60; extended on demand up to the
+        episode limit). A latency knob only: results do not depend on it; 0.2 s keeps the frame that starts an
+        episode or extends the rollout to 6 steps at 30 Hz (1 s took 13 ms on a 2.0 GHz core).
     mode_params : dict (default: {})
         Parameters of a mode other than ``paper`` (:mod:`dmp_recognition.recognition.modes`), e.g.
         ``{horizon: 3, leads: all}`` for ``reanchored``; relative ``calibration``, ``onset_prior`` and
@@ -337,7 +347,7 @@ class RecognizerParams:
     mode: str = "paper"
     upsilon: float = 1.9
     rollout_rate_hz: float = 30.0
-    rollout_horizon: float = 1.0
+    rollout_horizon: float = 0.2
     mode_params: dict = field(default_factory=dict)
     wrist_marker: str = "wrist"
     objects: dict = field(default_factory=lambda: {"LO": "LO", "RO": "RO"})
@@ -467,6 +477,14 @@ def _check_consistency(p: RecognizerParams) -> None:
             )
     if fp.world and fp.world == fp.wrist:
         raise _error("frames.world", "must differ from ~frames/wrist")
+    period = 1.0 / float(p.input.expected_rate_hz)
+    if g.min_frame_interval is not None and g.min_frame_interval >= period:
+        raise _error(
+            "gates.min_frame_interval",
+            f"{g.min_frame_interval:g} s would drop every frame of the {p.input.expected_rate_hz:g} Hz stream "
+            f"~input/expected_rate_hz promises (period {period:.4g} s); lower it, or leave it unset (automatic: "
+            f"half the frame period, at most {AUTO_MIN_FRAME_INTERVAL_S:g} s)",
+        )
     if not all(lo < hi for lo, hi in zip(g.workspace_min, g.workspace_max)):
         raise _error(
             "gates.workspace_max",

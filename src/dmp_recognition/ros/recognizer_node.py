@@ -74,7 +74,7 @@ def make_recognizer(
     *,
     threshold: float = 1.9,
     rate_hz: float = 30.0,
-    rollout_horizon: float = 1.0,
+    rollout_horizon: float = 0.2,
     mode_params: dict | None = None,
 ) -> OnlineRecognizer:
     """The recognizer of ``mode`` from the node's parameters, built by the one factory
@@ -90,7 +90,7 @@ def make_recognizer(
         ``~upsilon`` (>= 1; inf never decides).
     rate_hz : float, optional (default: 30)
         ``~rollout_rate_hz``: the rate of the marker stream, Hz; every mode runs at it.
-    rollout_horizon : float, optional (default: 1.0)
+    rollout_horizon : float, optional (default: 0.2)
         ``~rollout_horizon``, s. Paper mode: seconds simulated at onset. The other modes: the prediction horizon
         in seconds when it is not the default 1.0 (then ``~mode_params`` must not also give ``horizon``);
         at the default the mode's own ``horizon`` (frames) applies.

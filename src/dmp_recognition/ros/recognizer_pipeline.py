@@ -454,12 +454,16 @@ class RecognizerPipeline:
             elif t == last:
                 c.duplicates += 1
                 return "duplicate"
-            elif not self._time_jump(t, last, out) and t - last < self.params.gates.min_frame_interval:
+            elif not self._time_jump(t, last, out) and t - last < self._frame_interval_floor():
                 c.implausible_interval += 1
                 self._last_t = t
                 return "implausible_interval"
         self._last_t = t
         return ""
+
+    def _frame_interval_floor(self) -> float:
+        """``gates.min_frame_interval`` in force, s (automatic: from ``input.expected_rate_hz``)."""
+        return self.params.gates.frame_interval_floor(self.params.input.expected_rate_hz)
 
     def _time_jump(self, t: float, last: float, out: FrameOutput) -> bool:
         """A jump forward from ``last`` to ``t`` (s) by more than ``input.max_frame_gap``: end the episode,
