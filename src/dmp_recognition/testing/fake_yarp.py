@@ -624,6 +624,31 @@ class FakeBlinker(FakeTextPort):
         return "[fail]"
 
 
+def yarp_section(robot: str, host: str, port: int, /, **overrides) -> dict:
+    """``yarp:`` section of config/icub.yaml for a test robot: prefix ``robot``, the name server at ``host``:``port``,
+    short timeouts, the head, right arm and face ports, no gaze or blinker (``overrides`` merged on top, one level
+    deep)."""
+    cfg: dict[str, Any] = {
+        "robot": robot,
+        "name_server": {"host": host, "port": int(port)},
+        "timeout": 1.0,
+        "connect_timeout": 1.0,
+        "reconnect_attempts": 1,
+        "reconnect_backoff": 0.05,
+        "ports": {
+            "head": "{robot}/head/rpc:i",
+            "right_arm": "{robot}/right_arm/rpc:i",
+            "emotions": "{robot}/face/emotions/in",
+            "face_raw": "",
+            "gaze": "",
+            "blinker": "",
+        },
+    }
+    for k, v in overrides.items():
+        cfg[k] = {**cfg[k], **v} if isinstance(v, dict) and isinstance(cfg.get(k), dict) else v
+    return cfg
+
+
 class FakeICub:
     """Name server plus the ports of one iCub (controlboards, face, gaze, blinker), all on 127.0.0.1.
 
@@ -708,28 +733,7 @@ class FakeICub:
 
     def yarp_config(self, **overrides) -> dict:
         """``yarp:`` section of config/icub.yaml pointing at this fake robot (overrides merged on top)."""
-        cfg: dict[str, Any] = {
-            "robot": self.robot,
-            "name_server": {"host": self.name_server.host, "port": self.name_server.port},
-            "timeout": 1.0,
-            "connect_timeout": 1.0,
-            "reconnect_attempts": 1,
-            "reconnect_backoff": 0.05,
-            "ports": {
-                "head": "{robot}/head/rpc:i",
-                "right_arm": "{robot}/right_arm/rpc:i",
-                "emotions": "{robot}/face/emotions/in",
-                "face_raw": "",
-                "gaze": "",
-                "blinker": "",
-            },
-        }
-        for k, v in overrides.items():
-            if isinstance(v, dict) and isinstance(cfg.get(k), dict):
-                cfg[k] = {**cfg[k], **v}
-            else:
-                cfg[k] = v
-        return cfg
+        return yarp_section(self.robot, self.name_server.host, self.name_server.port, **overrides)
 
     def close(self) -> None:
         """Stop every server."""

@@ -28,6 +28,7 @@ from pathlib import Path
 from dmp_recognition.robot.errors import YarpError
 from dmp_recognition.robot.model import DEFAULT_LIMITS_DEG
 from dmp_recognition.robot.yarp_text import NameServerClient, TextConnection, read_yarp_conf
+from dmp_recognition.testing.fake_yarp import yarp_section
 
 EXECUTABLES = ("yarpserver", "yarpdev", "yarp")
 PARTS = ("head", "right_arm")
@@ -214,25 +215,7 @@ class LocalYarpRobot:
         """``yarp:`` section of config/icub.yaml for this robot (the name server from its conf file), as
         :meth:`~dmp_recognition.testing.fake_yarp.FakeICub.yarp_config`."""
         host, port = self.address
-        cfg: dict = {
-            "robot": self.robot,
-            "name_server": {"host": host, "port": port},
-            "timeout": 1.0,
-            "connect_timeout": 1.0,
-            "reconnect_attempts": 1,
-            "reconnect_backoff": 0.05,
-            "ports": {
-                "head": "{robot}/head/rpc:i",
-                "right_arm": "{robot}/right_arm/rpc:i",
-                "emotions": "{robot}/face/emotions/in",
-                "face_raw": "",
-                "gaze": "",
-                "blinker": "",
-            },
-        }
-        for k, v in overrides.items():
-            cfg[k] = {**cfg[k], **v} if isinstance(v, dict) and isinstance(cfg.get(k), dict) else v
-        return cfg
+        return yarp_section(self.robot, host, port, **overrides)
 
 
 def main(argv=None) -> int:
