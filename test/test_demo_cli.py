@@ -329,14 +329,24 @@ def test_hardware_path_prints_live_episodes_and_sigterm_stops_everything(tmp_pat
             stderr=subprocess.DEVNULL,
             cwd=ROOT,
         )
-        assert _read_until(proc, lambda ln: ln.startswith("[ 2] episode"), 240, seen), "\n".join(seen)[-3000:]
+
+        # live input carries host time stamps, so a trial near the threshold can go either way from run to run:
+        # wait for two episodes and a decided one (the relay loops over 3 trials), not for a given trial's answer
+        def decided_after_two(_line: str) -> bool:  # the line is already the last of ``seen``
+            eps = [e for e in seen if e.startswith("[") and " episode " in e]
+            return len(eps) >= 2 and any("-> decided" in e for e in eps)
+
+        assert _read_until(proc, decided_after_two, 240, seen), "\n".join(seen)[-3000:]
         port = int("\n".join(seen).split("ROS master: http://127.0.0.1:")[1].split()[0])
         tree = ros_demo.process_tree(proc.pid)
         proc.send_signal(signal.SIGTERM)
         out = _assert_stack_gone(proc, tree, seen, port)
         assert proc.returncode == 0, out[-3000:]  # live input ends when the user stops it
-        episodes = [ln for ln in seen if ln.startswith("[")]
-        assert episodes[0].startswith("[ 1] episode") and "decided" in episodes[0] and "% of the motion" in episodes[0]
+        episodes = [ln for ln in seen if ln.startswith("[") and " episode " in ln]
+        assert [e.split("]")[0] for e in episodes[:2]] == ["[ 1", "[ 2"], "\n".join(seen)[-3000:]
+        assert all(any(v in e for v in ("-> decided", "-> no decision", "-> REJECTED")) for e in episodes), episodes
+        decided = [e for e in episodes if "-> decided" in e]
+        assert decided and all("% of the motion" in e and "robot:" in e for e in decided), episodes
         assert any(ln.startswith("summary: ") and "episodes" in ln and "decided" in ln for ln in seen), out
     finally:
         for p in (relay, proc):
