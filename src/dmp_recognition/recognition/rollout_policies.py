@@ -115,14 +115,6 @@ class OpenLoopFromOnset(RolloutPolicy):
         return max(1, int(np.ceil(min(self.horizon, self.max_duration) / self.dt)))
 
     @property
-    def _xs_rel(self) -> np.ndarray:
-        return self._bx[: self._n]
-
-    @property
-    def _vs_rel(self) -> np.ndarray:
-        return self._bv[: self._n]
-
-    @property
     def _flat(self) -> np.ndarray:
         return self._bflat[: self._n]
 
