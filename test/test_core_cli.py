@@ -38,11 +38,15 @@ def test_corrupt_model_is_a_one_line_error(tmp_path):
 def test_generate_then_train_then_evaluate(tmp_path):
     data, model, rep = tmp_path / "data", tmp_path / "model", tmp_path / "report"
     assert run(str(ROOT / "scripts" / "generate_reaching"), "--out", str(data), "--repetitions", "5").returncode == 0
+    # the whole model folder (regression, both fine-tuned variants, selection), with few fine-tuning epochs
     out = run(
-        str(ROOT / "scripts" / "train"), "--data", str(data), "--out", str(model), "--max-epochs", "200", "--quiet"
+        str(ROOT / "scripts" / "train"),
+        *("--data", str(data), "--out", str(model), "--max-epochs", "200"),
+        *("--rollout-epochs", "3", "--multistep-epochs", "3", "--quiet"),
     )
     assert out.returncode == 0, out.stderr
     assert (model / "metadata.json").exists() and (model / "weights.pt").exists()
+    assert (model / "deployment.json").exists()
     out = run(
         str(ROOT / "scripts" / "evaluate"), "--model", str(model), "--data", str(data), "--out", str(rep), "--quiet"
     )

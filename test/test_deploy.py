@@ -3,6 +3,8 @@ through the factory, the command lines and the recognizer node's parameter path.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import shutil
@@ -40,11 +42,20 @@ def data(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def folder(data, tmp_path_factory):
-    """A deployed folder chosen among every candidate (``--candidates all``)."""
+def trained(data, tmp_path_factory):
+    """``train --candidates all`` on the small folder: (the deployed folder, the report it printed)."""
     out = tmp_path_factory.mktemp("deploy") / "model"
-    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, "--candidates", "all"]) == 0
-    return out
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        code = run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, "--candidates", "all"])
+    assert code == 0, printed.getvalue()
+    return out, printed.getvalue()
+
+
+@pytest.fixture(scope="module")
+def folder(trained):
+    """A deployed folder chosen among every candidate (``--candidates all``)."""
+    return trained[0]
 
 
 @pytest.fixture(scope="module")
@@ -118,10 +129,8 @@ def test_stored_operating_point_is_the_validation_optimum_of_the_deployed_config
     assert stored["hm_stressed_mean"] >= top - 1e-9  # no candidate was better on validation
 
 
-def test_report_is_printed(data, tmp_path, capsys):
-    out = tmp_path / "m"
-    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, "--candidates", "all"]) == 0
-    text = capsys.readouterr().out
+def test_report_is_printed(trained):
+    out, text = trained
     assert "deployed: " in text and "validation A " in text and " HM " in text
     assert "onset prior: " in text and "rest check: " in text and "paper mode" in text
     for name, _, _ in dp.CANDIDATES:  # every candidate's validation score, on every library
