@@ -10,6 +10,10 @@ tests=(test/rostest/*.test)
 if [ ${#tests[@]} -eq 0 ]; then echo "rostest: no .test files"; exit 0; fi
 export ROS_HOME="${ROS_HOME:-$PWD/build/ros_home}"
 mkdir -p "$ROS_HOME"
+# every <test> writes its results to a file named after its test-name: two files with one name would overwrite each
+# other's results when they run at once
+dup="$(grep -ho 'test-name="[^"]*"' "${tests[@]}" | sort | uniq -d)"
+if [ -n "$dup" ]; then echo "rostest: test-name used by more than one <test>: $dup"; exit 2; fi
 jobs_max="${ROSTEST_JOBS:-$(nproc)}"
 [[ "$jobs_max" =~ ^[1-9][0-9]*$ ]] || { echo "ROSTEST_JOBS must be a positive whole number, got '$jobs_max'"; exit 2; }
 
