@@ -5,6 +5,7 @@ same library on 334 objects). Prints microseconds per update (median of ``--repe
     python bench/bench_modes_update.py --blas-threads 0  # BLAS's own default thread count
     python bench/bench_modes_update.py --horizons 3 --rates 30 120 --only "tempo-shared midpoint" --clock cpu
     python bench/bench_modes_update.py --horizons 3 --only "fused" --profile  # where the time goes
+    python bench/bench_modes_update.py --horizons 3 --only fused --model build/models/width/reaching_2010_h16
 
 ``--rates``: the stream's frame rate; every mode is built for it by the factory (a horizon of H frames at the
 model's 30 Hz becomes H x rate / 30 frames), so the per-frame cost grows with the rate.
@@ -30,6 +31,12 @@ def _args():
     p.add_argument("--repeats", type=int, default=5, help="runs per figure; the median is printed (default 5)")
     p.add_argument("--horizons", type=int, nargs="+", default=[3, 5, 10], help="horizons H (default 3 5 10)")
     p.add_argument("--rates", type=float, nargs="+", default=[30.0], help="stream rates, Hz (default 30)")
+    p.add_argument(
+        "--model",
+        type=Path,
+        default=None,
+        help="behaviour library or model folder to time (default: test/data/model_reaching, 6-32-32-3 networks)",
+    )
     p.add_argument("--only", default="", help="run only the configurations whose name contains this text")
     p.add_argument(
         "--clock",
@@ -81,10 +88,10 @@ def per_update(rec, objects, frames=60) -> float:
 def main() -> None:
     global CLOCK
     args = ARGS or argparse.Namespace(
-        blas_threads=1, repeats=5, horizons=[3, 5, 10], clock="wall", rates=[30.0], only="", profile=False
+        blas_threads=1, repeats=5, horizons=[3, 5, 10], clock="wall", rates=[30.0], only="", profile=False, model=None
     )
     CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
-    lib = BehaviourLibrary.load(MODEL)
+    lib = BehaviourLibrary.load(args.model or MODEL)
     rng = np.random.default_rng(0)
     small = {"LO": np.array([0.45, 0.17, 1.15]), "RO": np.array([0.45, -0.17, 1.15])}
     big = {f"o{k}": np.array([0.45, 0.0, 1.15]) + rng.normal(0, 0.1, 3) for k in range(334)}

@@ -95,6 +95,56 @@ def test_templates_round_trip_and_bad_files(tmp_path, templates, reaching_model)
         make_recognizer(reaching_model, "fused", templates=partial)
 
 
+def test_prefix_score_is_continuous_in_time(reaching_model, reaching_set, templates):
+    """Timestamps that differ in their last digits (a trial written to CSV and read back is rounded to 1e-8 s) give
+    the same scores and decisions: the templates are interpolated between frames, not looked up at the nearest one
+    (at tempo 0.75 every fourth frame falls half-way between two template frames)."""
+    import copy
+
+    rng = np.random.default_rng(11)
+    decisions = []
+    for trial in reaching_set.test[:6]:
+        jittered = copy.copy(trial)
+        jittered.t = trial.t + rng.uniform(-1e-8, 1e-8, trial.t.shape)
+
+        def run(tr):
+            rec = make_recognizer(
+                reaching_model, "fused", templates=templates, prefix_weight=30.0, threshold=1.05, **DYNAMICS
+            )
+            return recognize_trial(rec, tr)
+
+        a, b = run(trial), run(jittered)
+        assert a.errors.shape == b.errors.shape
+        assert np.allclose(a.errors, b.errors, rtol=1e-5, atol=1e-9), trial.trial_id  # velocity from t: ~1e-6
+
+        def decided(r):
+            return None if r.decision is None else (r.decision.behaviour, r.decision.object, r.decision.frame)
+
+        assert decided(a) == decided(b), trial.trial_id
+        decisions.append(decided(a))
+    assert sum(d is not None for d in decisions) >= 3  # the comparison covers decisions, not only scores
+
+
+def test_templates_are_interpolated_between_frames(reaching_model):
+    """The prefix score compares frame k with the template at s * k template frames, linearly interpolated: a
+    straight template at 0.1 m per frame seen at half its speed is matched exactly at every frame."""
+    names = list(reaching_model.behaviours_)
+    line = np.zeros((20, 3))
+    line[:, 0] = -0.1 * np.arange(19, -1, -1)  # object-centred, ends at the object
+    tpl = fu.PrefixTemplates(behaviours=names, motions={b: [line] for b in names}, rate_hz=30.0)
+    rec = make_recognizer(
+        reaching_model, "fused", templates=tpl, prefix_weight=1.0, prefix_tempos=(0.5,), threshold=np.inf
+    )
+    goal = np.array([0.4, 0.0, 1.1])
+    start = goal + line[0]
+    rec.start(0.0, start, {"obj": goal}, np.array([1.5, 0.0, 0.0]))
+    for k in range(1, 12):
+        rec.update(k / 30.0, start + np.array([0.05 * k, 0.0, 0.0]))
+    assert np.all(rec.prefix_scores() < 1e-20)
+    rec.update(12 / 30.0, start + np.array([0.05 * 12 + 0.01, 0.0, 0.0]))  # 1 cm off the half-speed line
+    assert np.allclose(rec.prefix_scores(), 1e-4, rtol=1e-6)
+
+
 def test_many_hypotheses_path_equals_the_few_hypotheses_path(reaching_model, templates, monkeypatch):
     rng = np.random.default_rng(3)
     objects = {f"o{k}": np.array([0.45, 0.0, 1.15]) + rng.normal(0, 0.1, 3) for k in range(30)}  # 90 hypotheses

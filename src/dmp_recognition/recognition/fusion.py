@@ -11,7 +11,8 @@ training motions: global evidence, late. This mode adds both per hypothesis (b, 
                  sum_{frames k <= t} |(x_k - g_o) - m_n(s * (t_k - t_0))|^2          (m^2)
 
 ``m_n`` is demonstration n of behaviour b relative to its own object (object-centred like the DMPs, so one
-demonstration serves every object), onset-aligned, held at its last position after its end; ``s`` runs over a
+demonstration serves every object), onset-aligned, interpolated linearly between its frames, held at its last
+position after its end; ``s`` runs over a
 small tempo grid (the observed motion may be faster or slower than a demonstration); frames are counted at the
 templates' rate (each frame's cost is scaled by template rate / stream rate) so the score does not depend on
 the stream's rate. ``P`` is, up to 1/(2 sigma^2), the negative log-likelihood of the prefix under the nearest
@@ -44,6 +45,7 @@ TEMPLATES_FORMAT = "dmp_recognition.prefix_templates"
 TEMPLATES_VERSION = 1
 DEFAULT_PREFIX_TEMPOS = (0.75, 1.0, 1.33)  # time-scales of the observed motion against a demonstration
 SMALL_HYPOTHESES = 64  # up to this many hypotheses the prefix sums are updated in one gather
+MIN_SCALE_M = 1e-6  # m: noise scales below this (1 um, far below any tracker's noise) are no evidence
 PREFIX_WEIGHTS = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)  # 1/m, tried on validation
 
 
@@ -230,6 +232,10 @@ class FusedRecognizer(ExtendedRecognizer):
         self._frame_scale = self.templates.rate_hz / float(self.rate_hz)  # template frames per stream frame
         self._tpl = np.ascontiguousarray(np.swapaxes(tpl, 1, 2))  # (B, L, N, D): one gather per frame
         self._tpl_c = np.ascontiguousarray(np.transpose(tpl, (0, 3, 2, 1)))  # (B, D, L, N), component-major
+        # frame-to-frame steps of the templates (0 after the last frame): m(f) = m[k] + (f - k) step[k], k = floor f
+        self._tpl_step = np.zeros_like(self._tpl)
+        self._tpl_step[:, :-1] = np.diff(self._tpl, axis=1)
+        self._tpl_step_c = np.ascontiguousarray(np.transpose(self._tpl_step, (0, 3, 1, 2)))  # (B, D, L, N)
 
     def start(self, t0, hand_position, objects, hand_velocity):
         self._prefix = None
@@ -271,19 +277,34 @@ class FusedRecognizer(ExtendedRecognizer):
     def _add_prefix(self, t: float, x: np.ndarray) -> None:
         """Add one observed frame (time s, position m) to every hypothesis' prefix sums."""
         B, L, N, D = self._tpl.shape
-        el = t - self.t0
-        rate = self.templates.rate_hz
-        k = [min(int(round(s * el * rate)), L - 1) for s in self._prefix_tempo_list]  # template frame per tempo
+        k, w = self._template_time(t)
         c = self._frame_scale
         if not self._many:  # direct differences (exact, >= 0)
-            d = self._tpl[:, k].reshape(B, 1, -1, D) - (x - self._goal4)  # (B, n, S * N, D)
+            m = self._tpl[:, k]  # (B, S, N, D)
+            m += w[:, None, None] * self._tpl_step[:, k]
+            d = m.reshape(B, 1, -1, D) - (x - self._goal4)  # (B, n, S * N, D)
             self._prefix += c * np.einsum("bhnd,bhnd->bhn", d, d)
             return
-        u = (x - self._g0)[None, :, None] - self._tpl_c[:, :, k].reshape(B, D, -1)  # (B, D, S * N)
+        m = self._tpl_c[:, :, k]  # (B, D, S, N)
+        m += w[:, None] * self._tpl_step_c[:, :, k]
+        u = (x - self._g0)[None, :, None] - m.reshape(B, D, -1)  # (B, D, S * N)
         W = self._prefix
         W[:, :D] += c * u
         W[:, D] += c * np.einsum("bdj,bdj->bj", u, u)
         self._C += c
+
+    def _template_time(self, t: float) -> tuple[list, np.ndarray]:
+        """Where each prefix tempo s puts the frame at time ``t`` (s) in the templates: the template frame
+        f = s (t - t0) x template rate, as the frame k = floor(f) (at most the last) and the fraction w = f - k of
+        the step to the next frame (the templates are interpolated linearly, so the score is continuous in time:
+        timestamps that differ in their last digits give the same score). A time within 1e-6 frames of a template
+        frame is that frame, so a demonstration still matches itself exactly."""
+        L = self._tpl.shape[1]
+        f = np.asarray(self._prefix_tempo_list) * ((t - self.t0) * self.templates.rate_hz)
+        whole = np.rint(f)
+        f = np.where(np.abs(f - whole) < 1e-6, whole, f)
+        k = np.minimum(np.floor(f), L - 1)
+        return k.astype(int).tolist(), f - k
 
     def prefix_scores(self) -> np.ndarray:
         """Nearest-demonstration prefix score of every hypothesis, m^2 (shape (H,))."""
@@ -377,7 +398,7 @@ def likelihood_weight(val_w0, val_w1, leads_per_frame: int, dim: int) -> dict:
         pre.append(c[-1, h] / r.motion_frames)
     b = float(np.mean(gen)) / int(leads_per_frame)
     s2 = float(np.mean(pre)) / int(dim)
-    if not (b > 0 and s2 > 0):
+    if not (b > MIN_SCALE_M and s2 > MIN_SCALE_M**2):  # below 1 um: the validation trials are in the templates
         raise PrefixTemplatesError("likelihood_weight: the validation records carry no generative or prefix score")
     return {"weight": b / (2.0 * s2), "residual_mean_m": b, "prefix_variance_m2": s2, "trials": len(gen)}
 
