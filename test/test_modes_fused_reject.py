@@ -95,3 +95,39 @@ def test_curve_files_and_errors(tmp_path, setup):
     with pytest.raises(ModeError, match="reject_curve"):
         make_recognizer(sub, "fused_reject", templates=tpl)
     assert math.isfinite(cr.as_curve(str(path)).reject_threshold)
+
+
+def test_curve_between_frames_and_timestamp_jitter(setup):
+    """At a stream rate that is not the curve's (60 Hz against 30 Hz) every other frame falls half-way between two
+    curve frames: c is interpolated there (not rounded half to even), so timestamps that differ in their last
+    digits give the same fit statistic and the online statistic still equals the offline one."""
+    import copy
+
+    from dmp_recognition.evaluation.stress import resample_rate
+
+    c = cr.RejectCurve(values=np.array([1.0, 3.0, 5.0]), rate_hz=30.0, residual_mean_m=0.01)
+    assert np.allclose(c.at([-1.0, 0.0, 0.5, 1.5, 2.0, 7.0]), [1.0, 1.0, 2.0, 4.0, 5.0, 5.0])
+    assert np.array_equal(cr.model_frames(np.array([1 / 60, 2 / 60 + 1e-12, 0.1 - 1e-12]), 30.0), [0.5, 1.0, 3.0])
+    sub, tpl, lw, curve, test, _ = setup
+    rng = np.random.default_rng(5)
+    for trial in test[:4]:
+        fast = resample_rate(trial, 60.0)
+        jittered = copy.copy(fast)
+        jittered.t = fast.t + rng.uniform(-1e-8, 1e-8, fast.t.shape)
+
+        def fits(tr):
+            rec = make_recognizer(
+                sub,
+                "fused_reject",
+                templates=tpl,
+                prefix_weight=lw["weight"],
+                reject_curve=curve,
+                threshold=np.inf,
+                rate_hz=60.0,
+            )
+            return cmp.mode_records(rec, [tr])[0].fit
+
+        a, b = fits(fast), fits(jittered)
+        ok = np.isfinite(a)
+        assert ok.sum() > 20 and np.array_equal(ok, np.isfinite(b))
+        assert np.allclose(a[ok], b[ok], rtol=1e-5), trial.trial_id

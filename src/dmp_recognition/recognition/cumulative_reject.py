@@ -8,14 +8,15 @@ hypothesis::
     m(t) = min_h score_h(t) / (b * (1 + (t - t0) * model rate))                   (nats per model frame)
 
 stays near its known level (about ``leads + dim / 2``) while a known behaviour is under way and grows when the
-motion is none of them (no behaviour's predictions nor demonstrations follow it). The statistic is calibrated as
-a curve over time since onset: ``c(k)`` is the median of ``m`` over known validation trials after ``k`` model
-frames (a trial that has ended holds its last value). Online the ratio ``m(t) / c(k)`` is the fit statistic
-(``state.fit``); once ``k >= reject_min_frames`` and before a decision, a ratio above ``reject_threshold``
-rejects the episode ("no known action": ``state.rejected``, ``reject_reason`` "fit") and no decision follows;
-until the ratio is known no decision is taken (as with the reject option of the calibrated modes). The threshold
-comes from known validation trials (:func:`~dmp_recognition.evaluation.comparison.reject_threshold_from`: 1.25
-x the 95 % quantile of their largest ratio), never from unknown ones.
+motion is none of them (no behaviour's predictions nor demonstrations follow it). The statistic is calibrated as a
+curve over time since onset: ``c(k)`` is the median of ``m`` over known validation trials after ``k`` model frames
+(a trial that has ended holds its last value; between frames, as at other stream rates, linear). Online the ratio
+``m(t) / c(k)`` is the fit statistic (``state.fit``); once ``k >= reject_min_frames`` and before a decision, a ratio
+above ``reject_threshold`` rejects the episode ("no known action": ``state.rejected``, ``reject_reason`` "fit") and
+no decision follows; until the ratio is known no decision is taken (as with the reject option of the calibrated
+modes). The threshold comes from known validation trials
+(:func:`~dmp_recognition.evaluation.comparison.reject_threshold_from`: 1.25 x the 95 % quantile of their largest
+ratio), never from unknown ones.
 
 The curve is stored as JSON (:class:`RejectCurve`), checked on load.
 """
@@ -66,8 +67,9 @@ class RejectCurve:
     report: dict = field(default_factory=dict)
 
     def at(self, k) -> np.ndarray:
-        """c(k) for model frame indices ``k`` (held at both ends)."""
-        return self.values[np.clip(np.asarray(k, dtype=int), 0, len(self.values) - 1)]
+        """c(k) for model frames ``k`` since onset (fractional between frames, as a stream at another rate gives:
+        linear between the curve's frames; held at both ends)."""
+        return np.interp(np.asarray(k, dtype=float), np.arange(len(self.values)), self.values)
 
     def to_dict(self) -> dict:
         """JSON-serialisable form."""
@@ -163,11 +165,20 @@ def fit_curve(records: Sequence, residual_mean_m: float, rate_hz: float) -> Reje
     )
 
 
+def model_frames(elapsed, rate_hz: float):
+    """Model frames since onset for ``elapsed`` seconds (float or array) at the curve's ``rate_hz``: fractional for a
+    stream at another rate; within 1e-6 of a whole frame it is that frame, so timestamps that differ in their last
+    digits give the same frame."""
+    f = np.asarray(elapsed, dtype=float) * float(rate_hz)
+    whole = np.rint(f)
+    return np.where(np.abs(f - whole) < 1e-6, whole, f)
+
+
 def fit_ratio(records: Sequence, curve: RejectCurve, min_frames: int = DEFAULT_MIN_FRAMES) -> list:
     """Per-record ratio m / c(k) (NaN before ``min_frames`` model frames): exactly ``state.fit`` of the mode."""
     out = []
     for r in records:
-        k = np.rint(np.asarray(r.t) * curve.rate_hz).astype(int)
+        k = model_frames(r.t, curve.rate_hz)
         ratio = per_frame_nll(r.errors, r.t, curve.residual_mean_m, curve.rate_hz) / curve.at(k)
         out.append(np.where(k >= int(min_frames), ratio, np.nan))
     return out
@@ -223,11 +234,11 @@ class FusedRejectRecognizer(FusedRecognizer):
         self.cum_reject_threshold, self.reject_min_frames = th, int(reject_min_frames)
 
     def _ratio(self, t: float) -> float:
-        k = int(round((t - self.t0) * self.curve.rate_hz))
+        k = float(model_frames(t - self.t0, self.curve.rate_hz))
         if k < self.reject_min_frames:
             return math.nan
         m = float(self._errors.min()) / (self.curve.residual_mean_m * (1.0 + (t - self.t0) * self.curve.rate_hz))
-        return m / float(self.curve.values[min(k, len(self.curve.values) - 1)])  # k >= 0 here: c(k) held at the end
+        return m / float(self.curve.at(k))  # k >= 0 here: c(k) held at the end
 
     def start(self, t0, hand_position, objects, hand_velocity):
         super().start(t0, hand_position, objects, hand_velocity)
