@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dmp_recognition.recognition import fusion as fu
 from dmp_recognition.recognition.fusion import FusedRecognizer
 from dmp_recognition.recognition.model_files import read_json, write_json
 from dmp_recognition.recognition.recognizer import RecognizerInputError
@@ -169,9 +170,7 @@ def model_frames(elapsed, rate_hz: float):
     """Model frames since onset for ``elapsed`` seconds (float or array) at the curve's ``rate_hz``: fractional for a
     stream at another rate; within 1e-6 of a whole frame it is that frame, so timestamps that differ in their last
     digits give the same frame."""
-    f = np.asarray(elapsed, dtype=float) * float(rate_hz)
-    whole = np.rint(f)
-    return np.where(np.abs(f - whole) < 1e-6, whole, f)
+    return fu.snap_frames(np.asarray(elapsed, dtype=float) * float(rate_hz))
 
 
 def fit_ratio(records: Sequence, curve: RejectCurve, min_frames: int = DEFAULT_MIN_FRAMES) -> list:

@@ -12,13 +12,12 @@ training motions: global evidence, late. This mode adds both per hypothesis (b, 
 
 ``m_n`` is demonstration n of behaviour b relative to its own object (object-centred like the DMPs, so one
 demonstration serves every object), onset-aligned, interpolated linearly between its frames, held at its last
-position after its end; ``s`` runs over a
-small tempo grid (the observed motion may be faster or slower than a demonstration); frames are counted at the
-templates' rate (each frame's cost is scaled by template rate / stream rate) so the score does not depend on
-the stream's rate. ``P`` is, up to 1/(2 sigma^2), the negative log-likelihood of the prefix under the nearest
-demonstration with isotropic Gaussian marker noise: ``prefix_weight`` (1/m) plays 1/(2 sigma^2) relative to the
-generative score's unit, and is chosen with the threshold on validation demonstrations only
-(:func:`choose_prefix_weight`), never on test data. With ``prefix_weight`` 0 the mode is its generative mode.
+position after its end; ``s`` runs over a small tempo grid (the observed motion may be faster or slower than a
+demonstration); frames are counted at the templates' rate (each frame's cost is scaled by template rate / stream
+rate) so the score does not depend on the stream's rate. ``P`` is, up to 1/(2 sigma^2), the negative log-likelihood
+of the prefix under the nearest demonstration with isotropic Gaussian marker noise: ``prefix_weight`` (1/m) plays
+1/(2 sigma^2) relative to the generative score's unit, and is chosen with the threshold on validation demonstrations
+only (:func:`choose_prefix_weight`), never on test data. With ``prefix_weight`` 0 the mode is its generative mode.
 
 The demonstrations are stored as :class:`PrefixTemplates` (JSON, checked on load; no pickle). For validation
 the templates must come from the gradient-training demonstrations only (a held-out trial would find itself).
@@ -47,6 +46,15 @@ DEFAULT_PREFIX_TEMPOS = (0.75, 1.0, 1.33)  # time-scales of the observed motion 
 SMALL_HYPOTHESES = 64  # up to this many hypotheses the prefix sums are updated in one gather
 MIN_SCALE_M = 1e-6  # m: noise scales below this (1 um, far below any tracker's noise) are no evidence
 PREFIX_WEIGHTS = (0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0)  # 1/m, tried on validation
+
+
+def snap_frames(frames):
+    """Frame counts (float or array, possibly fractional) with those within 1e-6 of a whole number made whole: time
+    since onset x a rate lands on whole frames only up to rounding, and timestamps that differ in their last digits
+    must give the same frame."""
+    f = np.asarray(frames, dtype=float)
+    whole = np.rint(f)
+    return np.where(np.abs(f - whole) < 1e-6, whole, f)
 
 
 class PrefixTemplatesError(ValueError):
@@ -300,9 +308,7 @@ class FusedRecognizer(ExtendedRecognizer):
         timestamps that differ in their last digits give the same score). A time within 1e-6 frames of a template
         frame is that frame, so a demonstration still matches itself exactly."""
         L = self._tpl.shape[1]
-        f = np.asarray(self._prefix_tempo_list) * ((t - self.t0) * self.templates.rate_hz)
-        whole = np.rint(f)
-        f = np.where(np.abs(f - whole) < 1e-6, whole, f)
+        f = snap_frames(np.asarray(self._prefix_tempo_list) * ((t - self.t0) * self.templates.rate_hz))
         k = np.minimum(np.floor(f), L - 1)
         return k.astype(int).tolist(), f - k
 
