@@ -265,7 +265,7 @@ class FusedRecognizer(ExtendedRecognizer):
         n = len(self.object_names)
         B, L, N, D = self._tpl.shape
         S = self.prefix_tempos.size
-        self._prefix_tempo_list = [float(s) for s in self.prefix_tempos]
+        self._tempo_frames = self.prefix_tempos * float(self.templates.rate_hz)  # template frames per second
         invalid = np.broadcast_to(~self._valid[:, None, :], (B, S, N)).reshape(B, 1, S * N)
         self._many = B * n > SMALL_HYPOTHESES
         if not self._many:
@@ -301,16 +301,16 @@ class FusedRecognizer(ExtendedRecognizer):
         W[:, D] += c * np.einsum("bdj,bdj->bj", u, u)
         self._C += c
 
-    def _template_time(self, t: float) -> tuple[list, np.ndarray]:
+    def _template_time(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Where each prefix tempo s puts the frame at time ``t`` (s) in the templates: the template frame
         f = s (t - t0) x template rate, as the frame k = floor(f) (at most the last) and the fraction w = f - k of
         the step to the next frame (the templates are interpolated linearly, so the score is continuous in time:
         timestamps that differ in their last digits give the same score). A time within 1e-6 frames of a template
         frame is that frame, so a demonstration still matches itself exactly."""
         L = self._tpl.shape[1]
-        f = snap_frames(np.asarray(self._prefix_tempo_list) * ((t - self.t0) * self.templates.rate_hz))
+        f = snap_frames(self._tempo_frames * (t - self.t0))
         k = np.minimum(np.floor(f), L - 1)
-        return k.astype(int).tolist(), f - k
+        return k.astype(np.intp), f - k
 
     def prefix_scores(self) -> np.ndarray:
         """Nearest-demonstration prefix score of every hypothesis, m^2 (shape (H,))."""
