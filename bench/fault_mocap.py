@@ -3,10 +3,10 @@
 for ``--duration`` s (default 120) over TCP (server closed), UDP (relay silent) and a pseudo-terminal (device
 removed and re-created), on 127.0.0.1, with the driver and an LCM subscriber running in this process.
 
-Printed per transport: the outages, the driver's reconnects, the frames the relay sent between the first and the
-last frame the subscriber received, the frames received, the frames lost, the frames the driver counted as
-lost (``frames_dropped``: gaps in device time), and the loss the driver did not count (goal 0). Exit code 1 when
-any loss is uncounted.
+Printed per transport: the outages (completed: the relay came back), the driver's reconnects, the frames the
+relay sent between the first and the last frame the subscriber received, the frames received, the frames lost,
+the frames the driver counted as lost (``frames_dropped``: gaps in device time), and the loss the driver did not
+count (goal 0). Exit code 1 when any loss is uncounted.
 
 The simulator removes its pty's link during an outage, as udev removes a ``/dev/serial/by-id`` link when the
 adapter goes. With ``--intruder`` (pty only) the link is a hand-made one, left pointing at the removed pty, and
@@ -177,7 +177,9 @@ def run_case(transport: str, duration: float, period: float, down: float, rate: 
     emitted = last - first + 1  # the relay emits one frame per device period (sent, or lost while it is down)
     lost = emitted - len(got)
     c = drv.counters()
-    outages = sum(1 for e in sim.events if e.kind == "down")
+    # completed outages (the relay came back): on a slow host another one may begin just before the simulator is
+    # stopped, and it leaves no gap between received frames to count
+    outages = sum(1 for e in sim.events if e.kind == "up")
     return {
         "transport": transport,
         "outages": outages,
