@@ -465,6 +465,78 @@ def test_factory_and_node_build_the_fused_recognizer_from_its_parts(fused_folder
     assert decided > 0  # the comparison covers decisions, not only undecided trials
 
 
+def test_fused_folder_has_its_during_motion_reject_one_parameter_away(fused_folder, data, tmp_path, monkeypatch):
+    """A fused deployment also holds the reject statistic of mode fused_reject, calibrated on its validation
+    records: the same configuration plus the curve and the hold, built by the factory and the node with
+    ``mode="fused_reject"``; the curve file is checked on load."""
+    from dmp_recognition.recognition import cumulative_reject as cr
+    from dmp_recognition.recognition.fusion import fused_validation
+    from dmp_recognition.ros.recognizer_node import build_pipeline
+
+    dep = dp.Deployment.load(fused_folder)
+    d, rj = dep.spec.deployed, dep.spec.reject
+    assert rj is not None and rj.mode == "fused_reject" and rj.library == d.library and rj.threshold == d.threshold
+    assert rj.files == {**d.files, "reject_curve": "reject_curve.json"}
+    rest = dict(rj.params)
+    hold = rest.pop("hold_threshold")
+    assert rest == d.params
+    curve = dep.parts["reject_curve"]
+    assert isinstance(curve, cr.RejectCurve) and 0 < hold < curve.reject_threshold
+    report = dep.spec.report["reject"]
+    assert report["available"] and report["hold_threshold"] == hold
+    assert report["reject_threshold"] == pytest.approx(curve.reject_threshold)
+    # the curve is the one of the validation records the configuration was chosen on
+    lib = dep.libraries[d.library]
+    ids = set(dep.spec.validation_ids)
+    train_trials = read_trials(data).train
+    fit = [t for t in train_trials if t.trial_id not in ids]
+    val = [t for t in train_trials if t.trial_id in ids]
+    params = {**dp._plain_params(d.params), **{k: dep.parts[k] for k in d.files if k != "templates"}}
+    params.pop("prefix_weight")
+    fv = fused_validation(lib, fit, [(val, 0)], 30.0, params, lib.speed_threshold)
+    again = cr.fit_curve(fv["records"][0], fv["weight"]["residual_mean_m"], 30.0)
+    np.testing.assert_allclose(again.values, curve.values, rtol=1e-6)  # a library read back: float32 weights
+    # factory and node
+    rec = from_model_folder(fused_folder, rate_hz=30.0, mode="fused_reject")
+    assert isinstance(rec, cr.FusedRejectRecognizer) and rec.hold_threshold == pytest.approx(hold)
+    assert rec.cum_reject_threshold == pytest.approx(curve.reject_threshold) and rec.threshold == d.threshold
+    node = load_params({"model_path": str(fused_folder), "mode": "fused_reject"})
+    assert node.mode == "fused_reject" and node.upsilon == pytest.approx(d.threshold)
+    assert node.mode_params["reject_curve"] == str((fused_folder / "reject_curve.json").resolve())
+    assert node.mode_params["hold_threshold"] == pytest.approx(hold)
+    pipe = build_pipeline(node)
+    assert isinstance(pipe.runner.recognizer, cr.FusedRejectRecognizer)
+    trial = generate_reaching(ReachingParameters(repetitions=3), seed=7).test[2]
+    np.testing.assert_allclose(
+        recognize_trial(pipe.runner.recognizer, trial).errors, recognize_trial(rec, trial).errors
+    )
+    # the command lines: evaluate / compare and the demo take the same configuration
+    import dmp_recognition.ros.demo as ros_demo
+    from dmp_recognition.cli import demo
+
+    lib_e, mode_e, params_e, _ = evaluate.model_configuration(str(fused_folder), "fused_reject")
+    assert mode_e == "fused_reject" and params_e["threshold"] == d.threshold
+    assert params_e["hold_threshold"] == hold and params_e["reject_curve"].endswith("reject_curve.json")
+    calls = []
+    monkeypatch.setattr(ros_demo, "run_demo", lambda **kw: calls.append(kw) or 0)
+    monkeypatch.setattr(demo, "DEPLOYED", str(fused_folder))
+    assert demo.main(["--mode", "fused_reject"]) == 0
+    assert calls[-1]["mode"] == "fused_reject" and calls[-1]["upsilon"] == d.threshold
+    assert json.loads(calls[-1]["mode_params"]) == dep.node_parameters("reject")["mode_params"]
+    # offline evaluation applies the mode's reject option and hold (as the recognizer does online)
+    rec_off = cmp.mode_records(rec, [trial])[0]
+    assert (rec_off.reject_threshold, rec_off.hold_threshold) == (rec.cum_reject_threshold, rec.hold_threshold)
+    # a damaged curve is one clear error; a folder without the reject configuration still loads
+    copy = corrupt_copy(fused_folder, tmp_path)
+    (copy / "reject_curve.json").write_text('{"format": "dmp_recognition.reject_curve", "version": 1}')
+    with pytest.raises(dp.DeploymentError, match=r"reject_curve\.json: .*missing or invalid field") as info:
+        dp.Deployment.load(copy)
+    assert "\n" not in str(info.value)
+    old = corrupt_copy(fused_folder, tmp_path / "old", lambda spec: spec.pop("reject"))
+    (old / "reject_curve.json").unlink()
+    assert dp.Deployment.load(old).which("fused_reject") is None
+
+
 def decision_of(result) -> tuple | None:
     """(behaviour, object, frame) of a recognition result's decision, None when undecided."""
     d = result.decision
@@ -536,6 +608,8 @@ def test_the_shipped_deployed_folder_runs_fused_with_every_training_trial_as_tem
     tpl = dep.parts["templates"]
     assert sum(len(v) for v in tpl.motions.values()) == dep.spec.data.train_trials == 180
     assert dep.node_parameters()["mode_params"]["templates"].endswith("prefix_templates.json")
+    assert dep.which("fused_reject") == "reject" and dep.node_parameters("reject")["mode"] == "fused_reject"
+    assert dep.node_parameters("reject")["mode_params"]["reject_curve"].endswith("reject_curve.json")
     best = max(dep.spec.report["candidates"], key=lambda c: c["validation"]["hm_stressed_mean"])
     assert best["name"] == FUSED[0] and best["library"] == d.library
 

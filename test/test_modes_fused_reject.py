@@ -79,6 +79,47 @@ def test_online_equals_offline_and_unknown_scores_higher(setup):
     assert np.median(unknown) > np.median(known)
 
 
+def test_hold_delays_decisions_online_as_offline(setup):
+    """With ``hold_threshold`` no decision is taken at a frame whose ratio is above it: online decisions equal the
+    offline rule's (ModeRecord.hold_threshold), and on the left-out behaviour's trials the hold changes some."""
+    from dmp_recognition.recognition.recognizer import recognize_trial
+
+    sub, tpl, lw, curve, test, rv = setup
+    hold = cmp.reject_threshold_from(cr.with_ratio(rv, curve), margin=1.0)
+    assert hold < curve.reject_threshold
+    plain = cmp.mode_records(
+        make_recognizer(sub, "fused", templates=tpl, prefix_weight=lw["weight"], threshold=np.inf), test
+    )
+    held = cr.with_ratio(plain, curve, reject_threshold=curve.reject_threshold, hold_threshold=hold)
+    free = cr.with_ratio(plain, curve, reject_threshold=curve.reject_threshold)
+    changed = 0
+    for r_held, r_free, tr in zip(held, free, test):
+        rec = make_recognizer(
+            sub,
+            "fused_reject",
+            templates=tpl,
+            prefix_weight=lw["weight"],
+            reject_curve=curve,
+            hold_threshold=hold,
+            threshold=1.05,
+        )
+        res = recognize_trial(rec, tr)
+        label, frame = r_held.raw_decision(1.05)
+        if label is None:
+            assert res.decision is None, tr.trial_id
+        else:
+            assert res.decision is not None and (res.decision.behaviour, res.decision.object) == tuple(label)
+            assert r_held.fit[frame] <= hold
+        changed += r_free.raw_decision(1.05) != (label, frame)
+    assert changed >= 1
+    with pytest.raises(ModeError, match="hold_threshold"):
+        make_recognizer(
+            sub, "fused_reject", templates=tpl, reject_curve=curve, hold_threshold=2 * curve.reject_threshold
+        )
+    with pytest.raises(ModeError, match="hold_threshold"):
+        make_recognizer(sub, "fused_reject", templates=tpl, reject_curve=curve, hold_threshold=float("nan"))
+
+
 def test_curve_files_and_errors(tmp_path, setup):
     sub, tpl, lw, curve, _, _ = setup
     path = curve.save(tmp_path / "curve.json")

@@ -98,9 +98,9 @@ def own_data(a) -> dict:
     rate = common.check_model_for_data(lib, ts, train + test)
     modes = {}
     for mode in a.mode or ([dp.DEPLOYED] if deployed else ["recommended"]):
-        mlib, resolved, params, _ = model_configuration(a.model, mode, a.mode_params, a.threshold)
-        if a.threshold is None and mode != dp.DEPLOYED:
-            params.pop("threshold", None)  # chosen on the validation split (deployed: the folder's, chosen there)
+        mlib, resolved, params, dep = model_configuration(a.model, mode, a.mode_params, a.threshold)
+        if a.threshold is None and mode != dp.DEPLOYED and (dep is None or dep.which(mode) != "reject"):
+            params.pop("threshold", None)  # chosen on the validation split (a folder's configuration: its own)
         modes[mode if mode == resolved else f"{mode} ({resolved})"] = (resolved, params, mlib)
     sec = own_data_comparison(lib, train, test, modes, rate, Path(a.out), name, progress=not a.quiet)
     return {"own": sec}

@@ -58,7 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
         "when --model already holds a model; counts against --timeout",
     )
     p.add_argument(
-        "--mode", help="recognizer mode (default: the deployed configuration's; 'paper' for the paper's method)"
+        "--mode",
+        help="recognizer mode (default: the deployed configuration's; 'fused_reject': the shipped folder's "
+        "during-motion reject configuration; 'paper' for the paper's method)",
     )
     p.add_argument("--upsilon", type=float, help="decision threshold (default: the deployed configuration's; else 1.9)")
     p.add_argument("--mode-params", help='YAML mapping of the mode\'s parameters, e.g. "{horizon: 3}"')
@@ -165,11 +167,13 @@ def main(argv: list | None = None) -> int:
         mode_params = mode_params or (
             f"{{{RECOMMENDED_PARAMS}, rest_check: {paths.share_path(f'{DATA}/rest_check_reaching{suffix}.json')}}}"
         )
-    if not (a.recommended or model or mode or a.train_model):  # the shipped deployed recognizer, as trained
+    if not (a.recommended or model or a.train_model) and mode in (None, "fused_reject"):
+        # the shipped deployed recognizer, as trained (or its during-motion reject configuration)
         from dmp_recognition.recognition.deployment import Deployment, is_deployment
 
-        if is_deployment(paths.share_path(DEPLOYED)):
-            conf = Deployment.load(paths.share_path(DEPLOYED)).node_parameters()
+        dep = Deployment.load(paths.share_path(DEPLOYED)) if is_deployment(paths.share_path(DEPLOYED)) else None
+        if dep is not None and dep.which(mode) is not None:
+            conf = dep.node_parameters(dep.which(mode))
             model, mode = conf["model_path"], conf["mode"]
             upsilon = conf["upsilon"] if upsilon is None else upsilon
             mode_params = mode_params or json.dumps(conf["mode_params"])

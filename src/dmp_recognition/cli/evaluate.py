@@ -48,20 +48,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 def model_configuration(model, mode: str | None, mode_params: str = "", threshold: float | None = None):
     """(library, mode, factory parameters, deployment or None) of ``--model``, ``--mode``, ``--mode-params`` and
-    ``--threshold``: a deployed folder gives its configuration for ``deployed`` (the default there), the
-    regression-trained library for ``paper`` and the deployed configuration's library for the other modes."""
+    ``--threshold``: a deployed folder gives its configuration for ``deployed`` (the default there) and its
+    during-motion reject configuration for ``fused_reject`` (when it has one), the regression-trained library for
+    ``paper`` and the deployed configuration's library for the other modes."""
     from dmp_recognition.recognition import deployment as dp
 
     dep = dp.Deployment.load(model) if dp.is_deployment(model) else None
     if mode is None:
         mode = dp.DEPLOYED if dep is not None else "paper"
-    if mode == dp.DEPLOYED:
+    if mode == dp.DEPLOYED or (dep is not None and dep.which(mode) == "reject"):
         if dep is None:
             raise common.OptionError(
                 f"--mode deployed needs a deployed model folder; {model} has no "
                 f"{dp.DEPLOYMENT_FILE} (train one with python -m dmp_recognition.cli.train)"
             )
-        lib, resolved, params = dep.resolve(None, paths=True)
+        lib, resolved, params = dep.resolve(mode, paths=True)
         _, extra = common.mode_from_arguments(
             argparse.Namespace(mode="paper", mode_params=mode_params, threshold=threshold), None
         )

@@ -71,9 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--candidates",
         choices=("default", "all"),
         default="default",
-        help="default: deploy mode fused on the fine-tuned library, its prefix weight and threshold chosen on the "
-        "validation split; all: choose among every candidate mode and library on the validation split (noisier "
-        "on a few dozen validation trials; the report lists every candidate)",
+        help="default: deploy mode fused on the fine-tuned or the multi-step library (the one with the higher "
+        "validation HM, clean and stressed), its prefix weight and threshold chosen on the validation split; all: "
+        "choose among every candidate mode and library on the validation split (noisier on a few dozen validation "
+        "trials; the report lists every candidate)",
     )
     p.add_argument(
         "--speed-threshold",

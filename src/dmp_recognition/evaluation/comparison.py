@@ -51,6 +51,7 @@ class ModeRecord(TrialRecord):
 
     fit: np.ndarray | None = None
     reject_threshold: float = math.inf
+    hold_threshold: float = math.inf  # no decision while the fit statistic exceeds this (inf: no hold)
     rest_misfit: float = math.nan  # smallest rest misfit at the end of the motion, m (NaN: no rest check)
     rest_threshold: float = math.inf  # rest check threshold, m (inf: no rest check)
 
@@ -76,7 +77,7 @@ class ModeRecord(TrialRecord):
         """(label, frame) of the first decision at ``threshold`` (reject option applied, rest check not)."""
         if not math.isfinite(self.reject_threshold) or self.fit is None:
             return super().decision(threshold)
-        ok = self.observed & np.isfinite(self.fit) & (self.fit <= self.reject_threshold)
+        ok = self.observed & np.isfinite(self.fit) & (self.fit <= min(self.reject_threshold, self.hold_threshold))
         f = first_decision_frame(self.errors, threshold, ok)
         r = self.rejection_frame()
         if f is None or (r is not None and r < f):
@@ -113,12 +114,14 @@ class _Recorder:
 def mode_records(
     recognizer, trials: Sequence, onset_delay: int = 0, desc: str = "", progress: bool = False
 ) -> list[ModeRecord]:
-    """Score histories of ``trials`` with ``recognizer`` (threshold inf), via ``recognize_trial``; with a rest
-    check its threshold is applied (retracted decisions count as none)."""
+    """Score histories of ``trials`` with ``recognizer`` (threshold inf), via ``recognize_trial``; the recognizer's
+    reject option and hold (:meth:`~dmp_recognition.recognition.recognizer.OnlineRecognizer.reject_option`) and
+    its rest check's threshold are applied (retracted decisions count as none)."""
     out = []
     proxy = _Recorder(recognizer)
     rest = getattr(recognizer, "rest_check", None)
     rest_threshold = math.inf if rest is None else float(rest.threshold)
+    reject, hold = recognizer.reject_option()
     for tr in tqdm(trials, desc=desc, disable=not progress, leave=False):
         res = recognize_trial(proxy, tr, onset_delay=onset_delay)  # type: ignore[arg-type]  # a duck-typed proxy
         out.append(
@@ -131,6 +134,8 @@ def mode_records(
                 observed=res.observed,
                 motion_frames=res.motion_frames,
                 fit=np.asarray(proxy.fits, dtype=float),
+                reject_threshold=float(reject),
+                hold_threshold=float(hold),
                 rest_misfit=res.rest_misfit,
                 rest_threshold=rest_threshold,
             )

@@ -218,20 +218,22 @@ def reject_statistic(kind: str, records, known_val, b: float, rate: float, min_f
     return out
 
 
-REJECT_VARIANTS = ("cumulative ratio", "window 5", "window 10", "cusum 0.5", "cusum 1")
+REJECT_VARIANTS = ("cumulative ratio", "cumulative ratio, hold", "window 5", "window 10", "cusum 0.5", "cusum 1")
 
 
 def reject_variants(lib, train, test, rate: float, behaviours) -> list:
     """Per left-out behaviour and statistic (:data:`REJECT_VARIANTS`, the first the kept one of ``fused_reject``):
-    unknown trials rejected before a decision and flagged at any frame, known trials rejected before a decision
-    and their accuracy, each statistic's threshold from known validation trials as for ``fused_reject``."""
+    unknown trials rejected before a decision, flagged at any frame and decided (wrongly), known trials rejected
+    before a decision and their accuracy, each statistic's threshold from known validation trials as for
+    ``fused_reject``; ``", hold"``: no decision while the statistic is above the 95 % quantile of the known
+    validation trials' peaks (the reject threshold without its margin)."""
     import copy
 
-    def armed(recs, fits, c=INF):
+    def armed(recs, fits, c=INF, hold=INF):
         out = []
         for r, f in zip(recs, fits):
             x = copy.copy(r)
-            x.fit, x.reject_threshold = f, float(c)
+            x.fit, x.reject_threshold, x.hold_threshold = f, float(c), float(hold)
             out.append(x)
         return out
 
@@ -246,17 +248,19 @@ def reject_variants(lib, train, test, rate: float, behaviours) -> list:
         b, mrate = run.likelihood["residual_mean_m"], model_rate(lib)
         curve = cr.fit_curve(rv, b, mrate)
         for kind in REJECT_VARIANTS:
-            if kind == "cumulative ratio":
+            if kind.startswith("cumulative ratio"):
                 fv, ft = cr.fit_ratio(rv, curve), cr.fit_ratio(rt, curve)
             else:
                 fv, ft = reject_statistic(kind, rv, rv, b, mrate), reject_statistic(kind, rt, rv, b, mrate)
-            rej = armed(rt, ft, cmp.reject_threshold_from(armed(rv, fv)))
+            hold = cmp.reject_threshold_from(armed(rv, fv), margin=1.0) if kind.endswith(", hold") else INF
+            rej = armed(rt, ft, cmp.reject_threshold_from(armed(rv, fv)), hold)
             u = cmp.reject_outcome([r for r in rej if r.true_label[0] == beh], th)
             kn = [r for r in rej if r.true_label[0] != beh]
             k = cmp.reject_outcome(kn, th)
             rows.append({
                 "left_out": beh, "statistic": kind, "unknown_rejected": u["rejected"], "unknown_flagged": u["flagged"],
-                "known_rejected": k["rejected"], "known_accuracy": cmp.summarise(kn, th)["accuracy"],
+                "unknown_decided": u["decided"], "known_rejected": k["rejected"],
+                "known_accuracy": cmp.summarise(kn, th)["accuracy"],
             })  # fmt: skip
     return rows
 
@@ -269,14 +273,14 @@ def markdown_reject_variants(rows: list) -> str:
     """Mean (max) over the runs of each statistic's outcome, %."""
     lines = [
         f"| statistic ({len(rows) // len(REJECT_VARIANTS)} runs) | unknown rejected before decision | "
-        "unknown flagged at any frame | known rejected before decision | known A |",
-        "|---|---|---|---|---|",
+        "unknown flagged at any frame | unknown decided | known rejected before decision | known A |",
+        "|---|---|---|---|---|---|",
     ]
     for kind in REJECT_VARIANTS:
         rs = [r for r in rows if r["statistic"] == kind]
         lines.append(
             f"| {kind} | {_mean_max(rs, 'unknown_rejected')} | {_mean_max(rs, 'unknown_flagged')} | "
-            f"{_mean_max(rs, 'known_rejected')} | "
+            f"{_mean_max(rs, 'unknown_decided')} | {_mean_max(rs, 'known_rejected')} | "
             f"{100 * np.mean([r['known_accuracy'] for r in rs]):.1f} |"
         )
     return "\n".join(lines)

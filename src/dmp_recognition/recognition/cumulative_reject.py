@@ -18,6 +18,12 @@ modes). The threshold comes from known validation trials
 (:func:`~dmp_recognition.evaluation.comparison.reject_threshold_from`: 1.25 x the 95 % quantile of their largest
 ratio), never from unknown ones.
 
+Optionally the decision is *held*: with ``hold_threshold`` set (below the reject threshold), no decision is taken
+while the ratio is above it, so a motion whose fit is doubtful but not yet bad enough to reject is given more
+frames before the robot reacts; the ratio may then cross the reject threshold. The deployed folder's
+configuration of this mode (:mod:`~dmp_recognition.recognition.deployment`) sets it to the 95 % quantile of the
+known validation trials' largest ratio (the reject threshold without its margin).
+
 The curve is stored as JSON (:class:`RejectCurve`), checked on load.
 """
 
@@ -184,16 +190,21 @@ def fit_ratio(records: Sequence, curve: RejectCurve, min_frames: int = DEFAULT_M
 
 
 def with_ratio(
-    records: Sequence, curve: RejectCurve, min_frames: int = DEFAULT_MIN_FRAMES, reject_threshold: float = math.inf
+    records: Sequence,
+    curve: RejectCurve,
+    min_frames: int = DEFAULT_MIN_FRAMES,
+    reject_threshold: float = math.inf,
+    hold_threshold: float = math.inf,
 ) -> list:
     """Copies of :class:`~dmp_recognition.evaluation.comparison.ModeRecord` s of the fused mode with the ratio as
-    their fit statistic and the reject option at ``reject_threshold`` (what mode ``fused_reject`` does online)."""
+    their fit statistic, the reject option at ``reject_threshold`` and the decision held while the ratio is above
+    ``hold_threshold`` (what mode ``fused_reject`` does online)."""
     import copy
 
     out = []
     for r, f in zip(records, fit_ratio(records, curve, min_frames)):
         c = copy.copy(r)
-        c.fit, c.reject_threshold = f, float(reject_threshold)
+        c.fit, c.reject_threshold, c.hold_threshold = f, float(reject_threshold), float(hold_threshold)
         out.append(c)
     return out
 
@@ -208,6 +219,8 @@ class FusedRejectRecognizer(FusedRecognizer):
         Largest acceptable ratio m / c.
     reject_min_frames : int, optional (default: 5)
         Model frames since onset before the ratio is judged (and a decision may be taken).
+    hold_threshold : float or None, optional (default: None = no hold)
+        No decision while the ratio is above this (see the module docstring); at most ``reject_threshold``.
     **kwargs
         Those of :class:`FusedRecognizer`.
     """
@@ -218,6 +231,7 @@ class FusedRejectRecognizer(FusedRecognizer):
         reject_curve,
         reject_threshold: float | None = None,
         reject_min_frames: int = DEFAULT_MIN_FRAMES,
+        hold_threshold: float | None = None,
         **kwargs,
     ) -> None:
         super().__init__(library, **kwargs)
@@ -231,6 +245,19 @@ class FusedRejectRecognizer(FusedRecognizer):
         if int(reject_min_frames) != reject_min_frames or reject_min_frames < 0:
             raise RecognizerInputError(f"reject_min_frames must be a whole number >= 0, got {reject_min_frames!r}")
         self.cum_reject_threshold, self.reject_min_frames = th, int(reject_min_frames)
+        hold = math.inf if hold_threshold is None else float(hold_threshold)
+        if not hold > 0:  # NaN fails too
+            raise RecognizerInputError(f"hold_threshold must be > 0 (or none), got {hold_threshold!r}")
+        if math.isfinite(hold) and hold > th:
+            raise RecognizerInputError(
+                f"hold_threshold {hold:g} is above the reject threshold {th:g}: a held decision could never be taken "
+                "before the reject"
+            )
+        self.hold_threshold = hold
+
+    def reject_option(self) -> tuple[float, float]:
+        """(reject threshold, hold threshold) on the ratio m / c."""
+        return self.cum_reject_threshold, self.hold_threshold
 
     def _ratio(self, t: float) -> float:
         k = float(model_frames(t - self.t0, self.curve.rate_hz))
@@ -254,8 +281,8 @@ class FusedRejectRecognizer(FusedRecognizer):
         self._fit = self._ratio(float(t))
         if self._fit > self.cum_reject_threshold:
             self._decision, self._rejected, self._reason = None, True, "fit"
-        elif not math.isfinite(self._fit):
-            self._decision = None  # no decision before the statistic is known
+        elif not math.isfinite(self._fit) or self._fit > self.hold_threshold:
+            self._decision = None  # no decision before the statistic is known, nor while it is held
         return self._with_reject(state)
 
     def _with_reject(self, state):
@@ -277,6 +304,7 @@ def build_fused_reject(library, p: dict, timing, frames, rollout_horizon) -> Fus
             reject_curve=p["reject_curve"],
             reject_threshold=p["reject_threshold"],
             reject_min_frames=p["reject_min_frames"],
+            hold_threshold=p["hold_threshold"],
             **kwargs,
         )
     except (RecognizerInputError, RejectCurveError) as exc:

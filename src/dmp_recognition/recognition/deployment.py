@@ -12,6 +12,7 @@
       onset_prior.json         onset prior (when it helps on validation)
       rest_check.json          rest check (when it helps: see below)
       prefix_templates.json    object-centred demonstrations of every training trial (when the mode is fused)
+      reject_curve.json        the during-motion reject statistic's validation curve and threshold (mode fused)
 
 Every choice is made on the *validation split*: the demonstrations the library held out from gradient training
 (its early-stopping split, stored by trial id in the model and in ``deployment.json``); no other trial is used:
@@ -44,6 +45,12 @@ Every choice is made on the *validation split*: the demonstrations the library h
    each validation trial left out in turn from the threshold, wrongly reject at most :data:`REST_MAX_FALSE` of
    the known ones. (It can only lose known decisions, so it is not judged by HM; where every behaviour ends at
    the same place relative to its object it catches nothing and is left out.)
+5. with the fused mode, the reject statistic of mode ``fused_reject``
+   (:mod:`~dmp_recognition.recognition.cumulative_reject`) is calibrated on the clean validation trials of the
+   chosen configuration: its curve, its reject threshold (1.25 x the 95 % quantile of the trials' largest ratio)
+   and a hold at that quantile (no decision while the ratio is above it). It is not part of the deployed
+   configuration, which reacts earlier, but a second one, ``reject`` in ``deployment.json``: the same
+   configuration in mode ``fused_reject``, one parameter away (``mode="fused_reject"``).
 
 :class:`Deployment` reads such a folder back (every part checked: the JSON against its schema, the libraries and
 model files by their own loaders, the validation split against the libraries) and gives the recognizer
@@ -51,7 +58,7 @@ configuration: :meth:`Deployment.configuration` (library, mode, factory paramete
 :meth:`Deployment.node_parameters` (the same as ROS parameters: library folder, ``~mode``, ``~upsilon``,
 ``~mode_params`` with file paths). :func:`dmp_recognition.recognition.factory.from_model_folder` builds the
 recognizer. Paper mode stays one parameter away: ``mode="paper"`` runs on the regression-trained library at the
-paper's threshold.
+paper's threshold; so does the during-motion reject (``mode="fused_reject"``, when the folder has it).
 """
 
 from __future__ import annotations
@@ -82,6 +89,7 @@ PART_FILES = {
     "onset_prior": "onset_prior.json",
     "rest_check": "rest_check.json",
     "templates": "prefix_templates.json",
+    "reject_curve": "reject_curve.json",
 }
 LIBRARIES = ("regression", "finetuned", "multistep")
 LibraryRole = Literal["regression", "finetuned", "multistep"]
@@ -169,7 +177,7 @@ class Configuration:
     mode: Label
     threshold: Annotated[float, Field(ge=1, le=1e6)]
     params: dict[str, Any] = field(default_factory=dict)
-    files: dict[Literal["calibration", "onset_prior", "rest_check", "templates"], RelativeName] = field(
+    files: dict[Literal["calibration", "onset_prior", "rest_check", "templates", "reject_curve"], RelativeName] = field(
         default_factory=dict
     )
 
@@ -186,6 +194,7 @@ class DeploymentSpec:
     libraries: dict[LibraryRole, RelativeName]
     deployed: Configuration
     paper: Configuration
+    reject: Configuration | None = None
     created: str = ""
     validation: dict[str, Any] = field(default_factory=dict)
     report: dict[str, Any] = field(default_factory=dict)
@@ -263,7 +272,7 @@ class Deployment:
             lib_folder = folder if name == "." else _safe_part(folder, name, f"libraries.{role}")
             libraries[role] = BehaviourLibrary.load(lib_folder)
         parts = {}
-        for conf_name in ("deployed", "paper"):
+        for conf_name in _configurations(spec):
             conf = getattr(spec, conf_name)
             if conf.library not in libraries:
                 raise DeploymentError(
@@ -296,7 +305,7 @@ class Deployment:
             raise DeploymentError(
                 f"{path}: templates: fitted at {tpl.rate_hz:g} Hz but data.rate_hz is {self.spec.data.rate_hz:g} Hz"
             )
-        for conf_name in ("deployed", "paper"):
+        for conf_name in _configurations(self.spec):
             conf = getattr(self.spec, conf_name)
             if conf.mode not in MODES:
                 raise DeploymentError(f"{path}: {conf_name}.mode: {conf.mode!r} is not a recognizer mode")
@@ -309,8 +318,9 @@ class Deployment:
     # ------------------------------------------------------------------ use
     def configuration(self, which: str = "deployed", paths: bool = False) -> tuple:
         """(library, mode, factory parameters with ``threshold`` and the model files) of the deployed
-        configuration (``which="deployed"``) or of paper mode (``"paper"``); the model files loaded, or with
-        ``paths`` as the paths of their files (for JSON reports)."""
+        configuration (``which="deployed"``), of paper mode (``"paper"``) or of the during-motion reject
+        (``"reject"``, when the folder has it); the model files loaded, or with ``paths`` as the paths of their
+        files (for JSON reports)."""
         conf = getattr(self.spec, which)
         params = {**_plain_params(conf.params), "threshold": float(conf.threshold)}
         params.update(
@@ -320,13 +330,24 @@ class Deployment:
 
     def resolve(self, mode: str | None = None, paths: bool = False) -> tuple:
         """(library, mode, factory parameters) for ``mode``: None or ``"deployed"`` gives the deployed
-        configuration, ``"paper"`` paper mode on the regression-trained library at Upsilon 1.9, any other mode
-        its own defaults on the deployed configuration's library (parameters and threshold up to the caller)."""
-        if mode in (None, DEPLOYED):
-            return self.configuration("deployed", paths)
-        if mode == "paper":
-            return self.configuration("paper", paths)
+        configuration, ``"paper"`` paper mode on the regression-trained library at Upsilon 1.9,
+        ``"fused_reject"`` the folder's during-motion reject configuration (when it has one), any other mode its
+        own defaults on the deployed configuration's library (parameters and threshold up to the caller)."""
+        which = self.which(mode)
+        if which is not None:
+            return self.configuration(which, paths)
         return self.libraries[self.spec.deployed.library], mode, {}
+
+    def which(self, mode: str | None) -> str | None:
+        """The folder's configuration that ``mode`` names (``"deployed"``, ``"paper"``, ``"reject"``) or None
+        (a mode the folder has no configuration of)."""
+        if mode in (None, DEPLOYED):
+            return "deployed"
+        if mode == "paper":
+            return "paper"
+        if mode == "fused_reject" and self.spec.reject is not None:
+            return "reject"
+        return None
 
     def library_folder(self, which: str = "deployed") -> Path:
         """Folder of the library the configuration ``which`` runs on."""
@@ -358,7 +379,13 @@ class Deployment:
         )
 
 
+def _configurations(spec: DeploymentSpec) -> tuple:
+    """Names of the configurations ``spec`` holds."""
+    return ("deployed", "paper") + (("reject",) if spec.reject is not None else ())
+
+
 def _load_part(key: str, path: Path):
+    from dmp_recognition.recognition.cumulative_reject import RejectCurve, RejectCurveError
     from dmp_recognition.recognition.fusion import PrefixTemplates, PrefixTemplatesError
     from dmp_recognition.recognition.likelihood import CalibrationError, ResidualNoiseModel
     from dmp_recognition.recognition.onset_prior import OnsetPrior, OnsetPriorError
@@ -369,6 +396,7 @@ def _load_part(key: str, path: Path):
         "onset_prior": OnsetPrior.load,
         "rest_check": RestCheck.load,
         "templates": PrefixTemplates.load,
+        "reject_curve": RejectCurve.load,
     }
     try:
         return loader[key](path)
@@ -377,6 +405,7 @@ def _load_part(key: str, path: Path):
         OnsetPriorError,
         RestCheckError,
         PrefixTemplatesError,
+        RejectCurveError,
         ValueError,
         KeyError,
         TypeError,
@@ -674,6 +703,41 @@ class _Selection:
             )
         return best
 
+    def reject(self, best: dict) -> dict | None:
+        """The during-motion reject of mode ``fused_reject`` calibrated on the clean validation records of the
+        chosen fused configuration (see the module docstring): ``{"curve", "hold_threshold"}``, or None for
+        another mode; its validation figures go into the report."""
+        from dmp_recognition.evaluation.metrics import summarise
+        from dmp_recognition.recognition import cumulative_reject as cr
+        from dmp_recognition.recognition.factory import model_rate
+
+        info: dict = {"available": False}
+        self.report["reject"] = info
+        if best["mode"] != "fused":
+            info["why"] = f"mode {best['mode']} has no reject statistic (only the fused mode)"
+            return None
+        rv, th = best["records"][0], float(best["row"]["threshold"])
+        b = float(best["entry"]["prefix_weight"]["residual_mean_m"])
+        curve = cr.fit_curve(rv, b, model_rate(best["lib"]))
+        armed = cr.with_ratio(rv, curve)
+        curve.reject_threshold = self.cmp.reject_threshold_from(armed)
+        hold = self.cmp.reject_threshold_from(armed, margin=1.0)
+        curve.report = {**curve.report, "threshold_rule": "1.25 x the 95 % quantile of the trials' largest ratio"}
+        held = cr.with_ratio(rv, curve, reject_threshold=curve.reject_threshold, hold_threshold=hold)
+        out = self.cmp.reject_outcome(held, th)
+        row = summarise(held, th)
+        info.update(
+            available=True,
+            reject_threshold=curve.reject_threshold,
+            hold_threshold=hold,
+            known_rejected_before_decision=out["rejected"],
+            known_undecided=out["undecided"],
+            validation={k: row[k] for k in ("accuracy", "earliness_all", "hm", "decided")},
+            why=f"on the {len(rv)} validation trials (known behaviours): {100 * out['rejected']:.1f} % rejected "
+            f"before a decision, HM {row['hm']:.3f} (deployed: {best['row']['hm']:.3f})",
+        )
+        return {"curve": curve, "hold_threshold": hold}
+
     def paper_point(self) -> dict:
         """Paper mode on the regression library at the paper's Upsilon 1.9 (validation figures for reference)."""
         from dmp_recognition.evaluation.metrics import summarise
@@ -784,6 +848,7 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
             f"no validation demonstrations: a behaviour needs {MIN_DEMONSTRATIONS} demonstrations or more"
         )
     best = sel.rest_check(sel.onset_prior(sel.candidates()))
+    reject = sel.reject(best)
     paper_val = sel.paper_point()
     timing["selection_s"] = time.perf_counter() - t0
     timing["total_s"] = time.perf_counter() - t_start
@@ -792,6 +857,7 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
     if "templates" in params:  # chosen with the gradient-training templates; the folder ships every trial's
         params["templates"] = sel.deployed_templates(best["lib"])
     plain, objects = _json_params(params)
+    files = {k: PART_FILES[k] for k in objects}
     role = best["role"]
     used = {"regression"} | {role}
     spec = {
@@ -814,9 +880,10 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
             "mode": best["mode"],
             "threshold": float(best["row"]["threshold"]),
             "params": plain,
-            "files": {k: PART_FILES[k] for k in objects},
+            "files": files,
         },
         "paper": {"library": "regression", "mode": "paper", "threshold": PAPER_THRESHOLD, "params": {}, "files": {}},
+        **_reject_spec(reject, role, best, plain, files, objects),
         "validation": {**_summary(best["row"]), "trials": len(sel.val), "candidate": best["entry"]["name"]},
         "report": {**sel.report, "paper_validation_at_1.9": paper_val, "timing": timing},
     }
@@ -826,6 +893,23 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
     dep = Deployment.load(folder)
     _print_report(dep, timing, log)
     return dep
+
+
+def _reject_spec(reject: dict | None, role: str, best: dict, plain: dict, files: dict, objects: dict) -> dict:
+    """``{"reject": configuration}`` of the during-motion reject: the deployed configuration (``plain``
+    parameters, model ``files``) in mode ``fused_reject`` with its hold and curve (added to ``objects``), or {}."""
+    if reject is None:
+        return {}
+    objects["reject_curve"] = reject["curve"]
+    return {
+        "reject": {
+            "library": role,
+            "mode": "fused_reject",
+            "threshold": float(best["row"]["threshold"]),
+            "params": {**plain, "hold_threshold": float(reject["hold_threshold"])},
+            "files": {**files, "reject_curve": PART_FILES["reject_curve"]},
+        }
+    }
 
 
 def write_deployment(out: str | os.PathLike, spec: dict, libs: dict, objects: dict) -> Path:
@@ -874,6 +958,12 @@ def _print_report(dep: Deployment, timing: dict, log: Callable[[str], None]) -> 
         )
     for key, info in s.report.get("included", {}).items():
         log(f"{key.replace('_', ' ')}: {'included' if info.get('kept') else 'left out'} ({info.get('why', '')})")
+    rj = s.report.get("reject", {})
+    if rj.get("available"):
+        log(
+            f"during-motion reject (mode fused_reject): reject threshold {rj['reject_threshold']:.3g}, hold "
+            f"{rj['hold_threshold']:.3g}; {rj['why']}"
+        )
     lib_role = s.deployed.library
     about = {
         "finetuned": " (trajectory fine-tuned copy of the regression library)",

@@ -280,6 +280,10 @@ class ExtendedRecognizer(OnlineRecognizer):
         pred, lead = out
         return self._cost(pred, x, lead), lead
 
+    def reject_option(self) -> tuple[float, float]:
+        """(``reject_threshold``, inf): the reject option on the fit statistic, no hold."""
+        return self.reject_threshold, math.inf
+
     def update(self, t: float, hand_position) -> RecognitionState:
         """Add one observed frame (time s, hand position m; NaN = occluded) and return the new state."""
         frame = self._accept_frame(t, hand_position)

@@ -38,7 +38,9 @@ mode               configuration and parameters (defaults)
                    calibrate_fused` chooses templates, weight and threshold on the validation split.
 ``fused_reject``   ``fused`` plus "no known action" during the motion when the best hypothesis' per-frame NLL
                    exceeds ``reject_threshold`` x its validation curve ``reject_curve``
-                   (:mod:`~dmp_recognition.recognition.cumulative_reject`); ``reject_min_frames`` (5).
+                   (:mod:`~dmp_recognition.recognition.cumulative_reject`); ``reject_min_frames`` (5),
+                   ``hold_threshold`` (None; a ratio above it holds the decision). A deployed model folder
+                   brings its calibrated curve, threshold and hold (``mode="fused_reject"``).
 =================  ==========================================================================================
 
 Every mode but ``paper`` also takes ``tempo_pooling`` ("hypothesis" | "shared", see ``reanchored``),
@@ -186,6 +188,7 @@ MODES = {
             "reject_curve": None,
             "reject_threshold": None,
             "reject_min_frames": 5,
+            "hold_threshold": None,
             "threshold": PAPER_THRESHOLD,
             "horizon": 3,
             "leads": "all",

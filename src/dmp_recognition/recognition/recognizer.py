@@ -181,6 +181,11 @@ class OnlineRecognizer:
             raise RecognizerInputError(f"{what} must have shape ({self.library.dim_},), got {a.shape}")
         return a
 
+    def reject_option(self) -> tuple[float, float]:
+        """(reject threshold, hold threshold) on the fit statistic ``state.fit``, as offline evaluation applies
+        them (:class:`~dmp_recognition.evaluation.comparison.ModeRecord`); (inf, inf): no reject option."""
+        return math.inf, math.inf
+
     def start(self, t0: float, hand_position: np.ndarray, objects, hand_velocity: np.ndarray) -> RecognitionState:
         """Begin an episode at motion onset.
 

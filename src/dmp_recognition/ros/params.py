@@ -429,9 +429,10 @@ def _objects(v: Any) -> dict:
 
 def _deployed(tree: _Tree, raw: Mapping) -> tuple[str, float, dict, str]:
     """(mode, upsilon, mode_params, library folder) in force: a deployed ``~model_path`` (``deployment.json``)
-    gives its configuration when ``~mode`` is not set (``~upsilon`` and ``~mode_params`` given override its
-    threshold and parameters) and, when ``~mode`` is set, the library of that mode; any other folder gives the
-    parameters as set ("" = the folder itself)."""
+    gives its configuration when ``~mode`` is not set, and its during-motion reject configuration when ``~mode`` is
+    ``fused_reject`` (``~upsilon`` and ``~mode_params`` given override its threshold and parameters); with another
+    ``~mode`` set, the library of that mode; any other folder gives the parameters as set ("" = the folder
+    itself)."""
     from dmp_recognition.recognition import deployment as dp
 
     folder = resolve_path(tree.model_path)
@@ -442,10 +443,11 @@ def _deployed(tree: _Tree, raw: Mapping) -> tuple[str, float, dict, str]:
         dep = dp.Deployment.load(folder)
     except (dp.ModelFormatError, OSError) as exc:
         raise _error("model_path", f"{tree.model_path!r}: {exc}") from None
-    if "mode" in raw:
-        which = "paper" if tree.mode == "paper" else "deployed"
+    which = dep.which(tree.mode if "mode" in raw else None)
+    if which in (None, "paper"):  # paper mode, or a mode the folder has no configuration of: its library only
+        which = which or "deployed"
         return tree.mode, float(tree.upsilon), given, str(dep.library_folder(which).resolve())
-    conf = dep.node_parameters("deployed")
+    conf = dep.node_parameters(which)
     upsilon = float(tree.upsilon) if "upsilon" in raw else float(conf["upsilon"])
     return conf["mode"], upsilon, {**conf["mode_params"], **given}, conf["model_path"]
 
@@ -456,7 +458,7 @@ def _mode_params(mode: str, given: dict) -> dict:
         raise _error("mode_params", f"{sorted(mp)} given, but mode 'paper' takes none (its only parameter is ~upsilon)")
     if "threshold" in mp:
         raise _error("mode_params.threshold", "set the threshold with ~upsilon")
-    for key in ("calibration", "onset_prior", "rest_check", "templates"):  # model files: relative to the package root
+    for key in ("calibration", "onset_prior", "rest_check", "templates", "reject_curve"):  # files: package-relative
         if isinstance(mp.get(key), str):
             mp[key] = str(resolve_path(mp[key]))
     return mp

@@ -150,7 +150,8 @@ def load_model_request(pipeline: RecognizerPipeline, model_path: str) -> tuple[b
 
     A behaviour library folder replaces the library (mode, Upsilon and mode parameters stay). A deployed model
     folder (``deployment.json``) brings its whole configuration — library, mode, Upsilon, mode parameters and
-    model files — unless the node runs paper mode, which then takes the folder's regression-trained library.
+    model files — unless the node runs paper mode, which then takes the folder's regression-trained library, or
+    mode ``fused_reject``, which takes the folder's during-motion reject configuration.
 
     Returns ``(success, applied now, message, behaviours)``. On any failure (missing, corrupt or out-of-range model,
     wrong dimension, a recognizer that cannot be built on it) the message says why and the pipeline keeps its model.
@@ -165,7 +166,8 @@ def load_model_request(pipeline: RecognizerPipeline, model_path: str) -> tuple[b
             lib = load_library(folder)
             applied = pipeline.set_library(lib, str(folder))
         elif dp.is_deployment(folder):
-            conf = dp.Deployment.load(folder).node_parameters("deployed")
+            dep = dp.Deployment.load(folder)
+            conf = dep.node_parameters("reject" if dep.which(pipeline.params.mode) == "reject" else "deployed")
             lib = load_library(conf["model_path"])
             applied = pipeline.set_configuration(
                 lib, conf["model_path"], conf["mode"], conf["upsilon"], conf["mode_params"]
