@@ -38,6 +38,11 @@ def setup(reaching_model, reaching_set):
     return sub, tpl, lw, curve, test, rv
 
 
+def fused_reject(sub, tpl, lw, curve, **kwargs):
+    """Mode fused_reject on the known library at the likelihood weight, with ``curve``."""
+    return make_recognizer(sub, "fused_reject", templates=tpl, prefix_weight=lw["weight"], reject_curve=curve, **kwargs)
+
+
 def test_curve_is_near_the_known_level(setup):
     _, _, _, curve, _, rv = setup
     assert np.all(curve.values > 0)
@@ -48,9 +53,7 @@ def test_curve_is_near_the_known_level(setup):
 
 def test_online_equals_offline_and_unknown_scores_higher(setup):
     sub, tpl, lw, curve, test, _ = setup
-    rec = make_recognizer(
-        sub, "fused_reject", templates=tpl, prefix_weight=lw["weight"], reject_curve=curve, threshold=1.05
-    )
+    rec = fused_reject(sub, tpl, lw, curve, threshold=1.05)
     online = cmp.mode_records(rec, test)
     plain = cmp.mode_records(
         make_recognizer(sub, "fused", templates=tpl, prefix_weight=lw["weight"], threshold=np.inf), test
@@ -62,9 +65,7 @@ def test_online_equals_offline_and_unknown_scores_higher(setup):
         assert np.all(np.isnan(on.fit[np.isnan(off.fit) & on.observed]))
     # the online recognizer stops deciding once rejected: compare its decisions with the offline rule
     for r_off, tr in zip(offline, test):
-        res_rec = make_recognizer(
-            sub, "fused_reject", templates=tpl, prefix_weight=lw["weight"], reject_curve=curve, threshold=1.05
-        )
+        res_rec = fused_reject(sub, tpl, lw, curve, threshold=1.05)
         from dmp_recognition.recognition.recognizer import recognize_trial
 
         res = recognize_trial(res_rec, tr)
@@ -94,15 +95,7 @@ def test_hold_delays_decisions_online_as_offline(setup):
     free = cr.with_ratio(plain, curve, reject_threshold=curve.reject_threshold)
     changed = 0
     for r_held, r_free, tr in zip(held, free, test):
-        rec = make_recognizer(
-            sub,
-            "fused_reject",
-            templates=tpl,
-            prefix_weight=lw["weight"],
-            reject_curve=curve,
-            hold_threshold=hold,
-            threshold=1.05,
-        )
+        rec = fused_reject(sub, tpl, lw, curve, hold_threshold=hold, threshold=1.05)
         res = recognize_trial(rec, tr)
         label, frame = r_held.raw_decision(1.05)
         if label is None:
@@ -157,15 +150,7 @@ def test_curve_between_frames_and_timestamp_jitter(setup):
         jittered.t = fast.t + rng.uniform(-1e-8, 1e-8, fast.t.shape)
 
         def fits(tr):
-            rec = make_recognizer(
-                sub,
-                "fused_reject",
-                templates=tpl,
-                prefix_weight=lw["weight"],
-                reject_curve=curve,
-                threshold=np.inf,
-                rate_hz=60.0,
-            )
+            rec = fused_reject(sub, tpl, lw, curve, threshold=np.inf, rate_hz=60.0)
             return cmp.mode_records(rec, [tr])[0].fit
 
         a, b = fits(fast), fits(jittered)

@@ -92,6 +92,22 @@ def test_load_model_of_a_deployed_folder_brings_its_configuration():
     assert paper.model_path == paper_conf["model_path"]
 
 
+def test_load_model_keeps_the_during_motion_reject_of_a_fused_reject_node():
+    """A node running the folder's reject configuration (``~mode: fused_reject``) that reloads a deployed folder
+    takes that folder's reject configuration (curve, hold, threshold), not its deployed fused one."""
+    from dmp_recognition.recognition.cumulative_reject import FusedRejectRecognizer
+    from dmp_recognition.recognition.deployment import Deployment
+
+    conf = Deployment.load(DEPLOYED).node_parameters("reject")
+    pipe = build_pipeline(load_params({"model_path": DEPLOYED, "mode": "fused_reject"}))
+    assert isinstance(pipe.runner.recognizer, FusedRejectRecognizer)
+    assert pipe.params.mode_params == conf["mode_params"] and pipe.threshold == conf["upsilon"]
+    ok, applied, message, _b = load_model_request(pipe, DEPLOYED)
+    assert ok and applied, message
+    assert "mode fused_reject" in message and pipe.params.mode_params == conf["mode_params"]
+    assert isinstance(pipe.runner.recognizer, FusedRejectRecognizer)
+
+
 def test_a_deployed_configuration_waits_for_the_episode_end(reaching_set):
     """Loaded during an episode, the deployed configuration applies when the episode ends, never half-way."""
     pipe = build_pipeline(load_params({"model_path": MODEL, "mode": "reanchored"}))
