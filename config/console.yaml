@@ -70,5 +70,6 @@
 #   seed: 0
 #   switch: true                        # call the recognizer's ~load_model with the new model on success
 #   deploy: true                        # a deployed model folder, as `train --data --out` (false: the library only)
-#   finetune_epochs: 200                # trajectory fine-tuning of the deployed folder's second library (0: none)
-#   multistep_epochs: 400               # multi-step fine-tuning of its third library (0: none)
+#   finetune_epochs: null               # trajectory fine-tuning of the deployed folder's second library (0: none;
+#                                       # null: train's default, 50)
+#   multistep_epochs: null              # multi-step fine-tuning of its third library (0: none; null: 400)

@@ -172,8 +172,9 @@ def main(argv: list | None = None) -> int:
         from dmp_recognition.recognition.deployment import Deployment, is_deployment
 
         dep = Deployment.load(paths.share_path(DEPLOYED)) if is_deployment(paths.share_path(DEPLOYED)) else None
-        if dep is not None and dep.which(mode) is not None:
-            conf = dep.node_parameters(dep.which(mode))
+        which = dep.which(mode) if dep is not None else None
+        if dep is not None and which is not None:
+            conf = dep.node_parameters(which)
             model, mode = conf["model_path"], conf["mode"]
             upsilon = conf["upsilon"] if upsilon is None else upsilon
             mode_params = mode_params or json.dumps(conf["mode_params"])

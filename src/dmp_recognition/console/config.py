@@ -173,8 +173,10 @@ class TrainingSection:
     #: write a deployed model folder (as ``train --data --out``: configuration chosen on validation); false, or too
     #: few demonstrations to hold out a validation split: the behaviour library alone (paper mode)
     deploy: bool = True
-    finetune_epochs: Annotated[int, Field(ge=0, le=10_000_000)] = 200  # the deployed folder's fine-tuned library
-    multistep_epochs: Annotated[int, Field(ge=0, le=10_000_000)] = 400  # ... and its multi-step library
+    #: epochs of the deployed folder's fine-tuned and multi-step libraries (None: ``train``'s defaults,
+    #: :class:`~dmp_recognition.recognition.deployment.DeploySettings`)
+    finetune_epochs: Annotated[int, Field(ge=0, le=10_000_000)] | None = None
+    multistep_epochs: Annotated[int, Field(ge=0, le=10_000_000)] | None = None
 
 
 @schema.section

@@ -49,8 +49,8 @@ class TrainingSettings:
     hidden: list = field(default_factory=lambda: [32, 32])
     seed: int = 0
     deploy: bool = True
-    finetune_epochs: int = 200
-    multistep_epochs: int = 400
+    finetune_epochs: int | None = None  # None: train's default (DeploySettings)
+    multistep_epochs: int | None = None
 
     @classmethod
     def from_config(cls, tr) -> TrainingSettings:
@@ -192,14 +192,11 @@ def _train_deployed(folder: str, out: str, s: TrainingSettings, trials: list, qu
     from dmp_recognition.dmp.library import DemonstrationError
     from dmp_recognition.recognition.deployment import DeploySettings, train_deployment
 
-    settings = DeploySettings(
-        hidden=tuple(s.hidden),
-        max_epochs=s.max_epochs,
-        finetune_epochs=s.finetune_epochs,
-        multistep_epochs=s.multistep_epochs,
-        seed=s.seed,
-        progress=True,
-    )
+    settings = DeploySettings(hidden=tuple(s.hidden), max_epochs=s.max_epochs, seed=s.seed, progress=True)
+    if s.finetune_epochs is not None:  # else train's defaults
+        settings.finetune_epochs = s.finetune_epochs
+    if s.multistep_epochs is not None:
+        settings.multistep_epochs = s.multistep_epochs
     name = read_trials(folder).description or Path(folder).name
     try:
         dep = train_deployment(

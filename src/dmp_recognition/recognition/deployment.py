@@ -95,7 +95,10 @@ LIBRARIES = ("regression", "finetuned", "multistep")
 LibraryRole = Literal["regression", "finetuned", "multistep"]
 DEPLOYED = "deployed"  # the mode name that means "the folder's configuration" (CLIs: --mode deployed)
 
-DEFAULT_FINETUNE_EPOCHS = 200  # trajectory fine-tuning of the second library (the comparison's "+ft" library)
+#: trajectory fine-tuning epochs of the second library (the comparison's "+ft" library has 200): with the multi-step
+#: training after it, 50 gave the deployed default the same test HM within 0.005 on the five transfer sets at
+#: about half the training time (docs/comparison/transfer.md, ideas table)
+DEFAULT_FINETUNE_EPOCHS = 50
 DEFAULT_MULTISTEP_EPOCHS = 400  # multi-step fine-tuning of the third (dmp.multistep; early stopping ends it sooner)
 PRIOR_WEIGHTS = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0)  # onset-prior weights tried (as in the comparison)
 PRIOR_MIN_GAIN = 0.01  # validation HM the onset prior must add to be kept
@@ -424,7 +427,7 @@ class DeploySettings:
     hidden : tuple of int (default: (32, 32))
     max_epochs : int (default: 3000)
         Regression epochs (early stopping on the validation split).
-    finetune_epochs : int (default: 200)
+    finetune_epochs : int (default: 50)
         Trajectory fine-tuning epochs of the second library (0: no fine-tuned library).
     multistep_epochs : int (default: 400)
         Multi-step fine-tuning epochs (:mod:`dmp_recognition.dmp.multistep`) of the third library, started from

@@ -444,9 +444,9 @@ def _deployed(tree: _Tree, raw: Mapping) -> tuple[str, float, dict, str]:
     except (dp.ModelFormatError, OSError) as exc:
         raise _error("model_path", f"{tree.model_path!r}: {exc}") from None
     which = dep.which(tree.mode if "mode" in raw else None)
-    if which in (None, "paper"):  # paper mode, or a mode the folder has no configuration of: its library only
-        which = which or "deployed"
-        return tree.mode, float(tree.upsilon), given, str(dep.library_folder(which).resolve())
+    if which is None or which == "paper":  # paper mode, or a mode the folder has no configuration of: its library
+        library = dep.library_folder(which or "deployed")
+        return tree.mode, float(tree.upsilon), given, str(library.resolve())
     conf = dep.node_parameters(which)
     upsilon = float(tree.upsilon) if "upsilon" in raw else float(conf["upsilon"])
     return conf["mode"], upsilon, {**conf["mode_params"], **given}, conf["model_path"]
