@@ -83,19 +83,26 @@ def measure(name: str, width: int, args) -> dict:
             ["dmp_recognition.cli.train", *source, "--out", str(model), "--hidden", str(width), str(width), "--quiet"]
             + (["--force"] if model.exists() else [])
         )
-    report = args.models / "compare" / f"{name}_h{width}"
+    row = {"set": name, "width": width, "train_s": train_s}
+    row.update(compare_row(data, model, args.models / "compare" / f"{name}_h{width}"))
+    return row
+
+
+def compare_row(data: Path, model: Path, report: Path) -> dict:
+    """``compare --mode deployed`` of the deployed folder ``model`` on the test split of ``data`` (report written
+    to ``report``): the library the folder chose, (test HM, forced accuracy at 100 %) of the deployed mode, 1-NN
+    DTW and k-NN, and whether the target holds (HM above both baselines, forced at most 2 points below DTW's)."""
     run(
         ["dmp_recognition.cli.compare", "--data", str(data), "--model", str(model), "--mode", "deployed"]
         + ["--out", str(report), "--quiet"]
     )
     methods = json.loads((report / "report.json").read_text())["own"]["methods"]
     deployed = next(v for k, v in methods.items() if k.startswith("deployed"))
-    chosen = json.loads((model / "deployment.json").read_text())["deployed"]["library"]
 
     def fig(m):
         return m["test"]["hm"], m["forced"]["1.0"]
 
-    row = {"set": name, "width": width, "train_s": train_s, "library": chosen}
+    row = {"library": json.loads((model / "deployment.json").read_text())["deployed"]["library"]}
     row["deployed"], row["dtw"], row["knn"] = fig(deployed), fig(methods["1-NN DTW"]), fig(methods["k-NN Euclidean"])
     row["met"] = bool(
         row["deployed"][0] > max(row["dtw"][0], row["knn"][0]) and row["deployed"][1] >= row["dtw"][1] - 0.02

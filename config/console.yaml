@@ -73,3 +73,4 @@
 #   finetune_epochs: null               # trajectory fine-tuning of the deployed folder's second library (0: none;
 #                                       # null: train's default, 50)
 #   multistep_epochs: null              # multi-step fine-tuning of its third library (0: none; null: 400)
+#   ensemble: 1                         # members per behaviour (train --ensemble K: K x the training time)

@@ -87,13 +87,14 @@ def test_retraining_writes_a_deployed_folder_like_train(trial_folder, tmp_path):
     from dmp_recognition.recognition.deployment import Deployment, is_deployment
 
     state = ConsoleState()
-    settings = TrainingSettings(max_epochs=EPOCHS, hidden=[8], finetune_epochs=5, multistep_epochs=5)
+    settings = TrainingSettings(max_epochs=EPOCHS, hidden=[8], finetune_epochs=5, multistep_epochs=5, ensemble=2)
     job = TrainingJob(trial_folder, tmp_path / "model", settings, state=state).start()
     assert job.wait(240.0)
     assert job.outcome == "done", job.error
     assert is_deployment(job.model_path)
     dep = Deployment.load(job.model_path)  # every part checked
     assert sorted(dep.spec.data.behaviours) == ["D", "L", "R"] and dep.spec.data.train_trials == 12
+    assert dep.spec.report["ensemble"] == {"members": 2, "init_seeds": [0, 1]}  # training.ensemble reaches train
     assert job.summary["configuration"] == dep.describe() and job.summary["trials"] == 12
     texts = [e.text for e in state.entries_since(0)]
     assert any("candidates on validation" in t for t in texts), texts

@@ -635,3 +635,118 @@ def test_default_selection_deploys_fused_on_the_better_fine_tuned_library(data, 
     assert run_cli(train.main, [*args, "--multistep-epochs", "0", "--quiet"]) == 0
     d = dp.Deployment.load(plain).spec
     assert d.deployed.mode == "fused" and d.deployed.library == "regression" and "finetuned" not in d.libraries
+
+
+# ------------------------------------------------------------------------------------------ libraries trained elsewhere
+def _train_demos(data):
+    return demonstrations_from_trials(read_trials(data).split("train"))
+
+
+def _weights(lib):
+    return {b: [p.detach().clone() for p in lib.networks_[b].parameters()] for b in lib.behaviours_}
+
+
+def _same(a, b) -> bool:
+    return all(torch.equal(x, y) for k in a for x, y in zip(a[k], b[k]))
+
+
+def test_init_seed_changes_the_networks_and_keeps_the_validation_split(data, tmp_path):
+    demos = _train_demos(data)
+    base = BehaviourLibrary(max_epochs=20, seed=0, progress=False).fit(demos)
+    other = BehaviourLibrary(max_epochs=20, seed=0, init_seed=5, progress=False).fit(demos)
+    again = BehaviourLibrary(max_epochs=20, seed=0, init_seed=0, progress=False).fit(demos)
+    assert other.validation_ids() == base.validation_ids()
+    assert not _same(_weights(other), _weights(base))
+    assert _same(_weights(again), _weights(base))  # init_seed = seed is the default's initialisation
+    assert BehaviourLibrary(max_epochs=20, seed=1, progress=False).fit(demos).validation_ids() != base.validation_ids()
+    assert BehaviourLibrary.load(other.save(tmp_path / "other")).init_seed == 5
+    assert BehaviourLibrary.load(base.save(tmp_path / "base")).init_seed is None
+    assert "init_seed" not in json.loads((tmp_path / "base" / "metadata.json").read_text())["hyperparameters"]
+
+
+def test_train_refuses_a_negative_seed_in_one_line(data, tmp_path, capsys):
+    for opt in ("--train-seed", "--init-seed"):
+        out = tmp_path / opt.strip("-")
+        assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, opt, "-1"]) == 2
+        err = capsys.readouterr().err
+        assert f"{opt} must be >= 0, got -1" in err and err.count("\n") == 1
+        assert not out.exists()
+
+
+def test_deploy_libraries_chooses_as_train_does_on_the_same_libraries(data, tmp_path):
+    """The selection of ``train`` run on libraries trained elsewhere: offered the library ``train`` chose (and
+    the regression one), it writes the same configuration at the same operating point."""
+    out = tmp_path / "trained"
+    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, "--init-seed", "3"]) == 0
+    dep = dp.Deployment.load(out)
+    role = dep.spec.deployed.library
+    libs = {r: BehaviourLibrary.load(out / dp.LIBRARY_FOLDERS[r]) for r in {"regression", role}}
+    ts = read_trials(data)
+    again = dp.deploy_libraries(
+        libs, ts.split("train"), tmp_path / "again", data_name="again", rate_hz=ts.rate_hz, log=lambda s: None
+    )
+    a, b = dep.spec, again.spec
+    assert (b.deployed.library, b.deployed.mode) == (role, a.deployed.mode)
+    assert b.deployed.threshold == a.deployed.threshold and b.deployed.params == a.deployed.params
+    assert b.validation == a.validation and b.validation_ids == a.validation_ids and b.data.name == "again"
+    trial = ts.split("test")[0]
+    r1, r2 = (recognize_trial(from_model_folder(f), trial) for f in (out, tmp_path / "again"))
+    np.testing.assert_array_equal(r1.errors, r2.errors)
+    assert r1.decision is not None and r2.decision is not None
+    assert (r1.decision.hypothesis, r1.decision.frame) == (r2.decision.hypothesis, r2.decision.frame)
+
+
+def test_deploy_libraries_refuses_libraries_it_cannot_deploy(data, tmp_path):
+    demos, ts = _train_demos(data), read_trials(data)
+    reg = BehaviourLibrary(max_epochs=20, seed=0, progress=False).fit(demos)
+    other_split = BehaviourLibrary(max_epochs=20, seed=1, progress=False).fit(demos)
+    with pytest.raises(dp.DeploymentError, match="different validation splits"):
+        dp.deploy_libraries({"regression": reg, "multistep": other_split}, ts.split("train"), tmp_path / "a")
+    with pytest.raises(dp.DeploymentError, match="a regression library"):
+        dp.deploy_libraries({"multistep": reg}, ts.split("train"), tmp_path / "b")
+    with pytest.raises(dp.DeploymentError, match="a regression library"):
+        dp.deploy_libraries({"regression": reg, "ensemble": reg}, ts.split("train"), tmp_path / "c")
+    assert not any((tmp_path / n).exists() for n in "abc")
+
+
+def test_train_ensemble_is_the_mean_of_members_trained_from_consecutive_initialisations(data, tmp_path, capsys):
+    from dmp_recognition.dmp.multistep import multistep_finetuned
+
+    out = tmp_path / "ensemble"
+    assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, "--ensemble", "2"]) == 0
+    assert "the mean of 2 members, initialisations [0, 1]" in capsys.readouterr().out
+    dep = dp.Deployment.load(out)
+    role = dep.spec.deployed.library
+    assert role in ("finetuned", "multistep") and dep.spec.report["ensemble"] == {"members": 2, "init_seeds": [0, 1]}
+    lib = BehaviourLibrary.load(out / dp.LIBRARY_FOLDERS[role])
+    assert lib.hidden == (64, 64)
+    demos = _train_demos(data)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(dp.TRAIN_THREADS)
+    try:
+        members = []
+        for init in (0, 1):
+            reg = BehaviourLibrary(max_epochs=30, seed=0, init_seed=init, progress=False).fit(demos)
+            ft = reg.finetuned(demos, rollout_epochs=3)
+            members.append((reg, ft if role == "finetuned" else multistep_finetuned(ft, demos, epochs=3)))
+    finally:
+        torch.set_num_threads(threads)
+    z = torch.randn(100, 6, dtype=torch.float64) * 0.3
+    with torch.no_grad():
+        for b in lib.behaviours_:
+            mean = (members[0][1].networks_[b](z) + members[1][1].networks_[b](z)) / 2
+            assert float((lib.networks_[b](z) - mean).abs().max()) < 1e-9
+    assert _same(_weights(BehaviourLibrary.load(out)), _weights(members[0][0]))  # paper mode: the first member
+    result = recognize_trial(from_model_folder(out), read_trials(data).split("test")[0])
+    assert result.decision is not None
+
+
+def test_train_refuses_an_ensemble_it_cannot_build_in_one_line(data, tmp_path, capsys):
+    for args, message in (
+        (["--ensemble", "0"], "--ensemble must be >= 1, got 0"),
+        (["--ensemble", "2", "--library-only"], "--ensemble applies to the deployed folder"),
+    ):
+        out = tmp_path / "m"
+        assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, *args]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1 and not out.exists()

@@ -44,6 +44,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="train", help="split of --data to train on (default: train; 'all' = all)")
     p.add_argument("--seed", type=int, default=2010, help="data seed for --generate (default: 2010)")
     p.add_argument("--train-seed", type=int, default=0, help="network initialisation / validation split seed")
+    p.add_argument(
+        "--init-seed",
+        type=int,
+        default=None,
+        help="network initialisation seed alone (default: --train-seed); the validation split stays --train-seed's",
+    )
+    p.add_argument(
+        "--ensemble",
+        type=int,
+        default=1,
+        metavar="K",
+        help="average the forcing terms of K networks per behaviour, trained from K initialisations on the same "
+        "validation split (default 1; K x the training time and a K x wider network per frame)",
+    )
     p.add_argument("--hidden", type=int, nargs="+", default=[32, 32], help="hidden layer widths (default: 32 32)")
     p.add_argument("--max-epochs", type=int, default=3000, help="regression epochs (default: 3000)")
     p.add_argument(
@@ -161,6 +175,8 @@ def deploy(a, trials: list, name: str, source: str, rate: float) -> int:
         hidden=tuple(a.hidden),
         max_epochs=a.max_epochs,
         seed=a.train_seed,
+        init_seed=a.init_seed,
+        ensemble=a.ensemble,
         finetune_epochs=DEFAULT_FINETUNE_EPOCHS if a.rollout_epochs is None else a.rollout_epochs,
         multistep_epochs=DEFAULT_MULTISTEP_EPOCHS if a.multistep_epochs is None else a.multistep_epochs,
         speed_threshold=speed_threshold(a),
@@ -186,6 +202,13 @@ def main(argv: list | None = None) -> int:
         raise common.OptionError(f"--rollout-epochs must be >= 0, got {a.rollout_epochs}")
     if a.multistep_epochs is not None and a.multistep_epochs < 0:
         raise common.OptionError(f"--multistep-epochs must be >= 0, got {a.multistep_epochs}")
+    for opt, seed in (("--train-seed", a.train_seed), ("--init-seed", a.init_seed)):
+        if seed is not None and seed < 0:
+            raise common.OptionError(f"{opt} must be >= 0, got {seed}")
+    if a.ensemble < 1:
+        raise common.OptionError(f"--ensemble must be >= 1, got {a.ensemble}")
+    if a.ensemble > 1 and a.library_only:
+        raise common.OptionError("--ensemble applies to the deployed folder, not to --library-only")
     trials, name, source, rate = load_training_data(a)
     if not a.library_only:
         from dmp_recognition.recognition.deployment import MIN_DEMONSTRATIONS, can_hold_out
@@ -195,6 +218,7 @@ def main(argv: list | None = None) -> int:
         print(
             f"too few demonstrations to hold out a validation split (a behaviour needs {MIN_DEMONSTRATIONS}): "
             "training the behaviour library alone (no deployed configuration; the node runs it in paper mode)"
+            + ("; --ensemble needs the validation split and is not applied" if a.ensemble > 1 else "")
         )
     st = speed_threshold(a)
     kw: dict[str, Any] = {} if st is None else {"speed_threshold": st}
@@ -203,6 +227,7 @@ def main(argv: list | None = None) -> int:
         max_epochs=a.max_epochs,
         rollout_epochs=a.rollout_epochs or 0,
         seed=a.train_seed,
+        init_seed=a.init_seed,
         progress=not a.quiet,
         **kw,
     )

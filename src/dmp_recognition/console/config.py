@@ -177,6 +177,8 @@ class TrainingSection:
     #: :class:`~dmp_recognition.recognition.deployment.DeploySettings`)
     finetune_epochs: Annotated[int, Field(ge=0, le=10_000_000)] | None = None
     multistep_epochs: Annotated[int, Field(ge=0, le=10_000_000)] | None = None
+    #: members per behaviour of the deployed folder's libraries (``train --ensemble``; 1: no ensemble)
+    ensemble: Annotated[int, Field(ge=1, le=16)] = 1
 
 
 @schema.section

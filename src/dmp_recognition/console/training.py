@@ -51,6 +51,7 @@ class TrainingSettings:
     deploy: bool = True
     finetune_epochs: int | None = None  # None: train's default (DeploySettings)
     multistep_epochs: int | None = None
+    ensemble: int = 1  # members per behaviour (train --ensemble)
 
     @classmethod
     def from_config(cls, tr) -> TrainingSettings:
@@ -64,6 +65,7 @@ class TrainingSettings:
             deploy=tr.deploy,
             finetune_epochs=tr.finetune_epochs,
             multistep_epochs=tr.multistep_epochs,
+            ensemble=tr.ensemble,
         )
 
 
@@ -192,7 +194,9 @@ def _train_deployed(folder: str, out: str, s: TrainingSettings, trials: list, qu
     from dmp_recognition.dmp.library import DemonstrationError
     from dmp_recognition.recognition.deployment import DeploySettings, train_deployment
 
-    settings = DeploySettings(hidden=tuple(s.hidden), max_epochs=s.max_epochs, seed=s.seed, progress=True)
+    settings = DeploySettings(
+        hidden=tuple(s.hidden), max_epochs=s.max_epochs, seed=s.seed, ensemble=s.ensemble, progress=True
+    )
     if s.finetune_epochs is not None:  # else train's defaults
         settings.finetune_epochs = s.finetune_epochs
     if s.multistep_epochs is not None:

@@ -121,6 +121,9 @@ class BehaviourLibrary:
         Fraction of each behaviour's demonstrations held out for validation (whole demonstrations).
     seed : int, optional (default: 0)
         Seed of the validation split and the network initialisation.
+    init_seed : int, optional (default: None = ``seed``)
+        Seed of the network initialisation alone: libraries trained with one ``seed`` and different
+        ``init_seed`` hold out the same validation demonstrations (seed spread, ensembles).
     rollout_epochs : int, optional (default: 0)
         Epochs of trajectory fine-tuning after the regression on eq. (5) targets: the network is trained
         further so that integrating eq. (1) (RK4, the demonstration's sampling period) from each
@@ -153,6 +156,7 @@ class BehaviourLibrary:
         patience: int = 300,
         val_fraction: float = 0.2,
         seed: int = 0,
+        init_seed: int | None = None,
         rollout_epochs: int = 0,
         rollout_learning_rate: float = 1e-3,
         rollout_patience: int = 40,
@@ -171,6 +175,7 @@ class BehaviourLibrary:
         self.patience = int(patience)
         self.val_fraction = float(val_fraction)
         self.seed = int(seed)
+        self.init_seed = None if init_seed is None else int(init_seed)
         self.rollout_epochs = int(rollout_epochs)
         self.rollout_learning_rate = float(rollout_learning_rate)
         self.rollout_patience = int(rollout_patience)
@@ -241,7 +246,7 @@ class BehaviourLibrary:
         self.networks_ = {}
         self.training_report_ = {"behaviours": {}}
         t_start = time.perf_counter()
-        torch.manual_seed(self.seed)
+        torch.manual_seed(self.seed if self.init_seed is None else self.init_seed)
         bar = tqdm(
             total=len(self.behaviours_) * (self.max_epochs + self.rollout_epochs),
             disable=not self.progress,
@@ -552,6 +557,7 @@ class BehaviourLibrary:
                 "patience": self.patience,
                 "val_fraction": self.val_fraction,
                 "seed": self.seed,
+                **({} if self.init_seed is None else {"init_seed": self.init_seed}),
                 "rollout_epochs": self.rollout_epochs,
                 "rollout_learning_rate": self.rollout_learning_rate,
                 "rollout_patience": self.rollout_patience,
@@ -636,6 +642,7 @@ class _Hyper:
     patience: Annotated[int, Field(ge=0, le=10**9)] | None = None
     val_fraction: Annotated[float, Field(ge=0, lt=1)] | None = None
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] | None = None
+    init_seed: Annotated[int, Field(ge=0, le=2**63 - 1)] | None = None
     rollout_epochs: Annotated[int, Field(ge=0, le=10**9)] | None = None
     rollout_learning_rate: Annotated[float, Field(gt=0, le=1e3)] | None = None
     rollout_patience: Annotated[int, Field(ge=0, le=10**9)] | None = None

@@ -8,6 +8,8 @@
       metadata.json, weights.pt  the behaviour library, regression-trained (the paper's training; paper mode)
       finetuned/               the same library after trajectory fine-tuning (when the chosen configuration uses it)
       multistep/               the fine-tuned library after multi-step training (dmp.multistep; when chosen)
+                               (with ``DeploySettings.ensemble`` K > 1 both are the mean of K members trained from
+                               K initialisations: :mod:`dmp_recognition.dmp.ensemble`)
       calibration.json         residual noise model (when the chosen mode is calibrated)
       onset_prior.json         onset prior (when it helps on validation)
       rest_check.json          rest check (when it helps: see below)
@@ -52,6 +54,9 @@ Every choice is made on the *validation split*: the demonstrations the library h
    configuration, which reacts earlier, but a second one, ``reject`` in ``deployment.json``: the same
    configuration in mode ``fused_reject``, one parameter away (``mode="fused_reject"``).
 
+:func:`deploy_libraries` runs steps 1-5 and writes the folder for libraries trained elsewhere (another recipe, an
+ensemble of your own).
+
 :class:`Deployment` reads such a folder back (every part checked: the JSON against its schema, the libraries and
 model files by their own loaders, the validation split against the libraries) and gives the recognizer
 configuration: :meth:`Deployment.configuration` (library, mode, factory parameters) and
@@ -63,6 +68,7 @@ paper's threshold; so does the during-motion reject (``mode="fused_reject"``, wh
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import math
 import os
@@ -434,6 +440,13 @@ class DeploySettings:
         the fine-tuned one (from the regression one without it; 0: no multi-step library).
     seed : int (default: 0)
         Network initialisation and validation split.
+    init_seed : int or None (default: None = ``seed``)
+        Network initialisation alone (the validation split stays the one ``seed`` draws).
+    ensemble : int (default: 1)
+        Members per behaviour: with K > 1 the fine-tuned and multi-step libraries are the mean of K trained from
+        the initialisations ``init_seed`` (or ``seed``) + 0 .. K-1 on the same validation split
+        (:mod:`dmp_recognition.dmp.ensemble`); K x the training time, a K x wider network per frame. The
+        regression library (paper mode) stays the first member's.
     speed_threshold : float or None (default: None = the library's 0.05 m/s)
         Trimming threshold, m/s.
     progress : bool (default: False)
@@ -444,6 +457,8 @@ class DeploySettings:
     finetune_epochs: int = DEFAULT_FINETUNE_EPOCHS
     multistep_epochs: int = DEFAULT_MULTISTEP_EPOCHS
     seed: int = 0
+    init_seed: int | None = None
+    ensemble: int = 1
     speed_threshold: float | None = None
     progress: bool = False
     selection: str = "default"
@@ -808,44 +823,137 @@ def train_deployment(
     Deployment
         The folder, read back and checked.
     """
+    with _training_threads():
+        return _train(trials, out, settings or DeploySettings(), data_name, source, rate_hz, log, before_write)
+
+
+@contextlib.contextmanager
+def _training_threads():
+    """Torch's intra-op threads set to :data:`TRAIN_THREADS` for the duration (restored after)."""
     import torch
 
     threads = torch.get_num_threads()
     torch.set_num_threads(TRAIN_THREADS)
     try:
-        return _train(trials, out, settings or DeploySettings(), data_name, source, rate_hz, log, before_write)
+        yield
     finally:
         torch.set_num_threads(threads)
 
 
 def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz, log, before_write) -> Deployment:
-    from dmp_recognition.dmp.library import BehaviourLibrary, DemonstrationError, demonstrations_from_trials
-    from dmp_recognition.preprocessing import stream_rate
-    from dmp_recognition.recognition.modes import PAPER_THRESHOLD
+    from dmp_recognition.dmp.library import DemonstrationError, demonstrations_from_trials
 
     trials = list(trials)
     if not trials:
         raise DemonstrationError("no training trials given")
-    rate = stream_rate(trials) if rate_hz is None else float(rate_hz)
     t_start, c_start = time.perf_counter(), time.process_time()
     kw: dict[str, Any] = {} if s.speed_threshold is None else {"speed_threshold": s.speed_threshold}
     demos = demonstrations_from_trials(trials)
-    reg = BehaviourLibrary(hidden=tuple(s.hidden), max_epochs=s.max_epochs, seed=s.seed, progress=s.progress, **kw)
+    if int(s.ensemble) != s.ensemble or s.ensemble < 1:
+        raise DemonstrationError(f"ensemble must be a whole number of members >= 1, got {s.ensemble!r}")
+    timing: dict[str, float] = {}
+    members = []
+    init0 = s.seed if s.init_seed is None else s.init_seed
+    for k in range(int(s.ensemble)):
+        init = s.init_seed if k == 0 else init0 + k
+        members.append(_train_libraries(demos, s, init, kw, timing))
+    libs = dict(members[0])
+    if len(members) > 1:
+        from dmp_recognition.dmp.ensemble import ensemble_library
+
+        for role in ("finetuned", "multistep"):
+            if role in libs:
+                libs[role] = ensemble_library([m[role] for m in members])
+    about = (data_name, source, rate_hz)
+    return _deploy(libs, trials, out, s.selection, about, log, before_write, timing, (t_start, c_start))
+
+
+def _train_libraries(demos, s: DeploySettings, init_seed, kw: dict, timing: dict) -> dict:
+    """One member's libraries (regression, fine-tuned, multi-step as ``s`` asks), adding their seconds to
+    ``timing``."""
+    from dmp_recognition.dmp.library import BehaviourLibrary
+
+    t0 = time.perf_counter()
+    reg = BehaviourLibrary(
+        hidden=tuple(s.hidden), max_epochs=s.max_epochs, seed=s.seed, init_seed=init_seed, progress=s.progress, **kw
+    )
     reg.fit(demos)
-    timing = {"regression_s": time.perf_counter() - t_start}
+    timing["regression_s"] = timing.get("regression_s", 0.0) + time.perf_counter() - t0
     libs = {"regression": reg}
     if s.finetune_epochs > 0:
         t0 = time.perf_counter()
         libs["finetuned"] = reg.finetuned(demos, rollout_epochs=s.finetune_epochs)
-        timing["finetune_s"] = time.perf_counter() - t0
+        timing["finetune_s"] = timing.get("finetune_s", 0.0) + time.perf_counter() - t0
     if s.multistep_epochs > 0:
         from dmp_recognition.dmp.multistep import multistep_finetuned
 
         t0 = time.perf_counter()
         libs["multistep"] = multistep_finetuned(libs.get("finetuned", reg), demos, epochs=s.multistep_epochs)
-        timing["multistep_s"] = time.perf_counter() - t0
+        timing["multistep_s"] = timing.get("multistep_s", 0.0) + time.perf_counter() - t0
+    return libs
+
+
+def deploy_libraries(
+    libraries: dict,
+    trials: Sequence,
+    out: str | os.PathLike,
+    *,
+    selection: str = "default",
+    data_name: str = "",
+    source: str = "",
+    rate_hz: float | None = None,
+    log: Callable[[str], None] = print,
+    before_write: Callable[[], None] | None = None,
+) -> Deployment:
+    """The selection and folder of :func:`train_deployment` for libraries trained elsewhere (a library of your own
+    training, another initialisation, an ensemble): the configuration chosen on their validation split, written
+    to ``out``.
+
+    Parameters
+    ----------
+    libraries : dict
+        ``{"regression": lib, "finetuned": lib, "multistep": lib}``: the regression library (paper mode; required)
+        and the candidates' libraries (either or both of the others), fitted on ``trials`` and all storing the
+        same validation split by trial id.
+    trials : sequence of Trial
+        The training trials they were fitted on.
+    out, selection, data_name, source, rate_hz, log, before_write
+        As :func:`train_deployment` (``selection`` as :attr:`DeploySettings.selection`).
+    """
+    from dmp_recognition.dmp.library import DemonstrationError
+
+    libs = {k: libraries[k] for k in LIBRARIES if k in libraries}
+    if "regression" not in libs or set(libraries) - set(libs):
+        raise DeploymentError(
+            f"libraries must be a regression library and any of {[r for r in LIBRARIES if r != 'regression']}, "
+            f"got {sorted(libraries)}"
+        )
+    ids = {r: lib.validation_ids() for r, lib in libs.items()}
+    if len({frozenset(v) if v is not None else None for v in ids.values()}) != 1:
+        raise DeploymentError("the libraries hold out different validation splits: they must share one")
+    trials = list(trials)
+    if not trials:
+        raise DemonstrationError("no training trials given")
+    started = (time.perf_counter(), time.process_time())
+    with _training_threads():
+        about = (data_name, source, rate_hz)
+        return _deploy(libs, trials, out, selection, about, log, before_write, {"regression_s": 0.0}, started)
+
+
+def _deploy(libs, trials, out, selection: str, about: tuple, log, before_write, timing: dict, started: tuple):
+    """Choose the configuration on the validation split of ``libs`` and write the folder; ``about`` is (data name,
+    source, rate in Hz or None), ``started`` the (wall, CPU) clocks at the start (``timing`` gets the selection's
+    seconds and the totals)."""
+    from dmp_recognition.dmp.library import DemonstrationError
+    from dmp_recognition.preprocessing import stream_rate
+    from dmp_recognition.recognition.modes import PAPER_THRESHOLD
+
+    data_name, source, rate_hz = about
+    t_start, c_start = started
+    rate = stream_rate(trials) if rate_hz is None else float(rate_hz)
+    reg = libs["regression"]
     t0 = time.perf_counter()
-    sel = _Selection(libs, trials, rate, log, s.selection)
+    sel = _Selection(libs, trials, rate, log, selection)
     if not sel.val:
         raise DemonstrationError(
             f"no validation demonstrations: a behaviour needs {MIN_DEMONSTRATIONS} demonstrations or more"
@@ -888,7 +996,12 @@ def _train(trials, out, s: DeploySettings, data_name: str, source: str, rate_hz,
         "paper": {"library": "regression", "mode": "paper", "threshold": PAPER_THRESHOLD, "params": {}, "files": {}},
         **_reject_spec(reject, role, best, plain, files, objects),
         "validation": {**_summary(best["row"]), "trials": len(sel.val), "candidate": best["entry"]["name"]},
-        "report": {**sel.report, "paper_validation_at_1.9": paper_val, "timing": timing},
+        "report": {
+            **sel.report,
+            "paper_validation_at_1.9": paper_val,
+            "timing": timing,
+            **({"ensemble": ens} if (ens := libs[role].training_report_.get("ensemble")) else {}),
+        },
     }
     if before_write is not None:
         before_write()
@@ -972,7 +1085,9 @@ def _print_report(dep: Deployment, timing: dict, log: Callable[[str], None]) -> 
         "finetuned": " (trajectory fine-tuned copy of the regression library)",
         "multistep": " (multi-step fine-tuned copy of the trajectory fine-tuned library)",
     }
-    log(f"library: {lib_role}{about.get(lib_role, ' (regression only)')}")
+    ens = s.report.get("ensemble")
+    members = f"; the mean of {ens['members']} members, initialisations {ens['init_seeds']}" if ens else ""
+    log(f"library: {lib_role}{about.get(lib_role, ' (regression only)')}{members}")
     log(
         f"time: {timing['total_s']:.0f} s (regression {timing['regression_s']:.0f} s, fine-tuning "
         f"{timing.get('finetune_s', 0):.0f} s, multi-step {timing.get('multistep_s', 0):.0f} s, selection "
