@@ -750,3 +750,13 @@ def test_train_refuses_an_ensemble_it_cannot_build_in_one_line(data, tmp_path, c
         assert run_cli(train.main, ["--data", str(data), "--out", str(out), *TINY, *args]) == 2
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1 and not out.exists()
+
+
+def test_an_ensemble_without_a_validation_split_says_it_is_not_applied(tmp_path, capsys):
+    small = tmp_path / "small"
+    write_trials(small, generate_reaching(ReachingParameters(repetitions=2), seed=3))
+    out = tmp_path / "m"
+    assert run_cli(train.main, ["--data", str(small), "--out", str(out), *TINY, "--ensemble", "3"]) == 0
+    printed = capsys.readouterr().out
+    assert "too few demonstrations" in printed and "--ensemble needs the validation split and is not applied" in printed
+    assert not dp.is_deployment(out) and BehaviourLibrary.load(out).hidden == (32, 32)
