@@ -93,3 +93,53 @@ def test_a_fold_that_does_not_reproduce_the_mean_is_refused(monkeypatch):
     monkeypatch.setattr(en, "fold_networks", broken)
     with pytest.raises(EnsembleError, match="differs from the members' mean"):
         en.ensemble_library([fake_library(1), copy.deepcopy(fake_library(2))])
+
+
+@pytest.mark.parametrize("states", [5, 40])  # below and above TORCH_MIN_STATES: numpy's and torch's products
+def test_an_ensemble_is_evaluated_member_by_member_with_the_dense_result(states):
+    members = [[random_network(10 * b + s) for b in range(2)] for s in range(3)]
+    folded = [fold_networks([m[b] for m in members]) for b in range(2)]
+    dense, split = StackedForcing(folded), StackedForcing(folded, members=3)
+    assert (dense.members, split.members, split.m) == (1, 3, 6)
+    z = np.random.default_rng(1).normal(0.0, 0.3, (2, states, 6))
+    want = dense(z)
+    scale = np.abs(want).max()
+    np.testing.assert_allclose(split(z), want, rtol=0, atol=2e-6 * scale)
+    bufs = split.buffers(states)  # the steppers' path: component-major buffers
+    bufs.input[...] = np.swapaxes(z, 1, 2)
+    got = split.forward_components(bufs)
+    assert got.shape == (2, 3, states)
+    np.testing.assert_allclose(np.swapaxes(got, 1, 2), split(z), rtol=0, atol=1e-7 * scale)
+
+
+def test_a_network_that_is_no_longer_block_diagonal_is_evaluated_densely():
+    folded = fold_networks([random_network(s) for s in range(3)])
+    with torch.no_grad():
+        folded.net[2].weight[0, -1] = 0.5  # one weight across two members' blocks (e.g. trained further)
+    stacked = StackedForcing([folded], members=3)
+    assert stacked.members == 1
+    z = np.random.default_rng(2).normal(0.0, 0.3, (1, 20, 6))
+    np.testing.assert_array_equal(stacked(z), StackedForcing([folded])(z))
+    assert StackedForcing([random_network(7)], members=2).members == 1  # standardised: not a fold
+
+
+def test_an_ensemble_library_evaluates_its_members_in_the_recognizer():
+    from dmp_recognition.recognition.modes import make_recognizer
+
+    ens = ensemble_library([fake_library(s) for s in (4, 5, 6)])
+    assert ens.stacked.members == 3
+    dense = copy.deepcopy(ens)
+    dense.training_report_.pop("ensemble")
+    dense._stacked = None
+    assert dense.stacked.members == 1
+    objects = {"A": np.array([0.45, 0.17, 1.15]), "B": np.array([0.45, -0.17, 1.15])}
+    x0, v0, dt = np.array([0.1, -0.25, 0.95]), np.array([0.35, 0.05, 0.12]), 1 / 30
+    errors = []
+    for lib in (ens, dense):
+        rec = make_recognizer(lib, "reanchored", horizon=3, threshold=float("inf"), rate_hz=30.0)
+        rec.start(0.0, x0, objects, v0)
+        for k in range(1, 20):
+            state = rec.update(k * dt, x0 + v0 * k * dt)
+        errors.append(np.asarray(state.errors))
+    np.testing.assert_allclose(errors[0], errors[1], rtol=1e-5)
+    assert np.all(errors[0] > 0)

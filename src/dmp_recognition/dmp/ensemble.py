@@ -4,10 +4,12 @@ Each behaviour's K networks (same inputs, same widths) are folded exactly into o
 :class:`~dmp_recognition.dmp.network.ForcingNetwork` whose hidden layers are K x as wide: the first layers side by
 side (each member's input standardisation folded into its rows), every further hidden layer block-diagonal, and
 the output layer the members' mean (their output de-standardisation folded in). The result is an ordinary
-library: it is saved, loaded, fine-tuned and evaluated by every tool unchanged. The price is the wider network:
-its block-diagonal layers are evaluated as dense ones, K^2 x the multiply-adds of one member in those layers
-(the per-frame cost is measured by ``bench/bench_modes_update.py --model``; the accuracy in the transfer report,
-``bench/ensemble_study.py``).
+library: it is saved, loaded and evaluated by every tool unchanged, and its training report says how many members
+it holds (``training_report_["ensemble"]``), so that online evaluation
+(:class:`~dmp_recognition.dmp.network.StackedForcing` with ``members``) runs the K members side by side in the
+same batched products instead of the dense folded network: K x one member's multiply-adds, not K^2 in the
+block-diagonal layers. The per-frame cost is measured by ``bench/bench_modes_update.py --model``, the accuracy in
+the transfer report (``bench/ensemble_study.py``).
 """
 
 from __future__ import annotations

@@ -466,7 +466,8 @@ class BehaviourLibrary:
         """All networks stacked for batched numpy evaluation (behaviour order of ``behaviours_``)."""
         self._check_fitted()
         if self._stacked is None:
-            self._stacked = StackedForcing([self.networks_[b] for b in self.behaviours_])
+            members = int(self.training_report_.get("ensemble", {}).get("members", 1))
+            self._stacked = StackedForcing([self.networks_[b] for b in self.behaviours_], members=members)
         return self._stacked
 
     def behaviour_index(self, name: str) -> int:

@@ -85,6 +85,11 @@ class StackedForcing:
     """Batched evaluation of m same-shaped :class:`ForcingNetwork` s at once.
 
     ``__call__(z)`` takes z of shape (m, N, 2D) (row i is evaluated by network i) and returns (m, N, D).
+    With ``members`` K > 1 each network is an ensemble folded by :func:`dmp_recognition.dmp.ensemble.fold_networks`
+    (block-diagonal hidden layers); it is evaluated member by member, m K small networks in the same batched
+    products with the members' outputs summed (K x one member's multiply-adds instead of the dense folded
+    network's K^2 in its block-diagonal layers). A network whose off-diagonal blocks are not all zero (e.g. an
+    ensemble trained further) is evaluated densely.
     The layers are evaluated in ``dtype`` (default float32: 4-5x faster batched matrix products and tanh
     than float64; the forcing term is ~0.1-1 m, so float32's 1e-7 relative precision is ~1e-8 m); inputs
     and outputs are float64. The evaluation itself is :meth:`forward_components` on states written
@@ -92,9 +97,13 @@ class StackedForcing:
     (:meth:`buffers`): the same operations on the same shapes, so both give bit-identical results.
     """
 
-    def __init__(self, networks: list, dtype=np.float32) -> None:
+    def __init__(self, networks: list, dtype=np.float32, members: int = 1) -> None:
         if not networks:
             raise ValueError("need at least one network")
+        self.members = 1
+        if members > 1 and all(is_block_diagonal(n, members) for n in networks):
+            networks = [part for n in networks for part in unfold_network(n, members)]
+            self.members = int(members)
         shapes = {(n.dim, n.hidden, n.activation) for n in networks}
         if len(shapes) != 1:
             raise ValueError(f"networks must share dim, hidden widths and activation, got {shapes}")
@@ -144,6 +153,15 @@ class StackedForcing:
 
     def buffers(self, N: int) -> LayerBuffers:
         """Preallocated float32 buffers for N states per network (see :class:`LayerBuffers`)."""
+        if self.members > 1:  # the caller's (m, 2D, N) input and (m, D, N) output around the members' buffers
+            inner = self._member_buffers(N)
+            m, d = self.m // self.members, self.dim
+            bufs = LayerBuffers([], [], np.empty((m, 2 * d, N), self.dtype), np.empty((m, d, N), self.dtype))
+            bufs.members = inner
+            return bufs
+        return self._member_buffers(N)
+
+    def _member_buffers(self, N: int) -> LayerBuffers:
         m, d = self.m, self.dim
         hidden = [np.empty((m, N, w), dtype=self.dtype) for w in self.hidden]
         if N < TORCH_MIN_STATES:  # numpy products, state-major input (m, N, 2D + 1) and output (m, N, D)
@@ -162,6 +180,16 @@ class StackedForcing:
         Batched torch products and logistic layers from ``TORCH_MIN_STATES`` states per network (on component-major
         buffers; on the 2-core test machine numpy's batched 32 x 32 products and its tanh already cost 2x torch's
         at 18 states), numpy's below (fewer microseconds of per-call overhead)."""
+        if bufs.members is not None:  # every member reads its behaviour's states; the members' outputs are summed
+            inner, k = bufs.members, self.members
+            for j in range(k):
+                inner.input[j::k] = bufs.input
+            out = self._forward_members(inner)
+            np.sum(out.reshape((out.shape[0] // k, k) + out.shape[1:]), axis=1, out=bufs.output)
+            return bufs.output
+        return self._forward_members(bufs)
+
+    def _forward_members(self, bufs: LayerBuffers) -> np.ndarray:
         if not bufs.tensors:
             self._numpy_layers(bufs.arrays[0], bufs.arrays[1:])
             return bufs.output
@@ -194,15 +222,21 @@ class StackedForcing:
     def __call__(self, z: np.ndarray) -> np.ndarray:
         """Forcing term f (m) for states z of shape (m, N, 2D)."""
         z = np.asarray(z)
+        k = self.members
+        f = self._call_members(np.repeat(z, k, axis=0) if k > 1 else z)  # float32, (m k, N, D)
+        if k > 1:  # the members' outputs summed in float32, as forward_components
+            f = np.sum(f.reshape((f.shape[0] // k, k) + f.shape[1:]), axis=1)
+        return np.ascontiguousarray(f, dtype=np.float64)
+
+    def _call_members(self, z: np.ndarray) -> np.ndarray:
         if z.shape[1] < TORCH_MIN_STATES:  # as forward_components, without the buffers (fewer microseconds)
             h = np.empty(z.shape[:2] + (z.shape[2] + 1,), dtype=self.dtype)
             h[..., :-1] = z  # float64 -> float32
             h[..., -1] = 1.0
-            return self._numpy_layers(h, [None] * len(self._np_w)).astype(np.float64)
-        bufs = self.buffers(z.shape[1])
+            return self._numpy_layers(h, [None] * len(self._np_w))
+        bufs = self._member_buffers(z.shape[1])
         bufs.input[...] = np.swapaxes(z, 1, 2)  # float64 -> float32
-        f = self.forward_components(bufs)
-        return np.ascontiguousarray(np.swapaxes(f, 1, 2), dtype=np.float64)
+        return np.swapaxes(self._forward_members(bufs), 1, 2)
 
 
 def _evaluated_layers(weights: list, biases: list) -> tuple[list, list]:
@@ -240,5 +274,48 @@ class LayerBuffers:
 
     def __init__(self, arrays: list[np.ndarray], tensors: list, input: np.ndarray, output: np.ndarray) -> None:
         self.arrays, self.tensors, self.input, self.output = arrays, tensors, input, output
+        self.members: LayerBuffers | None = None  # the members' buffers of an ensemble (StackedForcing members > 1)
         # transposed views the torch products read: the input, and the last hidden layer's output
         self.transposed = [tensors[0].transpose(1, 2), tensors[-2].transpose(1, 2)] if tensors else []
+
+
+def is_block_diagonal(net: ForcingNetwork, members: int) -> bool:
+    """Whether ``net`` is ``members`` networks side by side (:func:`dmp_recognition.dmp.ensemble.fold_networks`):
+    identity standardisation and every hidden-to-hidden weight zero outside the members' diagonal blocks."""
+    if any(w % members for w in net.hidden) or len(net.hidden) < 1:
+        return False
+    if not (
+        torch.all(net.in_mean == 0) and torch.all(net.in_std == 1) and torch.all(net.out_mean == 0)
+    ) or not torch.all(net.out_std == 1):
+        return False
+    linears = [m for m in net.net if isinstance(m, nn.Linear)]
+    for layer, w_in, w_out in zip(linears[1:-1], net.hidden[:-1], net.hidden[1:]):
+        mask = torch.ones_like(layer.weight, dtype=torch.bool)
+        a, b = w_out // members, w_in // members
+        for i in range(members):
+            mask[i * a : (i + 1) * a, i * b : (i + 1) * b] = False
+        if torch.any(layer.weight[mask] != 0):
+            return False
+    return True
+
+
+def unfold_network(net: ForcingNetwork, members: int) -> list[ForcingNetwork]:
+    """The ``members`` networks of a block-diagonal ``net`` (:func:`is_block_diagonal`), each with its block of
+    every layer and 1 / ``members`` of the output bias: their outputs sum to ``net``'s."""
+    widths = [w // members for w in net.hidden]
+    linears = [m for m in net.net if isinstance(m, nn.Linear)]
+    out = []
+    with torch.no_grad():
+        for i in range(members):
+            part = ForcingNetwork(net.dim, tuple(widths), net.activation)
+            own = [m for m in part.net if isinstance(m, nn.Linear)]
+            rows = [slice(i * w, (i + 1) * w) for w in widths]
+            own[0].weight.copy_(linears[0].weight[rows[0]])
+            own[0].bias.copy_(linears[0].bias[rows[0]])
+            for j in range(1, len(widths)):
+                own[j].weight.copy_(linears[j].weight[rows[j], rows[j - 1]])
+                own[j].bias.copy_(linears[j].bias[rows[j]])
+            own[-1].weight.copy_(linears[-1].weight[:, rows[-1]])
+            own[-1].bias.copy_(linears[-1].bias / members)
+            out.append(part.eval())
+    return out
