@@ -282,11 +282,10 @@ class LayerBuffers:
 def is_block_diagonal(net: ForcingNetwork, members: int) -> bool:
     """Whether ``net`` is ``members`` networks side by side (:func:`dmp_recognition.dmp.ensemble.fold_networks`):
     identity standardisation and every hidden-to-hidden weight zero outside the members' diagonal blocks."""
-    if any(w % members for w in net.hidden) or len(net.hidden) < 1:
+    if not net.hidden or any(w % members for w in net.hidden):
         return False
-    if not (
-        torch.all(net.in_mean == 0) and torch.all(net.in_std == 1) and torch.all(net.out_mean == 0)
-    ) or not torch.all(net.out_std == 1):
+    standardisation = ((net.in_mean, 0.0), (net.in_std, 1.0), (net.out_mean, 0.0), (net.out_std, 1.0))
+    if not all(bool(torch.all(t == v)) for t, v in standardisation):
         return False
     linears = [m for m in net.net if isinstance(m, nn.Linear)]
     for layer, w_in, w_out in zip(linears[1:-1], net.hidden[:-1], net.hidden[1:]):
