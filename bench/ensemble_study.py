@@ -26,20 +26,18 @@ import argparse
 import json
 from pathlib import Path
 
-from network_width_study import SETS, compare_row, ensure_data, run  # noqa: E402  (bench/ is the script's folder)
-
-ROOT = Path(__file__).resolve().parents[1]
+from network_width_study import (  # noqa: E402  (bench/ is the script's folder)
+    add_study_arguments,
+    compare_row,
+    ensure_data,
+    run,
+)
 
 
 def _args():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 101, 202], help="initialisation seeds (members)")
-    p.add_argument("--sets", nargs="+", default=list(SETS), choices=SETS, help="data sets (default: all five)")
-    p.add_argument("--no-lasa", action="store_true", help="leave LASA out (each member trains for ~15 min)")
-    p.add_argument("--retrain", action="store_true", help="replace existing model folders")
-    p.add_argument("--data", type=Path, default=ROOT / "build" / "data", help="data folder (default build/data)")
-    p.add_argument("--models", type=Path, default=ROOT / "build" / "models" / "ensemble", help="model folder")
-    p.add_argument("--json", type=Path, default=None, help="also write the rows to this JSON file")
+    add_study_arguments(p, "ensemble", "leave LASA out (each member trains for ~15 min)")
     return p.parse_args()
 
 

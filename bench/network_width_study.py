@@ -32,13 +32,19 @@ SETS = ("reaching_2010", "reaching_2011", "reaching_alt_2010", "reaching_alt_201
 def _args():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--widths", type=int, nargs="+", default=[32, 16], help="hidden widths W (two layers of W)")
+    add_study_arguments(p, "width", "leave LASA out")
+    return p.parse_args()
+
+
+def add_study_arguments(p: argparse.ArgumentParser, models: str, no_lasa_help: str) -> None:
+    """The options every study here takes: data sets, LASA, retraining, data and model folders (the latter
+    ``build/models/<models>``), the JSON output."""
     p.add_argument("--sets", nargs="+", default=list(SETS), choices=SETS, help="data sets (default: all five)")
-    p.add_argument("--no-lasa", action="store_true", help="leave LASA out")
+    p.add_argument("--no-lasa", action="store_true", help=no_lasa_help)
     p.add_argument("--retrain", action="store_true", help="replace existing model folders")
     p.add_argument("--data", type=Path, default=ROOT / "build" / "data", help="data folder (default build/data)")
-    p.add_argument("--models", type=Path, default=ROOT / "build" / "models" / "width", help="model folder")
+    p.add_argument("--models", type=Path, default=ROOT / "build" / "models" / models, help="model folder")
     p.add_argument("--json", type=Path, default=None, help="also write the rows to this JSON file")
-    return p.parse_args()
 
 
 def ensure_data(name: str, folder: Path) -> Path:
