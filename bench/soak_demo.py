@@ -17,13 +17,14 @@ import argparse
 import os
 import random
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from dmp_recognition.local_ports import free_port
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 PAGE_MB = os.sysconf("SC_PAGE_SIZE") / 1e6
@@ -40,13 +41,6 @@ class Tally:
     def unaccounted(self) -> list:
         """Episodes decided but with no reaction event at all (every decision must reach the controller)."""
         return sorted(e for e in self.decisions if e not in self.reactions)
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def descendants(root: int) -> list:

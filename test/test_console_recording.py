@@ -18,7 +18,8 @@ from dmp_recognition.console.recording import (
 )
 from dmp_recognition.console.state import ConsoleState
 from dmp_recognition.datasets.trials import Trial, TrialSet, read_trials, write_trials
-from dmp_recognition.testing.recognizer_testing import frame_message, unique_lcm_url
+from dmp_recognition.testing.mocap import unique_lcm_url
+from dmp_recognition.testing.recognizer_testing import frame_message
 from dmp_recognition.testing.synthetic import DEFAULT_OBJECTS, DEFAULT_START, straight_reach
 
 RATE = 30.0

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from dmp_recognition.local_ports import free_port
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -299,9 +301,7 @@ def test_hardware_path_prints_live_episodes_and_sigterm_stops_everything(tmp_pat
     from dmp_recognition.ros.bridge_demo import reaching_test_folder
 
     folder = reaching_test_folder(2010, tmp_path)
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        udp_port = s.getsockname()[1]
+    udp_port = free_port()
     proc = _start_demo("--source", f"udp://127.0.0.1:{udp_port}", "--framing", "astrobee", "--robot-backend", "mock")
     relay = None
     seen: list = []

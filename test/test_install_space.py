@@ -11,13 +11,14 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+
+from dmp_recognition.local_ports import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 SKIP_ENTRIES = {"build", ".venv", ".git", ".ci", ".pytest_cache", ".ruff_cache", ".hypothesis", "test"}
@@ -34,13 +35,6 @@ LAUNCH_FILES = {
 }
 
 pytestmark = pytest.mark.skipif(shutil.which("catkin_make") is None, reason="catkin_make not installed (catkin)")
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1 (for the ROS master)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def wait_for_master(uri: str, timeout_s: float) -> None:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import socket
 import time
 
 import numpy as np
 import pytest
 from test_robot_helpers import decision
 
+from dmp_recognition.local_ports import free_port
 from dmp_recognition.robot.backend import CommandLog
 from dmp_recognition.robot.bottle import Vocab, format_bottle, format_float, parse_bottle, parse_reply
 from dmp_recognition.robot.clock import WallClock
@@ -92,10 +92,7 @@ def test_name_server_query_sends_the_documented_lines(fake, protocol):
 
 
 def test_name_server_down_and_registered_but_dead_port_give_clear_errors(fake):
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    dead = s.getsockname()[1]
-    s.close()
+    dead = free_port()  # nothing listens there
     with pytest.raises(YarpConnectionClosed, match="name server"):
         NameServerClient("127.0.0.1", dead, CLIENT, 0.3).query("/x")
     fake.name_server.register("/ghost/rpc:i", "127.0.0.1", dead)

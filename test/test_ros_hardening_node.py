@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from dmp_recognition.ros.params import load_params
-from dmp_recognition.testing.recognizer_testing import RosMaster, unique_lcm_url
+from dmp_recognition.testing.mocap import unique_lcm_url
+from dmp_recognition.testing.recognizer_testing import RosMaster
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = str(ROOT / "test" / "data" / "model_reaching")

@@ -152,9 +152,9 @@ def test_a_launch_argument_typo_stops_roslaunch(tmp_path):
 
     if shutil.which("roslaunch") is None:
         pytest.skip("roslaunch not installed")
-    from dmp_recognition.testing.recognizer_testing import free_port
+    from dmp_recognition.local_ports import free_port
 
-    port = free_port(kind=__import__("socket").SOCK_STREAM)
+    port = free_port()
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_HOME=str(tmp_path))
     r = subprocess.run(
         [

@@ -25,7 +25,6 @@ import contextlib
 import math
 import os
 import signal
-import socket
 import subprocess
 import threading
 import time
@@ -34,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from dmp_recognition import paths
+from dmp_recognition.local_ports import free_port
 from dmp_recognition.recognition import episodes as ep
 
 SIM_CHANNEL = "VZ4000_SIM_TRIALS"
@@ -43,13 +43,6 @@ REACTION_ENDS = ("done", "refused", "preempted", "aborted")
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 DEFAULT_MODEL = "test/data/model_reaching"  # the shipped library (generated reaching set, paper training)
 SIGNALS_IDLE, SIGNALS_REJECTED = 0, 3  # dmp_recognition/RecognitionSignals states
-
-
-def free_port() -> int:
-    """A free TCP port on 127.0.0.1 (bound to port 0 and read back)."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def work_dir() -> Path:

@@ -16,15 +16,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import shutil
 import signal
-import socket
 import subprocess
 import tempfile
 import time
 from pathlib import Path
 
+from dmp_recognition.local_ports import free_port_block
 from dmp_recognition.robot.errors import YarpError
 from dmp_recognition.robot.model import DEFAULT_LIMITS_DEG
 from dmp_recognition.robot.yarp_text import NameServerClient, TextConnection, read_yarp_conf
@@ -32,6 +31,7 @@ from dmp_recognition.testing.fake_yarp import yarp_section
 
 EXECUTABLES = ("yarpserver", "yarpdev", "yarp")
 PARTS = ("head", "right_arm")
+YARP_PORT_SPAN = 40  # the name server's port and the ports it hands its registrations
 
 
 class YarpNotInstalled(RuntimeError):
@@ -47,23 +47,6 @@ def find_yarp() -> dict | None:
         path = shutil.which(exe, path=folder) if folder else None
         found[exe] = path or shutil.which(exe)
     return found if all(found.values()) else None
-
-
-def _free_port_block(span: int = 40, low: int = 11000, high: int = 30000) -> int:
-    """A port P with P .. P + span all free, below the ephemeral range: yarpserver hands its registrations the
-    ports after its own (P + 1, P + 2, ...), and a port there taken by some client socket makes yarpdev fail with
-    "address conflict" (YARP's own default, 10000, is below that range for the same reason)."""
-    rng = random.Random()
-    for _ in range(200):
-        base = rng.randrange(low, high - span)
-        try:
-            for port in range(base, base + span):
-                with socket.socket() as s:
-                    s.bind(("", port))
-        except OSError:
-            continue
-        return base
-    raise RuntimeError(f"no {span} consecutive free ports in {low}..{high}")
 
 
 def _device_ini(robot: str, part: str) -> str:
@@ -103,7 +86,9 @@ class LocalYarpRobot:
         self.conf_dir.mkdir()
         self.env = {**os.environ, "YARP_CONFIG_HOME": str(self.conf_dir), "YARP_NAMESPACE": "/root"}
         self.env.pop("YARP_CONF", None)
-        self.port = _free_port_block()
+        # yarpserver hands its registrations the ports after its own (P + 1, P + 2, ...); one of them taken by a client
+        # socket makes yarpdev fail with "address conflict", hence a block below the ephemeral range
+        self.port = free_port_block(YARP_PORT_SPAN)
         (self.conf_dir / "yarp.conf").write_text(f"127.0.0.1 {self.port} yarp\n")
         self.procs: dict[str, subprocess.Popen] = {}
         try:

@@ -1,6 +1,5 @@
 """Helpers shared by the recognizer's tests, rostest nodes and benchmarks (not used by the node itself).
 
-- :func:`unique_lcm_url`: a private UDP multicast URL (free port, ttl=0), never LCM's default group;
 - :func:`stream_frames`: trials laid out as a VZ4000 stream would carry them (rest, trial, rest with the wrist
   hidden while the actor returns, next trial) as ``marker_frame_t`` messages;
 - :func:`offline_decisions`: the node's episode rules run offline on decoded frames through
@@ -13,27 +12,15 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import subprocess
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-LCM_GROUP = "239.255.76.67"
+from dmp_recognition.local_ports import free_port
+
 MARKER_IDS = {"wrist": (1, 1), "LO": (1, 2), "RO": (1, 3)}  # config/vz4000.yaml
-
-
-def free_port(kind: int = socket.SOCK_DGRAM) -> int:
-    """A port the kernel reports free on 127.0.0.1 (UDP by default)."""
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def unique_lcm_url() -> str:
-    """``udpm://239.255.76.67:<free port>?ttl=0``: traffic stays on this host and off the default group."""
-    return f"udpm://{LCM_GROUP}:{free_port()}?ttl=0"
 
 
 def frame_message(
@@ -180,7 +167,7 @@ class RosMaster:
     """
 
     def __init__(self, timeout_s: float = 10.0) -> None:
-        self.port = free_port(socket.SOCK_STREAM)
+        self.port = free_port()
         self.uri = f"http://127.0.0.1:{self.port}/"
         self.timeout_s = timeout_s
         self.proc: subprocess.Popen | None = None
