@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from dmp_recognition.testing import recognizer_testing as rt
+from dmp_recognition.testing.mocap import unique_lcm_url
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,7 +62,7 @@ def run_rate(rate_hz: float, n_trials: int, extra: dict | None = None) -> dict:
     from dmp_recognition.msg import Decision, RecognitionSignals
 
     frames = trial_stream(rate_hz, n_trials)
-    url = rt.unique_lcm_url()
+    url = unique_lcm_url()
     scale = rate_hz / 30.0
     params = {
         "model_path": str(ROOT / "test/data/model_reaching"),

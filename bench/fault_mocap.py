@@ -58,8 +58,26 @@ class PtyIntruder:
         self._t0 = time.perf_counter()
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self._takers: list = []
         self._thread = threading.Thread(target=self._talk, name="pty-intruder", daemon=True)
         self._thread.start()
+
+    def take_when_free(self, path: str, within_s: float) -> threading.Thread:
+        """In a thread, wait until the device name ``path`` is free, then :meth:`take` it; give up after
+        ``within_s`` seconds. The name stays allocated until every holder closed it: the simulator removed its
+        end, but the driver still has the other open until it notices the hang-up."""
+
+        def wait_and_take() -> None:
+            deadline = time.monotonic() + within_s
+            while not self._stop.is_set() and time.monotonic() < deadline:
+                if not os.path.exists(path) and self.take(path):
+                    return
+                time.sleep(0.002)
+
+        thread = threading.Thread(target=wait_and_take, name="pty-intruder-take", daemon=True)
+        thread.start()
+        self._takers.append(thread)
+        return thread
 
     def take(self, path: str) -> bool:
         """Open ptys until one gets the device name ``path`` (lower free names first); keep that one."""
@@ -99,7 +117,8 @@ class PtyIntruder:
     def close(self) -> None:
         """Stop streaming and close every pty held."""
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        for thread in [self._thread, *self._takers]:
+            thread.join(timeout=2.0)
         for master, slave, _ in self.held:
             os.close(master)
             os.close(slave)
@@ -140,7 +159,7 @@ def run_case(transport: str, duration: float, period: float, down: float, rate: 
 
     def on_event(ev) -> None:  # in the simulator thread, right after it removed its pty
         if thief is not None and ev.kind == "down" and sim.pty_path:
-            thief.take(sim.pty_path)
+            thief.take_when_free(sim.pty_path, within_s=0.8 * down)
 
     sim = Vz4000Simulator(
         ts,

@@ -14,7 +14,7 @@ from dmp_recognition.ros import bridge_demo, bridge_logplayer, bridge_run
 from dmp_recognition.ros.bridge_lcm import FrameQueue, LcmReceiver
 from dmp_recognition.ros.params import load_params
 from dmp_recognition.ros.recognizer_node import StartupError, UnknownModeError, build_pipeline, load_library
-from dmp_recognition.testing import recognizer_testing as rt
+from dmp_recognition.testing.mocap import unique_lcm_url
 
 ROOT = Path(__file__).resolve().parents[1]
 LOG = ROOT / "test" / "data" / "vz4000_reaching.lcmlog"
@@ -38,7 +38,7 @@ def test_frame_queue_drops_oldest_and_counts():
 def test_lcm_receiver_queues_raw_messages_of_its_channels():
     import lcm
 
-    url = rt.unique_lcm_url()
+    url = unique_lcm_url()
     q = FrameQueue(100)
     rx = LcmReceiver(url, ["VZ4000_FRAMES", "VZ4000_STATUS"], q).start()
     try:
@@ -89,7 +89,7 @@ def test_replay_plays_the_shipped_log():
     from dmp_recognition.mocap.lcm_io import LcmCollector, decode_marker_frame
 
     side = json.loads(SIDECAR.read_text())
-    url = rt.unique_lcm_url()
+    url = unique_lcm_url()
     with LcmCollector(url, {"VZ4000_FRAMES": decode_marker_frame}) as col:
         rc = bridge_logplayer.main(
             [str(LOG), "--lcm-url", url, "--speed", "20", "--channels", "^VZ4000_FRAMES$", "--wait-for", "none"]
@@ -218,7 +218,7 @@ def test_open_input_follows_input_source():
     p = load_params({"model_path": "models/reaching_paper", "input": {"source": "ros", "topic": "frames_in"}})
     inp = open_input(p, ["VZ4000_FRAMES"], FrameQueue(10))
     assert isinstance(inp, RosMarkerInput) and inp.topic == "frames_in"
-    p = load_params({"model_path": "models/reaching_paper", "input": {"lcm_url": rt.unique_lcm_url()}})
+    p = load_params({"model_path": "models/reaching_paper", "input": {"lcm_url": unique_lcm_url()}})
     inp = open_input(p, ["VZ4000_FRAMES"], FrameQueue(10))
     try:
         assert isinstance(inp, LcmReceiver)
