@@ -1,5 +1,6 @@
-"""Ports for this package's own servers lie below the ephemeral range, are free for UDP and TCP, are never handed
-out twice by one process, and come from disjoint slices in concurrent pytest-xdist workers."""
+"""Ports for this package's own servers lie below the ephemeral range, are free for UDP and TCP, are not handed
+out twice by one process until its slice is used up, and come from disjoint slices in concurrent pytest-xdist
+workers."""
 
 import socket
 
@@ -32,6 +33,16 @@ def test_blocks_are_consecutive_and_do_not_overlap():
     a, b = local_ports.free_port_block(40), local_ports.free_port_block(40)
     assert abs(a - b) >= 40
     assert a + 40 <= local_ports.ephemeral_range()[0]
+
+
+def test_a_block_still_fits_after_many_single_ports_and_the_slice_is_reused(monkeypatch):
+    monkeypatch.setattr(local_ports, "_handed_out", set())
+    width = len(local_ports._slice())
+    singles = [local_ports.free_port() for _ in range(width // 2)]  # handed out in order: no fragments
+    base = local_ports.free_port_block(40)
+    assert not set(range(base, base + 40)) & set(singles)
+    again = {local_ports.free_port() for _ in range(width)}  # more than is left: the slice is offered again
+    assert len(again) > width // 2 and again <= set(local_ports._slice())
 
 
 def test_workers_draw_from_disjoint_slices(monkeypatch):

@@ -86,3 +86,54 @@ def test_alternative_reject_statistics_rise_only_for_a_worse_fit(kind):
     if kind.startswith("window"):
         np.testing.assert_allclose(same[5:], 1.0)
         np.testing.assert_allclose(worse[15:], 4.0)
+
+
+def _mode_record(trial_id, labels, best: int, ratio_by_frame, frames: int = 12):
+    """Record whose hypothesis ``best`` scores 1 and every other ``ratio_by_frame[f]`` (the Upsilon ratio)."""
+    e = np.ones((frames, len(labels)))
+    for f in range(frames):
+        e[f] = ratio_by_frame[f]
+        e[f, best] = 1.0
+    return cmp.ModeRecord(trial_id, ("C", "o"), labels, np.arange(frames) / 30.0, e, np.ones(frames, bool), frames)
+
+
+def test_identified_by_asks_what_the_full_recognizer_knew_when_the_reduced_one_decided():
+    reduced, full = [("A", "o"), ("B", "o")], [("A", "o"), ("B", "o"), ("C", "o")]
+    ramp = lambda f_cross: [3.0 if f >= f_cross else 1.2 for f in range(12)]  # noqa: E731  decides at f_cross
+    never = [1.2] * 12
+    reduced_recs = [
+        _mode_record("u1", reduced, 0, ramp(5)),  # decided at frame 5 (wrongly: A)
+        _mode_record("u2", reduced, 1, ramp(5)),  # decided at frame 5 (wrongly: B)
+        _mode_record("u3", reduced, 0, never),  # never decided
+    ]
+    full_by_id = {
+        "u1": _mode_record("u1", full, 2, ramp(3)),  # C decided at frame 3: identified before frame 5
+        "u2": _mode_record("u2", full, 2, ramp(8)),  # C leads from the start but is decided only at frame 8
+        "u3": _mode_record("u3", full, 2, ramp(10)),  # C decided at frame 10
+    }
+    out = ct.identified_by(reduced_recs, 2.0, full_by_id, 2.0, "C")
+    assert out["unknown_trials"] == 3
+    assert out["decided"] == pytest.approx(2 / 3)
+    assert out["identified"] == pytest.approx(1 / 2)
+    assert out["leading"] == pytest.approx(1.0)
+    assert out["identified_at_end"] == pytest.approx(1.0)
+    assert out["decision_fraction"] == pytest.approx(6 / 12)
+    full_by_id["u1"] = _mode_record("u1", full, 0, ramp(3))  # the full recognizer calls it A: not identified
+    out = ct.identified_by(reduced_recs, 2.0, full_by_id, 2.0, "C")
+    assert out["identified"] == 0.0 and out["leading"] == pytest.approx(1 / 2)
+    assert out["identified_at_end"] == pytest.approx(2 / 3)
+
+
+def test_identifiability_run_agrees_with_the_leave_one_out_run(setup):
+    lib, train, test, rate = setup
+    left = lib.behaviours_[1]
+    (row,) = ct.unknown_identifiability(lib, train, test, rate, [left])
+    lobo = ct.leave_one_out(lib, train, test, rate, left)
+    assert row["left_out"] == left
+    assert row["decided"] == pytest.approx(lobo["methods"]["fused (likelihood weight)"]["unknown"]["decided"])
+    assert row["rejected_before_decision"] == pytest.approx(lobo["unknown"]["rejected"])
+    assert row["known_rejected_before_decision"] == pytest.approx(lobo["known_rejected_before_decision"])
+    for key in ("identified", "leading"):
+        assert np.isnan(row[key]) or 0.0 <= row[key] <= 1.0
+    md = ct.markdown_identifiability([row], ["tiny"])
+    assert f"| tiny | {left} | " in md and "| mean (1 runs) |" in md

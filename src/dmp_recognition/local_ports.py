@@ -5,8 +5,8 @@ A port found by binding port 0 lies in the kernel's ephemeral range, and until t
 give the same port to any socket that sends or connects (a UDP sender's automatic bind, an outgoing TCP
 connection); the server then fails with "Address already in use". The ports handed out here lie below that range,
 where the kernel never assigns a port by itself, so a port found free stays free unless another program names it
-explicitly. Concurrent pytest-xdist workers draw from disjoint slices of that range, and one process never hands
-out the same port twice.
+explicitly. Concurrent pytest-xdist workers draw from disjoint slices of that range, and one process hands out a
+port again only after it has handed out its whole slice.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ EPHEMERAL_RANGE_FILE = "/proc/sys/net/ipv4/ip_local_port_range"
 
 _lock = threading.Lock()
 _handed_out: set[int] = set()
+_cursor: int | None = None  # the next port to offer
 _rng = random.Random()
 
 
@@ -59,17 +60,26 @@ def _bindable(port: int) -> bool:
 def free_port_block(span: int = 1) -> int:
     """The first of ``span`` consecutive ports that are free for UDP and TCP, below the ephemeral range.
 
-    Raises RuntimeError when this process's slice has no such block left.
+    Ports are handed out in order from a random place in this process's slice, so the ones already given stay
+    together and a block still finds room. Once the whole slice has been handed out, the ports given earlier are
+    offered again where nothing holds them any more. Raises RuntimeError when no block of ``span`` is free.
     """
+    global _cursor
     ports = _slice()
     with _lock:
-        for _ in range(400):
-            base = _rng.randrange(ports.start, ports.stop - span + 1)
-            block = range(base, base + span)
-            if any(p in _handed_out for p in block) or not all(_bindable(p) for p in block):
-                continue
-            _handed_out.update(block)
-            return base
+        base = _cursor if _cursor is not None and _cursor in ports else _rng.randrange(ports.start, ports.stop)
+        for _ in range(2):
+            for _ in range(len(ports)):
+                block = range(base, base + span)
+                base = base + 1 if base + 1 < ports.stop else ports.start
+                if block.stop > ports.stop or any(p in _handed_out for p in block):
+                    continue
+                if not all(_bindable(p) for p in block):
+                    continue
+                _handed_out.update(block)
+                _cursor = block.stop if block.stop < ports.stop else ports.start
+                return block.start
+            _handed_out.clear()  # every port of the slice was handed out: those still in use fail to bind
     raise RuntimeError(f"no {span} consecutive free ports in {ports.start}..{ports.stop - 1}")
 
 

@@ -15,6 +15,9 @@ Run::
     python -m dmp_recognition.evaluation.comparison_transfer --data DIR --model MODEL --name NAME --out FOLDER \
         --reject-variants                           # alternative reject statistics on the leave-out runs
     python -m dmp_recognition.evaluation.comparison_transfer --reject-tables FOLDER  # pooled over the data sets
+    python -m dmp_recognition.evaluation.comparison_transfer --data DIR --model MODEL --name NAME --out FOLDER \
+        --identifiability                           # what the full recognizer knew when the reduced one decided
+    python -m dmp_recognition.evaluation.comparison_transfer --identifiability-tables FOLDER
 """
 
 from __future__ import annotations
@@ -286,6 +289,90 @@ def markdown_reject_variants(rows: list) -> str:
     return "\n".join(lines)
 
 
+# ------------------------------------------------------- how far the data allow an unknown action to be caught
+def identified_by(unknown_reduced, threshold: float, full_by_id: dict, full_threshold: float, behaviour: str) -> dict:
+    """How many of the unknown trials the reduced recognizer (``behaviour`` left out) decides had already shown
+    themselves to be ``behaviour`` when it decided, judged by the full recognizer (which knows it) on the same
+    trial: ``identified`` (the full recognizer's decision at ``full_threshold``, correct behaviour, at or before
+    that frame), ``leading`` (its best hypothesis at that frame is ``behaviour``, whatever the margin), as shares
+    of the decided unknown trials; ``identified_at_end``: share of every unknown trial the full recognizer
+    ever decides correctly. ``full_by_id``: the full recognizer's records by trial id."""
+    decided = identified = leading = 0
+    at_end = 0
+    frames = []
+    for r in unknown_reduced:
+        full = full_by_id[r.trial_id]
+        label_full, f_full = full.raw_decision(full_threshold)
+        at_end += label_full is not None and label_full[0] == behaviour
+        label, f = r.raw_decision(threshold)
+        if label is None:
+            continue
+        decided += 1
+        frames.append((f + 1) / r.motion_frames)
+        identified += label_full is not None and label_full[0] == behaviour and f_full <= f
+        leading += full.labels[int(np.argmin(full.errors[f]))][0] == behaviour
+    n = len(unknown_reduced)
+    return {
+        "unknown_trials": n,
+        "decided": decided / n,
+        "identified": identified / decided if decided else math.nan,
+        "leading": leading / decided if decided else math.nan,
+        "identified_at_end": at_end / n,
+        "decision_fraction": float(np.median(frames)) if frames else math.nan,
+    }
+
+
+def unknown_identifiability(lib, train, test, rate: float, behaviours) -> list:
+    """Per left-out behaviour: :func:`identified_by` for the fused mode at its likelihood weight (every operating
+    point from the validation split, as in :func:`leave_one_out`) and, from the same run, the share of unknown
+    trials the reject statistic of ``fused_reject`` rejects before a decision and of known trials it rejects.
+
+    The full recognizer's view bounds what a reject statistic can be expected to catch before the decision: an
+    unknown trial that the recognizer trained on its behaviour cannot yet tell apart from the known ones when the
+    reduced recognizer decides has, so far, moved like one of them."""
+    fit_trials, val = cmp.validation_split(lib, train)
+    full = FusedRun(lib, fit_trials, val, train, test, rate)
+    fv, ft = full.at(full.likelihood["weight"])
+    full_by_id = {r.trial_id: r for r in ft}
+    full_th = cmp.choose_threshold(fv)["threshold"]
+    rows = []
+    for beh in behaviours:
+        sub = cmp.library_subset(lib, [x for x in lib.behaviours_ if x != beh])
+        known = [t for t in train if t.behaviour != beh]
+        run = FusedRun(sub, *cmp.validation_split(sub, known), known, test, rate)
+        rv, rt = run.at(run.likelihood["weight"])
+        th = cmp.choose_threshold(rv)["threshold"]
+        curve = cr.fit_curve(rv, run.likelihood["residual_mean_m"], model_rate(lib))
+        rej = cr.with_ratio(rt, curve, reject_threshold=cmp.reject_threshold_from(cr.with_ratio(rv, curve)))
+        unknown = [r for r in rt if r.true_label[0] == beh]
+        row = {"left_out": beh, **identified_by(unknown, th, full_by_id, full_th, beh)}
+        for key, recs in (
+            ("rejected_before_decision", [r for r in rej if r.true_label[0] == beh]),
+            ("known_rejected_before_decision", [r for r in rej if r.true_label[0] != beh]),
+        ):
+            row[key] = cmp.reject_outcome(recs, th)["rejected"]
+        rows.append(row)
+    return rows
+
+
+def markdown_identifiability(rows: list, names: list | None = None) -> str:
+    """One line per leave-out run (``names``: its data set, same order) and the mean over the runs, %."""
+    names = names or [""] * len(rows)
+    cols = ("decided", "identified", "leading", "identified_at_end", "rejected_before_decision")
+    lines = [
+        "| data | left out | unknown decided | of those, identified by then | of those, leading by then | "
+        "identified by the end | unknown rejected before decision | known rejected before decision |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    pct = lambda v: "-" if not np.isfinite(v) else f"{100 * v:.1f}"  # noqa: E731
+    for name, r in zip(names, rows):
+        cells = " | ".join(pct(r[c]) for c in cols + ("known_rejected_before_decision",))
+        lines.append(f"| {name} | {r['left_out']} | {cells} |")
+    means = " | ".join(pct(np.nanmean([r[c] for r in rows])) for c in cols + ("known_rejected_before_decision",))
+    lines.append(f"| mean ({len(rows)} runs) | | {means} |")
+    return "\n".join(lines)
+
+
 def transfer_dataset(name: str, lib, train, test, rate: float, leave_out=None) -> dict:
     """Every method (:func:`methods`) and the leave-one-behaviour-out runs (``leave_out``: behaviours, default
     all) on one data set; returns the JSON-able section (records dropped)."""
@@ -495,6 +582,11 @@ def main(argv: list | None = None) -> int:
         files = sorted(Path(argv[1]).glob("*.json"))
         print(markdown_reject_variants([r for f in files for r in json.loads(f.read_text(encoding="utf-8"))]))
         return 0
+    if argv[:1] == ["--identifiability-tables"] and len(argv) == 2:  # every --identifiability file, pooled
+        files = sorted(Path(argv[1]).glob("*.json"))
+        runs = [(f.stem, r) for f in files for r in json.loads(f.read_text(encoding="utf-8"))]
+        print(markdown_identifiability([r for _, r in runs], [n for n, _ in runs]))
+        return 0
     if argv[:1] == ["--stress"] and len(argv) == 4:  # --stress DATA MODEL SECTION.json: adds the stress rows
         from dmp_recognition.datasets.trials import read_trials
 
@@ -518,6 +610,11 @@ def main(argv: list | None = None) -> int:
     p.add_argument(
         "--reject-variants", action="store_true", help="only the reject statistics on the leave-out runs (JSON)"
     )
+    p.add_argument(
+        "--identifiability",
+        action="store_true",
+        help="only how many decided unknown trials the full recognizer had identified by then (JSON)",
+    )
     a = p.parse_args(argv)
     if a.prefix_tempos:
         DYNAMICS["prefix_tempos"] = tuple(a.prefix_tempos)
@@ -536,6 +633,13 @@ def main(argv: list | None = None) -> int:
         rows = reject_variants(lib, ts.split("train"), ts.split("test"), ts.rate_hz, a.leave_out or lib.behaviours_)
         (out / f"{a.name}.json").write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
         print(markdown_reject_variants(rows))
+        return 0
+    if a.identifiability:
+        rows = unknown_identifiability(
+            lib, ts.split("train"), ts.split("test"), ts.rate_hz, a.leave_out or lib.behaviours_
+        )
+        (out / f"{a.name}.json").write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
+        print(markdown_identifiability(rows, [a.name] * len(rows)))
         return 0
     sec = transfer_dataset(a.name, lib, ts.split("train"), ts.split("test"), ts.rate_hz, a.leave_out)
     sec["command"] = "python -m dmp_recognition.evaluation.comparison_transfer " + " ".join(argv)
