@@ -189,10 +189,14 @@ def run_case(transport: str, duration: float, period: float, down: float, rate: 
         col.stop()
         if thief is not None:
             thief.close()
-    got = sorted({round(f.device_time * rate) for f in col.get(FRAMES)})
-    if not got:
+    frames = col.get(FRAMES)
+    if not frames:
         raise SystemExit(f"{transport}: no frame received")
-    first, last = got[0], got[-1]
+    # the driver counts drops from the first frame it published; an intruder's frames from before that device
+    # time (the simulator's, sent before the driver connected) are no frames the driver could have lost
+    first = round(frames[0].device_time * rate)
+    got = sorted({i for i in (round(f.device_time * rate) for f in frames) if i >= first})
+    last = got[-1]
     emitted = last - first + 1  # the relay emits one frame per device period (sent, or lost while it is down)
     lost = emitted - len(got)
     c = drv.counters()

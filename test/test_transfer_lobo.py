@@ -135,5 +135,8 @@ def test_identifiability_run_agrees_with_the_leave_one_out_run(setup):
     assert row["known_rejected_before_decision"] == pytest.approx(lobo["known_rejected_before_decision"])
     for key in ("identified", "leading"):
         assert np.isnan(row[key]) or 0.0 <= row[key] <= 1.0
+    if row["known_rejected_before_decision"] <= ct.ORACLE_KNOWN_REJECTED:  # the deployed threshold is among those tried
+        assert row["oracle_rejected"] >= row["rejected_before_decision"]
+    assert 0.0 <= row["oracle_rejected"] <= 1.0
     md = ct.markdown_identifiability([row], ["tiny"])
     assert f"| tiny | {left} | " in md and "| mean (1 runs) |" in md

@@ -322,14 +322,21 @@ def identified_by(unknown_reduced, threshold: float, full_by_id: dict, full_thre
     }
 
 
+ORACLE_KNOWN_REJECTED = 0.05  # the largest share of known test trials the oracle threshold may reject
+
+
 def unknown_identifiability(lib, train, test, rate: float, behaviours) -> list:
     """Per left-out behaviour: :func:`identified_by` for the fused mode at its likelihood weight (every operating
-    point from the validation split, as in :func:`leave_one_out`) and, from the same run, the share of unknown
-    trials the reject statistic of ``fused_reject`` rejects before a decision and of known trials it rejects.
+    point from the validation split, as in :func:`leave_one_out`) and, from the same run, the shares of unknown and
+    known test trials the reject statistic of ``fused_reject`` rejects before a decision at its calibrated
+    threshold (``rejected_before_decision``, ``known_rejected_before_decision``) and at an oracle threshold
+    (``oracle_rejected``: the most unknown trials rejected before a decision by any threshold that rejects at most
+    :data:`ORACLE_KNOWN_REJECTED` of the known test trials, the deployed threshold among those tried).
 
-    The full recognizer's view bounds what a reject statistic can be expected to catch before the decision: an
-    unknown trial that the recognizer trained on its behaviour cannot yet tell apart from the known ones when the
-    reduced recognizer decides has, so far, moved like one of them."""
+    The full recognizer's view says how far an unknown trial had shown itself to be something else when the
+    reduced recognizer decided. A reject statistic knows nothing of the left-out behaviour: it can only catch the
+    trials that by then fit every known one worse than known trials do, and the oracle column says how many of
+    those its threshold could catch at best."""
     fit_trials, val = cmp.validation_split(lib, train)
     full = FusedRun(lib, fit_trials, val, train, test, rate)
     fv, ft = full.at(full.likelihood["weight"])
@@ -343,14 +350,19 @@ def unknown_identifiability(lib, train, test, rate: float, behaviours) -> list:
         rv, rt = run.at(run.likelihood["weight"])
         th = cmp.choose_threshold(rv)["threshold"]
         curve = cr.fit_curve(rv, run.likelihood["residual_mean_m"], model_rate(lib))
-        rej = cr.with_ratio(rt, curve, reject_threshold=cmp.reject_threshold_from(cr.with_ratio(rv, curve)))
         unknown = [r for r in rt if r.true_label[0] == beh]
         row = {"left_out": beh, **identified_by(unknown, th, full_by_id, full_th, beh)}
-        for key, recs in (
-            ("rejected_before_decision", [r for r in rej if r.true_label[0] == beh]),
-            ("known_rejected_before_decision", [r for r in rej if r.true_label[0] != beh]),
-        ):
-            row[key] = cmp.reject_outcome(recs, th)["rejected"]
+        deployed = cmp.reject_threshold_from(cr.with_ratio(rv, curve))
+        best = 0.0
+        for c in np.unique(np.append(np.geomspace(1.0, 20.0, 61), deployed)):
+            rej = cr.with_ratio(rt, curve, reject_threshold=float(c))
+            u = cmp.reject_outcome([r for r in rej if r.true_label[0] == beh], th)["rejected"]
+            k = cmp.reject_outcome([r for r in rej if r.true_label[0] != beh], th)["rejected"]
+            if c == deployed:
+                row["rejected_before_decision"], row["known_rejected_before_decision"] = u, k
+            if k <= ORACLE_KNOWN_REJECTED:
+                best = max(best, u)
+        row["oracle_rejected"] = best
         rows.append(row)
     return rows
 
@@ -358,17 +370,26 @@ def unknown_identifiability(lib, train, test, rate: float, behaviours) -> list:
 def markdown_identifiability(rows: list, names: list | None = None) -> str:
     """One line per leave-out run (``names``: its data set, same order) and the mean over the runs, %."""
     names = names or [""] * len(rows)
-    cols = ("decided", "identified", "leading", "identified_at_end", "rejected_before_decision")
+    cols = (
+        "decided",
+        "identified",
+        "leading",
+        "identified_at_end",
+        "rejected_before_decision",
+        "known_rejected_before_decision",
+        "oracle_rejected",
+    )
     lines = [
         "| data | left out | unknown decided | of those, identified by then | of those, leading by then | "
-        "identified by the end | unknown rejected before decision | known rejected before decision |",
-        "|---|---|---|---|---|---|---|---|",
+        "identified by the end | unknown rejected before decision | known rejected before decision | "
+        f"unknown rejected at the oracle threshold (known <= {100 * ORACLE_KNOWN_REJECTED:.0f} %) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     pct = lambda v: "-" if not np.isfinite(v) else f"{100 * v:.1f}"  # noqa: E731
     for name, r in zip(names, rows):
-        cells = " | ".join(pct(r[c]) for c in cols + ("known_rejected_before_decision",))
+        cells = " | ".join(pct(r[c]) for c in cols)
         lines.append(f"| {name} | {r['left_out']} | {cells} |")
-    means = " | ".join(pct(np.nanmean([r[c] for r in rows])) for c in cols + ("known_rejected_before_decision",))
+    means = " | ".join(pct(np.nanmean([r[c] for r in rows])) for c in cols)
     lines.append(f"| mean ({len(rows)} runs) | | {means} |")
     return "\n".join(lines)
 
