@@ -10,8 +10,9 @@ count (goal 0). Exit code 1 when any loss is uncounted.
 
 The simulator removes its pty's link during an outage, as udev removes a ``/dev/serial/by-id`` link when the
 adapter goes. With ``--intruder`` (pty only) the link is a hand-made one, left pointing at the removed pty, and
-another program takes the pseudo-terminal's device name each time the simulator removes it (``/dev/pts/N``
-numbers are reused, lowest first, by every process on the machine), holds it to the end and streams another
+another program takes the pseudo-terminal's device name each time the simulator removes it, as soon as the
+driver has let go of it (``/dev/pts/N`` numbers are reused, lowest first, by every process on the machine), holds
+it to the end and streams another
 relay's frames on it, 1 s behind; the simulator's next pty gets another name and the link follows it. A driver
 that stays on the old name reads the stranger from then on; one that counts drops from frame to frame counts the
 stretch it stepped back over twice. The driver must follow the link and count each

@@ -20,7 +20,7 @@ def test_ports_are_free_below_the_ephemeral_range_and_never_repeat():
                 s.bind(("", p))
 
 
-def test_a_port_some_socket_holds_is_not_handed_out(monkeypatch):
+def test_a_port_some_socket_holds_is_not_handed_out():
     held = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     held.bind(("127.0.0.1", 0))
     try:
